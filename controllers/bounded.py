@@ -1,0 +1,258 @@
+"""The bounded virtual output of eqs (38)-(39), integrated so the bound holds exactly.
+
+Eqs (38)-(39), per horizontal axis j, with a = u_b / u_max and a_xi = u_xi / u_max::
+
+    u_b'  = -c1 u_b (a^2 + k_b^2 - 1) - c2 k_b^2 (u_b - u_xi)            (38)
+    k_b'  = -c1 k_b (a^2 + k_b^2 - 1) + c2 u_b k_b (u_b - u_xi) / u_max^2 (39)
+
+Written for v = (a, k_b) they are exactly a radial logistic flow plus a pure rotation::
+
+    v' = -c1 (|v|^2 - 1) v + omega * (-k_b, a),    omega = c2 k_b (a - a_xi)
+
+so with v = r (cos alpha, sin alpha), alpha in [0, pi] (k_b >= 0 is invariant):
+
+    r'     = -c1 r (r^2 - 1)                                  (closed form, logistic in r^2)
+    alpha' = c2 r sin(alpha) (r cos(alpha) - a_xi)
+
+The angular equation is stiff in alpha (rate c2 * a_xi, thousands per second for a 1 m step,
+findings sec 4), and alpha = 0 is absorbing (findings sec 7).  Both problems go away in the
+coordinate sigma defined by cos(alpha) = tanh(sigma), sin(alpha) = sech(sigma) (the
+Gudermannian, sigma = atanh(a / r))::
+
+    a = r tanh(sigma),   k_b = r sech(sigma),   sigma' = c2 r (a_xi - r tanh(sigma))
+
+This is a scalar ODE on the whole real line whose right-hand side f is *decreasing* in
+sigma (f' = -c2 r^2 sech^2 sigma, between -c2 r^2 and 0).  So:
+
+* the bound is structural: |u_b| = u_max r |tanh sigma| <= u_max r and
+  (u_b/u_max)^2 + k_b^2 = r^2 whatever sigma is; r follows its exact closed form, which
+  never leaves [min(r0, 1), max(r0, 1)], so starting on the ellipse (u_b = 0, k_b = 1,
+  r = 1) the state stays exactly on it;
+* the stiffness left is at most c2 r^2 (50 /s with Table I), not c2 * a_xi: a huge input
+  only makes sigma drift linearly, which any one-step method integrates well;
+* latch-up is visible and exact: while a_xi > r, sigma grows like c2 r (a_xi - r) t, and
+  k_b = r sech(sigma) is ~ 2 r exp(-|sigma|); sigma keeps the memory even when k_b
+  underflows to 0.0 in floating point, so recovery takes the time exact arithmetic says
+  it takes (findings sec 7) instead of never.
+
+Discretisation of one step of length h with u_xi held (zero-order hold):
+
+* r^2 from its closed form s(t) = s0 / (s0 + (1 - s0) exp(-2 c1 t)), evaluated at the
+  half step (used in the angular step) and at the end (Strang-type splitting; exact when
+  r = 1, which is the paper's case);
+* sigma by the exponential (Rosenbrock) Euler step
+  sigma += h phi1(h J) f(sigma), J = f'(sigma), phi1(z) = (e^z - 1) / z,
+  second order, exact for the linearised flow at any h J <= 0, never moving further than
+  h |f(sigma)| and never in the wrong direction (0 < phi1 <= 1);
+* then clamped so it does not pass the fixed point sigma* = atanh(a_xi / r) when
+  |a_xi| < r: the exact flow of a scalar autonomous ODE with decreasing f cannot cross it.
+  When h c2 r^2 > 1 the step is split into equal sub-steps so that h_sub c2 r^2 <= 1
+  (never with Table I's c2 = 50 at dt <= 20 ms).
+
+Optional latch-up remedy ``k_b_floor`` (0.0 = the paper, off): sigma is kept in
+[-sigma_f, sigma_f] with r sech(sigma_f) = k_b_floor, i.e. the state is rotated back along
+the ellipse so that k_b >= k_b_floor.  That caps the memory of a saturation and so the
+recovery time; it also caps |u_b| at u_max * sqrt(1 - k_b_floor^2) on the ellipse.
+"""
+
+from __future__ import annotations
+
+import math
+
+# |sigma| above which cosh overflows; sech(sigma) = 2 exp(-|sigma|) to double precision there.
+_SIGMA_COSH_MAX = 700.0
+
+
+class BoundedIntegrator:
+    """One axis of eqs (38)-(39): the virtual output u_b and the time-varying gain k_b.
+
+    ``step(u_xi, dt)`` advances the state by ``dt`` with ``u_xi`` held and returns the new
+    ``(u_b, k_b, u_b_dot)``, where ``u_b_dot`` is eq (38) evaluated at the new state with that
+    ``u_xi``.  ``advance`` does the same without building the tuple (used per control step).
+    """
+
+    __slots__ = (
+        "_c1",
+        "_c2",
+        "_floor",
+        "_inv_u_max",
+        "_s",
+        "_sigma",
+        "_sigma_floor",
+        "_th",
+        "k_b",
+        "u_b",
+        "u_b_dot",
+        "u_max",
+    )
+
+    def __init__(
+        self,
+        *,
+        u_max: float,
+        c1: float,
+        c2: float,
+        k_b_floor: float = 0.0,
+        u_b0: float = 0.0,
+        k_b0: float = 1.0,
+    ) -> None:
+        if not u_max > 0.0:
+            raise ValueError(f"u_max must be > 0, got {u_max}")
+        if not c1 > 0.0:
+            raise ValueError(f"c1 must be > 0, got {c1}")
+        if not c2 > 0.0:
+            raise ValueError(f"c2 must be > 0, got {c2}")
+        if not 0.0 <= k_b_floor < 1.0:
+            raise ValueError(f"k_b_floor must be in [0, 1), got {k_b_floor}")
+        self.u_max = float(u_max)
+        self._inv_u_max = 1.0 / self.u_max
+        self._c1 = float(c1)
+        self._c2 = float(c2)
+        self._floor = float(k_b_floor)
+        self._sigma_floor = math.inf
+        self.reset(u_b0=u_b0, k_b0=k_b0)
+
+    def reset(self, *, u_b0: float = 0.0, k_b0: float = 1.0) -> None:
+        """Restart from (u_b0, k_b0); the paper starts on the ellipse at (0, 1)."""
+        if not k_b0 > 0.0:
+            # k_b = 0 is absorbing (findings sec 7) and has no finite sigma.
+            raise ValueError(f"k_b0 must be > 0, got {k_b0}")
+        a0 = u_b0 * self._inv_u_max
+        s0 = a0 * a0 + k_b0 * k_b0
+        if s0 == 1.0 or abs(s0 - 1.0) <= 1e-15:
+            s0 = 1.0  # on the ellipse: keep r exactly 1 so the radial part is the identity
+        self._s = s0
+        r0 = math.sqrt(s0)
+        self._sigma = math.atanh(a0 / r0)
+        self._sigma_floor = self._floor_limit(r0)
+        if self._sigma > self._sigma_floor:
+            self._sigma = self._sigma_floor
+        elif self._sigma < -self._sigma_floor:
+            self._sigma = -self._sigma_floor
+        self._th = math.tanh(self._sigma)
+        self._output(r0, s0, 0.0)
+        self.u_b_dot = self.rate(0.0)
+
+    def _floor_limit(self, r: float) -> float:
+        """sigma_f with r sech(sigma_f) = k_b_floor (inf when there is no floor)."""
+        if self._floor <= 0.0:
+            return math.inf
+        if r <= self._floor:
+            return 0.0
+        return math.acosh(r / self._floor)
+
+    def _output(self, r: float, s: float, u_xi: float) -> None:
+        sigma = self._sigma
+        a_sig = abs(sigma)
+        if a_sig < _SIGMA_COSH_MAX:
+            sech = 1.0 / math.cosh(sigma)
+        else:
+            sech = 2.0 * math.exp(-a_sig)  # underflows to 0.0 gracefully; sigma keeps memory
+        u_b = self.u_max * r * self._th
+        k_b = r * sech
+        self.u_b = u_b
+        self.k_b = k_b
+        # eq (38) at the new state; a^2 + k_b^2 - 1 = r^2 - 1 = s - 1 exactly here.
+        self.u_b_dot = -self._c1 * u_b * (s - 1.0) - self._c2 * k_b * k_b * (u_b - u_xi)
+
+    def rate(self, u_xi: float) -> float:
+        """Eq (38): d(u_b)/dt at the current state for input ``u_xi`` (no state change)."""
+        k_b = self.k_b
+        return -self._c1 * self.u_b * (self._s - 1.0) - self._c2 * k_b * k_b * (self.u_b - u_xi)
+
+    def advance(self, u_xi: float, dt: float) -> None:
+        """Advance by ``dt`` with ``u_xi`` held; results in ``u_b``, ``k_b``, ``u_b_dot``."""
+        c2 = self._c2
+        a_xi = u_xi * self._inv_u_max
+        s = self._s
+        sigma = self._sigma
+        th = self._th
+        sigma_f = self._sigma_floor
+        # Sub-steps only when the sigma-coordinate stiffness c2 r^2 exceeds 1/h.
+        n_sub = 1
+        hc2 = dt * c2 * (s if s > 1.0 else 1.0)
+        if hc2 > 1.0:
+            n_sub = math.ceil(hc2)
+        h = dt / n_sub
+        for _ in range(n_sub):
+            if s != 1.0:
+                # Radial part, closed form of r^2' = -2 c1 r^2 (r^2 - 1): half and full step.
+                e_half = math.exp(-self._c1 * h)
+                s_mid = s / (s + (1.0 - s) * e_half)
+                s = s / (s + (1.0 - s) * e_half * e_half)
+                r = math.sqrt(s_mid)
+                if self._floor > 0.0:
+                    sigma_f = self._floor_limit(math.sqrt(s))
+            else:
+                r = 1.0
+            f0 = a_xi - r * th  # sign of sigma' at the start of the step
+            sigma = _midpoint_sigma(sigma, th, h * c2 * r, r, a_xi)
+            th = math.tanh(sigma)
+            # Exact-flow property: sigma cannot cross the fixed point atanh(a_xi / r).
+            if f0 * (a_xi - r * th) < 0.0:
+                th = a_xi / r
+                sigma = math.atanh(th)
+            # Optional remedy (off by default): keep k_b >= k_b_floor by rotating back.
+            if sigma > sigma_f:
+                sigma = sigma_f
+                th = math.tanh(sigma)
+            elif sigma < -sigma_f:
+                sigma = -sigma_f
+                th = math.tanh(sigma)
+        self._sigma = sigma
+        self._th = th
+        self._s = s
+        self._sigma_floor = sigma_f
+        self._output(math.sqrt(s) if s != 1.0 else 1.0, s, u_xi)
+
+    def step(self, u_xi: float, dt: float) -> tuple[float, float, float]:
+        """Advance by ``dt`` with ``u_xi`` held; return the new (u_b, k_b, u_b_dot)."""
+        self.advance(u_xi, dt)
+        return self.u_b, self.k_b, self.u_b_dot
+
+    @property
+    def sigma(self) -> float:
+        """The internal coordinate atanh(a / r); |sigma| measures how latched the axis is."""
+        return self._sigma
+
+
+def _midpoint_sigma(sigma0: float, th0: float, g: float, r: float, a_xi: float) -> float:
+    """Implicit midpoint step of sigma' = c2 r (a_xi - r tanh sigma); g = h c2 r, th0 = tanh sigma0.
+
+    phi(x) = x - sigma0 - g (a_xi - r tanh((sigma0 + x) / 2)) is strictly increasing
+    (phi' = 1 + g r sech^2 / 2 >= 1), so the root is unique, and it lies between sigma0 and
+    the explicit-Euler point sigma0 + g f0 because the right-hand side is decreasing.
+    |phi''| <= 0.2 g r, so once a Newton correction dx satisfies 0.1 g r dx^2 <= tol the
+    next one would be below tol: accept then (usually after one tanh).
+    """
+    f0 = a_xi - r * th0
+    if f0 == 0.0:
+        return sigma0
+    lo = sigma0
+    hi = sigma0 + g * f0
+    if hi < lo:
+        lo, hi = hi, lo
+    # First Newton step from x = sigma0 reuses tanh(sigma0): no new transcendental call.
+    x = sigma0 + g * f0 / (1.0 + 0.5 * g * r * (1.0 - th0 * th0))
+    tol = 1e-13 * (1.0 + abs(sigma0))
+    quad = 0.1 * g * r
+    for _ in range(64):
+        th = math.tanh(0.5 * (sigma0 + x))
+        res = x - sigma0 - g * (a_xi - r * th)
+        if res > 0.0:
+            hi = x
+        elif res < 0.0:
+            lo = x
+        else:
+            return x
+        dx = res / (1.0 + 0.5 * g * r * (1.0 - th * th))
+        x_new = x - dx
+        if lo <= x_new <= hi:
+            if quad * dx * dx <= tol or abs(dx) <= tol:
+                return x_new
+        else:
+            x_new = 0.5 * (lo + hi)  # Newton left the bracket: bisect
+            if hi - lo <= tol:
+                return x_new
+        x = x_new
+    return x

@@ -1,0 +1,494 @@
+"""The ``mambo-sim`` command line: parse arguments, call the library, map errors to exit codes.
+
+Exit codes: 0 success; 1 an expectation failed (``check``) or a sweep expectation failed;
+2 bad input (scenario, override, arguments, a recording that would be overwritten);
+3 model or internal error; 130 interrupted by Ctrl-C; 143 stopped by SIGTERM.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+from mambo_sim.errors import MamboSimError, ModelError, RecordingError, ScenarioError, SweepError
+
+EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERNAL = 0, 1, 2, 3
+EXIT_SIGINT, EXIT_SIGTERM = 130, 143
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that exits with code 2 and one line, as everywhere else."""
+
+    def error(self, message: str):  # type: ignore[override]
+        self.print_usage(sys.stderr)
+        print(f"{self.prog}: error: {message}", file=sys.stderr)
+        raise SystemExit(EXIT_USAGE)
+
+
+def _fmt_pos(v) -> str:
+    return "[" + ", ".join(f"{x:+.2f}" for x in v) + "]"
+
+
+class Progress:
+    """A one-line progress bar on stderr, shown only on a terminal and after ~1.5 s."""
+
+    def __init__(self, label: str, *, stream=None, delay_s: float = 1.5) -> None:
+        self.stream = stream or sys.stderr
+        self.enabled = self.stream.isatty()
+        self.label = label
+        self.start = time.perf_counter()
+        self.delay_s = delay_s
+        self.shown = False
+
+    def __call__(self, done: int, total: int) -> None:
+        if not self.enabled:
+            return
+        elapsed = time.perf_counter() - self.start
+        if elapsed < self.delay_s and done < total:
+            return
+        frac = done / total if total else 1.0
+        bar = "#" * int(30 * frac)
+        eta = elapsed / frac - elapsed if frac > 0 else math.inf
+        self.stream.write(f"\r{self.label} [{bar:<30}] {100 * frac:5.1f}%  eta {eta:4.1f} s")
+        self.stream.flush()
+        self.shown = True
+
+    def close(self) -> None:
+        if self.shown:
+            self.stream.write("\r" + " " * 79 + "\r")
+            self.stream.flush()
+
+
+def _load(path: str, overrides: Sequence[str]):
+    from mambo_sim.scenario import load_scenario
+
+    return load_scenario(path, overrides=overrides)
+
+
+def _controller_arg(name: str | None) -> str | None:
+    from controllers import CONTROLLER_NAMES
+    from mambo_sim.config import did_you_mean
+
+    if name is not None and name not in CONTROLLER_NAMES:
+        raise ScenarioError(
+            f"expected one of {', '.join(CONTROLLER_NAMES)}, got {name!r}"
+            + did_you_mean(name, CONTROLLER_NAMES),
+            file="--controller",
+        )
+    return name
+
+
+def format_summary(result) -> str:
+    """The one-screen text summary of a run."""
+    s = result.summary
+    sc = result.scenario
+    lines = [
+        f"{s.scenario} with {s.controller}: {s.sim_time_s:.3f} s simulated in "
+        f"{s.wall_time_s:.2f} s ({s.real_time_factor:.0f}x real time), {s.steps} steps",
+        f"  {'':14}{'max |reference|':>17}{'max |actual|':>15}{'bound':>10}",
+    ]
+    for label, ref, act, bound in (
+        ("roll  phi", s.max_abs_roll_ref_deg, s.max_abs_roll_deg, s.roll_bound_deg),
+        ("pitch theta", s.max_abs_pitch_ref_deg, s.max_abs_pitch_deg, s.pitch_bound_deg),
+    ):
+        mark_r = "!" if ref >= bound else " "
+        mark_a = "!" if act >= bound else " "
+        lines.append(
+            f"  {label:14}{ref:13.2f} deg{mark_r}{act:10.2f} deg{mark_a}{bound:7.1f} deg"
+        )
+    if any(ref >= b for ref, b in ((s.max_abs_roll_ref_deg, s.roll_bound_deg),
+                                   (s.max_abs_pitch_ref_deg, s.pitch_bound_deg),
+                                   (s.max_abs_roll_deg, s.roll_bound_deg),
+                                   (s.max_abs_pitch_deg, s.pitch_bound_deg))):  # fmt: skip
+        lines.append("  ! = at or over the bound")
+    if sc.reference.waypoints:
+        lines.append(
+            f"  position error at each waypoint (just before the next is given; last at the "
+            f"end), {sc.frame} frame:"
+        )
+        for i, w in enumerate(sc.reference.waypoints):
+            err = s.waypoint_errors_m[i]
+            reach = s.waypoint_reach_times_s[i]
+            reached = f"within 5 cm {reach:.2f} s after" if reach is not None else "never within 5 cm"
+            lines.append(
+                f"    #{i + 1} t = {w.t_s:5.1f} s {_fmt_pos(w.position_m)}: {err:.3f} m ({reached})"
+            )
+    lines.append(
+        f"  final position error {s.final_position_error_m:.3f} m; rotor saturation "
+        f"{s.rotor_saturation_s:.3f} s; min k_b {s.min_k_b:.3g}"
+    )
+    if s.crashed:
+        lines.append(f"  CRASH at t = {s.crash_time_s:.3f} s: {s.crash_reason}")
+    else:
+        lines.append("  crash: none")
+    if s.interrupted:
+        lines.append(f"  INTERRUPTED after {s.sim_time_s:.3f} s of simulated time")
+    for e in s.expectations:
+        lines.append(f"  {'PASS' if e.passed else 'FAIL'} {e.controller}: {e.name} "
+                     f"(measured {_fmt_value(e.value)})")  # fmt: skip
+    return "\n".join(lines)
+
+
+def _fmt_value(v) -> str:
+    if isinstance(v, list):
+        return "[" + ", ".join(_fmt_value(x) for x in v) + "]"
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return str(v)
+
+
+# --- commands ------------------------------------------------------------------------------
+
+
+def cmd_run(args) -> int:
+    from mambo_sim.sim import simulate
+
+    scenario = _load(args.scenario, args.set)
+    controller = _controller_arg(args.controller) or scenario.controller.type
+    out = None
+    if not args.no_record:
+        from mambo_sim import recording
+
+        out = Path(args.output) if args.output else recording.default_path(scenario.name,
+                                                                             controller)
+        recording.check_writable(out, overwrite=args.overwrite)
+    progress = Progress(f"{scenario.name} {controller}")
+    try:
+        result = simulate(scenario, controller=controller, progress=progress)
+    finally:
+        progress.close()
+    if out is not None:
+        from mambo_sim import recording
+
+        recording.write_recording(out, [result], overwrite=args.overwrite)
+    print(format_summary(result))
+    if out is not None:
+        print(f"recording: {out}  (open with: rerun {out})")
+    if args.summary_json:
+        _write_json(Path(args.summary_json), result.summary.to_json())
+    return _interrupted_code(result)
+
+
+def _interrupted_code(result) -> int:
+    if result.summary.interrupted:
+        return EXIT_SIGTERM if _last_signal.get("term") else EXIT_SIGINT
+    return EXIT_OK
+
+
+_last_signal: dict[str, bool] = {}
+
+
+def _write_json(path: Path, data) -> None:
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
+    except OSError as exc:
+        raise RecordingError(f"{path}: cannot write ({exc.strerror})") from None
+
+
+def cmd_check(args) -> int:
+    from mambo_sim.sim import simulate
+
+    scenarios = [(p, _load(p, args.set)) for p in args.scenarios]  # validate all first
+    failed = 0
+    cases = []
+    for path, scenario in scenarios:
+        if not scenario.expect:
+            print(f"{path}: no expect block; nothing to check")
+            continue
+        for controller in scenario.expect:
+            result = simulate(scenario, controller=controller)
+            for e in result.summary.expectations:
+                status = "PASS" if e.passed else "FAIL"
+                failed += not e.passed
+                print(f"{status} {path} {controller}: {e.name} (measured {_fmt_value(e.value)})")
+                cases.append((path, scenario.name, controller, e, result.summary.wall_time_s))
+            if result.summary.crashed:
+                print(f"     {path} {controller}: crashed at t = {result.summary.crash_time_s:.3f}"
+                      f" s: {result.summary.crash_reason}")  # fmt: skip
+    total = len(cases)
+    print(f"{total - failed} passed, {failed} failed")
+    if args.junit:
+        _write_junit(Path(args.junit), cases)
+    return EXIT_FAILED if failed else EXIT_OK
+
+
+def _write_junit(path: Path, cases) -> None:
+    import xml.etree.ElementTree as ET
+
+    suite = ET.Element(
+        "testsuite", name="mambo-sim check", tests=str(len(cases)),
+        failures=str(sum(not c[3].passed for c in cases)),
+    )  # fmt: skip
+    for file, name, controller, e, wall in cases:
+        case = ET.SubElement(
+            suite, "testcase", classname=f"{name}.{controller}", name=e.name,
+            file=str(file), time=f"{wall:.3f}",
+        )  # fmt: skip
+        if not e.passed:
+            ET.SubElement(case, "failure", message=f"measured {_fmt_value(e.value)}")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    ET.ElementTree(suite).write(path, encoding="utf-8", xml_declaration=True)
+
+
+def cmd_compare(args) -> int:
+    from mambo_sim.sim import simulate
+
+    scenario = _load(args.scenario, args.set)
+    names = [c.strip() for c in args.controllers.split(",") if c.strip()]
+    if not names:
+        raise ScenarioError("expected a comma-separated list of controller names",
+                            file="--controllers")  # fmt: skip
+    for c in names:
+        _controller_arg(c)
+    out = None
+    if not args.no_record:
+        from mambo_sim import recording
+
+        out = Path(args.output) if args.output else recording.default_path(scenario.name,
+                                                                             "compare")
+        recording.check_writable(out, overwrite=args.overwrite)
+    results = []
+    for c in names:
+        progress = Progress(f"{scenario.name} {c}")
+        try:
+            results.append(simulate(scenario, controller=c, progress=progress))
+        finally:
+            progress.close()
+        if results[-1].summary.interrupted:
+            break
+    print(format_comparison(results))
+    if out is not None:
+        from mambo_sim import recording
+
+        recording.write_recording(out, results, overwrite=args.overwrite)
+        print(f"recording: {out}  (open with: rerun {out})")
+    if args.summary_json:
+        _write_json(Path(args.summary_json), [r.summary.to_json() for r in results])
+    return _interrupted_code(results[-1])
+
+
+def format_comparison(results) -> str:
+    """One side-by-side table of several runs of the same scenario."""
+    names = [r.controller for r in results]
+    w = max(14, *(len(n) + 2 for n in names))
+    s0 = results[0].summary
+    rows = [f"{s0.scenario}: " + ", ".join(names), f"{'':34}" + "".join(f"{n:>{w}}" for n in names)]
+
+    def row(label, values, fmt="{:.2f}"):
+        cells = []
+        for v in values:
+            if v is None or (isinstance(v, float) and math.isnan(v)):
+                cells.append(f"{'-':>{w}}")
+            elif isinstance(v, bool):
+                cells.append(f"{('yes' if v else 'no'):>{w}}")
+            else:
+                cells.append(f"{fmt.format(v):>{w}}")
+        rows.append(f"  {label:32}" + "".join(cells))
+
+    ss = [r.summary for r in results]
+    row(f"max |phi_r| deg (bound {s0.roll_bound_deg:g})", [s.max_abs_roll_ref_deg for s in ss])
+    row(f"max |theta_r| deg (bound {s0.pitch_bound_deg:g})", [s.max_abs_pitch_ref_deg for s in ss])
+    row("max |phi| deg (actual)", [s.max_abs_roll_deg for s in ss])
+    row("max |theta| deg (actual)", [s.max_abs_pitch_deg for s in ss])
+    for i, tw in enumerate(s0.waypoint_times_s):
+        row(f"waypoint {i + 1} error m", [s.waypoint_errors_m[i] for s in ss], "{:.3f}")
+        row(f"waypoint {i + 1} reach 5 cm after s (t={tw:g})",
+            [s.waypoint_reach_times_s[i] for s in ss])  # fmt: skip
+    row("final position error m", [s.final_position_error_m for s in ss], "{:.3f}")
+    row("rotor saturation s", [s.rotor_saturation_s for s in ss], "{:.3f}")
+    row("min k_b", [s.min_k_b for s in ss], "{:.3g}")
+    row("crashed", [s.crashed for s in ss])
+    for s in ss:
+        if s.crashed:
+            rows.append(f"  {s.controller}: crashed at t = {s.crash_time_s:.3f} s: {s.crash_reason}")
+        for e in s.expectations:
+            rows.append(f"  {'PASS' if e.passed else 'FAIL'} {s.controller}: {e.name} "
+                        f"(measured {_fmt_value(e.value)})")  # fmt: skip
+    return "\n".join(rows)
+
+
+def cmd_schema(args) -> int:
+    from mambo_sim.scenario import scenario_schema
+
+    print(json.dumps(scenario_schema(), indent=2))
+    return EXIT_OK
+
+
+def cmd_inspect(args) -> int:
+    from mambo_sim import recording
+
+    print(recording.inspect_recording(Path(args.recording)).format())
+    return EXIT_OK
+
+
+def cmd_plot(args) -> int:
+    from mambo_sim import plotting
+
+    out = plotting.plot_recording(Path(args.recording), Path(args.output),
+                                  overwrite=args.overwrite)  # fmt: skip
+    print(f"figure: {out}")
+    return EXIT_OK
+
+
+def cmd_sweep(args) -> int:
+    from mambo_sim import sweep
+
+    return sweep.main(args)
+
+
+# --- parser --------------------------------------------------------------------------------
+
+
+def build_parser() -> argparse.ArgumentParser:
+    fmt = argparse.RawDescriptionHelpFormatter
+    p = _Parser(
+        prog="mambo-sim",
+        description="MuJoCo testbed for the bounded UDE control of a SLAM-equipped Parrot Mambo.",
+        epilog="example:\n  mambo-sim run scenarios/three_waypoint.yaml",
+        formatter_class=fmt,
+    )
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+
+    def add_set(sp):
+        sp.add_argument("--set", action="append", default=[], metavar="PATH=VALUE",
+                        help="override a scenario field, validated like the file "
+                             "(repeatable), e.g. controller.bounds.roll_deg=8")  # fmt: skip
+
+    def add_record(sp):
+        sp.add_argument("-o", "--output", metavar="OUT.rrd",
+                        help="recording path (default: runs/<scenario>-<controller>-<UTC>.rrd)")
+        sp.add_argument("--no-record", action="store_true", help="write no recording")
+        sp.add_argument("--overwrite", action="store_true",
+                        help="replace an existing recording at the path")
+        sp.add_argument("--summary-json", metavar="FILE", help="write the summary as JSON")
+
+    r = sub.add_parser(
+        "run", help="fly one scenario and print what happened", formatter_class=fmt,
+        description="Fly one scenario with one controller; print a summary; write a recording.",
+        epilog="examples:\n  mambo-sim run scenarios/three_waypoint.yaml\n"
+               "  mambo-sim run scenarios/three_waypoint.yaml --controller ude "
+               "--set controller.bounds.roll_deg=8 -o ude.rrd",
+    )  # fmt: skip
+    r.add_argument("scenario", help="scenario YAML file")
+    r.add_argument("--controller", help="bounded_ude, ude or saturated_ude (default: the file's)")
+    add_set(r)
+    add_record(r)
+    r.set_defaults(func=cmd_run)
+
+    c = sub.add_parser(
+        "check", help="run every expectation of scenario files; exit 1 if any fails",
+        formatter_class=fmt,
+        description="Run each scenario for every controller its expect block names and check "
+                    "each expectation.",
+        epilog="example:\n  mambo-sim check scenarios/*.yaml --junit check.xml",
+    )  # fmt: skip
+    c.add_argument("scenarios", nargs="+", help="scenario YAML files")
+    c.add_argument("--junit", metavar="FILE", help="also write JUnit XML")
+    add_set(c)
+    c.set_defaults(func=cmd_check)
+
+    k = sub.add_parser(
+        "compare", help="the same scenario under several controllers, side by side",
+        formatter_class=fmt,
+        description="Fly one scenario under each controller; print one table; write all "
+                    "runs into one recording (/<controller>/...).",
+        epilog="example:\n  mambo-sim compare scenarios/three_waypoint.yaml "
+               "--controllers bounded_ude,ude,saturated_ude",
+    )  # fmt: skip
+    k.add_argument("scenario", help="scenario YAML file")
+    k.add_argument("--controllers", default="bounded_ude,ude,saturated_ude",
+                   help="comma-separated controller names (default: all three)")
+    add_set(k)
+    add_record(k)
+    k.set_defaults(func=cmd_compare)
+
+    s = sub.add_parser(
+        "schema", help="print the JSON Schema of scenario files", formatter_class=fmt,
+        epilog="example:\n  mambo-sim schema > scenario.schema.json",
+    )  # fmt: skip
+    s.set_defaults(func=cmd_schema)
+
+    i = sub.add_parser(
+        "inspect", help="list a recording's entities, series statistics and summary",
+        formatter_class=fmt, epilog="example:\n  mambo-sim inspect runs/three_waypoint.rrd",
+    )  # fmt: skip
+    i.add_argument("recording", help=".rrd file")
+    i.set_defaults(func=cmd_inspect)
+
+    pl = sub.add_parser(
+        "plot", help="static figures like the paper's Fig. 5 and Fig. 6 from a recording",
+        formatter_class=fmt,
+        epilog="example:\n  mambo-sim plot runs/three_waypoint.rrd -o fig.png",
+    )  # fmt: skip
+    pl.add_argument("recording", help=".rrd file")
+    pl.add_argument("-o", "--output", required=True, metavar="FIG.png", help="PNG to write")
+    pl.add_argument("--overwrite", action="store_true", help="replace an existing figure")
+    pl.set_defaults(func=cmd_plot)
+
+    sw = sub.add_parser(
+        "sweep", help="Monte Carlo / grid campaign over scenario fields", formatter_class=fmt,
+        epilog="example:\n  mambo-sim sweep scenarios/three_waypoint.yaml "
+               "--random plant.payload_kg='uniform(0,0.02)' --n 100 -o sweeps/payload",
+    )  # fmt: skip
+    sw.add_argument("scenario", help="scenario YAML file")
+    sw.add_argument("--grid", action="append", default=[], metavar="PATH=v1,v2,...")
+    sw.add_argument("--random", action="append", default=[], metavar="PATH=normal(mu,sigma)",
+                    help="normal(mu,sigma) or uniform(lo,hi)")
+    sw.add_argument("--n", type=int, default=None, help="number of random variants")
+    sw.add_argument("--workers", type=int, default=None, help="worker processes (default: cores)")
+    sw.add_argument("--seed", type=int, default=0, help="seed of the random draws")
+    sw.add_argument("--controller", help="controller (default: the file's)")
+    sw.add_argument("-o", "--output", required=True, metavar="DIR", help="output folder")
+    sw.add_argument("--overwrite", action="store_true", help="reuse a non-empty output folder")
+    add_set(sw)
+    sw.set_defaults(func=cmd_sweep)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    import signal
+
+    def on_term(signum, frame):  # noqa: ARG001
+        _last_signal["term"] = True
+        from mambo_sim.sim import Terminated
+
+        raise Terminated
+
+    signal.signal(signal.SIGTERM, on_term)
+    try:
+        return args.func(args)
+    except (ScenarioError, SweepError) as exc:
+        print(f"mambo-sim: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except RecordingError as exc:
+        print(f"mambo-sim: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except ModelError as exc:
+        print(f"mambo-sim: model error: {exc}", file=sys.stderr)
+        return EXIT_INTERNAL
+    except MamboSimError as exc:
+        print(f"mambo-sim: error: {exc}", file=sys.stderr)
+        return EXIT_INTERNAL
+    except KeyboardInterrupt:
+        print("mambo-sim: interrupted", file=sys.stderr)
+        return EXIT_SIGINT
+    except BrokenPipeError:
+        return EXIT_OK
+    except Exception as exc:  # noqa: BLE001 - the CLI never shows a traceback
+        if args.command is not None and _last_signal.get("term"):
+            return EXIT_SIGTERM
+        print(f"mambo-sim: internal error: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return EXIT_INTERNAL
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,45 @@
+"""The project's exception hierarchy; the CLI maps each to a message and an exit code."""
+
+from __future__ import annotations
+
+
+class MamboSimError(Exception):
+    """Base of every error mambo-sim raises on purpose."""
+
+
+class ModelError(MamboSimError):
+    """The MJCF model is missing, does not compile, or lacks what the simulator needs."""
+
+
+class ScenarioError(MamboSimError):
+    """A scenario file or override is invalid.
+
+    ``str(err)`` is one line naming the file, the line (when known), the field path and
+    what was expected.
+    """
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        file: str | None = None,
+        line: int | None = None,
+        path: str | None = None,
+    ) -> None:
+        self.file = file
+        self.line = line
+        self.path = path
+        self.message = message
+        where = file or "<scenario>"
+        if line is not None:
+            where += f":{line}"
+        field = f" {path}:" if path else ""
+        super().__init__(f"{where}:{field} {message}")
+
+
+class RecordingError(MamboSimError):
+    """A recording cannot be written or read (exists already, unreadable, not a run)."""
+
+
+class SweepError(MamboSimError):
+    """A sweep specification is invalid."""

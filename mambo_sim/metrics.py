@@ -1,0 +1,191 @@
+"""What a run measured: the summary, and the scenario's expectations checked against it."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+#: Summary metrics a scenario's ``expect`` block may put a condition on.
+EXPECTABLE_METRICS = frozenset({
+    "max_abs_roll_ref_deg",
+    "max_abs_pitch_ref_deg",
+    "max_abs_roll_deg",
+    "max_abs_pitch_deg",
+    "final_position_error_m",
+    "waypoint_errors_m",
+    "waypoint_reach_times_s",
+    "max_position_error_after_s",
+    "rotor_saturation_s",
+    "min_k_b",
+    "crashed",
+})
+
+REACH_RADIUS_M = 0.05  # "within 5 cm of each waypoint" (issue 6)
+
+
+@dataclass(frozen=True)
+class ExpectationResult:
+    """One condition of an ``expect`` block, evaluated."""
+
+    name: str  # e.g. "max_abs_roll_ref_deg below 12"
+    controller: str
+    metric: str
+    limit: float | bool
+    relation: str  # below | above | equals
+    value: Any  # the measured value (a list for list metrics)
+    passed: bool
+
+
+@dataclass(frozen=True)
+class Summary:
+    """One run, in numbers.  ``to_json`` gives the documented ``--summary-json`` keys."""
+
+    scenario: str
+    controller: str
+    steps: int
+    sim_time_s: float
+    wall_time_s: float
+    real_time_factor: float
+    roll_bound_deg: float
+    pitch_bound_deg: float
+    max_abs_roll_ref_deg: float
+    max_abs_pitch_ref_deg: float
+    max_abs_roll_deg: float
+    max_abs_pitch_deg: float
+    final_position_error_m: float
+    waypoint_times_s: tuple[float, ...]
+    waypoint_errors_m: tuple[float, ...]
+    waypoint_reach_times_s: tuple[float | None, ...]  # s after the waypoint was given
+    max_position_error_after_s: float  # worst error once the last waypoint has had 5 s
+    rotor_saturation_s: float
+    min_k_b: float
+    crashed: bool
+    crash_reason: str | None
+    crash_time_s: float | None
+    interrupted: bool
+    expectations: tuple[ExpectationResult, ...] = ()
+
+    def to_json(self) -> dict[str, Any]:
+        out = asdict(self)
+        for k, v in out.items():
+            if isinstance(v, tuple):
+                out[k] = list(v)
+            elif isinstance(v, float) and not math.isfinite(v):
+                out[k] = None
+        return out
+
+    @property
+    def passed(self) -> bool:
+        return all(e.passed for e in self.expectations)
+
+
+def _max_abs_deg(a: np.ndarray) -> float:
+    return float(np.degrees(np.max(np.abs(a)))) if len(a) else 0.0
+
+
+def summarize(
+    *,
+    scenario,
+    controller: str,
+    trace,
+    wall_time_s: float,
+    crash_reason: str | None,
+    crash_time_s: float | None,
+    interrupted: bool,
+) -> Summary:
+    """The summary of a finished (or stopped) run, with its expectations evaluated."""
+    t = trace.t
+    n = len(t)
+    dt = scenario.physics.timestep_s
+    s, c = trace.state, trace.command
+    pos = np.column_stack([s.x, s.y, s.z]) if n else np.zeros((0, 3))
+    wp_times = [w.t_s for w in scenario.reference.waypoints]
+    from mambo_sim.references import to_paper_vec  # local: references imports frames only
+
+    wp_pos = [np.array(to_paper_vec(scenario.frame, w.position_m)) for w in
+              scenario.reference.waypoints]  # fmt: skip
+    errors, reach = [], []
+    for i, (tw, pw) in enumerate(zip(wp_times, wp_pos)):
+        t_next = wp_times[i + 1] if i + 1 < len(wp_times) else math.inf
+        # last row strictly before the next waypoint is given (or the last row of the run)
+        k = min(int(math.ceil(t_next / dt - 1e-9)) - 1, n - 1) if math.isfinite(t_next) else n - 1
+        k0 = int(math.ceil(tw / dt - 1e-9))
+        if n == 0 or k < k0:
+            errors.append(math.nan)
+            reach.append(None)
+            continue
+        dist = np.linalg.norm(pos[k0 : k + 1] - pw, axis=1)
+        errors.append(float(dist[-1]))
+        inside = np.flatnonzero(dist <= REACH_RADIUS_M)
+        reach.append(float(inside[0] * dt) if len(inside) else None)
+    if n:
+        goal = wp_pos[-1] if wp_pos else np.array(to_paper_vec(scenario.frame,
+                                                               scenario.initial.position_m))
+        final_err = float(np.linalg.norm(pos[-1] - goal))
+        settle_from = (wp_times[-1] if wp_times else 0.0) + 5.0
+        late = t >= settle_from
+        after = float(np.max(np.linalg.norm(pos[late] - goal, axis=1))) if late.any() else math.nan
+    else:
+        final_err = after = math.nan
+    k_b = np.concatenate([c.k_b1, c.k_b2]) if n else np.ones(1)
+    summary = Summary(
+        scenario=scenario.name,
+        controller=controller,
+        steps=n,
+        sim_time_s=n * dt,
+        wall_time_s=wall_time_s,
+        real_time_factor=(n * dt / wall_time_s) if wall_time_s > 0 else math.inf,
+        roll_bound_deg=scenario.controller.bounds.roll_deg,
+        pitch_bound_deg=scenario.controller.bounds.pitch_deg,
+        max_abs_roll_ref_deg=_max_abs_deg(c.phi_r),
+        max_abs_pitch_ref_deg=_max_abs_deg(c.theta_r),
+        max_abs_roll_deg=_max_abs_deg(s.phi),
+        max_abs_pitch_deg=_max_abs_deg(s.theta),
+        final_position_error_m=final_err,
+        waypoint_times_s=tuple(wp_times),
+        waypoint_errors_m=tuple(errors),
+        waypoint_reach_times_s=tuple(reach),
+        max_position_error_after_s=after,
+        rotor_saturation_s=float(np.count_nonzero(trace.saturated.any(axis=1)) * dt) if n else 0.0,
+        min_k_b=float(np.min(k_b)),
+        crashed=crash_reason is not None,
+        crash_reason=crash_reason,
+        crash_time_s=crash_time_s,
+        interrupted=interrupted,
+    )
+    checks = evaluate(summary, scenario.expect.get(controller, {}), controller)
+    return Summary(**{**summary.__dict__, "expectations": checks})
+
+
+def evaluate(summary: Summary, conditions: dict, controller: str) -> tuple[ExpectationResult, ...]:
+    """Each condition of one controller's ``expect`` block against a summary."""
+    out = []
+    for metric, cond in conditions.items():
+        value = getattr(summary, metric)
+        values = list(value) if isinstance(value, tuple) else [value]
+        for relation in ("below", "above", "equals"):
+            limit = getattr(cond, relation)
+            if limit is None:
+                continue
+            ok = bool(values) and all(_holds(v, relation, limit) for v in values)
+            out.append(ExpectationResult(
+                name=f"{metric} {relation} {limit}",
+                controller=controller,
+                metric=metric,
+                limit=limit,
+                relation=relation,
+                value=list(value) if isinstance(value, tuple) else value,
+                passed=ok,
+            ))  # fmt: skip
+    return tuple(out)
+
+
+def _holds(v: Any, relation: str, limit: Any) -> bool:
+    if relation == "equals":
+        return v == limit
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return False  # never reached / not measured: no limit is met
+    return v < limit if relation == "below" else v > limit

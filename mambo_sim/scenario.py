@@ -1,0 +1,465 @@
+"""Scenario files: YAML -> typed, validated, frozen dataclasses, once, at the boundary.
+
+Every field is documented in docs/scenarios.md and in the JSON Schema that
+``mambo-sim schema`` prints (both come from the dataclasses below).  Bad input raises one
+``ScenarioError`` naming the file, the line, the field path and what was expected.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+
+from controllers import CONTROLLER_NAMES, PRESETS
+from controllers.base import NominalModel
+from controllers.gains import Gains
+from mambo_sim.config import ConfigError, did_you_mean, from_data, json_schema, spec
+from mambo_sim.errors import ScenarioError
+from mambo_sim.metrics import EXPECTABLE_METRICS
+
+Vec3 = tuple[float, float, float]
+_NOMINAL = NominalModel()
+
+
+@dataclass(frozen=True)
+class Physics:
+    """MuJoCo's step."""
+
+    timestep_s: float = field(default=0.001, metadata=spec("physics time step", unit="s", gt=0))
+    integrator: Literal["RK4", "implicitfast", "implicit", "Euler"] = field(
+        default="RK4", metadata=spec("MuJoCo integrator")
+    )
+
+
+@dataclass(frozen=True)
+class Initial:
+    """Initial state; the vehicle starts hovering there (no takeoff)."""
+
+    position_m: Vec3 = field(metadata=spec("initial position, in the scenario's frame", unit="m"))
+    velocity_mps: Vec3 = field(
+        default=(0.0, 0.0, 0.0), metadata=spec("initial velocity, scenario frame", unit="m/s")
+    )
+    yaw_deg: float = field(default=0.0, metadata=spec("initial yaw, scenario frame", unit="deg"))
+
+
+@dataclass(frozen=True)
+class Waypoint:
+    """A position the reference moves to at time ``t_s``."""
+
+    t_s: float = field(metadata=spec("time the waypoint is given", unit="s", ge=0))
+    position_m: Vec3 = field(metadata=spec("waypoint position, scenario frame", unit="m"))
+
+
+@dataclass(frozen=True)
+class ReferenceConfig:
+    """The position and yaw reference. Before the first waypoint it is the initial position."""
+
+    waypoints: tuple[Waypoint, ...] = field(default=(), metadata=spec("timed waypoints"))
+    profile: Literal["step", "min_jerk"] = field(
+        default="step",
+        metadata=spec("step: jump at t_s (the paper); min_jerk: smooth over transition_s"),
+    )
+    transition_s: float = field(
+        default=2.0, metadata=spec("min_jerk transition time", unit="s", gt=0)
+    )
+    yaw_deg: float = field(default=0.0, metadata=spec("yaw reference, scenario frame", unit="deg"))
+
+
+def _gains_config_class() -> type:
+    fields = [
+        ("preset", str, field(default="calibrated", metadata=spec("gain preset name"))),
+    ]
+    for f in dataclasses.fields(Gains):
+        fields.append(
+            (f.name, float | None, field(default=None, metadata=spec(f"override of {f.name}")))
+        )
+    return dataclasses.make_dataclass(
+        "GainsConfig",
+        fields,
+        frozen=True,
+        namespace={"__doc__": "A gain preset plus per-gain overrides (Table I symbols)."},
+    )
+
+
+GainsConfig = _gains_config_class()
+
+
+@dataclass(frozen=True)
+class BoundsConfig:
+    """Roll and pitch limits of the bounded design (phi_max, theta_max)."""
+
+    roll_deg: float = field(default=12.0, metadata=spec("phi_max", unit="deg", gt=0, le=90))
+    pitch_deg: float = field(default=12.0, metadata=spec("theta_max", unit="deg", gt=0, le=90))
+
+
+@dataclass(frozen=True)
+class NominalConfig:
+    """The controller's model of the vehicle; the paper's values unless set."""
+
+    mass_kg: float = field(default=_NOMINAL.m_kg, metadata=spec("m", unit="kg", gt=0))
+    I_x_kgm2: float = field(default=_NOMINAL.I_x_kgm2, metadata=spec("I_x", unit="kg m^2", gt=0))
+    I_y_kgm2: float = field(default=_NOMINAL.I_y_kgm2, metadata=spec("I_y", unit="kg m^2", gt=0))
+    I_z_kgm2: float = field(default=_NOMINAL.I_z_kgm2, metadata=spec("I_z", unit="kg m^2", gt=0))
+    g_mps2: float = field(default=_NOMINAL.g_mps2, metadata=spec("g", unit="m/s^2", gt=0))
+
+    def model(self) -> NominalModel:
+        return NominalModel(self.mass_kg, self.I_x_kgm2, self.I_y_kgm2, self.I_z_kgm2, self.g_mps2)
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Which controller flies, with which gains and bounds."""
+
+    type: Literal["bounded_ude", "ude", "saturated_ude"] = field(
+        default="bounded_ude", metadata=spec("controller name")
+    )
+    gains: GainsConfig = field(default_factory=GainsConfig, metadata=spec("gains"))  # type: ignore[valid-type]
+    bounds: BoundsConfig = field(default_factory=BoundsConfig, metadata=spec("angle bounds"))
+    nominal: NominalConfig = field(default_factory=NominalConfig, metadata=spec("nominal model"))
+
+    def __post_init__(self) -> None:
+        if self.gains.preset not in PRESETS:
+            raise ConfigError(
+                "gains.preset",
+                f"expected one of {', '.join(map(repr, PRESETS))}, got {self.gains.preset!r}"
+                + did_you_mean(self.gains.preset, PRESETS),
+            )
+
+    def gains_values(self) -> Gains:
+        overrides = {
+            f.name: getattr(self.gains, f.name)
+            for f in dataclasses.fields(Gains)
+            if getattr(self.gains, f.name) is not None
+        }
+        return dataclasses.replace(PRESETS[self.gains.preset], **overrides)
+
+
+@dataclass(frozen=True)
+class PlantConfig:
+    """Changes to the MuJoCo plant; the controller's nominal model does not see them."""
+
+    mass_kg: float | None = field(
+        default=None, metadata=spec("vehicle mass (null: the model's 0.073)", unit="kg", gt=0)
+    )
+    payload_kg: float = field(
+        default=0.0, metadata=spec("extra mass at the centre of mass", unit="kg", ge=0)
+    )
+    inertia_scale: float = field(default=1.0, metadata=spec("factor on I_x, I_y, I_z", gt=0))
+    motor_tau_s: float | None = field(
+        default=None, metadata=spec("first-order rotor thrust lag (null: none)", unit="s", gt=0)
+    )
+    gravity_mps2: float | None = field(
+        default=None, metadata=spec("plant gravity (null: the model's 9.81)", unit="m/s^2", ge=0)
+    )
+
+
+DisturbanceKind = Literal["force", "torque", "accel_xi", "accel_eta"]
+DisturbanceShape = Literal["constant", "step", "ramp", "sine", "gust", "impulse", "random"]
+
+
+@dataclass(frozen=True)
+class Disturbance:
+    """One disturbance: a vector times a shape s(t) (docs/scenarios.md gives each shape)."""
+
+    kind: DisturbanceKind = field(
+        metadata=spec("force (N), torque (N m), or the paper's d_xi (m/s^2) / d_eta (rad/s^2)")
+    )
+    vector: Vec3 = field(
+        metadata=spec("peak value per axis (impulse: N s or N m s; random: std per axis)")
+    )
+    shape: DisturbanceShape = field(default="constant", metadata=spec("time shape"))
+    frame: Literal["world", "body"] = field(
+        default="world",
+        metadata=spec("force/torque axes: the scenario's world or body frame; accel_* ignore it"),
+    )
+    start_s: float = field(default=0.0, metadata=spec("start time", unit="s", ge=0))
+    end_s: float | None = field(default=None, metadata=spec("end time (null: never)", unit="s"))
+    duration_s: float = field(
+        default=1.0, metadata=spec("ramp rise / gust length / impulse width", unit="s", gt=0)
+    )
+    period_s: float = field(default=1.0, metadata=spec("sine period", unit="s", gt=0))
+    phase_deg: float = field(default=0.0, metadata=spec("sine phase", unit="deg"))
+    bandwidth_hz: float = field(default=1.0, metadata=spec("random: cut-off", unit="Hz", gt=0))
+    seed: int | None = field(
+        default=None, metadata=spec("random: own seed (null: scenario seed + index)")
+    )
+
+    def __post_init__(self) -> None:
+        if self.end_s is not None and self.end_s <= self.start_s:
+            raise ConfigError("end_s", f"expected end_s > start_s = {self.start_s}, got {self.end_s}")
+
+
+@dataclass(frozen=True)
+class Condition:
+    """A limit on one summary metric; lists (waypoint errors) must meet it element-wise."""
+
+    below: float | None = field(default=None, metadata=spec("value must be < this"))
+    above: float | None = field(default=None, metadata=spec("value must be > this"))
+    equals: bool | None = field(default=None, metadata=spec("value must equal this"))
+
+    def __post_init__(self) -> None:
+        if self.below is None and self.above is None and self.equals is None:
+            raise ConfigError("below", "expected at least one of below, above, equals")
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A whole experiment: what flies, where, under what, and what must hold."""
+
+    name: str = field(metadata=spec("short name; used in recording file names"))
+    duration_s: float = field(metadata=spec("simulated time", unit="s", gt=0))
+    description: str = field(default="", metadata=spec("what the scenario tests"))
+    frame: Literal["mujoco", "paper"] = field(
+        default="mujoco",
+        metadata=spec("frame of every position, velocity, yaw and world vector in the file: "
+                      "mujoco (x forward, y left, z up) or paper (NED: x north, y east, z down)"),
+    )  # fmt: skip
+    physics: Physics = field(default_factory=Physics, metadata=spec("physics step"))
+    control_rate_hz: float | None = field(
+        default=None,
+        metadata=spec("controller rate (null: every physics step); must divide it", unit="Hz", gt=0),
+    )
+    seed: int = field(default=0, metadata=spec("seed of every random thing", ge=0))
+    initial: Initial = field(
+        default_factory=lambda: Initial(position_m=(0.0, 0.0, 0.8)),
+        metadata=spec("initial state"),
+    )
+    reference: ReferenceConfig = field(default_factory=ReferenceConfig, metadata=spec("reference"))
+    controller: ControllerConfig = field(
+        default_factory=ControllerConfig, metadata=spec("controller")
+    )
+    plant: PlantConfig = field(default_factory=PlantConfig, metadata=spec("plant changes"))
+    disturbances: tuple[Disturbance, ...] = field(default=(), metadata=spec("disturbances"))
+    expect: dict[str, dict[str, Condition]] = field(
+        default_factory=dict, metadata=spec("per controller: metric -> condition")
+    )
+
+    @property
+    def control_decimation(self) -> int:
+        """Physics steps per control step."""
+        if self.control_rate_hz is None:
+            return 1
+        return round(1.0 / (self.physics.timestep_s * self.control_rate_hz))
+
+    @property
+    def n_steps(self) -> int:
+        return int(math.floor(self.duration_s / self.physics.timestep_s + 1e-9))
+
+
+def _validate(s: Scenario) -> None:
+    """Cross-field checks that no single field can make; raise ``ConfigError``."""
+    times = [w.t_s for w in s.reference.waypoints]
+    for i, t in enumerate(times):
+        if i and t <= times[i - 1]:
+            raise ConfigError(
+                f"reference.waypoints.{i}.t_s",
+                f"expected waypoint times to increase, got {t} after {times[i - 1]}",
+            )
+        if t >= s.duration_s:
+            raise ConfigError(
+                f"reference.waypoints.{i}.t_s",
+                f"expected a time before the end (duration_s = {s.duration_s}), got {t}",
+            )
+    if s.control_rate_hz is not None:
+        ratio = 1.0 / (s.physics.timestep_s * s.control_rate_hz)
+        if ratio < 1.0 - 1e-9 or abs(ratio - round(ratio)) > 1e-6:
+            rate = 1.0 / s.physics.timestep_s
+            raise ConfigError(
+                "control_rate_hz",
+                f"expected a rate that divides the physics rate {rate:g} Hz evenly, "
+                f"got {s.control_rate_hz:g}",
+            )
+    if s.duration_s < s.physics.timestep_s:
+        raise ConfigError("duration_s", "expected at least one physics step")
+    for i, d in enumerate(s.disturbances):
+        if d.kind.startswith("accel") and d.frame != "world":
+            raise ConfigError(
+                f"disturbances.{i}.frame",
+                "expected 'world' (accel_xi and accel_eta are the paper's own d terms)",
+            )
+    for ctrl, conds in s.expect.items():
+        if ctrl not in CONTROLLER_NAMES:
+            raise ConfigError(
+                f"expect.{ctrl}",
+                f"expected a controller name ({', '.join(CONTROLLER_NAMES)})"
+                + did_you_mean(ctrl, CONTROLLER_NAMES),
+            )
+        for metric in conds:
+            if metric not in EXPECTABLE_METRICS:
+                raise ConfigError(
+                    f"expect.{ctrl}.{metric}",
+                    "unknown metric" + did_you_mean(metric, EXPECTABLE_METRICS),
+                )
+
+
+# --- loading -------------------------------------------------------------------------------
+
+
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """SafeLoader that refuses duplicate keys (PyYAML silently keeps the last one)."""
+
+
+def _construct_mapping(loader: yaml.SafeLoader, node: yaml.MappingNode, deep: bool = False):
+    seen: dict[Any, int] = {}
+    for key_node, _ in node.value:
+        key = loader.construct_object(key_node, deep=True)
+        try:
+            hash(key)
+        except TypeError:
+            raise yaml.constructor.ConstructorError(
+                None, None, "mapping keys must be plain scalars", key_node.start_mark
+            ) from None
+        if key in seen:
+            raise yaml.constructor.ConstructorError(
+                None, None, f"duplicate key {key!r} (first on line {seen[key] + 1})",
+                key_node.start_mark,
+            )  # fmt: skip
+        seen[key] = key_node.start_mark.line
+    return loader.construct_mapping(node, deep=deep)
+
+
+_UniqueKeyLoader.add_constructor(
+    yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping
+)
+
+
+def _line_map(node: yaml.Node | None, prefix: str = "", out: dict | None = None) -> dict[str, int]:
+    """Dotted path -> 1-based line of every node in a composed YAML document."""
+    out = {} if out is None else out
+    if node is None:
+        return out
+    out.setdefault(prefix, node.start_mark.line + 1)
+    if isinstance(node, yaml.MappingNode):
+        for k, v in node.value:
+            path = f"{prefix}.{k.value}" if prefix else str(k.value)
+            out[path] = k.start_mark.line + 1
+            _line_map(v, path, out)
+    elif isinstance(node, yaml.SequenceNode):
+        for i, v in enumerate(node.value):
+            _line_map(v, f"{prefix}.{i}" if prefix else str(i), out)
+    return out
+
+
+def _line_for(lines: dict[str, int], path: str) -> int | None:
+    while True:
+        if path in lines:
+            return lines[path]
+        if "." not in path:
+            return lines.get("")
+        path = path.rsplit(".", 1)[0]
+
+
+def _apply_override(data: dict, assignment: str) -> str:
+    """Apply one ``PATH=VALUE``; return the path. VALUE is YAML (a scalar or a [list])."""
+    if "=" not in assignment:
+        raise ScenarioError(
+            f"expected PATH=VALUE (e.g. controller.bounds.roll_deg=8), got {assignment!r}",
+            file="--set",
+        )
+    path, raw = assignment.split("=", 1)
+    path = path.strip()
+    if not path or any(not p for p in path.split(".")):
+        raise ScenarioError(f"expected a dotted field path, got {path!r}", file="--set")
+    try:
+        value = yaml.load(raw, Loader=_UniqueKeyLoader)  # noqa: S506 - SafeLoader subclass
+    except yaml.YAMLError as exc:
+        raise ScenarioError(f"value is not valid YAML: {exc}", file="--set", path=path) from None
+    node: Any = data
+    parts = path.split(".")
+    for i, part in enumerate(parts[:-1]):
+        here = ".".join(parts[: i + 1])
+        if isinstance(node, list):
+            if not part.isdigit() or int(part) >= len(node):
+                raise ScenarioError(
+                    f"expected a list index below {len(node)}, got {part!r}", file="--set",
+                    path=here,
+                )  # fmt: skip
+            node = node[int(part)]
+        elif isinstance(node, dict):
+            if node.get(part) is None:
+                node[part] = {}
+            node = node[part]
+        else:
+            raise ScenarioError("cannot set a field inside a scalar", file="--set", path=here)
+        if not isinstance(node, (dict, list)):
+            raise ScenarioError("cannot set a field inside a scalar", file="--set", path=here)
+    last = parts[-1]
+    if isinstance(node, list):
+        if not last.isdigit() or int(last) >= len(node):
+            raise ScenarioError(
+                f"expected a list index below {len(node)}, got {last!r}", file="--set", path=path
+            )
+        node[int(last)] = value
+    else:
+        node[last] = value
+    return path
+
+
+def parse_scenario(
+    text: str, *, source: str = "<string>", overrides: Sequence[str] = ()
+) -> Scenario:
+    """Parse and validate scenario YAML text; ``ScenarioError`` on any problem."""
+    try:
+        node = yaml.compose(text, Loader=yaml.SafeLoader)
+        data = yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - SafeLoader subclass
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark or exc.context_mark
+        line = mark.line + 1 if mark is not None else None
+        problem = exc.problem or str(exc)
+        raise ScenarioError(f"YAML syntax error: {problem}", file=source, line=line) from None
+    except yaml.YAMLError as exc:
+        raise ScenarioError(f"YAML error: {exc}", file=source) from None
+    if data is None:
+        raise ScenarioError("the file is empty; expected a mapping of scenario fields", file=source)
+    if not isinstance(data, dict):
+        raise ScenarioError(
+            f"expected a mapping of scenario fields at the top level, got {type(data).__name__}",
+            file=source, line=1,
+        )  # fmt: skip
+    lines = _line_map(node)
+    overridden = {_apply_override(data, a) for a in overrides}
+    try:
+        scenario = from_data(Scenario, data)
+        _validate(scenario)
+    except ConfigError as exc:
+        if any(exc.path == p or exc.path.startswith(p + ".") for p in overridden):
+            raise ScenarioError(exc.message, file=f"{source} (--set)", path=exc.path) from None
+        raise ScenarioError(
+            exc.message, file=source, line=_line_for(lines, exc.path), path=exc.path
+        ) from None
+    return scenario
+
+
+def load_scenario(path: Path | str, *, overrides: Sequence[str] = ()) -> Scenario:
+    """Read, parse and validate one scenario file."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ScenarioError("file not found", file=str(path)) from None
+    except IsADirectoryError:
+        raise ScenarioError("is a directory, expected a YAML file", file=str(path)) from None
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"not UTF-8 text ({exc.reason})", file=str(path)) from None
+    except OSError as exc:
+        raise ScenarioError(f"cannot read: {exc.strerror}", file=str(path)) from None
+    return parse_scenario(text, source=str(path), overrides=overrides)
+
+
+def scenario_schema() -> dict[str, Any]:
+    """JSON Schema of the scenario format."""
+    schema = json_schema(Scenario)
+    schema["title"] = "mambo-sim scenario"
+    schema["properties"]["expect"]["propertyNames"] = {"enum": list(CONTROLLER_NAMES)}
+    schema["properties"]["expect"]["additionalProperties"] = {
+        "type": "object",
+        "propertyNames": {"enum": sorted(EXPECTABLE_METRICS)},
+        "additionalProperties": {"$ref": "#/$defs/Condition"},
+    }
+    return schema

@@ -1,0 +1,322 @@
+"""The step loop: measure -> controller.update -> mixer -> ctrl -> mj_step, and its Trace.
+
+Nothing flows backwards: the loop writes one row of preallocated arrays per physics step;
+metrics and recordings read the finished (or interrupted) Trace.  The loop touches plain
+floats and preallocated arrays only; what is switched off costs nothing, because the loop
+is chosen before it starts.
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from controllers import make_controller
+from controllers.base import Bounds, Command, Reference, State
+from mambo_sim.disturbances import DisturbanceSeries, disturbance_series
+from mambo_sim.frames import (
+    body_rates_from_euler_rates,
+    mujoco_from_state,
+    state_from_mujoco,
+)
+from mambo_sim.metrics import Summary, summarize
+from mambo_sim.plant import Plant, build_plant
+from mambo_sim.references import reference_steps, to_paper_vec, to_paper_yaw
+
+
+class Terminated(Exception):  # noqa: N818 - named after the signal
+    """SIGTERM arrived; the run stops like on Ctrl-C and keeps what it has."""
+
+
+@dataclass(frozen=True)
+class Channels:
+    """One (n,) array per UDE channel: attitude in rad/s^2, position in m/s^2 (paper frame)."""
+
+    phi: np.ndarray
+    theta: np.ndarray
+    psi: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    z: np.ndarray
+
+
+@dataclass(frozen=True)
+class Trace:
+    """Every physics step of a run; row i is time t[i] = i * dt.
+
+    ``state``, ``reference`` and ``command`` are the controller's records with one (n,)
+    array per field (paper frame, same units as the records).  Row i's command is the one
+    applied over [t[i], t[i+1]) (held between control steps).
+    """
+
+    t: np.ndarray  # (n,) s
+    state: State  # true plant state, paper frame
+    reference: Reference
+    command: Command
+    thrust_cmd_N: np.ndarray  # (n, 4) rotor thrusts sent to the actuators (after clipping)
+    thrust_N: np.ndarray  # (n, 4) rotor thrusts MuJoCo applied (differs with motor lag)
+    rotor_speed_radps: np.ndarray  # (n, 4) sqrt(thrust / h_F)
+    saturated: np.ndarray  # (n, 4) bool, rotor clipped by the mixer
+    disturbance: Channels  # true injected disturbance of each channel (d_eta, d_xi)
+    qpos: np.ndarray  # (n, 7) MuJoCo world z-up, quaternion wxyz: for drawing
+    wrench_world: np.ndarray  # (n, 6) applied disturbance force (N) and torque (N m), z-up
+
+
+@dataclass(frozen=True)
+class Result:
+    """A run: what was flown, its trace and its summary."""
+
+    scenario: object  # mambo_sim.scenario.Scenario
+    controller: str
+    trace: Trace
+    summary: Summary
+
+
+ProgressFn = Callable[[int, int], None]
+
+
+def simulate(
+    scenario,
+    *,
+    controller: str | None = None,
+    progress: ProgressFn | None = None,
+    handle_sigterm: bool = False,
+) -> Result:
+    """Fly one scenario with one controller (default: the scenario's) and return the result.
+
+    Ctrl-C (KeyboardInterrupt) or, with ``handle_sigterm``, SIGTERM stops the loop; the
+    result then holds everything simulated until then and ``summary.interrupted`` is set.
+    """
+    name = controller or scenario.controller.type
+    plant = build_plant(scenario)
+    m, d = plant.model, plant.data
+    dt = scenario.physics.timestep_s
+    n = scenario.n_steps
+    decim = scenario.control_decimation
+    t = np.arange(n) * dt
+    refs = reference_steps(scenario, t)
+    dist = disturbance_series(scenario, t, plant_mass_kg=plant.mass_kg)
+    cfg = scenario.controller
+    ctrl = make_controller(
+        name,
+        gains=cfg.gains_values(),
+        bounds=Bounds(math.radians(cfg.bounds.roll_deg), math.radians(cfg.bounds.pitch_deg)),
+        nominal=cfg.nominal.model(),
+        dt_s=dt * decim,
+    )
+    state0 = _initial_state(scenario)
+    qpos0, qvel0 = mujoco_from_state(state0)
+    d.qpos[:] = qpos0
+    d.qvel[:] = qvel0
+    d.ctrl[:] = plant.hover_thrust_N
+    if m.na:
+        d.act[:] = plant.hover_thrust_N  # rotors already spinning at hover
+    mujoco.mj_forward(m, d)
+    ctrl.reset(0.0, state0, refs[0] if n else Reference(state0.x, state0.y, state0.z))
+
+    buf = _Buffers(n)
+    previous = None
+    if handle_sigterm:
+        previous = signal.signal(signal.SIGTERM, _raise_terminated)
+    start = time.perf_counter()
+    crash_reason, crash_time, interrupted = None, None, False
+    done = 0
+    try:
+        done, crash_reason = _loop(plant, ctrl, refs, dist, buf, n, decim, dt, progress)
+    except (KeyboardInterrupt, Terminated):
+        interrupted = True
+        done = buf.rows
+    finally:
+        if handle_sigterm:
+            signal.signal(signal.SIGTERM, previous)
+    wall = time.perf_counter() - start
+    if crash_reason is not None:
+        crash_time = float(t[done - 1]) if done else 0.0
+    trace = buf.trace(done, t, plant, dist, refs)
+    summary = summarize(
+        scenario=scenario,
+        controller=name,
+        trace=trace,
+        wall_time_s=wall,
+        crash_reason=crash_reason,
+        crash_time_s=crash_time,
+        interrupted=interrupted,
+    )
+    return Result(scenario=scenario, controller=name, trace=trace, summary=summary)
+
+
+def _raise_terminated(signum, frame):  # noqa: ARG001
+    raise Terminated
+
+
+def _initial_state(scenario) -> State:
+    x, y, z = to_paper_vec(scenario.frame, scenario.initial.position_m)
+    vx, vy, vz = to_paper_vec(scenario.frame, scenario.initial.velocity_mps)
+    psi = to_paper_yaw(scenario.frame, scenario.initial.yaw_deg)
+    return State(x, y, z, vx, vy, vz, 0.0, 0.0, psi, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+class _Buffers:
+    """Preallocated per-step rows; ``rows`` counts the rows written."""
+
+    def __init__(self, n: int) -> None:
+        self.state = np.zeros((n, len(State._fields)))
+        self.command = np.zeros((n, len(Command._fields)))
+        self.thrust_cmd = np.zeros((n, 4))
+        self.thrust = np.zeros((n, 4))
+        self.sat = np.zeros(n, dtype=np.int8)
+        self.qpos = np.zeros((n, 7))
+        self.wrench = np.zeros((n, 6))
+        self.rows = 0
+
+    def trace(
+        self, k: int, t: np.ndarray, plant: Plant, dist: DisturbanceSeries, refs: list
+    ) -> Trace:
+        state = State(*(self.state[:k, i].copy() for i in range(len(State._fields))))
+        command = Command(*(self.command[:k, i].copy() for i in range(len(Command._fields))))
+        thrust = self.thrust[:k].copy()
+        ref = np.array(refs[:k], dtype=float).reshape(k, len(Reference._fields))
+        reference = Reference(*(ref[:, i].copy() for i in range(len(Reference._fields))))
+        h_F = plant.constants.h_F
+        return Trace(
+            t=t[:k].copy(),
+            state=state,
+            reference=reference,
+            command=command,
+            thrust_cmd_N=self.thrust_cmd[:k].copy(),
+            thrust_N=thrust,
+            rotor_speed_radps=np.sqrt(np.maximum(thrust, 0.0) / h_F),
+            saturated=((self.sat[:k, None] >> np.arange(4)) & 1).astype(bool),
+            disturbance=_true_disturbance(state, self.wrench[:k], plant, dist, k),
+            qpos=self.qpos[:k].copy(),
+            wrench_world=self.wrench[:k].copy(),
+        )
+
+
+def _loop(plant: Plant, ctrl, refs, dist: DisturbanceSeries, buf: _Buffers, n: int, decim: int,
+          dt: float, progress: ProgressFn | None) -> tuple[int, str | None]:  # fmt: skip
+    m, d = plant.model, plant.data
+    mix = plant.mixer.mix
+    bid = plant.body
+    step = mujoco.mj_step
+    thrusts = [plant.hover_thrust_N] * 4
+    b_state, b_cmd, b_tc, b_th, b_sat, b_qpos = (
+        buf.state, buf.command, buf.thrust_cmd, buf.thrust, buf.sat, buf.qpos,
+    )  # fmt: skip
+    apply = _disturbance_applier(plant, dist, buf.wrench) if dist.active else None
+    update = ctrl.update
+    ctrl_arr = d.ctrl
+    xfrc = d.xfrc_applied
+    act_force = d.actuator_force
+    report_every = max(n // 200, 1)
+    cmd = None
+    mask = 0
+    for i in range(n):
+        qpos = d.qpos.tolist()
+        qvel = d.qvel.tolist()
+        state = state_from_mujoco(qpos, qvel)
+        reason = _crash(state, d)
+        if reason is not None:
+            return i, reason
+        if i % decim == 0:
+            cmd = update(i * dt, state, refs[i])
+            mask = mix(cmd.F, cmd.tau_phi, cmd.tau_theta, cmd.tau_psi, thrusts)
+            ctrl_arr[:] = thrusts
+        if apply is not None:
+            apply(i, d, state, xfrc, bid)
+        step(m, d)
+        b_state[i] = state
+        b_cmd[i] = cmd
+        b_tc[i] = thrusts
+        b_th[i] = act_force
+        b_sat[i] = mask
+        b_qpos[i] = qpos
+        buf.rows = i + 1
+        if progress is not None and i % report_every == 0:
+            progress(i, n)
+    if progress is not None:
+        progress(n, n)
+    return n, None
+
+
+def _crash(state: State, d) -> str | None:
+    """Divergence, flip or floor impact, or None."""
+    if not (math.isfinite(state.x) and math.isfinite(state.z) and math.isfinite(state.vz)
+            and math.isfinite(state.phi) and math.isfinite(state.p)):  # fmt: skip
+        return "diverged (non-finite state)"
+    # The body z axis pointing below the horizon: |phi| or |theta| past 90 deg.
+    if math.cos(state.phi) * math.cos(state.theta) < 0.0:
+        return f"flipped (phi = {math.degrees(state.phi):.0f} deg, theta = " \
+               f"{math.degrees(state.theta):.0f} deg)"
+    if d.ncon:
+        return f"hit the floor (altitude {-state.z:.3f} m)"
+    return None
+
+
+def _disturbance_applier(plant: Plant, dist: DisturbanceSeries, wrench: np.ndarray):
+    """The per-step function that writes this run's disturbance into xfrc_applied."""
+    fw, tw, fb, tb, eta = (dist.force_world, dist.torque_world, dist.force_body,
+                           dist.torque_body, dist.accel_eta)  # fmt: skip
+    Ix, Iy, Iz = plant.inertia_kgm2
+    zero = (0.0, 0.0, 0.0)
+
+    def apply(i: int, d, state: State, xfrc, bid: int) -> None:
+        fx, fy, fz = fw[i] if fw is not None else zero
+        tx, ty, tz = tw[i] if tw is not None else zero
+        if fb is not None or tb is not None or eta is not None:
+            r = d.xmat[bid].tolist()  # body FLU axes in world, row-major
+            bx, by, bz = fb[i] if fb is not None else zero
+            fx += r[0] * bx + r[1] * by + r[2] * bz
+            fy += r[3] * bx + r[4] * by + r[5] * bz
+            fz += r[6] * bx + r[7] * by + r[8] * bz
+            bx, by, bz = tb[i] if tb is not None else zero
+            if eta is not None:
+                # d_eta adds exactly to the Euler accelerations through the body torque
+                # I W^-1 d_eta (FRD), here turned into FLU (y, z change sign).
+                wp, wq, wr = body_rates_from_euler_rates(state.phi, state.theta, *eta[i])
+                bx, by, bz = bx + Ix * wp, by - Iy * wq, bz - Iz * wr
+            tx += r[0] * bx + r[1] * by + r[2] * bz
+            ty += r[3] * bx + r[4] * by + r[5] * bz
+            tz += r[6] * bx + r[7] * by + r[8] * bz
+        row = (fx, fy, fz, tx, ty, tz)
+        xfrc[bid] = row
+        wrench[i] = row
+
+    return apply
+
+
+def _true_disturbance(state: State, wrench: np.ndarray, plant: Plant, dist: DisturbanceSeries,
+                      k: int) -> Channels:  # fmt: skip
+    """The injected disturbance as the paper's d terms: d_xi = F/m (NED), d_eta = W I^-1 tau."""
+    if k == 0 or not dist.active:
+        z = np.zeros(k)
+        return Channels(z, z.copy(), z.copy(), z.copy(), z.copy(), z.copy())
+    m = plant.mass_kg
+    phi, theta, psi = state.phi, state.theta, state.psi
+    cphi, sphi = np.cos(phi), np.sin(phi)
+    cth, sth = np.cos(theta), np.sin(theta)
+    cps, sps = np.cos(psi), np.sin(psi)
+    # R = R_z(psi) R_y(theta) R_x(phi): FRD body in NED, stacked (k, 3, 3).
+    R = np.stack([
+        np.stack([cps * cth, cps * sth * sphi - sps * cphi, cps * sth * cphi + sps * sphi], -1),
+        np.stack([sps * cth, sps * sth * sphi + cps * cphi, sps * sth * cphi - cps * sphi], -1),
+        np.stack([-sth, cth * sphi, cth * cphi], -1),
+    ], axis=1)  # fmt: skip
+    flip = np.array([1.0, -1.0, -1.0])  # z-up world -> NED
+    tau_body = np.einsum("kji,kj->ki", R, wrench[:, 3:] * flip)  # R^T tau_ned
+    Ix, Iy, Iz = plant.inertia_kgm2
+    wp, wq, wr = tau_body[:, 0] / Ix, tau_body[:, 1] / Iy, tau_body[:, 2] / Iz
+    tth = sth / cth
+    # eta_ddot gets W(phi, theta) I^-1 tau (frames.euler_rates_from_body_rates, vectorised)
+    d_phi = wp + (sphi * wq + cphi * wr) * tth
+    d_theta = cphi * wq - sphi * wr
+    d_psi = (sphi * wq + cphi * wr) / cth
+    force_ned = wrench[:, :3] * flip
+    return Channels(d_phi, d_theta, d_psi, force_ned[:, 0] / m, force_ned[:, 1] / m,
+                    force_ned[:, 2] / m)  # fmt: skip
