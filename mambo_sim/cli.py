@@ -114,7 +114,9 @@ def format_summary(result) -> str:
         for i, w in enumerate(sc.reference.waypoints):
             err = s.waypoint_errors_m[i]
             reach = s.waypoint_reach_times_s[i]
-            reached = f"within 5 cm {reach:.2f} s after" if reach is not None else "never within 5 cm"
+            reached = (
+                f"within 5 cm {reach:.2f} s after" if reach is not None else "never within 5 cm"
+            )
             lines.append(
                 f"    #{i + 1} t = {w.t_s:5.1f} s {_fmt_pos(w.position_m)}: {err:.3f} m ({reached})"
             )
@@ -306,7 +308,9 @@ def format_comparison(results) -> str:
     row("crashed", [s.crashed for s in ss])
     for s in ss:
         if s.crashed:
-            rows.append(f"  {s.controller}: crashed at t = {s.crash_time_s:.3f} s: {s.crash_reason}")
+            rows.append(
+                f"  {s.controller}: crashed at t = {s.crash_time_s:.3f} s: {s.crash_reason}"
+            )
         for e in s.expectations:
             rows.append(f"  {'PASS' if e.passed else 'FAIL'} {s.controller}: {e.name} "
                         f"(measured {_fmt_value(e.value)})")  # fmt: skip
@@ -457,7 +461,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     import signal
 
-    def on_term(signum, frame):  # noqa: ARG001
+    def on_term(signum, frame):
         _last_signal["term"] = True
         from mambo_sim.sim import Terminated
 
@@ -483,7 +487,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_SIGINT
     except BrokenPipeError:
         return EXIT_OK
-    except Exception as exc:  # noqa: BLE001 - the CLI never shows a traceback
+    except Exception as exc:
         if args.command is not None and _last_signal.get("term"):
             return EXIT_SIGTERM
         print(f"mambo-sim: internal error: {type(exc).__name__}: {exc}", file=sys.stderr)

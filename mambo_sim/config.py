@@ -139,7 +139,8 @@ def convert(tp: Any, value: Any, path: str, meta: Mapping[str, Any] | None = Non
             return tuple(convert(args[0], v, f"{path}.{i}", meta) for i, v in enumerate(value))
         if len(value) != len(args):
             raise ConfigError(path, f"expected a list of {len(args)} numbers, got {value!r}")
-        return tuple(convert(a, v, f"{path}.{i}", meta) for i, (a, v) in enumerate(zip(args, value)))
+        pairs = enumerate(zip(args, value, strict=True))
+        return tuple(convert(a, v, f"{path}.{i}", meta) for i, (a, v) in pairs)
     if origin is dict:
         _, vt = get_args(tp)
         if not isinstance(value, dict):

@@ -108,11 +108,11 @@ def summarize(
     wp_pos = [np.array(to_paper_vec(scenario.frame, w.position_m)) for w in
               scenario.reference.waypoints]  # fmt: skip
     errors, reach = [], []
-    for i, (tw, pw) in enumerate(zip(wp_times, wp_pos)):
+    for i, (tw, pw) in enumerate(zip(wp_times, wp_pos, strict=True)):
         t_next = wp_times[i + 1] if i + 1 < len(wp_times) else math.inf
         # last row strictly before the next waypoint is given (or the last row of the run)
-        k = min(int(math.ceil(t_next / dt - 1e-9)) - 1, n - 1) if math.isfinite(t_next) else n - 1
-        k0 = int(math.ceil(tw / dt - 1e-9))
+        k = min(math.ceil(t_next / dt - 1e-9) - 1, n - 1) if math.isfinite(t_next) else n - 1
+        k0 = math.ceil(tw / dt - 1e-9)
         if n == 0 or k < k0:
             errors.append(math.nan)
             reach.append(None)

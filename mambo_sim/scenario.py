@@ -25,13 +25,16 @@ from mambo_sim.metrics import EXPECTABLE_METRICS
 
 Vec3 = tuple[float, float, float]
 _NOMINAL = NominalModel()
+MAX_STEPS = 20_000_000  # a run keeps every step in memory: about 4 GB at this size
 
 
 @dataclass(frozen=True)
 class Physics:
     """MuJoCo's step."""
 
-    timestep_s: float = field(default=0.001, metadata=spec("physics time step", unit="s", gt=0))
+    timestep_s: float = field(
+        default=0.001, metadata=spec("physics time step", unit="s", ge=1e-5, le=0.02)
+    )
     integrator: Literal["RK4", "implicitfast", "implicit", "Euler"] = field(
         default="RK4", metadata=spec("MuJoCo integrator")
     )
@@ -130,6 +133,11 @@ class ControllerConfig:
                 f"expected one of {', '.join(map(repr, PRESETS))}, got {self.gains.preset!r}"
                 + did_you_mean(self.gains.preset, PRESETS),
             )
+        try:
+            self.gains_values()
+        except ValueError as exc:  # Gains.check names the field first: "T_xi1 must be > 0"
+            name = str(exc).split(" ", 1)[0]
+            raise ConfigError(f"gains.{name}", f"expected {str(exc).split(' ', 1)[1]}") from None
 
     def gains_values(self) -> Gains:
         overrides = {
@@ -156,6 +164,94 @@ class PlantConfig:
     )
     gravity_mps2: float | None = field(
         default=None, metadata=spec("plant gravity (null: the model's 9.81)", unit="m/s^2", ge=0)
+    )
+    # --- plant fidelity (docs/plant.md); the defaults keep the paper's eqs (5)-(10) literal
+    inertia_kgm2: Vec3 | None = field(
+        default=None,
+        metadata=spec("plant I_x, I_y, I_z, body axes (null: the model's); inertia_scale "
+                      "multiplies it", unit="kg m^2", gt=0),
+    )  # fmt: skip
+    arm_length_m: float | None = field(
+        default=None,
+        metadata=spec("plant centre-to-rotor distance (null: the model's 0.0624); the "
+                      "controller's mixer keeps the model's", unit="m", gt=0),
+    )  # fmt: skip
+    h_F_scale: float = field(
+        default=1.0,
+        metadata=spec("plant h_F / the flight software's h_F: thrust made per thrust "
+                      "commanded", gt=0),
+    )  # fmt: skip
+    h_M_scale: float = field(
+        default=1.0, metadata=spec("plant h_M / the model's h_M (rotor drag torque)", gt=0)
+    )
+    gyroscopic: bool = field(
+        default=False, metadata=spec("propeller gyroscopic torque: the J Omega terms, eqs (5)-(6)")
+    )
+    body_drag_Ns_per_m: Vec3 = field(
+        default=(0.0, 0.0, 0.0),
+        metadata=spec("linear body drag D per body axis (forward, side, vertical): "
+                      "F = -D v_body", unit="N s/m", ge=0),
+    )  # fmt: skip
+    rotor_drag_kg_per_rad: Vec3 = field(
+        default=(0.0, 0.0, 0.0),
+        metadata=spec("rotor (induced / blade-flapping) drag k per body axis: "
+                      "F = -k (w1 + w2 + w3 + w4) v_body", unit="N s^2/(m rad)", ge=0),
+    )  # fmt: skip
+    ground_effect: bool = field(
+        default=False, metadata=spec("Cheeseman-Bennett ground effect on each rotor's thrust")
+    )
+    ground_effect_min_z_over_R: float = field(
+        default=0.5,
+        metadata=spec("rotor height / rotor radius below which the ground effect stops "
+                      "growing (the formula diverges at 0.25)", gt=0.25),
+    )  # fmt: skip
+
+
+@dataclass(frozen=True)
+class SensorsConfig:
+    """What the controller measures in place of MuJoCo's true state (docs/plant.md)."""
+
+    position_noise_m: float = field(
+        default=0.0, metadata=spec("std of the position estimate, per axis", unit="m", ge=0)
+    )
+    velocity_noise_mps: float = field(
+        default=0.0, metadata=spec("std of the velocity estimate, per axis", unit="m/s", ge=0)
+    )
+    attitude_noise_deg: float = field(
+        default=0.0, metadata=spec("std of roll, pitch and yaw", unit="deg", ge=0)
+    )
+    rate_noise_degps: float = field(
+        default=0.0, metadata=spec("std of the gyro's body rates p, q, r", unit="deg/s", ge=0)
+    )
+    delay_s: float = field(
+        default=0.0,
+        metadata=spec("delay of every channel, a multiple of the physics step "
+                      "(the Mambo's: 0.005)", unit="s", ge=0),
+    )  # fmt: skip
+    pose_rate_hz: float | None = field(
+        default=None,
+        metadata=spec("rate of the position and velocity estimate, held between updates "
+                      "(null: every physics step)", unit="Hz", gt=0),
+    )  # fmt: skip
+    pose_dropout: float = field(
+        default=0.0,
+        metadata=spec("probability that a pose update is lost (the last one is held)", ge=0, le=1),
+    )
+    seed: int | None = field(
+        default=None, metadata=spec("own noise seed (null: from the scenario seed)", ge=0)
+    )
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    """Offscreen images of a model camera, rendered after the run (docs/plant.md)."""
+
+    name: str = field(default="down", metadata=spec("camera name in the model"))
+    width_px: int = field(default=160, metadata=spec("image width", unit="px", gt=0))
+    height_px: int = field(default=120, metadata=spec("image height", unit="px", gt=0))
+    rate_hz: float = field(default=30.0, metadata=spec("frame rate", unit="Hz", gt=0))
+    backend: Literal["auto", "egl", "osmesa"] = field(
+        default="auto", metadata=spec("OpenGL backend; auto: EGL, then OSMesa")
     )
 
 
@@ -192,7 +288,9 @@ class Disturbance:
 
     def __post_init__(self) -> None:
         if self.end_s is not None and self.end_s <= self.start_s:
-            raise ConfigError("end_s", f"expected end_s > start_s = {self.start_s}, got {self.end_s}")
+            raise ConfigError(
+                "end_s", f"expected end_s > start_s = {self.start_s}, got {self.end_s}"
+            )
 
 
 @dataclass(frozen=True)
@@ -205,7 +303,7 @@ class Condition:
 
     def __post_init__(self) -> None:
         if self.below is None and self.above is None and self.equals is None:
-            raise ConfigError("below", "expected at least one of below, above, equals")
+            raise ValueError("expected at least one of below, above, equals")
 
 
 @dataclass(frozen=True)
@@ -213,7 +311,7 @@ class Scenario:
     """A whole experiment: what flies, where, under what, and what must hold."""
 
     name: str = field(metadata=spec("short name; used in recording file names"))
-    duration_s: float = field(metadata=spec("simulated time", unit="s", gt=0))
+    duration_s: float = field(metadata=spec("simulated time", unit="s", gt=0, le=86400))
     description: str = field(default="", metadata=spec("what the scenario tests"))
     frame: Literal["mujoco", "paper"] = field(
         default="mujoco",
@@ -223,7 +321,9 @@ class Scenario:
     physics: Physics = field(default_factory=Physics, metadata=spec("physics step"))
     control_rate_hz: float | None = field(
         default=None,
-        metadata=spec("controller rate (null: every physics step); must divide it", unit="Hz", gt=0),
+        metadata=spec(
+            "controller rate (null: every physics step); must divide it", unit="Hz", gt=0
+        ),
     )
     seed: int = field(default=0, metadata=spec("seed of every random thing", ge=0))
     initial: Initial = field(
@@ -236,6 +336,12 @@ class Scenario:
     )
     plant: PlantConfig = field(default_factory=PlantConfig, metadata=spec("plant changes"))
     disturbances: tuple[Disturbance, ...] = field(default=(), metadata=spec("disturbances"))
+    sensors: SensorsConfig | None = field(
+        default=None, metadata=spec("measured state for the controller (null: the true state)")
+    )
+    camera: CameraConfig | None = field(
+        default=None, metadata=spec("camera images in the result (null: none)")
+    )
     expect: dict[str, dict[str, Condition]] = field(
         default_factory=dict, metadata=spec("per controller: metric -> condition")
     )
@@ -249,7 +355,7 @@ class Scenario:
 
     @property
     def n_steps(self) -> int:
-        return int(math.floor(self.duration_s / self.physics.timestep_s + 1e-9))
+        return math.floor(self.duration_s / self.physics.timestep_s + 1e-9)
 
 
 def _validate(s: Scenario) -> None:
@@ -268,7 +374,7 @@ def _validate(s: Scenario) -> None:
             )
     if s.control_rate_hz is not None:
         ratio = 1.0 / (s.physics.timestep_s * s.control_rate_hz)
-        if ratio < 1.0 - 1e-9 or abs(ratio - round(ratio)) > 1e-6:
+        if not math.isfinite(ratio) or ratio < 1.0 - 1e-9 or abs(ratio - round(ratio)) > 1e-6:
             rate = 1.0 / s.physics.timestep_s
             raise ConfigError(
                 "control_rate_hz",
@@ -277,6 +383,12 @@ def _validate(s: Scenario) -> None:
             )
     if s.duration_s < s.physics.timestep_s:
         raise ConfigError("duration_s", "expected at least one physics step")
+    if s.n_steps > MAX_STEPS:
+        raise ConfigError(
+            "duration_s",
+            f"expected at most {MAX_STEPS} physics steps (duration_s / physics.timestep_s), "
+            f"got {s.n_steps}",
+        )
     for i, d in enumerate(s.disturbances):
         if d.kind.startswith("accel") and d.frame != "world":
             raise ConfigError(
@@ -367,7 +479,7 @@ def _apply_override(data: dict, assignment: str) -> str:
     if not path or any(not p for p in path.split(".")):
         raise ScenarioError(f"expected a dotted field path, got {path!r}", file="--set")
     try:
-        value = yaml.load(raw, Loader=_UniqueKeyLoader)  # noqa: S506 - SafeLoader subclass
+        value = yaml.load(raw, Loader=_UniqueKeyLoader)
     except yaml.YAMLError as exc:
         raise ScenarioError(f"value is not valid YAML: {exc}", file="--set", path=path) from None
     node: Any = data
@@ -407,7 +519,7 @@ def parse_scenario(
     """Parse and validate scenario YAML text; ``ScenarioError`` on any problem."""
     try:
         node = yaml.compose(text, Loader=yaml.SafeLoader)
-        data = yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - SafeLoader subclass
+        data = yaml.load(text, Loader=_UniqueKeyLoader)
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         line = mark.line + 1 if mark is not None else None
