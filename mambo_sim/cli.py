@@ -140,7 +140,7 @@ def _fmt_value(v) -> str:
     if isinstance(v, list):
         return "[" + ", ".join(_fmt_value(x) for x in v) + "]"
     if isinstance(v, float):
-        return f"{v:.4g}"
+        return f"{v:.7g}"
     return str(v)
 
 
@@ -280,7 +280,7 @@ def format_comparison(results) -> str:
     names = [r.controller for r in results]
     w = max(14, *(len(n) + 2 for n in names))
     s0 = results[0].summary
-    rows = [f"{s0.scenario}: " + ", ".join(names), f"{'':34}" + "".join(f"{n:>{w}}" for n in names)]
+    table: list[tuple[str, list[str]]] = []
 
     def row(label, values, fmt="{:.2f}"):
         cells = []
@@ -291,7 +291,7 @@ def format_comparison(results) -> str:
                 cells.append(f"{('yes' if v else 'no'):>{w}}")
             else:
                 cells.append(f"{fmt.format(v):>{w}}")
-        rows.append(f"  {label:32}" + "".join(cells))
+        table.append((label, cells))
 
     ss = [r.summary for r in results]
     row(f"max |phi_r| deg (bound {s0.roll_bound_deg:g})", [s.max_abs_roll_ref_deg for s in ss])
@@ -302,10 +302,17 @@ def format_comparison(results) -> str:
         row(f"waypoint {i + 1} error m", [s.waypoint_errors_m[i] for s in ss], "{:.3f}")
         row(f"waypoint {i + 1} reach 5 cm after s (t={tw:g})",
             [s.waypoint_reach_times_s[i] for s in ss])  # fmt: skip
+        row(f"waypoint {i + 1} leg max |phi_r| deg", [s.leg_max_abs_roll_ref_deg[i] for s in ss])
+        row(f"waypoint {i + 1} leg max |theta_r| deg",
+            [s.leg_max_abs_pitch_ref_deg[i] for s in ss])  # fmt: skip
     row("final position error m", [s.final_position_error_m for s in ss], "{:.3f}")
     row("rotor saturation s", [s.rotor_saturation_s for s in ss], "{:.3f}")
     row("min k_b", [s.min_k_b for s in ss], "{:.3g}")
     row("crashed", [s.crashed for s in ss])
+    lw = max(len(label) for label, _ in table) + 2
+    head = " " * (lw + 2) + "".join(f"{n:>{w}}" for n in names)
+    rows = [f"{s0.scenario}: " + ", ".join(names), head]
+    rows += [f"  {label:{lw}}" + "".join(cells) for label, cells in table]
     for s in ss:
         if s.crashed:
             rows.append(

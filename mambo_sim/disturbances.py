@@ -17,7 +17,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import signal
 
 from mambo_sim.frames import vec_mujoco_to_paper
 
@@ -49,6 +48,8 @@ def shape_values(d, t: np.ndarray, *, seed: int) -> np.ndarray:
 def band_limited_noise(n: int, dt: float, bandwidth_hz: float, *, seed: int) -> np.ndarray:
     """(n, 3) Gaussian noise, low-passed (2nd-order Butterworth, zero phase) to ``bandwidth_hz``,
     scaled to unit standard deviation per axis over the run."""
+    from scipy import signal  # scipy.signal costs 1.6 s to import: only when used
+
     rng = np.random.default_rng(seed)
     white = rng.standard_normal((n, 3))
     nyq = 0.5 / dt

@@ -23,6 +23,9 @@ EXPECTABLE_METRICS = frozenset({
     "crashed",
 })
 
+#: Relations of a condition, in the order they are evaluated and printed.
+RELATIONS = ("below", "at_most", "above", "at_least", "equals")
+
 REACH_RADIUS_M = 0.05  # "within 5 cm of each waypoint" (issue 6)
 
 
@@ -34,7 +37,7 @@ class ExpectationResult:
     controller: str
     metric: str
     limit: float | bool
-    relation: str  # below | above | equals
+    relation: str  # one of RELATIONS
     value: Any  # the measured value (a list for list metrics)
     passed: bool
 
@@ -59,6 +62,8 @@ class Summary:
     waypoint_times_s: tuple[float, ...]
     waypoint_errors_m: tuple[float, ...]
     waypoint_reach_times_s: tuple[float | None, ...]  # s after the waypoint was given
+    leg_max_abs_roll_ref_deg: tuple[float, ...]  # max |phi_r| from each waypoint to the next
+    leg_max_abs_pitch_ref_deg: tuple[float, ...]  # max |theta_r| likewise
     max_position_error_after_s: float  # worst error once the last waypoint has had 5 s
     rotor_saturation_s: float
     min_k_b: float
@@ -82,8 +87,17 @@ class Summary:
         return all(e.passed for e in self.expectations)
 
 
-def _max_abs_deg(a: np.ndarray) -> float:
-    return float(np.degrees(np.max(np.abs(a)))) if len(a) else 0.0
+def _max_abs_deg(a: np.ndarray, bound_deg: float) -> float:
+    """max |a| in degrees, scaled through the bound the controller was given in radians.
+
+    The controller holds |phi_r| <= radians(bound_deg) exactly; np.degrees(radians(12)) is
+    12.000000000000002, so a reference exactly on its bound would read as over it.
+    Scaling by bound_deg / radians(bound_deg) maps radians(bound_deg) to bound_deg exactly
+    and differs from np.degrees elsewhere by rounding only.
+    """
+    if not len(a):
+        return 0.0
+    return float(np.max(np.abs(a)) * (bound_deg / math.radians(bound_deg)))
 
 
 def summarize(
@@ -107,7 +121,7 @@ def summarize(
 
     wp_pos = [np.array(to_paper_vec(scenario.frame, w.position_m)) for w in
               scenario.reference.waypoints]  # fmt: skip
-    errors, reach = [], []
+    errors, reach, leg_roll, leg_pitch = [], [], [], []
     for i, (tw, pw) in enumerate(zip(wp_times, wp_pos, strict=True)):
         t_next = wp_times[i + 1] if i + 1 < len(wp_times) else math.inf
         # last row strictly before the next waypoint is given (or the last row of the run)
@@ -116,7 +130,11 @@ def summarize(
         if n == 0 or k < k0:
             errors.append(math.nan)
             reach.append(None)
+            leg_roll.append(math.nan)
+            leg_pitch.append(math.nan)
             continue
+        leg_roll.append(_max_abs_deg(c.phi_r[k0 : k + 1], scenario.controller.bounds.roll_deg))
+        leg_pitch.append(_max_abs_deg(c.theta_r[k0 : k + 1], scenario.controller.bounds.pitch_deg))
         dist = np.linalg.norm(pos[k0 : k + 1] - pw, axis=1)
         errors.append(float(dist[-1]))
         inside = np.flatnonzero(dist <= REACH_RADIUS_M)
@@ -131,6 +149,8 @@ def summarize(
     else:
         final_err = after = math.nan
     k_b = np.concatenate([c.k_b1, c.k_b2]) if n else np.ones(1)
+    roll_bound = scenario.controller.bounds.roll_deg
+    pitch_bound = scenario.controller.bounds.pitch_deg
     summary = Summary(
         scenario=scenario.name,
         controller=controller,
@@ -140,14 +160,16 @@ def summarize(
         real_time_factor=(n * dt / wall_time_s) if wall_time_s > 0 else math.inf,
         roll_bound_deg=scenario.controller.bounds.roll_deg,
         pitch_bound_deg=scenario.controller.bounds.pitch_deg,
-        max_abs_roll_ref_deg=_max_abs_deg(c.phi_r),
-        max_abs_pitch_ref_deg=_max_abs_deg(c.theta_r),
-        max_abs_roll_deg=_max_abs_deg(s.phi),
-        max_abs_pitch_deg=_max_abs_deg(s.theta),
+        max_abs_roll_ref_deg=_max_abs_deg(c.phi_r, roll_bound),
+        max_abs_pitch_ref_deg=_max_abs_deg(c.theta_r, pitch_bound),
+        max_abs_roll_deg=_max_abs_deg(s.phi, roll_bound),
+        max_abs_pitch_deg=_max_abs_deg(s.theta, pitch_bound),
         final_position_error_m=final_err,
         waypoint_times_s=tuple(wp_times),
         waypoint_errors_m=tuple(errors),
         waypoint_reach_times_s=tuple(reach),
+        leg_max_abs_roll_ref_deg=tuple(leg_roll),
+        leg_max_abs_pitch_ref_deg=tuple(leg_pitch),
         max_position_error_after_s=after,
         rotor_saturation_s=float(np.count_nonzero(trace.saturated.any(axis=1)) * dt) if n else 0.0,
         min_k_b=float(np.min(k_b)),
@@ -166,7 +188,7 @@ def evaluate(summary: Summary, conditions: dict, controller: str) -> tuple[Expec
     for metric, cond in conditions.items():
         value = getattr(summary, metric)
         values = list(value) if isinstance(value, tuple) else [value]
-        for relation in ("below", "above", "equals"):
+        for relation in RELATIONS:
             limit = getattr(cond, relation)
             if limit is None:
                 continue
@@ -188,4 +210,6 @@ def _holds(v: Any, relation: str, limit: Any) -> bool:
         return v == limit
     if v is None or (isinstance(v, float) and math.isnan(v)):
         return False  # never reached / not measured: no limit is met
-    return v < limit if relation == "below" else v > limit
+    return {
+        "below": v < limit, "at_most": v <= limit, "above": v > limit, "at_least": v >= limit
+    }[relation]

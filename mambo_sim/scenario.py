@@ -21,7 +21,7 @@ from controllers.base import NominalModel
 from controllers.gains import Gains
 from mambo_sim.config import ConfigError, did_you_mean, from_data, json_schema, spec
 from mambo_sim.errors import ScenarioError
-from mambo_sim.metrics import EXPECTABLE_METRICS
+from mambo_sim.metrics import EXPECTABLE_METRICS, RELATIONS
 
 Vec3 = tuple[float, float, float]
 _NOMINAL = NominalModel()
@@ -125,6 +125,13 @@ class ControllerConfig:
     gains: GainsConfig = field(default_factory=GainsConfig, metadata=spec("gains"))  # type: ignore[valid-type]
     bounds: BoundsConfig = field(default_factory=BoundsConfig, metadata=spec("angle bounds"))
     nominal: NominalConfig = field(default_factory=NominalConfig, metadata=spec("nominal model"))
+    reference_rate: Literal["zero", "closed_form"] = field(
+        default="zero",
+        metadata=spec(
+            "d(phi_r)/dt, d(theta_r)/dt fed to eq (30): zero (all designs), or closed_form "
+            "(bounded only: d(u_b)/dt / K from eq 38; docs/reproduction.md shows what it does)"
+        ),
+    )
 
     def __post_init__(self) -> None:
         if self.gains.preset not in PRESETS:
@@ -298,12 +305,14 @@ class Condition:
     """A limit on one summary metric; lists (waypoint errors) must meet it element-wise."""
 
     below: float | None = field(default=None, metadata=spec("value must be < this"))
+    at_most: float | None = field(default=None, metadata=spec("value must be <= this"))
     above: float | None = field(default=None, metadata=spec("value must be > this"))
+    at_least: float | None = field(default=None, metadata=spec("value must be >= this"))
     equals: bool | None = field(default=None, metadata=spec("value must equal this"))
 
     def __post_init__(self) -> None:
-        if self.below is None and self.above is None and self.equals is None:
-            raise ValueError("expected at least one of below, above, equals")
+        if all(getattr(self, r) is None for r in RELATIONS):
+            raise ValueError("expected at least one of " + ", ".join(RELATIONS))
 
 
 @dataclass(frozen=True)

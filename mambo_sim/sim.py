@@ -3,7 +3,9 @@
 Nothing flows backwards: the loop writes one row of preallocated arrays per physics step;
 metrics and recordings read the finished (or interrupted) Trace.  The loop touches plain
 floats and preallocated arrays only; what is switched off costs nothing, because the loop
-is chosen before it starts.
+is chosen before it starts: with no plant effects (mambo_sim.aero) and no sensors
+(mambo_sim.sensors) the plain ``_loop`` runs, exactly as without those modules; otherwise
+``_loop_full``.  The camera (mambo_sim.camera) renders after the loop from the Trace.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ import numpy as np
 
 from controllers import make_controller
 from controllers.base import Bounds, Command, Reference, State
+from mambo_sim.aero import plant_effects
 from mambo_sim.disturbances import DisturbanceSeries, disturbance_series
 from mambo_sim.frames import (
     body_rates_from_euler_rates,
@@ -28,6 +31,7 @@ from mambo_sim.frames import (
 from mambo_sim.metrics import Summary, summarize
 from mambo_sim.plant import Plant, build_plant
 from mambo_sim.references import reference_steps, to_paper_vec, to_paper_yaw
+from mambo_sim.sensors import Sensors, build_sensors
 
 
 class Terminated(Exception):  # noqa: N818 - named after the signal
@@ -66,6 +70,10 @@ class Trace:
     disturbance: Channels  # true injected disturbance of each channel (d_eta, d_xi)
     qpos: np.ndarray  # (n, 7) MuJoCo world z-up, quaternion wxyz: for drawing
     wrench_world: np.ndarray  # (n, 6) applied disturbance force (N) and torque (N m), z-up
+    # Set only when the scenario switches them on (None otherwise):
+    measured: State | None = None  # what the controller was given (sensors:), paper frame
+    pose_updated: np.ndarray | None = None  # (n,) bool, the held pose estimate was refreshed
+    plant_wrench_world: np.ndarray | None = None  # (n, 6) gyroscopic + drag + ground effect
 
 
 @dataclass(frozen=True)
@@ -76,6 +84,7 @@ class Result:
     controller: str
     trace: Trace
     summary: Summary
+    camera: object = None  # mambo_sim.camera.CameraFrames when the scenario has camera:
 
 
 ProgressFn = Callable[[int, int], None]
@@ -102,6 +111,8 @@ def simulate(
     t = np.arange(n) * dt
     refs = reference_steps(scenario, t)
     dist = disturbance_series(scenario, t, plant_mass_kg=plant.mass_kg)
+    effects = plant_effects(plant, scenario.plant)
+    sensors = build_sensors(scenario, n, dt)
     cfg = scenario.controller
     ctrl = make_controller(
         name,
@@ -109,18 +120,19 @@ def simulate(
         bounds=Bounds(math.radians(cfg.bounds.roll_deg), math.radians(cfg.bounds.pitch_deg)),
         nominal=cfg.nominal.model(),
         dt_s=dt * decim,
+        attitude_ref_rate=cfg.reference_rate == "closed_form",
     )
     state0 = _initial_state(scenario)
     qpos0, qvel0 = mujoco_from_state(state0)
     d.qpos[:] = qpos0
     d.qvel[:] = qvel0
-    d.ctrl[:] = plant.hover_thrust_N
+    d.ctrl[:] = plant.hover_ctrl_N
     if m.na:
-        d.act[:] = plant.hover_thrust_N  # rotors already spinning at hover
+        d.act[:] = plant.hover_ctrl_N  # rotors already spinning at hover
     mujoco.mj_forward(m, d)
     ctrl.reset(0.0, state0, refs[0] if n else Reference(state0.x, state0.y, state0.z))
 
-    buf = _Buffers(n)
+    buf = _Buffers(n, measured=sensors is not None, effects=effects is not None)
     previous = None
     if handle_sigterm:
         previous = signal.signal(signal.SIGTERM, _raise_terminated)
@@ -128,7 +140,11 @@ def simulate(
     crash_reason, crash_time, interrupted = None, None, False
     done = 0
     try:
-        done, crash_reason = _loop(plant, ctrl, refs, dist, buf, n, decim, dt, progress)
+        if effects is None and sensors is None:
+            done, crash_reason = _loop(plant, ctrl, refs, dist, buf, n, decim, dt, progress)
+        else:
+            done, crash_reason = _loop_full(plant, ctrl, refs, dist, buf, n, decim, dt,
+                                            progress, effects, sensors)  # fmt: skip
     except (KeyboardInterrupt, Terminated):
         interrupted = True
         done = buf.rows
@@ -138,7 +154,7 @@ def simulate(
     wall = time.perf_counter() - start
     if crash_reason is not None:
         crash_time = float(t[done - 1]) if done else 0.0
-    trace = buf.trace(done, t, plant, dist, refs)
+    trace = buf.trace(done, t, plant, dist, refs, sensors)
     summary = summarize(
         scenario=scenario,
         controller=name,
@@ -148,10 +164,18 @@ def simulate(
         crash_time_s=crash_time,
         interrupted=interrupted,
     )
-    return Result(scenario=scenario, controller=name, trace=trace, summary=summary)
+    camera = None
+    if getattr(scenario, "camera", None) is not None:
+        from mambo_sim.camera import record_camera  # OpenGL only when a camera is asked for
+
+        s = trace.state
+        rates_flu = np.column_stack([s.p, -s.q, -s.r]) if done else np.zeros((0, 3))
+        camera = record_camera(plant, scenario.camera, trace.t, trace.qpos, rates_flu, dt)
+    return Result(scenario=scenario, controller=name, trace=trace, summary=summary,
+                  camera=camera)  # fmt: skip
 
 
-def _raise_terminated(signum, frame):  # noqa: ARG001
+def _raise_terminated(signum, frame):
     raise Terminated
 
 
@@ -165,7 +189,7 @@ def _initial_state(scenario) -> State:
 class _Buffers:
     """Preallocated per-step rows; ``rows`` counts the rows written."""
 
-    def __init__(self, n: int) -> None:
+    def __init__(self, n: int, *, measured: bool = False, effects: bool = False) -> None:
         self.state = np.zeros((n, len(State._fields)))
         self.command = np.zeros((n, len(Command._fields)))
         self.thrust_cmd = np.zeros((n, 4))
@@ -173,10 +197,18 @@ class _Buffers:
         self.sat = np.zeros(n, dtype=np.int8)
         self.qpos = np.zeros((n, 7))
         self.wrench = np.zeros((n, 6))
+        self.measured = np.zeros((n, len(State._fields))) if measured else None
+        self.effects = np.zeros((n, 6)) if effects else None
         self.rows = 0
 
     def trace(
-        self, k: int, t: np.ndarray, plant: Plant, dist: DisturbanceSeries, refs: list
+        self,
+        k: int,
+        t: np.ndarray,
+        plant: Plant,
+        dist: DisturbanceSeries,
+        refs: list,
+        sensors: Sensors | None = None,
     ) -> Trace:
         state = State(*(self.state[:k, i].copy() for i in range(len(State._fields))))
         command = Command(*(self.command[:k, i].copy() for i in range(len(Command._fields))))
@@ -196,7 +228,11 @@ class _Buffers:
             disturbance=_true_disturbance(state, self.wrench[:k], plant, dist, k),
             qpos=self.qpos[:k].copy(),
             wrench_world=self.wrench[:k].copy(),
-        )
+            measured=None if self.measured is None else State(
+                *(self.measured[:k, i].copy() for i in range(len(State._fields)))),
+            pose_updated=None if sensors is None else sensors.pose_update[:k].copy(),
+            plant_wrench_world=None if self.effects is None else self.effects[:k].copy(),
+        )  # fmt: skip
 
 
 def _loop(plant: Plant, ctrl, refs, dist: DisturbanceSeries, buf: _Buffers, n: int, decim: int,
@@ -205,7 +241,7 @@ def _loop(plant: Plant, ctrl, refs, dist: DisturbanceSeries, buf: _Buffers, n: i
     mix = plant.mixer.mix
     bid = plant.body
     step = mujoco.mj_step
-    thrusts = [plant.hover_thrust_N] * 4
+    thrusts = [plant.hover_ctrl_N] * 4
     b_state, b_cmd, b_tc, b_th, b_sat, b_qpos = (
         buf.state, buf.command, buf.thrust_cmd, buf.thrust, buf.sat, buf.qpos,
     )  # fmt: skip
@@ -245,6 +281,67 @@ def _loop(plant: Plant, ctrl, refs, dist: DisturbanceSeries, buf: _Buffers, n: i
     return n, None
 
 
+def _loop_full(plant: Plant, ctrl, refs, dist: DisturbanceSeries, buf: _Buffers, n: int,
+               decim: int, dt: float, progress: ProgressFn | None, effects,
+               sensors: Sensors | None) -> tuple[int, str | None]:  # fmt: skip
+    """``_loop`` plus plant effects and/or sensors: the controller gets the measured state,
+    the crash check and the Trace the true one; the effects wrench adds to the disturbance."""
+    m, d = plant.model, plant.data
+    mix = plant.mixer.mix
+    bid = plant.body
+    step = mujoco.mj_step
+    thrusts = [plant.hover_ctrl_N] * 4
+    b_state, b_cmd, b_tc, b_th, b_sat, b_qpos = (
+        buf.state, buf.command, buf.thrust_cmd, buf.thrust, buf.sat, buf.qpos,
+    )  # fmt: skip
+    b_meas, b_eff = buf.measured, buf.effects
+    apply = _disturbance_applier(plant, dist, buf.wrench) if dist.active else None
+    measure = sensors.measure if sensors is not None else None
+    update = ctrl.update
+    ctrl_arr = d.ctrl
+    xfrc = d.xfrc_applied
+    act_force = d.actuator_force
+    report_every = max(n // 200, 1)
+    cmd = None
+    mask = 0
+    for i in range(n):
+        qpos = d.qpos.tolist()
+        qvel = d.qvel.tolist()
+        state = state_from_mujoco(qpos, qvel)
+        reason = _crash(state, d)
+        if reason is not None:
+            return i, reason
+        seen = state if measure is None else measure(i, state)
+        if i % decim == 0:
+            cmd = update(i * dt, seen, refs[i])
+            mask = mix(cmd.F, cmd.tau_phi, cmd.tau_theta, cmd.tau_psi, thrusts)
+            ctrl_arr[:] = thrusts
+        row = apply(i, d, state, xfrc, bid) if apply is not None else None
+        if effects is not None:
+            e = effects(qpos, qvel, thrusts, d)
+            b_eff[i] = e
+            if row is None:
+                xfrc[bid] = e
+            else:
+                xfrc[bid] = (row[0] + e[0], row[1] + e[1], row[2] + e[2], row[3] + e[3],
+                             row[4] + e[4], row[5] + e[5])  # fmt: skip
+        step(m, d)
+        b_state[i] = state
+        b_cmd[i] = cmd
+        b_tc[i] = thrusts
+        b_th[i] = act_force
+        b_sat[i] = mask
+        b_qpos[i] = qpos
+        if b_meas is not None:
+            b_meas[i] = seen
+        buf.rows = i + 1
+        if progress is not None and i % report_every == 0:
+            progress(i, n)
+    if progress is not None:
+        progress(n, n)
+    return n, None
+
+
 def _crash(state: State, d) -> str | None:
     """Divergence, flip or floor impact, or None."""
     if not (math.isfinite(state.x) and math.isfinite(state.z) and math.isfinite(state.vz)
@@ -252,8 +349,10 @@ def _crash(state: State, d) -> str | None:
         return "diverged (non-finite state)"
     # The body z axis pointing below the horizon: |phi| or |theta| past 90 deg.
     if math.cos(state.phi) * math.cos(state.theta) < 0.0:
-        return f"flipped (phi = {math.degrees(state.phi):.0f} deg, theta = " \
-               f"{math.degrees(state.theta):.0f} deg)"
+        return (
+            f"flipped (phi = {math.degrees(state.phi):.0f} deg, theta = "
+            f"{math.degrees(state.theta):.0f} deg)"
+        )
     if d.ncon:
         return f"hit the floor (altitude {-state.z:.3f} m)"
     return None
@@ -266,7 +365,7 @@ def _disturbance_applier(plant: Plant, dist: DisturbanceSeries, wrench: np.ndarr
     Ix, Iy, Iz = plant.inertia_kgm2
     zero = (0.0, 0.0, 0.0)
 
-    def apply(i: int, d, state: State, xfrc, bid: int) -> None:
+    def apply(i: int, d, state: State, xfrc, bid: int) -> tuple:
         fx, fy, fz = fw[i] if fw is not None else zero
         tx, ty, tz = tw[i] if tw is not None else zero
         if fb is not None or tb is not None or eta is not None:
@@ -287,6 +386,7 @@ def _disturbance_applier(plant: Plant, dist: DisturbanceSeries, wrench: np.ndarr
         row = (fx, fy, fz, tx, ty, tz)
         xfrc[bid] = row
         wrench[i] = row
+        return row
 
     return apply
 

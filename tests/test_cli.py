@@ -254,3 +254,16 @@ def test_control_rate_holds_the_command_between_updates(short):
     changes = np.flatnonzero(np.diff(F) != 0) + 1
     assert len(changes) > 10 and np.all(changes % 5 == 0)
     assert not math.isnan(r.summary.final_position_error_m)
+
+
+def test_check_fails_when_the_bounded_controller_is_weakened(tmp_path):
+    """The CI gate catches a bounded controller whose bound is gone (here: raised to 90 deg)."""
+    scenario = Path(__file__).resolve().parent.parent / "scenarios" / "three_waypoint.yaml"
+    intact = mambo("check", str(scenario), cwd=tmp_path)
+    assert intact.returncode == 0, intact.stdout
+    weakened = mambo("check", str(scenario), "--set", "controller.bounds.roll_deg=90",
+                     "--set", "controller.bounds.pitch_deg=90", cwd=tmp_path)  # fmt: skip
+    assert weakened.returncode == 1, weakened.stdout
+    failed = [ln for ln in weakened.stdout.splitlines() if ln.startswith("FAIL")]
+    assert any("bounded_ude: max_abs_roll_ref_deg below 12" in ln for ln in failed), failed
+    assert any("bounded_ude: max_abs_pitch_ref_deg below 12" in ln for ln in failed), failed
