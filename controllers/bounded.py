@@ -40,14 +40,21 @@ Discretisation of one step of length h with u_xi held (zero-order hold):
 * r^2 from its closed form s(t) = s0 / (s0 + (1 - s0) exp(-2 c1 t)), evaluated at the
   half step (used in the angular step) and at the end (Strang-type splitting; exact when
   r = 1, which is the paper's case);
-* sigma by the exponential (Rosenbrock) Euler step
-  sigma += h phi1(h J) f(sigma), J = f'(sigma), phi1(z) = (e^z - 1) / z,
-  second order, exact for the linearised flow at any h J <= 0, never moving further than
-  h |f(sigma)| and never in the wrong direction (0 < phi1 <= 1);
+* sigma by one implicit-midpoint step, sigma1 = sigma0 + h f((sigma0 + sigma1) / 2),
+  second order and A-stable; because f is decreasing the implicit equation has exactly one
+  root, bracketed by sigma0 and the explicit-Euler point sigma0 + h f(sigma0), and a
+  safeguarded Newton iteration (bisection if Newton leaves the bracket) finds it, usually
+  with one new tanh per step;
 * then clamped so it does not pass the fixed point sigma* = atanh(a_xi / r) when
   |a_xi| < r: the exact flow of a scalar autonomous ODE with decreasing f cannot cross it.
   When h c2 r^2 > 1 the step is split into equal sub-steps so that h_sub c2 r^2 <= 1
-  (never with Table I's c2 = 50 at dt <= 20 ms).
+  (never with Table I's c2 = 50 at dt <= 20 ms), which keeps the midpoint rule's linear
+  amplification in [1/3, 1] (no ringing around sigma*).
+
+Accuracy against Radau (rtol 1e-10) with c1 = 100, c2 = 50, a 12 deg bound and step inputs
+(tests/test_controllers_bounded.py): max |u_b error| 3e-4 u_max at 1 ms for inputs up to
+2 u_max, 3e-3 u_max for inputs of 20 u_max (the sub-millisecond sweep through the bound),
+second-order convergence.
 
 Optional latch-up remedy ``k_b_floor`` (0.0 = the paper, off): sigma is kept in
 [-sigma_f, sigma_f] with r sech(sigma_f) = k_b_floor, i.e. the state is rotated back along
@@ -130,8 +137,7 @@ class BoundedIntegrator:
         elif self._sigma < -self._sigma_floor:
             self._sigma = -self._sigma_floor
         self._th = math.tanh(self._sigma)
-        self._output(r0, s0, 0.0)
-        self.u_b_dot = self.rate(0.0)
+        self._output(r0, s0, 0.0)  # u_b_dot for u_xi = 0; use rate(u_xi) for another input
 
     def _floor_limit(self, r: float) -> float:
         """sigma_f with r sech(sigma_f) = k_b_floor (inf when there is no floor)."""
@@ -144,10 +150,9 @@ class BoundedIntegrator:
     def _output(self, r: float, s: float, u_xi: float) -> None:
         sigma = self._sigma
         a_sig = abs(sigma)
-        if a_sig < _SIGMA_COSH_MAX:
-            sech = 1.0 / math.cosh(sigma)
-        else:
-            sech = 2.0 * math.exp(-a_sig)  # underflows to 0.0 gracefully; sigma keeps memory
+        # Beyond |sigma| = 700 cosh overflows; 2 exp(-|sigma|) underflows to 0.0 gracefully
+        # while sigma itself keeps the memory of the saturation.
+        sech = 1.0 / math.cosh(sigma) if a_sig < _SIGMA_COSH_MAX else 2.0 * math.exp(-a_sig)
         u_b = self.u_max * r * self._th
         k_b = r * sech
         self.u_b = u_b
@@ -185,9 +190,10 @@ class BoundedIntegrator:
                     sigma_f = self._floor_limit(math.sqrt(s))
             else:
                 r = 1.0
-            f0 = a_xi - r * th  # sign of sigma' at the start of the step
-            sigma = _midpoint_sigma(sigma, th, h * c2 * r, r, a_xi)
-            th = math.tanh(sigma)
+            f0 = a_xi - r * th  # sigma' / (c2 r) at the start of the step
+            if f0 != 0.0:
+                sigma = _midpoint_sigma(sigma, th, f0, h * c2 * r, r, a_xi)
+                th = math.tanh(sigma)
             # Exact-flow property: sigma cannot cross the fixed point atanh(a_xi / r).
             if f0 * (a_xi - r * th) < 0.0:
                 th = a_xi / r
@@ -203,7 +209,15 @@ class BoundedIntegrator:
         self._th = th
         self._s = s
         self._sigma_floor = sigma_f
-        self._output(math.sqrt(s) if s != 1.0 else 1.0, s, u_xi)
+        # Outputs (as _output, inlined: this runs every control step).
+        r = math.sqrt(s) if s != 1.0 else 1.0
+        a_sig = abs(sigma)
+        sech = 1.0 / math.cosh(sigma) if a_sig < _SIGMA_COSH_MAX else 2.0 * math.exp(-a_sig)
+        u_b = self.u_max * r * th
+        k_b = r * sech
+        self.u_b = u_b
+        self.k_b = k_b
+        self.u_b_dot = -self._c1 * u_b * (s - 1.0) - c2 * k_b * k_b * (u_b - u_xi)  # eq (38)
 
     def step(self, u_xi: float, dt: float) -> tuple[float, float, float]:
         """Advance by ``dt`` with ``u_xi`` held; return the new (u_b, k_b, u_b_dot)."""
@@ -216,8 +230,10 @@ class BoundedIntegrator:
         return self._sigma
 
 
-def _midpoint_sigma(sigma0: float, th0: float, g: float, r: float, a_xi: float) -> float:
-    """Implicit midpoint step of sigma' = c2 r (a_xi - r tanh sigma); g = h c2 r, th0 = tanh sigma0.
+def _midpoint_sigma(sigma0: float, th0: float, f0: float, g: float, r: float, a_xi: float) -> float:
+    """Implicit midpoint step of sigma' = c2 r (a_xi - r tanh sigma), f0 = a_xi - r tanh sigma0.
+
+    g = h c2 r, th0 = tanh(sigma0).
 
     phi(x) = x - sigma0 - g (a_xi - r tanh((sigma0 + x) / 2)) is strictly increasing
     (phi' = 1 + g r sech^2 / 2 >= 1), so the root is unique, and it lies between sigma0 and
@@ -225,9 +241,6 @@ def _midpoint_sigma(sigma0: float, th0: float, g: float, r: float, a_xi: float) 
     |phi''| <= 0.2 g r, so once a Newton correction dx satisfies 0.1 g r dx^2 <= tol the
     next one would be below tol: accept then (usually after one tanh).
     """
-    f0 = a_xi - r * th0
-    if f0 == 0.0:
-        return sigma0
     lo = sigma0
     hi = sigma0 + g * f0
     if hi < lo:

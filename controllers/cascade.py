@@ -1,0 +1,270 @@
+"""The full cascade of Fig. 2: position loop -> (phi_r, theta_r) -> attitude loop; altitude -> F.
+
+One class, three position outputs (the ``position`` option):
+
+* ``"bounded"``   (``bounded_ude``): eq (35) with the time-varying k_b, then eqs (38)-(39)
+  (``BoundedIntegrator``) and theta_r = u_b1 / K_x (36), phi_r = -u_b2 / K_y (37), with
+  u_xi1max = theta_max K_x and u_xi2max = phi_max K_y (Sec. III-C);
+* ``"ude"``       (``ude``): the traditional design, eq (35) with k_b = 1,
+  theta_r = u_xi1 / K_x, phi_r = -u_xi2 / K_y, no bound;
+* ``"saturated"`` (``saturated_ude``): the same with phi_r, theta_r clipped to the bound.
+
+Order of one control step at time t_n (all plain floats, no numpy):
+
+1. altitude, eq (40): F (N);
+2. x and y, eq (35), with B_xi1 = B_xi2 = F / m using this step's F (the paper's
+   B = F/m, eq 15), floored at 0.1 m g so that a commanded free fall cannot divide by zero;
+   k_b in eq (35) and in the UDE integral is the integrator's value at t_n (before this
+   step's advance: the only choice without an algebraic loop);
+3. bounded: the integrator advances over dt with u_xi(t_n) held and its new state gives
+   u_b, k_b and u_b_dot (eq 38 at the new state);
+4. attitude references and their derivatives (findings sec 6, the choice stated here):
+   bounded: d(theta_r)/dt = u_b1_dot / K_x, d(phi_r)/dt = -u_b2_dot / K_y in closed form
+   from eq (38) (``attitude_ref_rate=False`` uses 0 instead); traditional and saturated:
+   d(eta_r)/dt = 0, because their references jump on a waypoint step and any numerical
+   derivative of a jump is a 1/dt impulse; second derivatives are 0 for roll and pitch in
+   all designs (d(u_b_dot)/dt would need d(u_xi)/dt, which jumps); yaw uses the
+   reference's psi_dot and psi_ddot;
+5. attitude, eq (30), three axes; the yaw error is wrapped to [-pi, pi].
+
+The closed-form reference rate follows the findings; its measured price (torque peaks
+several times the Mambo's authority, actual angle 13.9 deg for a 12 deg bound in the
+calibrated flight, against 11.99 deg with a zero rate) is in docs/gains.md.
+``literal_ude=True`` swaps every UDE term for the literal eq (28) filter (reference only).
+"""
+
+from __future__ import annotations
+
+import math
+
+from controllers.base import Bounds, Command, NominalModel, Reference, State
+from controllers.bounded import BoundedIntegrator
+from controllers.gains import Gains
+from controllers.ude import AttitudeUDE, PositionUDE
+
+POSITION_MODES = ("bounded", "ude", "saturated")
+
+_TWO_PI = 2.0 * math.pi
+
+
+class CascadeUDE:
+    """UDE attitude (30) + altitude (40) + position (35) with a bounded/plain/saturated output."""
+
+    __slots__ = (
+        "_K_x",
+        "_K_y",
+        "_bounded",
+        "_bx",
+        "_by",
+        "_clip",
+        "_dt",
+        "_g",
+        "_m",
+        "_phi",
+        "_phi_max",
+        "_psi",
+        "_ref_rate",
+        "_theta",
+        "_theta_max",
+        "_thrust_floor",
+        "_x",
+        "_y",
+        "_z",
+        "bounds",
+        "gains",
+        "name",
+        "nominal",
+    )
+
+    def __init__(
+        self,
+        *,
+        name: str,
+        position: str,
+        gains: Gains,
+        bounds: Bounds,
+        nominal: NominalModel,
+        dt_s: float,
+        literal_ude: bool = False,
+        attitude_ref_rate: bool = True,
+    ) -> None:
+        if position not in POSITION_MODES:
+            raise ValueError(f"position must be one of {POSITION_MODES}, got {position!r}")
+        if not 0.0 < dt_s <= 0.1:
+            raise ValueError(f"dt_s must be in (0, 0.1] s, got {dt_s}")
+        if not bounds.phi_max_rad > 0.0 or not bounds.theta_max_rad > 0.0:
+            raise ValueError(f"bounds must be > 0, got {bounds}")
+        for field in ("m_kg", "I_x_kgm2", "I_y_kgm2", "I_z_kgm2", "g_mps2"):
+            if not getattr(nominal, field) > 0.0:
+                raise ValueError(f"nominal.{field} must be > 0, got {getattr(nominal, field)}")
+        gains.check()
+        self.name = name
+        self.gains = gains
+        self.bounds = bounds
+        self.nominal = nominal
+        self._dt = float(dt_s)
+        self._m = nominal.m_kg
+        self._g = nominal.g_mps2
+        self._thrust_floor = 0.1 * nominal.m_kg * nominal.g_mps2
+        self._K_x = gains.K_x
+        self._K_y = gains.K_y
+        self._phi_max = bounds.phi_max_rad
+        self._theta_max = bounds.theta_max_rad
+        self._bounded = position == "bounded"
+        self._clip = position == "saturated"
+        self._ref_rate = bool(attitude_ref_rate) and self._bounded
+        g = gains
+        lit = literal_ude
+        self._phi = AttitudeUDE(
+            lambda_=g.lambda_eta1, k=g.k_eta1, T=g.T_eta1, inertia=nominal.I_x_kgm2,
+            dt_s=dt_s, literal=lit,
+        )  # fmt: skip
+        self._theta = AttitudeUDE(
+            lambda_=g.lambda_eta2, k=g.k_eta2, T=g.T_eta2, inertia=nominal.I_y_kgm2,
+            dt_s=dt_s, literal=lit,
+        )  # fmt: skip
+        self._psi = AttitudeUDE(
+            lambda_=g.lambda_eta3, k=g.k_eta3, T=g.T_eta3, inertia=nominal.I_z_kgm2,
+            dt_s=dt_s, literal=lit,
+        )  # fmt: skip
+        self._x = PositionUDE(lambda_=g.lambda_xi1, k=g.k_xi1, T=g.T_xi1, dt_s=dt_s, literal=lit)
+        self._y = PositionUDE(lambda_=g.lambda_xi2, k=g.k_xi2, T=g.T_xi2, dt_s=dt_s, literal=lit)
+        self._z = PositionUDE(lambda_=g.lambda_xi3, k=g.k_xi3, T=g.T_xi3, dt_s=dt_s, literal=lit)
+        # Integrators exist for every mode (cheap); only the bounded mode steps them.
+        self._bx = BoundedIntegrator(
+            u_max=bounds.theta_max_rad * gains.K_x, c1=g.c1_xi1, c2=g.c2_xi1,
+            k_b_floor=g.k_b_floor,
+        )  # fmt: skip
+        self._by = BoundedIntegrator(
+            u_max=bounds.phi_max_rad * gains.K_y, c1=g.c1_xi2, c2=g.c2_xi2,
+            k_b_floor=g.k_b_floor,
+        )  # fmt: skip
+
+    # ------------------------------------------------------------------ reset
+    def reset(self, t: float, state: State, reference: Reference) -> None:
+        """Start every loop at t: UDE integrals at zero with eps(t0) from this state (eq 29)."""
+        m = self._m
+        ex, ey, ez = reference.x - state.x, reference.y - state.y, reference.z - state.z
+        evx, evy, evz = reference.vx - state.vx, reference.vy - state.vy, reference.vz - state.vz
+        self._x.reset(ex, evx)
+        self._y.reset(ey, evy)
+        self._z.reset(ez, evz)
+        # The laws at t0 with u_d(t0) = 0, to get the attitude references at t0.
+        F0 = m * (self._g - self._z.law(self._z.eps, evz, reference.az, 1.0, 0.0))
+        inv_B = m / (F0 if self._thrust_floor < F0 else self._thrust_floor)
+        u_xi1 = -inv_B * self._x.law(self._x.eps, evx, reference.ax, 1.0, 0.0)
+        u_xi2 = -inv_B * self._y.law(self._y.eps, evy, reference.ay, 1.0, 0.0)
+        self._bx.reset(u_b0=0.0, k_b0=1.0)  # start on the ellipse (findings sec 4)
+        self._by.reset(u_b0=0.0, k_b0=1.0)
+        if self._bounded:
+            theta_r = self._bx.u_b / self._K_x
+            phi_r = -self._by.u_b / self._K_y
+            if self._ref_rate:
+                theta_r_dot = self._bx.rate(u_xi1) / self._K_x
+                phi_r_dot = -self._by.rate(u_xi2) / self._K_y
+            else:
+                theta_r_dot = phi_r_dot = 0.0
+        else:
+            theta_r = u_xi1 / self._K_x
+            phi_r = -u_xi2 / self._K_y
+            if self._clip:
+                theta_r = min(self._theta_max, max(-self._theta_max, theta_r))
+                phi_r = min(self._phi_max, max(-self._phi_max, phi_r))
+            theta_r_dot = phi_r_dot = 0.0
+        self._phi.reset(phi_r - state.phi, phi_r_dot - state.phi_dot)
+        self._theta.reset(theta_r - state.theta, theta_r_dot - state.theta_dot)
+        e_psi = math.remainder(reference.psi - state.psi, _TWO_PI)
+        self._psi.reset(e_psi, reference.psi_dot - state.psi_dot)
+
+    # ----------------------------------------------------------------- update
+    def update(self, t: float, state: State, reference: Reference) -> Command:
+        """One control step (every dt_s); returns the wrench and the recorded signals."""
+        m = self._m
+        zl = self._z
+        xl = self._x
+        yl = self._y
+        bx = self._bx
+        by = self._by
+
+        # 1. Altitude, eq (40): B_xi3 = 1/m, g_hat_3 = g.
+        evz = reference.vz - state.vz
+        F = zl.update(reference.z - state.z, evz, reference.az, 1.0, m, self._g)
+
+        # 2. Horizontal, eq (35): B = F/m with this step's F (floored), g_hat = 0.
+        inv_B = m / (F if self._thrust_floor < F else self._thrust_floor)
+        if self._bounded:
+            k_b1 = bx.k_b
+            k_b2 = by.k_b
+        else:
+            k_b1 = k_b2 = 1.0
+        u_xi1 = xl.update(
+            reference.x - state.x, reference.vx - state.vx, reference.ax, k_b1, inv_B, 0.0
+        )
+        u_xi2 = yl.update(
+            reference.y - state.y, reference.vy - state.vy, reference.ay, k_b2, inv_B, 0.0
+        )
+
+        # 3.-4. Position output -> attitude references.
+        if self._bounded:
+            bx.advance(u_xi1, self._dt)  # eqs (38)-(39)
+            by.advance(u_xi2, self._dt)
+            u_b1 = bx.u_b
+            u_b2 = by.u_b
+            k_b1 = bx.k_b
+            k_b2 = by.k_b
+            theta_r = u_b1 / self._K_x  # eq (36)
+            phi_r = -u_b2 / self._K_y  # eq (37)
+            if self._ref_rate:
+                theta_r_dot = bx.u_b_dot / self._K_x  # closed form from eq (38)
+                phi_r_dot = -by.u_b_dot / self._K_y
+            else:
+                theta_r_dot = phi_r_dot = 0.0
+        else:
+            u_b1 = u_xi1
+            u_b2 = u_xi2
+            theta_r = u_xi1 / self._K_x
+            phi_r = -u_xi2 / self._K_y
+            if self._clip:
+                tm = self._theta_max
+                pm = self._phi_max
+                theta_r = tm if theta_r > tm else (-tm if theta_r < -tm else theta_r)
+                phi_r = pm if phi_r > pm else (-pm if phi_r < -pm else phi_r)
+            theta_r_dot = phi_r_dot = 0.0
+
+        # 5. Attitude, eq (30); second derivatives of phi_r, theta_r are 0 (module docstring).
+        pl = self._phi
+        tl = self._theta
+        ql = self._psi
+        tau_phi = pl.update(phi_r - state.phi, phi_r_dot - state.phi_dot, 0.0)
+        tau_theta = tl.update(theta_r - state.theta, theta_r_dot - state.theta_dot, 0.0)
+        psi_r = reference.psi
+        e_psi = math.remainder(psi_r - state.psi, _TWO_PI)
+        tau_psi = ql.update(e_psi, reference.psi_dot - state.psi_dot, reference.psi_ddot)
+
+        return Command(
+            F,
+            tau_phi,
+            tau_theta,
+            tau_psi,
+            phi_r,
+            theta_r,
+            psi_r,
+            u_xi1,
+            u_xi2,
+            u_b1,
+            u_b2,
+            k_b1,
+            k_b2,
+            pl.eps,
+            tl.eps,
+            ql.eps,
+            xl.eps,
+            yl.eps,
+            zl.eps,
+            pl.d_hat,
+            tl.d_hat,
+            ql.d_hat,
+            xl.d_hat,
+            yl.d_hat,
+            zl.d_hat,
+        )

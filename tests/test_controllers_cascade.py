@@ -1,0 +1,256 @@
+"""The public API, the Command record, the three position outputs and the traditional spike."""
+
+from __future__ import annotations
+
+import ast
+import dataclasses
+import math
+from pathlib import Path
+
+import pytest
+
+import controllers
+from controllers import (
+    CONTROLLER_NAMES,
+    PRESETS,
+    Bounds,
+    Command,
+    Gains,
+    NominalModel,
+    Reference,
+    State,
+    gains_with,
+    make_controller,
+)
+from controllers.cascade import CascadeUDE
+from tests.paper_model import simulate
+
+B12 = Bounds(math.radians(12.0), math.radians(12.0))
+NOM = NominalModel()
+HOVER = State(0.0, 0.0, -0.8, *([0.0] * 12))
+
+
+# ------------------------------------------------------------------------------ gains
+def test_table1_is_exactly_as_printed() -> None:
+    g = PRESETS["table1"]
+    for i in (1, 2, 3):
+        assert getattr(g, f"lambda_eta{i}") == 0.01
+        assert getattr(g, f"lambda_xi{i}") == 0.01
+        assert getattr(g, f"k_eta{i}") == 0.22
+        assert getattr(g, f"k_xi{i}") == 0.02
+    assert (g.T_eta1, g.T_eta2, g.T_eta3) == (0.01, 0.01, 0.02)
+    assert (g.T_xi1, g.T_xi2, g.T_xi3) == (0.01, 0.01, 0.02)
+    assert (g.c1_xi1, g.c1_xi2, g.c2_xi1, g.c2_xi2) == (100.0, 100.0, 50.0, 50.0)
+    assert (g.K_x, g.K_y, g.k_b_floor) == (1.0, 1.0, 0.0)
+    assert {"table1", "calibrated"} <= set(PRESETS)
+
+
+def test_per_sample_hypothesis_is_table1_scaled_by_the_200_hz_period() -> None:
+    t1, ps, ts = PRESETS["table1"], PRESETS["per_sample"], 0.005
+    for f in dataclasses.fields(Gains):
+        a, b = getattr(t1, f.name), getattr(ps, f.name)
+        if f.name.startswith(("lambda_", "k_eta", "k_xi")):
+            assert b == pytest.approx(a / ts)
+        elif f.name.startswith("T_"):
+            assert b == pytest.approx(ts / a)
+        else:
+            assert b == a
+
+
+def test_gains_fields_are_flat_floats() -> None:
+    names = [f.name for f in dataclasses.fields(Gains)]
+    assert names[-1] == "k_b_floor"
+    assert len(names) == 25
+    for preset in PRESETS.values():
+        for n in names:
+            assert isinstance(getattr(preset, n), float)
+
+
+def test_gains_with_overrides_and_errors() -> None:
+    g = gains_with("calibrated", {"T_xi1": 0.5, "k_b_floor": 0.01})
+    assert g.T_xi1 == 0.5 and g.k_b_floor == 0.01
+    assert g.T_xi2 == PRESETS["calibrated"].T_xi2
+    with pytest.raises(KeyError, match=r"calibratd.*did you mean 'calibrated'"):
+        gains_with("calibratd", {})
+    with pytest.raises(KeyError, match="T_xi4"):
+        gains_with("table1", {"T_xi4": 1.0})
+    with pytest.raises(ValueError, match="T_xi1 must be > 0, got -1"):
+        gains_with("table1", {"T_xi1": -1})
+    with pytest.raises(ValueError, match="k_b_floor must be in"):
+        gains_with("table1", {"k_b_floor": 1.0})
+    with pytest.raises(ValueError, match="lambda_eta1 must be finite"):
+        gains_with("table1", {"lambda_eta1": math.inf})
+
+
+# ------------------------------------------------------------------------ make_controller
+def test_make_controller_names_and_errors() -> None:
+    assert CONTROLLER_NAMES == ("bounded_ude", "ude", "saturated_ude")
+    for name in CONTROLLER_NAMES:
+        c = make_controller(name, gains=PRESETS["table1"], bounds=B12, nominal=NOM, dt_s=1e-3)
+        assert c.name == name
+    with pytest.raises(KeyError, match="did you mean 'bounded_ude'"):
+        make_controller("bounded-ude", gains=PRESETS["table1"], bounds=B12, nominal=NOM, dt_s=1e-3)
+    with pytest.raises(ValueError, match="dt_s"):
+        make_controller("ude", gains=PRESETS["table1"], bounds=B12, nominal=NOM, dt_s=0.0)
+    with pytest.raises(ValueError, match=r"nominal\.m_kg"):
+        make_controller("ude", gains=PRESETS["table1"], bounds=B12, nominal=NominalModel(m_kg=0.0),
+                        dt_s=1e-3)  # fmt: skip
+
+
+def test_controllers_package_is_pure_python() -> None:
+    """No mujoco, no mambo_sim, and no numpy anywhere in controllers/ (per-step cost)."""
+    allowed = {
+        "__future__",
+        "math",
+        "dataclasses",
+        "typing",
+        "collections",
+        "difflib",
+        "controllers",
+    }
+    for path in Path(controllers.__file__).parent.glob("*.py"):
+        tree = ast.parse(path.read_text())
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Import):
+                mods = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                mods = [node.module or ""]
+            else:
+                continue
+            for mod in mods:
+                assert mod.split(".")[0] in allowed, f"{path.name} imports {mod}"
+
+
+# ---------------------------------------------------------------------- Command record
+@pytest.mark.parametrize("name", CONTROLLER_NAMES)
+def test_command_fields_hold_what_they_say(name: str) -> None:
+    """Fields checked by name against values recomputed here from the equations."""
+    g = PRESETS["calibrated"]
+    c = make_controller(name, gains=g, bounds=B12, nominal=NOM, dt_s=1e-3)
+    s = State(
+        0.05, -0.03, -0.78, 0.1, -0.05, 0.02, 0.01, -0.02, 0.1, 0.2, -0.1, 0.05, 0.0, 0.0, 0.0
+    )
+    r = Reference(0.0, 0.0, -0.8, psi=0.2, psi_dot=0.1)
+    c.reset(0.0, s, r)
+    cmd = c.update(0.0, s, r)
+    assert isinstance(cmd, Command)
+    assert cmd.eps_x == pytest.approx(g.lambda_xi1 * (r.x - s.x) + (r.vx - s.vx))  # eq (33)
+    assert cmd.eps_y == pytest.approx(g.lambda_xi2 * (r.y - s.y) + (r.vy - s.vy))
+    assert cmd.eps_z == pytest.approx(g.lambda_xi3 * (r.z - s.z) + (r.vz - s.vz))
+    assert cmd.eps_psi == pytest.approx(g.lambda_eta3 * (r.psi - s.psi) + (r.psi_dot - s.psi_dot))
+    assert cmd.psi_r == r.psi
+    # First update at the reset state: u_d = (1/T)(eps - eps0 + k eps dt) = k eps dt / T.
+    u_d_z = g.k_xi3 * cmd.eps_z * 1e-3 / g.T_xi3
+    assert cmd.d_hat_z == pytest.approx(-u_d_z)
+    thrust = NOM.m_kg * (NOM.g_mps2 - (g.k_xi3 * cmd.eps_z + g.lambda_xi3 * (r.vz - s.vz) + u_d_z))
+    assert pytest.approx(thrust) == cmd.F  # eq (40)
+    if name == "bounded_ude":
+        assert abs(cmd.theta_r) < B12.theta_max_rad and abs(cmd.phi_r) < B12.phi_max_rad
+        assert cmd.theta_r == pytest.approx(cmd.u_b1 / g.K_x)  # eq (36)
+        assert cmd.phi_r == pytest.approx(-cmd.u_b2 / g.K_y)  # eq (37)
+        assert 0.0 < cmd.k_b1 <= 1.0 and 0.0 < cmd.k_b2 <= 1.0
+    else:
+        assert (cmd.u_b1, cmd.u_b2, cmd.k_b1, cmd.k_b2) == (cmd.u_xi1, cmd.u_xi2, 1.0, 1.0)
+        theta_r = cmd.u_xi1 / g.K_x
+        phi_r = -cmd.u_xi2 / g.K_y
+        if name == "saturated_ude":
+            theta_r = max(-B12.theta_max_rad, min(B12.theta_max_rad, theta_r))
+            phi_r = max(-B12.phi_max_rad, min(B12.phi_max_rad, phi_r))
+        assert cmd.theta_r == pytest.approx(theta_r) and cmd.phi_r == pytest.approx(phi_r)
+        # zero reference rate for the traditional designs (module docstring)
+        assert cmd.eps_phi == pytest.approx(g.lambda_eta1 * (cmd.phi_r - s.phi) - s.phi_dot)
+        assert cmd.eps_theta == pytest.approx(g.lambda_eta2 * (cmd.theta_r - s.theta) - s.theta_dot)
+
+
+def test_reset_restarts_deterministically() -> None:
+    c = make_controller(
+        "bounded_ude", gains=PRESETS["calibrated"], bounds=B12, nominal=NOM, dt_s=1e-3
+    )
+    a = simulate(c, t_end=1.5, reference=lambda t: Reference(0.3 if t > 0.2 else 0.0, 0.0, -0.8))
+    b = simulate(c, t_end=1.5, reference=lambda t: Reference(0.3 if t > 0.2 else 0.0, 0.0, -0.8))
+    for key in ("x", "theta_r", "k_b1", "d_hat_x", "tau_theta"):
+        assert (a[key] == b[key]).all()
+
+
+# ------------------------------------------------------------------ the traditional spike
+@pytest.mark.parametrize("preset", ["calibrated", "table1"])
+@pytest.mark.parametrize("axis", ["x", "y"])
+@pytest.mark.parametrize("K", [1.0, 2.0])
+def test_traditional_spike_matches_findings_estimate(preset: str, axis: str, K: float) -> None:
+    """A 1 m waypoint step from hover.  On the first sample e jumps by 1 m, e_dot = 0, so
+    eps = lambda, and u_d = (1/T)(lambda + k lambda dt) (eq 29, right rectangle), giving
+    exactly |u_xi| = (m/F) lambda (k + (1 + k dt)/T) (eq 35).  Findings sec 3 estimate:
+    (m/F)(k + 1/T) lambda * step; the two must agree within 10%."""
+    g = gains_with(preset, {"K_x": K, "K_y": K})
+    dt, t_s, step = 1e-3, 0.3, 1.0
+    lam, k, T = (
+        (g.lambda_xi1, g.k_xi1, g.T_xi1) if axis == "x" else (g.lambda_xi2, g.k_xi2, g.T_xi2)
+    )
+
+    def ref(t: float) -> Reference:
+        if t < t_s:
+            return Reference(0.0, 0.0, -0.8)
+        return Reference(step, 0.0, -0.8) if axis == "x" else Reference(0.0, step, -0.8)
+
+    c = make_controller("ude", gains=g, bounds=B12, nominal=NOM, dt_s=dt)
+    o = simulate(c, t_end=t_s + 0.01, dt=dt, reference=ref)
+    i = round(t_s / dt)
+    assert o["t"][i] == pytest.approx(t_s)
+    before = o["theta_r" if axis == "x" else "phi_r"][i - 1]
+    assert before == 0.0  # hovering on the previous waypoint: no horizontal error at all
+    m_over_F = NOM.m_kg / o["F"][i]
+    exact = m_over_F * lam * step * (k + (1.0 + k * dt) / T) / K
+    estimate = m_over_F * (k + 1.0 / T) * lam * step / K
+    # eq (36): u_x ~ sin(theta), a positive x error pitches nose down; eq (37) for y.
+    spike = -o["theta_r"][i] if axis == "x" else o["phi_r"][i]
+    assert spike == pytest.approx(exact, rel=1e-9)
+    assert spike == pytest.approx(estimate, rel=0.10)
+    if preset == "calibrated" and K == 1.0:
+        assert spike > 2.0 * B12.theta_max_rad  # about 29 deg: the Fig. 5 violation
+
+
+def test_saturated_and_bounded_on_the_same_step() -> None:
+    g = PRESETS["calibrated"]
+
+    def ref(t: float) -> Reference:
+        return Reference(1.0 if t >= 0.3 else 0.0, 0.0, -0.8)
+
+    i = 300
+    sat = simulate(make_controller("saturated_ude", gains=g, bounds=B12, nominal=NOM, dt_s=1e-3),
+                   t_end=0.31, reference=ref)  # fmt: skip
+    assert sat["theta_r"][i] == -B12.theta_max_rad
+    assert sat["u_xi1"][i] < -2.0 * B12.theta_max_rad  # the unclipped output is recorded
+    bnd = simulate(make_controller("bounded_ude", gains=g, bounds=B12, nominal=NOM, dt_s=1e-3),
+                   t_end=0.5, reference=ref)  # fmt: skip
+    assert (abs(bnd["theta_r"]) < B12.theta_max_rad).all()
+    assert bnd["theta_r"][i] < 0.0 and bnd["k_b1"][i] < 1.0
+    assert bnd["theta_r"][i + 20] < -0.9 * B12.theta_max_rad  # pinned at the bound quickly
+
+
+def test_attitude_ref_rate_option() -> None:
+    """bounded: d(theta_r)/dt = u_b_dot / K_x (closed form, eq 38) enters eps_theta by default."""
+    g = PRESETS["calibrated"]
+    kw = {
+        "name": "b",
+        "position": "bounded",
+        "gains": g,
+        "bounds": B12,
+        "nominal": NOM,
+        "dt_s": 1e-3,
+    }
+    on = CascadeUDE(**kw)
+    off = CascadeUDE(**kw, attitude_ref_rate=False)
+    r = Reference(0.2, 0.0, -0.8)
+    for c in (on, off):
+        c.reset(0.0, HOVER, Reference(0.0, 0.0, -0.8))
+    a, b = on.update(0.0, HOVER, r), off.update(0.0, HOVER, r)
+    assert a.theta_r == b.theta_r
+    assert b.eps_theta == pytest.approx(g.lambda_eta2 * b.theta_r)
+    assert a.eps_theta != pytest.approx(b.eps_theta)
+    via_factory = make_controller(
+        "bounded_ude", gains=g, bounds=B12, nominal=NOM, dt_s=1e-3, attitude_ref_rate=False
+    )
+    via_factory.reset(0.0, HOVER, Reference(0.0, 0.0, -0.8))
+    assert via_factory.update(0.0, HOVER, r) == b
+    with pytest.raises(ValueError, match="position"):
+        CascadeUDE(**{**kw, "position": "clipped"})
