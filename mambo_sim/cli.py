@@ -325,9 +325,12 @@ def format_comparison(results) -> str:
 
 
 def cmd_schema(args) -> int:
-    from mambo_sim.scenario import scenario_schema
+    from mambo_sim.scenario import scenario_field_table, scenario_schema
 
-    print(json.dumps(scenario_schema(), indent=2))
+    if args.markdown:
+        print(scenario_field_table())
+    else:
+        print(json.dumps(scenario_schema(), indent=2))
     return EXIT_OK
 
 
@@ -424,6 +427,8 @@ def build_parser() -> argparse.ArgumentParser:
         "schema", help="print the JSON Schema of scenario files", formatter_class=fmt,
         epilog="example:\n  mambo-sim schema > scenario.schema.json",
     )  # fmt: skip
+    s.add_argument("--markdown", action="store_true",
+                   help="print the field reference table of docs/scenarios.md instead")
     s.set_defaults(func=cmd_schema)
 
     i = sub.add_parser(

@@ -66,7 +66,8 @@ def _describe(tp: Any) -> str:
     if origin is tuple:
         args = get_args(tp)
         if len(args) == 2 and args[1] is Ellipsis:
-            return f"a list of {_describe(args[0])}s"
+            one = _describe(args[0]).removeprefix("an ").removeprefix("a ")
+            return f"a list of {one}s"
         return f"a list of {len(args)} numbers"
     if origin is dict:
         return "a mapping"
@@ -300,3 +301,42 @@ def to_data(obj: Any) -> Any:
 
 
 Validator = Callable[[Any], None]
+
+
+def markdown_fields(cls: type) -> str:
+    """A Markdown table of every field of a dataclass tree: path, type, default, meaning."""
+    rows = ["| field | type | default | meaning |", "| --- | --- | --- | --- |"]
+
+    def nested(tp: Any) -> type | None:
+        origin = get_origin(tp)
+        if dataclasses.is_dataclass(tp):
+            return tp
+        if origin in (Union, types.UnionType) or origin is tuple:
+            for a in get_args(tp):
+                if dataclasses.is_dataclass(a):
+                    return a
+        return None
+
+    def walk(c: type, prefix: str) -> None:
+        hints = _hints(c)
+        for f in dataclasses.fields(c):
+            tp = hints[f.name]
+            path = f"{prefix}{f.name}"
+            if f.default is not dataclasses.MISSING:
+                default = f"`{_plain(f.default)!r}`".replace("None", "null")
+            elif f.default_factory is not dataclasses.MISSING:
+                default = "(section)" if nested(tp) else "`{}`"
+            else:
+                default = "**required**"
+            meta = f.metadata
+            unit = f" [{meta['unit']}]" if meta.get("unit") else ""
+            doc = (meta.get("doc") or "").replace("|", "\\|")
+            kind = _describe(tp).replace("|", "\\|")
+            rows.append(f"| `{path}` | {kind} | {default} | {doc}{unit} |")
+            sub = nested(tp)
+            if sub is not None:
+                sep = "[]." if get_origin(tp) is tuple else "."
+                walk(sub, f"{path}{sep}")
+
+    walk(cls, "")
+    return "\n".join(rows)

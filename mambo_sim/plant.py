@@ -2,11 +2,20 @@
 
 The controller's mixer is built from the unmodified model (the flight software knows the
 nominal vehicle); the plant is compiled from an edited MjSpec, so that every change is a
-change of the physics, not of what the controller believes.
+change of the physics, not of what the controller believes.  docs/plant.md explains each
+change and how it is modelled.
+
+Mismatches of the rotor constants are modelled at the actuator.  The actuator's control
+stays the thrust the flight software commands, f_cmd = h_F,nom w^2 (the ESC turns it into a
+rotor speed w with the nominal h_F); the plant's rotor then makes f = h_F,plant w^2 =
+(h_F,plant / h_F,nom) f_cmd (the actuator gain) and the reaction torque
+h_M,plant w^2 = (h_M,plant / h_F,plant) f (the gear).  ``ctrlrange`` keeps the rotor speed
+limits in commanded units, so the limits stay w_min .. w_max of the model.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import mujoco
@@ -30,6 +39,10 @@ INTEGRATORS = {
     "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
     "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
 }
+ROTOR_SITES = ("thrust1", "thrust2", "thrust3", "thrust4")
+PROPELLER_GEOMS = ("prop1", "prop2", "prop3", "prop4")
+ARM_GEOMS = ("arm_x", "arm_y")
+FLOOR_GEOM = "floor"
 
 
 @dataclass
@@ -39,16 +52,26 @@ class Plant:
     model: mujoco.MjModel
     data: mujoco.MjData
     mixer: Mixer
-    constants: RotorConstants  # of the plant
+    constants: RotorConstants  # of the plant (h_F, h_M, arm length as edited)
     body: int  # body id of the vehicle
     mass_kg: float  # plant mass (with payload)
     gravity_mps2: float  # plant gravity magnitude
     inertia_kgm2: tuple[float, float, float]  # plant principal inertia (FLU = FRD diagonal)
+    nominal_constants: RotorConstants | None = None  # of the unedited model (the mixer's)
+    thrust_gain: float = 1.0  # thrust made per thrust commanded (h_F,plant / h_F,nominal)
+    rotor_radius_m: float = 0.033  # radius of the propeller geoms
+    rotor_pos_body: tuple[tuple[float, float, float], ...] = ()  # FLU, from the centre of mass
+    floor_height_m: float = 0.0  # world z of the floor plane
 
     @property
     def hover_thrust_N(self) -> float:
         """Per-rotor thrust that balances the plant's weight."""
         return self.mass_kg * self.gravity_mps2 / 4.0
+
+    @property
+    def hover_ctrl_N(self) -> float:
+        """Per-rotor *commanded* thrust that balances the plant's weight (h_F mismatch)."""
+        return self.hover_thrust_N / self.thrust_gain
 
 
 def build_plant(scenario) -> Plant:
@@ -66,7 +89,8 @@ def build_plant(scenario) -> Plant:
     if p.mass_kg is not None:
         body.mass = p.mass_kg
     body.mass = body.mass + p.payload_kg  # a point mass at the CoM adds no inertia
-    body.inertia = [v * p.inertia_scale for v in body.inertia]
+    inertia = list(p.inertia_kgm2) if p.inertia_kgm2 is not None else list(body.inertia)
+    body.inertia = [v * p.inertia_scale for v in inertia]
     if p.motor_tau_s is not None:
         # filterexact is exact for the implicit integrators; with RK4/Euler use filter
         # (platform-facts.md: error 5e-9 at 1 ms).
@@ -76,11 +100,20 @@ def build_plant(scenario) -> Plant:
             act = spec.actuator(name)
             act.dyntype = dyn
             act.dynprm[0] = p.motor_tau_s
+    thrust_gain = float(p.h_F_scale)
+    torque_scale = float(p.h_M_scale)
+    if thrust_gain != 1.0 or torque_scale != 1.0:
+        _scale_rotor_constants(spec, thrust_gain, torque_scale)
+    arm = p.arm_length_m
+    if arm is not None:
+        _set_arm_length(spec, arm)
     model = compile_spec(spec)
     data = mujoco.MjData(model)
     bid = body_id(model)
     g = float(-model.opt.gravity[2])
-    inertia = tuple(float(v) for v in model.body_inertia[bid])
+    inertia_t = tuple(float(v) for v in model.body_inertia[bid])
+    com = model.body_ipos[bid]
+    rotor_pos = tuple(tuple(float(v) for v in (model.site(s).pos - com)) for s in ROTOR_SITES)
     return Plant(
         model=model,
         data=data,
@@ -89,5 +122,59 @@ def build_plant(scenario) -> Plant:
         body=bid,
         mass_kg=float(model.body_mass[bid]),
         gravity_mps2=g,
-        inertia_kgm2=inertia,  # type: ignore[arg-type]
+        inertia_kgm2=inertia_t,  # type: ignore[arg-type]
+        nominal_constants=rotor_constants(nominal),
+        thrust_gain=thrust_gain,
+        rotor_radius_m=float(model.geom(PROPELLER_GEOMS[0]).size[0]),
+        rotor_pos_body=rotor_pos,  # type: ignore[arg-type]
+        floor_height_m=_floor_height(model),
     )
+
+
+def _scale_rotor_constants(spec: mujoco.MjSpec, thrust_gain: float, torque_scale: float) -> None:
+    """h_F and h_M of the plant differ from the model's by these factors (module docstring)."""
+    for name in ROTOR_ACTUATORS:
+        act = spec.actuator(name)
+        if act.gainprm[0] != 1.0:
+            raise ModelError(f"actuator {name!r}: expected gainprm 1 (thrust in N)")
+        act.gainprm[0] = thrust_gain
+        gear = list(act.gear)
+        gear[5] *= torque_scale / thrust_gain  # torque = gain * gear5 * f_cmd = s_M h_M/h_F f_cmd
+        act.gear = gear
+    for name, factor in (("h_F", thrust_gain), ("h_M", torque_scale)):
+        num = spec.numeric(name)
+        if num is None:
+            raise ModelError(f"model has no <numeric name={name!r}> in <custom>")
+        num.data = [float(num.data[0]) * factor]
+
+
+def _set_arm_length(spec: mujoco.MjSpec, arm_m: float) -> None:
+    """Move the rotor sites (and their propellers) radially to ``arm_m`` from the body z axis."""
+    for sname, gname in zip(ROTOR_SITES, PROPELLER_GEOMS, strict=True):
+        site = spec.site(sname)
+        if site is None:
+            raise ModelError(f"model has no site named {sname!r}")
+        x, y, z = (float(v) for v in site.pos)
+        r = math.hypot(x, y)
+        if r == 0.0:
+            raise ModelError(f"site {sname!r} lies on the body z axis: no arm to scale")
+        pos = [x * arm_m / r, y * arm_m / r, z]
+        site.pos = pos
+        geom = spec.geom(gname)
+        if geom is not None:
+            geom.pos = pos
+    for gname in ARM_GEOMS:  # visual only
+        geom = spec.geom(gname)
+        if geom is not None:
+            size = list(geom.size)
+            i = 0 if gname.endswith("x") else 1
+            size[i] = arm_m
+            geom.size = size
+    num = spec.numeric("arm_length")
+    if num is not None:
+        num.data = [arm_m]
+
+
+def _floor_height(model: mujoco.MjModel) -> float:
+    gid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, FLOOR_GEOM)
+    return float(model.geom_pos[gid][2]) if gid >= 0 else 0.0

@@ -19,9 +19,17 @@ import yaml
 from controllers import CONTROLLER_NAMES, PRESETS
 from controllers.base import NominalModel
 from controllers.gains import Gains
-from mambo_sim.config import ConfigError, did_you_mean, from_data, json_schema, spec
+from mambo_sim.config import (
+    ConfigError,
+    did_you_mean,
+    from_data,
+    json_schema,
+    markdown_fields,
+    spec,
+)
 from mambo_sim.errors import ScenarioError
 from mambo_sim.metrics import EXPECTABLE_METRICS, RELATIONS
+from mambo_sim.sensors import check_scenario as check_sensors
 
 Vec3 = tuple[float, float, float]
 _NOMINAL = NominalModel()
@@ -404,6 +412,7 @@ def _validate(s: Scenario) -> None:
                 f"disturbances.{i}.frame",
                 "expected 'world' (accel_xi and accel_eta are the paper's own d terms)",
             )
+    check_sensors(s)
     for ctrl, conds in s.expect.items():
         if ctrl not in CONTROLLER_NAMES:
             raise ConfigError(
@@ -584,3 +593,8 @@ def scenario_schema() -> dict[str, Any]:
         "additionalProperties": {"$ref": "#/$defs/Condition"},
     }
     return schema
+
+
+def scenario_field_table() -> str:
+    """The Markdown field reference of docs/scenarios.md (``mambo-sim schema --markdown``)."""
+    return markdown_fields(Scenario)

@@ -113,15 +113,7 @@ def simulate(
     dist = disturbance_series(scenario, t, plant_mass_kg=plant.mass_kg)
     effects = plant_effects(plant, scenario.plant)
     sensors = build_sensors(scenario, n, dt)
-    cfg = scenario.controller
-    ctrl = make_controller(
-        name,
-        gains=cfg.gains_values(),
-        bounds=Bounds(math.radians(cfg.bounds.roll_deg), math.radians(cfg.bounds.pitch_deg)),
-        nominal=cfg.nominal.model(),
-        dt_s=dt * decim,
-        attitude_ref_rate=cfg.reference_rate == "closed_form",
-    )
+    ctrl = _make_controller(scenario, name, dt * decim)
     state0 = _initial_state(scenario)
     qpos0, qvel0 = mujoco_from_state(state0)
     d.qpos[:] = qpos0
@@ -173,6 +165,19 @@ def simulate(
         camera = record_camera(plant, scenario.camera, trace.t, trace.qpos, rates_flu, dt)
     return Result(scenario=scenario, controller=name, trace=trace, summary=summary,
                   camera=camera)  # fmt: skip
+
+
+def _make_controller(scenario, name: str, dt_s: float):
+    """The scenario's controller (gains, bounds, nominal model), stepped every ``dt_s``."""
+    cfg = scenario.controller
+    return make_controller(
+        name,
+        gains=cfg.gains_values(),
+        bounds=Bounds(math.radians(cfg.bounds.roll_deg), math.radians(cfg.bounds.pitch_deg)),
+        nominal=cfg.nominal.model(),
+        dt_s=dt_s,
+        attitude_ref_rate=cfg.reference_rate == "closed_form",
+    )
 
 
 def _raise_terminated(signum, frame):

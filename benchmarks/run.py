@@ -1,0 +1,617 @@
+"""The mambo-sim benchmark: what a step, a run, a recording and a campaign cost.
+
+    python benchmarks/run.py [--json FILE] [--quick] [--sweep] [--update-docs]
+
+Everything is measured in this one process (D and the sweeps in child processes) on the same
+model, integrator and time step (the three-waypoint scenario: RK4, 1 ms, 25 s):
+
+  A  bare physics: a Python loop of mj_step with constant (hover) ctrl
+  B  simulate(): the three-waypoint run with the bounded controller, no recording
+  C  the same plus recording.write_recording to a temporary file
+  D  the whole `mambo-sim run` process, start to exit (--no-record, and with a recording)
+  +  the controller update alone on recorded states, and a breakdown of a loop step
+  +  mujoco.batch.Batch raw physics with a trivial vectorised controller
+  +  (--sweep) `mambo-sim sweep` campaigns of 16/64/256 variants on 1 and 2 workers
+
+Each figure is the best of ``--repeat`` runs (other work on a 2-core machine only ever makes
+a run slower).  ``--quick`` uses a 2 s flight and tiny sizes: it checks that the benchmark
+works, its figures mean little.  ``--update-docs`` rewrites the generated block of
+docs/performance.md.  Not a test: nothing here fails on a slow machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import io
+import json
+import math
+import os
+import platform
+import pstats
+import resource
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+if str(ROOT) not in sys.path:  # `python benchmarks/run.py` from a checkout
+    sys.path.insert(0, str(ROOT))
+
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+
+from controllers import make_controller  # noqa: E402
+from controllers.base import Bounds, Command, Reference, State  # noqa: E402
+from mambo_sim import recording  # noqa: E402
+from mambo_sim.frames import mujoco_from_state, state_from_mujoco  # noqa: E402
+from mambo_sim.plant import INTEGRATORS, build_plant  # noqa: E402
+from mambo_sim.scenario import load_scenario  # noqa: E402
+from mambo_sim.sim import simulate  # noqa: E402
+
+SCENARIO_FILE = ROOT / "scenarios" / "three_waypoint.yaml"
+DOCS = ROOT / "docs" / "performance.md"
+BEGIN, END = "<!-- BEGIN benchmarks/run.py -->", "<!-- END benchmarks/run.py -->"
+
+#: The three-waypoint flight, for a checkout without scenarios/three_waypoint.yaml.
+INLINE_SCENARIO = """\
+name: three_waypoint
+duration_s: 25
+frame: paper
+physics: {timestep_s: 0.001, integrator: RK4}
+initial: {position_m: [0, 0, -0.8]}
+reference:
+  waypoints:
+    - {t_s: 1, position_m: [-0.1, -0.1, -0.8]}
+    - {t_s: 7, position_m: [-0.1, 0.9, -0.8]}
+    - {t_s: 16, position_m: [-1.1, 0.9, -0.8]}
+controller: {type: bounded_ude, gains: {preset: calibrated}}
+"""
+
+#: --quick: the same vehicle and controller, 2 s, one waypoint.
+QUICK_SCENARIO = """\
+name: three_waypoint_quick
+duration_s: 2
+frame: paper
+physics: {timestep_s: 0.001, integrator: RK4}
+initial: {position_m: [0, 0, -0.8]}
+reference:
+  waypoints:
+    - {t_s: 1, position_m: [-0.1, -0.1, -0.8]}
+controller: {type: bounded_ude, gains: {preset: calibrated}}
+"""
+
+TARGETS = {
+    "B >= 50% of A": ("run_over_bare", ">=", 0.5),
+    "C within 10% of B": ("recorded_over_run", ">=", 0.9),
+    "D under 2 s (--no-record)": ("cli_wall_s", "<", 2.0),
+    "D under 2 s (with recording)": ("cli_recorded_wall_s", "<", 2.0),
+    "1000 variants under 5 min (wall, as measured)": ("sweep_1000_s", "<", 300.0),
+    "1000 variants under 5 min (idle machine, from CPU time)": (
+        "sweep_1000_cpu_projection_s",
+        "<",
+        300.0,
+    ),
+}
+
+
+class Timer:
+    """Wall and CPU time of one call; the benchmark keeps the smallest of each."""
+
+    def __init__(self) -> None:
+        self.wall: list[float] = []
+        self.cpu: list[float] = []
+
+    def __call__(self, fn):
+        w0, c0 = time.perf_counter(), time.process_time()
+        value = fn()
+        self.cpu.append(time.process_time() - c0)
+        self.wall.append(time.perf_counter() - w0)
+        return value
+
+    @property
+    def best_wall(self) -> float:
+        return min(self.wall)
+
+    @property
+    def best_cpu(self) -> float:
+        return min(self.cpu)
+
+
+def machine() -> dict:
+    cpu = "unknown"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        cpu = platform.processor() or "unknown"
+    return {
+        "cpu": cpu,
+        "cores": os.cpu_count(),
+        "python": platform.python_version(),
+        "mujoco": mujoco.__version__,
+        "numpy": np.__version__,
+        "platform": platform.platform(),
+        "load_average_at_start": [round(x, 2) for x in os.getloadavg()],
+    }
+
+
+# --- A, B, C -------------------------------------------------------------------------------
+
+
+def bench_abc(scenario, repeat: int, tmp: Path) -> tuple[dict, object]:
+    """A, B and C in interleaved rounds, so that other load on the machine hits all three."""
+    n = scenario.n_steps
+    plant = build_plant(scenario)
+    m, d = plant.model, plant.data
+    step = mujoco.mj_step
+
+    def bare():  # A: mj_step in a Python loop on the scenario's plant, hover thrust
+        mujoco.mj_resetData(m, d)
+        d.ctrl[:] = plant.hover_thrust_N
+        mujoco.mj_forward(m, d)
+        for _ in range(n):
+            step(m, d)
+
+    path = tmp / "bench.rrd"
+    ta, tb, tc, tw = Timer(), Timer(), Timer(), Timer()
+    loops: list[float] = []
+    result = None
+    for _ in range(repeat):
+        ta(bare)
+        result = tb(lambda: simulate(scenario))
+        loops.append(result.summary.wall_time_s)
+
+        def recorded():
+            r = simulate(scenario)
+            tw(lambda: recording.write_recording(path, [r], overwrite=True))
+
+        tc(recorded)
+    fig = {
+        "bare_steps_per_s": n / ta.best_wall,
+        "bare_cpu_steps_per_s": n / ta.best_cpu,
+        "run_wall_s": tb.best_wall,
+        "run_steps_per_s": n / tb.best_wall,
+        "run_cpu_steps_per_s": n / tb.best_cpu,
+        "run_loop_steps_per_s": n / min(loops),
+        "recorded_wall_s": tc.best_wall,
+        "recorded_steps_per_s": n / tc.best_wall,
+        "recorded_cpu_steps_per_s": n / tc.best_cpu,
+        "record_write_s": tw.best_wall,
+        "record_write_first_s": tw.wall[0],  # includes `import rerun`
+        "recording_bytes": path.stat().st_size,
+    }
+    fig["run_over_bare"] = fig["run_steps_per_s"] / fig["bare_steps_per_s"]
+    fig["recorded_over_run"] = fig["recorded_steps_per_s"] / fig["run_steps_per_s"]
+    fig["run_over_bare_cpu"] = fig["run_cpu_steps_per_s"] / fig["bare_cpu_steps_per_s"]
+    fig["recorded_over_run_cpu"] = fig["recorded_cpu_steps_per_s"] / fig["run_cpu_steps_per_s"]
+    return fig, result
+
+
+# --- controller and loop breakdown ----------------------------------------------------------
+
+
+def bench_breakdown(scenario, result, repeat: int) -> dict:
+    """Time the pieces of a loop step on the recorded run of B (us per step)."""
+    tr = result.trace
+    n = len(tr.t)
+    states = [State(*row) for row in zip(*tr.state, strict=True)]
+    refs = [Reference(*row) for row in zip(*tr.reference, strict=True)]
+    commands = [Command(*row) for row in zip(*tr.command, strict=True)]
+    cfg = scenario.controller
+    dt = scenario.physics.timestep_s * scenario.control_decimation
+    plant = build_plant(scenario)
+
+    def controller():
+        ctrl = make_controller(
+            result.controller,
+            gains=cfg.gains_values(),
+            bounds=Bounds(math.radians(cfg.bounds.roll_deg), math.radians(cfg.bounds.pitch_deg)),
+            nominal=cfg.nominal.model(),
+            dt_s=dt,
+        )
+        ctrl.reset(0.0, states[0], refs[0])
+        update, t = ctrl.update, tr.t.tolist()
+        t0 = time.perf_counter()
+        for i in range(n):
+            update(t[i], states[i], refs[i])
+        return time.perf_counter() - t0
+
+    ctrl_s = min(controller() for _ in range(repeat))
+
+    mj = [mujoco_from_state(s) for s in states]
+    mj = [(list(q), list(v)) for q, v in mj]
+
+    def convert():
+        t0 = time.perf_counter()
+        for q, v in mj:
+            state_from_mujoco(q, v)
+        return time.perf_counter() - t0
+
+    conv_s = min(convert() for _ in range(repeat))
+    mix = plant.mixer.mix
+    thrusts = [0.0] * 4
+
+    def mixer():
+        t0 = time.perf_counter()
+        for c in commands:
+            mix(c.F, c.tau_phi, c.tau_theta, c.tau_psi, thrusts)
+        return time.perf_counter() - t0
+
+    mix_s = min(mixer() for _ in range(repeat))
+    bufs = [np.zeros((n, len(State._fields))), np.zeros((n, len(Command._fields))),
+            np.zeros((n, 4)), np.zeros((n, 4)), np.zeros(n, dtype=np.int8),
+            np.zeros((n, 7))]  # fmt: skip
+    d = plant.data
+    qpos = d.qpos.tolist()
+
+    def rows():
+        b0, b1, b2, b3, b4, b5 = bufs
+        force = d.actuator_force
+        t0 = time.perf_counter()
+        for i in range(n):
+            b0[i] = states[i]
+            b1[i] = commands[i]
+            b2[i] = thrusts
+            b3[i] = force
+            b4[i] = 0
+            b5[i] = qpos
+        return time.perf_counter() - t0
+
+    rows_s = min(rows() for _ in range(repeat))
+    return {
+        "controller_us_per_step": 1e6 * ctrl_s / n,
+        "state_conversion_us_per_step": 1e6 * conv_s / n,
+        "mixer_us_per_step": 1e6 * mix_s / n,
+        "row_writes_us_per_step": 1e6 * rows_s / n,
+    }
+
+
+def profile_run(scenario, top: int = 12) -> list[dict]:
+    """cProfile of one simulate(): the functions with the most own time."""
+    prof = cProfile.Profile()
+    prof.enable()
+    simulate(scenario)
+    prof.disable()
+    st = pstats.Stats(prof, stream=io.StringIO())
+    rows = []
+    for (file, line, fn), (_cc, nc, tt, ct, _) in st.stats.items():  # type: ignore[attr-defined]
+        rows.append({"function": f"{Path(file).name}:{line}({fn})", "calls": nc,
+                     "tottime_s": tt, "cumtime_s": ct})  # fmt: skip
+    rows.sort(key=lambda r: -r["tottime_s"])
+    return rows[:top]
+
+
+# --- D ---------------------------------------------------------------------------------------
+
+
+def cli_command() -> list[str]:
+    exe = shutil.which("mambo-sim", path=str(Path(sys.executable).parent))
+    return [exe] if exe else [sys.executable, "-m", "mambo_sim.cli"]
+
+
+def _env() -> dict:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (str(ROOT), env.get("PYTHONPATH")) if p)
+    return env
+
+
+def _child(cmd: list[str], cwd: Path) -> tuple[float, float]:
+    """Wall time and CPU time (user + system) of one child process."""
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, cwd=cwd, env=_env())
+    wall = time.perf_counter() - t0
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return wall, (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
+
+
+def bench_cli(scenario_path: Path, repeat: int, tmp: Path) -> dict:
+    run = [*cli_command(), "run", str(scenario_path)]
+    cases = {
+        "cli": [*run, "--no-record"],
+        "cli_recorded": [*run, "-o", str(tmp / "cli.rrd"), "--overwrite"],
+        "python_startup": [sys.executable, "-c", "pass"],
+        "import_sim": [sys.executable, "-c", "import mambo_sim.cli, mambo_sim.sim"],
+        "import_sim_recording": [sys.executable, "-c",
+                                 "import mambo_sim.cli, mambo_sim.sim, mambo_sim.recording, "
+                                 "rerun"],
+    }  # fmt: skip
+    walls: dict[str, list[float]] = {k: [] for k in cases}
+    cpus: dict[str, list[float]] = {k: [] for k in cases}
+    for _ in range(repeat):  # interleaved, like A, B, C
+        for k, cmd in cases.items():
+            w, c = _child(cmd, tmp)
+            walls[k].append(w)
+            cpus[k].append(c)
+    out = {}
+    for k in cases:
+        out[f"{k}_wall_s" if k.startswith("cli") else f"{k}_s"] = min(walls[k])
+        out[f"{k}_cpu_s"] = min(cpus[k])
+    return out
+
+
+# --- mujoco.batch ----------------------------------------------------------------------------
+
+
+def bench_batch(scenario, sizes, threads, steps: int) -> list[dict]:
+    """Raw Batch physics of the Mambo plant, hover thrust plus an altitude PD on (nsim,) arrays."""
+    from mujoco.batch import Batch
+
+    out = []
+    plant = build_plant(scenario)
+    hover = plant.hover_thrust_N
+    for integrator in ("RK4", "implicitfast"):
+        m = plant.model  # Batch simulates copies of it
+        m.opt.integrator = INTEGRATORS[integrator]
+        for nsim in sizes:
+            for nthread in threads:
+                b = Batch(m, nsim, nthread=nthread)
+                qpos, qvel, ctrl = b.bind("qpos"), b.bind("qvel"), b.bind("ctrl")
+                qpos[:, 2] = 0.8 + 0.01 * np.linspace(-1, 1, nsim)  # every variant differs
+                b.forward()
+                t0 = time.perf_counter()
+                for _ in range(steps):
+                    f = hover * (1.0 + 2.0 * (0.8 - qpos[:, 2]) - 0.5 * qvel[:, 2])
+                    ctrl[:] = f[:, None]
+                    b.step()
+                wall = time.perf_counter() - t0
+                out.append({"integrator": integrator, "nsim": nsim, "nthread": nthread,
+                            "sim_steps_per_s": nsim * steps / wall})  # fmt: skip
+    return out
+
+
+# --- sweeps ----------------------------------------------------------------------------------
+
+
+def bench_sweeps(scenario_path: Path, sizes, workers, tmp: Path, steps_per_run: int) -> list[dict]:
+    """`mambo-sim sweep` start to exit, payload ~ uniform(0, 10 g)."""
+    out = []
+    for w in workers:
+        for n in sizes:
+            d = tmp / f"sweep-{w}-{n}"
+            t0 = time.perf_counter()
+            proc = subprocess.run(
+                [*cli_command(), "sweep", str(scenario_path), "--random",
+                 "plant.payload_kg=uniform(0,0.01)", "--n", str(n), "--workers", str(w),
+                 "-o", str(d), "--overwrite"],
+                stdout=subprocess.DEVNULL, cwd=tmp, env=_env(),
+            )  # fmt: skip
+            wall = time.perf_counter() - t0
+            if proc.returncode not in (0, 1):  # 1: an expectation failed in some run
+                raise RuntimeError(f"sweep exited with {proc.returncode}")
+            summary = json.loads((d / "summary.json").read_text())
+            out.append({
+                "variants": n, "workers": w, "wall_s": wall,
+                "run_wall_s": summary["run_wall_time_s"],
+                "fixed_s": max(wall - summary["run_wall_time_s"], 0.0),
+                "run_cpu_s_mean": summary["run_cpu_s_mean"],
+                "run_wall_s_mean": summary["run_wall_s_mean"],
+                "runs_per_s": n / wall,
+                "sim_steps_per_s": n * steps_per_run / wall,
+                "recordings": sum(1 for _ in d.glob("run-*.rrd")),
+            })  # fmt: skip
+            shutil.rmtree(d)
+    return out
+
+
+def extrapolate_1000(sweeps: list[dict]) -> dict | None:
+    """1000 variants on the most workers: measured, or scaled from the largest campaign.
+
+    ``sweep_1000_s`` scales the largest campaign's wall time (start-up included, so a little
+    pessimistic); ``cpu_projection_s`` is what an otherwise idle machine would take: the
+    campaign's fixed cost plus 1000 runs' CPU time spread over the workers.
+    """
+    if not sweeps:
+        return None
+    w = max(s["workers"] for s in sweeps)
+    big = max((s for s in sweeps if s["workers"] == w), key=lambda s: s["variants"])
+    measured = big["variants"] == 1000
+    return {
+        "workers": w,
+        "from_variants": big["variants"],
+        "measured": measured,
+        "sweep_1000_s": big["wall_s"] * 1000 / big["variants"],
+        "cpu_projection_s": big["fixed_s"] + 1000 * big["run_cpu_s_mean"] / w,
+        "run_cpu_s_mean": big["run_cpu_s_mean"],
+        "run_wall_s_mean": big["run_wall_s_mean"],
+        "fixed_s": big["fixed_s"],
+    }
+
+
+# --- report ----------------------------------------------------------------------------------
+
+
+def check_targets(fig: dict) -> dict:
+    out = {}
+    for name, (key, rel, limit) in TARGETS.items():
+        v = fig.get(key)
+        if v is None:
+            continue
+        ok = v >= limit if rel == ">=" else v < limit
+        out[name] = {"figure": key, "value": v, "limit": limit, "met": bool(ok)}
+    return out
+
+
+def markdown(fig: dict) -> str:
+    m = fig["machine"]
+    L = [
+        f"Measured {fig['date']} by `python benchmarks/run.py{' --quick' if fig['quick'] else ''}"
+        f"{' --sweep' if fig.get('sweeps') else ''}` (best of {fig['repeat']}).",
+        "",
+        f"Machine: {m['cpu']}, {m['cores']} cores; Python {m['python']}, MuJoCo {m['mujoco']}, "
+        f"numpy {m['numpy']}; load average at start {m['load_average_at_start']}.",
+        "",
+        f"Scenario `{fig['scenario']}` ({fig['scenario_source']}): {fig['steps']} steps "
+        f"({fig['steps'] / 1000:g} s at 1 ms), RK4, `{fig['controller']}`.",
+        "",
+        "| | figure | wall (best) | CPU (best) |",
+        "|---|---|---|---|",
+        f"| A | bare physics, mj_step loop | {fig['bare_steps_per_s']:,.0f} steps/s | "
+        f"{fig['bare_cpu_steps_per_s']:,.0f} steps/s |",
+        f"| B | simulate(), no recording | {fig['run_steps_per_s']:,.0f} steps/s "
+        f"({fig['run_wall_s']:.3f} s) | {fig['run_cpu_steps_per_s']:,.0f} steps/s |",
+        f"| | B's step loop alone (summary wall time) | {fig['run_loop_steps_per_s']:,.0f} "
+        "steps/s | |",
+        f"| C | simulate() + write_recording | {fig['recorded_steps_per_s']:,.0f} steps/s "
+        f"({fig['recorded_wall_s']:.3f} s) | {fig['recorded_cpu_steps_per_s']:,.0f} steps/s |",
+        f"| | C's write_recording alone ({fig['recording_bytes'] / 1e6:.1f} MB) | "
+        f"{fig['record_write_s']:.3f} s (first, with `import rerun`: "
+        f"{fig['record_write_first_s']:.3f} s) | |",
+        f"| D | `mambo-sim run --no-record`, start to exit | {fig['cli_wall_s']:.2f} s | "
+        f"{fig['cli_cpu_s']:.2f} s |",
+        f"| D | `mambo-sim run -o FILE`, start to exit | {fig['cli_recorded_wall_s']:.2f} s | "
+        f"{fig['cli_recorded_cpu_s']:.2f} s |",
+        f"| | `python -c pass` | {fig['python_startup_s']:.2f} s | "
+        f"{fig['python_startup_cpu_s']:.2f} s |",
+        f"| | `import mambo_sim.cli, mambo_sim.sim` | {fig['import_sim_s']:.2f} s | "
+        f"{fig['import_sim_cpu_s']:.2f} s |",
+        f"| | ... + `mambo_sim.recording, rerun` | {fig['import_sim_recording_s']:.2f} s | "
+        f"{fig['import_sim_recording_cpu_s']:.2f} s |",
+        f"| | B / A | {fig['run_over_bare']:.2f} | {fig['run_over_bare_cpu']:.2f} |",
+        f"| | C / B | {fig['recorded_over_run']:.2f} | {fig['recorded_over_run_cpu']:.2f} |",
+        "",
+        "One loop step, us (the loop is `mambo_sim.sim._loop`):",
+        "",
+        "| piece | us/step |",
+        "|---|---|",
+        f"| mj_step (1e6 / A) | {1e6 / fig['bare_steps_per_s']:.1f} |",
+        f"| controller update (`controller_us_per_step`) | {fig['controller_us_per_step']:.1f} |",
+        f"| state conversion (state_from_mujoco) | {fig['state_conversion_us_per_step']:.1f} |",
+        f"| mixer | {fig['mixer_us_per_step']:.1f} |",
+        f"| row writes (6 buffers) | {fig['row_writes_us_per_step']:.1f} |",
+        f"| rest of the loop (crash check, tolist, ctrl write; by difference) | "
+        f"{fig['loop_other_us_per_step']:.1f} |",
+        f"| whole loop step (1e6 / loop rate) | {1e6 / fig['run_loop_steps_per_s']:.1f} |",
+        "",
+        "Targets" + (" (--quick: a 2 s flight, not the targets' 25 s):" if fig["quick"] else ":"),
+        "",
+    ]
+    for name, t in fig["targets"].items():
+        L.append(f"- {name}: {t['value']:.3g} (limit {t['limit']:g}) "
+                 f"**{'met' if t['met'] else 'MISSED'}**")  # fmt: skip
+    L += ["", "Top of cProfile for one simulate() (own time; profiling slows it ~2x):", "",
+          "| function | calls | own s | cum s |", "|---|---|---|---|"]  # fmt: skip
+    for p in fig["profile_top"]:
+        L.append(f"| `{p['function']}` | {p['calls']} | {p['tottime_s']:.3f} | "
+                 f"{p['cumtime_s']:.3f} |")  # fmt: skip
+    L += ["", f"`mujoco.batch.Batch`, raw physics, hover thrust + a vectorised altitude PD, "
+          f"{fig['batch_steps']} steps:", "",
+          "| integrator | nsim | threads | sim-steps/s |", "|---|---|---|---|"]  # fmt: skip
+    for b in fig["batch"]:
+        L.append(f"| {b['integrator']} | {b['nsim']} | {b['nthread']} | "
+                 f"{b['sim_steps_per_s']:,.0f} |")  # fmt: skip
+    if fig.get("sweeps"):
+        L += ["", "`mambo-sim sweep` of the scenario, start to exit (payload uniform(0, 10 g)); "
+              "per run: its wall and CPU time in its worker:",
+              "", "| variants | workers | wall s | runs/s | sim-steps/s | run wall s | run CPU s |",
+              "|---|---|---|---|---|---|---|"]  # fmt: skip
+        for s in fig["sweeps"]:
+            L.append(f"| {s['variants']} | {s['workers']} | {s['wall_s']:.1f} | "
+                     f"{s['runs_per_s']:.2f} | {s['sim_steps_per_s']:,.0f} | "
+                     f"{s['run_wall_s_mean']:.3f} | {s['run_cpu_s_mean']:.3f} |")  # fmt: skip
+        e = fig.get("sweep_1000")
+        if e:
+            how = "measured" if e["measured"] else f"scaled from {e['from_variants']} variants"
+            L += ["", f"1000 variants on {e['workers']} workers: {e['sweep_1000_s']:.0f} s "
+                  f"({how}); on an otherwise idle machine (CPU time per run "
+                  f"{e['run_cpu_s_mean']:.3f} s / {e['workers']} workers + "
+                  f"{e['fixed_s']:.1f} s fixed): {e['cpu_projection_s']:.0f} s."]  # fmt: skip
+    return "\n".join(L)
+
+
+def update_docs(text: str, path: Path = DOCS) -> None:
+    block = f"{BEGIN}\n{text}\n{END}"
+    old = path.read_text(encoding="utf-8") if path.exists() else "# Performance\n"
+    if BEGIN in old and END in old:
+        head, rest = old.split(BEGIN, 1)
+        new = head + block + rest.split(END, 1)[1]
+    else:
+        new = old.rstrip("\n") + "\n\n" + block + "\n"
+    path.write_text(new, encoding="utf-8")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--json", metavar="FILE", help="write every figure as JSON")
+    ap.add_argument("--quick", action="store_true", help="2 s flight, tiny sizes: checks it runs")
+    ap.add_argument("--repeat", type=int, default=None, help="best of N (default 3; quick 1)")
+    ap.add_argument(
+        "--sweep",
+        action="store_true",
+        help="also time sweep campaigns (16/64/256 variants, 1 and 2 workers)",
+    )
+    ap.add_argument("--sweep-sizes", default=None, help="comma-separated variant counts")
+    ap.add_argument("--sweep-workers", default="1,2", help="comma-separated worker counts")
+    ap.add_argument(
+        "--update-docs",
+        action="store_true",
+        help=f"rewrite the generated block of {DOCS.relative_to(ROOT)}",
+    )
+    args = ap.parse_args(argv)
+    repeat = args.repeat or (1 if args.quick else 3)
+
+    with tempfile.TemporaryDirectory(prefix="mambo-bench-") as tmpdir:
+        tmp = Path(tmpdir)
+        if args.quick:
+            scenario_path, source = tmp / "quick.yaml", "inline 2 s quick scenario"
+            scenario_path.write_text(QUICK_SCENARIO, encoding="utf-8")
+        elif SCENARIO_FILE.exists():
+            scenario_path, source = SCENARIO_FILE, str(SCENARIO_FILE.relative_to(ROOT))
+        else:
+            scenario_path, source = tmp / "three_waypoint.yaml", "inline three-waypoint scenario"
+            scenario_path.write_text(INLINE_SCENARIO, encoding="utf-8")
+        scenario = load_scenario(scenario_path)
+        n = scenario.n_steps
+        fig: dict = {"machine": machine(), "date": time.strftime("%Y-%m-%d"),
+                     "quick": args.quick, "repeat": repeat, "scenario": scenario.name,
+                     "scenario_source": source, "steps": n,
+                     "controller": scenario.controller.type}  # fmt: skip
+
+        def say(msg):
+            print(f"[bench] {msg}", file=sys.stderr, flush=True)
+
+        say("A, B, C: bare physics, simulate(), simulate() + write_recording")
+        abc, result = bench_abc(scenario, repeat, tmp)
+        fig.update(abc)
+        say("D: mambo-sim run, start to exit")
+        fig.update(bench_cli(scenario_path, repeat, tmp))
+        say("controller and loop breakdown")
+        fig.update(bench_breakdown(scenario, result, repeat))
+        parts = (1e6 / fig["bare_steps_per_s"] + fig["controller_us_per_step"]
+                 + fig["state_conversion_us_per_step"] + fig["mixer_us_per_step"]
+                 + fig["row_writes_us_per_step"])  # fmt: skip
+        fig["loop_other_us_per_step"] = 1e6 / fig["run_loop_steps_per_s"] - parts
+        fig["profile_top"] = profile_run(scenario)
+        say("mujoco.batch.Batch raw physics")
+        fig["batch_steps"] = 200 if args.quick else 2000
+        fig["batch"] = bench_batch(scenario, (8,) if args.quick else (64, 256), (1, 2),
+                                   fig["batch_steps"])  # fmt: skip
+        if args.sweep:
+            sizes = [int(x) for x in (args.sweep_sizes or ("4" if args.quick else "16,64,256"))
+                     .split(",")]  # fmt: skip
+            workers = [int(x) for x in args.sweep_workers.split(",")]
+            say(f"sweeps {sizes} x workers {workers}")
+            fig["sweeps"] = bench_sweeps(scenario_path, sizes, workers, tmp, n)
+            fig["sweep_1000"] = extrapolate_1000(fig["sweeps"])
+            if fig["sweep_1000"] is not None:
+                fig["sweep_1000_s"] = fig["sweep_1000"]["sweep_1000_s"]
+                fig["sweep_1000_cpu_projection_s"] = fig["sweep_1000"]["cpu_projection_s"]
+        fig["targets"] = check_targets(fig)
+
+    text = markdown(fig)
+    print(text)
+    if args.json:
+        Path(args.json).write_text(json.dumps(fig, indent=2) + "\n", encoding="utf-8")
+    if args.update_docs:
+        update_docs(text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

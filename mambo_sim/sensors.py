@@ -1,0 +1,148 @@
+"""The measured state the controller sees when a scenario has ``sensors:`` (docs/plant.md).
+
+Model, per physics step i (time t_i = i dt), with N = delay_s / dt and j = max(i - N, 0):
+
+- attitude (phi, theta, psi) and body rates (p, q, r): the true values of step j plus white
+  Gaussian noise, at the physics rate (a gyro and its attitude filter);
+- Euler-angle rates: from the measured attitude and rates (``frames``), as the flight
+  software would compute them;
+- position and velocity: a pose estimate refreshed at ``pose_rate_hz`` (the first physics
+  step at or after each k / rate) from the true values of step j plus white noise, held in
+  between; an update is lost with probability ``pose_dropout`` (the first one never is).
+
+All noise is drawn before the loop from one ``numpy.random.Generator`` seeded from the
+scenario seed (or ``sensors.seed``), in a fixed order, so a run is reproducible and one
+channel's std does not change another channel's draws.  The per-step function touches plain
+floats only.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from controllers.base import State
+from mambo_sim.config import ConfigError
+from mambo_sim.errors import ScenarioError
+from mambo_sim.frames import euler_rates_from_body_rates
+
+SENSOR_STREAM = 0x5E4_5025  # SeedSequence spawn key: sensors draw apart from disturbances
+
+MeasureFn = Callable[[int, State], State]
+
+
+@dataclass(frozen=True)
+class Sensors:
+    """A built sensor model: the per-step function and what it decided before the loop."""
+
+    measure: MeasureFn  # (step index, true state) -> measured state
+    delay_steps: int
+    pose_update: np.ndarray  # (n,) bool: the held pose is refreshed at this step
+    seed: int
+
+
+def check_scenario(scenario) -> None:
+    """Cross-field checks of ``sensors:`` against the physics step; ``ConfigError`` (with the
+    field path) if one fails.  Meant for ``scenario._validate``; ``build_sensors`` runs the
+    same checks (as ``ScenarioError``) in any case."""
+    cfg = getattr(scenario, "sensors", None)
+    if cfg is None:
+        return
+    dt = scenario.physics.timestep_s
+    try:
+        delay_steps(cfg.delay_s, dt)
+        if cfg.pose_rate_hz is not None:
+            update_steps(cfg.pose_rate_hz, 0, dt)
+    except ScenarioError as exc:
+        raise ConfigError(exc.path or "sensors", exc.message) from None
+
+
+def delay_steps(delay_s: float, dt: float) -> int:
+    """delay_s as a whole number of physics steps; ScenarioError if it is not one."""
+    ratio = delay_s / dt
+    k = round(ratio)
+    if abs(ratio - k) > 1e-6:
+        raise ScenarioError(
+            f"expected a multiple of the physics step {dt:g} s, got {delay_s:g} s",
+            path="sensors.delay_s",
+        )
+    return int(k)
+
+
+def steps_at_rate(rate_hz: float, n: int, dt: float) -> np.ndarray:
+    """Indices of the first physics step at or after each k / rate_hz (k = 0, 1, ...), below n."""
+    k = np.arange(math.floor(n * dt * rate_hz) + 2)
+    idx = np.unique(np.ceil(k / (rate_hz * dt) - 1e-9).astype(int))
+    return idx[idx < n]
+
+
+def update_steps(rate_hz: float | None, n: int, dt: float) -> np.ndarray:
+    """(n,) bool: True at the first step at or after each k / rate_hz (every step if None)."""
+    out = np.zeros(n, dtype=bool)
+    if rate_hz is None:
+        out[:] = True
+        return out
+    if rate_hz * dt > 1.0 + 1e-9:
+        raise ScenarioError(
+            f"expected at most the physics rate {1.0 / dt:g} Hz, got {rate_hz:g}",
+            path="sensors.pose_rate_hz",
+        )
+    out[steps_at_rate(rate_hz, n, dt)] = True
+    return out
+
+
+def build_sensors(scenario, n: int, dt: float) -> Sensors | None:
+    """The sensor model of a scenario, or None when the controller gets the true state."""
+    cfg = scenario.sensors
+    if cfg is None:
+        return None
+    N = delay_steps(cfg.delay_s, dt)
+    upd = update_steps(cfg.pose_rate_hz, n, dt)
+    seed = cfg.seed if cfg.seed is not None else scenario.seed
+    rng = np.random.default_rng(np.random.SeedSequence([seed, SENSOR_STREAM]))
+    n_up = int(np.count_nonzero(upd))
+    # Fixed draw order; each channel's draws do not depend on any std.
+    pos = rng.standard_normal((n_up, 3)) * cfg.position_noise_m
+    vel = rng.standard_normal((n_up, 3)) * cfg.velocity_noise_mps
+    att = rng.standard_normal((n, 3)) * math.radians(cfg.attitude_noise_deg)
+    rate = rng.standard_normal((n, 3)) * math.radians(cfg.rate_noise_degps)
+    lost = rng.random(n_up) < cfg.pose_dropout
+    if n_up:
+        lost[0] = False
+    refreshed = upd.copy()
+    refreshed[np.flatnonzero(upd)[lost]] = False
+    measure = _measure_fn(
+        N,
+        refreshed.tolist(),
+        np.cumsum(upd).tolist(),
+        np.hstack([pos, vel]).tolist(),
+        att.tolist(),
+        rate.tolist(),
+    )
+    return Sensors(measure=measure, delay_steps=N, pose_update=refreshed, seed=seed)
+
+
+def _measure_fn(N: int, refreshed: list, count: list, pose_noise: list, att: list,
+                rate: list) -> MeasureFn:  # fmt: skip
+    past: deque = deque(maxlen=N + 1)  # true states of steps max(i - N, 0) .. i
+    pose = [0.0] * 6
+
+    def measure(i: int, s: State) -> State:
+        past.append(s)
+        m = past[0]  # the sample this step delivers: step max(i - N, 0)
+        j = i - N if i >= N else 0
+        if refreshed[i]:
+            e = pose_noise[count[i] - 1]
+            pose[:] = (m.x + e[0], m.y + e[1], m.z + e[2], m.vx + e[3], m.vy + e[4], m.vz + e[5])
+        a, w = att[j], rate[j]
+        phi, theta, psi = m.phi + a[0], m.theta + a[1], m.psi + a[2]
+        p, q, r = m.p + w[0], m.q + w[1], m.r + w[2]
+        phi_dot, theta_dot, psi_dot = euler_rates_from_body_rates(phi, theta, p, q, r)
+        x, y, z, vx, vy, vz = pose
+        return State(x, y, z, vx, vy, vz, phi, theta, psi, phi_dot, theta_dot, psi_dot, p, q, r)
+
+    return measure

@@ -1,0 +1,762 @@
+"""Grid and Monte Carlo campaigns: many variants of one scenario, run in parallel.
+
+A variant is the scenario with a few ``--set`` assignments.  ``--grid PATH=v1,v2,...`` gives
+each PATH a list of values (YAML scalars); ``--random PATH=normal(mu,sigma)`` or
+``uniform(lo,hi)`` draws values.  The combination rule:
+
+* grid points are the Cartesian product of the ``--grid`` options, in the order given, the
+  last one varying fastest (``itertools.product``);
+* with ``--random`` every grid point gets ``--n N`` draws, so there are
+  ``G * N`` runs (``N`` runs without ``--grid``; ``G`` runs without ``--random``);
+* run ``i = g * N + j`` is grid point ``g``, draw ``j``;
+* the draws: ``rng = numpy.random.default_rng(seed)``, then for each ``--random`` option in
+  the order given, ``values = rng.normal(mu, sigma, G * N)`` (or ``rng.uniform(lo, hi,
+  G * N)``); run ``i`` gets ``values[i]``.
+
+Every variant is validated like a scenario file before anything runs or is written.  The
+output folder gets:
+
+* ``runs.csv``: one row per run: ``run``, the varied values, every summary metric (lists
+  flattened as ``metric_1, metric_2, ...``), ``crashed`` (a vehicle crash, or the run raised),
+  ``crash_reason``, ``error`` (the exception of a run that raised) and one
+  ``pass:<expectation>`` column each.  No wall times: the same seed gives the same file,
+  byte for byte, on any number of workers;
+* ``summary.json``: per expectation its pass rate over all runs (a run that raised counts as
+  not passed) and its worst run (``below``: the largest value, of a list its largest element;
+  ``above``: the smallest; ``equals``: the first failing run; a missing value is the worst);
+  per metric the worst case (the largest; for ``min_k_b`` the smallest) with its run; counts;
+  wall time;
+* ``run-NNNN.rrd``: the recording of the worst run of each failing expectation, re-run
+  deterministically at the end (cheaper than recording every run: docs/performance.md).
+
+Runs execute behind the small ``Executor`` interface: ``ProcessExecutor`` (worker processes
+from a ``forkserver`` that has imported the simulator once) or ``SerialExecutor`` (in this
+process).  A campaign that outgrows one machine needs only another ``Executor``.
+"""
+
+from __future__ import annotations
+
+import csv
+import itertools
+import json
+import math
+import multiprocessing
+import os
+import re
+import signal
+import sys
+import time
+import traceback
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol, TypeVar
+
+import numpy as np
+import yaml
+
+from mambo_sim.errors import ScenarioError, SweepError
+
+EXIT_OK, EXIT_FAILED = 0, 1
+RUNS_CSV, SUMMARY_JSON = "runs.csv", "summary.json"
+RECORDING_GLOB = "run-*.rrd"
+
+#: Summary fields that are not run outcomes (wall time would break determinism).
+_NOT_IN_CSV = frozenset({"scenario", "controller", "wall_time_s", "real_time_factor",
+                         "expectations", "interrupted"})  # fmt: skip
+#: Metrics whose smallest value is the worst case; for every other metric it is the largest.
+LOWER_IS_WORSE = frozenset({"min_k_b"})
+
+T = TypeVar("T")
+R = TypeVar("R")
+
+
+# --- specification -------------------------------------------------------------------------
+
+_NUM = r"[-+]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][-+]?\d+)?"
+_DIST_RE = re.compile(rf"^\s*(normal|uniform)\s*\(\s*({_NUM})\s*,\s*({_NUM})\s*\)\s*$")
+_PATH_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z0-9_]+)*$")
+
+
+@dataclass(frozen=True)
+class Distribution:
+    """``normal(mu, sigma)`` or ``uniform(lo, hi)``."""
+
+    kind: str
+    a: float
+    b: float
+
+    def draw(self, rng: np.random.Generator, size: int) -> np.ndarray:
+        if self.kind == "normal":
+            return rng.normal(self.a, self.b, size)
+        return rng.uniform(self.a, self.b, size)
+
+    def __str__(self) -> str:
+        return f"{self.kind}({self.a!r}, {self.b!r})"
+
+
+def parse_distribution(text: str, *, option: str = "--random") -> Distribution:
+    """``normal(mu,sigma)`` / ``uniform(lo,hi)`` with numeric literals only (never eval'd)."""
+    m = _DIST_RE.match(text)
+    if m is None:
+        raise SweepError(f"{option}: expected normal(mu,sigma) or uniform(lo,hi) with numbers, "
+                         f"got {text!r}")  # fmt: skip
+    kind, a, b = m.group(1), float(m.group(2)), float(m.group(3))
+    if not (math.isfinite(a) and math.isfinite(b)):
+        raise SweepError(f"{option}: expected finite numbers, got {text!r}")
+    if kind == "normal" and b < 0:
+        raise SweepError(f"{option}: normal(mu,sigma) needs sigma >= 0, got {text!r}")
+    if kind == "uniform" and not a < b:
+        raise SweepError(f"{option}: uniform(lo,hi) needs lo < hi, got {text!r}")
+    return Distribution(kind, a, b)
+
+
+def _split_assignment(text: str, option: str) -> tuple[str, str]:
+    if "=" not in text:
+        raise SweepError(f"{option}: expected PATH=..., got {text!r}")
+    path, raw = text.split("=", 1)
+    path = path.strip()
+    if not _PATH_RE.match(path):
+        raise SweepError(f"{option}: expected a dotted field path before '=', got {path!r}")
+    return path, raw
+
+
+def parse_grid(text: str) -> tuple[str, tuple[Any, ...]]:
+    """``PATH=v1,v2,...`` -> (path, values); each value is a YAML scalar (``1e-2`` a number)."""
+    path, raw = _split_assignment(text, "--grid")
+    values = []
+    for item in raw.split(","):
+        item = item.strip()
+        if not item:
+            raise SweepError(f"--grid {path}: empty value in {raw!r}")
+        try:
+            value = yaml.safe_load(item)
+        except yaml.YAMLError:
+            raise SweepError(f"--grid {path}: {item!r} is not a YAML scalar") from None
+        if isinstance(value, str) and re.fullmatch(_NUM, item):
+            value = float(item)  # YAML 1.1 reads 1e-2 as a string; a number is meant
+        if not isinstance(value, (bool, int, float, str)):
+            raise SweepError(f"--grid {path}: {item!r} is not a scalar (number, bool, string)")
+        values.append(value)
+    if len(set(map(repr, values))) != len(values):
+        raise SweepError(f"--grid {path}: repeated value in {raw!r}")
+    return path, tuple(values)
+
+
+def parse_random(text: str) -> tuple[str, Distribution]:
+    """``PATH=normal(mu,sigma)`` or ``PATH=uniform(lo,hi)``."""
+    path, raw = _split_assignment(text, "--random")
+    return path, parse_distribution(raw, option=f"--random {path}")
+
+
+def yaml_value(v: Any) -> str:
+    """A value as YAML text that reads back as exactly ``v`` (floats round-trip bit for bit)."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        if math.isnan(v):
+            return ".nan"
+        if math.isinf(v):
+            return ".inf" if v > 0 else "-.inf"
+        text = repr(v)
+        if "e" in text and "." not in text.split("e")[0]:  # PyYAML floats need a dot: 1.0e-05
+            mant, exp = text.split("e")
+            text = f"{mant}.0e{exp if exp[0] in '+-' else '+' + exp}"
+        return text
+    if isinstance(v, int):
+        return str(v)
+    return json.dumps(v)  # a string, quoted: YAML reads JSON strings
+
+
+@dataclass(frozen=True)
+class Variant:
+    """One run of a campaign: its index and the values it sets."""
+
+    run: int
+    values: tuple[tuple[str, Any], ...]
+
+    @property
+    def assignments(self) -> tuple[str, ...]:
+        return tuple(f"{p}={yaml_value(v)}" for p, v in self.values)
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """What a campaign varies; ``variants()`` applies the documented combination rule."""
+
+    grid: tuple[tuple[str, tuple[Any, ...]], ...] = ()
+    random: tuple[tuple[str, Distribution], ...] = ()
+    n: int | None = None
+    seed: int = 0
+
+    @classmethod
+    def parse(cls, grid: Sequence[str] = (), random: Sequence[str] = (), n: int | None = None,
+              seed: int = 0) -> SweepSpec:  # fmt: skip
+        g = tuple(parse_grid(s) for s in grid)
+        r = tuple(parse_random(s) for s in random)
+        paths = [p for p, _ in g] + [p for p, _ in r]
+        dup = sorted({p for p in paths if paths.count(p) > 1})
+        if dup:
+            raise SweepError(f"{dup[0]} is varied twice (--grid/--random)")
+        if not g and not r:
+            raise SweepError("nothing to vary: give --grid PATH=v1,v2,... and/or --random")
+        if r and n is None:
+            raise SweepError("--random needs --n N (draws per grid point)")
+        if n is not None and not r:
+            raise SweepError("--n counts random draws; it needs --random")
+        if n is not None and n < 1:
+            raise SweepError(f"--n: expected at least 1, got {n}")
+        if seed < 0:
+            raise SweepError(f"--seed: expected a non-negative integer, got {seed}")
+        return cls(grid=g, random=r, n=n, seed=seed)
+
+    @property
+    def paths(self) -> tuple[str, ...]:
+        return tuple(p for p, _ in self.grid) + tuple(p for p, _ in self.random)
+
+    def variants(self) -> list[Variant]:
+        points = list(itertools.product(*(vals for _, vals in self.grid)))
+        per = self.n if self.random else 1
+        total = len(points) * per
+        rng = np.random.default_rng(self.seed)
+        draws = [(p, d.draw(rng, total)) for p, d in self.random]
+        out = []
+        for i in range(total):
+            g = points[i // per]
+            values = [(p, v) for (p, _), v in zip(self.grid, g, strict=True)]
+            values += [(p, float(a[i])) for p, a in draws]
+            out.append(Variant(i, tuple(values)))
+        return out
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "grid": {p: list(v) for p, v in self.grid},
+            "random": {p: str(d) for p, d in self.random},
+            "n": self.n,
+            "seed": self.seed,
+            "rule": "product of --grid values (last fastest); N draws per grid point; "
+                    "run i = g*N + j; draws from numpy.random.default_rng(seed), one "
+                    "array of G*N per --random option in order",
+        }  # fmt: skip
+
+
+# --- executors -----------------------------------------------------------------------------
+
+
+class WorkerDied(RuntimeError):  # noqa: N818 - it is what happened
+    """The process running an item died (e.g. killed, or a crash inside a C library)."""
+
+
+class Executor(Protocol):
+    """Runs ``fn`` on every item; yields ``(item, fn(item))`` in completion order.
+
+    ``fn`` and the items must be picklable.  If ``fn`` raises, or its process dies, the
+    exception takes the place of the result; an executor never stops on one item.
+    """
+
+    workers: int
+
+    def map(self, fn: Callable[[T], R], items: Sequence[T]) -> Iterator[tuple[T, Any]]: ...
+
+
+class SerialExecutor:
+    """Everything in this process, in order (``--workers 1``; tests; debugging)."""
+
+    workers = 1
+
+    def map(self, fn: Callable[[T], R], items: Sequence[T]) -> Iterator[tuple[T, Any]]:
+        for item in items:
+            try:
+                yield item, fn(item)
+            except Exception as exc:
+                yield item, exc
+
+
+def _worker_init(preload: Sequence[str]) -> None:
+    # Ctrl-C is the parent's business: a worker would otherwise turn it into an
+    # "interrupted" run.  The parent terminates the workers.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    for name in preload:
+        __import__(name)
+
+
+def _run_chunk(fn: Callable[[T], R], chunk: Sequence[T]) -> list[Any]:
+    out: list[Any] = []
+    for item in chunk:
+        try:
+            out.append(fn(item))
+        except Exception as exc:
+            out.append(exc)
+    return out
+
+
+class ProcessExecutor:
+    """A pool of worker processes, each importing the simulator once and taking chunks.
+
+    ``context`` is ``forkserver`` (default on Linux: the server imports ``preload`` once, every
+    worker forks from it) or ``spawn``.  Workers live for the whole ``map``: the import and
+    model compilation are paid once per worker, not per item.  An item whose worker died is
+    retried alone in a fresh process; if that dies too, its result is ``WorkerDied``.
+    """
+
+    def __init__(self, workers: int, *, context: str | None = None, chunksize: int | None = None,
+                 preload: Sequence[str] = ("mambo_sim.sim",)) -> None:  # fmt: skip
+        if workers < 1:
+            raise SweepError(f"--workers: expected at least 1, got {workers}")
+        methods = multiprocessing.get_all_start_methods()
+        self.context = context or ("forkserver" if "forkserver" in methods else "spawn")
+        self.workers = workers
+        self.chunksize = chunksize
+        self.preload = tuple(preload)
+
+    def _pool(self, workers: int) -> ProcessPoolExecutor:
+        ctx = multiprocessing.get_context(self.context)
+        if self.context == "forkserver":
+            ctx.set_forkserver_preload(list(self.preload))
+        return ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
+                                   initializer=_worker_init, initargs=(self.preload,))  # fmt: skip
+
+    def map(self, fn: Callable[[T], R], items: Sequence[T]) -> Iterator[tuple[T, Any]]:
+        items = list(items)
+        if not items:
+            return
+        # Small chunks: results (and the progress bar) arrive steadily and the last chunks
+        # balance the load; each costs one round trip (~1 ms) against runs of ~1 s.
+        cs = self.chunksize or max(1, min(4, len(items) // (4 * self.workers)))
+        chunks = [items[i : i + cs] for i in range(0, len(items), cs)]
+        lost: list[T] = []
+        pool = self._pool(min(self.workers, len(chunks)))
+        try:
+            pending = {pool.submit(_run_chunk, fn, c): c for c in chunks}
+            while pending:
+                done, _ = wait(pending, return_when=FIRST_COMPLETED)
+                for fut in done:
+                    chunk = pending.pop(fut)
+                    try:
+                        results = fut.result()
+                    except BrokenProcessPool:
+                        lost.extend(chunk)
+                        continue
+                    yield from zip(chunk, results, strict=True)
+        finally:
+            _stop(pool)
+        for item in lost:  # alone, so that one bad item cannot take others with it
+            pool = self._pool(1)
+            try:
+                yield item, pool.submit(fn, item).result()
+            except BrokenProcessPool:
+                yield item, WorkerDied("the worker process died while running this item")
+            except Exception as exc:
+                yield item, exc
+            finally:
+                _stop(pool)
+
+
+def _stop(pool: ProcessPoolExecutor) -> None:
+    """Shut a pool down now: cancel what has not started, terminate what is running."""
+    pool.shutdown(wait=False, cancel_futures=True)
+    procs = getattr(pool, "_processes", None) or {}
+    for p in list(procs.values()):
+        if p.is_alive():
+            p.terminate()
+    for p in list(procs.values()):
+        p.join()
+
+
+def make_executor(workers: int | None) -> Executor:
+    """``SerialExecutor`` for one worker, else a ``ProcessExecutor`` (default: all cores)."""
+    n = workers if workers is not None else (os.cpu_count() or 1)
+    if n < 1:
+        raise SweepError(f"--workers: expected at least 1, got {n}")
+    return SerialExecutor() if n == 1 else ProcessExecutor(n)
+
+
+# --- running one variant -------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Job:
+    """One run for a worker: which variant, the full override list, where to record."""
+
+    run: int
+    overrides: tuple[str, ...]
+    record: str | None = None
+
+
+@dataclass(frozen=True)
+class VariantRunner:
+    """Parse and fly one variant in a worker; never raises (a failure becomes the outcome)."""
+
+    text: str
+    source: str
+    controller: str | None
+
+    def __call__(self, job: Job) -> dict[str, Any]:
+        start, cpu = time.perf_counter(), time.process_time()
+        try:
+            from mambo_sim.scenario import parse_scenario
+            from mambo_sim.sim import simulate
+
+            scenario = parse_scenario(self.text, source=self.source, overrides=job.overrides)
+            result = simulate(scenario, controller=self.controller)
+            if job.record is not None:
+                from mambo_sim import recording
+
+                recording.write_recording(Path(job.record), [result], overwrite=False)
+            return {"run": job.run, "summary": result.summary.to_json(), "error": None,
+                    "wall_s": time.perf_counter() - start,
+                    "cpu_s": time.process_time() - cpu}  # fmt: skip
+        except Exception as exc:
+            return {"run": job.run, "summary": None, "error": f"{type(exc).__name__}: {exc}",
+                    "traceback": traceback.format_exc(),
+                    "wall_s": time.perf_counter() - start,
+                    "cpu_s": time.process_time() - cpu}  # fmt: skip
+
+
+# --- the campaign --------------------------------------------------------------------------
+
+
+@dataclass
+class SweepResult:
+    """A finished campaign: its rows (as written to runs.csv) and summary.json's content."""
+
+    out_dir: Path
+    rows: list[dict[str, Any]]
+    summary: dict[str, Any]
+    failed: bool = field(default=False)
+
+
+@dataclass(frozen=True)
+class Plan:
+    """A validated campaign, ready to run."""
+
+    source: str
+    text: str
+    scenario: Any  # the base scenario (with --set)
+    controller: str
+    base_overrides: tuple[str, ...]
+    spec: SweepSpec
+    variants: tuple[Variant, ...]
+
+    def job(self, v: Variant, record: str | None = None) -> Job:
+        return Job(v.run, self.base_overrides + v.assignments, record)
+
+
+def plan_sweep(scenario_path: str | Path, spec: SweepSpec, *, overrides: Sequence[str] = (),
+               controller: str | None = None) -> Plan:  # fmt: skip
+    """Read the scenario and validate every variant; ``ScenarioError``/``SweepError``."""
+    from controllers import CONTROLLER_NAMES
+    from mambo_sim.config import did_you_mean
+    from mambo_sim.scenario import load_scenario, parse_scenario
+
+    if controller is not None and controller not in CONTROLLER_NAMES:
+        raise ScenarioError(
+            f"expected one of {', '.join(CONTROLLER_NAMES)}, got {controller!r}"
+            + did_you_mean(controller, CONTROLLER_NAMES),
+            file="--controller",
+        )
+    path = Path(scenario_path)
+    base = load_scenario(path, overrides=overrides)  # the file itself: ScenarioError
+    text = path.read_text(encoding="utf-8")
+    source = str(path)
+    variants = spec.variants()
+    for v in variants:
+        try:
+            parse_scenario(text, source=source, overrides=(*overrides, *v.assignments))
+        except ScenarioError as exc:
+            raise SweepError(f"run {v.run} ({', '.join(v.assignments)}): {exc}") from None
+    return Plan(source, text, base, controller or base.controller.type, tuple(overrides), spec,
+                tuple(variants))  # fmt: skip
+
+
+def prepare_output(out: Path, *, overwrite: bool) -> None:
+    """Refuse a non-empty folder unless ``overwrite``; then remove this module's old files."""
+    if out.exists() and not out.is_dir():
+        raise SweepError(f"{out}: exists and is not a folder")
+    if out.is_dir() and any(out.iterdir()):
+        if not overwrite:
+            raise SweepError(f"{out}: folder is not empty (use --overwrite to reuse it)")
+        for name in (RUNS_CSV, SUMMARY_JSON):
+            (out / name).unlink(missing_ok=True)
+        for old in out.glob(RECORDING_GLOB):
+            old.unlink()
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise SweepError(f"{out}: cannot create the folder ({exc.strerror})") from None
+
+
+def run_sweep(plan: Plan, out: Path, *, executor: Executor,
+              progress: Callable[[int, int], None] | None = None) -> SweepResult:  # fmt: skip
+    """Run every variant, write runs.csv, summary.json and the worst runs' recordings."""
+    start = time.perf_counter()
+    runner = VariantRunner(plan.text, plan.source, plan.controller)
+    outcomes: dict[int, dict[str, Any]] = {}
+    total = len(plan.variants)
+    if progress is not None:
+        progress(0, total)
+    jobs = [plan.job(v) for v in plan.variants]
+    for job, res in executor.map(runner, jobs):
+        if isinstance(res, BaseException):  # the executor lost the item (its process died)
+            res = {"run": job.run, "summary": None, "error": f"{type(res).__name__}: {res}",
+                   "wall_s": math.nan}  # fmt: skip
+        outcomes[job.run] = res
+        if progress is not None:
+            progress(len(outcomes), total)
+    run_wall = time.perf_counter() - start
+    ordered = [outcomes[v.run] for v in plan.variants]
+    rows = [_row(v, o) for v, o in zip(plan.variants, ordered, strict=True)]
+    expectations = _expectations(ordered)
+    recordings = _record_worst(plan, out, executor, expectations)
+    summary = _summary(plan, ordered, rows, expectations, recordings, executor,
+                       run_wall, time.perf_counter() - start)  # fmt: skip
+    _write_csv(out / RUNS_CSV, plan.spec.paths, rows)
+    (out / SUMMARY_JSON).write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n",
+                                    encoding="utf-8")  # fmt: skip
+    failed = summary["counts"]["errors"] > 0 or any(
+        e["failed"] for e in summary["expectations"].values()
+    )
+    return SweepResult(out, rows, summary, failed)
+
+
+def _flatten(summary: dict[str, Any]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in summary.items():
+        if k in _NOT_IN_CSV:
+            continue
+        if isinstance(v, list):
+            for i, x in enumerate(v, 1):
+                out[f"{k}_{i}"] = x
+        else:
+            out[k] = v
+    return out
+
+
+def _row(v: Variant, outcome: dict[str, Any]) -> dict[str, Any]:
+    row: dict[str, Any] = {"run": v.run}
+    row.update(dict(v.values))
+    s = outcome["summary"]
+    if s is None:
+        row["crashed"] = True
+        row["error"] = outcome["error"]
+        return row
+    row.update(_flatten(s))
+    row["error"] = None
+    for e in s["expectations"]:
+        row[f"pass:{e['name']}"] = e["passed"]
+    return row
+
+
+def _cell(v: Any) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, float):
+        return repr(v)
+    return str(v)
+
+
+def _write_csv(path: Path, varied: Sequence[str], rows: list[dict[str, Any]]) -> None:
+    columns: list[str] = ["run", *varied]
+    seen = set(columns)
+    for row in rows:  # union of columns, in order of first appearance
+        for k in row:
+            if k not in seen:
+                seen.add(k)
+                columns.append(k)
+    # keep pass: columns last even if a run that raised came first
+    columns = [c for c in columns if not c.startswith("pass:")] + [
+        c for c in columns if c.startswith("pass:")
+    ]
+    with path.open("w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh, lineterminator="\n")
+        w.writerow(columns)
+        for row in rows:
+            w.writerow([_cell(row.get(c)) for c in columns])
+
+
+def _severity(value: Any, relation: str) -> float:
+    """How bad a measured value is for a condition: larger is worse."""
+    vals = value if isinstance(value, list) else [value]
+    if relation == "equals":
+        return 0.0
+    nums = [math.inf if (x is None or (isinstance(x, float) and math.isnan(x))) else float(x)
+            for x in vals] or [math.inf]  # fmt: skip
+    return max(nums) if relation == "below" else -min(nums)
+
+
+def _expectations(outcomes: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """Per expectation: pass counts and the worst run (the first of equals-failures)."""
+    out: dict[str, dict[str, Any]] = {}
+    n = len(outcomes)
+    for o in outcomes:
+        if o["summary"] is None:
+            continue
+        for e in o["summary"]["expectations"]:
+            st = out.setdefault(e["name"], {"metric": e["metric"], "relation": e["relation"],
+                                            "limit": e["limit"], "passed": 0, "failed": 0,
+                                            "_worst": None})  # fmt: skip
+            st["passed" if e["passed"] else "failed"] += 1
+            if not e["passed"]:
+                sev = _severity(e["value"], e["relation"])
+                if st["_worst"] is None or sev > st["_worst"][0]:
+                    st["_worst"] = (sev, o["run"], e["value"])
+    for st in out.values():
+        st["not_run"] = n - st["passed"] - st["failed"]  # runs that raised
+        st["pass_rate"] = st["passed"] / n if n else None
+        worst = st.pop("_worst")
+        st["worst_run"] = worst[1] if worst else None
+        st["worst_value"] = _json_value(worst[2]) if worst else None
+    return out
+
+
+def _record_worst(plan: Plan, out: Path, executor: Executor,
+                  expectations: dict[str, dict[str, Any]]) -> dict[int, str | None]:  # fmt: skip
+    """Re-run the worst run of each failing expectation with recording; run -> file or None."""
+    runs = sorted({st["worst_run"] for st in expectations.values() if st["worst_run"] is not None})
+    if not runs:
+        return {}
+    by_run = {v.run: v for v in plan.variants}
+    jobs = [plan.job(by_run[r], record=str(out / f"run-{r:04d}.rrd")) for r in runs]
+    rec_exec = executor if len(jobs) > 1 else SerialExecutor()  # one job: no pool start-up
+    runner = VariantRunner(plan.text, plan.source, plan.controller)
+    done: dict[int, str | None] = {}
+    for job, res in rec_exec.map(runner, jobs):
+        ok = isinstance(res, dict) and res["error"] is None
+        done[job.run] = Path(job.record).name if ok and job.record else None
+    return done
+
+
+def _json_value(v: Any) -> Any:
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    if isinstance(v, list):
+        return [_json_value(x) for x in v]
+    return v
+
+
+def _metric_stats(rows: list[dict[str, Any]], metrics: Iterable[str]) -> dict[str, Any]:
+    from mambo_sim.metrics import EXPECTABLE_METRICS
+
+    out: dict[str, Any] = {}
+    for col in metrics:
+        base = re.sub(r"_\d+$", "", col)
+        if base not in EXPECTABLE_METRICS or base == "crashed":
+            continue
+        lower = base in LOWER_IS_WORSE
+        vals = [(r["run"], r.get(col)) for r in rows if r.get("error") is None and col in r]
+        if not vals:
+            continue
+
+        # missing (never reached) or NaN counts as the worst value
+        def key(item, lower=lower):
+            x = item[1]
+            bad = x is None or (isinstance(x, float) and math.isnan(x))
+            return (bad, (-x if lower else x) if not bad else 0.0, -item[0])
+
+        worst_run, worst = max(vals, key=key)
+        finite = [float(x) for _, x in vals if x is not None and math.isfinite(float(x))]
+        out[col] = {
+            "worst": _json_value(worst),
+            "worst_run": worst_run,
+            "worst_is": "min" if lower else "max",
+            "min": min(finite) if finite else None,
+            "max": max(finite) if finite else None,
+            "mean": float(np.mean(finite)) if finite else None,
+            "missing": len(vals) - len(finite),
+        }
+    return out
+
+
+def _summary(plan: Plan, outcomes, rows, expectations, recordings, executor, run_wall: float,
+             wall: float) -> dict[str, Any]:  # fmt: skip
+    n = len(rows)
+    errors = [{"run": o["run"], "error": o["error"], "traceback": o.get("traceback")}
+              for o in outcomes if o["summary"] is None]  # fmt: skip
+    vehicle = sum(1 for o in outcomes if o["summary"] is not None and o["summary"]["crashed"])
+    all_pass = sum(1 for o in outcomes if o["summary"] is not None
+                   and all(e["passed"] for e in o["summary"]["expectations"]))  # fmt: skip
+    for st in expectations.values():
+        st["recording"] = recordings.get(st["worst_run"]) if st["worst_run"] is not None else None
+    columns: list[str] = []
+    for r in rows:
+        columns += [c for c in r if c not in columns]
+    steps = sum(o["summary"]["steps"] for o in outcomes if o["summary"] is not None)
+    cpu = [o["cpu_s"] for o in outcomes if "cpu_s" in o]
+    run_walls = [o["wall_s"] for o in outcomes if math.isfinite(o.get("wall_s", math.nan))]
+    return {
+        "scenario": plan.scenario.name,
+        "source": plan.source,
+        "controller": plan.controller,
+        "overrides": list(plan.base_overrides),
+        "varied": plan.spec.to_json(),
+        "counts": {
+            "runs": n,
+            "crashed": vehicle + len(errors),
+            "vehicle_crashes": vehicle,
+            "errors": len(errors),
+            "all_expectations_passed": all_pass,
+        },
+        "expectations": expectations,
+        "metrics": _metric_stats(rows, columns),
+        "errors": errors,
+        "executor": type(executor).__name__,
+        "workers": executor.workers,
+        "wall_time_s": wall,
+        "run_wall_time_s": run_wall,
+        "runs_per_s": n / run_wall if run_wall > 0 else None,
+        # per run, measured in its worker: CPU time does not grow when other programs share
+        # the cores, wall time does
+        "run_cpu_s_total": sum(cpu),
+        "run_cpu_s_mean": sum(cpu) / len(cpu) if cpu else None,
+        "run_wall_s_mean": sum(run_walls) / len(run_walls) if run_walls else None,
+        "sim_steps_per_s": steps / run_wall if run_wall > 0 else None,
+    }
+
+
+def format_report(res: SweepResult) -> str:
+    """The few lines printed at the end of a sweep."""
+    s = res.summary
+    c = s["counts"]
+    lines = [
+        f"sweep {s['scenario']} with {s['controller']}: {c['runs']} runs on {s['workers']} "
+        f"worker(s) in {s['wall_time_s']:.1f} s; {c['vehicle_crashes']} crashed, "
+        f"{c['errors']} raised, {c['all_expectations_passed']} passed every expectation",
+    ]
+    for name, e in s["expectations"].items():
+        rate = 100.0 * e["pass_rate"] if e["pass_rate"] is not None else 0.0
+        line = (
+            f"  {'PASS' if not e['failed'] else 'FAIL'} {e['passed']}/{c['runs']} "
+            f"({rate:.1f}%) {name}"
+        )
+        if e["failed"]:
+            line += f"; worst run {e['worst_run']} (measured {e['worst_value']})"
+            if e["recording"]:
+                line += f" -> {res.out_dir / e['recording']}"
+        lines.append(line)
+    for err in s["errors"][:5]:
+        lines.append(f"  run {err['run']} raised: {err['error']}")
+    if len(s["errors"]) > 5:
+        lines.append(f"  ... and {len(s['errors']) - 5} more (summary.json)")
+    lines.append(f"runs: {res.out_dir / RUNS_CSV}  summary: {res.out_dir / SUMMARY_JSON}")
+    return "\n".join(lines)
+
+
+def main(args) -> int:
+    """``mambo-sim sweep``: 0 all expectations held, 1 one failed (or a run raised)."""
+    from mambo_sim.cli import Progress
+
+    spec = SweepSpec.parse(args.grid, args.random, args.n, args.seed)
+    plan = plan_sweep(args.scenario, spec, overrides=args.set, controller=args.controller)
+    executor = make_executor(args.workers)
+    out = Path(args.output)
+    prepare_output(out, overwrite=args.overwrite)
+    progress = Progress(f"sweep {plan.scenario.name}", stream=sys.stderr)
+    try:
+        res = run_sweep(plan, out, executor=executor, progress=progress)
+    finally:
+        progress.close()
+    print(format_report(res))
+    return EXIT_FAILED if res.failed else EXIT_OK

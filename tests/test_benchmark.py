@@ -1,0 +1,62 @@
+"""benchmarks/run.py runs and reports every figure (not a timing test: no figure is judged)."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+RUN = ROOT / "benchmarks" / "run.py"
+
+FIGURES = (
+    "bare_steps_per_s", "run_steps_per_s", "recorded_steps_per_s", "run_loop_steps_per_s",
+    "bare_cpu_steps_per_s", "run_cpu_steps_per_s", "recorded_cpu_steps_per_s",
+    "run_over_bare", "recorded_over_run", "record_write_s", "recording_bytes",
+    "cli_wall_s", "cli_recorded_wall_s", "python_startup_s", "import_sim_s",
+    "controller_us_per_step", "state_conversion_us_per_step", "mixer_us_per_step",
+    "row_writes_us_per_step", "sweep_1000_s", "sweep_1000_cpu_projection_s",
+)  # fmt: skip
+
+
+def test_quick_benchmark_reports_every_figure(tmp_path):
+    out = tmp_path / "bench.json"
+    p = subprocess.run(
+        [sys.executable, str(RUN), "--quick", "--sweep", "--sweep-sizes", "2",
+         "--sweep-workers", "1,2", "--json", str(out)],
+        cwd=tmp_path, capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    fig = json.loads(out.read_text())
+    for key in FIGURES:
+        assert isinstance(fig[key], (int, float)) and math.isfinite(fig[key]), key
+        assert fig[key] > 0, key
+    assert fig["steps"] == 2000 and fig["quick"] is True
+    assert {"cpu", "cores", "python", "mujoco", "numpy"} <= set(fig["machine"])
+    assert {(b["integrator"], b["nthread"]) for b in fig["batch"]} == {
+        ("RK4", 1), ("RK4", 2), ("implicitfast", 1), ("implicitfast", 2)}  # fmt: skip
+    assert all(b["sim_steps_per_s"] > 0 for b in fig["batch"])
+    assert [(s["variants"], s["workers"]) for s in fig["sweeps"]] == [(2, 1), (2, 2)]
+    assert fig["profile_top"] and fig["targets"]
+    for line in ("| A |", "| B |", "| C |", "| D |", "controller update", "Batch", "Targets"):
+        assert line in p.stdout
+
+
+def test_update_docs_replaces_only_the_generated_block(tmp_path):
+    spec = importlib.util.spec_from_file_location("bench_run", RUN)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    doc = tmp_path / "performance.md"
+    doc.write_text("# Performance\n\nprose before\n")
+    mod.update_docs("first", doc)
+    mod.update_docs("second", doc)
+    text = doc.read_text()
+    assert text.startswith("# Performance\n\nprose before\n")
+    assert "second" in text and "first" not in text
+    assert text.count(mod.BEGIN) == 1 and text.count(mod.END) == 1
+    doc.write_text(text + "\nprose after\n")
+    mod.update_docs("third", doc)
+    assert doc.read_text().endswith("\nprose after\n")

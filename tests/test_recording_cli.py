@@ -1,0 +1,148 @@
+"""The CLI and its recordings, in real subprocesses: Ctrl-C, SIGTERM, --summary-json, overwrite."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mambo_sim import recording
+
+ROOT = Path(__file__).resolve().parent.parent
+RERUN = Path(sys.executable).parent / "rerun"
+
+SCENARIO = """
+name: {name}
+duration_s: {duration}
+frame: paper
+initial: {{position_m: [0, 0, -0.8]}}
+reference:
+  waypoints:
+    - {{t_s: 0.5, position_m: [-0.1, 0.3, -0.8]}}
+"""
+
+
+def env() -> dict[str, str]:
+    path = os.environ.get("PYTHONPATH", "")
+    return dict(os.environ, PYTHONPATH=f"{path}{os.pathsep}{ROOT}" if path else str(ROOT))
+
+
+def write_scenario(tmp_path: Path, duration: float, name: str = "clitest") -> Path:
+    p = tmp_path / f"{name}.yaml"
+    p.write_text(SCENARIO.format(name=name, duration=duration))
+    return p
+
+
+def cli(*args, **kwargs) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "mambo_sim.cli", *map(str, args)], env=env(),
+                          capture_output=True, text=True, timeout=120, **kwargs)  # fmt: skip
+
+
+def popen_with_default_sigint(args, **kwargs) -> subprocess.Popen:
+    """Popen whose child gets the default SIGINT action.
+
+    A process started in the background (``&``) by a non-interactive shell ignores SIGINT,
+    and an ignored signal stays ignored across exec: then Python installs no Ctrl-C handler
+    in the child.  A Python-level handler in the parent is reset to the default by exec, so
+    one is installed just for the spawn (no ``preexec_fn``: it is unsafe with threads).
+    """
+    previous = signal.getsignal(signal.SIGINT)
+    if previous is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        return subprocess.Popen(args, start_new_session=True, **kwargs)
+    finally:
+        if previous is signal.SIG_IGN:
+            signal.signal(signal.SIGINT, previous)
+
+
+def same_json(a, b) -> bool:
+    return json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
+
+
+@pytest.mark.parametrize(("sig", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)],
+                         ids=["SIGINT", "SIGTERM"])
+def test_signal_mid_run_keeps_a_valid_recording(tmp_path, sig, code):
+    scenario = write_scenario(tmp_path, 600, name="long")  # ~15 s of wall time if left alone
+    out, js = tmp_path / "long.rrd", tmp_path / "long.json"
+    proc = popen_with_default_sigint(
+        [sys.executable, "-m", "mambo_sim.cli", "run", str(scenario), "-o", str(out),
+         "--summary-json", str(js)],
+        env=env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        time.sleep(2.0)  # imports and set-up take ~0.5-1 s; then the loop runs
+        assert proc.poll() is None, proc.communicate()
+        proc.send_signal(sig)
+        stdout, stderr = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == code, stderr
+    assert "INTERRUPTED" in stdout
+    verify = subprocess.run([str(RERUN), "rrd", "verify", str(out)], capture_output=True,
+                            text=True, timeout=60)  # fmt: skip
+    assert verify.returncode == 0, verify.stdout + verify.stderr
+    summary = json.loads(js.read_text())
+    assert summary["interrupted"] and 0 < summary["sim_time_s"] < 600
+    ins = recording.inspect_recording(out)
+    assert same_json(ins.summary, summary)
+    span = ins.time_span()
+    assert span[0] == 0.0
+    assert span[1] == pytest.approx(summary["sim_time_s"], abs=1e-9)
+    last_row = ins.times["/attitude/roll[phi]"][-1]
+    assert last_row == pytest.approx(summary["sim_time_s"] - 0.001, abs=1e-9)
+    texts = [r[0] for r in ins.columns[("/events", "TextLog:text")].rows()]
+    assert any(t.startswith("INTERRUPTED") for t in texts)
+
+
+def test_inspect_agrees_with_summary_json_and_overwrite(tmp_path):
+    scenario = write_scenario(tmp_path, 2.0)
+    out, js = tmp_path / "run.rrd", tmp_path / "run.json"
+    r = cli("run", scenario, "-o", out, "--summary-json", js)
+    assert r.returncode == 0, r.stderr
+    summary = json.loads(js.read_text())
+    ins = recording.inspect_recording(out)
+    assert same_json(ins.summary, summary)
+    # the series statistics agree with the summary's own numbers
+    assert np.max(np.abs(ins.series["/attitude/roll[phi_r]"])) == pytest.approx(
+        summary["max_abs_roll_ref_deg"], rel=1e-12)
+    assert np.max(np.abs(ins.series["/attitude/pitch[theta]"])) == pytest.approx(
+        summary["max_abs_pitch_deg"], rel=1e-12)
+    assert len(ins.times["/position/z[z]"]) <= summary["steps"]
+    assert min(ins.series["/bounded/k_b[k_b1]"].min(), ins.series["/bounded/k_b[k_b2]"].min()) \
+        == pytest.approx(summary["min_k_b"], rel=1e-12)  # fmt: skip
+
+    shown = cli("inspect", out)
+    assert shown.returncode == 0, shown.stderr
+    assert f"steps: {summary['steps']}" in shown.stdout
+    assert f"max_abs_roll_ref_deg: {summary['max_abs_roll_ref_deg']:.6g}" in shown.stdout
+    assert "/attitude/roll[phi]" in shown.stdout
+
+    before = out.read_bytes()
+    again = cli("run", scenario, "-o", out)
+    assert again.returncode == 2
+    assert "--overwrite" in again.stderr and str(out) in again.stderr
+    assert "Traceback" not in again.stderr
+    assert out.read_bytes() == before
+    replaced = cli("run", scenario, "-o", out, "--overwrite", "--summary-json", js)
+    assert replaced.returncode == 0, replaced.stderr
+    assert out.read_bytes() != before
+    assert same_json(recording.inspect_recording(out).summary, json.loads(js.read_text()))
+
+
+def test_inspect_errors_are_one_line(tmp_path):
+    bad = tmp_path / "bad.rrd"
+    bad.write_text("nope")
+    for target in (bad, tmp_path / "missing.rrd"):
+        r = cli("inspect", target)
+        assert r.returncode == 2
+        assert r.stderr.startswith("mambo-sim: error:") and "Traceback" not in r.stderr
+        assert str(target) in r.stderr
