@@ -20,11 +20,11 @@ controller:
 disturbances:
   - {kind: force, vector: [0.26, 0, 0], shape: step, start_s: 2, end_s: 8}
 #
-# Measured (docs/reproduction.md): the bound holds, and that is all. The bounded design never
-# comes back: k_b reaches 0 and u_b stays at the bound after the wind stops, while the UDE
-# integral, wound up during 6 s of uncorrectable error, drives the vehicle away at full
-# tilt (more than 100 m by 25 s). The plain clip winds up the same way. The traditional UDE,
-# allowed 28 deg, holds position throughout.
+# Measured (docs/reproduction.md): the bound holds, and that is all. At 12 deg the vehicle
+# cannot hold against the wind and is blown about 50 m downwind while the UDE integral winds
+# up; after the wind stops, theta_r stays at the bound (k_b = 0) until 24 s and drives the
+# vehicle about 116 m past the origin by 25 s. The plain clip winds up the same way. The
+# traditional UDE, allowed 27.5 deg, holds position throughout.
 expect:
   bounded_ude:
     max_abs_pitch_ref_deg: {at_most: 12}
