@@ -17,8 +17,8 @@ import pytest
 
 from mambo_sim import camera as cammod
 from mambo_sim.plant import build_plant
-from mambo_sim.scenario import parse_scenario
 from mambo_sim.sim import simulate
+from tests.small_scenario import small_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 CAMERA_BELOW_COM_M = 0.012  # models/mambo.xml camera "down"
@@ -26,20 +26,7 @@ FOVY_DEG = 60.0
 
 
 def scenario(extra: str = "", duration: float = 2.0):
-    text = textwrap.dedent(
-        f"""\
-        name: t
-        duration_s: {duration}
-        frame: paper
-        control_rate_hz: 200
-        initial: {{position_m: [0, 0, -0.8]}}
-        reference:
-          waypoints:
-            - {{t_s: 0.2, position_m: [-0.1, 0.1, -0.8]}}
-        controller: {{type: bounded_ude, gains: {{preset: calibrated}}}}
-        """
-    )
-    return parse_scenario(text + textwrap.dedent(extra))
+    return small_scenario(extra, duration=duration)
 
 
 @pytest.fixture(scope="module")

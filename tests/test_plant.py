@@ -7,7 +7,6 @@ reference files give them, never from the code under test.
 from __future__ import annotations
 
 import math
-import textwrap
 
 import mujoco
 import numpy as np
@@ -18,7 +17,7 @@ from mambo_sim import sim as simmod
 from mambo_sim.frames import mujoco_from_state, state_from_mujoco
 from mambo_sim.model import SCENE_XML
 from mambo_sim.plant import build_plant
-from mambo_sim.scenario import parse_scenario
+from tests.small_scenario import small_scenario
 
 H_F = 4.72e-8  # N/(rad/s)^2, mambo-parameters.md
 H_M = 1.1393e-10  # N m/(rad/s)^2
@@ -29,21 +28,7 @@ W_MIN, W_MAX = 372.03, 2630.67
 
 
 def scenario(extra: str = "", duration: float = 1.0, integrator: str = "RK4"):
-    text = textwrap.dedent(
-        f"""\
-        name: t
-        duration_s: {duration}
-        frame: paper
-        physics: {{timestep_s: 0.001, integrator: {integrator}}}
-        control_rate_hz: 200
-        initial: {{position_m: [0, 0, -0.8]}}
-        reference:
-          waypoints:
-            - {{t_s: 0.2, position_m: [-0.1, 0.1, -0.8]}}
-        controller: {{type: bounded_ude, gains: {{preset: calibrated}}}}
-        """
-    )
-    return parse_scenario(text + textwrap.dedent(extra))
+    return small_scenario(extra, duration=duration, integrator=integrator)
 
 
 # --- motor dynamics --------------------------------------------------------------------------

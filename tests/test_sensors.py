@@ -4,7 +4,6 @@ is given.  Expected values are closed forms of the configuration."""
 from __future__ import annotations
 
 import math
-import textwrap
 from types import SimpleNamespace
 
 import numpy as np
@@ -13,27 +12,15 @@ import pytest
 from controllers.base import State
 from mambo_sim import sim as simmod
 from mambo_sim.errors import ScenarioError
-from mambo_sim.scenario import SensorsConfig, parse_scenario
+from mambo_sim.scenario import SensorsConfig
 from mambo_sim.sensors import build_sensors, update_steps
+from tests.small_scenario import small_scenario
 
 DT = 0.001
 
 
 def scenario(extra: str = "", duration: float = 1.5):
-    text = textwrap.dedent(
-        f"""\
-        name: t
-        duration_s: {duration}
-        frame: paper
-        control_rate_hz: 200
-        initial: {{position_m: [0, 0, -0.8]}}
-        reference:
-          waypoints:
-            - {{t_s: 0.1, position_m: [-0.1, 0.1, -0.8]}}
-        controller: {{type: bounded_ude, gains: {{preset: calibrated}}}}
-        """
-    )
-    return parse_scenario(text + textwrap.dedent(extra))
+    return small_scenario(extra, duration=duration, t_waypoint=0.1)
 
 
 def _sensors(n: int, seed: int = 0, **kw):
