@@ -24,6 +24,7 @@ from __future__ import annotations
 import argparse
 import cProfile
 import io
+import itertools
 import json
 import math
 import os
@@ -366,6 +367,67 @@ def bench_batch(scenario, sizes, threads, steps: int) -> list[dict]:
     return out
 
 
+def bench_batch_cascade(scenario, sizes, threads, steps: int) -> list[dict]:
+    """Batch (RK4) with a vectorised stand-in of the cascade, flying to a waypoint.
+
+    Position PD with a tanh bound of 12 deg on the attitude references, attitude PD, the
+    mixer's inverse and clipping, a crash flag and one streaming metric: about 45 numpy
+    operations on (nsim,) arrays a step.  Not the paper's controller (no UDE filters): a
+    lower bound of what a vectorised port would cost.
+    """
+    from mujoco.batch import Batch
+
+    plant = build_plant(scenario)
+    m = plant.model
+    m.opt.integrator = INTEGRATORS["RK4"]
+    inv_t = plant.mixer.inverse_matrix.T
+    lo, hi = np.array(plant.mixer.thrust_min_N), np.array(plant.mixer.thrust_max_N)
+    mass, g = plant.mass_kg, plant.gravity_mps2
+    Ix, Iy, Iz = plant.inertia_kgm2
+    bound = math.radians(12.0)
+    out = []
+    for nthread, nsim in itertools.product(threads, sizes):
+        b = Batch(m, nsim, nthread=nthread)
+        qpos, qvel, ctrl = b.bind("qpos"), b.bind("qvel"), b.bind("ctrl")
+        qpos[:, 2] = 0.8
+        b.forward()
+        rng = np.random.default_rng(0)
+        ref = np.tile([-0.1, 0.1, 0.8], (nsim, 1)) + 0.01 * rng.normal(size=(nsim, 3))
+        mx_phi = np.zeros(nsim)
+        crashed = np.zeros(nsim, bool)
+        t_ctrl = 0.0
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            c0 = time.perf_counter()
+            w, x, y, z = qpos[:, 3], qpos[:, 4], qpos[:, 5], qpos[:, 6]
+            phi = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+            theta = np.arcsin(np.clip(2 * (w * y - z * x), -1, 1))
+            psi = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+            p, q, r = qvel[:, 3], qvel[:, 4], qvel[:, 5]
+            a = 2.0 * (ref - qpos[:, :3]) - 2.5 * qvel[:, :3]
+            a[:, 2] = 4.0 * (ref[:, 2] - qpos[:, 2]) - 4.0 * qvel[:, 2]
+            theta_r = bound * np.tanh(a[:, 0] / g / bound)
+            phi_r = -bound * np.tanh(a[:, 1] / g / bound)
+            cc = np.cos(phi) * np.cos(theta)
+            F = mass * (g + a[:, 2]) / cc
+            tx = Ix * (400 * (phi_r - phi) - 40 * p)
+            ty = Iy * (400 * (theta_r - theta) - 40 * q)
+            tz = Iz * (100 * (0 - psi) - 20 * r)
+            wrench = np.stack([F, tx, -ty, -tz], 1)
+            ctrl[:] = np.clip(wrench @ inv_t, lo, hi)
+            crashed |= ~np.isfinite(F) | (cc < 0)
+            np.maximum(mx_phi, np.abs(phi_r), out=mx_phi)
+            t_ctrl += time.perf_counter() - c0
+            b.step()
+        wall = time.perf_counter() - t0
+        err = np.linalg.norm(qpos[:, :3] - ref, axis=1)
+        out.append({"nsim": nsim, "nthread": nthread, "sim_steps_per_s": nsim * steps / wall,
+                    "controller_us_per_batch_step": 1e6 * t_ctrl / steps,
+                    "final_error_m_mean": float(err.mean()),
+                    "crashed": int(crashed.sum())})  # fmt: skip
+    return out
+
+
 # --- sweeps ----------------------------------------------------------------------------------
 
 
@@ -506,6 +568,15 @@ def markdown(fig: dict) -> str:
     for b in fig["batch"]:
         L.append(f"| {b['integrator']} | {b['nsim']} | {b['nthread']} | "
                  f"{b['sim_steps_per_s']:,.0f} |")  # fmt: skip
+    L += ["", "`mujoco.batch.Batch` (RK4) with a vectorised stand-in of the cascade (position PD, "
+          "tanh bound, attitude PD, mixer, clip, crash flag; about 45 numpy operations a step), "
+          f"{fig['batch_cascade_steps']} steps:", "",
+          "| nsim | threads | sim-steps/s | controller us per batch step | 1000 x 25 s flights |",
+          "|---|---|---|---|---|"]  # fmt: skip
+    for b in fig["batch_cascade"]:
+        L.append(f"| {b['nsim']} | {b['nthread']} | {b['sim_steps_per_s']:,.0f} | "
+                 f"{b['controller_us_per_batch_step']:.0f} | "
+                 f"{1000 * 25000 / b['sim_steps_per_s']:.0f} s |")  # fmt: skip
     if fig.get("sweeps"):
         L += ["", "`mambo-sim sweep` of the scenario, start to exit (payload uniform(0, 10 g)); "
               "per run: its wall and CPU time in its worker:",
@@ -592,6 +663,10 @@ def main(argv=None) -> int:
         fig["batch_steps"] = 200 if args.quick else 2000
         fig["batch"] = bench_batch(scenario, (8,) if args.quick else (64, 256), (1, 2),
                                    fig["batch_steps"])  # fmt: skip
+        fig["batch_cascade_steps"] = 200 if args.quick else 3000
+        fig["batch_cascade"] = bench_batch_cascade(
+            scenario, (8,) if args.quick else (64, 256, 1000), (1, 2), fig["batch_cascade_steps"]
+        )
         if args.sweep:
             sizes = [int(x) for x in (args.sweep_sizes or ("4" if args.quick else "16,64,256"))
                      .split(",")]  # fmt: skip

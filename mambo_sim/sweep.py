@@ -356,14 +356,14 @@ class ProcessExecutor:
 
 
 def _stop(pool: ProcessPoolExecutor) -> None:
-    """Shut a pool down now: cancel what has not started, terminate what is running."""
+    """Shut a pool down now: cancel what has not started, terminate what is still running."""
+    procs = dict(getattr(pool, "_processes", None) or {})
     pool.shutdown(wait=False, cancel_futures=True)
-    procs = getattr(pool, "_processes", None) or {}
-    for p in list(procs.values()):
+    for p in procs.values():
         if p.is_alive():
             p.terminate()
-    for p in list(procs.values()):
-        p.join()
+    # then wait for the pool's own thread, which would otherwise write to closed pipes at exit
+    pool.shutdown(wait=True)
 
 
 def make_executor(workers: int | None) -> Executor:
@@ -514,8 +514,8 @@ def run_sweep(plan: Plan, out: Path, *, executor: Executor,
     summary = _summary(plan, ordered, rows, expectations, recordings, executor,
                        run_wall, time.perf_counter() - start)  # fmt: skip
     _write_csv(out / RUNS_CSV, plan.spec.paths, rows)
-    (out / SUMMARY_JSON).write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n",
-                                    encoding="utf-8")  # fmt: skip
+    text = json.dumps(_json_value(summary), indent=2, allow_nan=False)  # NaN/inf -> null
+    (out / SUMMARY_JSON).write_text(text + "\n", encoding="utf-8")
     failed = summary["counts"]["errors"] > 0 or any(
         e["failed"] for e in summary["expectations"].values()
     )
@@ -630,10 +630,13 @@ def _record_worst(plan: Plan, out: Path, executor: Executor,
 
 
 def _json_value(v: Any) -> Any:
+    """``v`` with every non-finite float (in lists and dicts too) replaced by None."""
     if isinstance(v, float) and not math.isfinite(v):
         return None
-    if isinstance(v, list):
+    if isinstance(v, (list, tuple)):
         return [_json_value(x) for x in v]
+    if isinstance(v, dict):
+        return {k: _json_value(x) for k, x in v.items()}
     return v
 
 

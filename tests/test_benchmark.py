@@ -39,6 +39,8 @@ def test_quick_benchmark_reports_every_figure(tmp_path):
     assert {(b["integrator"], b["nthread"]) for b in fig["batch"]} == {
         ("RK4", 1), ("RK4", 2), ("implicitfast", 1), ("implicitfast", 2)}  # fmt: skip
     assert all(b["sim_steps_per_s"] > 0 for b in fig["batch"])
+    assert [(b["nsim"], b["nthread"]) for b in fig["batch_cascade"]] == [(8, 1), (8, 2)]
+    assert all(b["crashed"] == 0 for b in fig["batch_cascade"])  # the stand-in flies
     assert [(s["variants"], s["workers"]) for s in fig["sweeps"]] == [(2, 1), (2, 2)]
     assert fig["profile_top"] and fig["targets"]
     for line in ("| A |", "| B |", "| C |", "| D |", "controller update", "Batch", "Targets"):
