@@ -104,10 +104,19 @@ def state_from_mujoco(qpos: Sequence[float], qvel: Sequence[float]) -> State:
     MuJoCo's free-joint qvel holds the linear velocity in the world frame and the angular
     velocity in the body frame.
     """
-    w, qx, qy, qz = qpos[3], qpos[4], -qpos[5], -qpos[6]  # quat_mujoco_to_paper, inlined
-    phi, theta, psi = euler_from_quat(w, qx, qy, qz)
+    # quat_mujoco_to_paper, euler_from_quat and euler_rates_from_body_rates inlined, operation
+    # for operation (this runs every physics step; the calls cost as much as the math).
+    w, x, y, z = qpos[3], qpos[4], -qpos[5], -qpos[6]
+    phi = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    s = 2.0 * (w * y - z * x)
+    theta = math.asin(1.0 if s > 1.0 else (-1.0 if s < -1.0 else s))
+    psi = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
     p, q, r = qvel[3], -qvel[4], -qvel[5]
-    phi_dot, theta_dot, psi_dot = euler_rates_from_body_rates(phi, theta, p, q, r)
+    sphi, cphi = math.sin(phi), math.cos(phi)
+    ctheta = math.cos(theta)
+    ttheta = math.sin(theta) / ctheta
+    a = sphi * q + cphi * r
+    phi_dot, theta_dot, psi_dot = p + a * ttheta, cphi * q - sphi * r, a / ctheta
     return State(
         qpos[0], -qpos[1], -qpos[2],
         qvel[0], -qvel[1], -qvel[2],

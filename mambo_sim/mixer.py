@@ -73,19 +73,29 @@ class Mixer:
             c0 * F + c1 * tau_phi + c2 * tau_theta + c3 * tau_psi,
             d0 * F + d1 * tau_phi + d2 * tau_theta + d3 * tau_psi,
         )
+        if not (req[0] == req[0] and req[1] == req[1] and req[2] == req[2] and req[3] == req[3]):
+            raise FloatingPointError("mixer received a non-finite wrench")  # NaN: never pass on
+        (l0, l1, l2, l3), (h0, h1, h2, h3) = self._lo, self._hi
+        f0, f1, f2, f3 = req
         mask = 0
-        lo, hi = self._lo, self._hi
-        for k in range(4):
-            f = req[k]
-            if f < lo[k]:
-                f = lo[k]
-                mask |= 1 << k
-            elif f > hi[k]:
-                f = hi[k]
-                mask |= 1 << k
-            elif f != f:  # NaN: refuse to pass it on silently
-                raise FloatingPointError("mixer received a non-finite wrench")
-            out[k] = f
+        # Unrolled: a loop over the four rotors cost as much as the whole allocation.
+        if f0 < l0:
+            f0, mask = l0, mask | 1
+        elif f0 > h0:
+            f0, mask = h0, mask | 1
+        if f1 < l1:
+            f1, mask = l1, mask | 2
+        elif f1 > h1:
+            f1, mask = h1, mask | 2
+        if f2 < l2:
+            f2, mask = l2, mask | 4
+        elif f2 > h2:
+            f2, mask = h2, mask | 4
+        if f3 < l3:
+            f3, mask = l3, mask | 8
+        elif f3 > h3:
+            f3, mask = h3, mask | 8
+        out[0], out[1], out[2], out[3] = f0, f1, f2, f3
         return mask
 
     def inverse(self, F: float, tau_phi: float, tau_theta: float, tau_psi: float) -> Allocation:

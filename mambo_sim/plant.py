@@ -15,6 +15,7 @@ limits in commanded units, so the limits stay w_min .. w_max of the model.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -74,9 +75,19 @@ class Plant:
         return self.hover_thrust_N / self.thrust_gain
 
 
+@functools.lru_cache(maxsize=1)
+def nominal_model() -> tuple[mujoco.MjModel, Mixer, RotorConstants]:
+    """The unedited model, its mixer and rotor constants: the flight software's view.
+
+    Compiled once a process (a sweep builds thousands of plants); nothing writes to it.
+    """
+    nominal = compile_spec(load_spec(SCENE_XML))
+    return nominal, Mixer(nominal), rotor_constants(nominal)
+
+
 def build_plant(scenario) -> Plant:
     """Compile the plant of a scenario (physics options and plant changes applied)."""
-    nominal = compile_spec(load_spec(SCENE_XML))
+    _, mixer, nominal_constants = nominal_model()
     spec = load_spec(SCENE_XML)
     p = scenario.plant
     spec.option.timestep = scenario.physics.timestep_s
@@ -117,13 +128,13 @@ def build_plant(scenario) -> Plant:
     return Plant(
         model=model,
         data=data,
-        mixer=Mixer(nominal),
+        mixer=mixer,
         constants=rotor_constants(model),
         body=bid,
         mass_kg=float(model.body_mass[bid]),
         gravity_mps2=g,
         inertia_kgm2=inertia_t,  # type: ignore[arg-type]
-        nominal_constants=rotor_constants(nominal),
+        nominal_constants=nominal_constants,
         thrust_gain=thrust_gain,
         rotor_radius_m=float(model.geom(PROPELLER_GEOMS[0]).size[0]),
         rotor_pos_body=rotor_pos,  # type: ignore[arg-type]

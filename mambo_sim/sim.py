@@ -10,6 +10,7 @@ is chosen before it starts: with no plant effects (mambo_sim.aero) and no sensor
 
 from __future__ import annotations
 
+import itertools
 import math
 import signal
 import time
@@ -218,7 +219,8 @@ class _Buffers:
         state = State(*(self.state[:k, i].copy() for i in range(len(State._fields))))
         command = Command(*(self.command[:k, i].copy() for i in range(len(Command._fields))))
         thrust = self.thrust[:k].copy()
-        ref = np.array(refs[:k], dtype=float).reshape(k, len(Reference._fields))
+        nf = len(Reference._fields)
+        ref = np.fromiter(itertools.chain.from_iterable(refs[:k]), float, k * nf).reshape(k, nf)
         reference = Reference(*(ref[:, i].copy() for i in range(len(Reference._fields))))
         h_F = plant.constants.h_F
         return Trace(
@@ -262,9 +264,14 @@ def _loop(plant: Plant, ctrl, refs, dist: DisturbanceSeries, buf: _Buffers, n: i
         qpos = d.qpos.tolist()
         qvel = d.qvel.tolist()
         state = state_from_mujoco(qpos, qvel)
-        reason = _crash(state, d)
-        if reason is not None:
-            return i, reason
+        # Cheap screen first (no call): non-finite, body z below the horizon
+        # (R_zz = 1 - 2(qx^2 + qy^2) < 0), or a contact; _crash then names it.
+        if not math.isfinite(state.x + state.z + state.vz + state.phi + state.p) or (
+            qpos[4] * qpos[4] + qpos[5] * qpos[5] > 0.5 or d.ncon
+        ):
+            reason = _crash(state, d)
+            if reason is not None:
+                return i, reason
         if i % decim == 0:
             cmd = update(i * dt, state, refs[i])
             mask = mix(cmd.F, cmd.tau_phi, cmd.tau_theta, cmd.tau_psi, thrusts)
@@ -313,9 +320,14 @@ def _loop_full(plant: Plant, ctrl, refs, dist: DisturbanceSeries, buf: _Buffers,
         qpos = d.qpos.tolist()
         qvel = d.qvel.tolist()
         state = state_from_mujoco(qpos, qvel)
-        reason = _crash(state, d)
-        if reason is not None:
-            return i, reason
+        # Cheap screen first (no call): non-finite, body z below the horizon
+        # (R_zz = 1 - 2(qx^2 + qy^2) < 0), or a contact; _crash then names it.
+        if not math.isfinite(state.x + state.z + state.vz + state.phi + state.p) or (
+            qpos[4] * qpos[4] + qpos[5] * qpos[5] > 0.5 or d.ncon
+        ):
+            reason = _crash(state, d)
+            if reason is not None:
+                return i, reason
         seen = state if measure is None else measure(i, state)
         if i % decim == 0:
             cmd = update(i * dt, seen, refs[i])
