@@ -16,6 +16,7 @@ import json
 import math
 import os
 import re
+import tempfile
 import uuid
 import warnings
 from collections.abc import Sequence
@@ -95,6 +96,15 @@ def check_writable(path: Path, *, overwrite: bool) -> None:
         raise RecordingError(f"{path}: cannot create its folder ({parent} is not a folder)")
     if not os.access(parent, os.W_OK | os.X_OK):
         raise RecordingError(f"{path}: cannot write into {parent} (permission denied)")
+    # os.access says yes to root everywhere; only creating a file proves it (before a run,
+    # not after it).
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".mambo-sim-probe-", dir=parent)
+    except OSError as exc:
+        raise RecordingError(f"{path}: cannot write into {parent} ({exc.strerror})") from None
+    os.close(fd)
+    with contextlib.suppress(OSError):
+        os.unlink(probe)
 
 
 # --- writing ---------------------------------------------------------------------------------
@@ -137,7 +147,10 @@ def write_recording(path: Path, results: Sequence[Any], *, overwrite: bool = Fal
     tmp = path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
     rec = rr.RecordingStream(APP_ID, recording_id=str(uuid.uuid4()))
     try:
-        rec.save(tmp, default_blueprint=_blueprint(results, prefixes))
+        try:
+            rec.save(tmp, default_blueprint=_blueprint(results, prefixes))
+        except RuntimeError as exc:  # rerun's file sink could not create the file
+            raise RecordingError(f"{path}: cannot write ({exc})") from None
         layout = _write_all(rec, results, prefixes)
         runs = [
             {"controller": r.controller, "scenario": r.summary.scenario, "prefix": p,

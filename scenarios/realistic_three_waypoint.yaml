@@ -38,13 +38,15 @@ sensors:
 #   ude:         |phi_r| up to 31.5 deg; |phi| up to 26.4 deg; waypoint errors 0.8, 1.0, 0.5 cm.
 # The paper's claim that the actual roll and pitch stay inside (-12, 12) deg (Sec. III-C)
 # does NOT hold here: the bounded references do, the vehicle overshoots them by about
-# 0.3 deg with a 20 ms motor lag (1.5-4 deg at 30 ms). No check on max_abs_roll_deg is
-# written for that reason. With motor_tau_s: 0.03 both controllers flip at seed 0
-# (bounded_ude at t = 8.9 s, ude at t = 7.8 s).
+# 0.3 deg with a 20 ms motor lag (1.5-4 deg at 30 ms). The expect block states that failure
+# (max_abs_*_deg above 12), so a change that fixes or worsens it shows in CI. With
+# motor_tau_s: 0.03 both controllers flip at seed 0 (bounded_ude at t = 8.9 s, ude at 7.8 s).
 expect:
   bounded_ude:
     max_abs_roll_ref_deg: {below: 12}
     max_abs_pitch_ref_deg: {below: 12}
+    max_abs_roll_deg: {above: 12}       # FAILS Sec. III-C's claim: the actual angle overshoots
+    max_abs_pitch_deg: {above: 12}
     waypoint_errors_m: {below: 0.02}
     rotor_saturation_s: {below: 0.01}
     crashed: {equals: false}

@@ -146,3 +146,15 @@ def test_inspect_errors_are_one_line(tmp_path):
         assert r.returncode == 2
         assert r.stderr.startswith("mambo-sim: error:") and "Traceback" not in r.stderr
         assert str(target) in r.stderr
+
+
+def test_an_unwritable_recording_path_is_refused_before_the_run(tmp_path):
+    """/proc accepts no files, even for root: exit 2 at once, one line, no traceback."""
+    scenario = Path(__file__).resolve().parent.parent / "scenarios" / "three_waypoint.yaml"
+    r = subprocess.run(
+        [sys.executable, "-m", "mambo_sim.cli", "run", str(scenario), "-o", "/proc/x.rrd"],
+        cwd=tmp_path, capture_output=True, text=True, timeout=60, check=False,
+    )  # fmt: skip
+    assert r.returncode == 2, r.stderr
+    assert r.stderr.startswith("mambo-sim: error: /proc/x.rrd: cannot write into /proc")
+    assert "Traceback" not in r.stderr and r.stdout == ""  # refused before simulating
