@@ -57,21 +57,6 @@ SCENARIO_FILE = ROOT / "scenarios" / "three_waypoint.yaml"
 DOCS = ROOT / "docs" / "performance.md"
 BEGIN, END = "<!-- BEGIN benchmarks/run.py -->", "<!-- END benchmarks/run.py -->"
 
-#: The three-waypoint flight, for a checkout without scenarios/three_waypoint.yaml.
-INLINE_SCENARIO = """\
-name: three_waypoint
-duration_s: 25
-frame: paper
-physics: {timestep_s: 0.001, integrator: RK4}
-initial: {position_m: [0, 0, -0.8]}
-reference:
-  waypoints:
-    - {t_s: 1, position_m: [-0.1, -0.1, -0.8]}
-    - {t_s: 7, position_m: [-0.1, 0.9, -0.8]}
-    - {t_s: 16, position_m: [-1.1, 0.9, -0.8]}
-controller: {type: bounded_ude, gains: {preset: calibrated}}
-"""
-
 #: --quick: the same vehicle and controller, 2 s, one waypoint.
 QUICK_SCENARIO = """\
 name: three_waypoint_quick
@@ -632,11 +617,8 @@ def main(argv=None) -> int:
         if args.quick:
             scenario_path, source = tmp / "quick.yaml", "inline 2 s quick scenario"
             scenario_path.write_text(QUICK_SCENARIO, encoding="utf-8")
-        elif SCENARIO_FILE.exists():
-            scenario_path, source = SCENARIO_FILE, str(SCENARIO_FILE.relative_to(ROOT))
         else:
-            scenario_path, source = tmp / "three_waypoint.yaml", "inline three-waypoint scenario"
-            scenario_path.write_text(INLINE_SCENARIO, encoding="utf-8")
+            scenario_path, source = SCENARIO_FILE, str(SCENARIO_FILE.relative_to(ROOT))
         scenario = load_scenario(scenario_path)
         n = scenario.n_steps
         fig: dict = {"machine": machine(), "date": time.strftime("%Y-%m-%d"),
