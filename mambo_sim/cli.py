@@ -136,11 +136,12 @@ def format_summary(result) -> str:
     return "\n".join(lines)
 
 
-def _fmt_value(v) -> str:
+def _fmt_value(v, digits: int = 10) -> str:
+    """A measured value; 10 digits so that 11.99999995 against a limit of 12 does not read 12."""
     if isinstance(v, list):
-        return "[" + ", ".join(_fmt_value(x) for x in v) + "]"
+        return "[" + ", ".join(_fmt_value(x, 7) for x in v) + "]"
     if isinstance(v, float):
-        return f"{v:.7g}"
+        return f"{v:.{digits}g}"
     return str(v)
 
 
