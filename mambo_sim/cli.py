@@ -483,10 +483,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, on_term)
     try:
         return args.func(args)
-    except (ScenarioError, SweepError) as exc:
-        print(f"mambo-sim: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
-    except RecordingError as exc:
+    except (ScenarioError, SweepError, RecordingError) as exc:
         print(f"mambo-sim: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     except ModelError as exc:

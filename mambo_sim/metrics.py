@@ -8,6 +8,8 @@ from typing import Any
 
 import numpy as np
 
+from mambo_sim.references import to_paper_vec
+
 #: Summary metrics a scenario's ``expect`` block may put a condition on.
 EXPECTABLE_METRICS = frozenset({
     "max_abs_roll_ref_deg",
@@ -117,8 +119,6 @@ def summarize(
     s, c = trace.state, trace.command
     pos = np.column_stack([s.x, s.y, s.z]) if n else np.zeros((0, 3))
     wp_times = [w.t_s for w in scenario.reference.waypoints]
-    from mambo_sim.references import to_paper_vec  # local: references imports frames only
-
     wp_pos = [np.array(to_paper_vec(scenario.frame, w.position_m)) for w in
               scenario.reference.waypoints]  # fmt: skip
     errors, reach, leg_roll, leg_pitch = [], [], [], []

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import itertools
 import math
-import signal
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -96,12 +95,12 @@ def simulate(
     *,
     controller: str | None = None,
     progress: ProgressFn | None = None,
-    handle_sigterm: bool = False,
 ) -> Result:
     """Fly one scenario with one controller (default: the scenario's) and return the result.
 
-    Ctrl-C (KeyboardInterrupt) or, with ``handle_sigterm``, SIGTERM stops the loop; the
-    result then holds everything simulated until then and ``summary.interrupted`` is set.
+    Ctrl-C (KeyboardInterrupt) or ``Terminated`` (raised by a SIGTERM handler, as the CLI
+    installs) stops the loop; the result then holds everything simulated until then and
+    ``summary.interrupted`` is set.
     """
     name = controller or scenario.controller.type
     plant = build_plant(scenario)
@@ -126,9 +125,6 @@ def simulate(
     ctrl.reset(0.0, state0, refs[0] if n else Reference(state0.x, state0.y, state0.z))
 
     buf = _Buffers(n, measured=sensors is not None, effects=effects is not None)
-    previous = None
-    if handle_sigterm:
-        previous = signal.signal(signal.SIGTERM, _raise_terminated)
     start = time.perf_counter()
     crash_reason, crash_time, interrupted = None, None, False
     done = 0
@@ -141,9 +137,6 @@ def simulate(
     except (KeyboardInterrupt, Terminated):
         interrupted = True
         done = buf.rows
-    finally:
-        if handle_sigterm:
-            signal.signal(signal.SIGTERM, previous)
     wall = time.perf_counter() - start
     if crash_reason is not None:
         crash_time = float(t[done - 1]) if done else 0.0
@@ -179,10 +172,6 @@ def _make_controller(scenario, name: str, dt_s: float):
         dt_s=dt_s,
         attitude_ref_rate=cfg.reference_rate == "closed_form",
     )
-
-
-def _raise_terminated(signum, frame):
-    raise Terminated
 
 
 def _initial_state(scenario) -> State:
