@@ -45,9 +45,11 @@ if str(ROOT) not in sys.path:  # `python benchmarks/run.py` from a checkout
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
-from controllers import make_controller  # noqa: E402
+from controllers import POSITION_MODE_OF  # noqa: E402
 from controllers.base import Bounds, Command, Reference, State  # noqa: E402
+from controllers.cascade import CascadeUDE  # noqa: E402
 from mambo_sim import recording  # noqa: E402
+from mambo_sim import sim as sim_module  # noqa: E402
 from mambo_sim.frames import mujoco_from_state, state_from_mujoco  # noqa: E402
 from mambo_sim.plant import INTEGRATORS, build_plant  # noqa: E402
 from mambo_sim.scenario import load_scenario  # noqa: E402
@@ -144,20 +146,24 @@ def bench_abc(scenario, repeat: int, tmp: Path) -> tuple[dict, object]:
         for _ in range(n):
             step(m, d)
 
-    path = tmp / "bench.rrd"
     ta, tb, tc, tw = Timer(), Timer(), Timer(), Timer()
     loops: list[float] = []
     result = None
-    for _ in range(repeat):
+    for k in range(repeat):
         ta(bare)
         result = tb(lambda: simulate(scenario))
         loops.append(result.summary.wall_time_s)
+        # A new file each round, as `mambo-sim run -o NEW.rrd` writes: replacing the last
+        # round's file would add the file system's cost of freeing 11 MB (~10 ms here).
+        path = tmp / f"bench-{k}.rrd"
 
-        def recorded():
+        def recorded(path=path):
             r = simulate(scenario)
-            tw(lambda: recording.write_recording(path, [r], overwrite=True))
+            tw(lambda: recording.write_recording(path, [r], overwrite=False))
 
         tc(recorded)
+        size = path.stat().st_size
+        path.unlink()
     fig = {
         "bare_steps_per_s": n / ta.best_wall,
         "bare_cpu_steps_per_s": n / ta.best_cpu,
@@ -170,7 +176,7 @@ def bench_abc(scenario, repeat: int, tmp: Path) -> tuple[dict, object]:
         "recorded_cpu_steps_per_s": n / tc.best_cpu,
         "record_write_s": tw.best_wall,
         "record_write_first_s": tw.wall[0],  # includes `import rerun`
-        "recording_bytes": path.stat().st_size,
+        "recording_bytes": size,
     }
     fig["run_over_bare"] = fig["run_steps_per_s"] / fig["bare_steps_per_s"]
     fig["recorded_over_run"] = fig["recorded_steps_per_s"] / fig["run_steps_per_s"]
@@ -183,23 +189,34 @@ def bench_abc(scenario, repeat: int, tmp: Path) -> tuple[dict, object]:
 
 
 def bench_breakdown(scenario, result, repeat: int) -> dict:
-    """Time the pieces of a loop step on the recorded run of B (us per step)."""
+    """Time the pieces of a loop step on the recorded run of B (us per step).
+
+    Every piece gets what it gets in the loop: Python floats (``tolist``), not numpy
+    scalars, which would make the float arithmetic several times slower.
+    """
     tr = result.trace
     n = len(tr.t)
-    states = [State(*row) for row in zip(*tr.state, strict=True)]
-    refs = [Reference(*row) for row in zip(*tr.reference, strict=True)]
-    commands = [Command(*row) for row in zip(*tr.command, strict=True)]
+
+    def rows_of(record_type, rec):
+        return [record_type(*row) for row in zip(*(a.tolist() for a in rec), strict=True)]
+
+    states = rows_of(State, tr.state)
+    refs = rows_of(Reference, tr.reference)
+    commands = rows_of(Command, tr.command)
     cfg = scenario.controller
     dt = scenario.physics.timestep_s * scenario.control_decimation
     plant = build_plant(scenario)
 
-    def controller():
-        ctrl = make_controller(
-            result.controller,
+    def controller(fused: bool):
+        ctrl = CascadeUDE(
+            name=result.controller,
+            position=POSITION_MODE_OF[result.controller],
             gains=cfg.gains_values(),
             bounds=Bounds(math.radians(cfg.bounds.roll_deg), math.radians(cfg.bounds.pitch_deg)),
             nominal=cfg.nominal.model(),
             dt_s=dt,
+            attitude_ref_rate=cfg.reference_rate == "closed_form",
+            fused=fused,
         )
         ctrl.reset(0.0, states[0], refs[0])
         update, t = ctrl.update, tr.t.tolist()
@@ -208,7 +225,8 @@ def bench_breakdown(scenario, result, repeat: int) -> dict:
             update(t[i], states[i], refs[i])
         return time.perf_counter() - t0
 
-    ctrl_s = min(controller() for _ in range(repeat))
+    ctrl_s = min(controller(True) for _ in range(repeat))
+    composed_s = min(controller(False) for _ in range(repeat))
 
     mj = [mujoco_from_state(s) for s in states]
     mj = [(list(q), list(v)) for q, v in mj]
@@ -230,32 +248,96 @@ def bench_breakdown(scenario, result, repeat: int) -> dict:
         return time.perf_counter() - t0
 
     mix_s = min(mixer() for _ in range(repeat))
-    bufs = [np.zeros((n, len(State._fields))), np.zeros((n, len(Command._fields))),
-            np.zeros((n, 4)), np.zeros((n, 4)), np.zeros(n, dtype=np.int8),
-            np.zeros((n, 7))]  # fmt: skip
-    d = plant.data
-    qpos = d.qpos.tolist()
+    qpos_rows = tr.qpos.tolist()
+    force = plant.data.actuator_force
 
-    def rows():
-        b0, b1, b2, b3, b4, b5 = bufs
-        force = d.actuator_force
+    def rows():  # the loop's one packed row a step
+        buf = sim_module._Buffers(n)
+        pack, view, width = buf.ROW.pack_into, buf.view, buf.ROW.size
         t0 = time.perf_counter()
         for i in range(n):
-            b0[i] = states[i]
-            b1[i] = commands[i]
-            b2[i] = thrusts
-            b3[i] = force
-            b4[i] = 0
-            b5[i] = qpos
+            pack(view, i * width, *states[i], *commands[i], *thrusts, *force.tolist(),
+                 *qpos_rows[i], 0)  # fmt: skip
         return time.perf_counter() - t0
 
     rows_s = min(rows() for _ in range(repeat))
     return {
         "controller_us_per_step": 1e6 * ctrl_s / n,
+        "controller_composed_us_per_step": 1e6 * composed_s / n,
         "state_conversion_us_per_step": 1e6 * conv_s / n,
         "mixer_us_per_step": 1e6 * mix_s / n,
         "row_writes_us_per_step": 1e6 * rows_s / n,
+        "flight_mj_step_us": bench_flight_step(scenario, repeat),
+        "free_controller_run_steps_per_s": bench_free_controller(
+            scenario, commands[:: scenario.control_decimation], repeat
+        ),
     }
+
+
+class _Replay:
+    """A controller that costs nothing: it hands back the recorded commands of B in order."""
+
+    name = "replay"
+
+    def __init__(self, commands: list) -> None:
+        self._next = iter(commands).__next__
+
+    def reset(self, t, state, reference) -> None:
+        pass
+
+    def update(self, t, state, reference):
+        return self._next()
+
+
+def bench_free_controller(scenario, commands: list, repeat: int) -> float:
+    """B with the controller replaced by a replay of its commands: the loop's own floor.
+
+    The replay flies the same trajectory bit for bit (same commands, same physics), so what
+    is left is mj_step in flight plus the loop's bookkeeping and simulate()'s set-up.
+    """
+    real = sim_module._make_controller
+    best = math.inf
+    for _ in range(repeat):
+        sim_module._make_controller = lambda *a, **k: _Replay(commands)
+        try:
+            t0 = time.perf_counter()
+            simulate(scenario)
+            best = min(best, time.perf_counter() - t0)
+        finally:
+            sim_module._make_controller = real
+    return scenario.n_steps / best
+
+
+def bench_flight_step(scenario, repeat: int) -> float:
+    """mj_step as the loop meets it: timed inside simulate(), less the timer's own cost.
+
+    A steps a vehicle that hovers at rest; in flight the same step costs more.
+    """
+    real = mujoco.mj_step
+    clock = time.perf_counter
+    spent = [0.0]
+
+    def timed(m, d):
+        t0 = clock()
+        real(m, d)
+        spent[0] += clock() - t0
+
+    n = scenario.n_steps
+    t0 = clock()
+    for _ in range(n):
+        clock()
+        clock()
+    pair = (clock() - t0) / n
+    best = math.inf
+    for _ in range(repeat):
+        spent[0] = 0.0
+        mujoco.mj_step = timed
+        try:
+            simulate(scenario)
+        finally:
+            mujoco.mj_step = real
+        best = min(best, spent[0] / n - pair)
+    return 1e6 * best
 
 
 def profile_run(scenario, top: int = 12) -> list[dict]:
@@ -416,53 +498,56 @@ def bench_batch_cascade(scenario, sizes, threads, steps: int) -> list[dict]:
 # --- sweeps ----------------------------------------------------------------------------------
 
 
-def bench_sweeps(scenario_path: Path, sizes, workers, tmp: Path, steps_per_run: int) -> list[dict]:
-    """`mambo-sim sweep` start to exit, payload ~ uniform(0, 10 g)."""
+def bench_sweeps(scenario_path: Path, sizes, workers, tmp: Path, steps_per_run: int,
+                 executors=("process", "batch")) -> list[dict]:  # fmt: skip
+    """`mambo-sim sweep` start to exit, payload ~ uniform(0, 10 g), for each executor."""
     out = []
-    for w in workers:
-        for n in sizes:
-            d = tmp / f"sweep-{w}-{n}"
-            t0 = time.perf_counter()
-            proc = subprocess.run(
-                [*cli_command(), "sweep", str(scenario_path), "--random",
-                 "plant.payload_kg=uniform(0,0.01)", "--n", str(n), "--workers", str(w),
-                 "-o", str(d), "--overwrite"],
-                stdout=subprocess.DEVNULL, cwd=tmp, env=_env(),
-            )  # fmt: skip
-            wall = time.perf_counter() - t0
-            if proc.returncode not in (0, 1):  # 1: an expectation failed in some run
-                raise RuntimeError(f"sweep exited with {proc.returncode}")
-            summary = json.loads((d / "summary.json").read_text())
-            out.append({
-                "variants": n, "workers": w, "wall_s": wall,
-                "run_wall_s": summary["run_wall_time_s"],
-                "fixed_s": max(wall - summary["run_wall_time_s"], 0.0),
-                "run_cpu_s_mean": summary["run_cpu_s_mean"],
-                "run_wall_s_mean": summary["run_wall_s_mean"],
-                "runs_per_s": n / wall,
-                "sim_steps_per_s": n * steps_per_run / wall,
-                "recordings": sum(1 for _ in d.glob("run-*.rrd")),
-            })  # fmt: skip
-            shutil.rmtree(d)
+    for ex, w, n in itertools.product(executors, workers, sizes):
+        d = tmp / f"sweep-{ex}-{w}-{n}"
+        t0 = time.perf_counter()
+        proc = subprocess.run(
+            [*cli_command(), "sweep", str(scenario_path), "--random",
+             "plant.payload_kg=uniform(0,0.01)", "--n", str(n), "--workers", str(w),
+             "--executor", ex, "-o", str(d), "--overwrite"],
+            stdout=subprocess.DEVNULL, cwd=tmp, env=_env(),
+        )  # fmt: skip
+        wall = time.perf_counter() - t0
+        if proc.returncode not in (0, 1):  # 1: an expectation failed in some run
+            raise RuntimeError(f"sweep exited with {proc.returncode}")
+        summary = json.loads((d / "summary.json").read_text())
+        out.append({
+            "executor": ex, "variants": n, "workers": w, "wall_s": wall,
+            "run_wall_s": summary["run_wall_time_s"],
+            "fixed_s": max(wall - summary["run_wall_time_s"], 0.0),
+            "run_cpu_s_mean": summary["run_cpu_s_mean"],
+            "run_wall_s_mean": summary["run_wall_s_mean"],
+            "runs_per_s": n / wall,
+            "sim_steps_per_s": n * steps_per_run / wall,
+            "recordings": sum(1 for _ in d.glob("run-*.rrd")),
+        })  # fmt: skip
+        shutil.rmtree(d)
     return out
 
 
 def extrapolate_1000(sweeps: list[dict]) -> dict | None:
-    """1000 variants on the most workers: measured, or scaled from the largest campaign.
+    """1000 variants on the most workers with the fastest executor: measured, or scaled.
 
     ``sweep_1000_s`` scales the largest campaign's wall time (start-up included, so a little
-    pessimistic); ``cpu_projection_s`` is what an otherwise idle machine would take: the
-    campaign's fixed cost plus 1000 runs' CPU time spread over the workers.
+    pessimistic for the process pool; for Batch, whose fixed cost per chunk is larger, about
+    right); ``cpu_projection_s`` is what an otherwise idle machine would take with the
+    process pool: the campaign's fixed cost plus 1000 runs' CPU time over the workers.
     """
     if not sweeps:
         return None
     w = max(s["workers"] for s in sweeps)
-    big = max((s for s in sweeps if s["workers"] == w), key=lambda s: s["variants"])
-    measured = big["variants"] == 1000
+    top = max(s["variants"] for s in sweeps if s["workers"] == w)
+    big = min((s for s in sweeps if s["workers"] == w and s["variants"] == top),
+              key=lambda s: s["wall_s"])  # fmt: skip
     return {
         "workers": w,
+        "executor": big["executor"],
         "from_variants": big["variants"],
-        "measured": measured,
+        "measured": big["variants"] == 1000,
         "sweep_1000_s": big["wall_s"] * 1000 / big["variants"],
         "cpu_projection_s": big["fixed_s"] + 1000 * big["run_cpu_s_mean"] / w,
         "run_cpu_s_mean": big["run_cpu_s_mean"],
@@ -522,16 +607,23 @@ def markdown(fig: dict) -> str:
         f"{fig['import_sim_recording_cpu_s']:.2f} s |",
         f"| | B / A | {fig['run_over_bare']:.2f} | {fig['run_over_bare_cpu']:.2f} |",
         f"| | C / B | {fig['recorded_over_run']:.2f} | {fig['recorded_over_run_cpu']:.2f} |",
+        f"| B0 | simulate() with a free controller (B's commands replayed) | "
+        f"{fig['free_controller_run_steps_per_s']:,.0f} steps/s | |",
+        f"| | B0 / A: the most B / A can be with this loop | "
+        f"{fig['free_controller_run_steps_per_s'] / fig['bare_steps_per_s']:.2f} | |",
         "",
         "One loop step, us (the loop is `mambo_sim.sim._loop`):",
         "",
         "| piece | us/step |",
         "|---|---|",
-        f"| mj_step (1e6 / A) | {1e6 / fig['bare_steps_per_s']:.1f} |",
+        f"| mj_step at rest (1e6 / A) | {1e6 / fig['bare_steps_per_s']:.1f} |",
+        f"| mj_step in flight (timed inside B's loop) | {fig['flight_mj_step_us']:.1f} |",
         f"| controller update (`controller_us_per_step`) | {fig['controller_us_per_step']:.1f} |",
+        f"| ... the same, composed from the per-axis laws (the reference) | "
+        f"{fig['controller_composed_us_per_step']:.1f} |",
         f"| state conversion (state_from_mujoco) | {fig['state_conversion_us_per_step']:.1f} |",
         f"| mixer | {fig['mixer_us_per_step']:.1f} |",
-        f"| row writes (6 buffers) | {fig['row_writes_us_per_step']:.1f} |",
+        f"| row write (one packed row) | {fig['row_writes_us_per_step']:.1f} |",
         f"| rest of the loop (crash check, tolist, ctrl write; by difference) | "
         f"{fig['loop_other_us_per_step']:.1f} |",
         f"| whole loop step (1e6 / loop rate) | {1e6 / fig['run_loop_steps_per_s']:.1f} |",
@@ -564,20 +656,19 @@ def markdown(fig: dict) -> str:
                  f"{1000 * 25000 / b['sim_steps_per_s']:.0f} s |")  # fmt: skip
     if fig.get("sweeps"):
         L += ["", "`mambo-sim sweep` of the scenario, start to exit (payload uniform(0, 10 g)); "
-              "per run: its wall and CPU time in its worker:",
-              "", "| variants | workers | wall s | runs/s | sim-steps/s | run wall s | run CPU s |",
-              "|---|---|---|---|---|---|---|"]  # fmt: skip
+              "per run: its wall and CPU time in its worker (for `batch`, a chunk's time shared "
+              "out over its variants):",
+              "", "| executor | variants | workers | wall s | runs/s | sim-steps/s | run wall s | "
+              "run CPU s |", "|---|---|---|---|---|---|---|---|"]  # fmt: skip
         for s in fig["sweeps"]:
-            L.append(f"| {s['variants']} | {s['workers']} | {s['wall_s']:.1f} | "
-                     f"{s['runs_per_s']:.2f} | {s['sim_steps_per_s']:,.0f} | "
+            L.append(f"| {s.get('executor', 'process')} | {s['variants']} | {s['workers']} | "
+                     f"{s['wall_s']:.1f} | {s['runs_per_s']:.2f} | {s['sim_steps_per_s']:,.0f} | "
                      f"{s['run_wall_s_mean']:.3f} | {s['run_cpu_s_mean']:.3f} |")  # fmt: skip
         e = fig.get("sweep_1000")
         if e:
             how = "measured" if e["measured"] else f"scaled from {e['from_variants']} variants"
-            L += ["", f"1000 variants on {e['workers']} workers: {e['sweep_1000_s']:.0f} s "
-                  f"({how}); on an otherwise idle machine (CPU time per run "
-                  f"{e['run_cpu_s_mean']:.3f} s / {e['workers']} workers + "
-                  f"{e['fixed_s']:.1f} s fixed): {e['cpu_projection_s']:.0f} s."]  # fmt: skip
+            L += ["", f"1000 variants on {e['workers']} workers, `--executor {e['executor']}`: "
+                  f"{e['sweep_1000_s']:.0f} s ({how})."]  # fmt: skip
     return "\n".join(L)
 
 
@@ -636,7 +727,7 @@ def main(argv=None) -> int:
         fig.update(bench_cli(scenario_path, repeat, tmp))
         say("controller and loop breakdown")
         fig.update(bench_breakdown(scenario, result, repeat))
-        parts = (1e6 / fig["bare_steps_per_s"] + fig["controller_us_per_step"]
+        parts = (fig["flight_mj_step_us"] + fig["controller_us_per_step"]
                  + fig["state_conversion_us_per_step"] + fig["mixer_us_per_step"]
                  + fig["row_writes_us_per_step"])  # fmt: skip
         fig["loop_other_us_per_step"] = 1e6 / fig["run_loop_steps_per_s"] - parts

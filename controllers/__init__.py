@@ -17,10 +17,12 @@ from controllers.gains import PRESETS, Gains, gains_with
 
 CONTROLLER_NAMES = ("bounded_ude", "ude", "saturated_ude")
 
-_POSITION_MODE = {"bounded_ude": "bounded", "ude": "ude", "saturated_ude": "saturated"}
+#: The ``CascadeUDE`` position output of each controller name.
+POSITION_MODE_OF = {"bounded_ude": "bounded", "ude": "ude", "saturated_ude": "saturated"}
 
 __all__ = [
     "CONTROLLER_NAMES",
+    "POSITION_MODE_OF",
     "PRESETS",
     "Bounds",
     "CascadeUDE",
@@ -51,7 +53,7 @@ def make_controller(
     or 0 (False).  See docs/gains.md for what each does to torques and actual angles.
     """
     try:
-        position = _POSITION_MODE[name]
+        position = POSITION_MODE_OF[name]
     except KeyError:
         close = difflib.get_close_matches(str(name), CONTROLLER_NAMES, n=1)
         hint = f"; did you mean {close[0]!r}?" if close else ""

@@ -178,6 +178,31 @@ class BoundedIntegrator:
         hc2 = dt * c2 * (s if s > 1.0 else 1.0)
         if hc2 > 1.0:
             n_sub = math.ceil(hc2)
+        elif s == 1.0:
+            # The paper's case, one step on the ellipse (r = 1): the loop below with n_sub = 1,
+            # h = dt and r = 1 written out, the same operations less the loop's overhead.
+            f0 = a_xi - th
+            if f0 != 0.0:
+                sigma = _midpoint_sigma(sigma, th, f0, hc2, 1.0, a_xi)
+                th = math.tanh(sigma)
+            if f0 * (a_xi - th) < 0.0:
+                th = a_xi
+                sigma = math.atanh(th)
+            if sigma > sigma_f:
+                sigma = sigma_f
+                th = math.tanh(sigma)
+            elif sigma < -sigma_f:
+                sigma = -sigma_f
+                th = math.tanh(sigma)
+            self._sigma = sigma
+            self._th = th
+            a_sig = abs(sigma)
+            sech = 1.0 / math.cosh(sigma) if a_sig < _SIGMA_COSH_MAX else 2.0 * math.exp(-a_sig)
+            u_b = self.u_max * th
+            self.u_b = u_b
+            self.k_b = sech
+            self.u_b_dot = -self._c1 * u_b * 0.0 - c2 * sech * sech * (u_b - u_xi)  # eq (38)
+            return
         h = dt / n_sub
         for _ in range(n_sub):
             if s != 1.0:

@@ -45,6 +45,15 @@ from controllers.ude import AttitudeUDE, PositionUDE
 POSITION_MODES = ("bounded", "ude", "saturated")
 
 _TWO_PI = 2.0 * math.pi
+_new_tuple = tuple.__new__
+
+# The fused update unpacks the records whole, so it relies on their field order.
+_STATE_ORDER = "x y z vx vy vz phi theta psi phi_dot theta_dot psi_dot p q r"
+_REFERENCE_ORDER = "x y z vx vy vz ax ay az psi psi_dot psi_ddot"
+if State._fields != tuple(_STATE_ORDER.split()) or Reference._fields != tuple(
+    _REFERENCE_ORDER.split()
+):
+    raise ImportError("controllers.base: State/Reference field order changed (cascade.update)")
 
 
 class CascadeUDE:
@@ -53,11 +62,15 @@ class CascadeUDE:
     __slots__ = (
         "_K_x",
         "_K_y",
+        "_acc",
         "_bounded",
         "_bx",
         "_by",
         "_clip",
+        "_composed",
+        "_consts",
         "_dt",
+        "_eps0",
         "_g",
         "_m",
         "_phi",
@@ -87,6 +100,7 @@ class CascadeUDE:
         dt_s: float,
         literal_ude: bool = False,
         attitude_ref_rate: bool = True,
+        fused: bool = True,
     ) -> None:
         if position not in POSITION_MODES:
             raise ValueError(f"position must be one of {POSITION_MODES}, got {position!r}")
@@ -139,6 +153,23 @@ class CascadeUDE:
             u_max=bounds.phi_max_rad * gains.K_y, c1=g.c1_xi2, c2=g.c2_xi2,
             k_b_floor=g.k_b_floor,
         )  # fmt: skip
+        # The fused update (default) is the composed one with every UDE law inlined and the
+        # UDE integrals held here; the composed update is its reference (tests compare the
+        # two bit for bit) and the only one with the literal eq (28) filter.
+        self._composed = bool(literal_ude) or not fused
+        inv_T = [1.0 / T for T in (g.T_eta1, g.T_eta2, g.T_eta3, g.T_xi1, g.T_xi2, g.T_xi3)]
+        self._consts = (
+            self._m, self._g, self._thrust_floor, self._dt, self._K_x, self._K_y,
+            self._phi_max, self._theta_max, self._bounded, self._clip, self._ref_rate,
+            g.lambda_eta1, g.k_eta1, inv_T[0], nominal.I_x_kgm2,
+            g.lambda_eta2, g.k_eta2, inv_T[1], nominal.I_y_kgm2,
+            g.lambda_eta3, g.k_eta3, inv_T[2], nominal.I_z_kgm2,
+            g.lambda_xi1, g.k_xi1, inv_T[3],
+            g.lambda_xi2, g.k_xi2, inv_T[4],
+            g.lambda_xi3, g.k_xi3, inv_T[5],
+        )  # fmt: skip
+        self._acc = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        self._eps0 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
     # ------------------------------------------------------------------ reset
     def reset(self, t: float, state: State, reference: Reference) -> None:
@@ -175,10 +206,117 @@ class CascadeUDE:
         self._theta.reset(theta_r - state.theta, theta_r_dot - state.theta_dot)
         e_psi = math.remainder(reference.psi - state.psi, _TWO_PI)
         self._psi.reset(e_psi, reference.psi_dot - state.psi_dot)
+        # The fused update's copy of the UDE integrals: sum k eps dt = 0 and eps(t0) (eq 29).
+        self._acc = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        self._eps0 = (self._phi.eps, self._theta.eps, self._psi.eps, self._x.eps, self._y.eps,
+                      self._z.eps)  # fmt: skip
 
     # ----------------------------------------------------------------- update
     def update(self, t: float, state: State, reference: Reference) -> Command:
-        """One control step (every dt_s); returns the wrench and the recorded signals."""
+        """One control step (every dt_s); returns the wrench and the recorded signals.
+
+        Steps 1-5 of the module docstring, with the UDE laws of ``controllers.ude`` written
+        out in place: nine method calls a step cost as much as all their arithmetic.  The
+        order of every floating-point operation is the composed update's, so both give the
+        same bits (tests/test_controllers_cascade.py).
+        """
+        if self._composed:
+            return self._update_composed(t, state, reference)
+        (m, g, F_floor, dt, K_x, K_y, phi_max, theta_max, bounded, clip, ref_rate,
+         lam_p, k_p, iT_p, I_p, lam_t, k_t, iT_t, I_t, lam_s, k_s, iT_s, I_s,
+         lam_x, k_x, iT_x, lam_y, k_y, iT_y, lam_z, k_z, iT_z) = self._consts  # fmt: skip
+        S_p, S_t, S_s, S_x, S_y, S_z = self._acc
+        e0_p, e0_t, e0_s, e0_x, e0_y, e0_z = self._eps0
+        x, y, z, vx, vy, vz, phi, theta, psi, phi_dot, theta_dot, psi_dot, _, _, _ = state
+        (x_r, y_r, z_r, vx_r, vy_r, vz_r, ax_r, ay_r, az_r, psi_r, psi_r_dot,
+         psi_r_ddot) = reference  # fmt: skip
+
+        # 1. Altitude, eq (40) with k_b = 1: eps (33), integral (29), D_hat = -u_d (25).
+        e_dot = vz_r - vz
+        eps_z = lam_z * (z_r - z) + e_dot
+        S_z = S_z + k_z * eps_z * dt
+        u_d_z = iT_z * (eps_z - e0_z + S_z)
+        F = m * (g - (k_z * eps_z + lam_z * e_dot + az_r + u_d_z))
+
+        # 2. Horizontal, eq (35): B = F/m (floored), k -> k_b k, g_hat = 0.
+        inv_B = m / (F if F_floor < F else F_floor)
+        if bounded:
+            bx = self._bx
+            by = self._by
+            k_b1 = bx.k_b
+            k_b2 = by.k_b
+        else:
+            k_b1 = k_b2 = 1.0
+        e_dot = vx_r - vx
+        kk = k_b1 * k_x
+        eps_x = lam_x * (x_r - x) + e_dot
+        S_x = S_x + kk * eps_x * dt
+        u_d_x = iT_x * (eps_x - e0_x + S_x)
+        u_xi1 = inv_B * (0.0 - (kk * eps_x + lam_x * e_dot + ax_r + u_d_x))
+        e_dot = vy_r - vy
+        kk = k_b2 * k_y
+        eps_y = lam_y * (y_r - y) + e_dot
+        S_y = S_y + kk * eps_y * dt
+        u_d_y = iT_y * (eps_y - e0_y + S_y)
+        u_xi2 = inv_B * (0.0 - (kk * eps_y + lam_y * e_dot + ay_r + u_d_y))
+
+        # 3.-4. Position output -> attitude references.
+        if bounded:
+            bx.advance(u_xi1, dt)  # eqs (38)-(39)
+            by.advance(u_xi2, dt)
+            u_b1 = bx.u_b
+            u_b2 = by.u_b
+            k_b1 = bx.k_b
+            k_b2 = by.k_b
+            theta_r = u_b1 / K_x  # eq (36)
+            phi_r = -u_b2 / K_y  # eq (37)
+            if ref_rate:
+                theta_r_dot = bx.u_b_dot / K_x  # closed form from eq (38)
+                phi_r_dot = -by.u_b_dot / K_y
+            else:
+                theta_r_dot = phi_r_dot = 0.0
+        else:
+            u_b1 = u_xi1
+            u_b2 = u_xi2
+            theta_r = u_xi1 / K_x
+            phi_r = -u_xi2 / K_y
+            if clip:
+                tm = theta_max
+                pm = phi_max
+                theta_r = tm if theta_r > tm else (-tm if theta_r < -tm else theta_r)
+                phi_r = pm if phi_r > pm else (-pm if phi_r < -pm else phi_r)
+            theta_r_dot = phi_r_dot = 0.0
+
+        # 5. Attitude, eq (30) per axis: eps (21), integral (29), torque (30).
+        e = phi_r - phi
+        e_dot = phi_r_dot - phi_dot
+        eps_p = lam_p * e + e_dot
+        S_p = S_p + k_p * eps_p * dt
+        u_d_p = iT_p * (eps_p - e0_p + S_p)
+        tau_phi = I_p * (k_p * eps_p + lam_p * e_dot + 0.0 + u_d_p)
+        e = theta_r - theta
+        e_dot = theta_r_dot - theta_dot
+        eps_t = lam_t * e + e_dot
+        S_t = S_t + k_t * eps_t * dt
+        u_d_t = iT_t * (eps_t - e0_t + S_t)
+        tau_theta = I_t * (k_t * eps_t + lam_t * e_dot + 0.0 + u_d_t)
+        e = math.remainder(psi_r - psi, _TWO_PI)
+        e_dot = psi_r_dot - psi_dot
+        eps_s = lam_s * e + e_dot
+        S_s = S_s + k_s * eps_s * dt
+        u_d_s = iT_s * (eps_s - e0_s + S_s)
+        tau_psi = I_s * (k_s * eps_s + lam_s * e_dot + psi_r_ddot + u_d_s)
+
+        self._acc = (S_p, S_t, S_s, S_x, S_y, S_z)
+        # tuple.__new__ skips the NamedTuple's Python-level __new__ (0.3 us of 25 arguments).
+        return _new_tuple(Command, (
+            F, tau_phi, tau_theta, tau_psi, phi_r, theta_r, psi_r, u_xi1, u_xi2, u_b1, u_b2,
+            k_b1, k_b2, eps_p, eps_t, eps_s, eps_x, eps_y, eps_z,
+            -u_d_p, -u_d_t, -u_d_s, -u_d_x, -u_d_y, -u_d_z,
+        ))  # fmt: skip
+
+    def _update_composed(self, t: float, state: State, reference: Reference) -> Command:
+        """The same step from the per-axis laws of ``controllers.ude`` (the reference)."""
         m = self._m
         zl = self._z
         xl = self._x

@@ -20,6 +20,8 @@ import numpy as np
 
 from controllers.base import State
 
+_new_tuple = tuple.__new__
+
 
 def quat_wxyz_to_xyzw(q: Sequence[float] | np.ndarray) -> np.ndarray:
     """MuJoCo's (w, x, y, z) order to rerun/scipy's (x, y, z, w); works on (..., 4) arrays."""
@@ -117,13 +119,14 @@ def state_from_mujoco(qpos: Sequence[float], qvel: Sequence[float]) -> State:
     ttheta = math.sin(theta) / ctheta
     a = sphi * q + cphi * r
     phi_dot, theta_dot, psi_dot = p + a * ttheta, cphi * q - sphi * r, a / ctheta
-    return State(
+    # tuple.__new__ skips the NamedTuple's Python-level __new__ (0.2 us of 15 arguments).
+    return _new_tuple(State, (
         qpos[0], -qpos[1], -qpos[2],
         qvel[0], -qvel[1], -qvel[2],
         phi, theta, psi,
         phi_dot, theta_dot, psi_dot,
         p, q, r,
-    )  # fmt: skip
+    ))  # fmt: skip
 
 
 def mujoco_from_state(state: State) -> tuple[list[float], list[float]]:

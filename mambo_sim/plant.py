@@ -85,8 +85,14 @@ def nominal_model() -> tuple[mujoco.MjModel, Mixer, RotorConstants]:
     return nominal, Mixer(nominal), rotor_constants(nominal)
 
 
-def build_plant(scenario) -> Plant:
-    """Compile the plant of a scenario (physics options and plant changes applied)."""
+def build_plant(scenario, *, textures: bool | None = None) -> Plant:
+    """Compile the plant of a scenario (physics options and plant changes applied).
+
+    ``textures`` (the sky gradient and the floor checker, 5 MB) are for rendering; by
+    default (None) they are compiled only when the scenario has a ``camera:``.  They are 20
+    of the 21 ms a compile takes here, and a sweep compiles one plant a variant.  Textures
+    are visual only: the physics is the same to the bit (tests/test_camera.py).
+    """
     _, mixer, nominal_constants = nominal_model()
     spec = load_spec(SCENE_XML)
     p = scenario.plant
@@ -118,6 +124,8 @@ def build_plant(scenario) -> Plant:
     arm = p.arm_length_m
     if arm is not None:
         _set_arm_length(spec, arm)
+    if not (textures if textures is not None else getattr(scenario, "camera", None) is not None):
+        _drop_textures(spec)
     model = compile_spec(spec)
     data = mujoco.MjData(model)
     bid = body_id(model)
@@ -140,6 +148,14 @@ def build_plant(scenario) -> Plant:
         rotor_pos_body=rotor_pos,  # type: ignore[arg-type]
         floor_height_m=_floor_height(model),
     )
+
+
+def _drop_textures(spec: mujoco.MjSpec) -> None:
+    """Remove every texture and every material's reference to one (colours stay)."""
+    for mat in spec.materials:
+        mat.textures = [""] * len(mat.textures)
+    for tex in list(spec.textures):
+        spec.delete(tex)
 
 
 def _scale_rotor_constants(spec: mujoco.MjSpec, thrust_gain: float, torque_scale: float) -> None:

@@ -12,9 +12,11 @@ from __future__ import annotations
 
 import itertools
 import math
+import struct
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import ClassVar
 
 import mujoco
 import numpy as np
@@ -181,16 +183,31 @@ def _initial_state(scenario) -> State:
     return State(x, y, z, vx, vy, vz, 0.0, 0.0, psi, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
+def _column_slices(**widths: int) -> dict[str, slice]:
+    """Consecutive column slices of the given widths, in order."""
+    stops = itertools.accumulate(widths.values())
+    return {k: slice(stop - w, stop) for (k, w), stop in zip(widths.items(), stops, strict=True)}
+
+
 class _Buffers:
-    """Preallocated per-step rows; ``rows`` counts the rows written."""
+    """Preallocated per-step rows; ``rows`` counts the rows written.
+
+    The plain loop writes one packed row a step, ``[state | command | thrust_cmd | thrust |
+    qpos | saturation mask]`` (``ROW``), with one ``struct.pack_into``: six numpy row
+    assignments from Python floats cost 2.8 us a step, the one pack 0.6 us.
+    """
+
+    #: Column slice of each part of a packed row.
+    COLUMNS: ClassVar[dict[str, slice]] = _column_slices(
+        state=len(State._fields), command=len(Command._fields), thrust_cmd=4, thrust=4,
+        qpos=7, sat=1,
+    )  # fmt: skip
+    WIDTH = max(c.stop for c in COLUMNS.values())
+    ROW = struct.Struct(f"<{WIDTH}d")
 
     def __init__(self, n: int, *, measured: bool = False, effects: bool = False) -> None:
-        self.state = np.zeros((n, len(State._fields)))
-        self.command = np.zeros((n, len(Command._fields)))
-        self.thrust_cmd = np.zeros((n, 4))
-        self.thrust = np.zeros((n, 4))
-        self.sat = np.zeros(n, dtype=np.int8)
-        self.qpos = np.zeros((n, 7))
+        self.packed = np.zeros((n, self.WIDTH))
+        self.view = memoryview(self.packed).cast("B")  # what pack_into writes
         self.wrench = np.zeros((n, 6))
         self.measured = np.zeros((n, len(State._fields))) if measured else None
         self.effects = np.zeros((n, 6)) if effects else None
@@ -205,30 +222,52 @@ class _Buffers:
         refs: list,
         sensors: Sensors | None = None,
     ) -> Trace:
-        state = State(*(self.state[:k, i].copy() for i in range(len(State._fields))))
-        command = Command(*(self.command[:k, i].copy() for i in range(len(Command._fields))))
-        thrust = self.thrust[:k].copy()
-        nf = len(Reference._fields)
-        ref = np.fromiter(itertools.chain.from_iterable(refs[:k]), float, k * nf).reshape(k, nf)
-        reference = Reference(*(ref[:, i].copy() for i in range(len(Reference._fields))))
+        # One transposed copy: every per-field array is then a contiguous row of it.
+        cols = self.packed[:k].T.copy()
+        part = {name: cols[c] for name, c in self.COLUMNS.items()}
+        state = State(*part["state"])
+        command = Command(*part["command"])
+        thrust = np.ascontiguousarray(part["thrust"].T)  # (k, 4) arrays stay row-major
+        reference = Reference(*_reference_array(refs, k).T.copy())
+        sat = part["sat"][0].astype(np.int8)
         h_F = plant.constants.h_F
         return Trace(
             t=t[:k].copy(),
             state=state,
             reference=reference,
             command=command,
-            thrust_cmd_N=self.thrust_cmd[:k].copy(),
+            thrust_cmd_N=np.ascontiguousarray(part["thrust_cmd"].T),
             thrust_N=thrust,
             rotor_speed_radps=np.sqrt(np.maximum(thrust, 0.0) / h_F),
-            saturated=((self.sat[:k, None] >> np.arange(4)) & 1).astype(bool),
+            saturated=((sat[:, None] >> np.arange(4)) & 1).astype(bool),
             disturbance=_true_disturbance(state, self.wrench[:k], plant, dist, k),
-            qpos=self.qpos[:k].copy(),
+            qpos=np.ascontiguousarray(part["qpos"].T),
             wrench_world=self.wrench[:k].copy(),
             measured=None if self.measured is None else State(
                 *(self.measured[:k, i].copy() for i in range(len(State._fields)))),
             pose_updated=None if sensors is None else sensors.pose_update[:k].copy(),
             plant_wrench_world=None if self.effects is None else self.effects[:k].copy(),
         )  # fmt: skip
+
+
+def _reference_array(refs: list, k: int) -> np.ndarray:
+    """The first k references as a (k, 12) array.
+
+    Step references share one object between waypoints (``reference_steps``): each distinct
+    object is converted once and repeated, instead of converting k tuples of 12 floats.
+    """
+    nf = len(Reference._fields)
+    distinct, starts = [], []
+    prev = None
+    for i, r in enumerate(itertools.islice(refs, k)):
+        if r is not prev:
+            distinct.append(r)
+            starts.append(i)
+            prev = r
+    if len(distinct) > k // 4:
+        return np.fromiter(itertools.chain.from_iterable(refs[:k]), float, k * nf).reshape(k, nf)
+    counts = np.diff([*starts, k])
+    return np.repeat(np.array(distinct, dtype=float).reshape(-1, nf), counts, axis=0)
 
 
 def _loop(plant: Plant, ctrl, refs, dist: DisturbanceSeries, buf: _Buffers, n: int, decim: int,
@@ -238,45 +277,42 @@ def _loop(plant: Plant, ctrl, refs, dist: DisturbanceSeries, buf: _Buffers, n: i
     bid = plant.body
     step = mujoco.mj_step
     thrusts = [plant.hover_ctrl_N] * 4
-    b_state, b_cmd, b_tc, b_th, b_sat, b_qpos = (
-        buf.state, buf.command, buf.thrust_cmd, buf.thrust, buf.sat, buf.qpos,
-    )  # fmt: skip
+    pack, view, width = buf.ROW.pack_into, buf.view, buf.ROW.size
     apply = _disturbance_applier(plant, dist, buf.wrench) if dist.active else None
     update = ctrl.update
+    qpos_arr, qvel_arr = d.qpos, d.qvel  # live views of d: fetched once
     ctrl_arr = d.ctrl
     xfrc = d.xfrc_applied
     act_force = d.actuator_force
     report_every = max(n // 200, 1)
     cmd = None
     mask = 0
-    for i in range(n):
-        qpos = d.qpos.tolist()
-        qvel = d.qvel.tolist()
-        state = state_from_mujoco(qpos, qvel)
-        # Cheap screen first (no call): non-finite, body z below the horizon
-        # (R_zz = 1 - 2(qx^2 + qy^2) < 0), or a contact; _crash then names it.
-        if not math.isfinite(state.x + state.z + state.vz + state.phi + state.p) or (
-            qpos[4] * qpos[4] + qpos[5] * qpos[5] > 0.5 or d.ncon
-        ):
-            reason = _crash(state, d)
-            if reason is not None:
-                return i, reason
-        if i % decim == 0:
-            cmd = update(i * dt, state, refs[i])
-            mask = mix(cmd.F, cmd.tau_phi, cmd.tau_theta, cmd.tau_psi, thrusts)
-            ctrl_arr[:] = thrusts
-        if apply is not None:
-            apply(i, d, state, xfrc, bid)
-        step(m, d)
-        b_state[i] = state
-        b_cmd[i] = cmd
-        b_tc[i] = thrusts
-        b_th[i] = act_force
-        b_sat[i] = mask
-        b_qpos[i] = qpos
-        buf.rows = i + 1
-        if progress is not None and i % report_every == 0:
-            progress(i, n)
+    done = 0
+    try:
+        for i in range(n):
+            qpos = qpos_arr.tolist()
+            state = state_from_mujoco(qpos, qvel_arr.tolist())
+            # Cheap screen first (no call): non-finite, body z below the horizon
+            # (R_zz = 1 - 2(qx^2 + qy^2) < 0), or a contact; _crash then names it.
+            if not math.isfinite(state.x + state.z + state.vz + state.phi + state.p) or (
+                qpos[4] * qpos[4] + qpos[5] * qpos[5] > 0.5 or d.ncon
+            ):
+                reason = _crash(state, d)
+                if reason is not None:
+                    return i, reason
+            if i % decim == 0:
+                cmd = update(i * dt, state, refs[i])
+                mask = mix(cmd.F, cmd.tau_phi, cmd.tau_theta, cmd.tau_psi, thrusts)
+                ctrl_arr[0], ctrl_arr[1], ctrl_arr[2], ctrl_arr[3] = thrusts
+            if apply is not None:
+                apply(i, d, state, xfrc, bid)
+            step(m, d)
+            pack(view, i * width, *state, *cmd, *thrusts, *act_force.tolist(), *qpos, mask)
+            done = i + 1
+            if progress is not None and i % report_every == 0:
+                progress(i, n)
+    finally:
+        buf.rows = done
     if progress is not None:
         progress(n, n)
     return n, None
@@ -292,9 +328,7 @@ def _loop_full(plant: Plant, ctrl, refs, dist: DisturbanceSeries, buf: _Buffers,
     bid = plant.body
     step = mujoco.mj_step
     thrusts = [plant.hover_ctrl_N] * 4
-    b_state, b_cmd, b_tc, b_th, b_sat, b_qpos = (
-        buf.state, buf.command, buf.thrust_cmd, buf.thrust, buf.sat, buf.qpos,
-    )  # fmt: skip
+    pack, view, width = buf.ROW.pack_into, buf.view, buf.ROW.size
     b_meas, b_eff = buf.measured, buf.effects
     apply = _disturbance_applier(plant, dist, buf.wrench) if dist.active else None
     measure = sensors.measure if sensors is not None else None
@@ -321,7 +355,7 @@ def _loop_full(plant: Plant, ctrl, refs, dist: DisturbanceSeries, buf: _Buffers,
         if i % decim == 0:
             cmd = update(i * dt, seen, refs[i])
             mask = mix(cmd.F, cmd.tau_phi, cmd.tau_theta, cmd.tau_psi, thrusts)
-            ctrl_arr[:] = thrusts
+            ctrl_arr[0], ctrl_arr[1], ctrl_arr[2], ctrl_arr[3] = thrusts
         row = apply(i, d, state, xfrc, bid) if apply is not None else None
         if effects is not None:
             e = effects(qpos, qvel, thrusts, d)
@@ -332,12 +366,7 @@ def _loop_full(plant: Plant, ctrl, refs, dist: DisturbanceSeries, buf: _Buffers,
                 xfrc[bid] = (row[0] + e[0], row[1] + e[1], row[2] + e[2], row[3] + e[3],
                              row[4] + e[4], row[5] + e[5])  # fmt: skip
         step(m, d)
-        b_state[i] = state
-        b_cmd[i] = cmd
-        b_tc[i] = thrusts
-        b_th[i] = act_force
-        b_sat[i] = mask
-        b_qpos[i] = qpos
+        pack(view, i * width, *state, *cmd, *thrusts, *act_force.tolist(), *qpos, mask)
         if b_meas is not None:
             b_meas[i] = seen
         buf.rows = i + 1

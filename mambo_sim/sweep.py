@@ -30,8 +30,10 @@ output folder gets:
   deterministically at the end (cheaper than recording every run: docs/performance.md).
 
 Runs execute behind the small ``Executor`` interface: ``ProcessExecutor`` (worker processes
-from a ``forkserver`` that has imported the simulator once) or ``SerialExecutor`` (in this
-process).  A campaign that outgrows one machine needs only another ``Executor``.
+from a ``forkserver`` that has imported the simulator once), ``SerialExecutor`` (in this
+process) or ``mambo_sim.batch.BatchExecutor`` (``--executor batch``: each worker flies a chunk
+of variants in one ``mujoco.batch.Batch``, with the same results).  A campaign that
+outgrows one machine needs only another ``Executor``.
 """
 
 from __future__ import annotations
@@ -331,16 +333,7 @@ class ProcessExecutor:
         pool = self._pool(min(self.workers, len(chunks)))
         try:
             pending = {pool.submit(_run_chunk, fn, c): c for c in chunks}
-            while pending:
-                done, _ = wait(pending, return_when=FIRST_COMPLETED)
-                for fut in done:
-                    chunk = pending.pop(fut)
-                    try:
-                        results = fut.result()
-                    except BrokenProcessPool:
-                        lost.extend(chunk)
-                        continue
-                    yield from zip(chunk, results, strict=True)
+            yield from drain(pending, lost)
         finally:
             _stop(pool)
         for item in lost:  # alone, so that one bad item cannot take others with it
@@ -355,22 +348,77 @@ class ProcessExecutor:
                 _stop(pool)
 
 
+def drain(pending: dict, lost: list, on_error: Callable[[Any, Exception], list] | None = None,
+          ) -> Iterator[tuple[Any, Any]]:  # fmt: skip
+    """Yield ``(item, result)`` of each chunk's future as it finishes, removing it from ``pending``.
+
+    The items of a chunk whose worker process died go to ``lost`` (for a re-run alone); a
+    chunk whose future raised gets ``on_error(chunk, exc)`` as its results (or the error
+    propagates when there is no ``on_error``).
+    """
+    while pending:
+        done, _ = wait(pending, return_when=FIRST_COMPLETED)
+        for fut in done:
+            chunk = pending.pop(fut)
+            try:
+                results = fut.result()
+            except BrokenProcessPool:
+                lost.extend(chunk)
+                continue
+            except Exception as exc:
+                if on_error is None:
+                    raise
+                results = on_error(chunk, exc)
+            yield from zip(chunk, results, strict=True)
+
+
 def _stop(pool: ProcessPoolExecutor) -> None:
     """Shut a pool down now: cancel what has not started, terminate what is still running."""
     procs = dict(getattr(pool, "_processes", None) or {})
+    # shutdown(wait=False) forgets the pool's manager thread, so the second shutdown cannot
+    # join it: keep it here.  A manager thread still running at interpreter exit races
+    # CPython 3.11's atexit wake-up ("Exception ignored ... Bad file descriptor" on stderr).
+    manager = getattr(pool, "_executor_manager_thread", None)
     pool.shutdown(wait=False, cancel_futures=True)
     for p in procs.values():
         if p.is_alive():
             p.terminate()
-    # then wait for the pool's own thread, which would otherwise write to closed pipes at exit
+    if manager is not None:
+        manager.join(timeout=30.0)
     pool.shutdown(wait=True)
 
 
-def make_executor(workers: int | None) -> Executor:
-    """``SerialExecutor`` for one worker, else a ``ProcessExecutor`` (default: all cores)."""
+EXECUTORS = ("auto", "batch", "process")
+#: ``auto`` batches only with at least this many variants per worker: a Batch's numpy step
+#: costs ~0.2-0.35 ms whatever its size, which a handful of variants cannot share.  Measured
+#: on the 25 s flight, 2 workers: even at 16 a worker (9.1 s process, 9.4 s batch), batch
+#: 22 % faster at 32 a worker (14.4 s against 18.4 s).
+AUTO_BATCH_MIN_PER_WORKER = 24
+
+
+def make_executor(workers: int | None, kind: str = "process", *, plan: Plan | None = None,
+                  batch_size: int | None = None) -> Executor:  # fmt: skip
+    """The executor of ``--executor KIND`` with ``--workers`` processes (default: all cores).
+
+    ``process``: ``SerialExecutor`` for one worker, else a ``ProcessExecutor``; ``batch``:
+    a ``mambo_sim.batch.BatchExecutor`` (variants that cannot batch fall back to
+    ``simulate()`` inside it); ``auto``: ``batch`` when every variant of ``plan`` can batch
+    and there are at least ``AUTO_BATCH_MIN_PER_WORKER`` of them per worker, else ``process``.
+    """
     n = workers if workers is not None else (os.cpu_count() or 1)
     if n < 1:
         raise SweepError(f"--workers: expected at least 1, got {n}")
+    if kind not in EXECUTORS:
+        raise SweepError(f"--executor: expected one of {', '.join(EXECUTORS)}, got {kind!r}")
+    if batch_size is not None and batch_size < 1:
+        raise SweepError(f"--batch-size: expected at least 1, got {batch_size}")
+    if kind == "auto":
+        many = plan is not None and len(plan.variants) >= AUTO_BATCH_MIN_PER_WORKER * n
+        kind = "batch" if many and not plan.unbatchable else "process"
+    if kind == "batch":
+        from mambo_sim.batch import DEFAULT_BATCH_SIZE, BatchExecutor
+
+        return BatchExecutor(n, batch_size=batch_size or DEFAULT_BATCH_SIZE)
     return SerialExecutor() if n == 1 else ProcessExecutor(n)
 
 
@@ -440,6 +488,9 @@ class Plan:
     base_overrides: tuple[str, ...]
     spec: SweepSpec
     variants: tuple[Variant, ...]
+    #: Why variants cannot fly in a mujoco.batch.Batch (mambo_sim.batch), one reason per
+    #: variant that cannot; empty when every variant can.
+    unbatchable: tuple[str, ...] = ()
 
     def job(self, v: Variant, record: str | None = None) -> Job:
         return Job(v.run, self.base_overrides + v.assignments, record)
@@ -462,14 +513,20 @@ def plan_sweep(scenario_path: str | Path, spec: SweepSpec, *, overrides: Sequenc
     base = load_scenario(path, overrides=overrides)  # the file itself: ScenarioError
     text = path.read_text(encoding="utf-8")
     source = str(path)
+    from mambo_sim.batch import batch_ineligibility
+
     variants = spec.variants()
+    unbatchable = []
     for v in variants:
         try:
-            parse_scenario(text, source=source, overrides=(*overrides, *v.assignments))
+            sc = parse_scenario(text, source=source, overrides=(*overrides, *v.assignments))
         except ScenarioError as exc:
             raise SweepError(f"run {v.run} ({', '.join(v.assignments)}): {exc}") from None
+        why = batch_ineligibility(sc, controller)
+        if why is not None:
+            unbatchable.append(f"run {v.run}: {why}")
     return Plan(source, text, base, controller or base.controller.type, tuple(overrides), spec,
-                tuple(variants))  # fmt: skip
+                tuple(variants), tuple(unbatchable))  # fmt: skip
 
 
 def prepare_output(out: Path, *, overwrite: bool) -> None:
@@ -753,7 +810,8 @@ def main(args) -> int:
 
     spec = SweepSpec.parse(args.grid, args.random, args.n, args.seed)
     plan = plan_sweep(args.scenario, spec, overrides=args.set, controller=args.controller)
-    executor = make_executor(args.workers)
+    executor = make_executor(args.workers, getattr(args, "executor", "auto"), plan=plan,
+                             batch_size=getattr(args, "batch_size", None))  # fmt: skip
     out = Path(args.output)
     prepare_output(out, overwrite=args.overwrite)
     progress = Progress(f"sweep {plan.scenario.name}", stream=sys.stderr)

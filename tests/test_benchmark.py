@@ -19,6 +19,7 @@ FIGURES = (
     "cli_wall_s", "cli_recorded_wall_s", "python_startup_s", "import_sim_s",
     "controller_us_per_step", "state_conversion_us_per_step", "mixer_us_per_step",
     "row_writes_us_per_step", "sweep_1000_s", "sweep_1000_cpu_projection_s",
+    "controller_composed_us_per_step", "flight_mj_step_us", "free_controller_run_steps_per_s",
 )  # fmt: skip
 
 
@@ -41,7 +42,8 @@ def test_quick_benchmark_reports_every_figure(tmp_path):
     assert all(b["sim_steps_per_s"] > 0 for b in fig["batch"])
     assert [(b["nsim"], b["nthread"]) for b in fig["batch_cascade"]] == [(8, 1), (8, 2)]
     assert all(b["crashed"] == 0 for b in fig["batch_cascade"])  # the stand-in flies
-    assert [(s["variants"], s["workers"]) for s in fig["sweeps"]] == [(2, 1), (2, 2)]
+    assert [(s["executor"], s["variants"], s["workers"]) for s in fig["sweeps"]] == [
+        ("process", 2, 1), ("process", 2, 2), ("batch", 2, 1), ("batch", 2, 2)]  # fmt: skip
     assert fig["profile_top"] and fig["targets"]
     for line in ("| A |", "| B |", "| C |", "| D |", "controller update", "Batch", "Targets"):
         assert line in p.stdout

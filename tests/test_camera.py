@@ -31,7 +31,7 @@ def scenario(extra: str = "", duration: float = 2.0):
 
 @pytest.fixture(scope="module")
 def cam():
-    plant = build_plant(scenario())
+    plant = build_plant(scenario(), textures=True)
     try:
         c = cammod.OffscreenCamera(plant.model, "down", 160, 120)
     except cammod.CameraError as exc:
@@ -137,7 +137,7 @@ def test_osmesa_backend_in_a_fresh_process() -> None:
         from mambo_sim.camera import OffscreenCamera
         from mambo_sim.plant import build_plant
         from mambo_sim.scenario import parse_scenario
-        p = build_plant(parse_scenario("name: t\\nduration_s: 1\\n"))
+        p = build_plant(parse_scenario("name: t\\nduration_s: 1\\n"), textures=True)
         with OffscreenCamera(p.model, "down", 160, 120, backend="osmesa") as c:
             print(c.backend, c.render([0, 0, 0.8, 1, 0, 0, 0]).mean())
         """

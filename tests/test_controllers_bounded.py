@@ -302,3 +302,29 @@ def test_floor_keeps_k_b_and_is_off_by_default() -> None:
 def test_invalid_parameters(kwargs, msg: str) -> None:
     with pytest.raises(ValueError, match=msg):
         BoundedIntegrator(**kwargs)
+
+
+@pytest.mark.parametrize("floor", [0.0, 0.05])
+def test_one_step_on_the_ellipse_equals_the_sub_stepped_loop(floor: float) -> None:
+    """``advance``'s written-out step on the ellipse is the general loop's arithmetic.
+
+    With dt c2 in (1, 2] the general loop takes two sub-steps of dt/2; two calls of dt/2
+    (each dt/2 c2 <= 1: the written-out path) must give the same bits, inputs from inside
+    the bound to deep latch-up and back.
+    """
+    c2, dt = 1500.0, 1e-3  # dt c2 = 1.5: two sub-steps
+    loop = BoundedIntegrator(u_max=U_MAX, c1=C1, c2=c2, k_b_floor=floor)
+    direct = BoundedIntegrator(u_max=U_MAX, c1=C1, c2=c2, k_b_floor=floor)
+    rng = np.random.default_rng(7)
+    inputs = [*(U_MAX * rng.uniform(-0.9, 0.9, 200)), *([20 * U_MAX] * 300),
+              *(U_MAX * rng.uniform(-3, 3, 300)), *([0.0] * 200)]  # fmt: skip
+    deepest = 0.0
+    for u in inputs:
+        loop.advance(float(u), dt)
+        direct.advance(float(u), dt / 2)
+        direct.advance(float(u), dt / 2)
+        got = (direct.u_b, direct.k_b, direct.u_b_dot, direct.sigma)
+        want = (loop.u_b, loop.k_b, loop.u_b_dot, loop.sigma)
+        assert [v.hex() for v in got] == [v.hex() for v in want]
+        deepest = max(deepest, abs(loop.sigma))
+    assert deepest > (3.0 if floor else 50.0)

@@ -7,6 +7,7 @@ import dataclasses
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import controllers
@@ -23,7 +24,7 @@ from controllers import (
     make_controller,
 )
 from controllers.cascade import CascadeUDE
-from tests.paper_model import simulate
+from tests.paper_model import paper_waypoints, simulate
 
 B12 = Bounds(math.radians(12.0), math.radians(12.0))
 NOM = NominalModel()
@@ -98,7 +99,11 @@ def test_make_controller_names_and_errors() -> None:
 
 
 def test_controllers_package_is_pure_python() -> None:
-    """No mujoco, no mambo_sim, and no numpy anywhere in controllers/ (per-step cost)."""
+    """No mujoco and no mambo_sim anywhere in controllers/; numpy only in the vectorised port.
+
+    The scalar controllers run every physics step on plain floats (numpy 3-vector math costs
+    10x more a call); ``vectorized`` steps many variants at once, where numpy pays.
+    """
     allowed = {
         "__future__",
         "math",
@@ -118,7 +123,8 @@ def test_controllers_package_is_pure_python() -> None:
             else:
                 continue
             for mod in mods:
-                assert mod.split(".")[0] in allowed, f"{path.name} imports {mod}"
+                ok = allowed | ({"numpy"} if path.name == "vectorized.py" else set())
+                assert mod.split(".")[0] in ok, f"{path.name} imports {mod}"
 
 
 # ---------------------------------------------------------------------- Command record
@@ -254,3 +260,65 @@ def test_attitude_ref_rate_option() -> None:
     assert via_factory.update(0.0, HOVER, r) == b
     with pytest.raises(ValueError, match="position"):
         CascadeUDE(**{**kw, "position": "clipped"})
+
+
+# ------------------------------------------------------------- fused == composed update
+def _flight_states(n: int, seed: int) -> list[tuple[State, Reference]]:
+    """States of a real closed-loop flight (waypoint steps), then random kicks around them."""
+    ctrl = make_controller("ude", gains=PRESETS["calibrated"], bounds=B12, nominal=NOM, dt_s=1e-3)
+    run = simulate(ctrl, t_end=n * 1e-3)
+    fields = State._fields[:12]
+    rows = [State(*(float(run[f][i]) for f in fields), 0.0, 0.0, 0.0) for i in range(n)]
+    refs = [paper_waypoints(i * 1e-3) for i in range(n)]
+    rng = np.random.default_rng(seed)
+    kicked = [
+        State(*(v + float(rng.normal(0.0, 0.3)) for v in s))
+        for s in rows[: n // 4]
+    ]  # fmt: skip
+    far = [Reference(float(rng.uniform(-20, 20)), float(rng.uniform(-20, 20)),
+                     float(rng.uniform(-20, 0)), *rng.normal(0.0, 1.0, 9).tolist())
+           for _ in kicked]  # fmt: skip
+    return list(zip(rows, refs, strict=True)) + list(zip(kicked, far, strict=True))
+
+
+@pytest.mark.parametrize(
+    ("position", "ref_rate", "overrides"),
+    [
+        ("bounded", True, {}),
+        ("bounded", False, {}),
+        ("bounded", False, {"k_b_floor": 0.05}),
+        ("bounded", True, {"c2_xi1": 2500.0, "c2_xi2": 1500.0}),  # sub-steps: dt c2 > 1
+        ("ude", True, {}),
+        ("saturated", True, {}),
+    ],
+)
+def test_fused_update_equals_composed_bit_for_bit(position, ref_rate, overrides) -> None:
+    """The inlined update (default) returns exactly the composed update's Command."""
+    gains = gains_with("calibrated", overrides)
+    kw = {"name": "c", "position": position, "gains": gains, "bounds": B12, "nominal": NOM,
+          "dt_s": 1e-3, "attitude_ref_rate": ref_rate}  # fmt: skip
+    fused, composed = CascadeUDE(**kw), CascadeUDE(**kw, fused=False)
+    samples = _flight_states(2000, seed=3)
+    s0, r0 = samples[0]
+    fused.reset(0.0, s0, r0)
+    composed.reset(0.0, s0, r0)
+    latched = 0.0
+    for i, (s, r) in enumerate(samples):
+        a, b = fused.update(i * 1e-3, s, r), composed.update(i * 1e-3, s, r)
+        assert tuple(map(float.hex, a)) == tuple(map(float.hex, b)), i
+        latched = max(latched, abs(composed._bx.sigma))
+    if position == "bounded":
+        assert latched > 3.0  # far references drive it into latch-up (or onto the floor)
+
+
+def test_literal_ude_uses_the_composed_update() -> None:
+    kw = {"name": "c", "position": "bounded", "gains": PRESETS["calibrated"], "bounds": B12,
+          "nominal": NOM, "dt_s": 1e-3}  # fmt: skip
+    lit, ref = CascadeUDE(**kw, literal_ude=True), CascadeUDE(**kw)
+    r = Reference(0.3, -0.2, -0.8)
+    for c in (lit, ref):
+        c.reset(0.0, HOVER, Reference(0.0, 0.0, -0.8))
+        c.update(0.0, HOVER, r)
+    a, b = lit.update(1e-3, HOVER, r), ref.update(1e-3, HOVER, r)
+    assert a.tau_phi != b.tau_phi  # eq (28) differs from the integral form by a gain factor
+    assert a.tau_phi == pytest.approx(b.tau_phi, rel=0.02)

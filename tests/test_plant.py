@@ -371,3 +371,14 @@ def test_full_loop_with_nothing_on_equals_the_plain_loop() -> None:
     np.testing.assert_array_equal(plain.trace.qpos, perfect.trace.qpos)
     for a, b in zip(perfect.trace.measured, plain.trace.state, strict=True):
         np.testing.assert_array_equal(a, b)
+
+
+def test_textures_only_when_a_camera_renders() -> None:
+    """A plant without camera: leaves out the textures; the flight is the same to the bit
+    (tests/test_camera.py flies one scenario both ways)."""
+    plain = build_plant(small_scenario())
+    assert plain.model.ntex == 0 and plain.model.nmat >= 1  # the floor keeps its colour
+    seen = build_plant(small_scenario("camera: {rate_hz: 10}\n"))
+    assert seen.model.ntex == 2
+    assert build_plant(small_scenario(), textures=True).model.ntex == 2
+    assert build_plant(small_scenario("camera: {rate_hz: 10}\n"), textures=False).model.ntex == 0

@@ -1,0 +1,719 @@
+"""Many variants with one ``mujoco.batch.Batch``: ``simulate()`` for a whole campaign at once.
+
+``simulate_batch(scenarios)`` gives every scenario the ``Result`` that ``simulate()`` gives
+it: the same initial state, hover controls, controller reset, control decimation, mixer,
+crash rule and Trace, with the physics of all variants stepped by one ``Batch`` (C++, per
+simulation models through ``Batch.set_models``, so each variant flies its own compiled
+plant) and the controller vectorised (``controllers.vectorized``).  A Batch step is bit for
+bit an ``mj_step``; the controller is the scalar one's arithmetic in the same order, so a
+variant's numbers are those of ``simulate()`` exactly when numpy's SIMD transcendental
+functions are off (``exact_numpy_env``, what ``BatchExecutor``'s workers do) and within a
+few ulps otherwise.
+
+What batches: no plant effects (``mambo_sim.aero``), no sensors, no camera, disturbances in
+the world frame only (force, torque, accel_xi: a wrench series known before the run, written
+into a bound ``xfrc_applied``), a controller with a vectorised port; variants are grouped
+by time step, integrator, steps, control decimation, controller and model sizes.  Every
+other scenario, and any group ``Batch`` refuses, runs through ``simulate()`` itself.
+``batch_ineligibility`` says why a scenario does not batch.
+
+Memory: a chunk of ``batch_size`` variants keeps its steps in (steps, fields, nsim) arrays,
+about 440 bytes a step a variant (11 MB for 25 000 steps), plus each variant's compiled
+model (~5 MB, mostly the scene's textures) while it flies, and is summarised before the
+next chunk starts: 4.3 GB a worker for 256 variants of the 25 s flight (measured).
+
+``BatchExecutor`` is the sweep's ``Executor`` on top of it (``mambo-sim sweep --executor``).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import itertools
+import math
+import multiprocessing
+import os
+import time
+import traceback
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from controllers.base import Bounds, Command, Reference, State
+from controllers.vectorized import POSITION_MODE, make_vector_controller
+from mambo_sim.aero import plant_effects
+from mambo_sim.disturbances import disturbance_series
+from mambo_sim.errors import SweepError
+from mambo_sim.frames import mujoco_from_state
+from mambo_sim.metrics import Summary, summarize
+from mambo_sim.plant import Plant, build_plant
+from mambo_sim.references import reference_steps
+from mambo_sim.sim import Channels, Result, Terminated, Trace, simulate
+
+#: Variants per Batch (and per chunk of a worker).  Larger spreads numpy's per-call cost
+#: over more variants; each holds ~440 bytes a step until its chunk is summarised.  1000
+#: variants of the 25 s flight on 2 workers (plants with textures, before they were left
+#: out): 207 s at 128 (5.0 GB in all), 191 s at 256 (8.5 GB), 245 s at 500 (15.8 GB: past
+#: the caches, and page faults).  128 keeps a 2-worker campaign within a laptop's memory.
+DEFAULT_BATCH_SIZE = 128
+
+_NS, _NC, _NR = len(State._fields), len(Command._fields), len(Reference._fields)
+
+
+# --- eligibility -----------------------------------------------------------------------------
+
+
+def batch_ineligibility(scenario, controller: str | None = None) -> str | None:
+    """Why ``scenario`` cannot fly in a Batch (None: it can), from its fields alone."""
+    name = controller or scenario.controller.type
+    if name not in POSITION_MODE:
+        return f"controller {name!r} has no vectorised port"
+    if getattr(scenario, "camera", None) is not None:
+        return "camera images"
+    if scenario.sensors is not None:
+        return "sensors"
+    for d in scenario.disturbances:
+        if d.kind == "accel_eta" or d.frame != "world":
+            # these need the attitude of every step (sim._disturbance_applier rotates them)
+            return "body-frame or accel_eta disturbances"
+    p = scenario.plant
+    # The switches of aero.plant_effects; _run_group checks plant_effects() itself too.
+    if (p.gyroscopic or p.ground_effect or any(p.body_drag_Ns_per_m)
+            or any(p.rotor_drag_kg_per_rad)):  # fmt: skip
+        return "plant effects (gyroscopic, drag or ground effect)"
+    return None
+
+
+def _group_key(scenario, name: str) -> tuple:
+    """Variants with equal keys step in lock step: same steps, step size, control rate."""
+    return (scenario.physics.timestep_s, scenario.physics.integrator, scenario.n_steps,
+            scenario.control_decimation, name, scenario.controller.reference_rate)  # fmt: skip
+
+
+def _layout(model: mujoco.MjModel) -> tuple[int, ...]:
+    """Sizes that decide MjData's layout (Batch.set_models needs them equal)."""
+    return (model.nq, model.nv, model.na, model.nu, model.nbody, model.njnt, model.ngeom,
+            model.nsite, model.nsensordata, model.nmocap, model.nuserdata)  # fmt: skip
+
+
+# --- the frame boundary, vectorised ----------------------------------------------------------
+
+
+def states_from_mujoco(qpos: np.ndarray, qvel: np.ndarray, out: np.ndarray | None = None
+                       ) -> np.ndarray:  # fmt: skip
+    """The paper-frame states (15, n) of n free bodies from qpos (n, 7) and qvel (n, 6).
+
+    Mirrors ``mambo_sim.frames.state_from_mujoco`` operation for operation (frames.py is
+    the one frame boundary; this is its array form for the batch): rows are ``State``
+    fields in order.
+    """
+    q = qpos.T
+    v = qvel.T
+    S = np.empty((_NS, q.shape[1])) if out is None else out
+    w, x, y, z = q[3], q[4], -q[5], -q[6]
+    phi = np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    s = 2.0 * (w * y - z * x)
+    theta = np.arcsin(np.clip(s, -1.0, 1.0))  # 1 if s > 1, -1 if s < -1, NaN stays NaN
+    psi = np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    p, qq, r = v[3], -v[4], -v[5]
+    sphi, cphi = np.sin(phi), np.cos(phi)
+    ctheta = np.cos(theta)
+    ttheta = np.sin(theta) / ctheta
+    a = sphi * qq + cphi * r
+    S[0] = q[0]
+    np.negative(q[1], out=S[1])
+    np.negative(q[2], out=S[2])
+    S[3] = v[0]
+    np.negative(v[1], out=S[4])
+    np.negative(v[2], out=S[5])
+    S[6] = phi
+    S[7] = theta
+    S[8] = psi
+    np.add(p, a * ttheta, out=S[9])
+    np.subtract(cphi * qq, sphi * r, out=S[10])
+    np.divide(a, ctheta, out=S[11])
+    S[12] = p
+    S[13] = qq
+    S[14] = r
+    return S
+
+
+# --- running ---------------------------------------------------------------------------------
+
+
+def simulate_batch(
+    scenarios: Sequence,
+    *,
+    controller: str | None = None,
+    batch_size: int = DEFAULT_BATCH_SIZE,
+    nthread: int = 1,
+) -> Iterator[tuple[int, Result | BaseException]]:
+    """Fly every scenario; yield ``(index, Result)``, or ``(index, exception)`` for one that
+    raised, chunk by chunk (not in index order).
+
+    Each Result is what ``simulate(scenarios[index], controller=controller)`` returns, with
+    ``summary.wall_time_s`` the chunk's loop time shared equally by its variants.  Ctrl-C
+    (or ``Terminated``) ends the chunk that is running as ``interrupted`` and stops.
+    """
+    yield from _batches(scenarios, controller, batch_size, nthread, copy=True,
+                        pool=RowBuffers())  # fmt: skip
+
+
+def summarize_batch(
+    scenarios: Sequence,
+    *,
+    controller: str | None = None,
+    batch_size: int = DEFAULT_BATCH_SIZE,
+    nthread: int = 1,
+    pool: RowBuffers | None = None,
+) -> Iterator[tuple[int, Summary | BaseException]]:
+    """``simulate_batch`` for the summaries alone: what a sweep keeps.
+
+    The traces are summarised from views into the chunk's rows, never copied (a copy of
+    every column costs ~20 ms a variant at 25 000 steps, as much as 2000 physics steps).
+    ``pool`` keeps the rows for the next call (a worker's next chunk).
+    """
+    for i, res in _batches(scenarios, controller, batch_size, nthread, copy=False,
+                           pool=pool if pool is not None else RowBuffers()):  # fmt: skip
+        yield i, res if isinstance(res, BaseException) else res.summary
+
+
+def _batches(scenarios: Sequence, controller: str | None, batch_size: int, nthread: int, *,
+             copy: bool, pool: RowBuffers) -> Iterator[tuple[int, Any]]:  # fmt: skip
+    if batch_size < 1:
+        raise SweepError(f"--batch-size: expected at least 1, got {batch_size}")
+    groups: dict[tuple, list[int]] = {}
+    alone: list[int] = []
+    for i, sc in enumerate(scenarios):
+        name = controller or sc.controller.type
+        if batch_ineligibility(sc, name) is None:
+            groups.setdefault(_group_key(sc, name), []).append(i)
+        else:
+            alone.append(i)
+    for key, idxs in groups.items():
+        # equal chunks, none above batch_size
+        nchunk = math.ceil(len(idxs) / batch_size)
+        size = math.ceil(len(idxs) / nchunk)
+        for c in range(0, len(idxs), size):
+            chunk = idxs[c : c + size]
+            for item in _run_group([scenarios[i] for i in chunk], chunk, key[4], nthread,
+                                   controller, copy, pool):  # fmt: skip
+                if item is _STOP:  # interrupted: what was flown is out, the rest is not run
+                    return
+                yield item
+    for i in alone:
+        yield i, _simulate_one(scenarios[i], controller)
+
+
+class RowBuffers:
+    """The per-step rows of one chunk, (steps, fields, nsim), kept for the next chunk of the
+    same size: first writes into fresh memory cost ~5x more (page faults) than rewrites.
+
+    ``np.empty``, not ``np.zeros``: numpy gives large empty arrays transparent huge pages;
+    calloc'ed zeros fault in 4 KB at a time (measured 330 against 25 us a step).
+    """
+
+    def __init__(self) -> None:
+        self._shape: tuple[int, int] | None = None
+        self._rows: tuple[np.ndarray, ...] = ()
+
+    def get(self, n: int, nsim: int) -> tuple[np.ndarray, ...]:
+        """(state, command, thrust_cmd, thrust, saturation mask, qpos) rows."""
+        if self._shape != (n, nsim):
+            self._rows = ()  # free the old ones first
+            self._rows = (np.empty((n, _NS, nsim)), np.empty((n, _NC, nsim)),
+                          np.empty((n, 4, nsim)), np.empty((n, 4, nsim)),
+                          np.empty((n, nsim), dtype=np.int8), np.empty((n, 7, nsim)))  # fmt: skip
+            self._shape = (n, nsim)
+        return self._rows
+
+
+_STOP = object()  # _run_group's marker: the chunk was interrupted, stop the campaign
+
+
+def _simulate_one(scenario, controller: str | None) -> Result | BaseException:
+    try:
+        return simulate(scenario, controller=controller)
+    except Exception as exc:
+        return exc
+
+
+@dataclass
+class _Prep:
+    index: int
+    scenario: Any
+    plant: Plant
+    state0: State
+    ref: np.ndarray  # (n, 12) shared by the variants with the same reference
+    wrench: np.ndarray | None = None  # (n, 6) world-frame disturbance (z-up), None: none
+
+
+@dataclass(frozen=True)
+class _Active:
+    """What sim._true_disturbance reads of a DisturbanceSeries: that one is applied."""
+
+    active: bool = True
+
+
+def _initial_state(scenario) -> State:
+    from mambo_sim.sim import _initial_state as initial  # the one definition (sim.py)
+
+    return initial(scenario)
+
+
+def _run_group(scenarios: list, indices: list[int], name: str, nthread: int,
+               controller: str | None, copy: bool, pool: RowBuffers) -> Iterator:  # fmt: skip
+    """Build the plants of one chunk, fly the ones that batch, simulate() the rest."""
+    n = scenarios[0].n_steps
+    dt = scenarios[0].physics.timestep_s
+    t = np.arange(n) * dt
+    ref_cache: dict[tuple, np.ndarray] = {}
+    plant_cache: dict[tuple, Plant] = {}  # a grid over gains flies one plant many times
+    by_layout: dict[tuple, list[_Prep]] = {}
+    alone: list[int] = []
+    for sc, i in zip(scenarios, indices, strict=True):
+        pkey = (sc.physics, sc.plant)  # all that build_plant reads
+        plant = plant_cache.get(pkey)
+        if plant is None:
+            try:
+                plant = build_plant(sc)
+            except Exception as exc:
+                yield i, exc
+                continue
+            # The loop needs the model, the mixer, h_F and the hover thrust: not the plant's
+            # own MjData, which would otherwise stay alive with every variant of the chunk.
+            plant.data = None
+            plant_cache[pkey] = plant
+        if plant_effects(plant, sc.plant) is not None:
+            alone.append(i)
+            continue
+        key = (sc.frame, sc.reference, sc.initial.position_m)  # what reference_steps reads
+        ref = ref_cache.get(key)
+        if ref is None:
+            refs = reference_steps(sc, t)
+            # as sim._Buffers.trace builds the reference array
+            ref = np.fromiter(itertools.chain.from_iterable(refs), float, n * _NR).reshape(n, _NR)
+            ref_cache[key] = ref
+        wrench = None
+        if sc.disturbances:
+            dist = disturbance_series(sc, t, plant_mass_kg=plant.mass_kg)
+            if dist.force_body or dist.torque_body or dist.accel_eta:
+                alone.append(i)  # (batch_ineligibility keeps these out already)
+                continue
+            if dist.active:  # as sim._disturbance_applier's rows: world force, torque
+                wrench = np.zeros((n, 6))
+                if dist.force_world is not None:
+                    wrench[:, :3] = dist.force_world
+                if dist.torque_world is not None:
+                    wrench[:, 3:] = dist.torque_world
+        by_layout.setdefault(_layout(plant.model), []).append(
+            _Prep(i, sc, plant, _initial_state(sc), ref, wrench))
+    for preps in by_layout.values():
+        try:
+            yield from _fly(preps, t, name, nthread, copy, pool)
+        except _LayoutError:
+            alone.extend(p.index for p in preps)
+    by_index = dict(zip(indices, scenarios, strict=True))
+    for i in alone:
+        yield i, _simulate_one(by_index[i], controller)
+
+
+class _LayoutError(Exception):
+    """Batch refused the models (their MjData layouts differ)."""
+
+
+@dataclass
+class _NCon:
+    ncon: int  # what sim._crash reads of MjData
+
+
+def _fly(preps: list[_Prep], t: np.ndarray, name: str, nthread: int, copy: bool,
+         pool: RowBuffers) -> Iterator:  # fmt: skip
+    """One Batch of variants, step for step as sim._loop; yields (index, Result) pairs (and
+    _STOP after them if interrupted).  Raises _LayoutError before flying if Batch refuses."""
+    from mujoco.batch import Batch, SimulationError
+
+    from mambo_sim.sim import _crash  # the one crash rule and its messages (sim.py)
+
+    nsim = len(preps)
+    sc0 = preps[0].scenario
+    n = len(t)
+    dt = sc0.physics.timestep_s
+    decim = sc0.control_decimation
+    cfgs = [p.scenario.controller for p in preps]
+    # as sim._make_controller, per variant
+    ctrl = make_vector_controller(
+        name, nsim=nsim, gains=[c.gains_values() for c in cfgs],
+        bounds=[Bounds(math.radians(c.bounds.roll_deg), math.radians(c.bounds.pitch_deg))
+                for c in cfgs],
+        nominal=[c.nominal.model() for c in cfgs], dt_s=dt * decim,
+        attitude_ref_rate=cfgs[0].reference_rate == "closed_form",
+    )  # fmt: skip
+    models = [p.plant.model for p in preps]
+    b = Batch(models[0], nsim, nthread=nthread)
+    try:
+        b.set_models(models)
+    except (ValueError, RuntimeError) as exc:
+        raise _LayoutError(str(exc)) from None
+    qpos_b, qvel_b, ctrl_b = b.bind("qpos"), b.bind("qvel"), b.bind("ctrl")
+    ncon_b, force_b = b.bind("ncon"), b.bind("actuator_force")
+    act_b = b.bind("act") if models[0].na else None
+    # World-frame disturbances: (n, 6, nsim), zero for the variants without any.
+    wrench = None
+    disturbed = [p.wrench is not None for p in preps]  # sim's dist.active, per variant
+    if any(disturbed):
+        bid = preps[0].plant.body
+        xfrc_b = b.bind("xfrc_applied")
+        wrench = np.zeros((n, 6, nsim))
+        for j, p in enumerate(preps):
+            if p.wrench is not None:
+                wrench[:, :, j] = p.wrench
+                p.wrench = None  # one copy is enough
+    for j, p in enumerate(preps):
+        qpos0, qvel0 = mujoco_from_state(p.state0)
+        qpos_b[j] = qpos0
+        qvel_b[j] = qvel0
+        ctrl_b[j] = p.plant.hover_ctrl_N
+        if act_b is not None:
+            act_b[j] = p.plant.hover_ctrl_N  # rotors already spinning at hover
+    b.forward()
+
+    # References: one (n, 12) array per distinct reference; (n, 12, nref) stacked.
+    ref_ids: dict[int, int] = {}
+    ref_of = [ref_ids.setdefault(id(p.ref), len(ref_ids)) for p in preps]
+    uniq = {v: p.ref for p, v in zip(preps, ref_of, strict=True)}
+    refs = np.stack([uniq[k] for k in range(len(uniq))], axis=-1)  # (n, 12, nref)
+    ref_col = None if len(uniq) == 1 else np.array(ref_of)
+
+    def ref_at(i: int) -> np.ndarray:
+        return refs[i] if ref_col is None else refs[i][:, ref_col]
+
+    S0 = np.stack([np.array(p.state0, dtype=float) for p in preps], axis=1)  # (15, nsim)
+    R0 = np.broadcast_to(ref_at(0), (_NR, nsim))
+    ctrl.reset(S0, ref_at(0))
+
+    # Mixer (mixer.Mixer.mix, per variant): rows of the inverse and the thrust limits.
+    inv = np.stack([p.plant.mixer.inverse_matrix for p in preps], axis=-1)  # (4, 4, nsim)
+    A0, A1, A2, A3 = (np.ascontiguousarray(inv[:, c]) for c in range(4))
+    lo = np.stack([np.array(p.plant.mixer.thrust_min_N) for p in preps], axis=-1)
+    hi = np.stack([np.array(p.plant.mixer.thrust_max_N) for p in preps], axis=-1)
+    bits = np.array([1, 2, 4, 8], dtype=np.int8)[:, None]
+
+    # Per-step rows, (steps, fields, nsim): one contiguous write per field group a step.
+    b_state, b_cmd, b_tc, b_th, b_sat, b_qpos = pool.get(n, nsim)
+
+    rows = np.full(nsim, -1)  # rows of a finished variant; -1 while it flies
+    reasons: list[str | None] = [None] * nsim
+    errors: list[BaseException | None] = [None] * nsim
+    active = np.ones(nsim, dtype=bool)
+    step_ids: np.ndarray | None = None  # None: step every simulation
+    parked = False  # some variants finished: feed them their initial state from now on
+    S = np.empty((_NS, nsim))
+    cmd = thr = mask = None
+    interrupted = False
+    done = 0
+
+    def finish(j: int, k: int) -> None:
+        nonlocal step_ids, parked
+        rows[j] = k
+        active[j] = False
+        step_ids = np.flatnonzero(active).astype(np.int32)
+        parked = True
+        # Reset its controller column on a benign state: a finished variant's columns must
+        # not grow garbage (NaN, inf) that could slow the others' vector operations.
+        ctrl.reset(S0, R0, ids=[j])
+
+    start = time.perf_counter()
+    try:
+        with np.errstate(all="ignore"):  # a diverging variant is a crash, not a warning
+            for i in range(n):
+                if not active.any():
+                    break
+                states_from_mujoco(qpos_b, qvel_b, out=S)
+                # sim._loop's screen, then sim._crash names it (or clears it).
+                screen = ~np.isfinite(S[0] + S[2] + S[5] + S[6] + S[12]) | (
+                    qpos_b[:, 4] * qpos_b[:, 4] + qpos_b[:, 5] * qpos_b[:, 5] > 0.5
+                ) | (ncon_b != 0)
+                screen &= active
+                if screen.any():
+                    for j in np.flatnonzero(screen):
+                        reason = _crash(State(*S[:, j].tolist()), _NCon(int(ncon_b[j])))
+                        if reason is not None:
+                            reasons[j] = reason
+                            finish(j, i)
+                    if not active.any():
+                        break
+                if parked:
+                    S[:, ~active] = S0[:, ~active]
+                if i % decim == 0:
+                    R = ref_at(i)
+                    if parked:
+                        R = np.array(np.broadcast_to(R, (_NR, nsim)))
+                        R[:, ~active] = R0[:, ~active]
+                    cmd = ctrl.update(S, R)
+                    F, tp, tt, ts = cmd[0], cmd[1], cmd[2], cmd[3]
+                    req = A0 * F + A1 * tp + A2 * tt + A3 * ts  # (4, nsim), mixer.mix's order
+                    bad = np.isnan(req).any(axis=0) & active
+                    if bad.any():  # mixer.mix raises on a NaN wrench: the run raises
+                        for j in np.flatnonzero(bad):
+                            errors[j] = FloatingPointError("mixer received a non-finite wrench")
+                            finish(j, i)
+                        if not active.any():
+                            break
+                    low = req < lo
+                    high = req > hi
+                    thr = np.where(low, lo, np.where(high, hi, req))
+                    mask = ((low | high) * bits).sum(axis=0, dtype=np.int8)
+                    ctrl_b[:] = thr.T
+                if wrench is not None:
+                    xfrc_b[:, bid, :] = wrench[i].T
+                b_qpos[i] = qpos_b.T
+                try:
+                    b.step(step_ids)
+                except SimulationError as exc:  # mj_step raised in some: as simulate() would
+                    for j in exc.ids:
+                        errors[j] = mujoco.FatalError(b.error(int(j)))
+                        finish(int(j), i)
+                b_state[i] = S
+                b_cmd[i] = cmd
+                b_tc[i] = thr
+                b_th[i] = force_b.T
+                b_sat[i] = mask
+                done = i + 1
+    except (KeyboardInterrupt, Terminated):
+        interrupted = True
+    wall = time.perf_counter() - start
+    stopped = active.copy() if interrupted else np.zeros(nsim, dtype=bool)  # cut short
+    rows[active] = done
+
+    per_wall = wall / nsim
+    zeros = None if copy else (np.zeros(n), np.zeros((n, 6)))  # shared by the views' traces
+    for j, p in enumerate(preps):
+        if errors[j] is not None:
+            yield p.index, errors[j]
+            continue
+        k = int(rows[j])
+        reason = reasons[j]
+        trace = _trace(k, t, p, ref_of[j], refs, j, zeros, b_state, b_cmd, b_tc, b_th, b_sat,
+                       b_qpos, wrench if disturbed[j] else None)  # fmt: skip
+        summary = summarize(
+            scenario=p.scenario, controller=name, trace=trace, wall_time_s=per_wall,
+            crash_reason=reason,
+            crash_time_s=(float(t[k - 1]) if k else 0.0) if reason is not None else None,
+            interrupted=bool(stopped[j]),
+        )  # fmt: skip
+        yield p.index, Result(scenario=p.scenario, controller=name, trace=trace, summary=summary)
+    if interrupted:
+        yield _STOP
+
+
+def _trace(k: int, t: np.ndarray, prep: _Prep, ref_id: int, refs: np.ndarray, j: int,
+           zeros: tuple | None, b_state, b_cmd, b_tc, b_th, b_sat, b_qpos,
+           wrench: np.ndarray | None) -> Trace:  # fmt: skip
+    """Variant j's first k rows as the Trace sim._Buffers.trace builds.  With ``zeros``
+    (shared (n,) and (n, 6) zero arrays) its arrays are views into the rows, valid until the
+    rows are reused: summarise at once."""
+    own = np.array if zeros is None else np.asarray  # np.array copies into C order
+
+    st = b_state[:k, :, j]
+    cm = b_cmd[:k, :, j]
+    ref = refs[:k, :, ref_id]
+    thrust = own(b_th[:k, :, j])
+    h_F = prep.plant.constants.h_F
+    z = np.zeros(k) if zeros is None else zeros[0][:k]
+    zc = z.copy if zeros is None else (lambda: z)
+    state = State(*(own(st[:, f]) for f in range(_NS)))
+    if wrench is None:  # no disturbance: every channel is zero (sim._true_disturbance)
+        wrench_k = np.zeros((k, 6)) if zeros is None else zeros[1][:k]
+        channels = Channels(z, zc(), zc(), zc(), zc(), zc())
+    else:
+        from mambo_sim.sim import _true_disturbance  # the one definition (sim.py)
+
+        wrench_k = own(wrench[:k, :, j])
+        channels = _true_disturbance(state, wrench_k, prep.plant, _Active(), k)
+    return Trace(
+        t=own(t[:k]),
+        state=state,
+        reference=Reference(*(own(ref[:, f]) for f in range(_NR))),
+        command=Command(*(own(cm[:, f]) for f in range(_NC))),
+        thrust_cmd_N=own(b_tc[:k, :, j]),
+        thrust_N=thrust,
+        rotor_speed_radps=np.sqrt(np.maximum(thrust, 0.0) / h_F),
+        saturated=((b_sat[:k, j, None] >> np.arange(4)) & 1).astype(bool),
+        disturbance=channels,
+        qpos=own(b_qpos[:k, :, j]),
+        wrench_world=wrench_k,
+    )
+
+
+# --- exact numpy in worker processes -----------------------------------------------------------
+
+
+def exact_numpy_env() -> dict[str, str]:
+    """Environment for a child whose numpy computes tanh, exp, atan2, ... as ``math`` does.
+
+    numpy's SIMD versions of these differ from the C library's by an ulp or so; with its
+    runtime-dispatched CPU features off (``NPY_DISABLE_CPU_FEATURES``, read once at import)
+    numpy calls the C library, and the vectorised controller equals the scalar one bit for
+    bit.  Costs ~10 ns per element of each transcendental call, under 2 % of a batch step.
+    """
+    try:
+        from numpy._core._multiarray_umath import __cpu_dispatch__ as dispatch
+    except ImportError:  # numpy < 2
+        from numpy.core._multiarray_umath import __cpu_dispatch__ as dispatch  # type: ignore
+    env = dict(os.environ)
+    old = env.get("NPY_DISABLE_CPU_FEATURES", "")
+    env["NPY_DISABLE_CPU_FEATURES"] = " ".join([*old.split(), *dispatch]).strip()
+    return env
+
+
+@contextlib.contextmanager
+def _environment(env: dict[str, str] | None):
+    """os.environ = env while child processes start (spawned children copy it)."""
+    if env is None:
+        yield
+        return
+    saved = dict(os.environ)
+    os.environ.update(env)
+    try:
+        yield
+    finally:
+        for k in set(os.environ) - set(saved):
+            del os.environ[k]
+        os.environ.update(saved)
+
+
+# --- the sweep's executor --------------------------------------------------------------------
+
+
+def _outcome_error(run: int, exc: BaseException, wall: float, cpu: float) -> dict[str, Any]:
+    return {"run": run, "summary": None, "error": f"{type(exc).__name__}: {exc}",
+            "traceback": "".join(traceback.format_exception(exc)),
+            "wall_s": wall, "cpu_s": cpu}  # fmt: skip
+
+
+def run_batch_jobs(text: str, source: str, controller: str | None, jobs: Sequence,
+                   nthread: int = 1, batch_size: int = DEFAULT_BATCH_SIZE,
+                   pool: RowBuffers | None = None) -> list[dict]:  # fmt: skip
+    """Parse and fly sweep jobs (``sweep.Job``) as batches; one outcome per job, in order,
+    in ``sweep.VariantRunner``'s format.  Never raises for a job: its failure is its outcome.
+
+    wall_s and cpu_s of each outcome are the call's totals shared equally by its jobs.
+    """
+    from mambo_sim.scenario import parse_scenario
+
+    start, cpu = time.perf_counter(), time.process_time()
+    outcomes: dict[int, dict[str, Any] | BaseException] = {}
+    parsed: list[tuple[Any, Any]] = []
+    for job in jobs:
+        try:
+            parsed.append((job, parse_scenario(text, source=source, overrides=job.overrides)))
+        except Exception as exc:
+            outcomes[job.run] = exc
+    for idx, res in summarize_batch([sc for _, sc in parsed], controller=controller,
+                                    batch_size=batch_size, nthread=nthread, pool=pool):  # fmt: skip
+        outcomes[parsed[idx][0].run] = res
+    wall = (time.perf_counter() - start) / max(len(jobs), 1)
+    cpu_each = (time.process_time() - cpu) / max(len(jobs), 1)
+    out = []
+    for job in jobs:
+        res = outcomes.get(job.run)
+        if res is None:
+            res = KeyboardInterrupt("not run: the campaign was interrupted")
+        if isinstance(res, BaseException):
+            out.append(_outcome_error(job.run, res, wall, cpu_each))
+        else:
+            out.append({"run": job.run, "summary": res.to_json(), "error": None,
+                        "wall_s": wall, "cpu_s": cpu_each})  # fmt: skip
+    return out
+
+
+_WORKER_ROWS = RowBuffers()  # a worker process's rows, reused from chunk to chunk
+
+
+def _batch_worker(text, source, controller, jobs, nthread, batch_size) -> list[dict]:
+    return run_batch_jobs(text, source, controller, jobs, nthread, batch_size, _WORKER_ROWS)
+
+
+def split_jobs(items: Sequence, workers: int, batch_size: int) -> list[list]:
+    """Chunks of at most ``batch_size``, a multiple of ``workers`` of them, of equal size."""
+    if not items:
+        return []
+    nchunk = math.ceil(len(items) / batch_size)
+    nchunk = min(len(items), math.ceil(nchunk / workers) * workers)
+    size = math.ceil(len(items) / nchunk)
+    return [list(items[i : i + size]) for i in range(0, len(items), size)]
+
+
+class BatchExecutor:
+    """The sweep's ``Executor`` with ``mujoco.batch.Batch``: ``workers`` processes, each
+    flying chunks of up to ``batch_size`` variants as one Batch of ``threads`` threads.
+
+    Only ``sweep.VariantRunner`` jobs batch; jobs that record (``Job.record``), and any
+    other ``fn``, go to the ordinary executors.  Workers are spawned with
+    ``exact_numpy_env()`` (``exact=True``) so that results equal the process pool's.  A
+    variant that raises is its own error outcome; a chunk whose worker dies is re-run
+    variant by variant in the process pool, so one bad variant loses no others.
+    """
+
+    def __init__(self, workers: int, *, threads: int = 1, batch_size: int = DEFAULT_BATCH_SIZE,
+                 exact: bool = True) -> None:  # fmt: skip
+        if workers < 1:
+            raise SweepError(f"--workers: expected at least 1, got {workers}")
+        if threads < 1:
+            raise SweepError(f"batch threads: expected at least 1, got {threads}")
+        if batch_size < 1:
+            raise SweepError(f"--batch-size: expected at least 1, got {batch_size}")
+        self.workers = workers
+        self.threads = threads
+        self.batch_size = batch_size
+        self.exact = exact
+
+    def _pool(self, workers: int) -> ProcessPoolExecutor:
+        from mambo_sim.sweep import _worker_init
+
+        ctx = multiprocessing.get_context("spawn")  # a fresh numpy import, with exact_env
+        return ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
+                                   initializer=_worker_init, initargs=(("mambo_sim.batch",),))
+
+    def _fallback(self, workers: int):
+        from mambo_sim.sweep import ProcessExecutor, SerialExecutor
+
+        return SerialExecutor() if workers == 1 else ProcessExecutor(workers)
+
+    def map(self, fn: Callable, items: Iterable) -> Iterator[tuple[Any, Any]]:
+        from mambo_sim.sweep import VariantRunner, _stop, drain
+
+        items = list(items)
+        if not items:
+            return
+        if not isinstance(fn, VariantRunner):
+            yield from self._fallback(min(self.workers, len(items))).map(fn, items)
+            return
+        record = [j for j in items if j.record is not None]
+        plain = [j for j in items if j.record is None]
+        if record:
+            yield from self._fallback(min(self.workers, len(record))).map(fn, record)
+        chunks = split_jobs(plain, self.workers, self.batch_size)
+        if not chunks:
+            return
+        lost: list = []
+        pool = self._pool(min(self.workers, len(chunks)))
+        try:
+            with _environment(exact_numpy_env() if self.exact else None):
+                # spawn starts every worker at the first submit, with this environment
+                pending = {
+                    pool.submit(_batch_worker, fn.text, fn.source, fn.controller, c,
+                                self.threads, self.batch_size): c
+                    for c in chunks
+                }  # fmt: skip
+            # a chunk that failed as a whole: each of its jobs raised that error
+            yield from drain(pending, lost, on_error=lambda chunk, exc: [
+                _outcome_error(j.run, exc, math.nan, 0.0) for j in chunk])  # fmt: skip
+        finally:
+            _stop(pool)
+        if lost:  # one by one, so that one bad variant cannot take others with it
+            yield from self._fallback(min(self.workers, len(lost))).map(fn, lost)

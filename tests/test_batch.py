@@ -1,0 +1,411 @@
+"""The Batch path: the vectorised controller against CascadeUDE, simulate_batch against
+simulate(), the batch executor against the process pool, and the fallbacks."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import math
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+from controllers import PRESETS, Bounds, Command, NominalModel, Reference, State, make_controller
+from controllers.bounded import BoundedIntegrator
+from controllers.vectorized import (
+    POSITION_MODE,
+    VectorBoundedIntegrator,
+    VectorCascadeUDE,
+    make_vector_controller,
+    remainder_2pi,
+)
+from mambo_sim import batch as batch_mod
+from mambo_sim.batch import (
+    BatchExecutor,
+    batch_ineligibility,
+    run_batch_jobs,
+    simulate_batch,
+    split_jobs,
+    states_from_mujoco,
+    summarize_batch,
+)
+from mambo_sim.frames import state_from_mujoco
+from mambo_sim.scenario import parse_scenario
+from mambo_sim.sim import simulate
+from mambo_sim.sweep import (
+    EXECUTORS,
+    Job,
+    ProcessExecutor,
+    SerialExecutor,
+    SweepSpec,
+    make_executor,
+    plan_sweep,
+    prepare_output,
+    run_sweep,
+)
+from tests.small_scenario import small_scenario
+
+# The text of tests/small_scenario.py's flight, for variants made with --set style overrides.
+SMALL = """\
+name: t
+duration_s: 1.0
+frame: paper
+physics: {timestep_s: 0.001, integrator: RK4}
+control_rate_hz: 200
+initial: {position_m: [0, 0, -0.8]}
+reference:
+  waypoints:
+    - {t_s: 0.2, position_m: [-0.1, 0.1, -0.8]}
+controller: {type: bounded_ude, gains: {preset: calibrated}}
+"""
+
+CAL = PRESETS["calibrated"]
+NSIM = 5
+DT = 0.001
+
+
+def close(a, b, rel: float = 1e-12) -> bool:
+    """|a - b| <= rel * max(1, |a|) elementwise (NaN equal to NaN)."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    same = (a == b) | (np.isnan(a) & np.isnan(b))
+    return bool(np.all(same | (np.abs(a - b) <= rel * np.maximum(1.0, np.abs(a)))))
+
+
+# --- the vectorised controller, step for step --------------------------------------------------
+
+
+def _fly_both(name: str, gains: list, *, ref_rate: bool, scale: float, steps: int = 300,
+              seed: int = 0):  # fmt: skip
+    """Feed the same random state sequence to NSIM CascadeUDEs and one VectorCascadeUDE."""
+    rng = np.random.default_rng(seed)
+    bounds = [Bounds(math.radians(8 + 2 * i), math.radians(12 - i)) for i in range(NSIM)]
+    nominal = [NominalModel(m_kg=0.073 + 0.002 * i, I_x_kgm2=5.8e-5 * (1 + 0.1 * i))
+               for i in range(NSIM)]  # fmt: skip
+    scalar = [make_controller(name, gains=gains[i], bounds=bounds[i], nominal=nominal[i],
+                              dt_s=DT, attitude_ref_rate=ref_rate)
+              for i in range(NSIM)]  # fmt: skip
+    vec = make_vector_controller(name, nsim=NSIM, gains=gains, bounds=bounds, nominal=nominal,
+                                 dt_s=DT, attitude_ref_rate=ref_rate)  # fmt: skip
+    S = rng.normal(0.0, 0.3, (15, NSIM)) * scale
+    S[2] -= 0.8
+    R = np.zeros(12)
+    R[2] = -0.8
+    for j, c in enumerate(scalar):
+        c.reset(0.0, State(*S[:, j]), Reference(*R))
+    vec.reset(S, R)
+    worst = 0.0
+    for i in range(steps):
+        if i == 40:  # a waypoint step (and a yaw reference past pi: the wrap)
+            R = np.array([-scale, scale, -0.8, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 3.5, 0.1, 0.01])
+        S = S + rng.normal(0.0, 0.01, S.shape)
+        out = vec.update(S, R)
+        for j, c in enumerate(scalar):
+            cmd = np.array(c.update(i * DT, State(*S[:, j]), Reference(*R)))
+            assert close(cmd, out[:, j]), (i, j, [
+                (f, cmd[k], out[k, j]) for k, f in enumerate(Command._fields)
+                if not close(cmd[k], out[k, j])])  # fmt: skip
+            worst = max(worst, float(np.max(np.abs(cmd - out[:, j]))))
+    return vec, worst
+
+
+def _gains(**kw) -> list:
+    return [dataclasses.replace(CAL, K_x=CAL.K_x * (1 + 0.1 * i), **kw) for i in range(NSIM)]
+
+
+@pytest.mark.parametrize("ref_rate", [True, False])
+@pytest.mark.parametrize("name", ["bounded_ude", "ude", "saturated_ude"])
+def test_vector_controller_equals_cascade_step_for_step(name, ref_rate):
+    _fly_both(name, _gains(), ref_rate=ref_rate, scale=1.0)
+
+
+def test_vector_controller_with_k_b_floor():
+    vec, _ = _fly_both("bounded_ude", _gains(k_b_floor=0.05), ref_rate=True, scale=50.0)
+    assert np.all(vec.integrator.k_b >= 0.05 - 1e-12)  # the floor held, so it was reached
+
+
+def test_vector_controller_latch_up_and_sub_steps():
+    # 50 m steps latch the integrators (sigma far past 700: k_b = 2 exp(-|sigma|)).
+    vec, _ = _fly_both("bounded_ude", _gains(), ref_rate=True, scale=50.0, seed=1)
+    assert np.max(np.abs(vec.integrator.sigma)) > 700.0
+    # c2 dt > 1: every step is split into ceil(c2 dt) sub-steps, different per variant.
+    sub = [dataclasses.replace(g, c2_xi1=3000.0 + 700 * i, c2_xi2=1500.0)
+           for i, g in enumerate(_gains())]  # fmt: skip
+    assert all(g.c2_xi1 * DT > 1.0 for g in sub)
+    _fly_both("bounded_ude", sub, ref_rate=True, scale=5.0, seed=2)
+
+
+def test_vector_integrator_off_the_ellipse_equals_the_scalar_one():
+    rng = np.random.default_rng(3)
+    n = 8
+    u_max = rng.uniform(0.1, 0.3, n)
+    c1, c2 = rng.uniform(50, 150, n), rng.uniform(20, 2500, n)  # some sub-step at 1 ms
+    floor = np.where(np.arange(n) % 2 == 0, 0.0, 0.1)
+    u_b0, k_b0 = rng.uniform(-0.5, 0.5, n) * u_max, rng.uniform(0.2, 1.5, n)
+    u_b0[0], k_b0[0] = 0.0, 1.0  # one on the ellipse
+    scalar = [BoundedIntegrator(u_max=u_max[j], c1=c1[j], c2=c2[j], k_b_floor=floor[j],
+                                u_b0=u_b0[j], k_b0=k_b0[j]) for j in range(n)]  # fmt: skip
+    vec = VectorBoundedIntegrator(shape=(n,), u_max=u_max, c1=c1, c2=c2, k_b_floor=floor)
+    vec.reset(u_b0=u_b0, k_b0=k_b0)
+    for step in range(200):
+        u_xi = rng.normal(0.0, 3.0 if step > 100 else 0.3, n) * u_max
+        vec.advance(u_xi, DT)
+        for j, s in enumerate(scalar):
+            s.advance(float(u_xi[j]), DT)
+            for got, want in ((vec.u_b[j], s.u_b), (vec.k_b[j], s.k_b),
+                              (vec.u_b_dot[j], s.u_b_dot), (vec.sigma[j], s.sigma)):  # fmt: skip
+                assert close(want, got), (step, j, want, got)
+    assert close([s.rate(0.01) for s in scalar], vec.rate(np.full(n, 0.01)))
+
+
+def test_remainder_is_ieee_remainder():
+    edge = [math.pi, -math.pi, 3 * math.pi, -5 * math.pi, 0.0, -0.0, 1e9]
+    x = np.concatenate([np.random.default_rng(4).normal(0, 30, 1000), edge])
+    assert np.array_equal(remainder_2pi(x), [math.remainder(v, 2 * math.pi) for v in x])
+
+
+def test_vector_controller_refuses_what_it_does_not_port():
+    with pytest.raises(ValueError, match="literal_ude"):
+        VectorCascadeUDE(nsim=2, position="bounded", gains=CAL, bounds=Bounds(0.2, 0.2),
+                         nominal=NominalModel(), dt_s=DT, literal_ude=True)  # fmt: skip
+    with pytest.raises(KeyError, match="pid"):
+        make_vector_controller("pid", nsim=2, gains=CAL, bounds=Bounds(0.2, 0.2),
+                               nominal=NominalModel(), dt_s=DT)  # fmt: skip
+    with pytest.raises(ValueError, match="bounds"):
+        make_vector_controller("ude", nsim=2, gains=CAL, bounds=[Bounds(0.2, 0.2)],
+                               nominal=NominalModel(), dt_s=DT)  # fmt: skip
+    assert set(POSITION_MODE) == {"bounded_ude", "ude", "saturated_ude"}
+
+
+# --- the frame boundary ----------------------------------------------------------------------
+
+
+def test_states_from_mujoco_mirrors_frames():
+    rng = np.random.default_rng(5)
+    n = 200
+    qpos = rng.normal(0, 1, (n, 7))
+    qpos[:, 3:] /= np.linalg.norm(qpos[:, 3:], axis=1, keepdims=True)
+    qpos[:5, 3:] *= 1.01  # not quite unit: 2 (w y - z x) may leave [-1, 1] and is clipped
+    qvel = rng.normal(0, 2, (n, 6))
+    got = states_from_mujoco(qpos, qvel)
+    for j in range(n):
+        want = state_from_mujoco(qpos[j].tolist(), qvel[j].tolist())
+        assert close(want, got[:, j], rel=1e-14), j
+
+
+# --- simulate_batch against simulate() ----------------------------------------------------------
+
+# 1 s with control at 200 Hz (decimation 5).
+VARIANTS = (
+    ("plant.payload_kg=0.0",),
+    ("plant.payload_kg=0.004",),
+    ("plant.payload_kg=0.009",),
+    ("plant.gravity_mps2=100",),  # cannot hold itself up: hits the floor within 0.2 s
+    # a roll loop far too fast for its 200 Hz sample: rolls over at 0.546 s
+    ("controller.gains.lambda_eta1=3000", "controller.gains.k_eta1=3000"),
+    ("controller.type=ude",),  # a group of its own
+    ("plant.motor_tau_s=0.02",),  # rotor lag: MjData has act, another layout
+    # world-frame disturbances: a wrench series through xfrc_applied
+    ("disturbances=[{kind: force, vector: [0.03, 0.01, 0], shape: step, start_s: 0.3}, "
+     "{kind: torque, vector: [0.00001, 0, 0.00002], shape: sine, period_s: 0.4}, "
+     "{kind: accel_xi, vector: [0, 0, 0.5], shape: gust, start_s: 0.5, duration_s: 0.3}]",),
+)
+
+
+def variant(overrides) -> object:
+    return parse_scenario(SMALL, overrides=overrides)
+
+
+def _metrics(summary) -> dict:
+    out = summary.to_json()
+    for k in ("wall_time_s", "real_time_factor"):
+        out.pop(k)
+    return out
+
+
+def _same_summary(a: dict, b: dict, rel: float = 1e-7) -> None:
+    assert a.keys() == b.keys()
+    for k in a:
+        x, y = a[k], b[k]
+        if k == "expectations":
+            assert [e["passed"] for e in x] == [e["passed"] for e in y]
+        elif isinstance(x, float) or (isinstance(x, list) and x and isinstance(x[0], float)):
+            assert close(x, y, rel), (k, x, y)
+        else:
+            assert x == y, (k, x, y)
+
+
+def test_simulate_batch_gives_simulate_results():
+    scenarios = [variant(v) for v in VARIANTS]
+    got = dict(simulate_batch(scenarios))
+    assert sorted(got) == list(range(len(VARIANTS)))
+    reasons = []
+    for i, sc in enumerate(scenarios):
+        want = simulate(sc)
+        res = got[i]
+        assert not isinstance(res, BaseException), res
+        _same_summary(_metrics(want.summary), _metrics(res.summary))
+        wt, gt = want.trace, res.trace
+        for field in ("t", "thrust_cmd_N", "thrust_N", "rotor_speed_radps", "qpos",
+                      "wrench_world"):  # fmt: skip
+            assert getattr(wt, field).shape == getattr(gt, field).shape
+            assert close(getattr(wt, field), getattr(gt, field), 1e-9), (i, field)
+        for group in ("state", "reference", "command"):
+            for f, a, b in zip(getattr(wt, group)._fields, getattr(wt, group),
+                               getattr(gt, group), strict=True):  # fmt: skip
+                assert close(a, b, 1e-9), (i, group, f)
+        for f in ("phi", "theta", "psi", "x", "y", "z"):
+            assert close(getattr(wt.disturbance, f), getattr(gt.disturbance, f), 1e-9), (i, f)
+        assert np.array_equal(wt.saturated, gt.saturated)
+        assert gt.state.x.flags.c_contiguous  # Results own contiguous copies
+        reasons.append(res.summary.crash_reason)
+    assert "floor" in reasons[3]
+    assert reasons[4].startswith(("flipped", "diverged")), reasons[4]
+    assert [r is None for r in reasons] == [True, True, True, False, False, True, True, True]
+    assert np.any(got[7].trace.wrench_world) and np.any(got[7].trace.disturbance.x)
+
+
+def test_summarize_batch_and_the_fallback():
+    scenarios = [variant(VARIANTS[1]),
+                 small_scenario("sensors: {delay_s: 0.005}"),
+                 small_scenario("disturbances: [{kind: force, frame: body, vector: [0.01, 0, 0]}]"),
+                 small_scenario("plant: {gyroscopic: true}")]  # fmt: skip
+    assert batch_ineligibility(scenarios[0]) is None
+    assert [batch_ineligibility(s) for s in scenarios[1:]] == [
+        "sensors", "body-frame or accel_eta disturbances",
+        "plant effects (gyroscopic, drag or ground effect)"]
+    assert "no vectorised port" in batch_ineligibility(scenarios[0], "pid")
+    got = dict(summarize_batch(scenarios))
+    for i, sc in enumerate(scenarios):  # the fallbacks are simulate() itself: exactly equal
+        want = _metrics(simulate(sc).summary)
+        if i == 0:
+            _same_summary(want, _metrics(got[i]))
+        else:
+            assert want == _metrics(got[i])
+
+
+def test_a_variant_that_raises_is_its_own_outcome(monkeypatch):
+    real = batch_mod.build_plant
+
+    def flaky(scenario):
+        if scenario.plant.payload_kg == 0.002:
+            raise RuntimeError("boom in the plant")
+        return real(scenario)
+
+    monkeypatch.setattr(batch_mod, "build_plant", flaky)
+    text = textwrap.dedent(SHORT)
+    jobs = [Job(0, ("plant.payload_kg=0.0",)), Job(1, ("plant.payload_kg=0.002",)),
+            Job(2, ("plant.payload_kg=-1",)), Job(3, ("plant.payload_kg=0.004",))]  # fmt: skip
+    out = run_batch_jobs(text, "short.yaml", None, jobs)
+    assert [o["run"] for o in out] == [0, 1, 2, 3]
+    assert out[1]["error"] == "RuntimeError: boom in the plant" and out[1]["summary"] is None
+    assert "flaky" in out[1]["traceback"]
+    assert out[2]["error"].startswith("ScenarioError") and "payload_kg" in out[2]["error"]
+    assert out[0]["error"] is None and out[3]["error"] is None
+    assert out[3]["summary"]["steps"] == 1500
+
+
+def test_split_jobs_balances_workers():
+    assert [len(c) for c in split_jobs(list(range(1000)), 2, 256)] == [250] * 4
+    assert [len(c) for c in split_jobs(list(range(10)), 2, 256)] == [5, 5]
+    assert [len(c) for c in split_jobs(list(range(3)), 4, 256)] == [1, 1, 1]
+    assert split_jobs([], 2, 256) == []
+
+
+# --- the sweep -----------------------------------------------------------------------------------
+
+SHORT = """\
+name: short
+duration_s: 1.5
+frame: paper
+initial: {position_m: [0, 0, -0.8]}
+reference:
+  waypoints:
+    - {t_s: 0.5, position_m: [-0.1, -0.1, -0.8]}
+expect:
+  bounded_ude:
+    final_position_error_m: {below: 0.5}
+    crashed: {equals: false}
+"""
+
+
+def _rows(path) -> list[dict]:
+    with path.open(newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_batch_sweep_writes_the_process_pools_runs_csv(tmp_path):
+    src = tmp_path / "short.yaml"
+    src.write_text(SHORT)
+    spec = SweepSpec.parse(["plant.gravity_mps2=9.81,100"], ["plant.payload_kg=uniform(0,0.01)"],
+                           n=3, seed=4)  # fmt: skip
+    plan = plan_sweep(src, spec)
+    assert plan.unbatchable == ()
+    outs = {}
+    for name, ex in (("serial", SerialExecutor()), ("batch", BatchExecutor(1)),
+                     ("again", BatchExecutor(2, batch_size=2))):  # fmt: skip
+        out = tmp_path / name
+        prepare_output(out, overwrite=False)
+        res = run_sweep(plan, out, executor=ex)
+        outs[name] = out
+        assert res.summary["executor"] == type(ex).__name__
+    serial, batch = _rows(outs["serial"] / "runs.csv"), _rows(outs["batch"] / "runs.csv")
+    assert [r["crashed"] for r in batch] == ["False"] * 3 + ["True"] * 3
+    assert len(serial) == len(batch) == 6
+    for a, b in zip(serial, batch, strict=True):
+        assert a.keys() == b.keys()
+        for k in a:
+            try:
+                x, y = float(a[k]), float(b[k])
+            except ValueError:
+                assert a[k] == b[k], k
+            else:
+                assert close(x, y, 1e-7), (k, x, y)
+    # the same seed again, other chunks and workers: the same file, byte for byte
+    assert (outs["again"] / "runs.csv").read_bytes() == (outs["batch"] / "runs.csv").read_bytes()
+    # the crash recordings were re-run (and written) through the ordinary path
+    assert sorted(p.name for p in outs["batch"].glob("*.rrd"))
+
+
+def test_cli_executor_options(tmp_path):
+    src = tmp_path / "short.yaml"
+    src.write_text(SHORT)
+    args = [sys.executable, "-m", "mambo_sim.cli", "sweep", str(src), "--grid",
+            "plant.payload_kg=0,0.005", "--workers", "1"]  # fmt: skip
+    ok = subprocess.run([*args, "--executor", "batch", "--batch-size", "1", "-o",
+                         str(tmp_path / "b")],
+                        capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert ok.returncode == 0, ok.stderr
+    s = json.loads((tmp_path / "b" / "summary.json").read_text())
+    assert (s["executor"], s["workers"], s["counts"]["runs"]) == ("BatchExecutor", 1, 2)
+    bad = subprocess.run([*args, "--batch-size", "0", "-o", str(tmp_path / "c")],
+                         capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert bad.returncode == 2 and bad.stderr.startswith("mambo-sim: error: --batch-size")
+    assert not (tmp_path / "c").exists()
+
+
+def test_make_executor_auto_batches_only_large_batchable_campaigns(tmp_path):
+    src = tmp_path / "short.yaml"
+    src.write_text(SHORT)
+    many = plan_sweep(src, SweepSpec.parse([], ["plant.payload_kg=uniform(0,0.01)"], n=48))
+    few = plan_sweep(src, SweepSpec.parse([], ["plant.payload_kg=uniform(0,0.01)"], n=4))
+    spec = SweepSpec.parse(["plant.gyroscopic=false,true"], ["plant.payload_kg=uniform(0,0.01)"],
+                           n=24)  # fmt: skip
+    mixed = plan_sweep(src, spec)
+    assert isinstance(make_executor(2, "auto", plan=many), BatchExecutor)
+    assert isinstance(make_executor(2, "auto", plan=few), ProcessExecutor)
+    assert isinstance(make_executor(1, "auto", plan=few), SerialExecutor)
+    assert len(mixed.unbatchable) == 24 and "plant effects" in mixed.unbatchable[0]
+    assert isinstance(make_executor(2, "auto", plan=mixed), ProcessExecutor)
+    assert isinstance(make_executor(2, "batch", plan=mixed), BatchExecutor)  # falls back inside
+    assert make_executor(2, "batch", batch_size=64).batch_size == 64
+    assert EXECUTORS == ("auto", "batch", "process")
+    from mambo_sim.errors import SweepError
+
+    with pytest.raises(SweepError, match="--batch-size"):
+        make_executor(2, "batch", batch_size=0)
+    with pytest.raises(SweepError, match="--executor"):
+        make_executor(2, "threads")

@@ -1,0 +1,66 @@
+"""The Trace a run returns: every packed column lands in its own field, in its own units."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from mambo_sim import sim
+from mambo_sim.frames import state_from_mujoco
+from mambo_sim.references import reference_steps
+from mambo_sim.scenario import parse_scenario
+from tests.small_scenario import small_scenario
+
+_SMALL_MIN_JERK = """\
+name: t
+duration_s: 1.0
+frame: paper
+physics: {timestep_s: 0.001, integrator: RK4}
+initial: {position_m: [0, 0, -0.8]}
+reference:
+  profile: min_jerk
+  transition_s: 0.3
+  waypoints:
+    - {t_s: 0.2, position_m: [-0.1, 0.1, -0.8]}
+controller: {type: bounded_ude, gains: {preset: calibrated}}
+"""
+
+
+@pytest.mark.parametrize("profile", ["step", "min_jerk"])
+def test_reference_array_equals_the_references(profile: str) -> None:
+    s = small_scenario() if profile == "step" else parse_scenario(_SMALL_MIN_JERK)
+    t = np.arange(s.n_steps) * s.physics.timestep_s
+    refs = reference_steps(s, t)
+    for k in (0, 1, 150, len(refs)):
+        got = sim._reference_array(refs, k)
+        want = np.array(refs[:k], dtype=float).reshape(k, 12)
+        assert got.shape == (k, 12) and np.array_equal(got, want)
+
+
+def test_trace_fields_are_the_recorded_rows() -> None:
+    s = small_scenario(duration=0.6)
+    res = sim.simulate(s)
+    tr = res.trace
+    n = len(tr.t)
+    assert n == s.n_steps
+    # qpos rows and the state rows are the same pre-step plant state, in two frames
+    assert np.array_equal(tr.state.x, tr.qpos[:, 0])
+    assert np.array_equal(tr.state.y, -tr.qpos[:, 1])
+    assert np.array_equal(tr.state.z, -tr.qpos[:, 2])
+    i = n // 2
+    st = state_from_mujoco(tr.qpos[i].tolist(), [0.0] * 6)
+    assert (st.phi, st.theta, st.psi) == (tr.state.phi[i], tr.state.theta[i], tr.state.psi[i])
+    # thrusts sent are the mixer's inverse of the held command, clipped; bits agree
+    mixer = sim.build_plant(s).mixer
+    for i in (0, 1, n // 3, n - 1):
+        c = tr.command
+        alloc = mixer.inverse(c.F[i], c.tau_phi[i], c.tau_theta[i], c.tau_psi[i])
+        np.testing.assert_allclose(tr.thrust_cmd_N[i], alloc.thrust_N, rtol=1e-12, atol=1e-15)
+        assert tuple(np.flatnonzero(tr.saturated[i]) + 1) == alloc.saturated
+    # no motor lag: the force MuJoCo applied is the thrust sent
+    assert np.array_equal(tr.thrust_N, tr.thrust_cmd_N)
+    for a in (tr.thrust_N, tr.thrust_cmd_N, tr.qpos, tr.rotor_speed_radps):
+        assert a.flags.c_contiguous
+    assert math.isclose(res.summary.sim_time_s, n * s.physics.timestep_s)
