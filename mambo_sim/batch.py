@@ -19,8 +19,9 @@ other scenario, and any group ``Batch`` refuses, runs through ``simulate()`` its
 
 Memory: a chunk of ``batch_size`` variants keeps its steps in (steps, fields, nsim) arrays,
 about 440 bytes a step a variant (11 MB for 25 000 steps), plus each variant's compiled
-model (~5 MB, mostly the scene's textures) while it flies, and is summarised before the
-next chunk starts: 4.3 GB a worker for 256 variants of the 25 s flight (measured).
+model while it flies (without textures, since nothing renders: ``plant.build_plant``), and
+is summarised before the next chunk starts: 1.5 GB for the largest worker of the 1000-variant
+campaign at the default 128 a chunk (measured; 4.3 GB a worker at 256 with textured models).
 
 ``BatchExecutor`` is the sweep's ``Executor`` on top of it (``mambo-sim sweep --executor``).
 """

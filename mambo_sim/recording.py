@@ -224,8 +224,9 @@ def _write_all(rec, results, prefixes) -> dict[str, dict[str, Any]]:
         color = _RUN_COLORS[i % len(_RUN_COLORS)]
         tag = f" {r.controller}" if len(results) > 1 else ""
         t = np.asarray(r.trace.t, dtype=float)
+        full_time = _time(t)  # one time column for every series that keeps all its rows
         for g in _scalar_groups(r, p, color, tag):
-            _send_group(rec, g, t, layout)
+            _send_group(rec, g, t, layout, full_time)
         u1, u2 = _u_max(r)
         lim = np.array([[u1, -u1, u2, -u2]] * 2)
         _send_group(rec, _Group(f"{p}/bounded/u_max", "-", ("+u_max1", "-u_max1", "+u_max2",
@@ -265,7 +266,8 @@ def kept_rows(values: np.ndarray) -> np.ndarray:
     return np.flatnonzero(keep)
 
 
-def _send_group(rec, g: _Group, t: np.ndarray, layout: dict) -> None:
+def _send_group(rec, g: _Group, t: np.ndarray, layout: dict, full_time=None) -> None:
+    """Send one entity's series; ``full_time`` is ``_time(t)``, reused when every row is kept."""
     import rerun as rr
 
     k = g.values.shape[1]
@@ -275,14 +277,16 @@ def _send_group(rec, g: _Group, t: np.ndarray, layout: dict) -> None:
     if len(g.values) == 0:
         return
     idx = kept_rows(g.values)
-    values = g.values if len(idx) == len(g.values) else g.values[idx]
-    t = t if len(idx) == len(t) else t[idx]
+    every_row = len(idx) == len(g.values) == len(t)
+    values = g.values if every_row else g.values[idx]
+    t = t if every_row else t[idx]
     # n rows of k instances; the offsets given directly (rr.Scalars.columns + partition
     # computes them from float lengths: ~0.5 ms a series)
     flat = rr.components.ScalarBatch(np.ascontiguousarray(values, dtype=np.float64).ravel())
     offsets = np.arange(0, len(idx) * k + 1, k, dtype=np.int32)
     cols = [rr.ComponentColumn(rr.Scalars.descriptor_scalars(), flat, offsets=offsets)]
-    rec.send_columns(g.entity, indexes=[_time(t)], columns=cols)
+    index = full_time if full_time is not None and every_row else _time(t)
+    rec.send_columns(g.entity, indexes=[index], columns=cols)
 
 
 _DEG = 180.0 / math.pi
