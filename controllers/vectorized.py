@@ -31,9 +31,6 @@ from controllers.base import Bounds, Command, NominalModel, Reference, State
 from controllers.cascade import POSITION_MODES
 from controllers.gains import Gains
 
-#: Controller names (``controllers.CONTROLLER_NAMES``) -> position mode of ``CascadeUDE``.
-POSITION_MODE = POSITION_MODE_OF
-
 STATE_ROWS = {f: i for i, f in enumerate(State._fields)}
 REFERENCE_ROWS = {f: i for i, f in enumerate(Reference._fields)}
 COMMAND_ROWS = {f: i for i, f in enumerate(Command._fields)}
@@ -588,8 +585,8 @@ def make_vector_controller(
     attitude_ref_rate: bool = True,
 ) -> VectorCascadeUDE:
     """``controllers.make_controller`` for ``nsim`` variants; KeyError for an unknown name."""
-    if name not in POSITION_MODE:
-        raise KeyError(f"unknown controller {name!r} (known: {', '.join(POSITION_MODE)})")
-    return VectorCascadeUDE(nsim=nsim, position=POSITION_MODE[name], gains=gains, bounds=bounds,
+    if name not in POSITION_MODE_OF:
+        raise KeyError(f"unknown controller {name!r} (known: {', '.join(POSITION_MODE_OF)})")
+    return VectorCascadeUDE(nsim=nsim, position=POSITION_MODE_OF[name], gains=gains, bounds=bounds,
                             nominal=nominal, dt_s=dt_s, attitude_ref_rate=attitude_ref_rate,
                             name=name)  # fmt: skip

@@ -43,16 +43,28 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from controllers import POSITION_MODE_OF
 from controllers.base import Bounds, Command, Reference, State
-from controllers.vectorized import POSITION_MODE, make_vector_controller
+from controllers.vectorized import make_vector_controller
 from mambo_sim.aero import plant_effects
 from mambo_sim.disturbances import disturbance_series
 from mambo_sim.errors import SweepError
-from mambo_sim.frames import mujoco_from_state
+from mambo_sim.frames import mujoco_from_state, states_from_mujoco
 from mambo_sim.metrics import Summary, summarize
 from mambo_sim.plant import Plant, build_plant
 from mambo_sim.references import reference_steps
-from mambo_sim.sim import Channels, Result, Terminated, Trace, simulate
+
+# One definition each of the initial state, the crash rule and the true disturbance (sim.py).
+from mambo_sim.sim import (
+    Channels,
+    Result,
+    Terminated,
+    Trace,
+    _crash,
+    _initial_state,
+    _true_disturbance,
+    simulate,
+)
 
 #: Variants per Batch (and per chunk of a worker).  Larger spreads numpy's per-call cost
 #: over more variants; each holds ~440 bytes a step until its chunk is summarised.  1000
@@ -70,7 +82,7 @@ _NS, _NC, _NR = len(State._fields), len(Command._fields), len(Reference._fields)
 def batch_ineligibility(scenario, controller: str | None = None) -> str | None:
     """Why ``scenario`` cannot fly in a Batch (None: it can), from its fields alone."""
     name = controller or scenario.controller.type
-    if name not in POSITION_MODE:
+    if name not in POSITION_MODE_OF:
         return f"controller {name!r} has no vectorised port"
     if getattr(scenario, "camera", None) is not None:
         return "camera images"
@@ -98,48 +110,6 @@ def _layout(model: mujoco.MjModel) -> tuple[int, ...]:
     """Sizes that decide MjData's layout (Batch.set_models needs them equal)."""
     return (model.nq, model.nv, model.na, model.nu, model.nbody, model.njnt, model.ngeom,
             model.nsite, model.nsensordata, model.nmocap, model.nuserdata)  # fmt: skip
-
-
-# --- the frame boundary, vectorised ----------------------------------------------------------
-
-
-def states_from_mujoco(qpos: np.ndarray, qvel: np.ndarray, out: np.ndarray | None = None
-                       ) -> np.ndarray:  # fmt: skip
-    """The paper-frame states (15, n) of n free bodies from qpos (n, 7) and qvel (n, 6).
-
-    Mirrors ``mambo_sim.frames.state_from_mujoco`` operation for operation (frames.py is
-    the one frame boundary; this is its array form for the batch): rows are ``State``
-    fields in order.
-    """
-    q = qpos.T
-    v = qvel.T
-    S = np.empty((_NS, q.shape[1])) if out is None else out
-    w, x, y, z = q[3], q[4], -q[5], -q[6]
-    phi = np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
-    s = 2.0 * (w * y - z * x)
-    theta = np.arcsin(np.clip(s, -1.0, 1.0))  # 1 if s > 1, -1 if s < -1, NaN stays NaN
-    psi = np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-    p, qq, r = v[3], -v[4], -v[5]
-    sphi, cphi = np.sin(phi), np.cos(phi)
-    ctheta = np.cos(theta)
-    ttheta = np.sin(theta) / ctheta
-    a = sphi * qq + cphi * r
-    S[0] = q[0]
-    np.negative(q[1], out=S[1])
-    np.negative(q[2], out=S[2])
-    S[3] = v[0]
-    np.negative(v[1], out=S[4])
-    np.negative(v[2], out=S[5])
-    S[6] = phi
-    S[7] = theta
-    S[8] = psi
-    np.add(p, a * ttheta, out=S[9])
-    np.subtract(cphi * qq, sphi * r, out=S[10])
-    np.divide(a, ctheta, out=S[11])
-    S[12] = p
-    S[13] = qq
-    S[14] = r
-    return S
 
 
 # --- running ---------------------------------------------------------------------------------
@@ -259,12 +229,6 @@ class _Active:
     active: bool = True
 
 
-def _initial_state(scenario) -> State:
-    from mambo_sim.sim import _initial_state as initial  # the one definition (sim.py)
-
-    return initial(scenario)
-
-
 def _run_group(scenarios: list, indices: list[int], name: str, nthread: int,
                controller: str | None, copy: bool, pool: RowBuffers) -> Iterator:  # fmt: skip
     """Build the plants of one chunk, fly the ones that batch, simulate() the rest."""
@@ -336,8 +300,6 @@ def _fly(preps: list[_Prep], t: np.ndarray, name: str, nthread: int, copy: bool,
     """One Batch of variants, step for step as sim._loop; yields (index, Result) pairs (and
     _STOP after them if interrupted).  Raises _LayoutError before flying if Batch refuses."""
     from mujoco.batch import Batch, SimulationError
-
-    from mambo_sim.sim import _crash  # the one crash rule and its messages (sim.py)
 
     nsim = len(preps)
     sc0 = preps[0].scenario
@@ -531,8 +493,6 @@ def _trace(k: int, t: np.ndarray, prep: _Prep, ref_id: int, refs: np.ndarray, j:
         wrench_k = np.zeros((k, 6)) if zeros is None else zeros[1][:k]
         channels = Channels(z, zc(), zc(), zc(), zc(), zc())
     else:
-        from mambo_sim.sim import _true_disturbance  # the one definition (sim.py)
-
         wrench_k = own(wrench[:k, :, j])
         channels = _true_disturbance(state, wrench_k, prep.plant, _Active(), k)
     return Trace(

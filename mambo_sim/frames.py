@@ -129,6 +129,44 @@ def state_from_mujoco(qpos: Sequence[float], qvel: Sequence[float]) -> State:
     ))  # fmt: skip
 
 
+def states_from_mujoco(qpos: np.ndarray, qvel: np.ndarray, out: np.ndarray | None = None
+                       ) -> np.ndarray:  # fmt: skip
+    """The paper-frame states (15, n) of n free bodies from qpos (n, 7) and qvel (n, 6).
+
+    ``state_from_mujoco`` operation for operation on arrays (for ``mambo_sim.batch``): rows
+    are ``State`` fields in order.
+    """
+    q = qpos.T
+    v = qvel.T
+    S = np.empty((len(State._fields), q.shape[1])) if out is None else out
+    w, x, y, z = q[3], q[4], -q[5], -q[6]
+    phi = np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    s = 2.0 * (w * y - z * x)
+    theta = np.arcsin(np.clip(s, -1.0, 1.0))  # 1 if s > 1, -1 if s < -1, NaN stays NaN
+    psi = np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    p, qq, r = v[3], -v[4], -v[5]
+    sphi, cphi = np.sin(phi), np.cos(phi)
+    ctheta = np.cos(theta)
+    ttheta = np.sin(theta) / ctheta
+    a = sphi * qq + cphi * r
+    S[0] = q[0]
+    np.negative(q[1], out=S[1])
+    np.negative(q[2], out=S[2])
+    S[3] = v[0]
+    np.negative(v[1], out=S[4])
+    np.negative(v[2], out=S[5])
+    S[6] = phi
+    S[7] = theta
+    S[8] = psi
+    np.add(p, a * ttheta, out=S[9])
+    np.subtract(cphi * qq, sphi * r, out=S[10])
+    np.divide(a, ctheta, out=S[11])
+    S[12] = p
+    S[13] = qq
+    S[14] = r
+    return S
+
+
 def mujoco_from_state(state: State) -> tuple[list[float], list[float]]:
     """MuJoCo qpos (7) and qvel (6) of a paper-frame state; inverse of ``state_from_mujoco``.
 

@@ -14,10 +14,18 @@ import textwrap
 import numpy as np
 import pytest
 
-from controllers import PRESETS, Bounds, Command, NominalModel, Reference, State, make_controller
+from controllers import (
+    POSITION_MODE_OF,
+    PRESETS,
+    Bounds,
+    Command,
+    NominalModel,
+    Reference,
+    State,
+    make_controller,
+)
 from controllers.bounded import BoundedIntegrator
 from controllers.vectorized import (
-    POSITION_MODE,
     VectorBoundedIntegrator,
     VectorCascadeUDE,
     make_vector_controller,
@@ -30,10 +38,9 @@ from mambo_sim.batch import (
     run_batch_jobs,
     simulate_batch,
     split_jobs,
-    states_from_mujoco,
     summarize_batch,
 )
-from mambo_sim.frames import state_from_mujoco
+from mambo_sim.frames import state_from_mujoco, states_from_mujoco
 from mambo_sim.scenario import parse_scenario
 from mambo_sim.sim import simulate
 from mambo_sim.sweep import (
@@ -177,7 +184,7 @@ def test_vector_controller_refuses_what_it_does_not_port():
     with pytest.raises(ValueError, match="bounds"):
         make_vector_controller("ude", nsim=2, gains=CAL, bounds=[Bounds(0.2, 0.2)],
                                nominal=NominalModel(), dt_s=DT)  # fmt: skip
-    assert set(POSITION_MODE) == {"bounded_ude", "ude", "saturated_ude"}
+    assert set(POSITION_MODE_OF) == {"bounded_ude", "ude", "saturated_ude"}
 
 
 # --- the frame boundary ----------------------------------------------------------------------
