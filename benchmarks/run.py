@@ -182,6 +182,9 @@ def bench_abc(scenario, repeat: int, tmp: Path) -> tuple[dict, object]:
     fig["recorded_over_run"] = fig["recorded_steps_per_s"] / fig["run_steps_per_s"]
     fig["run_over_bare_cpu"] = fig["run_cpu_steps_per_s"] / fig["bare_cpu_steps_per_s"]
     fig["recorded_over_run_cpu"] = fig["recorded_cpu_steps_per_s"] / fig["run_cpu_steps_per_s"]
+    # What a recording adds to a run: best C less best B. It can exceed record_write_s (the
+    # write's own best, timed inside C's rounds): the bests come from different rounds.
+    fig["record_overhead_s"] = fig["recorded_wall_s"] - fig["run_wall_s"]
     return fig, result
 
 
@@ -595,6 +598,7 @@ def markdown(fig: dict) -> str:
         f"| | C's write_recording alone ({fig['recording_bytes'] / 1e6:.1f} MB) | "
         f"{fig['record_write_s']:.3f} s (first, with `import rerun`: "
         f"{fig['record_write_first_s']:.3f} s) | |",
+        f"| | C - B: what the recording adds to a run | {fig['record_overhead_s']:.3f} s | |",
         f"| D | `mambo-sim run --no-record`, start to exit | {fig['cli_wall_s']:.2f} s | "
         f"{fig['cli_cpu_s']:.2f} s |",
         f"| D | `mambo-sim run -o FILE`, start to exit | {fig['cli_recorded_wall_s']:.2f} s | "
@@ -627,6 +631,13 @@ def markdown(fig: dict) -> str:
         f"| rest of the loop (crash check, tolist, ctrl write; by difference) | "
         f"{fig['loop_other_us_per_step']:.1f} |",
         f"| whole loop step (1e6 / loop rate) | {1e6 / fig['run_loop_steps_per_s']:.1f} |",
+        "",
+        *(["**The pieces add up to more than the whole loop step: they were timed while the "
+           "machine was busier than during B. Run the benchmark again.**", ""]
+          if fig["loop_other_us_per_step"] < 0 else []),
+        f"The controller update costs {fig['controller_over_flight_step']:.2f} of a physics "
+        "step in flight (`controller_over_flight_step`): the issue's gloss on B >= 50 % of A, "
+        "\"the controller stack costs no more than the physics\", read on the controller alone.",
         "",
         "Targets" + (" (--quick: a 2 s flight, not the targets' 25 s):" if fig["quick"] else ":"),
         "",
@@ -731,6 +742,10 @@ def main(argv=None) -> int:
                  + fig["state_conversion_us_per_step"] + fig["mixer_us_per_step"]
                  + fig["row_writes_us_per_step"])  # fmt: skip
         fig["loop_other_us_per_step"] = 1e6 / fig["run_loop_steps_per_s"] - parts
+        # The issue's gloss on "B >= 50% of A": the controller stack costs no more than the
+        # physics. This figure is that reading; the printed target stays B / A.
+        fig["controller_over_flight_step"] = (fig["controller_us_per_step"]
+                                              / fig["flight_mj_step_us"])  # fmt: skip
         fig["profile_top"] = profile_run(scenario)
         say("mujoco.batch.Batch raw physics")
         fig["batch_steps"] = 200 if args.quick else 2000

@@ -20,6 +20,7 @@ FIGURES = (
     "controller_us_per_step", "state_conversion_us_per_step", "mixer_us_per_step",
     "row_writes_us_per_step", "sweep_1000_s", "sweep_1000_cpu_projection_s",
     "controller_composed_us_per_step", "flight_mj_step_us", "free_controller_run_steps_per_s",
+    "controller_over_flight_step",
 )  # fmt: skip
 
 
@@ -35,6 +36,10 @@ def test_quick_benchmark_reports_every_figure(tmp_path):
     for key in FIGURES:
         assert isinstance(fig[key], (int, float)) and math.isfinite(fig[key]), key
         assert fig[key] > 0, key
+    # a difference of two best times: finite, and exactly the difference, whatever its sign
+    assert fig["record_overhead_s"] == fig["recorded_wall_s"] - fig["run_wall_s"]
+    assert fig["controller_over_flight_step"] == (
+        fig["controller_us_per_step"] / fig["flight_mj_step_us"])  # fmt: skip
     assert fig["steps"] == 2000 and fig["quick"] is True
     assert {"cpu", "cores", "python", "mujoco", "numpy"} <= set(fig["machine"])
     assert {(b["integrator"], b["nthread"]) for b in fig["batch"]} == {
