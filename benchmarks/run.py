@@ -49,11 +49,11 @@ from controllers import POSITION_MODE_OF  # noqa: E402
 from controllers.base import Bounds, Command, Reference, State  # noqa: E402
 from controllers.cascade import CascadeUDE  # noqa: E402
 from mambo_sim import recording  # noqa: E402
-from mambo_sim import sim as sim_module  # noqa: E402
-from mambo_sim.frames import mujoco_from_state, state_from_mujoco  # noqa: E402
-from mambo_sim.plant import INTEGRATORS, build_plant  # noqa: E402
-from mambo_sim.scenario import load_scenario  # noqa: E402
-from mambo_sim.sim import simulate  # noqa: E402
+from mambo_sim.plant.build import INTEGRATORS, build_plant  # noqa: E402
+from mambo_sim.plant.frames import mujoco_from_state, state_from_mujoco  # noqa: E402
+from mambo_sim.run import simulate as sim_module  # noqa: E402
+from mambo_sim.run.simulate import simulate  # noqa: E402
+from mambo_sim.scenario.spec import load_scenario  # noqa: E402
 
 SCENARIO_FILE = ROOT / "scenarios" / "three_waypoint.yaml"
 DOCS = ROOT / "docs" / "performance.md"
@@ -388,9 +388,10 @@ def bench_cli(scenario_path: Path, repeat: int, tmp: Path) -> dict:
         "cli": [*run, "--no-record"],
         "cli_recorded": [*run, "-o", str(tmp / "cli.rrd"), "--overwrite"],
         "python_startup": [sys.executable, "-c", "pass"],
-        "import_sim": [sys.executable, "-c", "import mambo_sim.cli, mambo_sim.sim"],
+        "import_sim": [sys.executable, "-c", "import mambo_sim.cli, mambo_sim.run.simulate"],
         "import_sim_recording": [sys.executable, "-c",
-                                 "import mambo_sim.cli, mambo_sim.sim, mambo_sim.recording, "
+                                 "import mambo_sim.cli, mambo_sim.run.simulate, "
+                                 "mambo_sim.recording, "
                                  "rerun"],
     }  # fmt: skip
     walls: dict[str, list[float]] = {k: [] for k in cases}
@@ -605,7 +606,7 @@ def markdown(fig: dict) -> str:
         f"{fig['cli_recorded_cpu_s']:.2f} s |",
         f"| | `python -c pass` | {fig['python_startup_s']:.2f} s | "
         f"{fig['python_startup_cpu_s']:.2f} s |",
-        f"| | `import mambo_sim.cli, mambo_sim.sim` | {fig['import_sim_s']:.2f} s | "
+        f"| | `import mambo_sim.cli, mambo_sim.run.simulate` | {fig['import_sim_s']:.2f} s | "
         f"{fig['import_sim_cpu_s']:.2f} s |",
         f"| | ... + `mambo_sim.recording, rerun` | {fig['import_sim_recording_s']:.2f} s | "
         f"{fig['import_sim_recording_cpu_s']:.2f} s |",
@@ -616,7 +617,7 @@ def markdown(fig: dict) -> str:
         f"| | B0 / A: the most B / A can be with this loop | "
         f"{fig['free_controller_run_steps_per_s'] / fig['bare_steps_per_s']:.2f} | |",
         "",
-        "One loop step, us (the loop is `mambo_sim.sim._loop`):",
+        "One loop step, us (the loop is `mambo_sim.run.simulate._loop`):",
         "",
         "| piece | us/step |",
         "|---|---|",

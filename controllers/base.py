@@ -2,7 +2,7 @@
 
 Everything here is in the paper's frame: world north-east-down (NED), body
 forward-right-down (FRD), Z-Y-X Euler angles (roll phi, pitch theta, yaw psi).
-Controllers never see MuJoCo; ``mambo_sim.frames`` converts at the boundary.
+Controllers never see MuJoCo; ``mambo_sim.plant.frames`` converts at the boundary.
 
 The records are ``typing.NamedTuple``: immutable, typed and named like a frozen
 dataclass, but built once per control step.  Measured here (Python 3.11, 15 float

@@ -1,6 +1,6 @@
 """``CascadeUDE`` for many variants at once: the same equations on (nsim,) float64 arrays.
 
-One object flies ``nsim`` variants in lock step (``mambo_sim.batch`` steps them with one
+One object flies ``nsim`` variants in lock step (``mambo_sim.campaigns.batch`` steps them with one
 ``mujoco.batch.Batch``); every variant may have its own gains, bounds and nominal model.
 This is a port of ``controllers/cascade.py``, ``controllers/ude.py`` (``UDEIntegral`` only)
 and ``controllers/bounded.py``: each array operation is the scalar code's operation, in the
@@ -8,7 +8,7 @@ scalar code's order (``a * b * c`` is ``(a * b) * c`` in both), so a variant's n
 those of ``CascadeUDE`` up to what numpy's own transcendental functions do.  numpy's SIMD
 ``tanh``, ``exp``, ``arctan2``, ... differ from the C library's (``math``) by an ulp or so;
 with numpy's runtime SIMD dispatch switched off (``NPY_DISABLE_CPU_FEATURES``, as the batch
-workers of ``mambo_sim.batch`` do) they are the C library's and the port is bit for bit.
+workers of ``mambo_sim.campaigns.batch`` do) they are the C library's and the port is bit for bit.
 Branches become masks; ``_midpoint_sigma`` iterates until every element has converged.
 
 Layout: a state is a (15, nsim) array, one row per ``State`` field in its order; a reference

@@ -11,11 +11,11 @@ import argparse
 import json
 import math
 import sys
-import time
 from collections.abc import Sequence
 from pathlib import Path
 
 from mambo_sim.errors import MamboSimError, ModelError, RecordingError, ScenarioError, SweepError
+from mambo_sim.progress import Progress
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERNAL = 0, 1, 2, 3
 EXIT_SIGINT, EXIT_SIGTERM = 130, 143
@@ -34,45 +34,15 @@ def _fmt_pos(v) -> str:
     return "[" + ", ".join(f"{x:+.2f}" for x in v) + "]"
 
 
-class Progress:
-    """A one-line progress bar on stderr, shown only on a terminal and after ~1.5 s."""
-
-    def __init__(self, label: str, *, stream=None, delay_s: float = 1.5) -> None:
-        self.stream = stream or sys.stderr
-        self.enabled = self.stream.isatty()
-        self.label = label
-        self.start = time.perf_counter()
-        self.delay_s = delay_s
-        self.shown = False
-
-    def __call__(self, done: int, total: int) -> None:
-        if not self.enabled:
-            return
-        elapsed = time.perf_counter() - self.start
-        if elapsed < self.delay_s and done < total:
-            return
-        frac = done / total if total else 1.0
-        bar = "#" * int(30 * frac)
-        eta = elapsed / frac - elapsed if frac > 0 else math.inf
-        self.stream.write(f"\r{self.label} [{bar:<30}] {100 * frac:5.1f}%  eta {eta:4.1f} s")
-        self.stream.flush()
-        self.shown = True
-
-    def close(self) -> None:
-        if self.shown:
-            self.stream.write("\r" + " " * 79 + "\r")
-            self.stream.flush()
-
-
 def _load(path: str, overrides: Sequence[str]):
-    from mambo_sim.scenario import load_scenario
+    from mambo_sim.scenario.spec import load_scenario
 
     return load_scenario(path, overrides=overrides)
 
 
 def _controller_arg(name: str | None) -> str | None:
     from controllers import CONTROLLER_NAMES
-    from mambo_sim.config import did_you_mean
+    from mambo_sim.scenario.config import did_you_mean
 
     if name is not None and name not in CONTROLLER_NAMES:
         raise ScenarioError(
@@ -149,7 +119,7 @@ def _fmt_value(v, digits: int = 10) -> str:
 
 
 def cmd_run(args) -> int:
-    from mambo_sim.sim import simulate
+    from mambo_sim.run.simulate import simulate
 
     scenario = _load(args.scenario, args.set)
     controller = _controller_arg(args.controller) or scenario.controller.type
@@ -195,7 +165,7 @@ def _write_json(path: Path, data) -> None:
 
 
 def cmd_check(args) -> int:
-    from mambo_sim.sim import simulate
+    from mambo_sim.run.simulate import simulate
 
     scenarios = [(p, _load(p, args.set)) for p in args.scenarios]  # validate all first
     failed = 0
@@ -240,7 +210,7 @@ def _write_junit(path: Path, cases) -> None:
 
 
 def cmd_compare(args) -> int:
-    from mambo_sim.sim import simulate
+    from mambo_sim.run.simulate import simulate
 
     scenario = _load(args.scenario, args.set)
     names = [c.strip() for c in args.controllers.split(",") if c.strip()]
@@ -326,7 +296,7 @@ def format_comparison(results) -> str:
 
 
 def cmd_schema(args) -> int:
-    from mambo_sim.scenario import scenario_field_table, scenario_schema
+    from mambo_sim.scenario.spec import scenario_field_table, scenario_schema
 
     if args.markdown:
         print(scenario_field_table())
@@ -343,7 +313,7 @@ def cmd_inspect(args) -> int:
 
 
 def cmd_plot(args) -> int:
-    from mambo_sim import plotting
+    from mambo_sim.recording import plots as plotting
 
     out = plotting.plot_recording(Path(args.recording), Path(args.output),
                                   overwrite=args.overwrite)  # fmt: skip
@@ -352,7 +322,7 @@ def cmd_plot(args) -> int:
 
 
 def cmd_sweep(args) -> int:
-    from mambo_sim import sweep
+    from mambo_sim.campaigns import sweep
 
     return sweep.main(args)
 
@@ -484,7 +454,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     def on_term(signum, frame):
         _last_signal["term"] = True
-        from mambo_sim.sim import Terminated
+        from mambo_sim.run.simulate import Terminated
 
         raise Terminated
 

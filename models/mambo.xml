@@ -2,7 +2,7 @@
   Parrot Mambo (73 g, SLAM camera configuration) for mambo-sim.
 
   Frames: the body frame is MuJoCo's usual forward-left-up (FLU) and the world is z-up.
-  The paper (Wang et al., bounded UDE) writes its model in NED / FRD; mambo_sim/frames.py is
+  The paper (Wang et al., bounded UDE) writes its model in NED / FRD; mambo_sim/plant/frames.py is
   the only place where the two meet. Rotors follow the paper's "+" layout (eqs 1-4):
   rotor 1 front (+x_B), rotor 2 right (-y here, +y_B in FRD), rotor 3 back, rotor 4 left.
 

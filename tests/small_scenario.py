@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import textwrap
 
-from mambo_sim.scenario import Scenario, parse_scenario
+from mambo_sim.scenario.spec import Scenario, parse_scenario
 
 
 def small_scenario(

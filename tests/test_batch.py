@@ -31,8 +31,8 @@ from controllers.vectorized import (
     make_vector_controller,
     remainder_2pi,
 )
-from mambo_sim import batch as batch_mod
-from mambo_sim.batch import (
+from mambo_sim.campaigns import batch as batch_mod
+from mambo_sim.campaigns.batch import (
     BatchExecutor,
     batch_ineligibility,
     run_batch_jobs,
@@ -40,10 +40,7 @@ from mambo_sim.batch import (
     split_jobs,
     summarize_batch,
 )
-from mambo_sim.frames import state_from_mujoco, states_from_mujoco
-from mambo_sim.scenario import parse_scenario
-from mambo_sim.sim import simulate
-from mambo_sim.sweep import (
+from mambo_sim.campaigns.sweep import (
     EXECUTORS,
     Job,
     ProcessExecutor,
@@ -54,6 +51,9 @@ from mambo_sim.sweep import (
     prepare_output,
     run_sweep,
 )
+from mambo_sim.plant.frames import state_from_mujoco, states_from_mujoco
+from mambo_sim.run.simulate import simulate
+from mambo_sim.scenario.spec import parse_scenario
 from tests.small_scenario import small_scenario
 
 # The text of tests/small_scenario.py's flight, for variants made with --set style overrides.

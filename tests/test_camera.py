@@ -15,9 +15,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mambo_sim import camera as cammod
-from mambo_sim.plant import build_plant
-from mambo_sim.sim import simulate
+from mambo_sim.plant import camera as cammod
+from mambo_sim.plant.build import build_plant
+from mambo_sim.run.simulate import simulate
 from tests.small_scenario import small_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -134,9 +134,9 @@ def test_camera_does_not_change_the_flight(runs) -> None:
 def test_osmesa_backend_in_a_fresh_process() -> None:
     code = textwrap.dedent(
         """\
-        from mambo_sim.camera import OffscreenCamera
-        from mambo_sim.plant import build_plant
-        from mambo_sim.scenario import parse_scenario
+        from mambo_sim.plant.camera import OffscreenCamera
+        from mambo_sim.plant.build import build_plant
+        from mambo_sim.scenario.spec import parse_scenario
         p = build_plant(parse_scenario("name: t\\nduration_s: 1\\n"), textures=True)
         with OffscreenCamera(p.model, "down", 160, 120, backend="osmesa") as c:
             print(c.backend, c.render([0, 0, 0.8, 1, 0, 0, 0]).mean())

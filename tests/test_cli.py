@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mambo_sim.scenario import parse_scenario
-from mambo_sim.sim import simulate
+from mambo_sim.run.simulate import simulate
+from mambo_sim.scenario.spec import parse_scenario
 
 SHORT = textwrap.dedent(
     """\

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from mambo_sim.metrics import EXPECTABLE_METRICS
-from mambo_sim.scenario import scenario_field_table
+from mambo_sim.run.metrics import EXPECTABLE_METRICS
+from mambo_sim.scenario.spec import scenario_field_table
 
 DOCS = Path(__file__).resolve().parent.parent / "docs"
 

@@ -1,4 +1,4 @@
-"""mambo_sim.frames against scipy, elementary rotations written out here, and MuJoCo physics.
+"""mambo_sim.plant.frames against scipy, elementary rotations written out here, and MuJoCo physics.
 
 Paper (eqs 5-10): NED world, FRD body, R = R_z(psi) R_y(theta) R_x(phi).  MuJoCo: z-up
 world, FLU body, quaternions w, x, y, z.
@@ -14,9 +14,9 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from controllers.base import State
-from mambo_sim import frames
-from mambo_sim import model as mm
-from mambo_sim.mixer import Mixer
+from mambo_sim.plant import frames
+from mambo_sim.plant import model as mm
+from mambo_sim.plant.mixer import Mixer
 
 HALF_PI = 0.5 * math.pi
 PITCH_MARGIN = 1e-3  # stay this far from the gimbal lock at theta = +-pi/2

@@ -16,8 +16,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from mambo_sim import model as mm
-from mambo_sim.mixer import Mixer
+from mambo_sim.plant import model as mm
+from mambo_sim.plant.mixer import Mixer
 
 
 @pytest.fixture(scope="module")

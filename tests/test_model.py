@@ -14,8 +14,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from mambo_sim import model as mm
 from mambo_sim.errors import ModelError
+from mambo_sim.plant import model as mm
 
 MASS_KG = 0.073  # paper, Sec. IV-A
 INERTIA_KGM2 = (5.829e-5, 7.169e-5, 1.0e-4)  # paper I_x, I_y; Simulink I_z (paper misprint)

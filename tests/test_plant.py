@@ -12,11 +12,11 @@ import mujoco
 import numpy as np
 import pytest
 
-from mambo_sim import aero
-from mambo_sim import sim as simmod
-from mambo_sim.frames import mujoco_from_state, state_from_mujoco
-from mambo_sim.model import SCENE_XML
-from mambo_sim.plant import build_plant
+from mambo_sim.plant import aero
+from mambo_sim.plant.build import build_plant
+from mambo_sim.plant.frames import mujoco_from_state, state_from_mujoco
+from mambo_sim.plant.model import SCENE_XML
+from mambo_sim.run import simulate as simmod
 from tests.small_scenario import small_scenario
 
 H_F = 4.72e-8  # N/(rad/s)^2, mambo-parameters.md
@@ -313,10 +313,10 @@ def test_effects_wrench_adds_to_the_disturbance_wrench() -> None:
 
 def _reference_run(s):
     """The step loop as it was before plant effects and sensors existed (copied logic)."""
-    from mambo_sim.mixer import Mixer
-    from mambo_sim.model import compile_spec, load_spec
-    from mambo_sim.plant import INTEGRATORS
-    from mambo_sim.references import reference_steps
+    from mambo_sim.plant.build import INTEGRATORS
+    from mambo_sim.plant.mixer import Mixer
+    from mambo_sim.plant.model import compile_spec, load_spec
+    from mambo_sim.run.references import reference_steps
 
     spec = load_spec(SCENE_XML)
     spec.option.timestep = s.physics.timestep_s

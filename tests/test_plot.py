@@ -8,10 +8,11 @@ import sys
 import numpy as np
 import pytest
 
-from mambo_sim import plotting, recording
+from mambo_sim import recording
 from mambo_sim.errors import RecordingError
-from mambo_sim.scenario import parse_scenario
-from mambo_sim.sim import simulate
+from mambo_sim.recording import plots as plotting
+from mambo_sim.run.simulate import simulate
+from mambo_sim.scenario.spec import parse_scenario
 
 pytest.importorskip("matplotlib")
 

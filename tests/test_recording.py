@@ -12,9 +12,10 @@ import pytest
 
 from mambo_sim import recording
 from mambo_sim.errors import RecordingError
-from mambo_sim.frames import quat_wxyz_to_xyzw
-from mambo_sim.scenario import parse_scenario
-from mambo_sim.sim import simulate
+from mambo_sim.plant.frames import quat_wxyz_to_xyzw
+from mambo_sim.recording import writer
+from mambo_sim.run.simulate import simulate
+from mambo_sim.scenario.spec import parse_scenario
 
 SHORT = """
 name: short
@@ -66,7 +67,7 @@ def same_json(a, b) -> bool:
 
 
 def expected_series(result, p: str = "") -> dict[str, np.ndarray]:
-    """Every scalar series of a run, computed here from the Result (not from recording.py)."""
+    """Every scalar series of a run, computed here from the Result (not from the writer)."""
     tr = result.trace
     s, ref, c, d = tr.state, tr.reference, tr.command, tr.disturbance
     deg = np.degrees
@@ -138,14 +139,14 @@ def test_vehicle_pose_rotors_and_force_arrow(run, written):
     tcol = ins.columns[("/world/vehicle", "Transform3D:translation")]
     rows = np.rint(tcol.t / dt).astype(int)
     assert rows[0] == 0 and rows[-1] == len(tr.t) - 1  # decimated, but the last row is drawn
-    assert np.all(np.diff(rows) <= round(1 / (recording.VIEW_RATE_HZ * dt)))
+    assert np.all(np.diff(rows) <= round(1 / (writer.VIEW_RATE_HZ * dt)))
     trans = tcol.numpy().reshape(-1, 3)
     quat = ins.columns[("/world/vehicle", "Transform3D:quaternion")].numpy().reshape(-1, 4)
     np.testing.assert_allclose(trans, tr.qpos[rows, :3], rtol=1e-6, atol=1e-7)  # float32
     np.testing.assert_allclose(quat, quat_wxyz_to_xyzw(tr.qpos[rows, 3:]), atol=1e-7)
     arrows = ins.columns[("/world/disturbance_force", "Arrows3D:vectors")].numpy()
     np.testing.assert_allclose(arrows.reshape(-1, 3),
-                               tr.wrench_world[rows, :3] * recording.FORCE_ARROW_M_PER_N,
+                               tr.wrench_world[rows, :3] * writer.FORCE_ARROW_M_PER_N,
                                rtol=1e-6, atol=1e-7)  # fmt: skip
     colors = ins.columns[("/world/vehicle/rotors", "Cylinders3D:colors")].numpy()
     assert colors.shape == (len(rows), 4)
@@ -262,7 +263,7 @@ def test_overwrite_is_refused_and_atomic(run, tmp_path, monkeypatch):
     def broken(*args, **kwargs):
         raise RuntimeError("disk on fire")
 
-    monkeypatch.setattr(recording, "_write_vehicle", broken)
+    monkeypatch.setattr(writer, "_write_vehicle", broken)
     with pytest.raises(RuntimeError):
         recording.write_recording(path, [run], overwrite=True)
     assert path.read_bytes() == b"precious"  # a failed write leaves the old file alone
@@ -288,7 +289,7 @@ def test_kept_rows_restore_every_row():
     v = np.repeat(rng.integers(0, 3, size=(40, 2)).astype(float), rng.integers(1, 5, 40), axis=0)
     v[5, 1] = np.nan
     t = np.arange(len(v)) * 0.001
-    idx = recording.kept_rows(v)
+    idx = writer.kept_rows(v)
     assert idx[0] == 0 and idx[-1] == len(v) - 1 and len(idx) < len(v)
     for j in range(2):
         ok = ~np.isnan(v[:, j])

@@ -12,7 +12,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from mambo_sim.errors import ScenarioError
-from mambo_sim.scenario import Scenario, load_scenario, parse_scenario, scenario_schema
+from mambo_sim.scenario.spec import Scenario, load_scenario, parse_scenario, scenario_schema
 
 BASE = textwrap.dedent(
     """\

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 from controllers.base import State
-from mambo_sim import sim as simmod
 from mambo_sim.errors import ScenarioError
-from mambo_sim.scenario import SensorsConfig
-from mambo_sim.sensors import build_sensors, update_steps
+from mambo_sim.plant.sensors import build_sensors, update_steps
+from mambo_sim.run import simulate as simmod
+from mambo_sim.scenario.spec import SensorsConfig
 from tests.small_scenario import small_scenario
 
 DT = 0.001
@@ -104,7 +104,7 @@ def test_pose_noise_has_the_configured_std(field, cols, std) -> None:
 
 
 def test_euler_rates_come_from_the_measured_attitude_and_rates() -> None:
-    from mambo_sim.frames import euler_rates_from_body_rates
+    from mambo_sim.plant.frames import euler_rates_from_body_rates
 
     m = _measure_constant(_sensors(50, attitude_noise_deg=2, rate_noise_degps=5), 50)
     for row in m:

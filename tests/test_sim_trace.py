@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from mambo_sim import sim
-from mambo_sim.frames import state_from_mujoco
-from mambo_sim.references import reference_steps
-from mambo_sim.scenario import parse_scenario
+from mambo_sim.plant.frames import state_from_mujoco
+from mambo_sim.run import simulate as sim
+from mambo_sim.run.references import reference_steps
+from mambo_sim.scenario.spec import parse_scenario
 from tests.small_scenario import small_scenario
 
 _SMALL_MIN_JERK = """\

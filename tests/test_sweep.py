@@ -17,9 +17,8 @@ import yaml
 from hypothesis import given
 from hypothesis import strategies as st
 
-from mambo_sim import sweep
-from mambo_sim.errors import SweepError
-from mambo_sim.sweep import (
+from mambo_sim.campaigns import sweep
+from mambo_sim.campaigns.sweep import (
     Distribution,
     ProcessExecutor,
     SerialExecutor,
@@ -33,6 +32,7 @@ from mambo_sim.sweep import (
     run_sweep,
     yaml_value,
 )
+from mambo_sim.errors import SweepError
 
 SHORT = textwrap.dedent(
     """\
@@ -193,16 +193,16 @@ def test_serial_executor_hands_back_exceptions():
 
 
 def test_an_exception_in_a_run_is_a_crashed_row(short, tmp_path, monkeypatch):
-    import mambo_sim.sim
+    import mambo_sim.run.simulate
 
-    real = mambo_sim.sim.simulate
+    real = mambo_sim.run.simulate.simulate
 
     def flaky(scenario, **kw):
         if scenario.plant.payload_kg == 0.002:
             raise RuntimeError("boom in the loop")
         return real(scenario, **kw)
 
-    monkeypatch.setattr(mambo_sim.sim, "simulate", flaky)
+    monkeypatch.setattr(mambo_sim.run.simulate, "simulate", flaky)
     plan = plan_sweep(short, SweepSpec.parse(["plant.payload_kg=0,0.002,0.004"]))
     out = tmp_path / "exc"
     prepare_output(out, overwrite=False)

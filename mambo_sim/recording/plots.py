@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from mambo_sim.errors import RecordingError
-from mambo_sim.frames import vec_mujoco_to_paper
+from mambo_sim.plant.frames import vec_mujoco_to_paper
 
 FIG_SIZE_PX = (1600, 1200)
 DPI = 100

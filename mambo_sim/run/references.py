@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from controllers.base import Reference
-from mambo_sim.frames import vec_mujoco_to_paper
+from mambo_sim.plant.frames import vec_mujoco_to_paper
 
 
 def to_paper_vec(frame: str, v: tuple[float, float, float]) -> tuple[float, float, float]:

@@ -13,7 +13,7 @@ import mujoco
 
 from mambo_sim.errors import ModelError
 
-MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
+MODELS_DIR = Path(__file__).resolve().parents[2] / "models"
 MAMBO_XML = MODELS_DIR / "mambo.xml"
 SCENE_XML = MODELS_DIR / "scene.xml"
 BODY_NAME = "mambo"

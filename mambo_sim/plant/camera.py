@@ -29,7 +29,7 @@ import mujoco
 import numpy as np
 
 from mambo_sim.errors import MamboSimError
-from mambo_sim.sensors import steps_at_rate
+from mambo_sim.plant.sensors import steps_at_rate
 
 BACKENDS = ("egl", "osmesa")
 

@@ -31,7 +31,7 @@ output folder gets:
 
 Runs execute behind the small ``Executor`` interface: ``ProcessExecutor`` (worker processes
 from a ``forkserver`` that has imported the simulator once), ``SerialExecutor`` (in this
-process) or ``mambo_sim.batch.BatchExecutor`` (``--executor batch``: each worker flies a chunk
+process) or ``campaigns.batch.BatchExecutor`` (``--executor batch``: each worker flies a chunk
 of variants in one ``mujoco.batch.Batch``, with the same results).  A campaign that
 outgrows one machine needs only another ``Executor``.
 """
@@ -305,7 +305,7 @@ class ProcessExecutor:
     """
 
     def __init__(self, workers: int, *, context: str | None = None, chunksize: int | None = None,
-                 preload: Sequence[str] = ("mambo_sim.sim",)) -> None:  # fmt: skip
+                 preload: Sequence[str] = ("mambo_sim.run.simulate",)) -> None:  # fmt: skip
         if workers < 1:
             raise SweepError(f"--workers: expected at least 1, got {workers}")
         methods = multiprocessing.get_all_start_methods()
@@ -401,7 +401,7 @@ def make_executor(workers: int | None, kind: str = "process", *, plan: Plan | No
     """The executor of ``--executor KIND`` with ``--workers`` processes (default: all cores).
 
     ``process``: ``SerialExecutor`` for one worker, else a ``ProcessExecutor``; ``batch``:
-    a ``mambo_sim.batch.BatchExecutor`` (variants that cannot batch fall back to
+    a ``mambo_sim.campaigns.batch.BatchExecutor`` (variants that cannot batch fall back to
     ``simulate()`` inside it); ``auto``: ``batch`` when every variant of ``plan`` can batch
     and there are at least ``AUTO_BATCH_MIN_PER_WORKER`` of them per worker, else ``process``.
     """
@@ -416,7 +416,7 @@ def make_executor(workers: int | None, kind: str = "process", *, plan: Plan | No
         many = plan is not None and len(plan.variants) >= AUTO_BATCH_MIN_PER_WORKER * n
         kind = "batch" if many and not plan.unbatchable else "process"
     if kind == "batch":
-        from mambo_sim.batch import DEFAULT_BATCH_SIZE, BatchExecutor
+        from mambo_sim.campaigns.batch import DEFAULT_BATCH_SIZE, BatchExecutor
 
         return BatchExecutor(n, batch_size=batch_size or DEFAULT_BATCH_SIZE)
     return SerialExecutor() if n == 1 else ProcessExecutor(n)
@@ -445,8 +445,8 @@ class VariantRunner:
     def __call__(self, job: Job) -> dict[str, Any]:
         start, cpu = time.perf_counter(), time.process_time()
         try:
-            from mambo_sim.scenario import parse_scenario
-            from mambo_sim.sim import simulate
+            from mambo_sim.run.simulate import simulate
+            from mambo_sim.scenario.spec import parse_scenario
 
             scenario = parse_scenario(self.text, source=self.source, overrides=job.overrides)
             result = simulate(scenario, controller=self.controller)
@@ -488,7 +488,7 @@ class Plan:
     base_overrides: tuple[str, ...]
     spec: SweepSpec
     variants: tuple[Variant, ...]
-    #: Why variants cannot fly in a mujoco.batch.Batch (mambo_sim.batch), one reason per
+    #: Why variants cannot fly in a mujoco.batch.Batch (mambo_sim.campaigns.batch), one reason per
     #: variant that cannot; empty when every variant can.
     unbatchable: tuple[str, ...] = ()
 
@@ -500,8 +500,8 @@ def plan_sweep(scenario_path: str | Path, spec: SweepSpec, *, overrides: Sequenc
                controller: str | None = None) -> Plan:  # fmt: skip
     """Read the scenario and validate every variant; ``ScenarioError``/``SweepError``."""
     from controllers import CONTROLLER_NAMES
-    from mambo_sim.config import did_you_mean
-    from mambo_sim.scenario import load_scenario, parse_scenario
+    from mambo_sim.scenario.config import did_you_mean
+    from mambo_sim.scenario.spec import load_scenario, parse_scenario
 
     if controller is not None and controller not in CONTROLLER_NAMES:
         raise ScenarioError(
@@ -513,7 +513,7 @@ def plan_sweep(scenario_path: str | Path, spec: SweepSpec, *, overrides: Sequenc
     base = load_scenario(path, overrides=overrides)  # the file itself: ScenarioError
     text = path.read_text(encoding="utf-8")
     source = str(path)
-    from mambo_sim.batch import batch_ineligibility
+    from mambo_sim.campaigns.batch import batch_ineligibility
 
     variants = spec.variants()
     unbatchable = []
@@ -698,7 +698,7 @@ def _json_value(v: Any) -> Any:
 
 
 def _metric_stats(rows: list[dict[str, Any]], metrics: Iterable[str]) -> dict[str, Any]:
-    from mambo_sim.metrics import EXPECTABLE_METRICS
+    from mambo_sim.run.metrics import EXPECTABLE_METRICS
 
     out: dict[str, Any] = {}
     for col in metrics:
@@ -806,7 +806,7 @@ def format_report(res: SweepResult) -> str:
 
 def main(args) -> int:
     """``mambo-sim sweep``: 0 all expectations held, 1 one failed (or a run raised)."""
-    from mambo_sim.cli import Progress
+    from mambo_sim.progress import Progress
 
     spec = SweepSpec.parse(args.grid, args.random, args.n, args.seed)
     plan = plan_sweep(args.scenario, spec, overrides=args.set, controller=args.controller)

@@ -10,7 +10,7 @@ variant's numbers are those of ``simulate()`` exactly when numpy's SIMD transcen
 functions are off (``exact_numpy_env``, what ``BatchExecutor``'s workers do) and within a
 few ulps otherwise.
 
-What batches: no plant effects (``mambo_sim.aero``), no sensors, no camera, disturbances in
+What batches: no plant effects (``mambo_sim.plant.aero``), no sensors, no camera, disturbances in
 the world frame only (force, torque, accel_xi: a wrench series known before the run, written
 into a bound ``xfrc_applied``), a controller with a vectorised port; variants are grouped
 by time step, integrator, steps, control decimation, controller and model sizes.  Every
@@ -46,16 +46,16 @@ import numpy as np
 from controllers import POSITION_MODE_OF
 from controllers.base import Bounds, Command, Reference, State
 from controllers.vectorized import make_vector_controller
-from mambo_sim.aero import plant_effects
-from mambo_sim.disturbances import disturbance_series
 from mambo_sim.errors import SweepError
-from mambo_sim.frames import mujoco_from_state, states_from_mujoco
-from mambo_sim.metrics import Summary, summarize
-from mambo_sim.plant import Plant, build_plant
-from mambo_sim.references import reference_steps
+from mambo_sim.plant.aero import plant_effects
+from mambo_sim.plant.build import Plant, build_plant
+from mambo_sim.plant.disturbances import disturbance_series
+from mambo_sim.plant.frames import mujoco_from_state, states_from_mujoco
+from mambo_sim.run.metrics import Summary, summarize
+from mambo_sim.run.references import reference_steps
 
 # One definition each of the initial state, the crash rule and the true disturbance (sim.py).
-from mambo_sim.sim import (
+from mambo_sim.run.simulate import (
     Channels,
     Result,
     Terminated,
@@ -564,7 +564,7 @@ def run_batch_jobs(text: str, source: str, controller: str | None, jobs: Sequenc
 
     wall_s and cpu_s of each outcome are the call's totals shared equally by its jobs.
     """
-    from mambo_sim.scenario import parse_scenario
+    from mambo_sim.scenario.spec import parse_scenario
 
     start, cpu = time.perf_counter(), time.process_time()
     outcomes: dict[int, dict[str, Any] | BaseException] = {}
@@ -634,19 +634,20 @@ class BatchExecutor:
         self.exact = exact
 
     def _pool(self, workers: int) -> ProcessPoolExecutor:
-        from mambo_sim.sweep import _worker_init
+        from mambo_sim.campaigns.sweep import _worker_init
 
         ctx = multiprocessing.get_context("spawn")  # a fresh numpy import, with exact_env
         return ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
-                                   initializer=_worker_init, initargs=(("mambo_sim.batch",),))
+                                   initializer=_worker_init,
+                                   initargs=(("mambo_sim.campaigns.batch",),))
 
     def _fallback(self, workers: int):
-        from mambo_sim.sweep import ProcessExecutor, SerialExecutor
+        from mambo_sim.campaigns.sweep import ProcessExecutor, SerialExecutor
 
         return SerialExecutor() if workers == 1 else ProcessExecutor(workers)
 
     def map(self, fn: Callable, items: Iterable) -> Iterator[tuple[Any, Any]]:
-        from mambo_sim.sweep import VariantRunner, _stop, drain
+        from mambo_sim.campaigns.sweep import VariantRunner, _stop, drain
 
         items = list(items)
         if not items:

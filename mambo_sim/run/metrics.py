@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from mambo_sim.references import to_paper_vec
+from mambo_sim.run.references import to_paper_vec
 
 #: Summary metrics a scenario's ``expect`` block may put a condition on.
 EXPECTABLE_METRICS = frozenset({

@@ -19,7 +19,10 @@ import yaml
 from controllers import CONTROLLER_NAMES, PRESETS
 from controllers.base import NominalModel
 from controllers.gains import Gains
-from mambo_sim.config import (
+from mambo_sim.errors import ScenarioError
+from mambo_sim.plant.sensors import check_scenario as check_sensors
+from mambo_sim.run.metrics import EXPECTABLE_METRICS, RELATIONS
+from mambo_sim.scenario.config import (
     ConfigError,
     did_you_mean,
     from_data,
@@ -27,9 +30,6 @@ from mambo_sim.config import (
     markdown_fields,
     spec,
 )
-from mambo_sim.errors import ScenarioError
-from mambo_sim.metrics import EXPECTABLE_METRICS, RELATIONS
-from mambo_sim.sensors import check_scenario as check_sensors
 
 Vec3 = tuple[float, float, float]
 _NOMINAL = NominalModel()

@@ -16,7 +16,7 @@ import mujoco
 import numpy as np
 
 from mambo_sim.errors import ModelError
-from mambo_sim.model import actuator_ids, body_id, rotor_constants
+from mambo_sim.plant.model import actuator_ids, body_id, rotor_constants
 
 
 @dataclass(frozen=True)

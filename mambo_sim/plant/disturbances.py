@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mambo_sim.frames import vec_mujoco_to_paper
+from mambo_sim.plant.frames import vec_mujoco_to_paper
 
 
 def shape_values(d, t: np.ndarray, *, seed: int) -> np.ndarray:

@@ -3,9 +3,9 @@
 Nothing flows backwards: the loop writes one row of preallocated arrays per physics step;
 metrics and recordings read the finished (or interrupted) Trace.  The loop touches plain
 floats and preallocated arrays only; what is switched off costs nothing, because the loop
-is chosen before it starts: with no plant effects (mambo_sim.aero) and no sensors
-(mambo_sim.sensors) the plain ``_loop`` runs, exactly as without those modules; otherwise
-``_loop_full``.  The camera (mambo_sim.camera) renders after the loop from the Trace.
+is chosen before it starts: with no plant effects (mambo_sim.plant.aero) and no sensors
+(mambo_sim.plant.sensors) the plain ``_loop`` runs, exactly as without those modules; otherwise
+``_loop_full``.  The camera (mambo_sim.plant.camera) renders after the loop from the Trace.
 """
 
 from __future__ import annotations
@@ -23,17 +23,17 @@ import numpy as np
 
 from controllers import make_controller
 from controllers.base import Bounds, Command, Reference, State
-from mambo_sim.aero import plant_effects
-from mambo_sim.disturbances import DisturbanceSeries, disturbance_series
-from mambo_sim.frames import (
+from mambo_sim.plant.aero import plant_effects
+from mambo_sim.plant.build import Plant, build_plant
+from mambo_sim.plant.disturbances import DisturbanceSeries, disturbance_series
+from mambo_sim.plant.frames import (
     body_rates_from_euler_rates,
     mujoco_from_state,
     state_from_mujoco,
 )
-from mambo_sim.metrics import Summary, summarize
-from mambo_sim.plant import Plant, build_plant
-from mambo_sim.references import reference_steps, to_paper_vec, to_paper_yaw
-from mambo_sim.sensors import Sensors, build_sensors
+from mambo_sim.plant.sensors import Sensors, build_sensors
+from mambo_sim.run.metrics import Summary, summarize
+from mambo_sim.run.references import reference_steps, to_paper_vec, to_paper_yaw
 
 
 class Terminated(Exception):  # noqa: N818 - named after the signal
@@ -82,11 +82,11 @@ class Trace:
 class Result:
     """A run: what was flown, its trace and its summary."""
 
-    scenario: object  # mambo_sim.scenario.Scenario
+    scenario: object  # mambo_sim.scenario.spec.Scenario
     controller: str
     trace: Trace
     summary: Summary
-    camera: object = None  # mambo_sim.camera.CameraFrames when the scenario has camera:
+    camera: object = None  # mambo_sim.plant.camera.CameraFrames when the scenario has camera:
 
 
 ProgressFn = Callable[[int, int], None]
@@ -154,7 +154,7 @@ def simulate(
     )
     camera = None
     if getattr(scenario, "camera", None) is not None:
-        from mambo_sim.camera import record_camera  # OpenGL only when a camera is asked for
+        from mambo_sim.plant.camera import record_camera  # OpenGL only when a camera is asked for
 
         s = trace.state
         rates_flu = np.column_stack([s.p, -s.q, -s.r]) if done else np.zeros((0, 3))

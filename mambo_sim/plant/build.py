@@ -22,8 +22,8 @@ from dataclasses import dataclass
 import mujoco
 
 from mambo_sim.errors import ModelError
-from mambo_sim.mixer import Mixer
-from mambo_sim.model import (
+from mambo_sim.plant.mixer import Mixer
+from mambo_sim.plant.model import (
     BODY_NAME,
     ROTOR_ACTUATORS,
     SCENE_XML,

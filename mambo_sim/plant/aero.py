@@ -6,7 +6,7 @@ at the start of the step and written into ``xfrc_applied`` (force at the centre 
 torque, world z-up frame) next to the scenario's disturbance wrench.  The per-step function
 is built once, with only the terms that are switched on, and touches plain floats only.
 
-Frames: MuJoCo's body FLU and world z-up here; ``mambo_sim.frames`` has the paper's.
+Frames: MuJoCo's body FLU and world z-up here; ``mambo_sim.plant.frames`` has the paper's.
 """
 
 from __future__ import annotations

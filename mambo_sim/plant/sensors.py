@@ -26,9 +26,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from controllers.base import State
-from mambo_sim.config import ConfigError
 from mambo_sim.errors import ScenarioError
-from mambo_sim.frames import euler_rates_from_body_rates
+from mambo_sim.plant.frames import euler_rates_from_body_rates
+from mambo_sim.scenario.config import ConfigError
 
 SENSOR_STREAM = 0x5E4_5025  # SeedSequence spawn key: sensors draw apart from disturbances
 

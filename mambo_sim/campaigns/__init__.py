@@ -1,0 +1,1 @@
+"""Campaigns of many runs: sweep plans, executors, runs.csv, summary.json, batched physics."""

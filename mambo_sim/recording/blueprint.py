@@ -1,0 +1,61 @@
+"""The recording's default rerun blueprint: the paper's figures first, then one tab per part."""
+
+from __future__ import annotations
+
+from mambo_sim.recording.entities import TIMELINE, UDE_GROUPS
+
+
+def blueprint(results, prefixes):
+    """The default blueprint of a recording of ``results`` (one prefix per run)."""
+    import rerun.blueprint as rrb
+
+    def ts(name, *entities, shared=()):
+        contents = [f"{p}{e}" for p in prefixes for e in entities] + list(shared)
+        return rrb.TimeSeriesView(name=name, origin="/", contents=contents)
+
+    fig5 = rrb.Vertical(
+        ts("Roll phi, phi_r (Fig. 5a) deg", "/attitude/roll", shared=["/attitude/roll_bound"]),
+        ts("Pitch theta, theta_r (Fig. 5b) deg", "/attitude/pitch",
+           shared=["/attitude/pitch_bound"]),
+        ts("Yaw psi, psi_r (Fig. 5c) deg", "/attitude/yaw", "/attitude/yaw_ref"),
+        name="Fig. 5",
+    )  # fmt: skip
+    fig6 = rrb.Vertical(
+        ts("x, x_r (Fig. 6a) m, NED", "/position/x", "/position/x_ref"),
+        ts("y, y_r (Fig. 6b) m, NED", "/position/y", "/position/y_ref"),
+        ts("z, z_r (Fig. 6c) m, NED: down", "/position/z", "/position/z_ref"),
+        name="Fig. 6a-c",
+    )
+    world = rrb.Spatial3DView(name="3D path (Fig. 6d), z-up world", origin="/",
+                              contents=["/world/**"] + [f"{p}/world/**" for p in prefixes if p],
+                              line_grid=rrb.LineGrid3D(visible=True, spacing=0.1))  # fmt: skip
+    paper = rrb.Horizontal(fig5, fig6, world, column_shares=[1, 1, 1.2], name="Paper figures")
+    phase = rrb.Spatial2DView(
+        name="(u_b/u_max, k_b) phase portrait (Fig. 3)", origin="/",
+        contents=["/bounded/phase/**"] + [f"{p}/bounded/phase/**" for p in prefixes if p],
+        visual_bounds=rrb.VisualBounds2D(x_range=[-1.4, 1.4], y_range=[-1.3, 0.3]),
+    )
+    bounded = rrb.Horizontal(
+        rrb.Vertical(ts("u_b (eq 38), u_xi (eq 35), +-u_max", "/bounded/u", "/bounded/u_max"),
+                     ts("k_b (eq 39)", "/bounded/k_b")),
+        phase, name="Bounded design",
+    )  # fmt: skip
+    ude = rrb.Vertical(*[ts(f"UDE {loop} channels {', '.join(ch)}: D-hat (bright) and injected "
+                            f"d (dark) {u}", f"/ude/{loop}/estimate", f"/ude/{loop}/injected")
+                         for loop, ch, u in UDE_GROUPS], name="UDE estimates")  # fmt: skip
+    rotors = rrb.Grid(
+        ts("Rotor speeds rad/s", "/rotors/speed"), ts("Rotor saturated (0/1)", "/rotors/saturated"),
+        ts("Thrust F N", "/wrench/thrust"), ts("Torques N m (FRD body)", "/wrench/torque"),
+        grid_columns=2, name="Rotors and wrench",
+    )  # fmt: skip
+    text = rrb.Horizontal(
+        rrb.TextDocumentView(name="Summary", origin="/",
+                             contents=[f"{p}/summary" for p in prefixes]),
+        rrb.TextLogView(name="Events", origin="/", contents=[f"{p}/events" for p in prefixes]),
+        name="Summary",
+    )  # fmt: skip
+    return rrb.Blueprint(
+        rrb.Tabs(paper, bounded, ude, rotors, text, active_tab=0),
+        rrb.TimePanel(timeline=TIMELINE),
+        collapse_panels=False,
+    )

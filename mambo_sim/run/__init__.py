@@ -1,0 +1,1 @@
+"""One flight: references, the step loop (``simulate``), its Trace, its Summary metrics."""

@@ -1,0 +1,4 @@
+"""The scenario format.
+
+``spec``: YAML -> typed, validated dataclasses; ``config``: the generic converter.
+"""
