@@ -11,6 +11,7 @@ import argparse
 import json
 import math
 import sys
+import textwrap
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -25,9 +26,19 @@ class _Parser(argparse.ArgumentParser):
     """argparse that exits with code 2 and one line, as everywhere else."""
 
     def error(self, message: str):  # type: ignore[override]
-        self.print_usage(sys.stderr)
-        print(f"{self.prog}: error: {message}", file=sys.stderr)
+        print(f"{self.prog}: error: {message} (see {self.prog} --help)", file=sys.stderr)
         raise SystemExit(EXIT_USAGE)
+
+
+class _Formatter(argparse.RawDescriptionHelpFormatter):
+    """Descriptions wrapped to the terminal; examples (the epilog) kept as written."""
+
+    def _fill_text(self, text, width, indent):
+        if text.startswith("example"):
+            return super()._fill_text(text, width, indent)
+        return "\n\n".join(textwrap.fill(par, width, initial_indent=indent,
+                                           subsequent_indent=indent)
+                             for par in text.split("\n\n"))  # fmt: skip
 
 
 def _fmt_pos(v) -> str:
@@ -40,7 +51,7 @@ def _load(path: str, overrides: Sequence[str]):
     return load_scenario(path, overrides=overrides)
 
 
-def _controller_arg(name: str | None) -> str | None:
+def _controller_arg(name: str | None, *, flag: str = "--controller") -> str | None:
     from controllers import CONTROLLER_NAMES
     from mambo_sim.scenario.config import did_you_mean
 
@@ -48,9 +59,24 @@ def _controller_arg(name: str | None) -> str | None:
         raise ScenarioError(
             f"expected one of {', '.join(CONTROLLER_NAMES)}, got {name!r}"
             + did_you_mean(name, CONTROLLER_NAMES),
-            file="--controller",
+            file=flag,
         )
     return name
+
+
+#: Flags that contradict each other: (command, flag attribute, flag, other attribute, other).
+_CONFLICTS = (
+    ("output", "-o/--output", "no_record", "--no-record"),
+    ("overwrite", "--overwrite", "no_record", "--no-record"),
+)
+
+
+def _conflict(args) -> str | None:
+    """The first pair of given flags that contradict each other, as a message, or None."""
+    for a, flag_a, b, flag_b in _CONFLICTS:
+        if getattr(args, a, None) and getattr(args, b, None):
+            return f"{flag_a} and {flag_b} contradict each other; give one"
+    return None
 
 
 def format_summary(result) -> str:
@@ -130,7 +156,7 @@ def cmd_run(args) -> int:
         out = Path(args.output) if args.output else recording.default_path(scenario.name,
                                                                              controller)
         recording.check_writable(out, overwrite=args.overwrite)
-    progress = Progress(f"{scenario.name} {controller}")
+    progress = Progress(f"{scenario.name} {controller}", quiet=args.quiet)
     try:
         result = simulate(scenario, controller=controller, progress=progress)
     finally:
@@ -170,12 +196,22 @@ def cmd_check(args) -> int:
     scenarios = [(p, _load(p, args.set)) for p in args.scenarios]  # validate all first
     failed = 0
     cases = []
+    total_steps = sum(sc.n_steps * len(sc.expect) for _, sc in scenarios)
+    progress = Progress("check", quiet=args.quiet)
+    offset = 0
+
+    def step_progress(done: int, total: int) -> None:
+        progress(offset + done, total_steps)
+
     for path, scenario in scenarios:
         if not scenario.expect:
             print(f"{path}: no expect block; nothing to check")
             continue
         for controller in scenario.expect:
-            result = simulate(scenario, controller=controller)
+            try:
+                result = simulate(scenario, controller=controller, progress=step_progress)
+            finally:
+                offset += scenario.n_steps
             for e in result.summary.expectations:
                 status = "PASS" if e.passed else "FAIL"
                 failed += not e.passed
@@ -184,6 +220,7 @@ def cmd_check(args) -> int:
             if result.summary.crashed:
                 print(f"     {path} {controller}: crashed at t = {result.summary.crash_time_s:.3f}"
                       f" s: {result.summary.crash_reason}")  # fmt: skip
+    progress.close()
     total = len(cases)
     print(f"{total - failed} passed, {failed} failed")
     if args.junit:
@@ -218,7 +255,7 @@ def cmd_compare(args) -> int:
         raise ScenarioError("expected a comma-separated list of controller names",
                             file="--controllers")  # fmt: skip
     for c in names:
-        _controller_arg(c)
+        _controller_arg(c, flag="--controllers")
     out = None
     if not args.no_record:
         from mambo_sim import recording
@@ -228,7 +265,7 @@ def cmd_compare(args) -> int:
         recording.check_writable(out, overwrite=args.overwrite)
     results = []
     for c in names:
-        progress = Progress(f"{scenario.name} {c}")
+        progress = Progress(f"{scenario.name} {c}", quiet=args.quiet)
         try:
             results.append(simulate(scenario, controller=c, progress=progress))
         finally:
@@ -327,17 +364,27 @@ def cmd_sweep(args) -> int:
     return sweep.main(args)
 
 
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("mambo-sim")
+    except PackageNotFoundError:  # run from a checkout that was never installed
+        return "unknown (not installed)"
+
+
 # --- parser --------------------------------------------------------------------------------
 
 
 def build_parser() -> argparse.ArgumentParser:
-    fmt = argparse.RawDescriptionHelpFormatter
+    fmt = _Formatter
     p = _Parser(
         prog="mambo-sim",
         description="MuJoCo testbed for the bounded UDE control of a SLAM-equipped Parrot Mambo.",
         epilog="example:\n  mambo-sim run scenarios/three_waypoint.yaml",
         formatter_class=fmt,
     )
+    p.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
 
@@ -345,6 +392,11 @@ def build_parser() -> argparse.ArgumentParser:
         sp.add_argument("--set", action="append", default=[], metavar="PATH=VALUE",
                         help="override a scenario field, validated like the file "
                              "(repeatable), e.g. controller.bounds.roll_deg=8")  # fmt: skip
+
+    def add_quiet(sp):
+        sp.add_argument("-q", "--quiet", action="store_true",
+                        help="no progress on stderr (shown as a bar on a terminal, otherwise "
+                             "as a line every few seconds)")  # fmt: skip
 
     def add_record(sp):
         sp.add_argument("-o", "--output", metavar="OUT.rrd",
@@ -365,6 +417,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--controller", help="bounded_ude, ude or saturated_ude (default: the file's)")
     add_set(r)
     add_record(r)
+    add_quiet(r)
     r.set_defaults(func=cmd_run)
 
     c = sub.add_parser(
@@ -377,6 +430,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("scenarios", nargs="+", help="scenario YAML files")
     c.add_argument("--junit", metavar="FILE", help="also write JUnit XML")
     add_set(c)
+    add_quiet(c)
     c.set_defaults(func=cmd_check)
 
     k = sub.add_parser(
@@ -392,11 +446,15 @@ def build_parser() -> argparse.ArgumentParser:
                    help="comma-separated controller names (default: all three)")
     add_set(k)
     add_record(k)
+    add_quiet(k)
     k.set_defaults(func=cmd_compare)
 
     s = sub.add_parser(
         "schema", help="print the JSON Schema of scenario files", formatter_class=fmt,
-        epilog="example:\n  mambo-sim schema > scenario.schema.json",
+        description="Print the scenario format as JSON Schema (draft 2020-12), for editors "
+                    "and validators; --markdown prints the field table of docs/scenarios.md.",
+        epilog="examples:\n  mambo-sim schema > scenario.schema.json\n"
+               "  mambo-sim schema --markdown",
     )  # fmt: skip
     s.add_argument("--markdown", action="store_true",
                    help="print the field reference table of docs/scenarios.md instead")
@@ -404,7 +462,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     i = sub.add_parser(
         "inspect", help="list a recording's entities, series statistics and summary",
-        formatter_class=fmt, epilog="example:\n  mambo-sim inspect runs/three_waypoint.rrd",
+        formatter_class=fmt,
+        description="Read a recording back and list its entities (with row counts), the "
+                    "statistics of every scalar series (unit, count, min, max, final) and the "
+                    "summary of each run it holds.",
+        epilog="example:\n  mambo-sim inspect runs/three_waypoint.rrd",
     )  # fmt: skip
     i.add_argument("recording", help=".rrd file")
     i.set_defaults(func=cmd_inspect)
@@ -412,6 +474,9 @@ def build_parser() -> argparse.ArgumentParser:
     pl = sub.add_parser(
         "plot", help="static figures like the paper's Fig. 5 and Fig. 6 from a recording",
         formatter_class=fmt,
+        description="Draw roll and pitch against their bounds (Fig. 5) and x, y, z and the "
+                    "path (Fig. 6) of every run in a recording into one PNG (needs the "
+                    "plot extra: matplotlib).",
         epilog="example:\n  mambo-sim plot runs/three_waypoint.rrd -o fig.png",
     )  # fmt: skip
     pl.add_argument("recording", help=".rrd file")
@@ -421,11 +486,18 @@ def build_parser() -> argparse.ArgumentParser:
 
     sw = sub.add_parser(
         "sweep", help="Monte Carlo / grid campaign over scenario fields", formatter_class=fmt,
+        description="Fly every combination of the --grid values, each with N seeded random "
+                    "draws of the --random fields, in parallel; write runs.csv (one row a "
+                    "run), summary.json (pass rate of each expectation, worst cases) and the "
+                    "recording of the worst run of each failing expectation into DIR.",
         epilog="example:\n  mambo-sim sweep scenarios/three_waypoint.yaml "
                "--random plant.payload_kg='uniform(0,0.02)' --n 100 -o sweeps/payload",
     )  # fmt: skip
     sw.add_argument("scenario", help="scenario YAML file")
-    sw.add_argument("--grid", action="append", default=[], metavar="PATH=v1,v2,...")
+    sw.add_argument("--grid", action="append", default=[], metavar="PATH=v1,v2,...",
+                    help="a scenario field and the values it takes, comma-separated "
+                         "(repeatable: every combination is flown), e.g. "
+                         "controller.bounds.roll_deg=8,10,12")  # fmt: skip
     sw.add_argument("--random", action="append", default=[], metavar="PATH=normal(mu,sigma)",
                     help="normal(mu,sigma) or uniform(lo,hi)")
     sw.add_argument("--n", type=int, default=None, help="number of random variants")
@@ -443,6 +515,7 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("-o", "--output", required=True, metavar="DIR", help="output folder")
     sw.add_argument("--overwrite", action="store_true", help="reuse a non-empty output folder")
     add_set(sw)
+    add_quiet(sw)
     sw.set_defaults(func=cmd_sweep)
     return p
 
@@ -450,6 +523,10 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    conflict = _conflict(args)
+    if conflict:
+        print(f"mambo-sim {args.command}: error: {conflict}", file=sys.stderr)
+        return EXIT_USAGE
     import signal
 
     def on_term(signum, frame):

@@ -814,7 +814,8 @@ def main(args) -> int:
                              batch_size=getattr(args, "batch_size", None))  # fmt: skip
     out = Path(args.output)
     prepare_output(out, overwrite=args.overwrite)
-    progress = Progress(f"sweep {plan.scenario.name}", stream=sys.stderr)
+    progress = Progress(f"sweep {plan.scenario.name}", stream=sys.stderr, unit="runs",
+                        quiet=getattr(args, "quiet", False))
     try:
         res = run_sweep(plan, out, executor=executor, progress=progress)
     finally:
