@@ -45,12 +45,15 @@ def make_controller(
     nominal: NominalModel,
     dt_s: float,
     attitude_ref_rate: bool = True,
+    yaw_map: str = "paper",
 ) -> Controller:
     """Build one of ``CONTROLLER_NAMES``; KeyError (with a suggestion) for any other name.
 
     ``attitude_ref_rate`` (bounded_ude only): feed d(theta_r)/dt = u_b1_dot / K_x and
     d(phi_r)/dt = -u_b2_dot / K_y (closed form, eq 38) to the attitude loop (True, default),
     or 0 (False).  See docs/gains.md for what each does to torques and actual angles.
+    ``yaw_map``: "paper" (eqs 36-37 as printed, correct at psi = 0 only) or "rotate" (not
+    the paper's: u_xi in the yaw-rotated frame first; ``controllers.cascade`` docstring).
     """
     try:
         position = POSITION_MODE_OF[name]
@@ -68,4 +71,5 @@ def make_controller(
         nominal=nominal,
         dt_s=dt_s,
         attitude_ref_rate=attitude_ref_rate,
+        yaw_map=yaw_map,
     )

@@ -31,6 +31,32 @@ The closed-form reference rate follows the findings; its measured price (torque 
 several times the Mambo's authority, actual angle 13.9 deg for a 12 deg bound in the
 calibrated flight, against 11.99 deg with a zero rate) is in docs/gains.md.
 ``literal_ude=True`` swaps every UDE term for the literal eq (28) filter (reference only).
+
+Yaw map (``yaw_map``; ``"paper"`` is the default and the literal design).  Eqs (36)-(37)
+map u_xi (NED world axes) to theta_r, phi_r as if psi were 0.  From eqs (8)-(9) at small
+tilt, the world acceleration is -B (c theta + s phi, s theta - c phi) with c = cos psi,
+s = sin psi, so at psi != 0 the paper's map points the thrust the wrong way; beyond a
+yaw of a few tens of degrees the position loop goes unstable (docs/reproduction.md has
+the measured limit).  ``"rotate"`` (NOT the paper's design) expresses u_xi in the
+yaw-rotated frame (forward, right) before eqs (36)-(37)::
+
+    v1 = c u_xi1 + s u_xi2,   v2 = c u_xi2 - s u_xi1,   theta_r = v1 / K_x,  phi_r = -v2 / K_y
+
+(the inverse of the small-tilt map above, so -B u_xi is the acceleration at any yaw), with
+psi the measured yaw.  What is rotated in the bounded design:
+
+* the bounded integrators (38)-(39) run on v, so u_b1, u_b2, k_b1, k_b2 belong to the body
+  forward / right axes and |theta_r| <= theta_max, |phi_r| <= phi_max hold exactly at any
+  yaw (rotating a bounded u_b afterwards would exceed the box by up to sqrt 2 at 45 deg);
+* eq (35) and its UDE integrals stay in the world frame (the disturbances they estimate,
+  wind, are world-fixed, so a yaw change does not scramble their memory); the k_b of
+  eq (35) is the body-axis diag(k_b1, k_b2) seen in the world frame,
+  K_b = R(psi) diag(k_b1, k_b2) R(psi)^T, so the integral freezes along the body axis
+  that latched (the anti-windup k_b provides in the paper) and not along the other;
+* at psi = 0 (c = 1, s = 0) every rotated quantity equals the paper's to the bit.
+
+``Command.u_xi1``/``u_xi2`` stay the world-frame outputs of eq (35); ``u_b1``/``u_b2`` and
+``k_b1``/``k_b2`` are the forward/right ones under ``rotate``.
 """
 
 from __future__ import annotations
@@ -43,6 +69,7 @@ from controllers.gains import Gains
 from controllers.ude import AttitudeUDE, PositionUDE
 
 POSITION_MODES = ("bounded", "ude", "saturated")
+YAW_MAPS = ("paper", "rotate")
 
 _TWO_PI = 2.0 * math.pi
 _new_tuple = tuple.__new__
@@ -54,6 +81,21 @@ if State._fields != tuple(_STATE_ORDER.split()) or Reference._fields != tuple(
     _REFERENCE_ORDER.split()
 ):
     raise ImportError("controllers.base: State/Reference field order changed (cascade.update)")
+
+
+def body_from_world(c: float, s: float, u1: float, u2: float) -> tuple[float, float]:
+    """(forward, right) components of the NED-horizontal vector (u1, u2) at yaw psi.
+
+    c = cos psi, s = sin psi: R(psi)^T (u1, u2).  yaw_map "rotate" (not the paper's).
+    """
+    return c * u1 + s * u2, c * u2 - s * u1
+
+
+def k_b_world(c: float, s: float, k_b1: float, k_b2: float) -> tuple[float, float, float]:
+    """(K_xx, K_xy, K_yy) of K_b = R(psi) diag(k_b1, k_b2) R(psi)^T; yaw_map "rotate"."""
+    cc = c * c
+    ss = s * s
+    return cc * k_b1 + ss * k_b2, c * s * (k_b1 - k_b2), ss * k_b1 + cc * k_b2
 
 
 class CascadeUDE:
@@ -77,6 +119,7 @@ class CascadeUDE:
         "_phi_max",
         "_psi",
         "_ref_rate",
+        "_rotate",
         "_theta",
         "_theta_max",
         "_thrust_floor",
@@ -87,6 +130,7 @@ class CascadeUDE:
         "gains",
         "name",
         "nominal",
+        "yaw_map",
     )
 
     def __init__(
@@ -100,10 +144,13 @@ class CascadeUDE:
         dt_s: float,
         literal_ude: bool = False,
         attitude_ref_rate: bool = True,
+        yaw_map: str = "paper",
         fused: bool = True,
     ) -> None:
         if position not in POSITION_MODES:
             raise ValueError(f"position must be one of {POSITION_MODES}, got {position!r}")
+        if yaw_map not in YAW_MAPS:
+            raise ValueError(f"yaw_map must be one of {YAW_MAPS}, got {yaw_map!r}")
         if not 0.0 < dt_s <= 0.1:
             raise ValueError(f"dt_s must be in (0, 0.1] s, got {dt_s}")
         if not bounds.phi_max_rad > 0.0 or not bounds.theta_max_rad > 0.0:
@@ -127,6 +174,8 @@ class CascadeUDE:
         self._bounded = position == "bounded"
         self._clip = position == "saturated"
         self._ref_rate = bool(attitude_ref_rate) and self._bounded
+        self.yaw_map = yaw_map
+        self._rotate = yaw_map == "rotate"
         g = gains
         lit = literal_ude
         self._phi = AttitudeUDE(
@@ -161,7 +210,7 @@ class CascadeUDE:
         self._consts = (
             self._m, self._g, self._thrust_floor, self._dt, self._K_x, self._K_y,
             self._phi_max, self._theta_max, self._bounded, self._clip, self._ref_rate,
-            g.lambda_eta1, g.k_eta1, inv_T[0], nominal.I_x_kgm2,
+            self._rotate, g.lambda_eta1, g.k_eta1, inv_T[0], nominal.I_x_kgm2,
             g.lambda_eta2, g.k_eta2, inv_T[1], nominal.I_y_kgm2,
             g.lambda_eta3, g.k_eta3, inv_T[2], nominal.I_z_kgm2,
             g.lambda_xi1, g.k_xi1, inv_T[3],
@@ -185,6 +234,8 @@ class CascadeUDE:
         inv_B = m / (F0 if self._thrust_floor < F0 else self._thrust_floor)
         u_xi1 = -inv_B * self._x.law(self._x.eps, evx, reference.ax, 1.0, 0.0)
         u_xi2 = -inv_B * self._y.law(self._y.eps, evy, reference.ay, 1.0, 0.0)
+        if self._rotate:
+            u_xi1, u_xi2 = body_from_world(math.cos(state.psi), math.sin(state.psi), u_xi1, u_xi2)
         self._bx.reset(u_b0=0.0, k_b0=1.0)  # start on the ellipse (findings sec 4)
         self._by.reset(u_b0=0.0, k_b0=1.0)
         if self._bounded:
@@ -222,7 +273,7 @@ class CascadeUDE:
         """
         if self._composed:
             return self._update_composed(t, state, reference)
-        (m, g, F_floor, dt, K_x, K_y, phi_max, theta_max, bounded, clip, ref_rate,
+        (m, g, F_floor, dt, K_x, K_y, phi_max, theta_max, bounded, clip, ref_rate, rotate,
          lam_p, k_p, iT_p, I_p, lam_t, k_t, iT_t, I_t, lam_s, k_s, iT_s, I_s,
          lam_x, k_x, iT_x, lam_y, k_y, iT_y, lam_z, k_z, iT_z) = self._consts  # fmt: skip
         S_p, S_t, S_s, S_x, S_y, S_z = self._acc
@@ -247,23 +298,37 @@ class CascadeUDE:
             k_b2 = by.k_b
         else:
             k_b1 = k_b2 = 1.0
-        e_dot = vx_r - vx
-        kk = k_b1 * k_x
-        eps_x = lam_x * (x_r - x) + e_dot
-        S_x = S_x + kk * eps_x * dt
+        e_dot_x = vx_r - vx
+        eps_x = lam_x * (x_r - x) + e_dot_x
+        e_dot_y = vy_r - vy
+        eps_y = lam_y * (y_r - y) + e_dot_y
+        if rotate:
+            c_psi = math.cos(psi)
+            s_psi = math.sin(psi)
+        if rotate and bounded:
+            # k_b k eps with K_b = R diag(k_b1, k_b2) R^T (module docstring).
+            kxx, kxy, kyy = k_b_world(c_psi, s_psi, k_b1, k_b2)
+            t_x = kxx * k_x * eps_x + kxy * k_x * eps_y
+            t_y = kyy * k_y * eps_y + kxy * k_y * eps_x
+        else:
+            t_x = k_b1 * k_x * eps_x
+            t_y = k_b2 * k_y * eps_y
+        S_x = S_x + t_x * dt
         u_d_x = iT_x * (eps_x - e0_x + S_x)
-        u_xi1 = inv_B * (0.0 - (kk * eps_x + lam_x * e_dot + ax_r + u_d_x))
-        e_dot = vy_r - vy
-        kk = k_b2 * k_y
-        eps_y = lam_y * (y_r - y) + e_dot
-        S_y = S_y + kk * eps_y * dt
+        u_xi1 = inv_B * (0.0 - (t_x + lam_x * e_dot_x + ax_r + u_d_x))
+        S_y = S_y + t_y * dt
         u_d_y = iT_y * (eps_y - e0_y + S_y)
-        u_xi2 = inv_B * (0.0 - (kk * eps_y + lam_y * e_dot + ay_r + u_d_y))
+        u_xi2 = inv_B * (0.0 - (t_y + lam_y * e_dot_y + ay_r + u_d_y))
+        if rotate:
+            v1, v2 = body_from_world(c_psi, s_psi, u_xi1, u_xi2)
+        else:
+            v1 = u_xi1
+            v2 = u_xi2
 
         # 3.-4. Position output -> attitude references.
         if bounded:
-            bx.advance(u_xi1, dt)  # eqs (38)-(39)
-            by.advance(u_xi2, dt)
+            bx.advance(v1, dt)  # eqs (38)-(39)
+            by.advance(v2, dt)
             u_b1 = bx.u_b
             u_b2 = by.u_b
             k_b1 = bx.k_b
@@ -276,10 +341,10 @@ class CascadeUDE:
             else:
                 theta_r_dot = phi_r_dot = 0.0
         else:
-            u_b1 = u_xi1
-            u_b2 = u_xi2
-            theta_r = u_xi1 / K_x
-            phi_r = -u_xi2 / K_y
+            u_b1 = v1
+            u_b2 = v2
+            theta_r = v1 / K_x
+            phi_r = -v2 / K_y
             if clip:
                 tm = theta_max
                 pm = phi_max
@@ -335,17 +400,36 @@ class CascadeUDE:
             k_b2 = by.k_b
         else:
             k_b1 = k_b2 = 1.0
-        u_xi1 = xl.update(
-            reference.x - state.x, reference.vx - state.vx, reference.ax, k_b1, inv_B, 0.0
-        )
-        u_xi2 = yl.update(
-            reference.y - state.y, reference.vy - state.vy, reference.ay, k_b2, inv_B, 0.0
-        )
+        if self._rotate:
+            c_psi = math.cos(state.psi)
+            s_psi = math.sin(state.psi)
+        if self._rotate and self._bounded:
+            # K_b = R diag(k_b1, k_b2) R^T couples the two axes' k_b k eps terms.
+            ex, evx = reference.x - state.x, reference.vx - state.vx
+            ey, evy = reference.y - state.y, reference.vy - state.vy
+            eps_x, eps_y = xl.filtered_error(ex, evx), yl.filtered_error(ey, evy)
+            kxx, kxy, kyy = k_b_world(c_psi, s_psi, k_b1, k_b2)
+            k_x, k_y = xl.k, yl.k
+            u_xi1 = xl.update_term(ex, evx, reference.ax, kxx * k_x * eps_x + kxy * k_x * eps_y,
+                                   inv_B, 0.0)  # fmt: skip
+            u_xi2 = yl.update_term(ey, evy, reference.ay, kyy * k_y * eps_y + kxy * k_y * eps_x,
+                                   inv_B, 0.0)  # fmt: skip
+        else:
+            u_xi1 = xl.update(
+                reference.x - state.x, reference.vx - state.vx, reference.ax, k_b1, inv_B, 0.0
+            )
+            u_xi2 = yl.update(
+                reference.y - state.y, reference.vy - state.vy, reference.ay, k_b2, inv_B, 0.0
+            )
+        if self._rotate:
+            v1, v2 = body_from_world(c_psi, s_psi, u_xi1, u_xi2)
+        else:
+            v1, v2 = u_xi1, u_xi2
 
         # 3.-4. Position output -> attitude references.
         if self._bounded:
-            bx.advance(u_xi1, self._dt)  # eqs (38)-(39)
-            by.advance(u_xi2, self._dt)
+            bx.advance(v1, self._dt)  # eqs (38)-(39)
+            by.advance(v2, self._dt)
             u_b1 = bx.u_b
             u_b2 = by.u_b
             k_b1 = bx.k_b
@@ -358,10 +442,10 @@ class CascadeUDE:
             else:
                 theta_r_dot = phi_r_dot = 0.0
         else:
-            u_b1 = u_xi1
-            u_b2 = u_xi2
-            theta_r = u_xi1 / self._K_x
-            phi_r = -u_xi2 / self._K_y
+            u_b1 = v1
+            u_b2 = v2
+            theta_r = v1 / self._K_x
+            phi_r = -v2 / self._K_y
             if self._clip:
                 tm = self._theta_max
                 pm = self._phi_max

@@ -63,6 +63,13 @@ class UDEIntegral:
         self.u_d = u_d
         return u_d
 
+    def update_term(self, eps: float, k_eps: float) -> float:
+        """``update`` with the product k eps given (a coupled k_b k eps, yaw_map rotate)."""
+        self._S += k_eps * self._dt
+        u_d = self._inv_T * (eps - self._eps0 + self._S)
+        self.u_d = u_d
+        return u_d
+
 
 class UDELiteral:
     """Reference: the literal eq (28) filter with a discrete eps_dot (slower, for tests)."""
@@ -84,9 +91,12 @@ class UDELiteral:
         self.u_d = 0.0
 
     def update(self, eps: float, k: float) -> float:
+        return self.update_term(eps, k * eps)
+
+    def update_term(self, eps: float, k_eps: float) -> float:
         eps_dot = (eps - self._eps_prev) / self._dt  # backward difference
         self._eps_prev = eps
-        w = -eps_dot - k * eps - self.u_d  # eq (28) input, u_d of the previous sample
+        w = -eps_dot - k_eps - self.u_d  # eq (28) input, u_d of the previous sample
         self._d_hat += self._beta * (w - self._d_hat)
         u_d = -self._d_hat  # eq (25)
         self.u_d = u_d
@@ -167,6 +177,25 @@ class PositionUDE:
         self._term.reset(eps0)
         self.eps = eps0
         self.d_hat = 0.0
+
+    @property
+    def k(self) -> float:
+        return self._k
+
+    def filtered_error(self, e: float, e_dot: float) -> float:
+        """eps of eq (33), without updating anything."""
+        return self._lam * e + e_dot
+
+    def update_term(
+        self, e: float, e_dot: float, xi_r_ddot: float, kbk_eps: float, inv_B: float,
+        g_hat: float,
+    ) -> float:
+        """``update`` with the k_b k eps term given (coupled across axes under yaw_map rotate)."""
+        eps = self._lam * e + e_dot  # eq (33)
+        u_d = self._term.update_term(eps, kbk_eps)
+        self.eps = eps
+        self.d_hat = -u_d  # eq (25)
+        return inv_B * (g_hat - (kbk_eps + self._lam * e_dot + xi_r_ddot + u_d))
 
     def law(self, eps: float, e_dot: float, xi_r_ddot: float, k_b: float, u_d: float) -> float:
         """The bracket of eqs (35)/(40) without B: k_b k eps + lambda e_dot + xi_r_ddot + u_d."""

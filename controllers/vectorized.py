@@ -28,7 +28,7 @@ import numpy as np
 
 from controllers import POSITION_MODE_OF
 from controllers.base import Bounds, Command, NominalModel, Reference, State
-from controllers.cascade import POSITION_MODES
+from controllers.cascade import POSITION_MODES, YAW_MAPS
 from controllers.gains import Gains
 
 STATE_ROWS = {f: i for i, f in enumerate(State._fields)}
@@ -359,10 +359,13 @@ class VectorCascadeUDE:
         dt_s: float,
         literal_ude: bool = False,
         attitude_ref_rate: bool = True,
+        yaw_map: str = "paper",
         name: str = "",
     ) -> None:
         if position not in POSITION_MODES:
             raise ValueError(f"position must be one of {POSITION_MODES}, got {position!r}")
+        if yaw_map not in YAW_MAPS:
+            raise ValueError(f"yaw_map must be one of {YAW_MAPS}, got {yaw_map!r}")
         if literal_ude:
             raise ValueError("literal_ude=True (the eq 28 reference filter) is not vectorised")
         if not 0.0 < dt_s <= 0.1:
@@ -388,6 +391,8 @@ class VectorCascadeUDE:
         self._bounded = position == "bounded"
         self._clip = position == "saturated"
         self._ref_rate = bool(attitude_ref_rate) and self._bounded
+        self.yaw_map = yaw_map
+        self._rotate = yaw_map == "rotate"
 
         def col(attr, records):
             return _column([getattr(r, attr) for r in records], attr, nsim)
@@ -446,6 +451,8 @@ class VectorCascadeUDE:
         inv_B = m / np.where(self._thrust_floor < F0, F0, self._thrust_floor)
         law_p = 1.0 * self._k_p * eps_p + self._lam_p * evp + R[_RAX:_RAY + 1] + 0.0
         u_xi = -inv_B * law_p
+        if self._rotate:
+            u_xi = _body_from_world(np.cos(S[_PSI]), np.sin(S[_PSI]), u_xi)
         self._b.reset(u_b0=0.0, k_b0=1.0, ids=ids)  # start on the ellipse (findings sec 4)
         if self._bounded:
             theta_r = self._b.u_b[0] / self._K_x
@@ -508,15 +515,27 @@ class VectorCascadeUDE:
         inv_B = m / np.where(self._thrust_floor < F, F, self._thrust_floor)
         k_b = self._b.k_b if self._bounded else self._ones2
         evp = R[_RVX:_RVY + 1] - S[_VX:_VY + 1]
-        kbk = k_b * self._k_p
         eps_p = self._lam_p * (R[_RX:_RY + 1] - S[_X:_Y + 1]) + evp
-        t = kbk * eps_p
+        if self._rotate:
+            c_psi, s_psi = np.cos(S[_PSI]), np.sin(S[_PSI])
+        if self._rotate and self._bounded:
+            # K_b = R diag(k_b1, k_b2) R^T (cascade.k_b_world), same operations and order.
+            kb1, kb2 = k_b
+            cc, ss = c_psi * c_psi, s_psi * s_psi
+            kxx, kxy, kyy = cc * kb1 + ss * kb2, c_psi * s_psi * (kb1 - kb2), ss * kb1 + cc * kb2
+            kx, ky = self._k_p
+            t = np.stack([kxx * kx * eps_p[0] + kxy * kx * eps_p[1],
+                          kyy * ky * eps_p[1] + kxy * ky * eps_p[0]])  # fmt: skip
+        else:
+            t = k_b * self._k_p * eps_p
         self._S_p += t * dt  # eq (29) with k -> k_b k
         u_d_p = self._invT_p * (eps_p - self._eps0_p + self._S_p)
         u_xi = inv_B * (0.0 - (t + self._lam_p * evp + R[_RAX:_RAY + 1] + u_d_p))
         out[7:9] = u_xi
         out[16:18] = eps_p
         np.negative(u_d_p, out=out[22:24])
+        if self._rotate:
+            u_xi = _body_from_world(c_psi, s_psi, u_xi)  # what eqs (36)-(39) see
 
         # 3.-4. Position output -> attitude references.
         e_a = np.empty((3, self.nsim))
@@ -569,6 +588,11 @@ class VectorCascadeUDE:
         return self._b
 
 
+def _body_from_world(c: np.ndarray, s: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """``controllers.cascade.body_from_world`` on a (2, nsim) array: R(psi)^T u."""
+    return np.stack([c * u[0] + s * u[1], c * u[1] - s * u[0]])
+
+
 def _as_reference(reference: np.ndarray) -> np.ndarray:
     R = np.asarray(reference, dtype=float)
     return R[:, None] if R.ndim == 1 else R
@@ -583,10 +607,11 @@ def make_vector_controller(
     nominal: NominalModel | Sequence[NominalModel],
     dt_s: float,
     attitude_ref_rate: bool = True,
+    yaw_map: str = "paper",
 ) -> VectorCascadeUDE:
     """``controllers.make_controller`` for ``nsim`` variants; KeyError for an unknown name."""
     if name not in POSITION_MODE_OF:
         raise KeyError(f"unknown controller {name!r} (known: {', '.join(POSITION_MODE_OF)})")
     return VectorCascadeUDE(nsim=nsim, position=POSITION_MODE_OF[name], gains=gains, bounds=bounds,
                             nominal=nominal, dt_s=dt_s, attitude_ref_rate=attitude_ref_rate,
-                            name=name)  # fmt: skip
+                            yaw_map=yaw_map, name=name)  # fmt: skip

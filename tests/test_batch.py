@@ -219,6 +219,8 @@ VARIANTS = (
     ("disturbances=[{kind: force, vector: [0.03, 0.01, 0], shape: step, start_s: 0.3}, "
      "{kind: torque, vector: [0.00001, 0, 0.00002], shape: sine, period_s: 0.4}, "
      "{kind: accel_xi, vector: [0, 0, 0.5], shape: gust, start_s: 0.5, duration_s: 0.3}]",),
+    # the yaw-rotated map at 60 deg yaw: a group of its own
+    ("controller.yaw_map=rotate", "initial.yaw_deg=60", "reference.yaw_deg=60"),
 )
 
 
@@ -271,7 +273,8 @@ def test_simulate_batch_gives_simulate_results():
         reasons.append(res.summary.crash_reason)
     assert "floor" in reasons[3]
     assert reasons[4].startswith(("flipped", "diverged")), reasons[4]
-    assert [r is None for r in reasons] == [True, True, True, False, False, True, True, True]
+    assert [r is None for r in reasons] == [True, True, True, False, False, True, True, True,
+                                            True]  # fmt: skip
     assert np.any(got[7].trace.wrench_world) and np.any(got[7].trace.disturbance.x)
 
 

@@ -103,7 +103,8 @@ def batch_ineligibility(scenario, controller: str | None = None) -> str | None:
 def _group_key(scenario, name: str) -> tuple:
     """Variants with equal keys step in lock step: same steps, step size, control rate."""
     return (scenario.physics.timestep_s, scenario.physics.integrator, scenario.n_steps,
-            scenario.control_decimation, name, scenario.controller.reference_rate)  # fmt: skip
+            scenario.control_decimation, name, scenario.controller.reference_rate,
+            scenario.controller.yaw_map)  # fmt: skip
 
 
 def _layout(model: mujoco.MjModel) -> tuple[int, ...]:
@@ -313,7 +314,7 @@ def _fly(preps: list[_Prep], t: np.ndarray, name: str, nthread: int, copy: bool,
         bounds=[Bounds(math.radians(c.bounds.roll_deg), math.radians(c.bounds.pitch_deg))
                 for c in cfgs],
         nominal=[c.nominal.model() for c in cfgs], dt_s=dt * decim,
-        attitude_ref_rate=cfgs[0].reference_rate == "closed_form",
+        attitude_ref_rate=cfgs[0].reference_rate == "closed_form", yaw_map=cfgs[0].yaw_map,
     )  # fmt: skip
     models = [p.plant.model for p in preps]
     b = Batch(models[0], nsim, nthread=nthread)

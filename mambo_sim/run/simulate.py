@@ -173,6 +173,7 @@ def _make_controller(scenario, name: str, dt_s: float):
         nominal=cfg.nominal.model(),
         dt_s=dt_s,
         attitude_ref_rate=cfg.reference_rate == "closed_form",
+        yaw_map=cfg.yaw_map,
     )
 
 

@@ -140,6 +140,14 @@ class ControllerConfig:
             "(bounded only: d(u_b)/dt / K from eq 38; docs/reproduction.md shows what it does)"
         ),
     )
+    yaw_map: Literal["paper", "rotate"] = field(
+        default="paper",
+        metadata=spec(
+            "paper: eqs (36)-(37) as printed (right at yaw 0 only; unstable past the yaw "
+            "limit in docs/reproduction.md); rotate (NOT the paper's design): u_xi in the "
+            "yaw-rotated frame first, so the bounds hold on body tilt at any yaw"
+        ),
+    )
 
     def __post_init__(self) -> None:
         if self.gains.preset not in PRESETS:
