@@ -1,0 +1,42 @@
+"""Gymnasium environments of the testbed (docs/envs.md).
+
+Importing this package registers ``mambo_sim/Waypoint-v0`` and ``mambo_sim/Hover-v0``::
+
+    import gymnasium
+    import mambo_sim.envs  # noqa: F401 - registers the envs
+
+    env = gymnasium.make("mambo_sim/Waypoint-v0", scenario="three_waypoint", action="attitude")
+"""
+
+from __future__ import annotations
+
+import gymnasium
+
+from mambo_sim.envs.actions import ACTIONS, Scaling
+from mambo_sim.envs.core import DEFAULT_CONTROL_RATE_HZ, TASKS, MamboEnv
+from mambo_sim.envs.reward import TERMS, RewardWeights
+from mambo_sim.envs.scenarios import SHIPPED_DIR, resolve_scenario, shipped_names
+
+__all__ = [
+    "ACTIONS",
+    "DEFAULT_CONTROL_RATE_HZ",
+    "ENV_IDS",
+    "SHIPPED_DIR",
+    "TASKS",
+    "TERMS",
+    "MamboEnv",
+    "RewardWeights",
+    "Scaling",
+    "resolve_scenario",
+    "shipped_names",
+]
+
+ENV_IDS = {"waypoint": "mambo_sim/Waypoint-v0", "hover": "mambo_sim/Hover-v0"}
+
+for _task, _id in ENV_IDS.items():
+    if _id not in gymnasium.registry:
+        gymnasium.register(
+            id=_id,
+            entry_point="mambo_sim.envs.core:MamboEnv",
+            kwargs={"task": _task},
+        )

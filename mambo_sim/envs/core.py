@@ -1,0 +1,399 @@
+"""``MamboEnv``: one scenario's plant, disturbances and sensors as a Gymnasium environment.
+
+The step loop is ``mambo_sim.run.simulate``'s, with the controller replaced by the action:
+per physics step i it reads the state (``frames.state_from_mujoco``), applies the testbed's
+crash rule (``simulate._crash``), measures (``plant.sensors``), applies the disturbance
+(``simulate._disturbance_applier``) and plant effects (``plant.aero``), steps MuJoCo and
+writes the row of the run's Trace (``simulate._Buffers``), so that an episode has the
+``Summary`` (``run.metrics``) and the recording (``recording.write_recording``) of a run.
+One env step is ``physics rate / control_rate_hz`` physics steps with the action's command
+held.  Spaces, units, frames and reward terms: docs/envs.md.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+import gymnasium
+import mujoco
+import numpy as np
+from gymnasium import spaces
+
+from controllers.base import Command, Reference, State
+from mambo_sim.envs.actions import ACTIONS, Scaling, make_action_map
+from mambo_sim.envs.reward import TERMS, RewardWeights, reward_terms
+from mambo_sim.envs.scenarios import resolve_scenario
+from mambo_sim.plant.aero import plant_effects
+from mambo_sim.plant.build import build_plant
+from mambo_sim.plant.disturbances import disturbance_series
+from mambo_sim.plant.frames import mujoco_from_state, state_from_mujoco
+from mambo_sim.plant.sensors import build_sensors
+from mambo_sim.run.metrics import summarize
+from mambo_sim.run.references import reference_steps
+from mambo_sim.run.simulate import (
+    Result,
+    _Buffers,
+    _crash,
+    _disturbance_applier,
+    _initial_state,
+)
+
+TASKS = ("waypoint", "hover")
+DEFAULT_CONTROL_RATE_HZ = 200.0  # the paper's loop (the Mambo's flight software)
+DEFAULT_MAX_TILT_DEG = 30.0
+
+#: Observation layout: the seen ``State`` (paper frame), the reference position minus the
+#: seen position (NED, m), then the previous action (normalised).
+STATE_OBS = State._fields
+ERROR_OBS = ("ex", "ey", "ez")
+
+_NAN_TAIL = (math.nan,) * (len(Command._fields) - 7)
+
+
+def _check_rate(control_rate_hz: float, dt: float) -> int:
+    """Physics steps per env step; ValueError naming the argument if the rate does not divide."""
+    try:
+        rate = float(control_rate_hz)
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"control_rate_hz: expected a number in Hz, got {control_rate_hz!r}"
+        ) from None
+    ratio = 1.0 / (dt * rate) if rate > 0 and math.isfinite(rate) else math.nan
+    if not math.isfinite(ratio) or ratio < 1.0 - 1e-9 or abs(ratio - round(ratio)) > 1e-6:
+        raise ValueError(
+            f"control_rate_hz: expected a rate that divides the physics rate {1.0 / dt:g} Hz "
+            f"evenly, got {control_rate_hz!r}"
+        )
+    return round(ratio)
+
+
+class MamboEnv(gymnasium.Env):
+    """Fly a scenario's waypoints (``task="waypoint"``) or hold its start (``"hover"``).
+
+    ``scenario``: a path, a shipped scenario's name (``three_waypoint``) or a ``Scenario``;
+    ``overrides``: ``PATH=VALUE`` edits as ``mambo-sim run --set``.  ``action``: one of
+    ``ACTIONS`` (docs/envs.md).  ``control_rate_hz``: env steps per second (the physics
+    step of the scenario must divide it).  ``record_path``: write each episode to a .rrd
+    (``{episode}`` in the name is replaced by the episode number, else episodes after the
+    first get ``-<n>`` before the suffix); an existing file is refused unless
+    ``record_overwrite``.
+    """
+
+    metadata: dict[str, Any] = {"render_modes": []}  # noqa: RUF012 - gymnasium's convention
+
+    def __init__(
+        self,
+        scenario: Any = "three_waypoint",
+        *,
+        task: str = "waypoint",
+        action: str = "attitude",
+        control_rate_hz: float = DEFAULT_CONTROL_RATE_HZ,
+        max_tilt_deg: float = DEFAULT_MAX_TILT_DEG,
+        reward_weights: RewardWeights | dict | None = None,
+        overrides: tuple[str, ...] | list[str] = (),
+        record_path: str | Path | None = None,
+        record_overwrite: bool = False,
+        render_mode: str | None = None,
+    ) -> None:
+        if task not in TASKS:
+            raise ValueError(f"task: expected one of {', '.join(map(repr, TASKS))}, got {task!r}")
+        if action not in ACTIONS:
+            raise ValueError(
+                f"action: expected one of {', '.join(map(repr, ACTIONS))}, got {action!r}"
+            )
+        if render_mode is not None:
+            raise ValueError(f"render_mode: this env renders nothing (None), got {render_mode!r}")
+        if not (isinstance(max_tilt_deg, (int, float)) and 0.0 < max_tilt_deg < 90.0):
+            raise ValueError(f"max_tilt_deg: expected a number in (0, 90), got {max_tilt_deg!r}")
+        sc = resolve_scenario(scenario, overrides=overrides)
+        if task == "hover":  # the same plant and disturbances, the reference held at the start
+            sc = dataclasses.replace(sc, reference=dataclasses.replace(sc.reference, waypoints=()))
+        if getattr(sc, "camera", None) is not None:
+            sc = dataclasses.replace(sc, camera=None)  # images are the CLI's, not the env's
+        self.scenario = sc
+        self.task = task
+        self.action_name = action
+        self.render_mode = None
+        self.reward_weights = RewardWeights.of(reward_weights)
+        self.dt = sc.physics.timestep_s
+        self.physics_per_step = _check_rate(control_rate_hz, self.dt)
+        self.control_rate_hz = 1.0 / (self.dt * self.physics_per_step)
+        self.n = sc.n_steps  # physics steps of an episode
+        self.max_episode_steps = math.ceil(self.n / self.physics_per_step)
+
+        self.plant = build_plant(sc)
+        self.scaling = Scaling.of_mixer(self.plant.mixer, max_tilt_rad=math.radians(max_tilt_deg))
+        cfg = sc.controller
+        self._map = make_action_map(action, self.scaling, gains=cfg.gains_values(),
+                                    nominal=cfg.nominal.model(),
+                                    dt_s=self.dt * self.physics_per_step)  # fmt: skip
+        self.action_labels = self._map.labels
+        self.bound_rad = (math.radians(cfg.bounds.roll_deg), math.radians(cfg.bounds.pitch_deg))
+        t = np.arange(self.n + 1) * self.dt  # one more: the observation after the last step
+        self._t = t[: self.n]
+        self._refs = reference_steps(sc, t)
+        self._effects = plant_effects(self.plant, sc.plant)
+        self._random_dist = any(d.shape == "random" for d in sc.disturbances)
+        self._dist = disturbance_series(sc, self._t, plant_mass_kg=self.plant.mass_kg)
+        self._buf = _Buffers(self.n, measured=sc.sensors is not None,
+                             effects=self._effects is not None)  # fmt: skip
+
+        na = len(self.action_labels)
+        prev = tuple(f"prev_{k}" for k in self.action_labels)
+        self.observation_names = (*STATE_OBS, *ERROR_OBS, *prev)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(na,), dtype=np.float32)
+        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(len(self.observation_names),),
+                                            dtype=np.float64)  # fmt: skip
+        self.record_path = None if record_path is None else Path(record_path)
+        self.record_overwrite = bool(record_overwrite)
+        self.episode = -1  # number of the running episode (0 after the first reset)
+        self.episode_seed: int | None = None
+        self.last_summary = None  # Summary of the last finished episode
+        self._seeded = False
+        self._i = 0
+        self._done = True
+        self._recorded = True
+
+    # ------------------------------------------------------------------ episode
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        """Start an episode at the scenario's initial state.
+
+        The episode's random things (sensor noise, random disturbances) take the scenario's
+        seed replaced by ``seed``; without one, the first reset uses the scenario's own seed
+        and later ones draw a seed from the env's generator (``np_random``).
+        """
+        if not self._recorded:  # an episode cut short by reset: keep its recording
+            self._finish(interrupted=True)
+        if seed is None and not self._seeded:
+            seed = self.scenario.seed
+        super().reset(seed=seed)
+        self._seeded = True
+        ep_seed = int(seed) if seed is not None else int(self.np_random.integers(0, 2**31 - 1))
+        self.episode_seed = ep_seed
+        sc = dataclasses.replace(self.scenario, seed=ep_seed)
+        self._episode_scenario = sc
+        if self._random_dist:
+            self._dist = disturbance_series(sc, self._t, plant_mass_kg=self.plant.mass_kg)
+        self._sensors = build_sensors(sc, self.n + 1, self.dt)
+        self._measure = self._sensors.measure if self._sensors is not None else None
+        self._apply = (_disturbance_applier(self.plant, self._dist, self._buf.wrench)
+                       if self._dist.active else None)  # fmt: skip
+
+        p = self.plant
+        m, d = p.model, p.data
+        mujoco.mj_resetData(m, d)
+        state0 = _initial_state(sc)
+        qpos0, qvel0 = mujoco_from_state(state0)
+        d.qpos[:] = qpos0
+        d.qvel[:] = qvel0
+        d.ctrl[:] = p.hover_ctrl_N
+        if m.na:
+            d.act[:] = p.hover_ctrl_N  # rotors already spinning at hover
+        mujoco.mj_forward(m, d)
+        self._thrusts = [p.hover_ctrl_N] * 4
+        self._buf.rows = 0
+        self._i = 0
+        self._crash_reason: str | None = None
+        self._crash_time: float | None = None
+        self._wall = 0.0
+        self._read()
+        self._map.reset(self._seen)
+        self._prev = [0.0] * len(self.action_labels)
+        self._done = False
+        self._recorded = False
+        self.episode += 1
+        self.last_summary = None
+        info = {"episode_seed": ep_seed, "t_s": 0.0}
+        return self._obs(), info
+
+    def _read(self) -> None:
+        """The state at physics step ``_i``: crash rule, then the sensors' measurement."""
+        d = self.plant.data
+        qpos = d.qpos.tolist()
+        state = state_from_mujoco(qpos, d.qvel.tolist())
+        reason = _crash(state, d)
+        self._state, self._qpos = state, qpos
+        if reason is not None:
+            self._crash_reason = reason
+            self._crash_time = float(self._i - 1) * self.dt if self._i else 0.0
+            self._seen = state
+            return
+        self._seen = state if self._measure is None else self._measure(self._i, state)
+
+    def _obs(self) -> np.ndarray:
+        s = self._seen
+        r = self._refs[min(self._i, self.n)]
+        return np.array((*s, r.x - s.x, r.y - s.y, r.z - s.z, *self._prev), dtype=np.float64)
+
+    def current_reference(self) -> Reference:
+        """The reference (paper frame) of the physics step the next action starts at."""
+        return self._refs[min(self._i, self.n)]
+
+    @property
+    def seen_state(self) -> State:
+        """The state the observation holds (measured with sensors, else true; paper frame)."""
+        return self._seen
+
+    @property
+    def true_state(self) -> State:
+        """The true plant state at the current physics step (paper frame)."""
+        return self._state
+
+    @property
+    def time_s(self) -> float:
+        return self._i * self.dt
+
+    # -------------------------------------------------------------------- step
+    def step(self, action):
+        if self._done:
+            raise RuntimeError("step() after the episode ended: call reset() first")
+        a = np.asarray(action, dtype=np.float64).reshape(-1)
+        if a.shape != (len(self.action_labels),):
+            raise ValueError(
+                f"action: expected shape ({len(self.action_labels)},) "
+                f"({', '.join(self.action_labels)}), got {np.shape(action)}"
+            )
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"action: expected finite values in [-1, 1], got {a.tolist()}")
+        a = np.clip(a, -1.0, 1.0).tolist()
+        start = time.perf_counter()
+        p = self.plant
+        d = p.data
+        w = self.reward_weights
+        s0 = self._state
+        crashed = self._crash_reason is not None
+        tilt = 0.0
+        if not crashed:
+            thrusts = self._thrusts
+            if self._map.name == "rotor_thrusts":
+                thrusts[:] = self._map.thrusts(a)
+                F, tp, tt, ts = p.mixer.forward(thrusts)
+                head = (F, tp, tt, ts, math.nan, math.nan, math.nan)
+                mask = 0
+            else:
+                head = self._map.command(a, self._seen)
+                mask = p.mixer.mix(head[0], head[1], head[2], head[3], thrusts)
+            cmd = (*head, *self._tail())
+            d.ctrl[:] = thrusts
+            tilt = self._physics(cmd, thrusts, mask)
+            crashed = self._crash_reason is not None
+        self._wall += time.perf_counter() - start
+
+        s = self._state
+        r = self._refs[min(self._i, self.n)]
+        d_end = math.dist((s.x, s.y, s.z), (r.x, r.y, r.z))
+        d_start = math.dist((s0.x, s0.y, s0.z), (r.x, r.y, r.z))
+        change = sum((x - y) ** 2 for x, y in zip(a, self._prev, strict=True))
+        terms = reward_terms(w, d_start=d_start, d_end=d_end,
+                             dt_env=self.physics_per_step * self.dt, tilt_excess_rad_s=tilt,
+                             action_change_sq=change, crashed=crashed)  # fmt: skip
+        self._prev = a
+        terminated = crashed
+        truncated = not crashed and self._i >= self.n
+        info: dict[str, Any] = {
+            "reward_terms": terms,
+            "t_s": self._i * self.dt,
+            "distance_m": d_end,
+            "tilt_over_bound_rad_s": tilt,
+        }
+        if terminated or truncated:
+            self._done = True
+            info["crash_reason"] = self._crash_reason
+            info["summary"] = self._finish(interrupted=False).to_json()
+        reward = float(sum(terms[k] for k in TERMS))
+        return self._obs(), reward, terminated, truncated, info
+
+    def _tail(self) -> tuple:
+        """The Command fields after (F, tau, references): the attitude loops' eps and D-hat
+        when the env flies them, NaN for what no controller computed (position loop)."""
+        if self._map.name != "attitude":
+            return _NAN_TAIL
+        lp, lt, ls = self._map.loops
+        nan = math.nan
+        # u_xi1 u_xi2 u_b1 u_b2 k_b1 k_b2 | eps phi theta psi x y z | d_hat phi theta psi x y z
+        return (nan, nan, nan, nan, nan, nan, lp.eps, lt.eps, ls.eps, nan, nan, nan,
+                lp.d_hat, lt.d_hat, ls.d_hat, nan, nan, nan)  # fmt: skip
+
+    def _physics(self, cmd: tuple, thrusts: list, mask: int) -> float:
+        """Up to ``physics_per_step`` physics steps with ``cmd`` held, as simulate's loop;
+        stops at a crash.  Returns sum max(|phi| - phi_max, |theta| - theta_max, 0) dt."""
+        p = self.plant
+        m, d = p.model, p.data
+        buf = self._buf
+        pack, view, width = buf.ROW.pack_into, buf.view, buf.ROW.size
+        b_meas, b_eff = buf.measured, buf.effects
+        apply, effects = self._apply, self._effects
+        xfrc, bid = d.xfrc_applied, p.body
+        act_force = d.actuator_force
+        pmax, tmax = self.bound_rad
+        step = mujoco.mj_step
+        excess = 0.0
+        stop = min(self._i + self.physics_per_step, self.n)
+        while True:
+            i = self._i
+            state, qpos = self._state, self._qpos
+            row = apply(i, d, state, xfrc, bid) if apply is not None else None
+            if effects is not None:
+                e = effects(qpos, d.qvel.tolist(), thrusts, d)
+                b_eff[i] = e
+                xfrc[bid] = e if row is None else tuple(x + y for x, y in zip(row, e, strict=True))
+            step(m, d)
+            pack(view, i * width, *state, *cmd, *thrusts, *act_force.tolist(), *qpos, mask)
+            if b_meas is not None:
+                b_meas[i] = self._seen
+            ex = abs(state.phi) - pmax
+            ey = abs(state.theta) - tmax
+            e = ex if ex > ey else ey
+            if e > 0.0:
+                excess += e
+            self._i = i + 1
+            buf.rows = i + 1
+            self._read()
+            if self._crash_reason is not None or self._i >= stop:
+                return excess * self.dt
+
+    # ----------------------------------------------------------------- results
+    def result(self, *, interrupted: bool = False) -> Result:
+        """The episode so far as a run's ``Result`` (Trace and Summary)."""
+        k = self._buf.rows
+        sc = self._episode_scenario
+        trace = self._buf.trace(k, self._t, self.plant, self._dist, self._refs, self._sensors)
+        name = f"policy ({self.action_name})"
+        summary = summarize(scenario=sc, controller=name, trace=trace, wall_time_s=self._wall,
+                            crash_reason=self._crash_reason, crash_time_s=self._crash_time,
+                            interrupted=interrupted)  # fmt: skip
+        return Result(scenario=sc, controller=name, trace=trace, summary=summary)
+
+    def _finish(self, *, interrupted: bool):
+        res = self.result(interrupted=interrupted)
+        self.last_summary = res.summary
+        self._recorded = True
+        if self.record_path is not None:
+            from mambo_sim.recording.writer import write_recording  # rerun only when recording
+
+            write_recording(self.episode_path(self.episode), [res],
+                            overwrite=self.record_overwrite)  # fmt: skip
+        return res.summary
+
+    def episode_path(self, episode: int) -> Path:
+        """Where episode ``episode`` is recorded (``record_path`` must be set)."""
+        if self.record_path is None:
+            raise ValueError("record_path: not set")
+        name = self.record_path.name
+        if "{episode}" in name:
+            return self.record_path.with_name(name.replace("{episode}", str(episode)))
+        if episode == 0:
+            return self.record_path
+        path = self.record_path
+        return path.with_name(f"{path.stem}-{episode}{path.suffix}")
+
+    def close(self) -> None:
+        """Writes the recording of an episode still running (as interrupted)."""
+        if not self._recorded and self.record_path is not None:
+            self._finish(interrupted=True)
+        self._recorded = True
+        super().close()

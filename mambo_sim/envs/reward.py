@@ -1,0 +1,71 @@
+"""The env's reward: progress to the reference minus named penalties (docs/envs.md).
+
+Each term is reported on its own in ``info["reward_terms"]``; the reward is their sum.  With
+d the true distance (m) to the reference position of the step's end and the sums over the
+step's physics steps (dt each):
+
+    progress      =  w_progress    (d_start - d_end)                   [1/m]
+    distance      = -w_distance    d_end dt_env                        [1/(m s)]
+    tilt          = -w_tilt        sum max(|phi| - phi_max, |theta| - theta_max, 0) dt
+                                                                       [1/(rad s)]
+    action_rate   = -w_action_rate sum_k (a_k - a_prev,k)^2             [-]
+    crash         = -w_crash       (1 on the step that crashes)        [-]
+
+``tilt`` is the SLAM camera's constraint (the scenario's ``controller.bounds``, the true
+attitude): it is zero exactly when the bound holds at every physics step.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+TERMS = ("progress", "distance", "tilt", "action_rate", "crash")
+
+
+@dataclass(frozen=True)
+class RewardWeights:
+    """Weights of the reward terms; a term with weight 0 is still reported (it is 0)."""
+
+    progress: float = 10.0
+    distance: float = 1.0
+    tilt: float = 100.0
+    action_rate: float = 0.01
+    crash: float = 100.0
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if not (isinstance(v, (int, float)) and v >= 0.0 and v == v and v != float("inf")):
+                raise ValueError(
+                    f"reward_weights.{f.name}: expected a finite number >= 0, got {v!r}"
+                )
+
+    @classmethod
+    def of(cls, value: RewardWeights | dict | None) -> RewardWeights:
+        """From a ``RewardWeights``, a dict of some of its fields, or None (the defaults)."""
+        if value is None:
+            return cls()
+        if isinstance(value, cls):
+            return value
+        if isinstance(value, dict):
+            unknown = sorted(set(value) - set(TERMS))
+            if unknown:
+                raise ValueError(
+                    f"reward_weights: unknown term {unknown[0]!r}; expected some of "
+                    + ", ".join(TERMS)
+                )
+            return cls(**value)
+        raise ValueError(f"reward_weights: expected a dict or RewardWeights, got {value!r}")
+
+
+def reward_terms(w: RewardWeights, *, d_start: float, d_end: float, dt_env: float,
+                 tilt_excess_rad_s: float, action_change_sq: float, crashed: bool
+                 ) -> dict[str, float]:  # fmt: skip
+    """The named terms of one env step (their sum is the reward)."""
+    return {
+        "progress": w.progress * (d_start - d_end),
+        "distance": -w.distance * d_end * dt_env,
+        "tilt": -w.tilt * tilt_excess_rad_s,
+        "action_rate": -w.action_rate * action_change_sq,
+        "crash": -w.crash if crashed else 0.0,
+    }

@@ -1,0 +1,219 @@
+"""The Gymnasium environments: API conformance, spaces against closed forms, determinism,
+crashes, truncation, reward terms, and the paper's attitude loop flown through the env."""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import gymnasium
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import mambo_sim.envs as envs
+from controllers import make_controller
+from controllers.base import Bounds
+from mambo_sim.errors import ScenarioError
+
+# models/mambo.xml: rotor thrust range (ctrlrange), arm length, h_M / h_F
+F_LO, F_HI = 0.00653277834648, 0.32664404342808
+ARM_M = 0.0624
+HM_OVER_HF = 1.1393e-10 / 4.72e-8
+
+
+def make(action: str = "attitude", *, task: str = "waypoint", **kw) -> envs.MamboEnv:
+    env = gymnasium.make(envs.ENV_IDS[task], action=action, **kw)
+    return env.unwrapped
+
+
+def hover_thrust_action(env: envs.MamboEnv) -> float:
+    return env.scaling.thrust_action(env.plant.mass_kg * env.plant.gravity_mps2)
+
+
+@pytest.mark.parametrize("action", envs.ACTIONS)
+def test_check_env_passes(action: str) -> None:
+    env = make(action, scenario="three_waypoint")
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*infinity.*")  # unbounded observations
+        check_env(env)
+    assert env.action_space.shape == (4,) and env.observation_space.shape == (22,)
+
+
+def test_both_ids_are_registered_and_take_a_path(tmp_path) -> None:
+    src = envs.SHIPPED_DIR / "three_waypoint.yaml"
+    path = tmp_path / "mine.yaml"
+    path.write_text(src.read_text())
+    env = make("thrust_torques", task="hover", scenario=str(path))
+    assert env.scenario.reference.waypoints == ()  # hover: the start is the reference
+    assert env.scenario.physics == make(scenario="three_waypoint").scenario.physics
+
+
+def test_action_scaling_closed_forms() -> None:
+    s = make(scenario="three_waypoint").scaling
+    assert s.thrust_min_N == pytest.approx((F_LO,) * 4, rel=1e-12)
+    assert s.thrust_max_N == pytest.approx((F_HI,) * 4, rel=1e-12)
+    assert (s.F_min_N, s.F_max_N) == pytest.approx((4 * F_LO, 4 * F_HI), rel=1e-12)
+    # roll, pitch: one rotor at +arm at its maximum, the opposite one at its minimum
+    assert s.tau_max_Nm[0] == pytest.approx(ARM_M * (F_HI - F_LO), rel=1e-9)
+    assert s.tau_max_Nm[1] == pytest.approx(ARM_M * (F_HI - F_LO), rel=1e-9)
+    # yaw: two rotors at max and two at min, each reaction torque h_M/h_F f
+    assert s.tau_max_Nm[2] == pytest.approx(2 * HM_OVER_HF * (F_HI - F_LO), rel=1e-9)
+    assert s.thrust(s.thrust_action(0.5)) == pytest.approx(0.5, rel=1e-15)
+
+
+def test_thrust_torques_action_reaches_the_actuators_as_eqs_1_to_4() -> None:
+    env = make("thrust_torques", scenario="three_waypoint")
+    env.reset(seed=0)
+    F = 0.7
+    a = np.array([env.scaling.thrust_action(F), 0.1, -0.05, 0.2])
+    env.step(a)
+    tr = env.result().trace
+    tx, ty, tz = env.scaling.tau_max_Nm
+    want = (F, 0.1 * tx, -0.05 * ty, 0.2 * tz)
+    # the thrusts sent, run forward through eqs (1)-(4) written out (FRD: rotor 1 front,
+    # 2 right, 3 back, 4 left; the model's reaction torques + - + - about z up, so - + - +
+    # about z_B down)
+    f1, f2, f3, f4 = tr.thrust_cmd_N[0]
+    got = (f1 + f2 + f3 + f4, ARM_M * (f4 - f2), ARM_M * (f1 - f3),
+           HM_OVER_HF * (f2 - f1 + f4 - f3))  # fmt: skip
+    assert got == pytest.approx(want, rel=1e-6, abs=1e-12)
+
+
+def test_rotor_thrusts_action_ends_are_the_rotor_limits() -> None:
+    env = make("rotor_thrusts", scenario="three_waypoint")
+    env.reset(seed=0)
+    env.step(np.array([-1.0, 1.0, -1.0, 1.0]))
+    assert env.result().trace.thrust_cmd_N[0] == pytest.approx([F_LO, F_HI, F_LO, F_HI], rel=1e-12)
+
+
+def test_observation_is_the_state_the_waypoint_error_and_the_previous_action() -> None:
+    env = make("thrust_torques", scenario="three_waypoint")  # paper frame, no sensors
+    obs, _ = env.reset(seed=0)
+    names = env.observation_names
+    o = dict(zip(names, obs, strict=True))
+    assert (o["x"], o["y"], o["z"]) == (0.0, 0.0, -0.8)  # the file's initial position, NED
+    assert (o["ex"], o["ey"], o["ez"]) == (0.0, 0.0, 0.0)  # before t = 1 s: the start
+    a = np.array([hover_thrust_action(env), 0.0, 0.0, 0.0])
+    for _ in range(200):  # 1 s at 200 Hz: the first waypoint [-0.1, -0.1, -0.8] is given
+        obs, *_ = env.step(a)
+    o = dict(zip(names, obs, strict=True))
+    s = env.true_state
+    assert o["ex"] == pytest.approx(-0.1 - s.x) and o["ey"] == pytest.approx(-0.1 - s.y)
+    assert [o[f"prev_{k}"] for k in env.action_labels] == a.tolist()
+    assert env.time_s == pytest.approx(1.0)
+
+
+def _rollout(env: envs.MamboEnv, seed: int, actions: np.ndarray) -> np.ndarray:
+    obs, _ = env.reset(seed=seed)
+    out = [obs]
+    for a in actions:
+        obs, r, term, trunc, _ = env.step(a)
+        out.append(np.append(obs, r))
+        if term or trunc:
+            break
+    return np.concatenate(out)
+
+
+def test_reset_with_a_seed_repeats_the_episode() -> None:
+    # sensor noise, a held 30 Hz pose and motor lag: the seed decides the noise
+    env = make("attitude", scenario="realistic_three_waypoint", task="hover")
+    rng = np.random.default_rng(5)
+    actions = rng.uniform(-0.05, 0.05, size=(60, 4))
+    actions[:, 3] = hover_thrust_action(env)
+    first = _rollout(env, 7, actions)
+    again = _rollout(env, 7, actions)
+    other = _rollout(env, 8, actions)
+    assert np.array_equal(first, again)
+    assert not np.array_equal(first, other)
+
+
+def test_a_fall_terminates_with_the_crash_rule_at_the_free_fall_time() -> None:
+    env = make("rotor_thrusts", scenario="three_waypoint")
+    env.reset(seed=0)
+    steps = 0
+    while True:
+        _, _, term, trunc, info = env.step(-np.ones(4))  # every rotor at its minimum
+        steps += 1
+        if term or trunc:
+            break
+    assert term and not trunc
+    assert info["crash_reason"].startswith("hit the floor")
+    assert info["reward_terms"]["crash"] == -env.reward_weights.crash
+    assert info["summary"]["crashed"] is True
+    # free fall from 0.8 m at g - 4 f_lo / m down to the altitude the crash rule reports
+    h = float(info["crash_reason"].split("altitude ")[1].split(" m")[0])
+    a = env.plant.gravity_mps2 - 4 * F_LO / env.plant.mass_kg
+    t_fall = math.sqrt(2 * (0.8 - h) / a)
+    assert abs(info["summary"]["crash_time_s"] - t_fall) < 0.003
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(-np.ones(4))
+
+
+def test_truncation_at_the_scenario_duration() -> None:
+    env = make("thrust_torques", task="hover", scenario="three_waypoint", control_rate_hz=100,
+               overrides=["duration_s=0.5", "reference.waypoints=[]"])  # fmt: skip
+    env.reset(seed=0)
+    a = np.array([hover_thrust_action(env), 0.0, 0.0, 0.0])
+    for k in range(1, 51):
+        _, _, term, trunc, info = env.step(a)
+        assert not term and trunc == (k == 50)
+    assert info["summary"]["steps"] == 500 and info["t_s"] == pytest.approx(0.5)
+
+
+def test_reward_is_the_sum_of_its_terms_and_tilt_measures_the_bound() -> None:
+    env = make("attitude", scenario="three_waypoint")
+    env.reset(seed=0)
+    a = np.array([20.0 / 30.0, 0.0, 0.0, hover_thrust_action(env)])  # phi_r = 20 deg > 12
+    tilt = 0.0
+    for _ in range(40):
+        _, r, _, _, info = env.step(a)
+        terms = info["reward_terms"]
+        assert set(terms) == set(envs.TERMS)
+        assert r == pytest.approx(sum(terms.values()), rel=1e-12, abs=1e-15)
+        tilt += terms["tilt"]
+    phi = env.result().trace.state.phi
+    excess = np.maximum(np.abs(phi) - math.radians(12.0), 0.0).sum() * env.dt  # theta stays 0
+    assert excess > 0.0
+    assert tilt == pytest.approx(-env.reward_weights.tilt * excess, rel=1e-9)
+
+
+def test_bounded_ude_position_loop_flies_the_attitude_action_to_the_first_waypoint() -> None:
+    env = make("attitude", scenario="three_waypoint")  # 200 Hz, the paper's inner loop
+    cfg = env.scenario.controller
+    bound = math.radians(cfg.bounds.roll_deg)
+    policy = make_controller("bounded_ude", gains=cfg.gains_values(), bounds=Bounds(bound, bound),
+                             nominal=cfg.nominal.model(), dt_s=1.0 / env.control_rate_hz,
+                             attitude_ref_rate=False)  # fmt: skip
+    env.reset(seed=0)
+    policy.reset(0.0, env.seen_state, env.current_reference())
+    tilt = env.scaling.max_tilt_rad
+    penalty = 0.0
+    for _ in range(int(4.0 * env.control_rate_hz)):  # 4 s: the first waypoint at 1 s
+        c = policy.update(env.time_s, env.seen_state, env.current_reference())
+        a = np.array([c.phi_r / tilt, c.theta_r / tilt, c.psi_r / math.pi,
+                      env.scaling.thrust_action(c.F)])  # fmt: skip
+        _, _, term, _, info = env.step(a)
+        assert not term
+        penalty += info["reward_terms"]["tilt"]
+    s = env.result().summary
+    assert s.waypoint_reach_times_s[0] is not None and s.waypoint_reach_times_s[0] < 3.0
+    assert s.waypoint_errors_m[0] < 0.01
+    assert s.max_abs_roll_deg < 12.0 and s.max_abs_pitch_deg < 12.0 and penalty == 0.0
+
+
+def test_bad_arguments_name_the_argument() -> None:
+    with pytest.raises(ValueError, match="action: expected one of"):
+        make("torques", scenario="three_waypoint")
+    with pytest.raises(ValueError, match=r"control_rate_hz: .*1000 Hz"):
+        make(scenario="three_waypoint", control_rate_hz=300)
+    with pytest.raises(ScenarioError, match="did you mean 'three_waypoint'"):
+        make(scenario="three_waypont")
+    with pytest.raises(ValueError, match="reward_weights: unknown term 'tilted'"):
+        make(scenario="three_waypoint", reward_weights={"tilted": 1.0})
+    env = make(scenario="three_waypoint")
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"action: expected shape \(4,\)"):
+        env.step(np.zeros(3))
+    with pytest.raises(ValueError, match="finite"):
+        env.step(np.array([0.0, np.nan, 0.0, 0.0]))
