@@ -20,6 +20,7 @@ from mambo_sim.progress import Progress
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERNAL = 0, 1, 2, 3
 EXIT_SIGINT, EXIT_SIGTERM = 130, 143
+SCENARIO_HELP = "scenario YAML file, or the name of a shipped one (mambo-sim scenarios)"
 
 
 class _Parser(argparse.ArgumentParser):
@@ -332,6 +333,26 @@ def format_comparison(results) -> str:
     return "\n".join(rows)
 
 
+def cmd_scenarios(args) -> int:
+    from mambo_sim.resources import scenarios_dir, shipped_scenarios
+    from mambo_sim.scenario.spec import load_scenario
+
+    shipped = shipped_scenarios()
+    print(f"{len(shipped)} shipped scenarios in {scenarios_dir()} "
+          "(run one by name: mambo-sim run NAME):")  # fmt: skip
+    w = max((len(n) for n in shipped), default=4)
+    for name, path in shipped.items():
+        sc = load_scenario(path)
+        desc = " ".join(sc.description.split()) or "(no description)"
+        if args.full:
+            body = textwrap.fill(desc, 96, initial_indent=" " * (w + 13),
+                                 subsequent_indent=" " * (w + 13)).lstrip()  # fmt: skip
+        else:
+            body = desc if len(desc) <= 72 else desc[:69].rstrip() + "..."
+        print(f"  {name:<{w}}  {sc.duration_s:5g} s  {body}")
+    return EXIT_OK
+
+
 def cmd_schema(args) -> int:
     from mambo_sim.scenario.spec import scenario_field_table, scenario_schema
 
@@ -413,7 +434,7 @@ def build_parser() -> argparse.ArgumentParser:
                "  mambo-sim run scenarios/three_waypoint.yaml --controller ude "
                "--set controller.bounds.roll_deg=8 -o ude.rrd",
     )  # fmt: skip
-    r.add_argument("scenario", help="scenario YAML file")
+    r.add_argument("scenario", help=SCENARIO_HELP)
     r.add_argument("--controller", help="bounded_ude, ude or saturated_ude (default: the file's)")
     add_set(r)
     add_record(r)
@@ -427,7 +448,8 @@ def build_parser() -> argparse.ArgumentParser:
                     "each expectation.",
         epilog="example:\n  mambo-sim check scenarios/*.yaml --junit check.xml",
     )  # fmt: skip
-    c.add_argument("scenarios", nargs="+", help="scenario YAML files")
+    c.add_argument("scenarios", nargs="+",
+                   help="scenario YAML files or shipped scenario names")
     c.add_argument("--junit", metavar="FILE", help="also write JUnit XML")
     add_set(c)
     add_quiet(c)
@@ -441,13 +463,24 @@ def build_parser() -> argparse.ArgumentParser:
         epilog="example:\n  mambo-sim compare scenarios/three_waypoint.yaml "
                "--controllers bounded_ude,ude,saturated_ude",
     )  # fmt: skip
-    k.add_argument("scenario", help="scenario YAML file")
+    k.add_argument("scenario", help=SCENARIO_HELP)
     k.add_argument("--controllers", default="bounded_ude,ude,saturated_ude",
                    help="comma-separated controller names (default: all three)")
     add_set(k)
     add_record(k)
     add_quiet(k)
     k.set_defaults(func=cmd_compare)
+
+    sc = sub.add_parser(
+        "scenarios", help="list the shipped scenarios with their descriptions",
+        formatter_class=fmt,
+        description="List the scenarios installed with mambo-sim: the name that run, compare, "
+                    "check and sweep accept in place of a file, the flight's duration and its "
+                    "description.",
+        epilog="examples:\n  mambo-sim scenarios\n  mambo-sim run three_waypoint",
+    )  # fmt: skip
+    sc.add_argument("--full", action="store_true", help="whole descriptions, not one line")
+    sc.set_defaults(func=cmd_scenarios)
 
     s = sub.add_parser(
         "schema", help="print the JSON Schema of scenario files", formatter_class=fmt,
@@ -493,7 +526,7 @@ def build_parser() -> argparse.ArgumentParser:
         epilog="example:\n  mambo-sim sweep scenarios/three_waypoint.yaml "
                "--random plant.payload_kg='uniform(0,0.02)' --n 100 -o sweeps/payload",
     )  # fmt: skip
-    sw.add_argument("scenario", help="scenario YAML file")
+    sw.add_argument("scenario", help=SCENARIO_HELP)
     sw.add_argument("--grid", action="append", default=[], metavar="PATH=v1,v2,...",
                     help="a scenario field and the values it takes, comma-separated "
                          "(repeatable: every combination is flown), e.g. "

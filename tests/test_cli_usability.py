@@ -150,3 +150,37 @@ def test_help_runs_in_a_subprocess(tmp_path):
                        capture_output=True, text=True, cwd=tmp_path)  # fmt: skip
     assert r.returncode == 0 and "--grid PATH=v1,v2,..." in r.stdout
     assert "every combination is flown" in r.stdout.replace("\n", " ").replace("  ", " ")
+
+
+def test_scenarios_lists_every_shipped_file_with_its_description(tmp_path):
+    import yaml
+
+    root = Path(__file__).resolve().parents[1] / "scenarios"
+    r = mambo("scenarios", "--full", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    text = " ".join(r.stdout.split())
+    for f in sorted(root.glob("*.yaml")):
+        data = yaml.safe_load(f.read_text())
+        assert f" {f.stem} {data['duration_s']:g} s " in text, f.stem
+        assert " ".join(str(data["description"]).split()) in text, f.stem
+
+
+@pytest.mark.parametrize(("arg", "hint"), [
+    ("three_waypont", "did you mean 'three_waypoint'?"),
+    ("wind_gust.yaml", "did you mean 'wind_gusts'?"),
+    ("scenarios/three_waypont.yaml", "did you mean 'scenarios/three_waypoint.yaml'?"),
+])  # fmt: skip
+def test_a_missing_scenario_gets_did_you_mean(arg, hint):
+    r = mambo("run", arg, "--no-record", cwd=Path(__file__).resolve().parents[1])
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"mambo-sim: error: {arg}: ")
+    assert hint in lines[0]
+
+
+def test_a_shipped_scenario_runs_by_name_from_any_folder(tmp_path):
+    r = mambo("run", "three_waypoint", "--set", "duration_s=0.3", "--set",
+              "reference.waypoints=[{t_s: 0.1, position_m: [0, 0, -0.8]}]", "--no-record",
+              cwd=tmp_path)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.startswith("three_waypoint with bounded_ude: 0.300 s simulated")

@@ -12,8 +12,9 @@ from pathlib import Path
 import mujoco
 
 from mambo_sim.errors import ModelError
+from mambo_sim.resources import models_dir
 
-MODELS_DIR = Path(__file__).resolve().parents[2] / "models"
+MODELS_DIR = models_dir()  # package data when installed from a wheel, else the checkout's
 MAMBO_XML = MODELS_DIR / "mambo.xml"
 SCENE_XML = MODELS_DIR / "scene.xml"
 BODY_NAME = "mambo"

@@ -21,6 +21,7 @@ from controllers.base import NominalModel
 from controllers.gains import Gains
 from mambo_sim.errors import ScenarioError
 from mambo_sim.plant.sensors import check_scenario as check_sensors
+from mambo_sim.resources import find_scenario
 from mambo_sim.run.metrics import EXPECTABLE_METRICS, RELATIONS
 from mambo_sim.scenario.config import (
     ConfigError,
@@ -575,8 +576,8 @@ def parse_scenario(
 
 
 def load_scenario(path: Path | str, *, overrides: Sequence[str] = ()) -> Scenario:
-    """Read, parse and validate one scenario file."""
-    path = Path(path)
+    """Read, parse and validate one scenario file (a path, or a shipped scenario's name)."""
+    path = find_scenario(path)
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
