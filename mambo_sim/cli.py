@@ -121,6 +121,21 @@ def format_summary(result) -> str:
         f"  final position error {s.final_position_error_m:.3f} m; rotor saturation "
         f"{s.rotor_saturation_s:.3f} s; min k_b {s.min_k_b:.3g}"
     )
+    if s.tracking_frames is not None:
+
+        def num(v, fmt: str) -> str:
+            return "-" if v is None else format(v, fmt)
+
+        lines.append(
+            f"  vision: {s.tracking_lost_frames} of {s.tracking_frames} frames lost "
+            f"({s.tracking_lost_s:.3f} s, longest gap {s.max_tracking_gap_s:.3f} s); inliers "
+            f"min {num(s.min_tracking_inliers, 'd')}, median "
+            f"{num(s.median_tracking_inliers, '.0f')}; {s.wrong_model_frames} wrong models; "
+            f"VO error max {num(s.max_vo_error_m, '.3f')} m, final "
+            f"{num(s.final_vo_error_m, '.3f')} m"
+        )
+        if s.left_textured_area_s is not None:
+            lines.append(f"  LEFT THE TEXTURED FLOOR at t = {s.left_textured_area_s:.3f} s")
     if s.crashed:
         lines.append(f"  CRASH at t = {s.crash_time_s:.3f} s: {s.crash_reason}")
     else:

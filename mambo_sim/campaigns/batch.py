@@ -86,6 +86,8 @@ def batch_ineligibility(scenario, controller: str | None = None) -> str | None:
         return f"controller {name!r} has no vectorised port"
     if getattr(scenario, "camera", None) is not None:
         return "camera images"
+    if getattr(scenario, "vision", None) is not None:
+        return "vision (rendering and tracking in the loop)"
     if scenario.sensors is not None:
         return "sensors"
     for d in scenario.disturbances:

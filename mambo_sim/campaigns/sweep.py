@@ -69,7 +69,7 @@ RECORDING_GLOB = "run-*.rrd"
 _NOT_IN_CSV = frozenset({"scenario", "controller", "wall_time_s", "real_time_factor",
                          "expectations", "interrupted"})  # fmt: skip
 #: Metrics whose smallest value is the worst case; for every other metric it is the largest.
-LOWER_IS_WORSE = frozenset({"min_k_b"})
+LOWER_IS_WORSE = frozenset({"min_k_b", "min_tracking_inliers"})
 
 T = TypeVar("T")
 R = TypeVar("R")

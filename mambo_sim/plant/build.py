@@ -89,7 +89,8 @@ def build_plant(scenario, *, textures: bool | None = None) -> Plant:
     """Compile the plant of a scenario (physics options and plant changes applied).
 
     ``textures`` (the sky gradient and the floor checker, 5 MB) are for rendering; by
-    default (None) they are compiled only when the scenario has a ``camera:``.  They are 20
+    default (None) they are compiled only when the scenario has a ``camera:`` or a
+    ``vision:`` (which also lays its floor, mambo_sim.vision.texture).  They are 20
     of the 21 ms a compile takes here, and a sweep compiles one plant a variant.  Textures
     are visual only: the physics is the same to the bit (tests/test_camera.py).
     """
@@ -124,7 +125,13 @@ def build_plant(scenario, *, textures: bool | None = None) -> Plant:
     arm = p.arm_length_m
     if arm is not None:
         _set_arm_length(spec, arm)
-    if not (textures if textures is not None else getattr(scenario, "camera", None) is not None):
+    vision = getattr(scenario, "vision", None)
+    if vision is not None:
+        from mambo_sim.vision.texture import edit_spec  # OpenCV only when vision is on
+
+        edit_spec(spec, vision)
+    wants = getattr(scenario, "camera", None) is not None or vision is not None
+    if not (textures if textures is not None else wants):
         _drop_textures(spec)
     model = compile_spec(spec)
     data = mujoco.MjData(model)

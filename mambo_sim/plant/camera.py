@@ -128,6 +128,11 @@ class OffscreenCamera:
 
     def render(self, qpos) -> np.ndarray:
         """The image at one configuration (a new array)."""
+        return np.flipud(self.render_raw(qpos)).copy()  # OpenGL rows run bottom-up
+
+    def render_raw(self, qpos) -> np.ndarray:
+        """The image at one configuration in OpenGL row order (bottom row first), in a buffer
+        that the next call overwrites: for callers that flip and convert it themselves."""
         m, d = self.model, self._data
         d.qpos[:] = qpos
         mujoco.mj_kinematics(m, d)
@@ -140,7 +145,7 @@ class OffscreenCamera:
         flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
         mujoco.mjr_render(self._rect, self._scene, self._ctx)
         mujoco.mjr_readPixels(self._buf, None, self._rect, self._ctx)
-        return np.flipud(self._buf).copy()  # OpenGL rows run bottom-up
+        return self._buf
 
     def close(self) -> None:
         if self._ctx is not None:

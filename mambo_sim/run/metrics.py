@@ -23,6 +23,12 @@ EXPECTABLE_METRICS = frozenset({
     "rotor_saturation_s",
     "min_k_b",
     "crashed",
+    "tracking_lost_frames",
+    "tracking_lost_s",
+    "min_tracking_inliers",
+    "max_tracking_gap_s",
+    "wrong_model_frames",
+    "max_vo_error_m",
 })
 
 #: Relations of a condition, in the order they are evaluated and printed.
@@ -73,6 +79,17 @@ class Summary:
     crash_reason: str | None
     crash_time_s: float | None
     interrupted: bool
+    # Vision (scenario ``vision:``; None without it).  docs/vision.md defines each.
+    tracking_frames: int | None = None  # camera frames processed
+    tracking_lost_frames: int | None = None  # frames with no accepted model (re-inits count)
+    tracking_lost_s: float | None = None  # lost frames times the frame period
+    min_tracking_inliers: int | None = None  # fewest inliers of a frame (0 if one was lost)
+    median_tracking_inliers: float | None = None
+    max_tracking_gap_s: float | None = None  # longest run of lost frames times the period
+    wrong_model_frames: int | None = None  # accepted models > wrong_model_px from the truth
+    max_vo_error_m: float | None = None  # worst horizontal visual-odometry error
+    final_vo_error_m: float | None = None  # at the last frame (the drift)
+    left_textured_area_s: float | None = None  # first frame whose view leaves the floor
     expectations: tuple[ExpectationResult, ...] = ()
 
     def to_json(self) -> dict[str, Any]:
@@ -111,8 +128,11 @@ def summarize(
     crash_reason: str | None,
     crash_time_s: float | None,
     interrupted: bool,
+    vision=None,
 ) -> Summary:
-    """The summary of a finished (or stopped) run, with its expectations evaluated."""
+    """The summary of a finished (or stopped) run, with its expectations evaluated.
+
+    ``vision``: the run's ``mambo_sim.vision.session.VisionFrames`` (None: no vision)."""
     t = trace.t
     n = len(t)
     dt = scenario.physics.timestep_s
@@ -177,9 +197,39 @@ def summarize(
         crash_reason=crash_reason,
         crash_time_s=crash_time_s,
         interrupted=interrupted,
+        **tracking_metrics(vision),
     )
     checks = evaluate(summary, scenario.expect.get(controller, {}), controller)
     return Summary(**{**summary.__dict__, "expectations": checks})
+
+
+def tracking_metrics(frames) -> dict[str, Any]:
+    """The vision fields of a Summary from a run's frames (empty without vision)."""
+    if frames is None:
+        return {}
+    k = len(frames.t)
+    lost = np.asarray(frames.lost, dtype=bool)
+    period = float(frames.frame_period_s)
+    longest = run = 0
+    for v in lost.tolist():
+        run = run + 1 if v else 0
+        longest = max(longest, run)
+    outside = np.flatnonzero(frames.outside)
+    # the first keyframe has nothing to match yet: it is not a tracking result
+    judged = frames.inliers[~(np.asarray(frames.reinit, dtype=bool) & ~lost)]
+    err = frames.vo_error_m
+    return {
+        "tracking_frames": k,
+        "tracking_lost_frames": int(np.count_nonzero(lost)),
+        "tracking_lost_s": float(np.count_nonzero(lost) * period),
+        "min_tracking_inliers": int(np.min(judged)) if len(judged) else None,
+        "median_tracking_inliers": float(np.median(judged)) if len(judged) else None,
+        "max_tracking_gap_s": float(longest * period),
+        "wrong_model_frames": int(np.count_nonzero(frames.wrong)),
+        "max_vo_error_m": float(np.max(err)) if k else None,
+        "final_vo_error_m": float(err[-1]) if k else None,
+        "left_textured_area_s": float(frames.t[outside[0]]) if len(outside) else None,
+    }
 
 
 def evaluate(summary: Summary, conditions: dict, controller: str) -> tuple[ExpectationResult, ...]:

@@ -5,7 +5,8 @@ metrics and recordings read the finished (or interrupted) Trace.  The loop touch
 floats and preallocated arrays only; what is switched off costs nothing, because the loop
 is chosen before it starts: with no plant effects (mambo_sim.plant.aero) and no sensors
 (mambo_sim.plant.sensors) the plain ``_loop`` runs, exactly as without those modules; otherwise
-``_loop_full``.  The camera (mambo_sim.plant.camera) renders after the loop from the Trace.
+``_loop_full``.  The camera (mambo_sim.plant.camera) renders after the loop from the Trace;
+vision (mambo_sim.vision), which can change the flight, renders inside ``_loop_full``.
 """
 
 from __future__ import annotations
@@ -87,6 +88,7 @@ class Result:
     trace: Trace
     summary: Summary
     camera: object = None  # mambo_sim.plant.camera.CameraFrames when the scenario has camera:
+    vision: object = None  # mambo_sim.vision.session.VisionFrames when it has vision:
 
 
 ProgressFn = Callable[[int, int], None]
@@ -115,6 +117,11 @@ def simulate(
     dist = disturbance_series(scenario, t, plant_mass_kg=plant.mass_kg)
     effects = plant_effects(plant, scenario.plant)
     sensors = build_sensors(scenario, n, dt)
+    vision = None
+    if getattr(scenario, "vision", None) is not None:
+        from mambo_sim.vision.session import build_vision  # OpenGL and OpenCV only when asked
+
+        vision = build_vision(plant, scenario, n, dt)
     ctrl = _make_controller(scenario, name, dt * decim)
     state0 = _initial_state(scenario)
     qpos0, qvel0 = mujoco_from_state(state0)
@@ -131,18 +138,22 @@ def simulate(
     crash_reason, crash_time, interrupted = None, None, False
     done = 0
     try:
-        if effects is None and sensors is None:
+        if effects is None and sensors is None and vision is None:
             done, crash_reason = _loop(plant, ctrl, refs, dist, buf, n, decim, dt, progress)
         else:
             done, crash_reason = _loop_full(plant, ctrl, refs, dist, buf, n, decim, dt,
-                                            progress, effects, sensors)  # fmt: skip
+                                            progress, effects, sensors, vision)  # fmt: skip
     except (KeyboardInterrupt, Terminated):
         interrupted = True
         done = buf.rows
+    finally:
+        if vision is not None:
+            vision.close()
     wall = time.perf_counter() - start
     if crash_reason is not None:
         crash_time = float(t[done - 1]) if done else 0.0
     trace = buf.trace(done, t, plant, dist, refs, sensors)
+    frames = vision.frames() if vision is not None else None
     summary = summarize(
         scenario=scenario,
         controller=name,
@@ -151,6 +162,7 @@ def simulate(
         crash_reason=crash_reason,
         crash_time_s=crash_time,
         interrupted=interrupted,
+        vision=frames,
     )
     camera = None
     if getattr(scenario, "camera", None) is not None:
@@ -160,7 +172,7 @@ def simulate(
         rates_flu = np.column_stack([s.p, -s.q, -s.r]) if done else np.zeros((0, 3))
         camera = record_camera(plant, scenario.camera, trace.t, trace.qpos, rates_flu, dt)
     return Result(scenario=scenario, controller=name, trace=trace, summary=summary,
-                  camera=camera)  # fmt: skip
+                  camera=camera, vision=frames)  # fmt: skip
 
 
 def _make_controller(scenario, name: str, dt_s: float):
@@ -321,9 +333,11 @@ def _loop(plant: Plant, ctrl, refs, dist: DisturbanceSeries, buf: _Buffers, n: i
 
 def _loop_full(plant: Plant, ctrl, refs, dist: DisturbanceSeries, buf: _Buffers, n: int,
                decim: int, dt: float, progress: ProgressFn | None, effects,
-               sensors: Sensors | None) -> tuple[int, str | None]:  # fmt: skip
-    """``_loop`` plus plant effects and/or sensors: the controller gets the measured state,
-    the crash check and the Trace the true one; the effects wrench adds to the disturbance."""
+               sensors: Sensors | None, vision=None) -> tuple[int, str | None]:  # fmt: skip
+    """``_loop`` plus plant effects, sensors and/or vision: the controller gets the measured
+    state, the crash check and the Trace the true one; the effects wrench adds to the
+    disturbance; vision (mambo_sim.vision.session) renders and tracks at its frame steps and
+    may replace the measured position with its visual estimate."""
     m, d = plant.model, plant.data
     mix = plant.mixer.mix
     bid = plant.body
@@ -333,6 +347,7 @@ def _loop_full(plant: Plant, ctrl, refs, dist: DisturbanceSeries, buf: _Buffers,
     b_meas, b_eff = buf.measured, buf.effects
     apply = _disturbance_applier(plant, dist, buf.wrench) if dist.active else None
     measure = sensors.measure if sensors is not None else None
+    see = vision.step if vision is not None else None
     update = ctrl.update
     ctrl_arr = d.ctrl
     xfrc = d.xfrc_applied
@@ -353,6 +368,8 @@ def _loop_full(plant: Plant, ctrl, refs, dist: DisturbanceSeries, buf: _Buffers,
             if reason is not None:
                 return i, reason
         seen = state if measure is None else measure(i, state)
+        if see is not None:
+            seen = see(i, qpos, state, seen)
         if i % decim == 0:
             cmd = update(i * dt, seen, refs[i])
             mask = mix(cmd.F, cmd.tau_phi, cmd.tau_theta, cmd.tau_psi, thrusts)

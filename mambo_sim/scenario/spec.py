@@ -264,6 +264,11 @@ class SensorsConfig:
     seed: int | None = field(
         default=None, metadata=spec("own noise seed (null: from the scenario seed)", ge=0)
     )
+    position: Literal["truth", "visual"] = field(
+        default="truth",
+        metadata=spec("x, y, vx, vy the position loop gets: the pose estimate above, or the "
+                      "visual odometry of ``vision:`` (docs/vision.md)"),
+    )  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -277,6 +282,87 @@ class CameraConfig:
     backend: Literal["auto", "egl", "osmesa"] = field(
         default="auto", metadata=spec("OpenGL backend; auto: EGL, then OSMesa")
     )
+
+
+@dataclass(frozen=True)
+class VisionConfig:
+    """The down camera as the SLAM sensor, in the loop: images, floor, front end, odometry
+    (docs/vision.md).  ``vision: {}`` switches it on with these defaults."""
+
+    camera: str = field(default="down", metadata=spec("camera name in the model"))
+    width_px: int = field(
+        default=160, metadata=spec("image width (Simulink's Mambo image: 160)", unit="px", ge=32)
+    )
+    height_px: int = field(
+        default=120, metadata=spec("image height (Simulink's Mambo image: 120)", unit="px", ge=32)
+    )
+    rate_hz: float = field(
+        default=30.0, metadata=spec("frame rate (a choice, docs/vision.md)", unit="Hz", gt=0)
+    )
+    fovy_deg: float | None = field(
+        default=None,
+        metadata=spec("vertical field of view (null: the model's 60, a choice)", unit="deg",
+                      gt=1, le=170),
+    )  # fmt: skip
+    exposure_s: float = field(
+        default=0.02, metadata=spec("exposure time: motion blur over it", unit="s", ge=0, le=0.5)
+    )
+    max_subframes: int | None = field(
+        default=None,
+        metadata=spec("cap on blur sub-frames (null: one per physics row of the exposure)",
+                      ge=1),
+    )  # fmt: skip
+    noise_std: float = field(
+        default=0.0, metadata=spec("Gaussian sensor noise std, grey levels 0..255", ge=0)
+    )
+    seed: int | None = field(
+        default=None, metadata=spec("own noise seed (null: from the scenario seed)", ge=0)
+    )
+    backend: Literal["auto", "egl", "osmesa"] = field(
+        default="auto", metadata=spec("OpenGL backend; auto: EGL, then OSMesa")
+    )
+    floor: Literal["texture", "checker", "plain"] = field(
+        default="texture",
+        metadata=spec("texture: seeded multi-scale noise and marks; checker: the scene's; "
+                      "plain: flat grey"),
+    )  # fmt: skip
+    floor_seed: int = field(default=0, metadata=spec("seed of the floor texture", ge=0))
+    floor_size_m: float = field(
+        default=60.0, metadata=spec("width of the textured floor square", unit="m", gt=0)
+    )
+    texture_size_m: float = field(
+        default=8.0, metadata=spec("width one texture image covers (it repeats beyond)",
+                                   unit="m", gt=0),
+    )  # fmt: skip
+    texture_px: int = field(
+        default=2048, metadata=spec("texture image width", unit="px", ge=64, le=8192)
+    )
+    features: int = field(default=500, metadata=spec("ORB features per frame", ge=8))
+    fast_threshold: int = field(default=10, metadata=spec("ORB FAST threshold", ge=1))
+    match_ratio: float = field(
+        default=0.8, metadata=spec("Lowe ratio test on Hamming distances", gt=0, le=1)
+    )
+    ransac_px: float = field(default=3.0, metadata=spec("RANSAC threshold", unit="px", gt=0))
+    min_inliers: int = field(
+        default=30, metadata=spec("a model needs this many inliers; fewer: lost", ge=4)
+    )
+    keyframe_inliers: int = field(
+        default=100, metadata=spec("take a new keyframe below this many keyframe inliers", ge=4)
+    )
+    wrong_model_px: float = field(
+        default=5.0,
+        metadata=spec("an accepted model further than this from the true one (image corners) "
+                      "counts as wrong", unit="px", gt=0),
+    )  # fmt: skip
+    lost_mode: Literal["hold", "dead_reckon"] = field(
+        default="hold",
+        metadata=spec("position estimate while lost: hold it (velocity 0) or carry on at the "
+                      "last velocity"),
+    )  # fmt: skip
+    velocity_tau_s: float = field(
+        default=0.05, metadata=spec("low-pass time constant of the visual velocity", unit="s",
+                                    ge=0),
+    )  # fmt: skip
 
 
 DisturbanceKind = Literal["force", "torque", "accel_xi", "accel_eta"]
@@ -368,6 +454,10 @@ class Scenario:
     camera: CameraConfig | None = field(
         default=None, metadata=spec("camera images in the result (null: none)")
     )
+    vision: VisionConfig | None = field(
+        default=None,
+        metadata=spec("camera, floor and visual front end in the loop (null: off; {}: defaults)"),
+    )
     expect: dict[str, dict[str, Condition]] = field(
         default_factory=dict, metadata=spec("per controller: metric -> condition")
     )
@@ -422,6 +512,12 @@ def _validate(s: Scenario) -> None:
                 "expected 'world' (accel_xi and accel_eta are the paper's own d terms)",
             )
     check_sensors(s)
+    if s.sensors is not None and s.sensors.position == "visual" and s.vision is None:
+        raise ConfigError(
+            "sensors.position",
+            "expected 'truth' without a vision: section ('visual' needs the camera and front "
+            "end; add vision: {})",
+        )
     for ctrl, conds in s.expect.items():
         if ctrl not in CONTROLLER_NAMES:
             raise ConfigError(

@@ -1,0 +1,1 @@
+"""Vision on the down camera: floor, blurred camera, front end, odometry (docs/vision.md)."""
