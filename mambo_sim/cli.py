@@ -394,6 +394,22 @@ def cmd_plot(args) -> int:
     return EXIT_OK
 
 
+def cmd_export(args) -> int:
+    from mambo_sim.recording import tables
+
+    tables.export_paths(Path(args.output), ["run"])  # the suffix, before reading anything
+    found = tables.recording_tables(Path(args.recording))
+    for path in tables.write_tables(found, Path(args.output), overwrite=args.overwrite):
+        print(f"wrote {path}")
+    t0 = next(iter(found.values()))
+    print(f"{len(found)} run(s) ({', '.join(found)}), {t0.num_rows} rows and "
+          f"{t0.num_columns} columns each: {TIME_COLUMN_HELP}")
+    return EXIT_OK
+
+
+TIME_COLUMN_HELP = "sim_time (s), then <entity>/<series> in the recording's units"
+
+
 def cmd_sweep(args) -> int:
     from mambo_sim.campaigns import sweep
 
@@ -531,6 +547,24 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("-o", "--output", required=True, metavar="FIG.png", help="PNG to write")
     pl.add_argument("--overwrite", action="store_true", help="replace an existing figure")
     pl.set_defaults(func=cmd_plot)
+
+    ex = sub.add_parser(
+        "export", help="a recording's time series as CSV, Parquet or NPZ tables",
+        formatter_class=fmt,
+        description="Write every scalar series of a recording as named columns, one row per "
+                    "physics step: sim_time (s), then <entity>/<series> (e.g. "
+                    "attitude/roll/phi) in the recording's units (CSV: in each header, "
+                    "'name [unit]'; Parquet: each field's metadata; NPZ: the key 'units'). "
+                    "A comparison gives one table per run: FILE-<controller>.csv / .parquet, "
+                    "or <controller>/<column> keys in one .npz.",
+        epilog="examples:\n  mambo-sim export runs/three_waypoint.rrd -o trace.csv\n"
+               "  mambo-sim export compare.rrd -o trace.parquet",
+    )  # fmt: skip
+    ex.add_argument("recording", help=".rrd file")
+    ex.add_argument("-o", "--output", required=True, metavar="FILE",
+                    help="trace.csv, trace.parquet or trace.npz (the suffix picks the format)")
+    ex.add_argument("--overwrite", action="store_true", help="replace existing files")
+    ex.set_defaults(func=cmd_export)
 
     sw = sub.add_parser(
         "sweep", help="Monte Carlo / grid campaign over scenario fields", formatter_class=fmt,

@@ -5,6 +5,7 @@ run under ``/<controller>/...``.  docs/recordings.md lists every entity, its uni
 """
 
 from mambo_sim.recording.reader import Column, Inspection, inspect_recording, read_columns
+from mambo_sim.recording.tables import recording_tables, write_tables
 from mambo_sim.recording.writer import check_writable, default_path, write_camera, write_recording
 
 __all__ = [
@@ -14,6 +15,8 @@ __all__ = [
     "default_path",
     "inspect_recording",
     "read_columns",
+    "recording_tables",
     "write_camera",
     "write_recording",
+    "write_tables",
 ]

@@ -78,6 +78,20 @@ class Trace:
     pose_updated: np.ndarray | None = None  # (n,) bool, the held pose estimate was refreshed
     plant_wrench_world: np.ndarray | None = None  # (n, 6) gyroscopic + drag + ground effect
 
+    def to_arrow(self):
+        """Every series as a pyarrow Table, the columns ``mambo-sim export`` writes
+        (mambo_sim.recording.tables: ``sim_time`` in s, then ``<entity>/<series>``, each
+        field's unit in its metadata)."""
+        from mambo_sim.recording.tables import trace_table
+
+        return trace_table(self)
+
+    def to_pandas(self):
+        """``to_arrow()`` as a pandas DataFrame (needs pandas installed)."""
+        from mambo_sim.recording.tables import to_pandas
+
+        return to_pandas(self.to_arrow())
+
 
 @dataclass(frozen=True)
 class Result:
