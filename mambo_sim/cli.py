@@ -1,6 +1,6 @@
 """The ``mambo-sim`` command line: parse arguments, call the library, map errors to exit codes.
 
-Exit codes: 0 success; 1 an expectation failed (``check``) or a sweep expectation failed;
+Exit codes (docs/cli.md, per command): 0 success; 1 a run crashed or an expectation failed;
 2 bad input (scenario, override, arguments, a recording that would be overwritten);
 3 model or internal error; 130 interrupted by Ctrl-C; 143 stopped by SIGTERM.
 """
@@ -114,11 +114,11 @@ def format_summary(result) -> str:
             reached = (
                 f"within 5 cm {reach:.2f} s after" if reach is not None else "never within 5 cm"
             )
-            lines.append(
-                f"    #{i + 1} t = {w.t_s:5.1f} s {_fmt_pos(w.position_m)}: {err:.3f} m ({reached})"
-            )
+            at = (f"{err:.3f} m ({reached})" if err is not None
+                  else "never reached (the run ended before this waypoint)")  # fmt: skip
+            lines.append(f"    #{i + 1} t = {w.t_s:5.1f} s {_fmt_pos(w.position_m)}: {at}")
     lines.append(
-        f"  final position error {s.final_position_error_m:.3f} m; rotor saturation "
+        f"  final position error {_fmt_m(s.final_position_error_m)}; rotor saturation "
         f"{s.rotor_saturation_s:.3f} s; min k_b {s.min_k_b:.3g}"
     )
     if s.tracking_frames is not None:
@@ -148,10 +148,16 @@ def format_summary(result) -> str:
     return "\n".join(lines)
 
 
+def _fmt_m(v: float | None) -> str:
+    return "not measured" if v is None or not math.isfinite(v) else f"{v:.3f} m"
+
+
 def _fmt_value(v, digits: int = 10) -> str:
     """A measured value; 10 digits so that 11.99999995 against a limit of 12 does not read 12."""
     if isinstance(v, list):
-        return "[" + ", ".join(_fmt_value(x, 7) for x in v) + "]"
+        return "[" + ", ".join("none" if x is None else _fmt_value(x, 7) for x in v) + "]"
+    if v is None:
+        return "none (never reached / not measured)"
     if isinstance(v, float):
         return f"{v:.{digits}g}"
     return str(v)
@@ -186,12 +192,15 @@ def cmd_run(args) -> int:
         print(f"recording: {out}  (open with: rerun {out})")
     if args.summary_json:
         _write_json(Path(args.summary_json), result.summary.to_json())
-    return _interrupted_code(result)
+    return _run_code([result])
 
 
-def _interrupted_code(result) -> int:
-    if result.summary.interrupted:
+def _run_code(results) -> int:
+    """``run``/``compare``: 130/143 interrupted; 1 a run crashed or an expectation failed."""
+    if any(r.summary.interrupted for r in results):
         return EXIT_SIGTERM if _last_signal.get("term") else EXIT_SIGINT
+    if any(r.summary.crashed or not r.summary.passed for r in results):
+        return EXIT_FAILED
     return EXIT_OK
 
 
@@ -296,7 +305,7 @@ def cmd_compare(args) -> int:
         print(f"recording: {out}  (open with: rerun {out})")
     if args.summary_json:
         _write_json(Path(args.summary_json), [r.summary.to_json() for r in results])
-    return _interrupted_code(results[-1])
+    return _run_code(results)
 
 
 def format_comparison(results) -> str:

@@ -193,7 +193,7 @@ def test_flip_is_detected_reported_and_trace_kept(tmp_path):
         """
     ))  # fmt: skip
     r = mambo("run", str(flip), "--no-record", "--summary-json", "f.json", cwd=tmp_path)
-    assert r.returncode == 0
+    assert r.returncode == 1  # a crash, and a failed expectation: not a good run
     assert "CRASH at t = " in r.stdout and "flipped" in r.stdout
     data = json.loads((tmp_path / "f.json").read_text())
     assert data["crashed"] is True and "flipped" in data["crash_reason"]

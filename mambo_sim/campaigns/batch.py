@@ -63,7 +63,9 @@ from mambo_sim.run.simulate import (
     _crash,
     _initial_state,
     _true_disturbance,
+    caught_mujoco_warnings,
     simulate,
+    warning_crash,
 )
 
 #: Variants per Batch (and per chunk of a worker).  Larger spreads numpy's per-call cost
@@ -295,7 +297,8 @@ class _LayoutError(Exception):
 
 @dataclass
 class _NCon:
-    ncon: int  # what sim._crash reads of MjData
+    ncon: int  # what sim._crash reads of MjData (the warnings are checked after each step)
+    warning: tuple = ()
 
 
 def _fly(preps: list[_Prep], t: np.ndarray, name: str, nthread: int, copy: bool,
@@ -345,7 +348,6 @@ def _fly(preps: list[_Prep], t: np.ndarray, name: str, nthread: int, copy: bool,
         ctrl_b[j] = p.plant.hover_ctrl_N
         if act_b is not None:
             act_b[j] = p.plant.hover_ctrl_N  # rotors already spinning at hover
-    b.forward()
 
     # References: one (n, 12) array per distinct reference; (n, 12, nref) stacked.
     ref_ids: dict[int, int] = {}
@@ -371,6 +373,8 @@ def _fly(preps: list[_Prep], t: np.ndarray, name: str, nthread: int, copy: bool,
     # Per-step rows, (steps, fields, nsim): one contiguous write per field group a step.
     b_state, b_cmd, b_tc, b_th, b_sat, b_qpos = pool.get(n, nsim)
 
+    # Per-variant MuJoCo warning counters, (nsim, mjNWARNING, 2) [lastinfo, number], live.
+    warn_n = b.warning[:, :, 1]
     rows = np.full(nsim, -1)  # rows of a finished variant; -1 while it flies
     reasons: list[str | None] = [None] * nsim
     errors: list[BaseException | None] = [None] * nsim
@@ -392,7 +396,19 @@ def _fly(preps: list[_Prep], t: np.ndarray, name: str, nthread: int, copy: bool,
         # not grow garbage (NaN, inf) that could slow the others' vector operations.
         ctrl.reset(S0, R0, ids=[j])
 
+    def warned(k: int) -> None:
+        """sim.warning_crash for the active variants MuJoCo warned about: crash, k rows."""
+        for j in np.flatnonzero(warn_n.any(axis=1) & active):
+            reasons[j] = warning_crash(b.warning[j])
+            finish(int(j), k)
+
+    # MuJoCo's messages would go to stdout and MUJOCO_LOG.TXT: the counters say it all.
+    quiet = contextlib.ExitStack()
+    quiet.enter_context(caught_mujoco_warnings())
+    b.forward()
     start = time.perf_counter()
+    if warn_n.any():  # in b.forward(), at the initial state: as sim.simulate, no rows
+        warned(0)
     try:
         with np.errstate(all="ignore"):  # a diverging variant is a crash, not a warning
             for i in range(n):
@@ -443,6 +459,8 @@ def _fly(preps: list[_Prep], t: np.ndarray, name: str, nthread: int, copy: bool,
                     for j in exc.ids:
                         errors[j] = mujoco.FatalError(b.error(int(j)))
                         finish(int(j), i)
+                if warn_n.any():  # ~1 us against a Batch step's 200-350 us: every step
+                    warned(i + 1)  # as sim._loop: this row is kept, the crash is at t[i]
                 b_state[i] = S
                 b_cmd[i] = cmd
                 b_tc[i] = thr
@@ -451,6 +469,8 @@ def _fly(preps: list[_Prep], t: np.ndarray, name: str, nthread: int, copy: bool,
                 done = i + 1
     except (KeyboardInterrupt, Terminated):
         interrupted = True
+    finally:
+        quiet.close()
     wall = time.perf_counter() - start
     stopped = active.copy() if interrupted else np.zeros(nsim, dtype=bool)  # cut short
     rows[active] = done

@@ -66,13 +66,14 @@ class Summary:
     max_abs_pitch_ref_deg: float
     max_abs_roll_deg: float
     max_abs_pitch_deg: float
-    final_position_error_m: float
+    # None: not measured (the run ended before the waypoint was given, or was empty)
+    final_position_error_m: float | None
     waypoint_times_s: tuple[float, ...]
-    waypoint_errors_m: tuple[float, ...]
+    waypoint_errors_m: tuple[float | None, ...]
     waypoint_reach_times_s: tuple[float | None, ...]  # s after the waypoint was given
-    leg_max_abs_roll_ref_deg: tuple[float, ...]  # max |phi_r| from each waypoint to the next
-    leg_max_abs_pitch_ref_deg: tuple[float, ...]  # max |theta_r| likewise
-    max_position_error_after_s: float  # worst error once the last waypoint has had 5 s
+    leg_max_abs_roll_ref_deg: tuple[float | None, ...]  # max |phi_r| from each waypoint on
+    leg_max_abs_pitch_ref_deg: tuple[float | None, ...]  # max |theta_r| likewise
+    max_position_error_after_s: float | None  # worst error once the last waypoint had 5 s
     rotor_saturation_s: float
     min_k_b: float
     crashed: bool
@@ -93,17 +94,23 @@ class Summary:
     expectations: tuple[ExpectationResult, ...] = ()
 
     def to_json(self) -> dict[str, Any]:
-        out = asdict(self)
-        for k, v in out.items():
-            if isinstance(v, tuple):
-                out[k] = list(v)
-            elif isinstance(v, float) and not math.isfinite(v):
-                out[k] = None
-        return out
+        """Plain JSON data; a value that is not a finite number (none is) becomes null."""
+        return _json_safe(asdict(self))
 
     @property
     def passed(self) -> bool:
         return all(e.passed for e in self.expectations)
+
+
+def _json_safe(v: Any) -> Any:
+    """``v`` with tuples as lists and every NaN or infinity, however nested, as None."""
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    if isinstance(v, (list, tuple)):
+        return [_json_safe(x) for x in v]
+    if isinstance(v, dict):
+        return {k: _json_safe(x) for k, x in v.items()}
+    return v
 
 
 def _max_abs_deg(a: np.ndarray, bound_deg: float) -> float:
@@ -147,11 +154,11 @@ def summarize(
         # last row strictly before the next waypoint is given (or the last row of the run)
         k = min(math.ceil(t_next / dt - 1e-9) - 1, n - 1) if math.isfinite(t_next) else n - 1
         k0 = math.ceil(tw / dt - 1e-9)
-        if n == 0 or k < k0:
-            errors.append(math.nan)
+        if n == 0 or k < k0:  # never given in this run: not measured
+            errors.append(None)
             reach.append(None)
-            leg_roll.append(math.nan)
-            leg_pitch.append(math.nan)
+            leg_roll.append(None)
+            leg_pitch.append(None)
             continue
         leg_roll.append(_max_abs_deg(c.phi_r[k0 : k + 1], scenario.controller.bounds.roll_deg))
         leg_pitch.append(_max_abs_deg(c.theta_r[k0 : k + 1], scenario.controller.bounds.pitch_deg))
@@ -165,9 +172,9 @@ def summarize(
         final_err = float(np.linalg.norm(pos[-1] - goal))
         settle_from = (wp_times[-1] if wp_times else 0.0) + 5.0
         late = t >= settle_from
-        after = float(np.max(np.linalg.norm(pos[late] - goal, axis=1))) if late.any() else math.nan
+        after = float(np.max(np.linalg.norm(pos[late] - goal, axis=1))) if late.any() else None
     else:
-        final_err = after = math.nan
+        final_err = after = None
     k_b = np.concatenate([c.k_b1, c.k_b2]) if n else np.ones(1)
     roll_bound = scenario.controller.bounds.roll_deg
     pitch_bound = scenario.controller.bounds.pitch_deg

@@ -11,11 +11,12 @@ vision (mambo_sim.vision), which can change the flight, renders inside ``_loop_f
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import math
 import struct
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import ClassVar
 
@@ -144,26 +145,31 @@ def simulate(
     d.ctrl[:] = plant.hover_ctrl_N
     if m.na:
         d.act[:] = plant.hover_ctrl_N  # rotors already spinning at hover
-    mujoco.mj_forward(m, d)
-    ctrl.reset(0.0, state0, refs[0] if n else Reference(state0.x, state0.y, state0.z))
-
-    buf = _Buffers(n, measured=sensors is not None, effects=effects is not None)
-    start = time.perf_counter()
-    crash_reason, crash_time, interrupted = None, None, False
-    done = 0
-    try:
-        if effects is None and sensors is None and vision is None:
-            done, crash_reason = _loop(plant, ctrl, refs, dist, buf, n, decim, dt, progress)
-        else:
-            done, crash_reason = _loop_full(plant, ctrl, refs, dist, buf, n, decim, dt,
-                                            progress, effects, sensors, vision)  # fmt: skip
-    except (KeyboardInterrupt, Terminated):
-        interrupted = True
-        done = buf.rows
-    finally:
-        if vision is not None:
-            vision.close()
+    with caught_mujoco_warnings() as warned:
+        mujoco.mj_forward(m, d)
+        ctrl.reset(0.0, state0, refs[0] if n else Reference(state0.x, state0.y, state0.z))
+        buf = _Buffers(n, measured=sensors is not None, effects=effects is not None)
+        start = time.perf_counter()
+        interrupted = False
+        done = 0
+        try:
+            crash_reason = warning_crash(warning_stats(d))  # the set-up's mj_forward
+            if crash_reason is None and effects is None and sensors is None and vision is None:
+                done, crash_reason = _loop(plant, ctrl, refs, dist, buf, n, decim, dt, progress,
+                                           warned)  # fmt: skip
+            elif crash_reason is None:
+                done, crash_reason = _loop_full(plant, ctrl, refs, dist, buf, n, decim, dt,
+                                                progress, effects, sensors, vision,
+                                                warned)  # fmt: skip
+        except (KeyboardInterrupt, Terminated):
+            interrupted = True
+            done = buf.rows
+            crash_reason = warning_crash(warning_stats(d))  # a step that failed, then Ctrl-C
+        finally:
+            if vision is not None:
+                vision.close()
     wall = time.perf_counter() - start
+    crash_time = None
     if crash_reason is not None:
         crash_time = float(t[done - 1]) if done else 0.0
     trace = buf.trace(done, t, plant, dist, refs, sensors)
@@ -298,7 +304,8 @@ def _reference_array(refs: list, k: int) -> np.ndarray:
 
 
 def _loop(plant: Plant, ctrl, refs, dist: DisturbanceSeries, buf: _Buffers, n: int, decim: int,
-          dt: float, progress: ProgressFn | None) -> tuple[int, str | None]:  # fmt: skip
+          dt: float, progress: ProgressFn | None,
+          warned: list | tuple = ()) -> tuple[int, str | None]:  # fmt: skip
     m, d = plant.model, plant.data
     mix = plant.mixer.mix
     bid = plant.body
@@ -320,9 +327,10 @@ def _loop(plant: Plant, ctrl, refs, dist: DisturbanceSeries, buf: _Buffers, n: i
             qpos = qpos_arr.tolist()
             state = state_from_mujoco(qpos, qvel_arr.tolist())
             # Cheap screen first (no call): non-finite, body z below the horizon
-            # (R_zz = 1 - 2(qx^2 + qy^2) < 0), or a contact; _crash then names it.
+            # (R_zz = 1 - 2(qx^2 + qy^2) < 0), a contact, or a MuJoCo warning in the last
+            # step (``warned``: filled by caught_mujoco_warnings); _crash then names it.
             if not math.isfinite(state.x + state.z + state.vz + state.phi + state.p) or (
-                qpos[4] * qpos[4] + qpos[5] * qpos[5] > 0.5 or d.ncon
+                qpos[4] * qpos[4] + qpos[5] * qpos[5] > 0.5 or d.ncon or warned
             ):
                 reason = _crash(state, d)
                 if reason is not None:
@@ -342,12 +350,13 @@ def _loop(plant: Plant, ctrl, refs, dist: DisturbanceSeries, buf: _Buffers, n: i
         buf.rows = done
     if progress is not None:
         progress(n, n)
-    return n, None
+    return n, warning_crash(warning_stats(d))  # the last step's
 
 
 def _loop_full(plant: Plant, ctrl, refs, dist: DisturbanceSeries, buf: _Buffers, n: int,
                decim: int, dt: float, progress: ProgressFn | None, effects,
-               sensors: Sensors | None, vision=None) -> tuple[int, str | None]:  # fmt: skip
+               sensors: Sensors | None, vision=None,
+               warned: list | tuple = ()) -> tuple[int, str | None]:  # fmt: skip
     """``_loop`` plus plant effects, sensors and/or vision: the controller gets the measured
     state, the crash check and the Trace the true one; the effects wrench adds to the
     disturbance; vision (mambo_sim.vision.session) renders and tracks at its frame steps and
@@ -373,10 +382,9 @@ def _loop_full(plant: Plant, ctrl, refs, dist: DisturbanceSeries, buf: _Buffers,
         qpos = d.qpos.tolist()
         qvel = d.qvel.tolist()
         state = state_from_mujoco(qpos, qvel)
-        # Cheap screen first (no call): non-finite, body z below the horizon
-        # (R_zz = 1 - 2(qx^2 + qy^2) < 0), or a contact; _crash then names it.
+        # The cheap screen of _loop.
         if not math.isfinite(state.x + state.z + state.vz + state.phi + state.p) or (
-            qpos[4] * qpos[4] + qpos[5] * qpos[5] > 0.5 or d.ncon
+            qpos[4] * qpos[4] + qpos[5] * qpos[5] > 0.5 or d.ncon or warned
         ):
             reason = _crash(state, d)
             if reason is not None:
@@ -406,11 +414,18 @@ def _loop_full(plant: Plant, ctrl, refs, dist: DisturbanceSeries, buf: _Buffers,
             progress(i, n)
     if progress is not None:
         progress(n, n)
-    return n, None
+    return n, warning_crash(warning_stats(d))  # the last step's
 
 
 def _crash(state: State, d) -> str | None:
-    """Divergence, flip or floor impact, or None."""
+    """A MuJoCo warning, divergence, flip or floor impact, or None.
+
+    ``d`` is the MjData (or anything with its ``ncon`` and ``warning``).  A warning comes
+    first: it is the cause of whatever else the state shows.
+    """
+    reason = warning_crash(warning_stats(d))
+    if reason is not None:
+        return reason
     if not (math.isfinite(state.x) and math.isfinite(state.z) and math.isfinite(state.vz)
             and math.isfinite(state.phi) and math.isfinite(state.p)):  # fmt: skip
         return "diverged (non-finite state)"
@@ -423,6 +438,49 @@ def _crash(state: State, d) -> str | None:
     if d.ncon:
         return f"hit the floor (altitude {-state.z:.3f} m)"
     return None
+
+
+
+# --- MuJoCo's warnings: the crash rule every loop shares ----------------------------------------
+
+
+def warning_crash(stats: Sequence[Sequence[int]]) -> str | None:
+    """The crash rule for MuJoCo's own warnings: any warning counted is a crash; its reason.
+
+    ``stats`` holds one ``(lastinfo, number)`` pair per ``mjtWarning``, in the order and
+    layout of ``mjData.warning`` (``mjWarningStat`` is ``{int lastinfo; int number;}``):
+    ``warning_stats(d)`` for an MjData, a ``(7, 2)`` row of ``mujoco.batch.Batch.warning``,
+    or the struct read from raw memory by a compiled loop.  When MuJoCo meets a NaN, an
+    infinity or a value above 1e10 in qpos, qvel or qacc it warns, *resets the state* and
+    carries on; every step after that is not the scenario's flight, so a run must stop at
+    the first warning (docs/architecture.md, "MuJoCo warnings").
+    """
+    for kind, (info, number) in enumerate(stats):
+        if number:
+            return "MuJoCo warning: " + mujoco.mju_warningText(kind, int(info)).rstrip(". ")
+    return None
+
+
+def warning_stats(d) -> list[tuple[int, int]]:
+    """``d.warning`` of an MjData as ``(lastinfo, number)`` pairs (0.7 us: not every step)."""
+    return [(w.lastinfo, w.number) for w in d.warning]
+
+
+@contextlib.contextmanager
+def caught_mujoco_warnings() -> Iterator[list[str]]:
+    """MuJoCo's warning messages go into the yielded list instead of stdout and MUJOCO_LOG.TXT.
+
+    The list is what the step loops screen every step (an empty list is false: ~10 ns).
+    MuJoCo calls its handler the first time each kind of warning is counted in an MjData,
+    during the step that met it.  The previous handler is restored afterwards.
+    """
+    caught: list[str] = []
+    previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(caught.append)
+    try:
+        yield caught
+    finally:
+        mujoco.set_mju_user_warning(previous)
 
 
 def _disturbance_applier(plant: Plant, dist: DisturbanceSeries, wrench: np.ndarray):
