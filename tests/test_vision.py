@@ -296,3 +296,31 @@ def test_check_fails_when_tracking_is_lost(tmp_path) -> None:
         check=False,
     )
     assert ok.returncode == 0, ok.stdout + ok.stderr
+
+
+def test_recording_has_the_slam_tab_and_series(tmp_path) -> None:
+    import rerun as rr
+
+    from mambo_sim import recording
+    from mambo_sim.recording.blueprint import blueprint
+
+    r = vision_run()
+    path = tmp_path / "v.rrd"
+    previous = rr.strict_mode()
+    rr.set_strict_mode(True)
+    try:
+        recording.write_recording(path, [r])
+    finally:
+        rr.set_strict_mode(previous)
+    ins = recording.inspect_recording(path)
+    v = r.vision
+    for entity in ("/slam/image", "/slam/image/keypoints", "/slam/image/inliers"):
+        assert entity in ins.entities, entity
+    for key, want in (("/slam/inliers[inliers]", v.inliers), ("/slam/lost[lost]", v.lost),
+                      ("/slam/rate[body_rate]", v.rate_degps), ("/slam/tilt[tilt]", v.tilt_deg),
+                      ("/slam/vo_error[vo_error]", v.vo_error_m)):  # fmt: skip
+        np.testing.assert_array_equal(ins.resample(key, v.t), np.asarray(want, dtype=float))
+    tabs = [c.name for c in blueprint([r], [""]).root_container.contents]
+    assert "SLAM" in tabs
+    assert "SLAM" not in [c.name for c in blueprint([simulate(small_scenario())], [""])
+                          .root_container.contents]  # fmt: skip

@@ -54,8 +54,29 @@ def blueprint(results, prefixes):
         rrb.TextLogView(name="Events", origin="/", contents=[f"{p}/events" for p in prefixes]),
         name="Summary",
     )  # fmt: skip
+    tabs = [paper, bounded, ude, rotors]
+    if any(getattr(r, "vision", None) is not None for r in results):
+        tabs.append(_slam_tab(rrb, ts, prefixes))
     return rrb.Blueprint(
-        rrb.Tabs(paper, bounded, ude, rotors, text, active_tab=0),
+        rrb.Tabs(*tabs, text, active_tab=0),
         rrb.TimePanel(timeline=TIMELINE),
         collapse_panels=False,
     )
+
+
+def _slam_tab(rrb, ts, prefixes):
+    """The SLAM tab: what the front end saw and how well it tracked, against rate and tilt."""
+    images = [rrb.Spatial2DView(name=f"Down camera{' ' + p.strip('/') if p else ''}: keypoints "
+                                "(yellow), RANSAC inliers (green)", origin=f"{p}/slam/image")
+              for p in prefixes]  # fmt: skip
+    series = rrb.Vertical(
+        ts("Inliers and matches per frame", "/slam/inliers"),
+        ts("Tracking lost (1)", "/slam/lost"),
+        ts("Body angular rate deg/s", "/slam/rate"),
+        ts("Tilt deg", "/slam/tilt"),
+        ts("Visual odometry error m", "/slam/vo_error"),
+    )
+    log = rrb.TextLogView(name="Tracking events", origin="/",
+                          contents=[f"{p}/slam/events" for p in prefixes])  # fmt: skip
+    return rrb.Horizontal(rrb.Vertical(*images, log, row_shares=[*([2] * len(images)), 1]),
+                          series, column_shares=[1, 1.2], name="SLAM")  # fmt: skip

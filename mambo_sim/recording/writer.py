@@ -233,6 +233,7 @@ def _write_all(rec, results, prefixes) -> dict[str, dict[str, Any]]:
         _write_phase(rec, r, p, color)
         _write_events(rec, r, p)
         write_camera(rec, r, p)
+        write_slam(rec, r, p, color, tag, layout)
     return layout
 
 
@@ -569,3 +570,67 @@ def write_camera(rec, r, p: str) -> None:
         rec.log(entity, rr.SeriesLines(names=list(names)), static=True)
         rec.send_columns(entity, indexes=time, columns=rr.Scalars.columns(
             scalars=np.ascontiguousarray(values, dtype=np.float64)))  # fmt: skip
+
+
+_INLIER_COLOR = (44, 160, 44)
+_KEYPOINT_COLOR = (255, 200, 40)
+
+
+def write_slam(rec, r, p: str, color, tag: str, layout: dict) -> None:
+    """Log ``r.vision`` (``vision.session.VisionFrames``; nothing when None) under ``{p}/slam``:
+    the grey frames the front end saw with its keypoints and inliers drawn, per-frame series
+    (inliers, lost, body rate, tilt, VO error, blur sub-frames) and tracking events."""
+    import rerun as rr
+
+    v = getattr(r, "vision", None)
+    if v is None or len(v.t) == 0:
+        return
+    k, h, w = v.images.shape
+    time = [_time(v.t)]
+    rec.log(f"{p}/slam/image", rr.Image.from_fields(format=rr.components.ImageFormat(
+        width=w, height=h, color_model="L", channel_datatype="U8")), static=True)  # fmt: skip
+    rec.send_columns(f"{p}/slam/image", indexes=time,
+                     columns=rr.Image.columns(buffer=v.images.reshape(k, -1)))  # fmt: skip
+    for name, pts, off, col, radius in (
+        ("keypoints", v.keypoints, v.kp_offsets, _KEYPOINT_COLOR, 0.8),
+        ("inliers", v.inlier_points, v.inlier_offsets, _INLIER_COLOR, 1.3),
+    ):
+        entity = f"{p}/slam/image/{name}"
+        rec.log(entity, rr.Points2D.from_fields(colors=[col], radii=[radius]), static=True)
+        rec.send_columns(entity, indexes=time, columns=rr.Points2D.columns(
+            positions=pts).partition(np.diff(off)))  # fmt: skip
+    groups = (
+        _Group(f"{p}/slam/inliers", "-", ("inliers", "matches"),
+               np.column_stack([v.inliers, v.matches]).astype(float),
+               (_INLIER_COLOR, _shades(color, 2)[1]), tag=tag),
+        _Group(f"{p}/slam/lost", "0/1", ("lost",), v.lost.astype(float)[:, None],
+               (_BOUND_COLOR,), tag=tag),
+        _Group(f"{p}/slam/rate", "deg/s", ("body_rate",), v.rate_degps[:, None], (color,),
+               tag=tag),
+        _Group(f"{p}/slam/tilt", "deg", ("tilt",), v.tilt_deg[:, None], (color,), tag=tag),
+        _Group(f"{p}/slam/vo_error", "m", ("vo_error",), v.vo_error_m[:, None], (color,),
+               tag=tag),
+        _Group(f"{p}/slam/subframes", "-", ("subframes",), v.subframes.astype(float)[:, None],
+               (color,), tag=tag),
+    )  # fmt: skip
+    for g in groups:
+        _send_group(rec, g, np.asarray(v.t, dtype=float), layout)
+    events = []
+    lost = v.lost.tolist()
+    for j, now in enumerate(lost):
+        before = lost[j - 1] if j else False
+        if now and not before:
+            events.append((v.t[j], "WARN", f"tracking LOST at t = {v.t[j]:.3f} s "
+                                           f"({v.features[j]} features, body rate "
+                                           f"{v.rate_degps[j]:.0f} deg/s)"))  # fmt: skip
+        elif before and not now:
+            events.append((v.t[j], "INFO", f"tracking regained at t = {v.t[j]:.3f} s"))
+    out = np.flatnonzero(v.outside)
+    if len(out):
+        events.append((v.t[out[0]], "ERROR",
+                       f"LEFT THE TEXTURED FLOOR at t = {v.t[out[0]]:.3f} s"))  # fmt: skip
+    if events:
+        events.sort(key=lambda e: e[0])
+        rec.send_columns(f"{p}/slam/events", indexes=[_time([e[0] for e in events])],
+                         columns=rr.TextLog.columns(text=[e[2] for e in events],
+                                                    level=[e[1] for e in events]))  # fmt: skip
