@@ -75,6 +75,8 @@ _CONFLICTS = (
 def _conflict(args) -> str | None:
     """The first pair of given flags that contradict each other, as a message, or None."""
     for a, flag_a, b, flag_b in _CONFLICTS:
+        if a == "overwrite" and getattr(args, "video", None):
+            continue  # --overwrite then applies to the video
         if getattr(args, a, None) and getattr(args, b, None):
             return f"{flag_a} and {flag_b} contradict each other; give one"
     return None
@@ -178,6 +180,10 @@ def cmd_run(args) -> int:
         out = Path(args.output) if args.output else recording.default_path(scenario.name,
                                                                              controller)
         recording.check_writable(out, overwrite=args.overwrite)
+    if args.video:
+        from mambo_sim.recording.video import check_video_path
+
+        check_video_path(Path(args.video), overwrite=args.overwrite)
     progress = Progress(f"{scenario.name} {controller}", quiet=args.quiet)
     try:
         result = simulate(scenario, controller=controller, progress=progress)
@@ -190,6 +196,10 @@ def cmd_run(args) -> int:
     print(format_summary(result))
     if out is not None:
         print(f"recording: {out}  (open with: rerun {out})")
+    if args.video:
+        from mambo_sim.recording.video import flight_of_result
+
+        _write_video(flight_of_result(result), Path(args.video), args)
     if args.summary_json:
         _write_json(Path(args.summary_json), result.summary.to_json())
     return _run_code([result])
@@ -419,6 +429,36 @@ def cmd_export(args) -> int:
 TIME_COLUMN_HELP = "sim_time (s), then <entity>/<series> in the recording's units"
 
 
+def _size_arg(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected WIDTHxHEIGHT, e.g. 480x360, got {text!r}") from None
+    return w, h
+
+
+def _write_video(flight, out: Path, args) -> None:
+    from mambo_sim.recording import video
+
+    progress = Progress(f"video {out.name}", unit="frames", quiet=args.quiet)
+    try:
+        n = video.write_video(flight, out, fps=args.fps, size=args.size, speed=args.speed,
+                              overwrite=args.overwrite, progress=progress)  # fmt: skip
+    finally:
+        progress.close()
+    print(f"video: {out} ({n} frames at {args.fps} fps; down and chase cameras)")
+
+
+def cmd_video(args) -> int:
+    from mambo_sim.recording import video
+
+    out = Path(args.output)
+    video.check_video_path(out, overwrite=args.overwrite)
+    _write_video(video.flight_of_recording(Path(args.recording), run=args.run), out, args)
+    return EXIT_OK
+
+
 def cmd_sweep(args) -> int:
     from mambo_sim.campaigns import sweep
 
@@ -459,6 +499,13 @@ def build_parser() -> argparse.ArgumentParser:
                         help="no progress on stderr (shown as a bar on a terminal, otherwise "
                              "as a line every few seconds)")  # fmt: skip
 
+    def add_video_options(sp):
+        sp.add_argument("--fps", type=int, default=30, help="frames per second (default 30)")
+        sp.add_argument("--size", type=_size_arg, default=(480, 360), metavar="WxH",
+                        help="size of each of the two views in px (default 480x360)")
+        sp.add_argument("--speed", type=float, default=1.0,
+                        help="simulated seconds per video second (default 1: real time)")
+
     def add_record(sp):
         sp.add_argument("-o", "--output", metavar="OUT.rrd",
                         help="recording path (default: runs/<scenario>-<controller>-<UTC>.rrd)")
@@ -478,6 +525,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--controller", help="bounded_ude, ude or saturated_ude (default: the file's)")
     add_set(r)
     add_record(r)
+    r.add_argument("--video", metavar="FILE.mp4",
+                   help="also write a video of the flight (see mambo-sim video --help)")
+    add_video_options(r)
     add_quiet(r)
     r.set_defaults(func=cmd_run)
 
@@ -574,6 +624,26 @@ def build_parser() -> argparse.ArgumentParser:
                     help="trace.csv, trace.parquet or trace.npz (the suffix picks the format)")
     ex.add_argument("--overwrite", action="store_true", help="replace existing files")
     ex.set_defaults(func=cmd_export)
+
+    v = sub.add_parser(
+        "video", help="an MP4 of a recorded flight: down and chase cameras side by side",
+        formatter_class=fmt,
+        description="Render the vehicle's down camera and a chase camera side by side with "
+                    "MuJoCo offscreen (EGL or OSMesa, no display needed) from the recorded "
+                    "pose, with the time, the tilt, roll and pitch as bars against the bound, "
+                    "and encode H.264 with PyAV (extra: video). A comparison: --run picks "
+                    "the controller.",
+        epilog="examples:\n  mambo-sim video runs/three_waypoint.rrd -o flight.mp4\n"
+               "  mambo-sim video compare.rrd --run ude -o ude.mp4 --speed 2",
+    )  # fmt: skip
+    v.add_argument("recording", help=".rrd file")
+    v.add_argument("-o", "--output", required=True, metavar="FILE.mp4", help="video to write")
+    v.add_argument("--run", metavar="CONTROLLER",
+                   help="the run of a comparison to show (default: the first)")
+    add_video_options(v)
+    v.add_argument("--overwrite", action="store_true", help="replace an existing video")
+    add_quiet(v)
+    v.set_defaults(func=cmd_video)
 
     sw = sub.add_parser(
         "sweep", help="Monte Carlo / grid campaign over scenario fields", formatter_class=fmt,
