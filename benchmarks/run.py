@@ -47,7 +47,7 @@ import numpy as np  # noqa: E402
 
 from controllers import POSITION_MODE_OF  # noqa: E402
 from controllers.base import Bounds, Command, Reference, State  # noqa: E402
-from controllers.cascade import CascadeUDE  # noqa: E402
+from controllers.cascade import UDE_SIGNALS, CascadeUDE, UDESignals  # noqa: E402
 from mambo_sim import recording  # noqa: E402
 from mambo_sim.plant.build import INTEGRATORS, build_plant  # noqa: E402
 from mambo_sim.plant.frames import mujoco_from_state, state_from_mujoco  # noqa: E402
@@ -205,7 +205,11 @@ def bench_breakdown(scenario, result, repeat: int) -> dict:
 
     states = rows_of(State, tr.state)
     refs = rows_of(Reference, tr.reference)
-    commands = rows_of(Command, tr.command)
+    c, sig = tr.command, tr.command.signals
+    heads = zip(*(a.tolist() for a in (c.F, c.tau_phi, c.tau_theta, c.tau_psi, c.phi_r,
+                                       c.theta_r, c.psi_r)), strict=True)  # fmt: skip
+    commands = [Command(*h, UDESignals(*s)) for h, s in
+                zip(heads, rows_of(UDESignals, [sig[k] for k in sig]), strict=True)]  # fmt: skip
     cfg = scenario.controller
     dt = scenario.physics.timestep_s * scenario.control_decimation
     plant = build_plant(scenario)
@@ -255,12 +259,13 @@ def bench_breakdown(scenario, result, repeat: int) -> dict:
     force = plant.data.actuator_force
 
     def rows():  # the loop's one packed row a step
-        buf = sim_module._Buffers(n)
+        buf = sim_module.RowBuffer(n, dict(UDE_SIGNALS))
         pack, view, width = buf.ROW.pack_into, buf.view, buf.ROW.size
         t0 = time.perf_counter()
         for i in range(n):
-            pack(view, i * width, *states[i], *commands[i], *thrusts, *force.tolist(),
-                 *qpos_rows[i], 0)  # fmt: skip
+            F, tp, tt, ts, pr, qr, sr, sg = commands[i]
+            pack(view, i * width, *states[i], F, tp, tt, ts, pr, qr, sr, *sg, *thrusts,
+                 *force.tolist(), *qpos_rows[i], 0)  # fmt: skip
         return time.perf_counter() - t0
 
     rows_s = min(rows() for _ in range(repeat))
@@ -281,6 +286,7 @@ class _Replay:
     """A controller that costs nothing: it hands back the recorded commands of B in order."""
 
     name = "replay"
+    signals = UDE_SIGNALS  # the recorded commands carry the cascade's signals
 
     def __init__(self, commands: list) -> None:
         self._next = iter(commands).__next__
@@ -298,16 +304,11 @@ def bench_free_controller(scenario, commands: list, repeat: int) -> float:
     The replay flies the same trajectory bit for bit (same commands, same physics), so what
     is left is mj_step in flight plus the loop's bookkeeping and simulate()'s set-up.
     """
-    real = sim_module._make_controller
     best = math.inf
     for _ in range(repeat):
-        sim_module._make_controller = lambda *a, **k: _Replay(commands)
-        try:
-            t0 = time.perf_counter()
-            simulate(scenario)
-            best = min(best, time.perf_counter() - t0)
-        finally:
-            sim_module._make_controller = real
+        t0 = time.perf_counter()
+        simulate(scenario, controller=_Replay(commands))
+        best = min(best, time.perf_counter() - t0)
     return scenario.n_steps / best
 
 

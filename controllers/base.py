@@ -12,6 +12,7 @@ against a physics step of 5-14 us.  Read fields by name only; never index them.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import NamedTuple, Protocol
 
 
@@ -53,39 +54,31 @@ class Reference(NamedTuple):
 
 
 class Command(NamedTuple):
-    """What a controller returns: the wrench to apply, and the internal signals worth recording.
+    """What a controller returns: the wrench to apply, and what else it wants recorded.
 
-    ``F`` and the torques are the paper's u_xi3 and u_eta (eqs 1-4, 30, 40).  The
-    position-loop signals are per horizontal axis: index 1 is x (j = 1, drives theta_r),
-    index 2 is y (j = 2, drives phi_r).  ``d_hat_*`` are the UDE estimates of the lumped
-    uncertainty D of each channel (eqs 12-18, 28): rad/s^2 for attitude, m/s^2 for position.
+    Only ``F`` and the three torques are required: the paper's u_xi3 and u_eta (eqs 1-4,
+    30, 40), which the mixer turns into rotor thrusts.  ``phi_r``, ``theta_r``, ``psi_r``
+    are the attitude references the controller asked its attitude loop for; when given, the
+    bound metrics (``max_abs_roll_ref_deg`` ...) and the plots use them; when None they read
+    "not given" (JSON null), never a number.  ``signals`` are the controller's own values, in
+    the order of the names its ``signals`` attribute declares (name -> unit): a plain tuple
+    of floats, or a ``NamedTuple`` of them (``controllers.cascade.UDESignals``); the run
+    records each one as ``/controller/<name>``.
     """
 
     F: float  # N, total thrust along -z_B
     tau_phi: float  # N m, about x_B (FRD)
     tau_theta: float  # N m, about y_B
     tau_psi: float  # N m, about z_B
-    phi_r: float  # rad, roll reference produced by the position loop
-    theta_r: float  # rad, pitch reference
-    psi_r: float  # rad, yaw reference
-    u_xi1: float  # -, unbounded position-loop output for x (eq 35), same unit as u_b1
-    u_xi2: float  # -, unbounded position-loop output for y
-    u_b1: float  # -, bounded virtual output for x (eq 38); u_xi1 where there is no bound
-    u_b2: float  # -, bounded virtual output for y
-    k_b1: float  # -, time-varying gain of the x loop (eq 39); 1 where there is no bound
-    k_b2: float  # -, time-varying gain of the y loop
-    eps_phi: float  # rad/s, filtered tracking error eps_eta1 (eq 21)
-    eps_theta: float  # rad/s
-    eps_psi: float  # rad/s
-    eps_x: float  # m/s, filtered tracking error eps_xi1 (eq 33)
-    eps_y: float  # m/s
-    eps_z: float  # m/s
-    d_hat_phi: float  # rad/s^2, UDE estimate of D_eta1
-    d_hat_theta: float  # rad/s^2
-    d_hat_psi: float  # rad/s^2
-    d_hat_x: float  # m/s^2, UDE estimate of D_xi1
-    d_hat_y: float  # m/s^2
-    d_hat_z: float  # m/s^2
+    phi_r: float | None = None  # rad, roll reference (None: the controller has none)
+    theta_r: float | None = None  # rad, pitch reference
+    psi_r: float | None = None  # rad, yaw reference
+    signals: tuple[float, ...] = ()  # in the order of the controller's ``signals`` names
+
+
+#: Where the fixed part of a Command sits in a recorded row: ``Command`` fields before
+#: ``signals``; the signals follow in their declared order.
+COMMAND_FIELDS = Command._fields[:-1]
 
 
 class NominalModel(NamedTuple):
@@ -105,13 +98,38 @@ class Bounds(NamedTuple):
     theta_max_rad: float
 
 
-class Controller(Protocol):
-    """One interface for every controller in ``controllers``."""
+class ControllerContext(NamedTuple):
+    """What a controller is built with: its step and the scenario's nominal vehicle.
 
-    name: str
+    Every controller the testbed builds (built-in or plug-in) is called as
+    ``factory(context=ControllerContext(...), **params)``, ``params`` being the scenario's
+    ``controller.params``.  The values are the controller's model, not the plant's: the
+    scenario's ``controller.nominal`` block and the unedited vehicle model's geometry and
+    rotor limits (plant changes such as payload or ``arm_length_m`` are not in here).
+    """
+
+    dt_s: float  # s, time between two update() calls (the control period)
+    nominal: NominalModel  # mass (kg), inertia (kg m^2), g (m/s^2) the controller assumes
+    bounds: Bounds  # rad, the scenario's roll and pitch limits (controller.bounds)
+    arm_length_m: float  # m, centre to rotor axis
+    thrust_min_N: float  # N, per rotor
+    thrust_max_N: float  # N, per rotor
+    yaw_moment_per_thrust_m: float  # m, h_M / h_F: rotor drag torque per N of thrust
+
+
+class Controller(Protocol):
+    """What the testbed flies: any object with ``update`` (``reset`` and ``signals`` optional).
+
+    ``signals`` maps the name of each value in ``Command.signals`` to its unit, in order
+    (absent or empty: the controller records nothing of its own).  ``update`` is called
+    every ``context.dt_s`` with the (true or measured) state and the reference in the
+    paper's frame; ``reset`` once before the first ``update``, at t = 0.
+    """
+
+    signals: Mapping[str, str]
 
     def reset(self, t: float, state: State, reference: Reference) -> None:
         """Clear all internal state; the next ``update`` is the first one after ``t``."""
 
     def update(self, t: float, state: State, reference: Reference) -> Command:
-        """One control step at time ``t`` (s); called every ``dt_s`` given at construction."""
+        """One control step at time ``t`` (s)."""

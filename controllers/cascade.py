@@ -55,13 +55,14 @@ psi the measured yaw.  What is rotated in the bounded design:
   that latched (the anti-windup k_b provides in the paper) and not along the other;
 * at psi = 0 (c = 1, s = 0) every rotated quantity equals the paper's to the bit.
 
-``Command.u_xi1``/``u_xi2`` stay the world-frame outputs of eq (35); ``u_b1``/``u_b2`` and
+``UDESignals.u_xi1``/``u_xi2`` stay the world-frame outputs of eq (35); ``u_b1``/``u_b2`` and
 ``k_b1``/``k_b2`` are the forward/right ones under ``rotate``.
 """
 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 from controllers.base import Bounds, Command, NominalModel, Reference, State
 from controllers.bounded import BoundedIntegrator
@@ -98,8 +99,44 @@ def k_b_world(c: float, s: float, k_b1: float, k_b2: float) -> tuple[float, floa
     return cc * k_b1 + ss * k_b2, c * s * (k_b1 - k_b2), ss * k_b1 + cc * k_b2
 
 
+class UDESignals(NamedTuple):
+    """The cascade's own values, recorded as ``/controller/<name>`` (``Command.signals``).
+
+    The position-loop signals are per horizontal axis: index 1 is x (j = 1, drives
+    theta_r), index 2 is y (j = 2, drives phi_r).  ``d_hat_*`` are the UDE estimates of the
+    lumped uncertainty D of each channel (eqs 12-18, 28).
+    """
+
+    u_xi1: float  # -, unbounded position-loop output for x (eq 35), same unit as u_b1
+    u_xi2: float  # -, unbounded position-loop output for y
+    u_b1: float  # -, bounded virtual output for x (eq 38); u_xi1 where there is no bound
+    u_b2: float  # -, bounded virtual output for y
+    k_b1: float  # -, time-varying gain of the x loop (eq 39); 1 where there is no bound
+    k_b2: float  # -, time-varying gain of the y loop
+    eps_phi: float  # rad/s, filtered tracking error eps_eta1 (eq 21)
+    eps_theta: float  # rad/s
+    eps_psi: float  # rad/s
+    eps_x: float  # m/s, filtered tracking error eps_xi1 (eq 33)
+    eps_y: float  # m/s
+    eps_z: float  # m/s
+    d_hat_phi: float  # rad/s^2, UDE estimate of D_eta1
+    d_hat_theta: float  # rad/s^2
+    d_hat_psi: float  # rad/s^2
+    d_hat_x: float  # m/s^2, UDE estimate of D_xi1
+    d_hat_y: float  # m/s^2
+    d_hat_z: float  # m/s^2
+
+
+#: Unit of each ``UDESignals`` field, in order: the cascade's ``signals`` declaration.
+UDE_SIGNALS = dict(zip(UDESignals._fields, (
+    "-", "-", "-", "-", "-", "-", "rad/s", "rad/s", "rad/s", "m/s", "m/s", "m/s",
+    "rad/s^2", "rad/s^2", "rad/s^2", "m/s^2", "m/s^2", "m/s^2"), strict=True))  # fmt: skip
+
+
 class CascadeUDE:
     """UDE attitude (30) + altitude (40) + position (35) with a bounded/plain/saturated output."""
+
+    signals = UDE_SIGNALS
 
     __slots__ = (
         "_K_x",
@@ -375,9 +412,9 @@ class CascadeUDE:
         self._acc = (S_p, S_t, S_s, S_x, S_y, S_z)
         # tuple.__new__ skips the NamedTuple's Python-level __new__ (0.3 us of 25 arguments).
         return _new_tuple(Command, (
-            F, tau_phi, tau_theta, tau_psi, phi_r, theta_r, psi_r, u_xi1, u_xi2, u_b1, u_b2,
-            k_b1, k_b2, eps_p, eps_t, eps_s, eps_x, eps_y, eps_z,
-            -u_d_p, -u_d_t, -u_d_s, -u_d_x, -u_d_y, -u_d_z,
+            F, tau_phi, tau_theta, tau_psi, phi_r, theta_r, psi_r, _new_tuple(UDESignals, (
+                u_xi1, u_xi2, u_b1, u_b2, k_b1, k_b2, eps_p, eps_t, eps_s, eps_x, eps_y, eps_z,
+                -u_d_p, -u_d_t, -u_d_s, -u_d_x, -u_d_y, -u_d_z)),
         ))  # fmt: skip
 
     def _update_composed(self, t: float, state: State, reference: Reference) -> Command:
@@ -463,14 +500,7 @@ class CascadeUDE:
         e_psi = math.remainder(psi_r - state.psi, _TWO_PI)
         tau_psi = ql.update(e_psi, reference.psi_dot - state.psi_dot, reference.psi_ddot)
 
-        return Command(
-            F,
-            tau_phi,
-            tau_theta,
-            tau_psi,
-            phi_r,
-            theta_r,
-            psi_r,
+        return Command(F, tau_phi, tau_theta, tau_psi, phi_r, theta_r, psi_r, UDESignals(
             u_xi1,
             u_xi2,
             u_b1,
@@ -489,4 +519,4 @@ class CascadeUDE:
             xl.d_hat,
             yl.d_hat,
             zl.d_hat,
-        )
+        ))

@@ -13,8 +13,9 @@ Branches become masks; ``_midpoint_sigma`` iterates until every element has conv
 
 Layout: a state is a (15, nsim) array, one row per ``State`` field in its order; a reference
 is (12, nsim) or (12, 1) (shared by every variant), rows in ``Reference`` order; a command
-is (25, nsim), rows in ``Command`` order.  ``STATE_ROWS`` etc. name the rows.  The paper's
-frame throughout (NED world, FRD body), as ``controllers.base`` says.
+is (25, nsim), rows ``COMMAND_ROWS``: the ``Command`` fields before ``signals``, then the
+``UDESignals`` (as a recorded step holds them).  ``STATE_ROWS`` etc. name the rows.  The
+paper's frame throughout (NED world, FRD body), as ``controllers.base`` says.
 
 Only ``literal_ude=False`` (the integral UDE form, what every run uses) is ported.
 """
@@ -27,13 +28,13 @@ from collections.abc import Sequence
 import numpy as np
 
 from controllers import POSITION_MODE_OF
-from controllers.base import Bounds, Command, NominalModel, Reference, State
-from controllers.cascade import POSITION_MODES, YAW_MAPS
+from controllers.base import COMMAND_FIELDS, Bounds, NominalModel, Reference, State
+from controllers.cascade import POSITION_MODES, YAW_MAPS, UDESignals
 from controllers.gains import Gains
 
 STATE_ROWS = {f: i for i, f in enumerate(State._fields)}
 REFERENCE_ROWS = {f: i for i, f in enumerate(Reference._fields)}
-COMMAND_ROWS = {f: i for i, f in enumerate(Command._fields)}
+COMMAND_ROWS = {f: i for i, f in enumerate(COMMAND_FIELDS + UDESignals._fields)}
 
 _TWO_PI = 2.0 * math.pi
 _PI = math.pi  # = _TWO_PI / 2 exactly
@@ -431,7 +432,7 @@ class VectorCascadeUDE:
         self._eps0_a = np.zeros((3, nsim))
         self._S_a = np.zeros((3, nsim))
         self._eta_r_ddot = np.zeros((3, nsim))  # row 2 is the reference's psi_ddot
-        self._out = np.zeros((len(Command._fields), nsim))
+        self._out = np.zeros((len(COMMAND_ROWS), nsim))
         self._ones2 = np.ones((2, nsim))
 
     # ------------------------------------------------------------------ reset

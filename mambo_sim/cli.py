@@ -91,19 +91,20 @@ def format_summary(result) -> str:
         f"{s.wall_time_s:.2f} s ({s.real_time_factor:.0f}x real time), {s.steps} steps",
         f"  {'':14}{'max |reference|':>17}{'max |actual|':>15}{'bound':>10}",
     ]
+    over = False
     for label, ref, act, bound in (
         ("roll  phi", s.max_abs_roll_ref_deg, s.max_abs_roll_deg, s.roll_bound_deg),
         ("pitch theta", s.max_abs_pitch_ref_deg, s.max_abs_pitch_deg, s.pitch_bound_deg),
     ):
-        mark_r = "!" if ref >= bound else " "
         mark_a = "!" if act >= bound else " "
-        lines.append(
-            f"  {label:14}{ref:13.2f} deg{mark_r}{act:10.2f} deg{mark_a}{bound:7.1f} deg"
-        )
-    if any(ref >= b for ref, b in ((s.max_abs_roll_ref_deg, s.roll_bound_deg),
-                                   (s.max_abs_pitch_ref_deg, s.pitch_bound_deg),
-                                   (s.max_abs_roll_deg, s.roll_bound_deg),
-                                   (s.max_abs_pitch_deg, s.pitch_bound_deg))):  # fmt: skip
+        if ref is None:  # the controller gives no attitude reference
+            ref_text = f"{'not given':>17} "
+        else:
+            ref_text = f"{ref:13.2f} deg" + ("!" if ref >= bound else " ")
+            over = over or ref >= bound
+        over = over or act >= bound
+        lines.append(f"  {label:14}{ref_text}{act:10.2f} deg{mark_a}{bound:7.1f} deg")
+    if over:
         lines.append("  ! = at or over the bound")
     if sc.reference.waypoints:
         lines.append(
@@ -121,7 +122,8 @@ def format_summary(result) -> str:
             lines.append(f"    #{i + 1} t = {w.t_s:5.1f} s {_fmt_pos(w.position_m)}: {at}")
     lines.append(
         f"  final position error {_fmt_m(s.final_position_error_m)}; rotor saturation "
-        f"{s.rotor_saturation_s:.3f} s; min k_b {s.min_k_b:.3g}"
+        f"{s.rotor_saturation_s:.3f} s"
+        + (f"; min k_b {s.min_k_b:.3g}" if s.min_k_b is not None else "")
     )
     if s.tracking_frames is not None:
 
@@ -325,11 +327,11 @@ def format_comparison(results) -> str:
     s0 = results[0].summary
     table: list[tuple[str, list[str]]] = []
 
-    def row(label, values, fmt="{:.2f}"):
+    def row(label, values, fmt="{:.2f}", none="-"):
         cells = []
         for v in values:
             if v is None or (isinstance(v, float) and math.isnan(v)):
-                cells.append(f"{'-':>{w}}")
+                cells.append(f"{none:>{w}}")
             elif isinstance(v, bool):
                 cells.append(f"{('yes' if v else 'no'):>{w}}")
             else:
@@ -337,20 +339,24 @@ def format_comparison(results) -> str:
         table.append((label, cells))
 
     ss = [r.summary for r in results]
-    row(f"max |phi_r| deg (bound {s0.roll_bound_deg:g})", [s.max_abs_roll_ref_deg for s in ss])
-    row(f"max |theta_r| deg (bound {s0.pitch_bound_deg:g})", [s.max_abs_pitch_ref_deg for s in ss])
+    ng = "not given"  # a controller without attitude references
+    row(f"max |phi_r| deg (bound {s0.roll_bound_deg:g})", [s.max_abs_roll_ref_deg for s in ss],
+        none=ng)
+    row(f"max |theta_r| deg (bound {s0.pitch_bound_deg:g})",
+        [s.max_abs_pitch_ref_deg for s in ss], none=ng)  # fmt: skip
     row("max |phi| deg (actual)", [s.max_abs_roll_deg for s in ss])
     row("max |theta| deg (actual)", [s.max_abs_pitch_deg for s in ss])
     for i, tw in enumerate(s0.waypoint_times_s):
         row(f"waypoint {i + 1} error m", [s.waypoint_errors_m[i] for s in ss], "{:.3f}")
         row(f"waypoint {i + 1} reach 5 cm after s (t={tw:g})",
             [s.waypoint_reach_times_s[i] for s in ss])  # fmt: skip
-        row(f"waypoint {i + 1} leg max |phi_r| deg", [s.leg_max_abs_roll_ref_deg[i] for s in ss])
+        row(f"waypoint {i + 1} leg max |phi_r| deg", [s.leg_max_abs_roll_ref_deg[i] for s in ss],
+            none=ng)
         row(f"waypoint {i + 1} leg max |theta_r| deg",
-            [s.leg_max_abs_pitch_ref_deg[i] for s in ss])  # fmt: skip
+            [s.leg_max_abs_pitch_ref_deg[i] for s in ss], none=ng)  # fmt: skip
     row("final position error m", [s.final_position_error_m for s in ss], "{:.3f}")
     row("rotor saturation s", [s.rotor_saturation_s for s in ss], "{:.3f}")
-    row("min k_b", [s.min_k_b for s in ss], "{:.3g}")
+    row("min k_b", [s.min_k_b for s in ss], "{:.3g}", none="no k_b")
     row("crashed", [s.crashed for s in ss])
     lw = max(len(label) for label, _ in table) + 2
     head = " " * (lw + 2) + "".join(f"{n:>{w}}" for n in names)

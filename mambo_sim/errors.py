@@ -43,3 +43,11 @@ class RecordingError(MamboSimError):
 
 class SweepError(MamboSimError):
     """A sweep specification is invalid."""
+
+
+class ControllerError(ScenarioError):
+    """A controller cannot be imported or built, or its ``update`` returned no ``Command``.
+
+    Named like a ``ScenarioError`` after where the controller was chosen: the scenario
+    file's ``controller.type`` / ``controller.params`` / ``expect`` field, or a CLI option.
+    """

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controllers.base import Command, Reference, State
+from controllers.base import COMMAND_FIELDS, Command, Reference, State
 
 Disturbance = Callable[
     [float], Sequence[float]
@@ -121,7 +121,7 @@ def lumped_uncertainty(
 
     Attitude: eq (11) with the controller's B = 1/I is exact when nominal I = plant I, so
     D_eta = eta_ddot - tau/I (coupling + d).  Position: D_xi = xi_ddot + B u_xi - g_hat with
-    u_xi1 = u_x, u_xi2 = u_y taken as what the controller computed (Command.u_xi1, u_xi2, F)
+    u_xi1 = u_x, u_xi2 = u_y taken as what the controller computed (Command.signals.u_xi1, u_xi2, F)
     and g_hat the controller's g; this includes the nominal-vs-plant g mismatch.
     """
     k = derivative(p, s, (cmd.F, cmd.tau_phi, cmd.tau_theta, cmd.tau_psi), d, Omega)
@@ -129,8 +129,8 @@ def lumped_uncertainty(
     D_theta = k[10] - cmd.tau_theta / p.I_y
     D_psi = k[11] - cmd.tau_psi / p.I_z
     Fm = cmd.F / p.m
-    D_x = k[3] + Fm * cmd.u_xi1  # eq (15): xi'' = -B u + D
-    D_y = k[4] + Fm * cmd.u_xi2
+    D_x = k[3] + Fm * cmd.signals.u_xi1  # eq (15): xi'' = -B u + D
+    D_y = k[4] + Fm * cmd.signals.u_xi2
     D_z = k[5] + cmd.F / p.m - g_hat
     return (D_phi, D_theta, D_psi, D_x, D_y, D_z)
 
@@ -163,7 +163,7 @@ def simulate(
     """Fly ``controller`` on eqs (5)-(10) from ``s0`` (default: hover at the reference at t=0).
 
     Returns arrays keyed 't', 'x', 'y', 'z', 'vx', ..., 'psi_dot' (plant state at t_n),
-    every ``Command`` field (command computed at t_n), and 'D_phi' ... 'D_z' (true lumped
+    every ``Command`` field and signal (command computed at t_n), and 'D_phi' ... 'D_z' (true lumped
     uncertainty over [t_n, t_n+1) given that command).
     """
     p = plant or PlantParams()
@@ -207,9 +207,10 @@ def simulate(
     )
     for j, name in enumerate(names):
         out[name] = states[:, j]
-    c = np.array(cmds, dtype=float)
-    for j, name in enumerate(Command._fields):
-        out[name] = c[:, j]
+    for j, name in enumerate(COMMAND_FIELDS):
+        out[name] = np.array([cmd[j] for cmd in cmds], dtype=float)
+    for j, name in enumerate(getattr(controller, "signals", None) or ()):
+        out[name] = np.array([cmd.signals[j] for cmd in cmds], dtype=float)
     for j, name in enumerate(("D_phi", "D_theta", "D_psi", "D_x", "D_y", "D_z")):
         out[name] = Ds[:, j]
     return out

@@ -18,7 +18,6 @@ from controllers import (
     POSITION_MODE_OF,
     PRESETS,
     Bounds,
-    Command,
     NominalModel,
     Reference,
     State,
@@ -26,6 +25,7 @@ from controllers import (
 )
 from controllers.bounded import BoundedIntegrator
 from controllers.vectorized import (
+    COMMAND_ROWS,
     VectorBoundedIntegrator,
     VectorCascadeUDE,
     make_vector_controller,
@@ -111,9 +111,10 @@ def _fly_both(name: str, gains: list, *, ref_rate: bool, scale: float, steps: in
         S = S + rng.normal(0.0, 0.01, S.shape)
         out = vec.update(S, R)
         for j, c in enumerate(scalar):
-            cmd = np.array(c.update(i * DT, State(*S[:, j]), Reference(*R)))
+            c_ = c.update(i * DT, State(*S[:, j]), Reference(*R))
+            cmd = np.array([*c_[:-1], *c_.signals])  # the vectorised rows: COMMAND_ROWS
             assert close(cmd, out[:, j]), (i, j, [
-                (f, cmd[k], out[k, j]) for k, f in enumerate(Command._fields)
+                (f, cmd[k], out[k, j]) for k, f in enumerate(COMMAND_ROWS)
                 if not close(cmd[k], out[k, j])])  # fmt: skip
             worst = max(worst, float(np.max(np.abs(cmd - out[:, j]))))
     return vec, worst
@@ -265,7 +266,12 @@ def test_simulate_batch_gives_simulate_results():
         for group in ("state", "reference", "command"):
             for f, a, b in zip(getattr(wt, group)._fields, getattr(wt, group),
                                getattr(gt, group), strict=True):  # fmt: skip
-                assert close(a, b, 1e-9), (i, group, f)
+                if f == "signals":  # the controller's declared signals, by name
+                    assert list(a) == list(b) and a.units == b.units
+                    for k in a:
+                        assert close(a[k], b[k], 1e-9), (i, k)
+                else:
+                    assert close(a, b, 1e-9), (i, group, f)
         for f in ("phi", "theta", "psi", "x", "y", "z"):
             assert close(getattr(wt.disturbance, f), getattr(gt.disturbance, f), 1e-9), (i, f)
         assert np.array_equal(wt.saturated, gt.saturated)

@@ -165,7 +165,7 @@ def test_runs_are_bit_identical(short):
     a, b = simulate(s, controller="ude"), simulate(s, controller="ude")
     for name in ("x", "y", "z", "phi", "theta", "psi", "p"):
         assert np.array_equal(getattr(a.trace.state, name), getattr(b.trace.state, name))
-    assert np.array_equal(a.trace.command.d_hat_x, b.trace.command.d_hat_x)
+    assert np.array_equal(a.trace.signals.d_hat_x, b.trace.signals.d_hat_x)
     assert np.array_equal(a.trace.thrust_N, b.trace.thrust_N)
 
 

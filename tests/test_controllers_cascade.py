@@ -140,32 +140,34 @@ def test_command_fields_hold_what_they_say(name: str) -> None:
     c.reset(0.0, s, r)
     cmd = c.update(0.0, s, r)
     assert isinstance(cmd, Command)
-    assert cmd.eps_x == pytest.approx(g.lambda_xi1 * (r.x - s.x) + (r.vx - s.vx))  # eq (33)
-    assert cmd.eps_y == pytest.approx(g.lambda_xi2 * (r.y - s.y) + (r.vy - s.vy))
-    assert cmd.eps_z == pytest.approx(g.lambda_xi3 * (r.z - s.z) + (r.vz - s.vz))
-    assert cmd.eps_psi == pytest.approx(g.lambda_eta3 * (r.psi - s.psi) + (r.psi_dot - s.psi_dot))
+    sg = cmd.signals
+    assert sg._fields == tuple(c.signals)  # the declared names, in order
+    assert sg.eps_x == pytest.approx(g.lambda_xi1 * (r.x - s.x) + (r.vx - s.vx))  # eq (33)
+    assert sg.eps_y == pytest.approx(g.lambda_xi2 * (r.y - s.y) + (r.vy - s.vy))
+    assert sg.eps_z == pytest.approx(g.lambda_xi3 * (r.z - s.z) + (r.vz - s.vz))
+    assert sg.eps_psi == pytest.approx(g.lambda_eta3 * (r.psi - s.psi) + (r.psi_dot - s.psi_dot))
     assert cmd.psi_r == r.psi
     # First update at the reset state: u_d = (1/T)(eps - eps0 + k eps dt) = k eps dt / T.
-    u_d_z = g.k_xi3 * cmd.eps_z * 1e-3 / g.T_xi3
-    assert cmd.d_hat_z == pytest.approx(-u_d_z)
-    thrust = NOM.m_kg * (NOM.g_mps2 - (g.k_xi3 * cmd.eps_z + g.lambda_xi3 * (r.vz - s.vz) + u_d_z))
+    u_d_z = g.k_xi3 * sg.eps_z * 1e-3 / g.T_xi3
+    assert sg.d_hat_z == pytest.approx(-u_d_z)
+    thrust = NOM.m_kg * (NOM.g_mps2 - (g.k_xi3 * sg.eps_z + g.lambda_xi3 * (r.vz - s.vz) + u_d_z))
     assert pytest.approx(thrust) == cmd.F  # eq (40)
     if name == "bounded_ude":
         assert abs(cmd.theta_r) < B12.theta_max_rad and abs(cmd.phi_r) < B12.phi_max_rad
-        assert cmd.theta_r == pytest.approx(cmd.u_b1 / g.K_x)  # eq (36)
-        assert cmd.phi_r == pytest.approx(-cmd.u_b2 / g.K_y)  # eq (37)
-        assert 0.0 < cmd.k_b1 <= 1.0 and 0.0 < cmd.k_b2 <= 1.0
+        assert cmd.theta_r == pytest.approx(sg.u_b1 / g.K_x)  # eq (36)
+        assert cmd.phi_r == pytest.approx(-sg.u_b2 / g.K_y)  # eq (37)
+        assert 0.0 < sg.k_b1 <= 1.0 and 0.0 < sg.k_b2 <= 1.0
     else:
-        assert (cmd.u_b1, cmd.u_b2, cmd.k_b1, cmd.k_b2) == (cmd.u_xi1, cmd.u_xi2, 1.0, 1.0)
-        theta_r = cmd.u_xi1 / g.K_x
-        phi_r = -cmd.u_xi2 / g.K_y
+        assert (sg.u_b1, sg.u_b2, sg.k_b1, sg.k_b2) == (sg.u_xi1, sg.u_xi2, 1.0, 1.0)
+        theta_r = sg.u_xi1 / g.K_x
+        phi_r = -sg.u_xi2 / g.K_y
         if name == "saturated_ude":
             theta_r = max(-B12.theta_max_rad, min(B12.theta_max_rad, theta_r))
             phi_r = max(-B12.phi_max_rad, min(B12.phi_max_rad, phi_r))
         assert cmd.theta_r == pytest.approx(theta_r) and cmd.phi_r == pytest.approx(phi_r)
         # zero reference rate for the traditional designs (module docstring)
-        assert cmd.eps_phi == pytest.approx(g.lambda_eta1 * (cmd.phi_r - s.phi) - s.phi_dot)
-        assert cmd.eps_theta == pytest.approx(g.lambda_eta2 * (cmd.theta_r - s.theta) - s.theta_dot)
+        assert sg.eps_phi == pytest.approx(g.lambda_eta1 * (cmd.phi_r - s.phi) - s.phi_dot)
+        assert sg.eps_theta == pytest.approx(g.lambda_eta2 * (cmd.theta_r - s.theta) - s.theta_dot)
 
 
 def test_reset_restarts_deterministically() -> None:
@@ -251,8 +253,8 @@ def test_attitude_ref_rate_option() -> None:
         c.reset(0.0, HOVER, Reference(0.0, 0.0, -0.8))
     a, b = on.update(0.0, HOVER, r), off.update(0.0, HOVER, r)
     assert a.theta_r == b.theta_r
-    assert b.eps_theta == pytest.approx(g.lambda_eta2 * b.theta_r)
-    assert a.eps_theta != pytest.approx(b.eps_theta)
+    assert b.signals.eps_theta == pytest.approx(g.lambda_eta2 * b.theta_r)
+    assert a.signals.eps_theta != pytest.approx(b.signals.eps_theta)
     via_factory = make_controller(
         "bounded_ude", gains=g, bounds=B12, nominal=NOM, dt_s=1e-3, attitude_ref_rate=False
     )
@@ -305,10 +307,15 @@ def test_fused_update_equals_composed_bit_for_bit(position, ref_rate, overrides)
     latched = 0.0
     for i, (s, r) in enumerate(samples):
         a, b = fused.update(i * 1e-3, s, r), composed.update(i * 1e-3, s, r)
-        assert tuple(map(float.hex, a)) == tuple(map(float.hex, b)), i
+        assert _bits(a) == _bits(b), i
         latched = max(latched, abs(composed._bx.sigma))
     if position == "bounded":
         assert latched > 3.0  # far references drive it into latch-up (or onto the floor)
+
+
+def _bits(cmd: Command) -> tuple[str, ...]:
+    """Every number of a Command, fields and signals, as exact hex."""
+    return tuple(map(float.hex, (*cmd[:-1], *cmd.signals)))
 
 
 def test_literal_ude_uses_the_composed_update() -> None:

@@ -328,7 +328,7 @@ def _reference_run(s):
     t = np.arange(n) * dt
     refs = reference_steps(s, t)
     ctrl = simmod._make_controller(s, s.controller.type, dt * decim)  # same controller
-    state0 = simmod._initial_state(s)
+    state0 = simmod.initial_state(s)
     qpos0, qvel0 = mujoco_from_state(state0)
     d.qpos[:], d.qvel[:] = qpos0, qvel0
     hover = float(m.body_mass[1]) * float(-m.opt.gravity[2]) / 4.0

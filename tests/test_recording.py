@@ -78,18 +78,15 @@ def expected_series(result, p: str = "") -> dict[str, np.ndarray]:
         "/position/x[x]": s.x, "/position/x_ref[x_r]": ref.x,
         "/position/y[y]": s.y, "/position/y_ref[y_r]": ref.y,
         "/position/z[z]": s.z, "/position/z_ref[z_r]": ref.z,
-        "/bounded/u[u_b1]": c.u_b1, "/bounded/u[u_xi1]": c.u_xi1,
-        "/bounded/u[u_b2]": c.u_b2, "/bounded/u[u_xi2]": c.u_xi2,
-        "/bounded/k_b[k_b1]": c.k_b1, "/bounded/k_b[k_b2]": c.k_b2,
         "/wrench/thrust[F]": c.F, "/wrench/torque[tau_phi]": c.tau_phi,
         "/wrench/torque[tau_theta]": c.tau_theta, "/wrench/torque[tau_psi]": c.tau_psi,
     }  # fmt: skip
+    for name in c.signals:  # every declared signal (the UDE's 18), one entity each
+        out[f"/controller/{name}[{name}]"] = c.signals[name]
     for ch in ("phi", "theta", "psi"):
-        out[f"/ude/attitude/estimate[d_hat_{ch}]"] = getattr(c, f"d_hat_{ch}")
-        out[f"/ude/attitude/injected[d_{ch}]"] = getattr(d, ch)
+        out[f"/disturbance/attitude[d_{ch}]"] = getattr(d, ch)
     for ch in "xyz":
-        out[f"/ude/position/estimate[d_hat_{ch}]"] = getattr(c, f"d_hat_{ch}")
-        out[f"/ude/position/injected[d_{ch}]"] = getattr(d, ch)
+        out[f"/disturbance/position[d_{ch}]"] = getattr(d, ch)
     for k in range(4):
         out[f"/rotors/speed[w{k + 1}]"] = tr.rotor_speed_radps[:, k]
         out[f"/rotors/saturated[sat{k + 1}]"] = tr.saturated[:, k].astype(float)
@@ -116,8 +113,8 @@ def test_every_series_comes_back_exactly(run, written):
     assert len(run.trace.t) == 2000
     check_series(ins, run)
     # the disturbance was really injected, and the piecewise-constant series were thinned
-    assert np.max(np.abs(ins.series["/ude/position/injected[d_x]"])) > 0.1
-    assert np.max(np.abs(ins.series["/ude/attitude/injected[d_phi]"])) == pytest.approx(1.0)
+    assert np.max(np.abs(ins.series["/disturbance/position[d_x]"])) > 0.1
+    assert np.max(np.abs(ins.series["/disturbance/attitude[d_phi]"])) == pytest.approx(1.0)
     assert len(ins.series["/position/x_ref[x_r]"]) < 10
     assert len(ins.series["/attitude/roll[phi]"]) > 1000
 

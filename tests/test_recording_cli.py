@@ -117,8 +117,8 @@ def test_inspect_agrees_with_summary_json_and_overwrite(tmp_path):
     assert np.max(np.abs(ins.series["/attitude/pitch[theta]"])) == pytest.approx(
         summary["max_abs_pitch_deg"], rel=1e-12)
     assert len(ins.times["/position/z[z]"]) <= summary["steps"]
-    assert min(ins.series["/bounded/k_b[k_b1]"].min(), ins.series["/bounded/k_b[k_b2]"].min()) \
-        == pytest.approx(summary["min_k_b"], rel=1e-12)  # fmt: skip
+    k_b = [ins.series[f"/controller/{k}[{k}]"].min() for k in ("k_b1", "k_b2")]
+    assert min(k_b) == pytest.approx(summary["min_k_b"], rel=1e-12)
 
     shown = cli("inspect", out)
     assert shown.returncode == 0, shown.stderr

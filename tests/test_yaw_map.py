@@ -50,8 +50,8 @@ def test_rotated_references_give_the_acceleration_eq_35_asks_for(psi_deg):
     cmd = _first_command("ude", "rotate", psi, ref)
     # Undo K per body axis: theta K_x is what u_xi's forward part asked for.
     a = _accel_eqs_8_9(cmd.F, cmd.phi_r * GAINS.K_y, cmd.theta_r * GAINS.K_x, psi)
-    want = -cmd.F / NOM.m_kg * np.array([cmd.u_xi1, cmd.u_xi2])
-    assert abs(cmd.u_xi1) > 1e-4 and abs(cmd.u_xi2) > 1e-4
+    want = -cmd.F / NOM.m_kg * np.array([cmd.signals.u_xi1, cmd.signals.u_xi2])
+    assert abs(cmd.signals.u_xi1) > 1e-4 and abs(cmd.signals.u_xi2) > 1e-4
     np.testing.assert_allclose(a, want, rtol=1e-3)
     # The paper's map does that only at psi = 0.
     paper = _first_command("ude", "paper", psi, ref)
@@ -66,7 +66,7 @@ def test_north_error_at_90_deg_yaw_rolls_left_and_accelerates_north():
     """Facing east (psi = 90 deg, FRD: body right is south), north is to the body's left:
     a north error must give a negative roll (left side down), no pitch, and x'' > 0."""
     cmd = _first_command("ude", "rotate", math.pi / 2, Reference(0.01, 0.0, -0.8))
-    assert cmd.u_xi1 < 0.0  # eq (15): x'' = -B u_xi1 > 0 wanted
+    assert cmd.signals.u_xi1 < 0.0  # eq (15): x'' = -B u_xi1 > 0 wanted
     assert cmd.phi_r < 0.0
     assert abs(cmd.theta_r) < 1e-12 * abs(cmd.phi_r) + 1e-18
     assert _accel_eqs_8_9(cmd.F, cmd.phi_r, cmd.theta_r, math.pi / 2)[0] > 0.0
@@ -143,7 +143,8 @@ def test_fused_and_composed_rotate_agree_bit_for_bit():
             c.reset(0.0, *samples[0])
         for i, (s, r) in enumerate(samples):
             a, b = fused.update(i * 1e-3, s, r), comp.update(i * 1e-3, s, r)
-            assert tuple(map(float.hex, a)) == tuple(map(float.hex, b)), (position, i)
+            assert tuple(map(float.hex, (*a[:-1], *a.signals))) == tuple(
+                map(float.hex, (*b[:-1], *b.signals))), (position, i)
 
 
 @pytest.mark.parametrize("name", ["bounded_ude", "ude", "saturated_ude"])
@@ -166,7 +167,8 @@ def test_vector_controller_rotates_like_the_scalar_one(name):
         S = S + rng.normal(0.0, 0.01, S.shape)
         out = vec.update(S, R)
         for j, c in enumerate(scalar):
-            cmd = np.array(c.update(i * 1e-3, State(*S[:, j]), Reference(*R)))
+            c_ = c.update(i * 1e-3, State(*S[:, j]), Reference(*R))
+            cmd = np.array([*c_[:-1], *c_.signals])  # as the vectorised rows
             np.testing.assert_allclose(out[:, j], cmd, rtol=1e-12, atol=1e-300)
 
 

@@ -44,8 +44,9 @@ import mujoco
 import numpy as np
 
 from controllers import POSITION_MODE_OF
-from controllers.base import Bounds, Command, Reference, State
-from controllers.vectorized import make_vector_controller
+from controllers.base import COMMAND_FIELDS, Bounds, Reference, State
+from controllers.cascade import UDE_SIGNALS
+from controllers.vectorized import COMMAND_ROWS, make_vector_controller
 from mambo_sim.errors import SweepError
 from mambo_sim.plant.aero import plant_effects
 from mambo_sim.plant.build import Plant, build_plant
@@ -54,19 +55,17 @@ from mambo_sim.plant.frames import mujoco_from_state, states_from_mujoco
 from mambo_sim.run.metrics import Summary, summarize
 from mambo_sim.run.references import reference_steps
 
-# One definition each of the initial state, the crash rule and the true disturbance (sim.py).
+# One definition each of the initial state and the crash rules (simulate.py), the Trace and
+# the true disturbance (trace.py).
 from mambo_sim.run.simulate import (
-    Channels,
-    Result,
     Terminated,
-    Trace,
-    _crash,
-    _initial_state,
-    _true_disturbance,
     caught_mujoco_warnings,
+    crash_reason,
+    initial_state,
     simulate,
     warning_crash,
 )
+from mambo_sim.run.trace import Channels, Result, Trace, command_arrays, true_disturbance
 
 #: Variants per Batch (and per chunk of a worker).  Larger spreads numpy's per-call cost
 #: over more variants; each holds ~440 bytes a step until its chunk is summarised.  1000
@@ -75,7 +74,10 @@ from mambo_sim.run.simulate import (
 #: the caches, and page faults).  128 keeps a 2-worker campaign within a laptop's memory.
 DEFAULT_BATCH_SIZE = 128
 
-_NS, _NC, _NR = len(State._fields), len(Command._fields), len(Reference._fields)
+_NS, _NC, _NR = len(State._fields), len(COMMAND_ROWS), len(Reference._fields)
+_NHEAD = len(COMMAND_FIELDS)  # the vectorised command's rows: COMMAND_FIELDS, then signals
+if tuple(COMMAND_ROWS)[_NHEAD:] != tuple(UDE_SIGNALS):
+    raise ImportError("controllers.vectorized: COMMAND_ROWS no longer end in UDE_SIGNALS")
 
 
 # --- eligibility -----------------------------------------------------------------------------
@@ -229,7 +231,7 @@ class _Prep:
 
 @dataclass(frozen=True)
 class _Active:
-    """What sim._true_disturbance reads of a DisturbanceSeries: that one is applied."""
+    """What trace.true_disturbance reads of a DisturbanceSeries: that one is applied."""
 
     active: bool = True
 
@@ -280,7 +282,7 @@ def _run_group(scenarios: list, indices: list[int], name: str, nthread: int,
                 if dist.torque_world is not None:
                     wrench[:, 3:] = dist.torque_world
         by_layout.setdefault(_layout(plant.model), []).append(
-            _Prep(i, sc, plant, _initial_state(sc), ref, wrench))
+            _Prep(i, sc, plant, initial_state(sc), ref, wrench))
     for preps in by_layout.values():
         try:
             yield from _fly(preps, t, name, nthread, copy, pool)
@@ -297,7 +299,7 @@ class _LayoutError(Exception):
 
 @dataclass
 class _NCon:
-    ncon: int  # what sim._crash reads of MjData (the warnings are checked after each step)
+    ncon: int  # what simulate.crash_reason reads of MjData (the warnings: after each step)
     warning: tuple = ()
 
 
@@ -397,7 +399,7 @@ def _fly(preps: list[_Prep], t: np.ndarray, name: str, nthread: int, copy: bool,
         ctrl.reset(S0, R0, ids=[j])
 
     def warned(k: int) -> None:
-        """sim.warning_crash for the active variants MuJoCo warned about: crash, k rows."""
+        """simulate.warning_crash for the active variants MuJoCo warned about: crash, k rows."""
         for j in np.flatnonzero(warn_n.any(axis=1) & active):
             reasons[j] = warning_crash(b.warning[j])
             finish(int(j), k)
@@ -415,14 +417,14 @@ def _fly(preps: list[_Prep], t: np.ndarray, name: str, nthread: int, copy: bool,
                 if not active.any():
                     break
                 states_from_mujoco(qpos_b, qvel_b, out=S)
-                # sim._loop's screen, then sim._crash names it (or clears it).
+                # sim._loop's screen, then simulate.crash_reason names it (or clears it).
                 screen = ~np.isfinite(S[0] + S[2] + S[5] + S[6] + S[12]) | (
                     qpos_b[:, 4] * qpos_b[:, 4] + qpos_b[:, 5] * qpos_b[:, 5] > 0.5
                 ) | (ncon_b != 0)
                 screen &= active
                 if screen.any():
                     for j in np.flatnonzero(screen):
-                        reason = _crash(State(*S[:, j].tolist()), _NCon(int(ncon_b[j])))
+                        reason = crash_reason(State(*S[:, j].tolist()), _NCon(int(ncon_b[j])))
                         if reason is not None:
                             reasons[j] = reason
                             finish(j, i)
@@ -512,17 +514,18 @@ def _trace(k: int, t: np.ndarray, prep: _Prep, ref_id: int, refs: np.ndarray, j:
     z = np.zeros(k) if zeros is None else zeros[0][:k]
     zc = z.copy if zeros is None else (lambda: z)
     state = State(*(own(st[:, f]) for f in range(_NS)))
-    if wrench is None:  # no disturbance: every channel is zero (sim._true_disturbance)
+    if wrench is None:  # no disturbance: every channel is zero (trace.true_disturbance)
         wrench_k = np.zeros((k, 6)) if zeros is None else zeros[1][:k]
         channels = Channels(z, zc(), zc(), zc(), zc(), zc())
     else:
         wrench_k = own(wrench[:k, :, j])
-        channels = _true_disturbance(state, wrench_k, prep.plant, _Active(), k)
+        channels = true_disturbance(state, wrench_k, prep.plant, _Active(), k)
     return Trace(
         t=own(t[:k]),
         state=state,
         reference=Reference(*(own(ref[:, f]) for f in range(_NR))),
-        command=Command(*(own(cm[:, f]) for f in range(_NC))),
+        command=command_arrays([own(cm[:, f]) for f in range(_NHEAD)],
+                               [own(cm[:, f]) for f in range(_NHEAD, _NC)], UDE_SIGNALS),
         thrust_cmd_N=own(b_tc[:k, :, j]),
         thrust_N=thrust,
         rotor_speed_radps=np.sqrt(np.maximum(thrust, 0.0) / h_F),

@@ -2,9 +2,9 @@
 
 The step loop is ``mambo_sim.run.simulate``'s, with the controller replaced by the action:
 per physics step i it reads the state (``frames.state_from_mujoco``), applies the testbed's
-crash rule (``simulate._crash``), measures (``plant.sensors``), applies the disturbance
-(``simulate._disturbance_applier``) and plant effects (``plant.aero``), steps MuJoCo and
-writes the row of the run's Trace (``simulate._Buffers``), so that an episode has the
+crash rule (``simulate.crash_reason``), measures (``plant.sensors``), applies the disturbance
+(``simulate.disturbance_applier``) and plant effects (``plant.aero``), steps MuJoCo and
+writes the row of the run's Trace (``simulate.RowBuffer``), so that an episode has the
 ``Summary`` (``run.metrics``) and the recording (``recording.write_recording``) of a run.
 One env step is ``physics rate / control_rate_hz`` physics steps with the action's command
 held.  Spaces, units, frames and reward terms: docs/envs.md.
@@ -23,7 +23,7 @@ import mujoco
 import numpy as np
 from gymnasium import spaces
 
-from controllers.base import Command, Reference, State
+from controllers.base import Reference, State
 from mambo_sim.envs.actions import ACTIONS, Scaling, make_action_map
 from mambo_sim.envs.reward import TERMS, RewardWeights, reward_terms
 from mambo_sim.envs.scenarios import resolve_scenario
@@ -36,10 +36,10 @@ from mambo_sim.run.metrics import summarize
 from mambo_sim.run.references import reference_steps
 from mambo_sim.run.simulate import (
     Result,
-    _Buffers,
-    _crash,
-    _disturbance_applier,
-    _initial_state,
+    RowBuffer,
+    crash_reason,
+    disturbance_applier,
+    initial_state,
 )
 
 TASKS = ("waypoint", "hover")
@@ -51,7 +51,11 @@ DEFAULT_MAX_TILT_DEG = 30.0
 STATE_OBS = State._fields
 ERROR_OBS = ("ex", "ey", "ez")
 
-_NAN_TAIL = (math.nan,) * (len(Command._fields) - 7)
+#: The signals the env records with the ``attitude`` action (the attitude loops' eps and
+#: D-hat, ``controllers.cascade.UDESignals`` names); the other actions record none.
+ATTITUDE_SIGNALS = {"eps_phi": "rad/s", "eps_theta": "rad/s", "eps_psi": "rad/s",
+                    "d_hat_phi": "rad/s^2", "d_hat_theta": "rad/s^2",
+                    "d_hat_psi": "rad/s^2"}  # fmt: skip
 
 
 def _check_rate(control_rate_hz: float, dt: float) -> int:
@@ -139,8 +143,9 @@ class MamboEnv(gymnasium.Env):
         self._effects = plant_effects(self.plant, sc.plant)
         self._random_dist = any(d.shape == "random" for d in sc.disturbances)
         self._dist = disturbance_series(sc, self._t, plant_mass_kg=self.plant.mass_kg)
-        self._buf = _Buffers(self.n, measured=sc.sensors is not None,
-                             effects=self._effects is not None)  # fmt: skip
+        self._buf = RowBuffer(self.n, ATTITUDE_SIGNALS if self._map.name == "attitude" else {},
+                              measured=sc.sensors is not None,
+                              effects=self._effects is not None)  # fmt: skip
 
         na = len(self.action_labels)
         prev = tuple(f"prev_{k}" for k in self.action_labels)
@@ -180,13 +185,13 @@ class MamboEnv(gymnasium.Env):
             self._dist = disturbance_series(sc, self._t, plant_mass_kg=self.plant.mass_kg)
         self._sensors = build_sensors(sc, self.n + 1, self.dt)
         self._measure = self._sensors.measure if self._sensors is not None else None
-        self._apply = (_disturbance_applier(self.plant, self._dist, self._buf.wrench)
+        self._apply = (disturbance_applier(self.plant, self._dist, self._buf.wrench)
                        if self._dist.active else None)  # fmt: skip
 
         p = self.plant
         m, d = p.model, p.data
         mujoco.mj_resetData(m, d)
-        state0 = _initial_state(sc)
+        state0 = initial_state(sc)
         qpos0, qvel0 = mujoco_from_state(state0)
         d.qpos[:] = qpos0
         d.qvel[:] = qvel0
@@ -215,7 +220,7 @@ class MamboEnv(gymnasium.Env):
         d = self.plant.data
         qpos = d.qpos.tolist()
         state = state_from_mujoco(qpos, d.qvel.tolist())
-        reason = _crash(state, d)
+        reason = crash_reason(state, d)
         self._state, self._qpos = state, qpos
         if reason is not None:
             self._crash_reason = reason
@@ -308,15 +313,12 @@ class MamboEnv(gymnasium.Env):
         return self._obs(), reward, terminated, truncated, info
 
     def _tail(self) -> tuple:
-        """The Command fields after (F, tau, references): the attitude loops' eps and D-hat
-        when the env flies them, NaN for what no controller computed (position loop)."""
+        """The recorded signals after (F, tau, references): ``ATTITUDE_SIGNALS`` when the env
+        flies the attitude loops, none otherwise."""
         if self._map.name != "attitude":
-            return _NAN_TAIL
+            return ()
         lp, lt, ls = self._map.loops
-        nan = math.nan
-        # u_xi1 u_xi2 u_b1 u_b2 k_b1 k_b2 | eps phi theta psi x y z | d_hat phi theta psi x y z
-        return (nan, nan, nan, nan, nan, nan, lp.eps, lt.eps, ls.eps, nan, nan, nan,
-                lp.d_hat, lt.d_hat, ls.d_hat, nan, nan, nan)  # fmt: skip
+        return (lp.eps, lt.eps, ls.eps, lp.d_hat, lt.d_hat, ls.d_hat)
 
     def _physics(self, cmd: tuple, thrusts: list, mask: int) -> float:
         """Up to ``physics_per_step`` physics steps with ``cmd`` held, as simulate's loop;

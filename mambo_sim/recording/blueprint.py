@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from mambo_sim.recording.entities import TIMELINE, UDE_GROUPS
+from mambo_sim.recording.entities import BOUNDED_SIGNALS, SIGNALS_ROOT, TIMELINE, UDE_GROUPS
 
 
 def blueprint(results, prefixes):
@@ -30,19 +30,49 @@ def blueprint(results, prefixes):
                               contents=["/world/**"] + [f"{p}/world/**" for p in prefixes if p],
                               line_grid=rrb.LineGrid3D(visible=True, spacing=0.1))  # fmt: skip
     paper = rrb.Horizontal(fig5, fig6, world, column_shares=[1, 1, 1.2], name="Paper figures")
-    phase = rrb.Spatial2DView(
-        name="(u_b/u_max, k_b) phase portrait (Fig. 3)", origin="/",
-        contents=["/bounded/phase/**"] + [f"{p}/bounded/phase/**" for p in prefixes if p],
-        visual_bounds=rrb.VisualBounds2D(x_range=[-1.4, 1.4], y_range=[-1.3, 0.3]),
-    )
-    bounded = rrb.Horizontal(
-        rrb.Vertical(ts("u_b (eq 38), u_xi (eq 35), +-u_max", "/bounded/u", "/bounded/u_max"),
-                     ts("k_b (eq 39)", "/bounded/k_b")),
-        phase, name="Bounded design",
-    )  # fmt: skip
-    ude = rrb.Vertical(*[ts(f"UDE {loop} channels {', '.join(ch)}: D-hat (bright) and injected "
-                            f"d (dark) {u}", f"/ude/{loop}/estimate", f"/ude/{loop}/injected")
-                         for loop, ch, u in UDE_GROUPS], name="UDE estimates")  # fmt: skip
+    sigs = [r.trace.command.signals for r in results]
+    bounded_runs = [p for p, sg in zip(prefixes, sigs, strict=True)
+                    if all(k in sg for k in BOUNDED_SIGNALS)]  # fmt: skip
+    ude_runs = [p for p, sg in zip(prefixes, sigs, strict=True)
+                if all(f"d_hat_{ch}" in sg for _, chs, _ in UDE_GROUPS for ch in chs)]  # fmt: skip
+
+    def signal_view(name, keys, runs, shared=()):
+        contents = [f"{p}{SIGNALS_ROOT}/{k}" for p in runs for k in keys] + list(shared)
+        return rrb.TimeSeriesView(name=name, origin="/", contents=contents)
+
+    tabs = [paper]
+    if bounded_runs:  # the bounded design's views: only for runs with its signals
+        phase = rrb.Spatial2DView(
+            name="(u_b/u_max, k_b) phase portrait (Fig. 3)", origin="/",
+            contents=["/bounded/phase/**"] + [f"{p}/bounded/phase/**" for p in bounded_runs
+                                              if p],
+            visual_bounds=rrb.VisualBounds2D(x_range=[-1.4, 1.4], y_range=[-1.3, 0.3]),
+        )  # fmt: skip
+        tabs.append(rrb.Horizontal(
+            rrb.Vertical(signal_view("u_b (eq 38), u_xi (eq 35), +-u_max",
+                                     ("u_b1", "u_xi1", "u_b2", "u_xi2"), bounded_runs,
+                                     [f"{p}/bounded/u_max" for p in bounded_runs]),
+                         signal_view("k_b (eq 39)", ("k_b1", "k_b2"), bounded_runs)),
+            phase, name="Bounded design",
+        ))  # fmt: skip
+    if ude_runs:
+        tabs.append(rrb.Vertical(*[
+            signal_view(f"UDE {loop} channels {', '.join(ch)}: D-hat (bright) and injected d "
+                        f"(dark) {u}", [f"d_hat_{c}" for c in ch], ude_runs,
+                        [f"{p}/disturbance/{loop}" for p in prefixes])
+            for loop, ch, u in UDE_GROUPS], name="UDE estimates"))  # fmt: skip
+    # Every declared signal, one view per unit (a plug-in's signals appear here).
+    by_unit: dict[str, list[str]] = {}
+    for p, sg in zip(prefixes, sigs, strict=True):
+        for k in sg:
+            by_unit.setdefault(sg.units[k], []).append(f"{p}{SIGNALS_ROOT}/{k}")
+    if by_unit:
+        tabs.append(rrb.Grid(*[rrb.TimeSeriesView(name=f"Controller signals [{u}]", origin="/",
+                                                  contents=c) for u, c in by_unit.items()],
+                             grid_columns=2, name="Controller signals"))  # fmt: skip
+    if not ude_runs:
+        tabs.append(ts("Injected disturbance d_eta rad/s^2, d_xi m/s^2",
+                       "/disturbance/attitude", "/disturbance/position"))
     rotors = rrb.Grid(
         ts("Rotor speeds rad/s", "/rotors/speed"), ts("Rotor saturated (0/1)", "/rotors/saturated"),
         ts("Thrust F N", "/wrench/thrust"), ts("Torques N m (FRD body)", "/wrench/torque"),
@@ -54,7 +84,7 @@ def blueprint(results, prefixes):
         rrb.TextLogView(name="Events", origin="/", contents=[f"{p}/events" for p in prefixes]),
         name="Summary",
     )  # fmt: skip
-    tabs = [paper, bounded, ude, rotors]
+    tabs.append(rotors)
     if any(getattr(r, "vision", None) is not None for r in results):
         tabs.append(_slam_tab(rrb, ts, prefixes))
     return rrb.Blueprint(

@@ -99,9 +99,10 @@ def _figure(plt, ins):
             ref_entity = entity if entity != "yaw" else "yaw_ref"
             ax.plot(*_series(ins, f"{p}/attitude/{entity}[{act}]"), color=c, lw=1.4,
                     label=f"{_greek(act)}{label}")
-            ax.plot(*_series(ins, f"{p}/attitude/{ref_entity}[{ref}]"),
-                    color=c if compare else _REF, lw=1.0, ls="--", alpha=0.9,
-                    label=f"{_greek(ref)}{label}")  # fmt: skip
+            ref_key = f"{p}/attitude/{ref_entity}[{ref}]"
+            if ref_key in ins.series:  # a controller may give no attitude reference
+                ax.plot(*_series(ins, ref_key), color=c if compare else _REF, lw=1.0, ls="--",
+                        alpha=0.9, label=f"{_greek(ref)}{label}")  # fmt: skip
         if bound is not None:
             b = first["roll_bound_deg"] if entity == "roll" else first["pitch_bound_deg"]
             for sgn in (1, -1):

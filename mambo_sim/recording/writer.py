@@ -29,7 +29,15 @@ import numpy as np
 from mambo_sim.errors import RecordingError
 from mambo_sim.plant.frames import quat_wxyz_to_xyzw, vec_paper_to_mujoco
 from mambo_sim.recording.blueprint import blueprint
-from mambo_sim.recording.entities import APP_ID, FORMAT, PROPERTY, TIMELINE, UDE_GROUPS
+from mambo_sim.recording.entities import (
+    APP_ID,
+    BOUNDED_SIGNALS,
+    FORMAT,
+    PROPERTY,
+    SIGNALS_ROOT,
+    TIMELINE,
+    UDE_GROUPS,
+)
 
 VIEW_RATE_HZ = 100.0  # rate of the 3D vehicle pose, rotor colours, force arrow, phase point
 FORCE_ARROW_M_PER_N = 10.0  # drawn length of the disturbance force arrow
@@ -216,7 +224,8 @@ def _write_all(rec, results, prefixes) -> dict[str, dict[str, Any]]:
     ]  # fmt: skip
     for g in shared:
         _send_group(rec, g, g.t, layout)
-    _write_ellipse(rec)
+    if any(has_signals(r.trace.command.signals, BOUNDED_SIGNALS) for r in results):
+        _write_ellipse(rec)
     for i, (r, p) in enumerate(zip(results, prefixes, strict=True)):
         color = _RUN_COLORS[i % len(_RUN_COLORS)]
         tag = f" {r.controller}" if len(results) > 1 else ""
@@ -224,13 +233,16 @@ def _write_all(rec, results, prefixes) -> dict[str, dict[str, Any]]:
         full_time = _time(t)  # one time column for every series that keeps all its rows
         for g in _scalar_groups(r, p, color, tag):
             _send_group(rec, g, t, layout, full_time)
-        u1, u2 = _u_max(r)
-        lim = np.array([[u1, -u1, u2, -u2]] * 2)
-        _send_group(rec, _Group(f"{p}/bounded/u_max", "-", ("+u_max1", "-u_max1", "+u_max2",
-                                "-u_max2"), lim, (_BOUND_COLOR,) * 4, tag=tag),
-                    np.array([0.0, float(r.summary.sim_time_s)]), layout)  # fmt: skip
+        bounded = has_signals(r.trace.command.signals, BOUNDED_SIGNALS)
+        if bounded:  # the bounded design's own views (Fig. 3): only with its signals
+            u1, u2 = _u_max(r)
+            lim = np.array([[u1, -u1, u2, -u2]] * 2)
+            _send_group(rec, _Group(f"{p}/bounded/u_max", "-", ("+u_max1", "-u_max1",
+                                    "+u_max2", "-u_max2"), lim, (_BOUND_COLOR,) * 4, tag=tag),
+                        np.array([0.0, float(r.summary.sim_time_s)]), layout)  # fmt: skip
         _write_vehicle(rec, r, p, color)
-        _write_phase(rec, r, p, color)
+        if bounded:
+            _write_phase(rec, r, p, color)
         _write_events(rec, r, p)
         write_camera(rec, r, p)
         write_slam(rec, r, p, color, tag, layout)
@@ -311,26 +323,34 @@ def _scalar_groups(r, p: str, color, tag: str) -> list[_Group]:
 
     w = np.asarray(tr.rotor_speed_radps, dtype=float).reshape(n, 4)
     sat = np.asarray(tr.saturated, dtype=float).reshape(n, 4)
-    groups = [
-        g("/attitude/roll", "deg", ("phi", "phi_r"), (s.phi, c.phi_r), (color, ref_color), _DEG),
-        g("/attitude/pitch", "deg", ("theta", "theta_r"), (s.theta, c.theta_r),
-          (color, ref_color), _DEG),
-        g("/attitude/yaw", "deg", ("psi",), (s.psi,), (color,), _DEG),
-        g("/attitude/yaw_ref", "deg", ("psi_r",), (c.psi_r,), (ref_color,), _DEG),
+    groups = []
+    for entity, key, actual, ref_key, ref_arr in (
+        ("/attitude/roll", "phi", s.phi, "phi_r", c.phi_r),
+        ("/attitude/pitch", "theta", s.theta, "theta_r", c.theta_r),
+    ):
+        if ref_arr is None:  # the controller gives no reference: the actual angle alone
+            groups.append(g(entity, "deg", (key,), (actual,), (color,), _DEG))
+        else:
+            groups.append(g(entity, "deg", (key, ref_key), (actual, ref_arr), (color, ref_color),
+                            _DEG))  # fmt: skip
+    groups.append(g("/attitude/yaw", "deg", ("psi",), (s.psi,), (color,), _DEG))
+    if c.psi_r is not None:
+        groups.append(g("/attitude/yaw_ref", "deg", ("psi_r",), (c.psi_r,), (ref_color,), _DEG))
+    groups += [
         g("/position/x", "m", ("x",), (s.x,), (color,)),
         g("/position/x_ref", "m", ("x_r",), (ref.x,), (ref_color,)),
         g("/position/y", "m", ("y",), (s.y,), (color,)),
         g("/position/y_ref", "m", ("y_r",), (ref.y,), (ref_color,)),
         g("/position/z", "m", ("z",), (s.z,), (color,)),
         g("/position/z_ref", "m", ("z_r",), (ref.z,), (ref_color,)),
-        g("/bounded/u", "-", ("u_b1", "u_xi1", "u_b2", "u_xi2"),
-          (c.u_b1, c.u_xi1, c.u_b2, c.u_xi2), chan),
-        g("/bounded/k_b", "-", ("k_b1", "k_b2"), (c.k_b1, c.k_b2), chan[:2]),
-    ]  # fmt: skip
+    ]
+    # The controller's declared signals, one entity each, in its unit.
+    sig = c.signals
+    for k, name in enumerate(sig):
+        groups.append(g(f"{SIGNALS_ROOT}/{name}", sig.units[name], (name,), (sig[name],),
+                        (chan[k % len(chan)],)))  # fmt: skip
     for loop, chans, unit in UDE_GROUPS:
-        groups.append(g(f"/ude/{loop}/estimate", unit, tuple(f"d_hat_{ch}" for ch in chans),
-                        tuple(getattr(c, f"d_hat_{ch}") for ch in chans), chan[:3]))
-        groups.append(g(f"/ude/{loop}/injected", unit, tuple(f"d_{ch}" for ch in chans),
+        groups.append(g(f"/disturbance/{loop}", unit, tuple(f"d_{ch}" for ch in chans),
                         tuple(getattr(d, ch) for ch in chans), dim[:3]))
     groups += [
         g("/rotors/speed", "rad/s", ("w1", "w2", "w3", "w4"), w.T, chan),
@@ -445,6 +465,11 @@ def _u_max(r) -> tuple[float, float]:
     return math.radians(b.pitch_deg) * gains.K_x, math.radians(b.roll_deg) * gains.K_y
 
 
+def has_signals(signals, names) -> bool:
+    """Every one of ``names`` is among the run's declared signals."""
+    return all(k in signals for k in names)
+
+
 def _write_ellipse(rec) -> None:
     import rerun as rr
 
@@ -462,13 +487,13 @@ def _write_phase(rec, r, p: str, color) -> None:
     """Fig. 3: (u_b/u_max, k_b) of both loops; drawn with y = -k_b (rerun's 2D y points down)."""
     import rerun as rr
 
-    c = r.trace.command
+    c = r.trace.command.signals
     n = len(r.trace.t)
     if n == 0:
         return
     u1, u2 = _u_max(r)
-    x1, x2 = np.asarray(c.u_b1) / u1, np.asarray(c.u_b2) / u2
-    y1, y2 = -np.asarray(c.k_b1, dtype=float), -np.asarray(c.k_b2, dtype=float)
+    x1, x2 = np.asarray(c["u_b1"]) / u1, np.asarray(c["u_b2"]) / u2
+    y1, y2 = -np.asarray(c["k_b1"], dtype=float), -np.asarray(c["k_b2"], dtype=float)
     loops = [np.column_stack([x1, y1]), np.column_stack([x2, y2])]
     loops = [pts[np.all(np.isfinite(pts), axis=1)] for pts in loops]
     rec.log(f"{p}/bounded/phase/trajectory", rr.LineStrips2D(
@@ -515,6 +540,10 @@ def _write_events(rec, r, p: str) -> None:
                                                 level=[e[1] for e in events]))  # fmt: skip
 
 
+def _deg(v: float | None) -> str:
+    return "not given" if v is None else f"{v:.2f} deg"
+
+
 def _summary_markdown(r) -> str:
     s = r.summary
     status = "crashed" if s.crashed else ("interrupted" if s.interrupted else "completed")
@@ -524,9 +553,10 @@ def _summary_markdown(r) -> str:
         f"{status}: {s.sim_time_s:.3f} s simulated, {s.steps} steps, wall time "
         f"{s.wall_time_s:.2f} s",
         "",
-        f"max |phi_r| {s.max_abs_roll_ref_deg:.2f} deg, max |theta_r| "
-        f"{s.max_abs_pitch_ref_deg:.2f} deg (bounds {s.roll_bound_deg:g} / "
-        f"{s.pitch_bound_deg:g} deg)",
+        f"max |phi_r| {_deg(s.max_abs_roll_ref_deg)}, max |theta_r| "
+        f"{_deg(s.max_abs_pitch_ref_deg)} (bounds {s.roll_bound_deg:g} / "
+        f"{s.pitch_bound_deg:g} deg); actual max |phi| {s.max_abs_roll_deg:.2f} deg, "
+        f"max |theta| {s.max_abs_pitch_deg:.2f} deg",
         "",
         "```json",
         json.dumps(s.to_json(), indent=2),

@@ -62,8 +62,9 @@ class Summary:
     real_time_factor: float
     roll_bound_deg: float
     pitch_bound_deg: float
-    max_abs_roll_ref_deg: float
-    max_abs_pitch_ref_deg: float
+    # Reference metrics: None when the controller gives no phi_r / theta_r (``Command``).
+    max_abs_roll_ref_deg: float | None
+    max_abs_pitch_ref_deg: float | None
     max_abs_roll_deg: float
     max_abs_pitch_deg: float
     # None: not measured (the run ended before the waypoint was given, or was empty)
@@ -75,7 +76,7 @@ class Summary:
     leg_max_abs_pitch_ref_deg: tuple[float | None, ...]  # max |theta_r| likewise
     max_position_error_after_s: float | None  # worst error once the last waypoint had 5 s
     rotor_saturation_s: float
-    min_k_b: float
+    min_k_b: float | None  # smallest k_b1, k_b2 signal (bounded UDE); None: no such signals
     crashed: bool
     crash_reason: str | None
     crash_time_s: float | None
@@ -113,17 +114,22 @@ def _json_safe(v: Any) -> Any:
     return v
 
 
-def _max_abs_deg(a: np.ndarray, bound_deg: float) -> float:
+def _max_abs_deg(a: np.ndarray | None, bound_deg: float) -> float | None:
     """max |a| in degrees, scaled through the bound the controller was given in radians.
 
     The controller holds |phi_r| <= radians(bound_deg) exactly; np.degrees(radians(12)) is
     12.000000000000002, so a reference exactly on its bound would read as over it.
     Scaling by bound_deg / radians(bound_deg) maps radians(bound_deg) to bound_deg exactly
-    and differs from np.degrees elsewhere by rounding only.
+    and differs from np.degrees elsewhere by rounding only.  None: a reference the
+    controller did not give (``a`` None); steps where it gave none (NaN) are left out.
     """
+    if a is None:
+        return None
     if not len(a):
         return 0.0
-    return float(np.max(np.abs(a)) * (bound_deg / math.radians(bound_deg)))
+    if np.isnan(a).all():
+        return None
+    return float(np.nanmax(np.abs(a)) * (bound_deg / math.radians(bound_deg)))
 
 
 def summarize(
@@ -160,8 +166,10 @@ def summarize(
             leg_roll.append(None)
             leg_pitch.append(None)
             continue
-        leg_roll.append(_max_abs_deg(c.phi_r[k0 : k + 1], scenario.controller.bounds.roll_deg))
-        leg_pitch.append(_max_abs_deg(c.theta_r[k0 : k + 1], scenario.controller.bounds.pitch_deg))
+        leg_roll.append(_max_abs_deg(_rows(c.phi_r, k0, k + 1),
+                                     scenario.controller.bounds.roll_deg))  # fmt: skip
+        leg_pitch.append(_max_abs_deg(_rows(c.theta_r, k0, k + 1),
+                                      scenario.controller.bounds.pitch_deg))  # fmt: skip
         dist = np.linalg.norm(pos[k0 : k + 1] - pw, axis=1)
         errors.append(float(dist[-1]))
         inside = np.flatnonzero(dist <= REACH_RADIUS_M)
@@ -175,7 +183,11 @@ def summarize(
         after = float(np.max(np.linalg.norm(pos[late] - goal, axis=1))) if late.any() else None
     else:
         final_err = after = None
-    k_b = np.concatenate([c.k_b1, c.k_b2]) if n else np.ones(1)
+    sig = c.signals
+    if "k_b1" in sig and "k_b2" in sig:
+        min_k_b = float(np.min(np.concatenate([sig["k_b1"], sig["k_b2"]]))) if n else 1.0
+    else:
+        min_k_b = None
     roll_bound = scenario.controller.bounds.roll_deg
     pitch_bound = scenario.controller.bounds.pitch_deg
     summary = Summary(
@@ -199,7 +211,7 @@ def summarize(
         leg_max_abs_pitch_ref_deg=tuple(leg_pitch),
         max_position_error_after_s=after,
         rotor_saturation_s=float(np.count_nonzero(trace.saturated.any(axis=1)) * dt) if n else 0.0,
-        min_k_b=float(np.min(k_b)),
+        min_k_b=min_k_b,
         crashed=crash_reason is not None,
         crash_reason=crash_reason,
         crash_time_s=crash_time_s,
@@ -237,6 +249,10 @@ def tracking_metrics(frames) -> dict[str, Any]:
         "final_vo_error_m": float(err[-1]) if k else None,
         "left_textured_area_s": float(frames.t[outside[0]]) if len(outside) else None,
     }
+
+
+def _rows(a: np.ndarray | None, start: int, stop: int) -> np.ndarray | None:
+    return None if a is None else a[start:stop]
 
 
 def evaluate(summary: Summary, conditions: dict, controller: str) -> tuple[ExpectationResult, ...]:

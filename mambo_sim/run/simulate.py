@@ -17,14 +17,13 @@ import math
 import struct
 import time
 from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass
-from typing import ClassVar
 
 import mujoco
 import numpy as np
 
 from controllers import make_controller
-from controllers.base import Bounds, Command, Reference, State
+from controllers.base import Bounds, Reference, State
+from mambo_sim.errors import ControllerError
 from mambo_sim.plant.aero import plant_effects
 from mambo_sim.plant.build import Plant, build_plant
 from mambo_sim.plant.disturbances import DisturbanceSeries, disturbance_series
@@ -34,76 +33,26 @@ from mambo_sim.plant.frames import (
     state_from_mujoco,
 )
 from mambo_sim.plant.sensors import Sensors, build_sensors
-from mambo_sim.run.metrics import Summary, summarize
+from mambo_sim.run.metrics import summarize
 from mambo_sim.run.references import reference_steps, to_paper_vec, to_paper_yaw
+from mambo_sim.run.trace import (
+    Channels,
+    Result,
+    Trace,
+    command_arrays,
+    row_layout,
+    true_disturbance,
+)
+
+__all__ = ["Channels", "Result", "RowBuffer", "Terminated", "Trace", "crash_reason",
+           "disturbance_applier", "initial_state", "simulate"]  # fmt: skip
+
+
+_NAN = math.nan
 
 
 class Terminated(Exception):  # noqa: N818 - named after the signal
     """SIGTERM arrived; the run stops like on Ctrl-C and keeps what it has."""
-
-
-@dataclass(frozen=True)
-class Channels:
-    """One (n,) array per UDE channel: attitude in rad/s^2, position in m/s^2 (paper frame)."""
-
-    phi: np.ndarray
-    theta: np.ndarray
-    psi: np.ndarray
-    x: np.ndarray
-    y: np.ndarray
-    z: np.ndarray
-
-
-@dataclass(frozen=True)
-class Trace:
-    """Every physics step of a run; row i is time t[i] = i * dt.
-
-    ``state``, ``reference`` and ``command`` are the controller's records with one (n,)
-    array per field (paper frame, same units as the records).  Row i's command is the one
-    applied over [t[i], t[i+1]) (held between control steps).
-    """
-
-    t: np.ndarray  # (n,) s
-    state: State  # true plant state, paper frame
-    reference: Reference
-    command: Command
-    thrust_cmd_N: np.ndarray  # (n, 4) rotor thrusts sent to the actuators (after clipping)
-    thrust_N: np.ndarray  # (n, 4) rotor thrusts MuJoCo applied (differs with motor lag)
-    rotor_speed_radps: np.ndarray  # (n, 4) sqrt(thrust / h_F)
-    saturated: np.ndarray  # (n, 4) bool, rotor clipped by the mixer
-    disturbance: Channels  # true injected disturbance of each channel (d_eta, d_xi)
-    qpos: np.ndarray  # (n, 7) MuJoCo world z-up, quaternion wxyz: for drawing
-    wrench_world: np.ndarray  # (n, 6) applied disturbance force (N) and torque (N m), z-up
-    # Set only when the scenario switches them on (None otherwise):
-    measured: State | None = None  # what the controller was given (sensors:), paper frame
-    pose_updated: np.ndarray | None = None  # (n,) bool, the held pose estimate was refreshed
-    plant_wrench_world: np.ndarray | None = None  # (n, 6) gyroscopic + drag + ground effect
-
-    def to_arrow(self):
-        """Every series as a pyarrow Table, the columns ``mambo-sim export`` writes
-        (mambo_sim.recording.tables: ``sim_time`` in s, then ``<entity>/<series>``, each
-        field's unit in its metadata)."""
-        from mambo_sim.recording.tables import trace_table
-
-        return trace_table(self)
-
-    def to_pandas(self):
-        """``to_arrow()`` as a pandas DataFrame (needs pandas installed)."""
-        from mambo_sim.recording.tables import to_pandas
-
-        return to_pandas(self.to_arrow())
-
-
-@dataclass(frozen=True)
-class Result:
-    """A run: what was flown, its trace and its summary."""
-
-    scenario: object  # mambo_sim.scenario.spec.Scenario
-    controller: str
-    trace: Trace
-    summary: Summary
-    camera: object = None  # mambo_sim.plant.camera.CameraFrames when the scenario has camera:
-    vision: object = None  # mambo_sim.vision.session.VisionFrames when it has vision:
 
 
 ProgressFn = Callable[[int, int], None]
@@ -112,16 +61,21 @@ ProgressFn = Callable[[int, int], None]
 def simulate(
     scenario,
     *,
-    controller: str | None = None,
+    controller=None,
     progress: ProgressFn | None = None,
 ) -> Result:
     """Fly one scenario with one controller (default: the scenario's) and return the result.
+
+    ``controller``: a name (``bounded_ude``, ...), or a controller object (anything with
+    ``update``; ``controllers.base.Controller``), flown as it is after its ``reset``.
 
     Ctrl-C (KeyboardInterrupt) or ``Terminated`` (raised by a SIGTERM handler, as the CLI
     installs) stops the loop; the result then holds everything simulated until then and
     ``summary.interrupted`` is set.
     """
-    name = controller or scenario.controller.type
+    given = None if controller is None or isinstance(controller, str) else controller
+    name = controller_name(given) if given is not None else (controller or
+                                                              scenario.controller.type)
     plant = build_plant(scenario)
     m, d = plant.model, plant.data
     dt = scenario.physics.timestep_s
@@ -137,8 +91,9 @@ def simulate(
         from mambo_sim.vision.session import build_vision  # OpenGL and OpenCV only when asked
 
         vision = build_vision(plant, scenario, n, dt)
-    ctrl = _make_controller(scenario, name, dt * decim)
-    state0 = _initial_state(scenario)
+    ctrl = given if given is not None else _make_controller(scenario, name, dt * decim)
+    units = dict(getattr(ctrl, "signals", None) or {})
+    state0 = initial_state(scenario)
     qpos0, qvel0 = mujoco_from_state(state0)
     d.qpos[:] = qpos0
     d.qvel[:] = qvel0
@@ -147,30 +102,40 @@ def simulate(
         d.act[:] = plant.hover_ctrl_N  # rotors already spinning at hover
     with caught_mujoco_warnings() as warned:
         mujoco.mj_forward(m, d)
-        ctrl.reset(0.0, state0, refs[0] if n else Reference(state0.x, state0.y, state0.z))
-        buf = _Buffers(n, measured=sensors is not None, effects=effects is not None)
+        reset = getattr(ctrl, "reset", None)
+        if reset is not None:
+            reset(0.0, state0, refs[0] if n else Reference(state0.x, state0.y, state0.z))
+        buf = RowBuffer(n, units, measured=sensors is not None, effects=effects is not None)
         start = time.perf_counter()
         interrupted = False
         done = 0
         try:
-            crash_reason = warning_crash(warning_stats(d))  # the set-up's mj_forward
-            if crash_reason is None and effects is None and sensors is None and vision is None:
-                done, crash_reason = _loop(plant, ctrl, refs, dist, buf, n, decim, dt, progress,
-                                           warned)  # fmt: skip
-            elif crash_reason is None:
-                done, crash_reason = _loop_full(plant, ctrl, refs, dist, buf, n, decim, dt,
-                                                progress, effects, sensors, vision,
-                                                warned)  # fmt: skip
+            reason = warning_crash(warning_stats(d))  # the set-up's mj_forward
+            if reason is None and effects is None and sensors is None and vision is None:
+                done, reason = _loop(plant, ctrl, refs, dist, buf, n, decim, dt, progress,
+                                     warned)  # fmt: skip
+            elif reason is None:
+                done, reason = _loop_full(plant, ctrl, refs, dist, buf, n, decim, dt, progress,
+                                          effects, sensors, vision, warned)  # fmt: skip
         except (KeyboardInterrupt, Terminated):
             interrupted = True
             done = buf.rows
-            crash_reason = warning_crash(warning_stats(d))  # a step that failed, then Ctrl-C
+            reason = warning_crash(warning_stats(d))  # a step that failed, then Ctrl-C
+        except (TypeError, ValueError, struct.error) as exc:
+            if _raised_in_loop(exc):  # unpacking or packing the command: not a Command
+                raise ControllerError(
+                    f"update() must return a Command(F, tau_phi, tau_theta, tau_psi, phi_r, "
+                    f"theta_r, psi_r, signals) of floats with {len(units)} signals "
+                    f"({', '.join(units) or 'none declared'}); {exc}",
+                    file=f"controller {name!r}",
+                ) from None
+            raise
         finally:
             if vision is not None:
                 vision.close()
     wall = time.perf_counter() - start
     crash_time = None
-    if crash_reason is not None:
+    if reason is not None:
         crash_time = float(t[done - 1]) if done else 0.0
     trace = buf.trace(done, t, plant, dist, refs, sensors)
     frames = vision.frames() if vision is not None else None
@@ -179,7 +144,7 @@ def simulate(
         controller=name,
         trace=trace,
         wall_time_s=wall,
-        crash_reason=crash_reason,
+        crash_reason=reason,
         crash_time_s=crash_time,
         interrupted=interrupted,
         vision=frames,
@@ -193,6 +158,15 @@ def simulate(
         camera = record_camera(plant, scenario.camera, trace.t, trace.qpos, rates_flu, dt)
     return Result(scenario=scenario, controller=name, trace=trace, summary=summary,
                   camera=camera, vision=frames)  # fmt: skip
+
+
+def controller_name(ctrl) -> str:
+    """A controller object's name: its ``name`` attribute, else ``module:Class``."""
+    name = getattr(ctrl, "name", None)
+    if isinstance(name, str) and name:
+        return name
+    cls = type(ctrl)
+    return f"{cls.__module__}:{cls.__qualname__}"
 
 
 def _make_controller(scenario, name: str, dt_s: float):
@@ -209,36 +183,36 @@ def _make_controller(scenario, name: str, dt_s: float):
     )
 
 
-def _initial_state(scenario) -> State:
+def _raised_in_loop(exc: BaseException) -> bool:
+    """The exception's innermost frame is one of the loops themselves (not a call from them)."""
+    tb = exc.__traceback__
+    while tb is not None and tb.tb_next is not None:
+        tb = tb.tb_next
+    return tb is not None and tb.tb_frame.f_code in (_loop.__code__, _loop_full.__code__)
+
+
+def initial_state(scenario) -> State:
+    """The state a run starts in: the scenario's initial position, velocity and yaw, level."""
     x, y, z = to_paper_vec(scenario.frame, scenario.initial.position_m)
     vx, vy, vz = to_paper_vec(scenario.frame, scenario.initial.velocity_mps)
     psi = to_paper_yaw(scenario.frame, scenario.initial.yaw_deg)
     return State(x, y, z, vx, vy, vz, 0.0, 0.0, psi, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
-def _column_slices(**widths: int) -> dict[str, slice]:
-    """Consecutive column slices of the given widths, in order."""
-    stops = itertools.accumulate(widths.values())
-    return {k: slice(stop - w, stop) for (k, w), stop in zip(widths.items(), stops, strict=True)}
-
-
-class _Buffers:
+class RowBuffer:
     """Preallocated per-step rows; ``rows`` counts the rows written.
 
-    The plain loop writes one packed row a step, ``[state | command | thrust_cmd | thrust |
-    qpos | saturation mask]`` (``ROW``), with one ``struct.pack_into``: six numpy row
-    assignments from Python floats cost 2.8 us a step, the one pack 0.6 us.
+    The loops write one packed row a step, laid out as ``trace.row_layout`` says (``ROW``),
+    with one ``struct.pack_into``: six numpy row assignments from Python floats cost 2.8 us
+    a step, the one pack 0.6 us.  ``units`` are the controller's declared signals.
     """
 
-    #: Column slice of each part of a packed row.
-    COLUMNS: ClassVar[dict[str, slice]] = _column_slices(
-        state=len(State._fields), command=len(Command._fields), thrust_cmd=4, thrust=4,
-        qpos=7, sat=1,
-    )  # fmt: skip
-    WIDTH = max(c.stop for c in COLUMNS.values())
-    ROW = struct.Struct(f"<{WIDTH}d")
-
-    def __init__(self, n: int, *, measured: bool = False, effects: bool = False) -> None:
+    def __init__(self, n: int, units: dict[str, str], *, measured: bool = False,
+                 effects: bool = False) -> None:  # fmt: skip
+        self.units = units
+        self.COLUMNS = row_layout(len(units))
+        self.WIDTH = max(c.stop for c in self.COLUMNS.values())
+        self.ROW = struct.Struct(f"<{self.WIDTH}d")
         self.packed = np.zeros((n, self.WIDTH))
         self.view = memoryview(self.packed).cast("B")  # what pack_into writes
         self.wrench = np.zeros((n, 6))
@@ -259,7 +233,7 @@ class _Buffers:
         cols = self.packed[:k].T.copy()
         part = {name: cols[c] for name, c in self.COLUMNS.items()}
         state = State(*part["state"])
-        command = Command(*part["command"])
+        command = command_arrays(part["command"], part["signals"], self.units)
         thrust = np.ascontiguousarray(part["thrust"].T)  # (k, 4) arrays stay row-major
         reference = Reference(*_reference_array(refs, k).T.copy())
         sat = part["sat"][0].astype(np.int8)
@@ -273,7 +247,7 @@ class _Buffers:
             thrust_N=thrust,
             rotor_speed_radps=np.sqrt(np.maximum(thrust, 0.0) / h_F),
             saturated=((sat[:, None] >> np.arange(4)) & 1).astype(bool),
-            disturbance=_true_disturbance(state, self.wrench[:k], plant, dist, k),
+            disturbance=true_disturbance(state, self.wrench[:k], plant, dist, k),
             qpos=np.ascontiguousarray(part["qpos"].T),
             wrench_world=self.wrench[:k].copy(),
             measured=None if self.measured is None else State(
@@ -303,7 +277,7 @@ def _reference_array(refs: list, k: int) -> np.ndarray:
     return np.repeat(np.array(distinct, dtype=float).reshape(-1, nf), counts, axis=0)
 
 
-def _loop(plant: Plant, ctrl, refs, dist: DisturbanceSeries, buf: _Buffers, n: int, decim: int,
+def _loop(plant: Plant, ctrl, refs, dist: DisturbanceSeries, buf: RowBuffer, n: int, decim: int,
           dt: float, progress: ProgressFn | None,
           warned: list | tuple = ()) -> tuple[int, str | None]:  # fmt: skip
     m, d = plant.model, plant.data
@@ -312,7 +286,7 @@ def _loop(plant: Plant, ctrl, refs, dist: DisturbanceSeries, buf: _Buffers, n: i
     step = mujoco.mj_step
     thrusts = [plant.hover_ctrl_N] * 4
     pack, view, width = buf.ROW.pack_into, buf.view, buf.ROW.size
-    apply = _disturbance_applier(plant, dist, buf.wrench) if dist.active else None
+    apply = disturbance_applier(plant, dist, buf.wrench) if dist.active else None
     update = ctrl.update
     qpos_arr, qvel_arr = d.qpos, d.qvel  # live views of d: fetched once
     ctrl_arr = d.ctrl
@@ -328,21 +302,29 @@ def _loop(plant: Plant, ctrl, refs, dist: DisturbanceSeries, buf: _Buffers, n: i
             state = state_from_mujoco(qpos, qvel_arr.tolist())
             # Cheap screen first (no call): non-finite, body z below the horizon
             # (R_zz = 1 - 2(qx^2 + qy^2) < 0), a contact, or a MuJoCo warning in the last
-            # step (``warned``: filled by caught_mujoco_warnings); _crash then names it.
+            # step (``warned``: filled by caught_mujoco_warnings); crash_reason then names it.
             if not math.isfinite(state.x + state.z + state.vz + state.phi + state.p) or (
                 qpos[4] * qpos[4] + qpos[5] * qpos[5] > 0.5 or d.ncon or warned
             ):
-                reason = _crash(state, d)
+                reason = crash_reason(state, d)
                 if reason is not None:
                     return i, reason
             if i % decim == 0:
                 cmd = update(i * dt, state, refs[i])
-                mask = mix(cmd.F, cmd.tau_phi, cmd.tau_theta, cmd.tau_psi, thrusts)
+                F, tp, tt, ts, pr, qr, sr, sig = cmd
+                mask = mix(F, tp, tt, ts, thrusts)
                 ctrl_arr[0], ctrl_arr[1], ctrl_arr[2], ctrl_arr[3] = thrusts
+                if pr is None:  # not given: NaN in the row, None in the Trace
+                    pr = _NAN
+                if qr is None:
+                    qr = _NAN
+                if sr is None:
+                    sr = _NAN
             if apply is not None:
                 apply(i, d, state, xfrc, bid)
             step(m, d)
-            pack(view, i * width, *state, *cmd, *thrusts, *act_force.tolist(), *qpos, mask)
+            pack(view, i * width, *state, F, tp, tt, ts, pr, qr, sr, *sig, *thrusts,
+                 *act_force.tolist(), *qpos, mask)  # fmt: skip
             done = i + 1
             if progress is not None and i % report_every == 0:
                 progress(i, n)
@@ -353,7 +335,7 @@ def _loop(plant: Plant, ctrl, refs, dist: DisturbanceSeries, buf: _Buffers, n: i
     return n, warning_crash(warning_stats(d))  # the last step's
 
 
-def _loop_full(plant: Plant, ctrl, refs, dist: DisturbanceSeries, buf: _Buffers, n: int,
+def _loop_full(plant: Plant, ctrl, refs, dist: DisturbanceSeries, buf: RowBuffer, n: int,
                decim: int, dt: float, progress: ProgressFn | None, effects,
                sensors: Sensors | None, vision=None,
                warned: list | tuple = ()) -> tuple[int, str | None]:  # fmt: skip
@@ -368,7 +350,7 @@ def _loop_full(plant: Plant, ctrl, refs, dist: DisturbanceSeries, buf: _Buffers,
     thrusts = [plant.hover_ctrl_N] * 4
     pack, view, width = buf.ROW.pack_into, buf.view, buf.ROW.size
     b_meas, b_eff = buf.measured, buf.effects
-    apply = _disturbance_applier(plant, dist, buf.wrench) if dist.active else None
+    apply = disturbance_applier(plant, dist, buf.wrench) if dist.active else None
     measure = sensors.measure if sensors is not None else None
     see = vision.step if vision is not None else None
     update = ctrl.update
@@ -386,7 +368,7 @@ def _loop_full(plant: Plant, ctrl, refs, dist: DisturbanceSeries, buf: _Buffers,
         if not math.isfinite(state.x + state.z + state.vz + state.phi + state.p) or (
             qpos[4] * qpos[4] + qpos[5] * qpos[5] > 0.5 or d.ncon or warned
         ):
-            reason = _crash(state, d)
+            reason = crash_reason(state, d)
             if reason is not None:
                 return i, reason
         seen = state if measure is None else measure(i, state)
@@ -394,8 +376,15 @@ def _loop_full(plant: Plant, ctrl, refs, dist: DisturbanceSeries, buf: _Buffers,
             seen = see(i, qpos, state, seen)
         if i % decim == 0:
             cmd = update(i * dt, seen, refs[i])
-            mask = mix(cmd.F, cmd.tau_phi, cmd.tau_theta, cmd.tau_psi, thrusts)
+            F, tp, tt, ts, pr, qr, sr, sig = cmd
+            mask = mix(F, tp, tt, ts, thrusts)
             ctrl_arr[0], ctrl_arr[1], ctrl_arr[2], ctrl_arr[3] = thrusts
+            if pr is None:
+                pr = _NAN
+            if qr is None:
+                qr = _NAN
+            if sr is None:
+                sr = _NAN
         row = apply(i, d, state, xfrc, bid) if apply is not None else None
         if effects is not None:
             e = effects(qpos, qvel, thrusts, d)
@@ -406,7 +395,8 @@ def _loop_full(plant: Plant, ctrl, refs, dist: DisturbanceSeries, buf: _Buffers,
                 xfrc[bid] = (row[0] + e[0], row[1] + e[1], row[2] + e[2], row[3] + e[3],
                              row[4] + e[4], row[5] + e[5])  # fmt: skip
         step(m, d)
-        pack(view, i * width, *state, *cmd, *thrusts, *act_force.tolist(), *qpos, mask)
+        pack(view, i * width, *state, F, tp, tt, ts, pr, qr, sr, *sig, *thrusts,
+             *act_force.tolist(), *qpos, mask)  # fmt: skip
         if b_meas is not None:
             b_meas[i] = seen
         buf.rows = i + 1
@@ -417,7 +407,7 @@ def _loop_full(plant: Plant, ctrl, refs, dist: DisturbanceSeries, buf: _Buffers,
     return n, warning_crash(warning_stats(d))  # the last step's
 
 
-def _crash(state: State, d) -> str | None:
+def crash_reason(state: State, d) -> str | None:
     """A MuJoCo warning, divergence, flip or floor impact, or None.
 
     ``d`` is the MjData (or anything with its ``ncon`` and ``warning``).  A warning comes
@@ -483,7 +473,7 @@ def caught_mujoco_warnings() -> Iterator[list[str]]:
         mujoco.set_mju_user_warning(previous)
 
 
-def _disturbance_applier(plant: Plant, dist: DisturbanceSeries, wrench: np.ndarray):
+def disturbance_applier(plant: Plant, dist: DisturbanceSeries, wrench: np.ndarray):
     """The per-step function that writes this run's disturbance into xfrc_applied."""
     fw, tw, fb, tb, eta = (dist.force_world, dist.torque_world, dist.force_body,
                            dist.torque_body, dist.accel_eta)  # fmt: skip
@@ -514,34 +504,3 @@ def _disturbance_applier(plant: Plant, dist: DisturbanceSeries, wrench: np.ndarr
         return row
 
     return apply
-
-
-def _true_disturbance(state: State, wrench: np.ndarray, plant: Plant, dist: DisturbanceSeries,
-                      k: int) -> Channels:  # fmt: skip
-    """The injected disturbance as the paper's d terms: d_xi = F/m (NED), d_eta = W I^-1 tau."""
-    if k == 0 or not dist.active:
-        z = np.zeros(k)
-        return Channels(z, z.copy(), z.copy(), z.copy(), z.copy(), z.copy())
-    m = plant.mass_kg
-    phi, theta, psi = state.phi, state.theta, state.psi
-    cphi, sphi = np.cos(phi), np.sin(phi)
-    cth, sth = np.cos(theta), np.sin(theta)
-    cps, sps = np.cos(psi), np.sin(psi)
-    # R = R_z(psi) R_y(theta) R_x(phi): FRD body in NED, stacked (k, 3, 3).
-    R = np.stack([
-        np.stack([cps * cth, cps * sth * sphi - sps * cphi, cps * sth * cphi + sps * sphi], -1),
-        np.stack([sps * cth, sps * sth * sphi + cps * cphi, sps * sth * cphi - cps * sphi], -1),
-        np.stack([-sth, cth * sphi, cth * cphi], -1),
-    ], axis=1)  # fmt: skip
-    flip = np.array([1.0, -1.0, -1.0])  # z-up world -> NED
-    tau_body = np.einsum("kji,kj->ki", R, wrench[:, 3:] * flip)  # R^T tau_ned
-    Ix, Iy, Iz = plant.inertia_kgm2
-    wp, wq, wr = tau_body[:, 0] / Ix, tau_body[:, 1] / Iy, tau_body[:, 2] / Iz
-    tth = sth / cth
-    # eta_ddot gets W(phi, theta) I^-1 tau (frames.euler_rates_from_body_rates, vectorised)
-    d_phi = wp + (sphi * wq + cphi * wr) * tth
-    d_theta = cphi * wq - sphi * wr
-    d_psi = (sphi * wq + cphi * wr) / cth
-    force_ned = wrench[:, :3] * flip
-    return Channels(d_phi, d_theta, d_psi, force_ned[:, 0] / m, force_ned[:, 1] / m,
-                    force_ned[:, 2] / m)  # fmt: skip
