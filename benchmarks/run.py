@@ -11,6 +11,8 @@ model, integrator and time step (the three-waypoint scenario: RK4, 1 ms, 25 s):
   D  the whole `mambo-sim run` process, start to exit (--no-record, and with a recording)
   +  the controller update alone on recorded states, and a breakdown of a loop step
   +  mujoco.batch.Batch raw physics with a trivial vectorised controller
+  V  simulate() with `vision: {}` (camera, blur and ORB front end in the loop), its
+     render and front-end costs, and its ratio to B measured in alternation
   +  (--sweep) `mambo-sim sweep` campaigns of 16/64/256 variants on 1 and 2 workers
 
 Each figure is the best of ``--repeat`` runs (other work on a 2-core machine only ever makes
@@ -77,6 +79,8 @@ TARGETS = {
     "C within 10% of B": ("recorded_over_run", ">=", 0.9),
     "D under 2 s (--no-record)": ("cli_wall_s", "<", 2.0),
     "D under 2 s (with recording)": ("cli_recorded_wall_s", "<", 2.0),
+    "V: 25 s flight with camera, blur and front end in the loop under 20 s": (
+        "vision_flight_wall_s", "<", 20.0),
     "1000 variants under 5 min (wall, as measured)": ("sweep_1000_s", "<", 300.0),
     "1000 variants under 5 min (idle machine, from CPU time)": (
         "sweep_1000_cpu_projection_s",
@@ -362,6 +366,48 @@ def profile_run(scenario, top: int = 12) -> list[dict]:
 # --- D ---------------------------------------------------------------------------------------
 
 
+def bench_vision(scenario_path: Path, repeat: int) -> dict:
+    """V: the scenario with ``vision: {}``; B again in alternation for the ratio."""
+    from mambo_sim.vision.frontend import FrontEnd  # OpenCV only for this figure
+    from mambo_sim.vision.render import BlurCamera
+
+    plain = load_scenario(scenario_path)
+    vis = load_scenario(scenario_path, overrides=["vision={}"])
+    walls, plain_walls, res = [], [], None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        res = simulate(vis)
+        walls.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        simulate(plain)
+        plain_walls.append(time.perf_counter() - t0)
+    v = res.vision
+    fe = FrontEnd(vis.vision)
+    t0 = time.perf_counter()
+    for img in v.images:
+        fe.track(img)
+    front_ms = (time.perf_counter() - t0) / max(len(v.images), 1) * 1e3
+    cam = BlurCamera(build_plant(vis).model, vis.vision, dt=vis.physics.timestep_s, seed=0)
+    try:
+        for q in res.trace.qpos[:20].tolist():
+            cam.push(q)
+        t0 = time.perf_counter()
+        for _ in range(50):
+            cam.frame(1)
+        render_ms = (time.perf_counter() - t0) / 50 * 1e3
+    finally:
+        cam.close()
+    return {
+        "vision_flight_wall_s": min(walls),
+        "vision_plain_wall_s": min(plain_walls),
+        "vision_over_plain": min(walls) / min(plain_walls),
+        "vision_frames": len(v.t),
+        "vision_mean_subframes": float(np.mean(v.subframes)),
+        "vision_render_ms_per_subframe": render_ms,
+        "vision_frontend_ms_per_frame": front_ms,
+    }
+
+
 def cli_command() -> list[str]:
     exe = shutil.which("mambo-sim", path=str(Path(sys.executable).parent))
     return [exe] if exe else [sys.executable, "-m", "mambo_sim.cli"]
@@ -641,6 +687,13 @@ def markdown(fig: dict) -> str:
         "step in flight (`controller_over_flight_step`): the issue's gloss on B >= 50 % of A, "
         "\"the controller stack costs no more than the physics\", read on the controller alone.",
         "",
+        f"V: `vision: {{}}` (160 x 120 at 30 Hz, 20 ms exposure, ORB front end in the loop): "
+        f"{fig['vision_flight_wall_s']:.2f} s wall for the flight ({fig['vision_frames']} "
+        f"frames, {fig['vision_mean_subframes']:.2f} blur sub-frames a frame on average; "
+        f"{fig['vision_over_plain']:.1f} x B's {fig['vision_plain_wall_s']:.2f} s, measured in "
+        f"alternation); one sub-frame renders in {fig['vision_render_ms_per_subframe']:.2f} ms, "
+        f"the front end takes {fig['vision_frontend_ms_per_frame']:.2f} ms a frame.",
+        "",
         "Targets" + (" (--quick: a 2 s flight, not the targets' 25 s):" if fig["quick"] else ":"),
         "",
     ]
@@ -757,6 +810,8 @@ def main(argv=None) -> int:
         fig["batch_cascade"] = bench_batch_cascade(
             scenario, (8,) if args.quick else (64, 256, 1000), (1, 2), fig["batch_cascade_steps"]
         )
+        say("V: vision in the loop")
+        fig.update(bench_vision(scenario_path, repeat))
         if args.sweep:
             sizes = [int(x) for x in (args.sweep_sizes or ("4" if args.quick else "16,64,256"))
                      .split(",")]  # fmt: skip

@@ -20,7 +20,8 @@ FIGURES = (
     "controller_us_per_step", "state_conversion_us_per_step", "mixer_us_per_step",
     "row_writes_us_per_step", "sweep_1000_s", "sweep_1000_cpu_projection_s",
     "controller_composed_us_per_step", "flight_mj_step_us", "free_controller_run_steps_per_s",
-    "controller_over_flight_step",
+    "controller_over_flight_step", "vision_flight_wall_s", "vision_over_plain",
+    "vision_render_ms_per_subframe", "vision_frontend_ms_per_frame",
 )  # fmt: skip
 
 

@@ -181,8 +181,8 @@ def test_textured_floor_beats_the_checker(cams) -> None:
 # --- flights -----------------------------------------------------------------------------------
 
 
-def vision_run(extra: str = "", duration: float = 1.0):
-    sc = small_scenario("vision: {noise_std: 2.0}\n" + extra, duration=duration)
+def vision_run(extra: str = "", duration: float = 1.0, vision: str = "{noise_std: 2.0}"):
+    sc = small_scenario(f"vision: {vision}\n" + extra, duration=duration)
     try:
         return simulate(sc)
     except cammod.CameraError as exc:
@@ -324,3 +324,22 @@ def test_recording_has_the_slam_tab_and_series(tmp_path) -> None:
     assert "SLAM" in tabs
     assert "SLAM" not in [c.name for c in blueprint([simulate(small_scenario())], [""])
                           .root_container.contents]  # fmt: skip
+
+
+def test_footprint_is_the_pinhole_view_of_the_floor(plant) -> None:
+    """Level at height h: the image corner (0, 0) sees the floor at h_cam (c / f) from below
+    the camera, image x = body right (-y world), image y = body backward (-x world)."""
+    f = 103.92
+    geom = CameraGeometry(plant.model, 0, W, H, f)
+    h_cam = 0.8 - 0.012
+    foot = geom.footprint(geom.pose([0.3, 0.1, 0.8, 1.0, 0.0, 0.0, 0.0]))
+    cx, cy = 0.5 * (W - 1), 0.5 * (H - 1)
+    # pixel (0, 0): left of the image (body left, +y) and top (body forward, +x)
+    np.testing.assert_allclose(foot[0], [0.3 + h_cam * cy / f, 0.1 + h_cam * cx / f], atol=1e-12)
+    assert geom.footprint(geom.pose([0, 0, 0.8, *cv2_quat(0, 89, 0)])) is None  # sees the sky
+
+
+def test_leaving_the_textured_floor_is_an_event() -> None:
+    small = vision_run(duration=0.3, vision="{floor_size_m: 0.5}")  # view is 1.2 m wide
+    assert small.summary.left_textured_area_s == 0.0 and small.vision.outside.all()
+    assert vision_run(duration=0.3).summary.left_textured_area_s is None

@@ -11,6 +11,7 @@ estimate, so the position loop flies on what the camera sees.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -48,8 +49,8 @@ class VisionFrames:
     rate_degps: np.ndarray  # (k,) |body angular rate| at the frame (truth)
     tilt_deg: np.ndarray  # (k,) body tilt from vertical at the frame (truth)
     outside: np.ndarray  # (k,) bool, part of the view lies beyond the textured floor
-    vo_xy_m: np.ndarray  # (k, 2) odometry's body position estimate (z-up world)
-    true_xy_m: np.ndarray  # (k, 2) true body position (z-up world)
+    vo_xy_m: np.ndarray  # (k, 2) odometry's body position estimate (z-up world), mid-exposure
+    true_xy_m: np.ndarray  # (k, 2) true body position (z-up world) at mid-exposure
     images: np.ndarray  # (k, H, W) uint8 grey frames as the front end saw them
     keypoints: np.ndarray  # (sum, 2) float32
     inlier_points: np.ndarray  # (sum, 2) float32
@@ -100,6 +101,9 @@ class VisionSession:
         self.images = np.zeros((k, cfg.height_px, cfg.width_px), dtype=np.uint8)
         self.kps: list[np.ndarray] = []
         self.inl: list[np.ndarray] = []
+        # what the flight software measured over the exposure (the frame's time stamp is
+        # its middle, so the attitude that compensates its rotation is the middle one too)
+        self.seen_history: deque = deque(maxlen=self.camera.exposure_steps)
         self.vo = None
         self.kf_true = None
         self.t_frame = None
@@ -109,6 +113,7 @@ class VisionSession:
         what the controller sees (``seen`` with the visual x, y, vx, vy when it flies on
         vision).  ``state`` is the true state, ``qpos`` the true configuration (z-up)."""
         self.camera.push(qpos)
+        self.seen_history.append(seen)
         if self.is_frame_list[i]:
             self._frame(i, qpos, state, seen)
         if not self.feeds_position:
@@ -119,8 +124,10 @@ class VisionSession:
         return seen._replace(x=xn, y=yn, vx=vxn, vy=vyn)
 
     def _frame(self, i: int, qpos: list, state, seen) -> None:
-        t = i * self.dt
-        q_meas = measured_qpos(seen)
+        hist = self.seen_history
+        mid = (len(hist) - 1) // 2  # the same row as the camera's middle sub-frame
+        t = (i - (len(hist) - 1) + mid) * self.dt  # middle of the exposure
+        q_meas = measured_qpos(hist[mid])
         if self.vo is None:
             self.vo = VisualOdometry(self.geom, lost_mode=self.cfg.lost_mode,
                                      velocity_tau_s=self.cfg.velocity_tau_s,
@@ -143,7 +150,7 @@ class VisionSession:
         outside = foot is None or bool(np.any(np.abs(foot) > self.half_floor))
         j = self.k
         r = self.rec
-        r["t"][j], r["step"][j], r["subframes"][j] = t, i, sub
+        r["t"][j], r["step"][j], r["subframes"][j] = i * self.dt, i, sub
         r["features"][j], r["matches"][j], r["inliers"][j] = tr.features, tr.matches, tr.inliers
         r["reproj_px"][j], r["lost"][j], r["reinit"][j], r["via"][j] = (
             tr.reproj_px,
@@ -157,7 +164,7 @@ class VisionSession:
         r["tilt_deg"][j] = tilt_deg(qpos)
         r["outside"][j] = outside
         self.vo_xy[j] = x, y
-        self.true_xy[j] = qpos[0], qpos[1]
+        self.true_xy[j] = q_mid[0], q_mid[1]
         self.images[j] = grey
         self.kps.append(tr.keypoints)
         self.inl.append(tr.inlier_points)
