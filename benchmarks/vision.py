@@ -15,8 +15,10 @@ under 30 inliers, textured floor), one process a flight:
            exposures 10 / 20 / 33 ms: lost frames and fewest inliers against the bound
 
 ``--update-docs`` rewrites the generated block of docs/reproduction.md ("Tracking loss") and
-the figure docs/figures/vision_lost_vs_bound.png.  ``--quick`` flies 3 s versions (checks
-the script runs; its numbers mean nothing).  Deterministic: the same numbers on every run.
+the figure docs/figures/vision_lost_vs_bound.png; ``--from-json FILE`` re-renders tables,
+figure and docs from an earlier ``--json`` without flying again.  ``--quick`` flies 3 s
+versions (checks the script runs; its numbers mean nothing).  Deterministic: the same
+numbers on every run.
 """
 
 from __future__ import annotations
@@ -30,6 +32,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+
+import numpy as np  # noqa: E402
 
 from controllers import CONTROLLER_NAMES  # noqa: E402
 from mambo_sim.scenario.spec import load_scenario  # noqa: E402
@@ -46,7 +50,7 @@ KEYS = ("tracking_frames", "tracking_lost_frames", "min_tracking_inliers",
         "median_tracking_inliers", "max_tracking_gap_s", "wrong_model_frames",
         "max_vo_error_m", "final_vo_error_m", "left_textured_area_s", "max_abs_roll_deg",
         "max_abs_pitch_deg", "crashed", "crash_time_s", "final_position_error_m",
-        "waypoint_reach_times_s")  # fmt: skip
+        "waypoint_reach_times_s", "waypoint_errors_m", "min_k_b")  # fmt: skip
 
 
 def fly(job: dict) -> dict:
@@ -61,6 +65,8 @@ def fly(job: dict) -> dict:
     v = r.vision
     out = {k: s[k] for k in KEYS}
     out["peak_rate_degps"] = float(v.rate_degps.max()) if len(v.t) else None
+    st = r.trace.state
+    out["peak_speed_mps"] = float(np.max(np.hypot(st.vx, st.vy))) if len(st.vx) else None
     out["wall_s"] = time.perf_counter() - t0
     return {**job, **out}
 
@@ -81,7 +87,13 @@ def jobs(quick: bool) -> tuple[list[dict], list[dict]]:
                           "overrides": [f"vision={{exposure_s: {e}}}",
                                         f"controller.bounds.roll_deg={b}",
                                         f"controller.bounds.pitch_deg={b}", *extra]})  # fmt: skip
-    return designs, bound
+    lag = []
+    for tau in (0.0, 0.02, 0.05):
+        for ctrl in ("bounded_ude", "saturated_ude"):
+            over = [f"vision={{velocity_tau_s: {tau}}}", "sensors.position=visual", *extra]
+            lag.append({"part": "lag", "scenario": "three_waypoint", "controller": ctrl,
+                        "tau_s": tau, "overrides": over})  # fmt: skip
+    return designs, bound, lag
 
 
 def _f(v, fmt=".3f") -> str:
@@ -123,7 +135,7 @@ def markdown(res: dict) -> str:
     L += ["", "**Bound sweep.** `three_waypoint`, `bounded_ude`, position on the truth, "
           "`--set controller.bounds.roll_deg=B --set controller.bounds.pitch_deg=B "
           "--set 'vision={exposure_s: E}'`: lost frames / fewest inliers / wrong models "
-          "(peak body rate deg/s).", ""]  # fmt: skip
+          "(peak body rate deg/s, peak horizontal speed m/s).", ""]  # fmt: skip
     exps = sorted({r["exposure_s"] for r in b})
     L.append("| bound deg | " + " | ".join(f"{e * 1000:g} ms" for e in exps) + " |")
     L.append("|---|" + "---|" * len(exps))
@@ -132,8 +144,23 @@ def markdown(res: dict) -> str:
         for e in exps:
             r = next(x for x in b if x["bound_deg"] == bd and x["exposure_s"] == e)
             cells.append(f"{r['tracking_lost_frames']} / {_f(r['min_tracking_inliers'], 'd')} / "
-                         f"{r['wrong_model_frames']} ({_f(r['peak_rate_degps'], '.0f')})")
+                         f"{r['wrong_model_frames']} ({_f(r['peak_rate_degps'], '.0f')}, "
+                         f"{_f(r['peak_speed_mps'], '.1f')})")
         L.append(f"| {bd} | " + " | ".join(cells) + " |")
+    finals = {r["bound_deg"]: r["final_position_error_m"] for r in b if r["exposure_s"] == exps[0]}
+    L += ["", "Final position error of each bound's flight (m; the flight does not depend on the "
+          "exposure): " + ", ".join(f"{k} deg {_f(v)}" for k, v in sorted(finals.items())) + "."]
+    lag = res.get("lag", [])
+    if lag:
+        L += ["", "**Estimator lag.** `three_waypoint` on the visual estimate, "
+              "`--set 'vision={velocity_tau_s: TAU}' --set sensors.position=visual`: the "
+              "low-pass on the visual velocity.", "",
+              "| TAU s | controller | lost | wrong | min k_b | waypoint errors m |",
+              "|---|---|---|---|---|---|"]  # fmt: skip
+        for r in lag:
+            L.append(f"| {r['tau_s']:g} | {r['controller']} | {r['tracking_lost_frames']} | "
+                     f"{r['wrong_model_frames']} | {r['min_k_b']:.2g} | "
+                     + ", ".join(_f(e) for e in r["waypoint_errors_m"]) + " |")
     return "\n".join(L)
 
 
@@ -182,10 +209,14 @@ def main(argv=None) -> int:
     ap.add_argument("--figure", metavar="PNG", help=f"default with --update-docs: {FIGURE}")
     ap.add_argument("--update-docs", action="store_true")
     ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--only", choices=("designs", "bound"))
+    ap.add_argument("--only", choices=("designs", "bound", "lag"))
+    ap.add_argument("--from-json", metavar="FILE",
+                    help="no flights: tables, figure and docs from an earlier --json")
     args = ap.parse_args(argv)
-    designs, bound = jobs(args.quick)
-    todo = [j for j in designs + bound if args.only in (None, j["part"])]
+    if args.from_json:
+        return report(json.loads(Path(args.from_json).read_text(encoding="utf-8")), args)
+    designs, bound, lag = jobs(args.quick)
+    todo = [j for j in designs + bound + lag if args.only in (None, j["part"])]
     t0 = time.perf_counter()
     ctx = mp.get_context("spawn")  # a fresh GL context per worker process
     with ctx.Pool(args.workers) as pool:
@@ -198,9 +229,14 @@ def main(argv=None) -> int:
     res = {"date": time.strftime("%Y-%m-%d"), "quick": args.quick, "workers": args.workers,
            "runs": len(done), "wall_s": time.perf_counter() - t0,
            "designs": [r for r in done if r["part"] == "designs"],
-           "bound": [r for r in done if r["part"] == "bound"]}  # fmt: skip
+           "bound": [r for r in done if r["part"] == "bound"],
+           "lag": [r for r in done if r["part"] == "lag"]}  # fmt: skip
     if args.json:
         Path(args.json).write_text(json.dumps(res, indent=2) + "\n", encoding="utf-8")
+    return report(res, args)
+
+
+def report(res: dict, args) -> int:
     if args.only is None:
         text = markdown(res)
         print(text)

@@ -360,8 +360,10 @@ class VisionConfig:
                       "last velocity"),
     )  # fmt: skip
     velocity_tau_s: float = field(
-        default=0.05, metadata=spec("low-pass time constant of the visual velocity", unit="s",
-                                    ge=0),
+        default=0.0,
+        metadata=spec("low-pass time constant of the visual velocity (0: frame-to-frame "
+                      "differences; any lag destabilises the bounded loop, docs/vision.md)",
+                      unit="s", ge=0),
     )  # fmt: skip
 
 
