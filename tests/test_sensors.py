@@ -54,7 +54,7 @@ def test_the_controller_is_given_the_measured_state(monkeypatch) -> None:
 
     class Spy:
         def __init__(self, inner) -> None:
-            self.inner, self.name = inner, inner.name
+            self.inner, self.name, self.signals = inner, inner.name, inner.signals
 
         def reset(self, t, state, ref):
             self.inner.reset(t, state, ref)
