@@ -15,6 +15,7 @@ import mambo_sim.envs as envs
 from controllers import make_controller
 from controllers.base import Bounds
 from mambo_sim.errors import ScenarioError
+from mambo_sim.resources import shipped_scenarios
 
 # models/mambo.xml: rotor thrust range (ctrlrange), arm length, h_M / h_F
 F_LO, F_HI = 0.00653277834648, 0.32664404342808
@@ -41,7 +42,7 @@ def test_check_env_passes(action: str) -> None:
 
 
 def test_both_ids_are_registered_and_take_a_path(tmp_path) -> None:
-    src = envs.SHIPPED_DIR / "three_waypoint.yaml"
+    src = shipped_scenarios()["three_waypoint"]
     path = tmp_path / "mine.yaml"
     path.write_text(src.read_text())
     env = make("thrust_torques", task="hover", scenario=str(path))
@@ -217,3 +218,15 @@ def test_bad_arguments_name_the_argument() -> None:
         env.step(np.zeros(3))
     with pytest.raises(ValueError, match="finite"):
         env.step(np.array([0.0, np.nan, 0.0, 0.0]))
+
+
+def test_a_vision_scenario_renders_and_tracks_inside_the_env() -> None:
+    env = make("thrust_torques", task="hover", scenario="three_waypoint",
+               overrides=["vision={}", "duration_s=0.2", "reference.waypoints=[]"])  # fmt: skip
+    env.reset(seed=0)
+    a = np.array([hover_thrust_action(env), 0.0, 0.0, 0.0])
+    for _ in range(40):
+        _, _, term, trunc, info = env.step(a)
+    assert trunc and not term
+    assert info["summary"]["tracking_frames"] == 7  # 30 Hz over 0.2 s: t = 0, 1/30, ..., 6/30
+    env.close()

@@ -15,20 +15,18 @@ import gymnasium
 from mambo_sim.envs.actions import ACTIONS, Scaling
 from mambo_sim.envs.core import DEFAULT_CONTROL_RATE_HZ, TASKS, MamboEnv
 from mambo_sim.envs.reward import TERMS, RewardWeights
-from mambo_sim.envs.scenarios import SHIPPED_DIR, resolve_scenario, shipped_names
+from mambo_sim.envs.scenarios import resolve_scenario
 
 __all__ = [
     "ACTIONS",
     "DEFAULT_CONTROL_RATE_HZ",
     "ENV_IDS",
-    "SHIPPED_DIR",
     "TASKS",
     "TERMS",
     "MamboEnv",
     "RewardWeights",
     "Scaling",
     "resolve_scenario",
-    "shipped_names",
 ]
 
 ENV_IDS = {"waypoint": "mambo_sim/Waypoint-v0", "hover": "mambo_sim/Hover-v0"}
@@ -38,5 +36,6 @@ for _task, _id in ENV_IDS.items():
         gymnasium.register(
             id=_id,
             entry_point="mambo_sim.envs.core:MamboEnv",
+            vector_entry_point="mambo_sim.envs.vector:make_vector_env",
             kwargs={"task": _task},
         )

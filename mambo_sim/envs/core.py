@@ -37,6 +37,7 @@ from mambo_sim.run.references import reference_steps
 from mambo_sim.run.simulate import (
     Result,
     RowBuffer,
+    caught_mujoco_warnings,
     crash_reason,
     disturbance_applier,
     initial_state,
@@ -143,8 +144,9 @@ class MamboEnv(gymnasium.Env):
         self._effects = plant_effects(self.plant, sc.plant)
         self._random_dist = any(d.shape == "random" for d in sc.disturbances)
         self._dist = disturbance_series(sc, self._t, plant_mass_kg=self.plant.mass_kg)
-        self._buf = RowBuffer(self.n, ATTITUDE_SIGNALS if self._map.name == "attitude" else {},
-                              measured=sc.sensors is not None,
+        #: the signals recorded after the command (name -> unit)
+        self.signal_units = ATTITUDE_SIGNALS if self._map.name == "attitude" else {}
+        self._buf = RowBuffer(self.n, self.signal_units, measured=sc.sensors is not None,
                               effects=self._effects is not None)  # fmt: skip
 
         na = len(self.action_labels)
@@ -159,6 +161,7 @@ class MamboEnv(gymnasium.Env):
         self.episode_seed: int | None = None
         self.last_summary = None  # Summary of the last finished episode
         self._seeded = False
+        self._vision = None
         self._i = 0
         self._done = True
         self._recorded = True
@@ -185,6 +188,12 @@ class MamboEnv(gymnasium.Env):
             self._dist = disturbance_series(sc, self._t, plant_mass_kg=self.plant.mass_kg)
         self._sensors = build_sensors(sc, self.n + 1, self.dt)
         self._measure = self._sensors.measure if self._sensors is not None else None
+        self._close_vision()
+        if getattr(sc, "vision", None) is not None:  # renders and tracks inside the loop
+            from mambo_sim.vision.session import build_vision  # OpenGL, OpenCV only then
+
+            self._vision = build_vision(self.plant, sc, self.n + 1, self.dt)
+        self._see = self._vision.step if self._vision is not None else None
         self._apply = (disturbance_applier(self.plant, self._dist, self._buf.wrench)
                        if self._dist.active else None)  # fmt: skip
 
@@ -227,7 +236,8 @@ class MamboEnv(gymnasium.Env):
             self._crash_time = float(self._i - 1) * self.dt if self._i else 0.0
             self._seen = state
             return
-        self._seen = state if self._measure is None else self._measure(self._i, state)
+        seen = state if self._measure is None else self._measure(self._i, state)
+        self._seen = seen if self._see is None else self._see(self._i, qpos, state, seen)
 
     def _obs(self) -> np.ndarray:
         s = self._seen
@@ -284,7 +294,8 @@ class MamboEnv(gymnasium.Env):
                 mask = p.mixer.mix(head[0], head[1], head[2], head[3], thrusts)
             cmd = (*head, *self._tail())
             d.ctrl[:] = thrusts
-            tilt = self._physics(cmd, thrusts, mask)
+            with caught_mujoco_warnings():  # crash_reason reads the counters (no stdout, log)
+                tilt = self._physics(cmd, thrusts, mask)
             crashed = self._crash_reason is not None
         self._wall += time.perf_counter() - start
 
@@ -365,10 +376,17 @@ class MamboEnv(gymnasium.Env):
         sc = self._episode_scenario
         trace = self._buf.trace(k, self._t, self.plant, self._dist, self._refs, self._sensors)
         name = f"policy ({self.action_name})"
+        frames = self._vision.frames() if self._vision is not None else None
         summary = summarize(scenario=sc, controller=name, trace=trace, wall_time_s=self._wall,
                             crash_reason=self._crash_reason, crash_time_s=self._crash_time,
-                            interrupted=interrupted)  # fmt: skip
-        return Result(scenario=sc, controller=name, trace=trace, summary=summary)
+                            interrupted=interrupted, vision=frames)  # fmt: skip
+        return Result(scenario=sc, controller=name, trace=trace, summary=summary,
+                      vision=frames)  # fmt: skip
+
+    def _close_vision(self) -> None:
+        if self._vision is not None:
+            self._vision.close()
+            self._vision = None
 
     def _finish(self, *, interrupted: bool):
         res = self.result(interrupted=interrupted)
@@ -398,4 +416,5 @@ class MamboEnv(gymnasium.Env):
         if not self._recorded and self.record_path is not None:
             self._finish(interrupted=True)
         self._recorded = True
+        self._close_vision()
         super().close()
