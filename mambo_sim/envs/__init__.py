@@ -13,6 +13,7 @@ from __future__ import annotations
 import gymnasium
 
 from mambo_sim.envs.actions import ACTIONS, Scaling
+from mambo_sim.envs.baseline import ControllerPolicy
 from mambo_sim.envs.core import DEFAULT_CONTROL_RATE_HZ, TASKS, MamboEnv
 from mambo_sim.envs.reward import TERMS, RewardWeights
 from mambo_sim.envs.scenarios import resolve_scenario
@@ -23,6 +24,7 @@ __all__ = [
     "ENV_IDS",
     "TASKS",
     "TERMS",
+    "ControllerPolicy",
     "MamboEnv",
     "RewardWeights",
     "Scaling",
