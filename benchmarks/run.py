@@ -13,6 +13,8 @@ model, integrator and time step (the three-waypoint scenario: RK4, 1 ms, 25 s):
   +  mujoco.batch.Batch raw physics with a trivial vectorised controller
   V  simulate() with `vision: {}` (camera, blur and ORB front end in the loop), its
      render and front-end costs, and its ratio to B measured in alternation
+  E  the Gymnasium env (mambo_sim.envs): MamboEnv.step, and 8 copies by gymnasium.make_vec
+     (one mujoco.batch.Batch) and by a SyncVectorEnv, a constant hover action
   +  (--sweep) `mambo-sim sweep` campaigns of 16/64/256 variants on 1 and 2 workers
 
 Each figure is the best of ``--repeat`` runs (other work on a 2-core machine only ever makes
@@ -193,6 +195,51 @@ def bench_abc(scenario, repeat: int, tmp: Path) -> tuple[dict, object]:
 
 
 # --- controller and loop breakdown ----------------------------------------------------------
+
+
+def bench_envs(scenario, repeat: int, steps: int, copies: int = 8) -> dict:
+    """E: env steps per second of the Gymnasium env on the same scenario, ``action="attitude"``
+    at 200 Hz (5 physics steps an env step) with a constant hover action: the single env, and
+    ``copies`` copies vectorised (copy-steps per second), interleaved rounds."""
+    import gymnasium
+
+    from mambo_sim.envs import ENV_IDS, MamboEnv
+    from mambo_sim.envs.vector import MamboSyncVectorEnv, MamboVectorEnv
+
+    kw = {"scenario": scenario, "action": "attitude"}
+    single = MamboEnv(**kw)
+    a = np.array([0.0, 0.0, 0.0, single.scaling.thrust_action(0.073 * 10.0)])
+    vec = gymnasium.make_vec(ENV_IDS["waypoint"], num_envs=copies, **kw)
+    sync = MamboSyncVectorEnv([lambda: MamboEnv(**kw)] * copies)
+    assert isinstance(vec, MamboVectorEnv), "the benchmark scenario should batch"
+    steps = min(steps, single.max_episode_steps)
+    A = np.tile(a, (copies, 1))
+
+    def run(env, action, k):
+        env.reset(seed=0)
+        for _ in range(k):
+            env.step(action)
+
+    ts, tv, tsy = Timer(), Timer(), Timer()
+    for _ in range(repeat):
+        ts(lambda: run(single, a, steps))
+        tv(lambda: run(vec, A, steps))
+        tsy(lambda: run(sync, A, max(steps // 4, 1)))
+    k = single.physics_per_step
+    fig = {
+        "env_control_rate_hz": single.control_rate_hz,
+        "env_physics_per_step": k,
+        "env_steps": steps,
+        "env_copies": copies,
+        "env_steps_per_s": steps / ts.best_wall,
+        "env_vec_steps_per_s": copies * steps / tv.best_wall,
+        "env_sync_steps_per_s": copies * max(steps // 4, 1) / tsy.best_wall,
+    }
+    fig["env_physics_steps_per_s"] = fig["env_steps_per_s"] * k
+    fig["env_vec_over_single"] = fig["env_vec_steps_per_s"] / fig["env_steps_per_s"]
+    vec.close()
+    sync.close()
+    return fig
 
 
 def bench_breakdown(scenario, result, repeat: int) -> dict:
@@ -663,6 +710,14 @@ def markdown(fig: dict) -> str:
         f"{fig['free_controller_run_steps_per_s']:,.0f} steps/s | |",
         f"| | B0 / A: the most B / A can be with this loop | "
         f"{fig['free_controller_run_steps_per_s'] / fig['bare_steps_per_s']:.2f} | |",
+        f"| E | `MamboEnv.step` (attitude action, {fig['env_control_rate_hz']:g} Hz: "
+        f"{fig['env_physics_per_step']} physics steps) | {fig['env_steps_per_s']:,.0f} env "
+        f"steps/s ({fig['env_physics_steps_per_s']:,.0f} physics steps/s) | |",
+        f"| E | {fig['env_copies']} copies, `gymnasium.make_vec` (one mujoco.batch.Batch) | "
+        f"{fig['env_vec_steps_per_s']:,.0f} env steps/s (x{fig['env_vec_over_single']:.2f} "
+        "the single env) | |",
+        f"| E | {fig['env_copies']} copies, SyncVectorEnv of MamboEnv | "
+        f"{fig['env_sync_steps_per_s']:,.0f} env steps/s | |",
         "",
         "One loop step, us (the loop is `mambo_sim.run.simulate._loop`):",
         "",
@@ -802,6 +857,8 @@ def main(argv=None) -> int:
         fig["controller_over_flight_step"] = (fig["controller_us_per_step"]
                                               / fig["flight_mj_step_us"])  # fmt: skip
         fig["profile_top"] = profile_run(scenario)
+        say("E: the Gymnasium env, single and 8 copies")
+        fig.update(bench_envs(scenario, repeat, 200 if args.quick else 2000))
         say("mujoco.batch.Batch raw physics")
         fig["batch_steps"] = 200 if args.quick else 2000
         fig["batch"] = bench_batch(scenario, (8,) if args.quick else (64, 256), (1, 2),

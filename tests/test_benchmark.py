@@ -21,7 +21,8 @@ FIGURES = (
     "row_writes_us_per_step", "sweep_1000_s", "sweep_1000_cpu_projection_s",
     "controller_composed_us_per_step", "flight_mj_step_us", "free_controller_run_steps_per_s",
     "controller_over_flight_step", "vision_flight_wall_s", "vision_over_plain",
-    "vision_render_ms_per_subframe", "vision_frontend_ms_per_frame",
+    "vision_render_ms_per_subframe", "vision_frontend_ms_per_frame", "env_steps_per_s",
+    "env_vec_steps_per_s", "env_sync_steps_per_s", "env_physics_steps_per_s",
 )  # fmt: skip
 
 

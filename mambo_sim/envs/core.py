@@ -224,12 +224,21 @@ class MamboEnv(gymnasium.Env):
         info = {"episode_seed": ep_seed, "t_s": 0.0}
         return self._obs(), info
 
-    def _read(self) -> None:
-        """The state at physics step ``_i``: crash rule, then the sensors' measurement."""
+    def _read(self, warned: list | None = None) -> None:
+        """The state at physics step ``_i``: crash rule, then the sensors' measurement.
+
+        ``warned`` is the list ``caught_mujoco_warnings`` fills (None: check the counters)."""
         d = self.plant.data
         qpos = d.qpos.tolist()
         state = state_from_mujoco(qpos, d.qvel.tolist())
-        reason = crash_reason(state, d)
+        reason = None
+        # simulate's cheap screen first (reading the warning counters costs more than the
+        # physics step): non-finite, body z below the horizon, a contact, a caught warning
+        if warned is None or not math.isfinite(state.x + state.z + state.vz + state.phi
+                                               + state.p) or (
+            qpos[4] * qpos[4] + qpos[5] * qpos[5] > 0.5 or d.ncon or warned
+        ):  # fmt: skip
+            reason = crash_reason(state, d)
         self._state, self._qpos = state, qpos
         if reason is not None:
             self._crash_reason = reason
@@ -294,8 +303,8 @@ class MamboEnv(gymnasium.Env):
                 mask = p.mixer.mix(head[0], head[1], head[2], head[3], thrusts)
             cmd = (*head, *self._tail())
             d.ctrl[:] = thrusts
-            with caught_mujoco_warnings():  # crash_reason reads the counters (no stdout, log)
-                tilt = self._physics(cmd, thrusts, mask)
+            with caught_mujoco_warnings() as warned:  # no stdout, no MUJOCO_LOG.TXT
+                tilt = self._physics(cmd, thrusts, mask, warned)
             crashed = self._crash_reason is not None
         self._wall += time.perf_counter() - start
 
@@ -331,7 +340,7 @@ class MamboEnv(gymnasium.Env):
         lp, lt, ls = self._map.loops
         return (lp.eps, lt.eps, ls.eps, lp.d_hat, lt.d_hat, ls.d_hat)
 
-    def _physics(self, cmd: tuple, thrusts: list, mask: int) -> float:
+    def _physics(self, cmd: tuple, thrusts: list, mask: int, warned: list) -> float:
         """Up to ``physics_per_step`` physics steps with ``cmd`` held, as simulate's loop;
         stops at a crash.  Returns sum max(|phi| - phi_max, |theta| - theta_max, 0) dt."""
         p = self.plant
@@ -365,7 +374,7 @@ class MamboEnv(gymnasium.Env):
                 excess += e
             self._i = i + 1
             buf.rows = i + 1
-            self._read()
+            self._read(warned)
             if self._crash_reason is not None or self._i >= stop:
                 return excess * self.dt
 
