@@ -11,8 +11,11 @@ under 30 inliers, textured floor), one process a flight:
            position loop on the true position (``sensors.position: truth``) and on the visual
            estimate (``visual``): lost frames, inliers, wrong models, VO drift, what the
            flight did
-  bound    the paper's flight with the bounded design, roll = pitch bound from 4 to 30 deg,
-           exposures 10 / 20 / 33 ms: lost frames and fewest inliers against the bound
+  bound    the bounded design, roll = pitch bound from 4 to 30 deg: the paper's flight at
+           exposures 10 / 20 / 33 ms, the realistic plant at 20 ms on the true and on the
+           visual position: lost frames and fewest inliers against the bound
+  lag      the paper's flight on the visual estimate with a low-pass on the visual velocity
+  seeds    the realistic plant on the visual estimate over five sensor-noise seeds
 
 ``--update-docs`` rewrites the generated block of docs/reproduction.md ("Tracking loss") and
 the figure docs/figures/vision_lost_vs_bound.png; ``--from-json FILE`` re-renders tables,
@@ -80,20 +83,30 @@ def jobs(quick: bool) -> tuple[list[dict], list[dict]]:
                 designs.append({"part": "designs", "scenario": name, "controller": ctrl,
                                 "position": pos, "overrides": ["vision={}",
                                 f"sensors.position={pos}", *extra]})  # fmt: skip
+    sweeps = [("three_waypoint", "truth", e) for e in EXPOSURES_S]
+    sweeps += [("realistic_three_waypoint", pos, 0.02) for pos in ("truth", "visual")]
     for b in BOUNDS_DEG[::4] if quick else BOUNDS_DEG:
-        for e in EXPOSURES_S[1:2] if quick else EXPOSURES_S:
-            bound.append({"part": "bound", "scenario": "three_waypoint",
+        for name, pos, e in sweeps[1:2] if quick else sweeps:
+            bound.append({"part": "bound", "scenario": name, "position": pos,
                           "controller": "bounded_ude", "bound_deg": b, "exposure_s": e,
                           "overrides": [f"vision={{exposure_s: {e}}}",
                                         f"controller.bounds.roll_deg={b}",
-                                        f"controller.bounds.pitch_deg={b}", *extra]})  # fmt: skip
+                                        f"controller.bounds.pitch_deg={b}",
+                                        f"sensors.position={pos}", *extra]})  # fmt: skip
     lag = []
     for tau in (0.0, 0.02, 0.05):
         for ctrl in ("bounded_ude", "saturated_ude"):
             over = [f"vision={{velocity_tau_s: {tau}}}", "sensors.position=visual", *extra]
             lag.append({"part": "lag", "scenario": "three_waypoint", "controller": ctrl,
                         "tau_s": tau, "overrides": over})  # fmt: skip
-    return designs, bound, lag
+    seeds = []
+    for seed in range(1) if quick else range(5):
+        for ctrl in CONTROLLER_NAMES:
+            seeds.append({"part": "seeds", "scenario": "realistic_three_waypoint",
+                          "controller": ctrl, "seed": seed,
+                          "overrides": ["vision={}", "sensors.position=visual", f"seed={seed}",
+                                        *extra]})  # fmt: skip
+    return designs, bound, lag, seeds
 
 
 def _f(v, fmt=".3f") -> str:
@@ -132,24 +145,26 @@ def markdown(res: dict) -> str:
             f"{_f(r['peak_rate_degps'], '.0f')} | {r['max_abs_roll_deg']:.1f}, "
             f"{r['max_abs_pitch_deg']:.1f} | {flight} |"
         )
-    L += ["", "**Bound sweep.** `three_waypoint`, `bounded_ude`, position on the truth, "
-          "`--set controller.bounds.roll_deg=B --set controller.bounds.pitch_deg=B "
-          "--set 'vision={exposure_s: E}'`: lost frames / fewest inliers / wrong models "
-          "(peak body rate deg/s, peak horizontal speed m/s).", ""]  # fmt: skip
-    exps = sorted({r["exposure_s"] for r in b})
-    L.append("| bound deg | " + " | ".join(f"{e * 1000:g} ms" for e in exps) + " |")
-    L.append("|---|" + "---|" * len(exps))
+    L += ["", "**Bound sweep.** `bounded_ude`, `--set controller.bounds.roll_deg=B --set "
+          "controller.bounds.pitch_deg=B --set 'vision={exposure_s: E}' --set "
+          "sensors.position=P`. Each cell: lost frames / fewest inliers / wrong models "
+          "(peak body rate deg/s, peak horizontal speed m/s, final position error m; "
+          "CRASH if it crashed).", ""]  # fmt: skip
+    cols = sorted({(r["scenario"], r["position"], r["exposure_s"]) for r in b},
+                  key=lambda c: (c[0] != "three_waypoint", c[0], c[1], c[2]))  # fmt: skip
+    L.append("| bound deg | " + " | ".join(f"{sc}, {pos}, {e * 1000:g} ms" for sc, pos, e in cols)
+             + " |")  # fmt: skip
+    L.append("|---|" + "---|" * len(cols))
     for bd in sorted({r["bound_deg"] for r in b}):
         cells = []
-        for e in exps:
-            r = next(x for x in b if x["bound_deg"] == bd and x["exposure_s"] == e)
+        for sc, pos, e in cols:
+            r = next(x for x in b if x["bound_deg"] == bd and x["exposure_s"] == e
+                     and x["scenario"] == sc and x["position"] == pos)  # fmt: skip
+            end = "CRASH" if r["crashed"] else _f(r["final_position_error_m"], ".2f")
             cells.append(f"{r['tracking_lost_frames']} / {_f(r['min_tracking_inliers'], 'd')} / "
                          f"{r['wrong_model_frames']} ({_f(r['peak_rate_degps'], '.0f')}, "
-                         f"{_f(r['peak_speed_mps'], '.1f')})")
+                         f"{_f(r['peak_speed_mps'], '.1f')}, {end})")
         L.append(f"| {bd} | " + " | ".join(cells) + " |")
-    finals = {r["bound_deg"]: r["final_position_error_m"] for r in b if r["exposure_s"] == exps[0]}
-    L += ["", "Final position error of each bound's flight (m; the flight does not depend on the "
-          "exposure): " + ", ".join(f"{k} deg {_f(v)}" for k, v in sorted(finals.items())) + "."]
     lag = res.get("lag", [])
     if lag:
         L += ["", "**Estimator lag.** `three_waypoint` on the visual estimate, "
@@ -161,6 +176,19 @@ def markdown(res: dict) -> str:
             L.append(f"| {r['tau_s']:g} | {r['controller']} | {r['tracking_lost_frames']} | "
                      f"{r['wrong_model_frames']} | {r['min_k_b']:.2g} | "
                      + ", ".join(_f(e) for e in r["waypoint_errors_m"]) + " |")
+    seeds = res.get("seeds", [])
+    if seeds:
+        L += ["", "**Seeds.** `realistic_three_waypoint` on the visual estimate, "
+              "`--set 'vision={}' --set sensors.position=visual --set seed=S` (the seed draws "
+              "the sensor noise; the floor is the same): crashes, and lost frames per seed.", "",
+              "| controller | crashed | lost frames, seed 0, 1, ... | crash times s |",
+              "|---|---|---|---|"]  # fmt: skip
+        for ctrl in dict.fromkeys(r["controller"] for r in seeds):
+            rows = sorted((r for r in seeds if r["controller"] == ctrl), key=lambda r: r["seed"])
+            crashed = [r for r in rows if r["crashed"]]
+            L.append(f"| {ctrl} | {len(crashed)} of {len(rows)} | "
+                     + ", ".join(str(r["tracking_lost_frames"]) for r in rows) + " | "
+                     + (", ".join(f"{r['crash_time_s']:.2f}" for r in crashed) or "-") + " |")
     return "\n".join(L)
 
 
@@ -172,20 +200,24 @@ def figure(res: dict, path: Path) -> None:
 
     b = res["bound"]
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 3.8))
-    for e in sorted({r["exposure_s"] for r in b}):
-        rows = sorted((r for r in b if r["exposure_s"] == e), key=lambda r: r["bound_deg"])
+    for sc, pos, e in sorted({(r["scenario"], r["position"], r["exposure_s"]) for r in b}):
+        rows = sorted((r for r in b if (r["scenario"], r["position"], r["exposure_s"])
+                       == (sc, pos, e)), key=lambda r: r["bound_deg"])  # fmt: skip
         x = [r["bound_deg"] for r in rows]
-        ax1.plot(x, [r["tracking_lost_frames"] for r in rows], "o-", label=f"{e * 1000:g} ms")
-        ax2.plot(x, [r["min_tracking_inliers"] for r in rows], "o-", label=f"{e * 1000:g} ms")
+        label = f"{sc.replace('_three_waypoint', '')}, {pos}, {e * 1000:g} ms"
+        style = "o-" if sc == "three_waypoint" else "s--"
+        ax1.plot(x, [r["tracking_lost_frames"] for r in rows], style, label=label)
+        ax2.plot(x, [r["min_tracking_inliers"] for r in rows], style, label=label)
     for ax in (ax1, ax2):
         ax.axvline(12, color="grey", ls="--", lw=1)
         ax.set_xlabel("roll = pitch bound (deg)")
-        ax.legend(title="exposure")
+        ax.legend(fontsize=7)
         ax.grid(alpha=0.3)
     ax2.axhline(30, color="red", lw=1, label="lost below")
     ax1.set_ylabel("lost frames (of 750)")
+    ax1.set_yscale("symlog", linthresh=1)
     ax2.set_ylabel("fewest RANSAC inliers in a frame")
-    fig.suptitle("Paper's flight, bounded UDE: visual tracking against the bound "
+    fig.suptitle("Bounded UDE, paper's path: visual tracking against the bound "
                  "(benchmarks/vision.py)")  # fmt: skip
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -209,14 +241,14 @@ def main(argv=None) -> int:
     ap.add_argument("--figure", metavar="PNG", help=f"default with --update-docs: {FIGURE}")
     ap.add_argument("--update-docs", action="store_true")
     ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--only", choices=("designs", "bound", "lag"))
+    ap.add_argument("--only", choices=("designs", "bound", "lag", "seeds"))
     ap.add_argument("--from-json", metavar="FILE",
                     help="no flights: tables, figure and docs from an earlier --json")
     args = ap.parse_args(argv)
     if args.from_json:
         return report(json.loads(Path(args.from_json).read_text(encoding="utf-8")), args)
-    designs, bound, lag = jobs(args.quick)
-    todo = [j for j in designs + bound + lag if args.only in (None, j["part"])]
+    designs, bound, lag, seeds = jobs(args.quick)
+    todo = [j for j in designs + bound + lag + seeds if args.only in (None, j["part"])]
     t0 = time.perf_counter()
     ctx = mp.get_context("spawn")  # a fresh GL context per worker process
     with ctx.Pool(args.workers) as pool:
@@ -230,7 +262,8 @@ def main(argv=None) -> int:
            "runs": len(done), "wall_s": time.perf_counter() - t0,
            "designs": [r for r in done if r["part"] == "designs"],
            "bound": [r for r in done if r["part"] == "bound"],
-           "lag": [r for r in done if r["part"] == "lag"]}  # fmt: skip
+           "lag": [r for r in done if r["part"] == "lag"],
+           "seeds": [r for r in done if r["part"] == "seeds"]}  # fmt: skip
     if args.json:
         Path(args.json).write_text(json.dumps(res, indent=2) + "\n", encoding="utf-8")
     return report(res, args)

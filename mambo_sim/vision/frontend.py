@@ -99,7 +99,7 @@ class FrontEnd:
 
     def track(self, grey: np.ndarray) -> Track:
         kps, des = self.orb.detectAndCompute(grey, None)
-        xy = np.array([k.pt for k in kps], dtype=np.float32).reshape(-1, 2)
+        xy = cv2.KeyPoint_convert(kps).reshape(-1, 2) if kps else _EMPTY
         nf = len(kps)
         if self.kf is None:  # first frame, or re-initialisation after a loss
             if nf >= self.cfg.min_inliers:

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mambo_sim.plant.frames import vec_mujoco_to_paper
-from mambo_sim.plant.sensors import steps_at_rate
+from mambo_sim.plant.sensors import delay_steps, steps_at_rate
 from mambo_sim.vision.frontend import FrontEnd
 from mambo_sim.vision.odometry import CameraGeometry, VisualOdometry, measured_qpos, tilt_deg
 from mambo_sim.vision.render import BlurCamera
@@ -101,9 +101,12 @@ class VisionSession:
         self.images = np.zeros((k, cfg.height_px, cfg.width_px), dtype=np.uint8)
         self.kps: list[np.ndarray] = []
         self.inl: list[np.ndarray] = []
-        # what the flight software measured over the exposure (the frame's time stamp is
-        # its middle, so the attitude that compensates its rotation is the middle one too)
-        self.seen_history: deque = deque(maxlen=self.camera.exposure_steps)
+        # What the flight software measured since the exposure began.  The frame's time
+        # stamp is the middle of its exposure; the measured sample of that instant arrives
+        # ``sensors.delay_s`` later (the IMU is matched to the image by time stamp, as a
+        # visual-inertial system does), and compensates the frame's rotation.
+        self.delay_steps = delay_steps(s.delay_s, dt) if s is not None else 0
+        self.seen_history: deque = deque(maxlen=self.camera.exposure_steps + self.delay_steps)
         self.vo = None
         self.kf_true = None
         self.t_frame = None
@@ -124,10 +127,11 @@ class VisionSession:
         return seen._replace(x=xn, y=yn, vx=vxn, vy=vyn)
 
     def _frame(self, i: int, qpos: list, state, seen) -> None:
+        n_cam = len(self.camera.history)
+        back = n_cam - 1 - (n_cam - 1) // 2  # rows from the camera's middle sub-frame to now
+        t = (i - back) * self.dt  # middle of the exposure
         hist = self.seen_history
-        mid = (len(hist) - 1) // 2  # the same row as the camera's middle sub-frame
-        t = (i - (len(hist) - 1) + mid) * self.dt  # middle of the exposure
-        q_meas = measured_qpos(hist[mid])
+        q_meas = measured_qpos(hist[len(hist) - 1 - max(back - self.delay_steps, 0)])
         if self.vo is None:
             self.vo = VisualOdometry(self.geom, lost_mode=self.cfg.lost_mode,
                                      velocity_tau_s=self.cfg.velocity_tau_s,

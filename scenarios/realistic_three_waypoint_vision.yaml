@@ -1,0 +1,53 @@
+name: realistic_three_waypoint_vision
+description: >-
+  realistic_three_waypoint (motor lag, gyroscopic torque, noisy delayed sensors, 200 Hz
+  control) with the position loop on visual odometry from the down camera (vision: {},
+  sensors.position: visual): a position lost in flight breaks the flight.
+duration_s: 25
+frame: paper
+physics: {timestep_s: 0.001, integrator: RK4}
+control_rate_hz: 200       # the Mambo's flight-control loop (Simulink Ts = 0.005 s)
+seed: 0
+initial:
+  position_m: [0, 0, -0.8]
+reference:
+  profile: step            # the paper's waypoints are steps
+  waypoints:
+    - {t_s: 1, position_m: [-0.1, -0.1, -0.8]}
+    - {t_s: 7, position_m: [-0.1, 0.9, -0.8]}
+    - {t_s: 16, position_m: [-1.1, 0.9, -0.8]}
+controller:
+  type: bounded_ude
+  gains: {preset: calibrated}
+  bounds: {roll_deg: 12, pitch_deg: 12}
+plant:
+  motor_tau_s: 0.02        # choice: not identified (Simulink models none); see below
+  gyroscopic: true         # J Omega terms, J from the model numeric propeller_inertia
+sensors:
+  delay_s: 0.005           # one 200 Hz sample (Simulink sensorsVars.m)
+  pose_rate_hz: 30         # choice: a 30 Hz vision pose (Simulink processes images at 5 Hz)
+  position_noise_m: 0.005  # choice
+  velocity_noise_mps: 0.02 # choice
+  attitude_noise_deg: 0.1  # choice
+  rate_noise_degps: 0.2    # choice
+  position: visual         # x, y, vx, vy from the camera (docs/vision.md)
+vision: {}
+# Measured with this file (seed 0; docs/reproduction.md section 6 has five seeds,
+# benchmarks/vision.py):
+#   bounded_ude:   loses 16 frames at the 7 s step (up to 507 deg/s) and flips at 8.34 s.
+#   ude:           loses 10 frames and flips at 7.89 s.
+#   saturated_ude: loses no frame (fewest inliers 38) and finishes within 1.2 cm.
+# On the true position all three fly this plant (docs/plant.md). The flight on vision sits
+# on a knife's edge: which design survives changes with the seed and with estimator details
+# (docs/vision.md); the expect block states what seed 0 does, so any change shows in CI.
+expect:
+  bounded_ude:
+    crashed: {equals: true}               # FAILS: loses tracking at the 7 s step and flips
+    tracking_lost_frames: {above: 0}
+    max_abs_roll_ref_deg: {at_most: 12}
+  ude:
+    crashed: {equals: true}               # FAILS: loses tracking and flips
+  saturated_ude:
+    crashed: {equals: false}
+    tracking_lost_frames: {at_most: 0}
+    waypoint_errors_m: {below: 0.05}
