@@ -44,14 +44,15 @@ def make_controller(
     bounds: Bounds,
     nominal: NominalModel,
     dt_s: float,
-    attitude_ref_rate: bool = True,
+    attitude_ref_rate: bool = False,
     yaw_map: str = "paper",
 ) -> Controller:
     """Build one of ``CONTROLLER_NAMES``; KeyError (with a suggestion) for any other name.
 
     ``attitude_ref_rate`` (bounded_ude only): feed d(theta_r)/dt = u_b1_dot / K_x and
-    d(phi_r)/dt = -u_b2_dot / K_y (closed form, eq 38) to the attitude loop (True, default),
-    or 0 (False).  See docs/gains.md for what each does to torques and actual angles.
+    d(phi_r)/dt = -u_b2_dot / K_y (closed form, eq 38) to the attitude loop (True), or 0
+    (False, the default, as a scenario's ``reference_rate: zero``).  See docs/gains.md for
+    what each does to torques and actual angles.
     ``yaw_map``: "paper" (eqs 36-37 as printed, correct at psi = 0 only) or "rotate" (not
     the paper's: u_xi in the yaw-rotated frame first; ``controllers.cascade`` docstring).
     """

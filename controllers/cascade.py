@@ -19,8 +19,9 @@ Order of one control step at time t_n (all plain floats, no numpy):
 3. bounded: the integrator advances over dt with u_xi(t_n) held and its new state gives
    u_b, k_b and u_b_dot (eq 38 at the new state);
 4. attitude references and their derivatives (findings sec 6, the choice stated here):
-   bounded: d(theta_r)/dt = u_b1_dot / K_x, d(phi_r)/dt = -u_b2_dot / K_y in closed form
-   from eq (38) (``attitude_ref_rate=False`` uses 0 instead); traditional and saturated:
+   by default 0 in every design (``attitude_ref_rate=False``); with ``attitude_ref_rate=True``
+   the bounded design uses d(theta_r)/dt = u_b1_dot / K_x, d(phi_r)/dt = -u_b2_dot / K_y in
+   closed form from eq (38); traditional and saturated always use 0:
    d(eta_r)/dt = 0, because their references jump on a waypoint step and any numerical
    derivative of a jump is a 1/dt impulse; second derivatives are 0 for roll and pitch in
    all designs (d(u_b_dot)/dt would need d(u_xi)/dt, which jumps); yaw uses the
@@ -29,7 +30,8 @@ Order of one control step at time t_n (all plain floats, no numpy):
 
 The closed-form reference rate follows the findings; its measured price (torque peaks
 several times the Mambo's authority, actual angle 13.9 deg for a 12 deg bound in the
-calibrated flight, against 11.99 deg with a zero rate) is in docs/gains.md.
+calibrated flight, against 11.99 deg with a zero rate) is in docs/gains.md, and is why the
+default is zero.
 ``literal_ude=True`` swaps every UDE term for the literal eq (28) filter (reference only).
 
 Yaw map (``yaw_map``; ``"paper"`` is the default and the literal design).  Eqs (36)-(37)
@@ -180,7 +182,7 @@ class CascadeUDE:
         nominal: NominalModel,
         dt_s: float,
         literal_ude: bool = False,
-        attitude_ref_rate: bool = True,
+        attitude_ref_rate: bool = False,
         yaw_map: str = "paper",
         fused: bool = True,
     ) -> None:

@@ -359,7 +359,7 @@ class VectorCascadeUDE:
         nominal: NominalModel | Sequence[NominalModel],
         dt_s: float,
         literal_ude: bool = False,
-        attitude_ref_rate: bool = True,
+        attitude_ref_rate: bool = False,
         yaw_map: str = "paper",
         name: str = "",
     ) -> None:
@@ -607,7 +607,7 @@ def make_vector_controller(
     bounds: Bounds | Sequence[Bounds],
     nominal: NominalModel | Sequence[NominalModel],
     dt_s: float,
-    attitude_ref_rate: bool = True,
+    attitude_ref_rate: bool = False,
     yaw_map: str = "paper",
 ) -> VectorCascadeUDE:
     """``controllers.make_controller`` for ``nsim`` variants; KeyError for an unknown name."""

@@ -91,21 +91,30 @@ def format_summary(result) -> str:
         f"{s.wall_time_s:.2f} s ({s.real_time_factor:.0f}x real time), {s.steps} steps",
         f"  {'':14}{'max |reference|':>17}{'max |actual|':>15}{'bound':>10}",
     ]
+    from mambo_sim.run.metrics import BOUNDED_DESIGNS
+
+    has_bound = s.controller in BOUNDED_DESIGNS  # ude has none: no column, no flags
     over = False
     for label, ref, act, bound in (
         ("roll  phi", s.max_abs_roll_ref_deg, s.max_abs_roll_deg, s.roll_bound_deg),
         ("pitch theta", s.max_abs_pitch_ref_deg, s.max_abs_pitch_deg, s.pitch_bound_deg),
     ):
-        mark_a = "!" if act >= bound else " "
+        mark_a = "!" if has_bound and act >= bound else " "
         if ref is None:  # the controller gives no attitude reference
             ref_text = f"{'not given':>17} "
         else:
-            ref_text = f"{ref:13.2f} deg" + ("!" if ref >= bound else " ")
+            ref_text = f"{ref:13.2f} deg" + ("!" if has_bound and ref >= bound else " ")
             over = over or ref >= bound
         over = over or act >= bound
-        lines.append(f"  {label:14}{ref_text}{act:10.2f} deg{mark_a}{bound:7.1f} deg")
-    if over:
+        cell = f"{bound:7.1f} deg" if has_bound else f"{'none':>11}"
+        lines.append(f"  {label:14}{ref_text}{act:10.2f} deg{mark_a}{cell}")
+    if has_bound and over:
         lines.append("  ! = at or over the bound")
+    if has_bound:
+        lines.append(
+            f"  actual angle outside the bound {s.time_outside_bound_s:.3f} s, worst "
+            f"{s.max_actual_over_bound_deg:+.2f} deg past it"
+        )
     if sc.reference.waypoints:
         lines.append(
             f"  position error at each waypoint (just before the next is given; last at the "
@@ -114,12 +123,23 @@ def format_summary(result) -> str:
         for i, w in enumerate(sc.reference.waypoints):
             err = s.waypoint_errors_m[i]
             reach = s.waypoint_reach_times_s[i]
+            settle = s.waypoint_settle_times_s[i]
+            where = f"    #{i + 1} t = {w.t_s:5.1f} s {_fmt_pos(w.position_m)}:"
+            if err is None:  # the run ended before the waypoint was given
+                lines.append(f"{where} not given (run ended at {s.sim_time_s:.2f} s)")
+                continue
             reached = (
                 f"within 5 cm {reach:.2f} s after" if reach is not None else "never within 5 cm"
             )
-            at = (f"{err:.3f} m ({reached})" if err is not None
-                  else "never reached (the run ended before this waypoint)")  # fmt: skip
-            lines.append(f"    #{i + 1} t = {w.t_s:5.1f} s {_fmt_pos(w.position_m)}: {at}")
+            if reach is not None:
+                reached += (f", stays within from {settle:.2f} s" if settle is not None
+                            else ", not within 5 cm at the end of the leg")  # fmt: skip
+            lines.append(f"{where} {err:.3f} m ({reached})")
+        if s.max_overshoot_m is not None:
+            lines.append(
+                f"  max overshoot (distance from a waypoint after first arriving within 5 cm) "
+                f"{s.max_overshoot_m:.3f} m"
+            )
     lines.append(
         f"  final position error {_fmt_m(s.final_position_error_m)}; rotor saturation "
         f"{s.rotor_saturation_s:.3f} s"
@@ -148,7 +168,7 @@ def format_summary(result) -> str:
         lines.append(f"  INTERRUPTED after {s.sim_time_s:.3f} s of simulated time")
     for e in s.expectations:
         lines.append(f"  {'PASS' if e.passed else 'FAIL'} {e.controller}: {e.name} "
-                     f"(measured {_fmt_value(e.value)})")  # fmt: skip
+                     f"(measured {_fmt_value(e.value, e.limit)})")  # fmt: skip
     return "\n".join(lines)
 
 
@@ -156,15 +176,11 @@ def _fmt_m(v: float | None) -> str:
     return "not measured" if v is None or not math.isfinite(v) else f"{v:.3f} m"
 
 
-def _fmt_value(v, digits: int = 10) -> str:
-    """A measured value; 10 digits so that 11.99999995 against a limit of 12 does not read 12."""
-    if isinstance(v, list):
-        return "[" + ", ".join("none" if x is None else _fmt_value(x, 7) for x in v) + "]"
-    if v is None:
-        return "none (never reached / not measured)"
-    if isinstance(v, float):
-        return f"{v:.{digits}g}"
-    return str(v)
+def _fmt_value(v, limit=None) -> str:
+    """A measured value with the digits that show why it passed or failed its limit."""
+    from mambo_sim.run.metrics import format_measured
+
+    return format_measured(v, limit)
 
 
 # --- commands ------------------------------------------------------------------------------
@@ -252,7 +268,8 @@ def cmd_check(args) -> int:
             for e in result.summary.expectations:
                 status = "PASS" if e.passed else "FAIL"
                 failed += not e.passed
-                print(f"{status} {path} {controller}: {e.name} (measured {_fmt_value(e.value)})")
+                measured = _fmt_value(e.value, e.limit)
+                print(f"{status} {path} {controller}: {e.name} (measured {measured})")
                 cases.append((path, scenario.name, controller, e, result.summary.wall_time_s))
             if result.summary.crashed:
                 print(f"     {path} {controller}: crashed at t = {result.summary.crash_time_s:.3f}"
@@ -278,7 +295,7 @@ def _write_junit(path: Path, cases) -> None:
             file=str(file), time=f"{wall:.3f}",
         )  # fmt: skip
         if not e.passed:
-            ET.SubElement(case, "failure", message=f"measured {_fmt_value(e.value)}")
+            ET.SubElement(case, "failure", message=f"measured {_fmt_value(e.value, e.limit)}")
     path.parent.mkdir(parents=True, exist_ok=True)
     ET.ElementTree(suite).write(path, encoding="utf-8", xml_declaration=True)
 
@@ -346,14 +363,20 @@ def format_comparison(results) -> str:
         [s.max_abs_pitch_ref_deg for s in ss], none=ng)  # fmt: skip
     row("max |phi| deg (actual)", [s.max_abs_roll_deg for s in ss])
     row("max |theta| deg (actual)", [s.max_abs_pitch_deg for s in ss])
+    # Measured against controller.bounds for every design (ude has no bound of its own).
+    row("actual past the bound deg (worst)", [s.max_actual_over_bound_deg for s in ss], "{:+.2f}")
+    row("actual outside the bound s", [s.time_outside_bound_s for s in ss], "{:.3f}")
     for i, tw in enumerate(s0.waypoint_times_s):
         row(f"waypoint {i + 1} error m", [s.waypoint_errors_m[i] for s in ss], "{:.3f}")
         row(f"waypoint {i + 1} reach 5 cm after s (t={tw:g})",
             [s.waypoint_reach_times_s[i] for s in ss])  # fmt: skip
+        row(f"waypoint {i + 1} settled (stays in 5 cm) after s",
+            [s.waypoint_settle_times_s[i] for s in ss])  # fmt: skip
         row(f"waypoint {i + 1} leg max |phi_r| deg", [s.leg_max_abs_roll_ref_deg[i] for s in ss],
             none=ng)
         row(f"waypoint {i + 1} leg max |theta_r| deg",
             [s.leg_max_abs_pitch_ref_deg[i] for s in ss], none=ng)  # fmt: skip
+    row("max overshoot after arrival m", [s.max_overshoot_m for s in ss], "{:.3f}")
     row("final position error m", [s.final_position_error_m for s in ss], "{:.3f}")
     row("rotor saturation s", [s.rotor_saturation_s for s in ss], "{:.3f}")
     row("min k_b", [s.min_k_b for s in ss], "{:.3g}", none="no k_b")
@@ -369,7 +392,7 @@ def format_comparison(results) -> str:
             )
         for e in s.expectations:
             rows.append(f"  {'PASS' if e.passed else 'FAIL'} {s.controller}: {e.name} "
-                        f"(measured {_fmt_value(e.value)})")  # fmt: skip
+                        f"(measured {_fmt_value(e.value, e.limit)})")  # fmt: skip
     return "\n".join(rows)
 
 
@@ -687,6 +710,23 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _warnings_as_lines() -> None:
+    """mambo-sim's own warnings (e.g. YawMapWarning) as one stderr line each."""
+    import warnings
+
+    from mambo_sim.errors import MamboSimWarning
+
+    shown = warnings.showwarning
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        if issubclass(category, MamboSimWarning):
+            print(f"mambo-sim: warning: {message}", file=sys.stderr)
+        else:
+            shown(message, category, filename, lineno, file, line)
+
+    warnings.showwarning = show
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -703,6 +743,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         raise Terminated
 
     signal.signal(signal.SIGTERM, on_term)
+    _warnings_as_lines()
     try:
         return args.func(args)
     except (ScenarioError, SweepError, RecordingError) as exc:

@@ -51,3 +51,11 @@ class ControllerError(ScenarioError):
     Named like a ``ScenarioError`` after where the controller was chosen: the scenario
     file's ``controller.type`` / ``controller.params`` / ``expect`` field, or a CLI option.
     """
+
+
+class MamboSimWarning(UserWarning):
+    """Base of mambo-sim's warnings (Python ``warnings``; the CLI prints them as one line)."""
+
+
+class YawMapWarning(MamboSimWarning):
+    """A scenario flies at a yaw the paper's yaw map (eqs 36-37) was measured not to tolerate."""

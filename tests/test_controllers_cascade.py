@@ -236,7 +236,8 @@ def test_saturated_and_bounded_on_the_same_step() -> None:
 
 
 def test_attitude_ref_rate_option() -> None:
-    """bounded: d(theta_r)/dt = u_b_dot / K_x (closed form, eq 38) enters eps_theta by default."""
+    """bounded: d(theta_r)/dt = u_b_dot / K_x (closed form, eq 38) enters eps_theta when asked;
+    the default is 0, as the scenarios' ``reference_rate: zero``."""
     g = PRESETS["calibrated"]
     kw = {
         "name": "b",
@@ -246,8 +247,8 @@ def test_attitude_ref_rate_option() -> None:
         "nominal": NOM,
         "dt_s": 1e-3,
     }
-    on = CascadeUDE(**kw)
-    off = CascadeUDE(**kw, attitude_ref_rate=False)
+    on = CascadeUDE(**kw, attitude_ref_rate=True)
+    off = CascadeUDE(**kw)
     r = Reference(0.2, 0.0, -0.8)
     for c in (on, off):
         c.reset(0.0, HOVER, Reference(0.0, 0.0, -0.8))
@@ -255,9 +256,7 @@ def test_attitude_ref_rate_option() -> None:
     assert a.theta_r == b.theta_r
     assert b.signals.eps_theta == pytest.approx(g.lambda_eta2 * b.theta_r)
     assert a.signals.eps_theta != pytest.approx(b.signals.eps_theta)
-    via_factory = make_controller(
-        "bounded_ude", gains=g, bounds=B12, nominal=NOM, dt_s=1e-3, attitude_ref_rate=False
-    )
+    via_factory = make_controller("bounded_ude", gains=g, bounds=B12, nominal=NOM, dt_s=1e-3)
     via_factory.reset(0.0, HOVER, Reference(0.0, 0.0, -0.8))
     assert via_factory.update(0.0, HOVER, r) == b
     with pytest.raises(ValueError, match="position"):

@@ -86,7 +86,7 @@ def test_cli_run_reports_the_blow_up_as_a_crash_with_null_metrics(tmp_path):
     assert "CRASH at t = 0.000 s: MuJoCo warning: Nan, Inf or huge value in QACC" in r.stdout
     assert "crash: none" not in r.stdout
     assert "nan" not in r.stdout.lower().replace("nan, inf", "")
-    assert "never reached" in r.stdout
+    assert "not given (run ended at 0.00 s)" in r.stdout  # the waypoints (issue 14's wording)
     assert "WARNING" not in r.stdout + r.stderr  # MuJoCo's own print is taken over
     assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
     s = _strict_json((tmp_path / "s.json").read_text())

@@ -15,6 +15,7 @@ import pytest
 from controllers import PRESETS, Bounds, NominalModel, Reference, State, make_controller
 from controllers.cascade import CascadeUDE, body_from_world, k_b_world
 from controllers.vectorized import make_vector_controller
+from mambo_sim.errors import YawMapWarning
 from mambo_sim.run.simulate import simulate
 from tests.small_scenario import small_scenario
 
@@ -191,7 +192,11 @@ def test_flight_at_90_deg_yaw_reaches_the_waypoint_only_when_rotated():
             reference=dataclasses.replace(sc.reference, yaw_deg=90.0),
             controller=dataclasses.replace(sc.controller, yaw_map=yaw_map),
         )  # fmt: skip
-        runs[yaw_map] = simulate(sc).summary
+        if yaw_map == "paper":
+            with pytest.warns(YawMapWarning, match="yaw_map: rotate"):
+                runs[yaw_map] = simulate(sc).summary
+        else:
+            runs[yaw_map] = simulate(sc).summary
     rot, pap = runs["rotate"], runs["paper"]
     assert rot.waypoint_errors_m[0] < 0.01
     assert rot.max_abs_roll_ref_deg < 12.0 and rot.max_abs_pitch_ref_deg < 12.0

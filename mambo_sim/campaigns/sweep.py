@@ -49,6 +49,7 @@ import signal
 import sys
 import time
 import traceback
+import warnings
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
@@ -59,7 +60,7 @@ from typing import Any, Protocol, TypeVar
 import numpy as np
 import yaml
 
-from mambo_sim.errors import ScenarioError, SweepError
+from mambo_sim.errors import MamboSimWarning, ScenarioError, SweepError
 
 EXIT_OK, EXIT_FAILED = 0, 1
 RUNS_CSV, SUMMARY_JSON = "runs.csv", "summary.json"
@@ -281,6 +282,8 @@ def _worker_init(preload: Sequence[str]) -> None:
     # "interrupted" run.  The parent terminates the workers.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    # A campaign over yaw would print a warning per variant; runs.csv has the outcome.
+    warnings.simplefilter("ignore", MamboSimWarning)
     for name in preload:
         __import__(name)
 

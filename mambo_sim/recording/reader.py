@@ -12,6 +12,7 @@ import numpy as np
 
 from mambo_sim.errors import RecordingError
 from mambo_sim.recording.entities import PROPERTY, TIMELINE
+from mambo_sim.run.metrics import format_measured
 
 
 @dataclass
@@ -96,8 +97,9 @@ class Inspection:
             for key, val in run["summary"].items():
                 if key == "expectations":
                     for e in val:
+                        measured = format_measured(e.get("value"), e.get("limit"))
                         out.append(f"  {'PASS' if e.get('passed') else 'FAIL'}: {e.get('name')} "
-                                   f"(measured {_fmt(e.get('value'))})")  # fmt: skip
+                                   f"(measured {measured})")  # fmt: skip
                     continue
                 out.append(f"  {key}: {_fmt(val)}")
         if not self.runs:

@@ -19,6 +19,10 @@ EXPECTABLE_METRICS = frozenset({
     "final_position_error_m",
     "waypoint_errors_m",
     "waypoint_reach_times_s",
+    "waypoint_settle_times_s",
+    "max_overshoot_m",
+    "max_actual_over_bound_deg",
+    "time_outside_bound_s",
     "max_position_error_after_s",
     "rotor_saturation_s",
     "min_k_b",
@@ -35,6 +39,10 @@ EXPECTABLE_METRICS = frozenset({
 RELATIONS = ("below", "at_most", "above", "at_least", "equals")
 
 REACH_RADIUS_M = 0.05  # "within 5 cm of each waypoint" (issue 6)
+
+#: Controllers whose references have a bound (controller.bounds); the others (``ude``, any
+#: plug-in) are measured against the scenario's bounds too, but have none of their own.
+BOUNDED_DESIGNS = frozenset({"bounded_ude", "saturated_ude"})
 
 
 @dataclass(frozen=True)
@@ -72,6 +80,15 @@ class Summary:
     waypoint_times_s: tuple[float, ...]
     waypoint_errors_m: tuple[float | None, ...]
     waypoint_reach_times_s: tuple[float | None, ...]  # s after the waypoint was given
+    # s after the waypoint was given until the vehicle stays within 5 cm up to the next one
+    # (the end of the run for the last); None if it is not within 5 cm then (or never given)
+    waypoint_settle_times_s: tuple[float | None, ...]
+    # largest distance from a waypoint after first coming within 5 cm of it (before the
+    # next is given), over all waypoints; None when no waypoint was reached
+    max_overshoot_m: float | None
+    # worst actual |phi| - phi_max or |theta| - theta_max (negative: the margin inside)
+    max_actual_over_bound_deg: float
+    time_outside_bound_s: float  # time with |phi| > phi_max or |theta| > theta_max (actual)
     leg_max_abs_roll_ref_deg: tuple[float | None, ...]  # max |phi_r| from each waypoint on
     leg_max_abs_pitch_ref_deg: tuple[float | None, ...]  # max |theta_r| likewise
     max_position_error_after_s: float | None  # worst error once the last waypoint had 5 s
@@ -154,7 +171,7 @@ def summarize(
     wp_times = [w.t_s for w in scenario.reference.waypoints]
     wp_pos = [np.array(to_paper_vec(scenario.frame, w.position_m)) for w in
               scenario.reference.waypoints]  # fmt: skip
-    errors, reach, leg_roll, leg_pitch = [], [], [], []
+    errors, reach, settle, leg_roll, leg_pitch, overshoot = [], [], [], [], [], []
     for i, (tw, pw) in enumerate(zip(wp_times, wp_pos, strict=True)):
         t_next = wp_times[i + 1] if i + 1 < len(wp_times) else math.inf
         # last row strictly before the next waypoint is given (or the last row of the run)
@@ -163,6 +180,7 @@ def summarize(
         if n == 0 or k < k0:  # never given in this run: not measured
             errors.append(None)
             reach.append(None)
+            settle.append(None)
             leg_roll.append(None)
             leg_pitch.append(None)
             continue
@@ -174,6 +192,13 @@ def summarize(
         errors.append(float(dist[-1]))
         inside = np.flatnonzero(dist <= REACH_RADIUS_M)
         reach.append(float(inside[0] * dt) if len(inside) else None)
+        outside = np.flatnonzero(dist > REACH_RADIUS_M)
+        if len(outside) and outside[-1] == len(dist) - 1:
+            settle.append(None)  # not within the tolerance when the leg ends
+        else:
+            settle.append(float((outside[-1] + 1) * dt) if len(outside) else 0.0)
+        if len(inside):
+            overshoot.append(float(np.max(dist[inside[0]:])))
     if n:
         goal = wp_pos[-1] if wp_pos else np.array(to_paper_vec(scenario.frame,
                                                                scenario.initial.position_m))
@@ -190,6 +215,13 @@ def summarize(
         min_k_b = None
     roll_bound = scenario.controller.bounds.roll_deg
     pitch_bound = scenario.controller.bounds.pitch_deg
+    max_roll = _max_abs_deg(s.phi, roll_bound)
+    max_pitch = _max_abs_deg(s.theta, pitch_bound)
+    # The same comparison in radians as the controller's bound: the actual angle is outside
+    # when it is strictly beyond radians(bound).
+    out_of_bound = (np.abs(s.phi) > math.radians(roll_bound)) | (
+        np.abs(s.theta) > math.radians(pitch_bound)
+    )
     summary = Summary(
         scenario=scenario.name,
         controller=controller,
@@ -201,12 +233,16 @@ def summarize(
         pitch_bound_deg=scenario.controller.bounds.pitch_deg,
         max_abs_roll_ref_deg=_max_abs_deg(c.phi_r, roll_bound),
         max_abs_pitch_ref_deg=_max_abs_deg(c.theta_r, pitch_bound),
-        max_abs_roll_deg=_max_abs_deg(s.phi, roll_bound),
-        max_abs_pitch_deg=_max_abs_deg(s.theta, pitch_bound),
+        max_abs_roll_deg=max_roll,
+        max_abs_pitch_deg=max_pitch,
         final_position_error_m=final_err,
         waypoint_times_s=tuple(wp_times),
         waypoint_errors_m=tuple(errors),
         waypoint_reach_times_s=tuple(reach),
+        waypoint_settle_times_s=tuple(settle),
+        max_overshoot_m=max(overshoot) if overshoot else None,
+        max_actual_over_bound_deg=max(max_roll - roll_bound, max_pitch - pitch_bound),
+        time_outside_bound_s=float(np.count_nonzero(out_of_bound) * dt),
         leg_max_abs_roll_ref_deg=tuple(leg_roll),
         leg_max_abs_pitch_ref_deg=tuple(leg_pitch),
         max_position_error_after_s=after,
@@ -276,6 +312,32 @@ def evaluate(summary: Summary, conditions: dict, controller: str) -> tuple[Expec
                 passed=ok,
             ))  # fmt: skip
     return tuple(out)
+
+
+def format_measured(value: Any, limit: Any = None, *, digits: int = 10) -> str:
+    """A measured value for a PASS/FAIL line, with enough digits to show why it failed.
+
+    10 significant digits (7 in lists), except where that would print the limit itself:
+    then the shortest round-trip repr, and "= the limit" when the value *is* the limit (a
+    latched reference: tanh rounds to 1, so u_b = u_max and theta_r = theta_max exactly,
+    which ``below: BOUND`` rejects).
+    """
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join("none" if x is None else format_measured(x, limit, digits=7)
+                               for x in value) + "]"  # fmt: skip
+    if value is None:
+        return "none (never reached / not measured)"
+    if isinstance(value, float):
+        if not math.isfinite(value):
+            return "none" if math.isnan(value) else str(value)
+        text = f"{value:.{digits}g}"
+        if isinstance(limit, int | float) and not isinstance(limit, bool):
+            if value == limit:
+                return f"{value!r} = the limit"
+            if float(text) == limit:
+                return repr(value)
+        return text
+    return str(value)
 
 
 def _holds(v: Any, relation: str, limit: Any) -> bool:

@@ -16,6 +16,7 @@ import itertools
 import math
 import struct
 import time
+import warnings
 from collections.abc import Callable, Iterator, Sequence
 
 import mujoco
@@ -23,7 +24,7 @@ import numpy as np
 
 from controllers import make_controller
 from controllers.base import Bounds, Reference, State
-from mambo_sim.errors import ControllerError
+from mambo_sim.errors import ControllerError, YawMapWarning
 from mambo_sim.plant.aero import plant_effects
 from mambo_sim.plant.build import Plant, build_plant
 from mambo_sim.plant.disturbances import DisturbanceSeries, disturbance_series
@@ -71,11 +72,17 @@ def simulate(
 
     Ctrl-C (KeyboardInterrupt) or ``Terminated`` (raised by a SIGTERM handler, as the CLI
     installs) stops the loop; the result then holds everything simulated until then and
-    ``summary.interrupted`` is set.
+    ``summary.interrupted`` is set.  A yaw the paper's yaw map was measured not to
+    tolerate gives a ``YawMapWarning`` (``mambo_sim.scenario.spec.yaw_warnings``).
     """
     given = None if controller is None or isinstance(controller, str) else controller
     name = controller_name(given) if given is not None else (controller or
                                                               scenario.controller.type)
+    from mambo_sim.scenario.spec import yaw_warnings  # spec imports run.metrics: no cycle
+
+    # A controller object brings its own map: only the yaw-step warning applies to it.
+    for message in yaw_warnings(scenario, name if given is None else ""):
+        warnings.warn(message, YawMapWarning, stacklevel=2)
     plant = build_plant(scenario)
     m, d = plant.model, plant.data
     dt = scenario.physics.timestep_s

@@ -1,0 +1,246 @@
+"""Settling, overshoot and actual-angle metrics on constructed traces with known answers;
+the yaw warning; the CLI's wording for what has no bound or was never given."""
+
+from __future__ import annotations
+
+import json
+import math
+import warnings
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from controllers.base import Command, State
+from mambo_sim.cli import format_summary
+from mambo_sim.errors import YawMapWarning
+from mambo_sim.run.metrics import format_measured, summarize
+from mambo_sim.run.simulate import simulate
+from mambo_sim.scenario.spec import (
+    PAPER_YAW_MAP_LIMIT_DEG,
+    YAW_STEP_LIMIT_DEG,
+    parse_scenario,
+    yaw_warnings,
+)
+from tests.small_scenario import small_scenario
+
+DT = 0.001
+SCENARIO = """\
+name: s
+duration_s: 6.0
+frame: paper
+physics: {timestep_s: 0.001}
+initial: {position_m: [0, 0, -0.8]}
+reference:
+  waypoints:
+    - {t_s: 1.0, position_m: [1.0, 0, -0.8]}
+    - {t_s: 4.0, position_m: [1.0, 2.0, -0.8]}
+controller: {bounds: {roll_deg: 12, pitch_deg: 10}}
+"""
+
+
+def _trace(x, y, phi, theta):
+    n = len(x)
+    z = np.full(n, -0.8)
+    zero = np.zeros(n)
+    state = State(x, y, z, zero, zero, zero, phi, theta, zero, zero, zero, zero, zero, zero,
+                  zero)  # fmt: skip
+    command = Command(*([zero] * 4), phi, theta, *([zero] * 5), np.ones(n), np.ones(n),
+                      *([zero] * 12))  # fmt: skip
+    return SimpleNamespace(t=np.arange(n) * DT, state=state, command=command,
+                           saturated=np.zeros((n, 4), dtype=bool))  # fmt: skip
+
+
+def _summary(trace, scenario_text=SCENARIO, controller="bounded_ude"):
+    sc = parse_scenario(scenario_text)
+    return summarize(scenario=sc, controller=controller, trace=trace, wall_time_s=1.0,
+                     crash_reason=None, crash_time_s=None, interrupted=False)  # fmt: skip
+
+
+def _piecewise(n, pieces):
+    """Value per row: pieces of (start time s, value), each until the next."""
+    out = np.zeros(n)
+    for k, (t0, v) in enumerate(pieces):
+        t1 = pieces[k + 1][0] if k + 1 < len(pieces) else math.inf
+        i0, i1 = round(t0 / DT), min(n, round(t1 / DT) if math.isfinite(t1) else n)
+        out[i0:i1] = v
+    return out
+
+
+def test_settle_overshoot_and_time_outside_bound_on_a_constructed_flight():
+    n = 6000
+    # Waypoint 1 (x = 1, given at 1 s): 3 cm away at 2.0 s (reached, 1.0 s after), 20 cm
+    # away from 2.5 to 2.8 s (overshoot 0.2), 1 cm from 2.8 s on: settles 1.8 s after.
+    # Waypoint 2 (y = 2, at 4 s): reached 0.5 s after, then out again at the end: no settling.
+    x = _piecewise(n, [(0, 0.0), (2.0, 0.97), (2.5, 1.2), (2.8, 1.01)])
+    y = _piecewise(n, [(0, 0.0), (4.5, 1.99), (5.5, 2.08)])
+    # Roll 13 deg (1 deg past 12) for 0.25 s; pitch 10.5 deg (0.5 past 10) for 0.1 s,
+    # overlapping the roll by 0.05 s: outside for 0.3 s in all.
+    phi = _piecewise(n, [(0, 0.0), (3.0, math.radians(13.0)), (3.25, 0.0)])
+    theta = _piecewise(n, [(0, 0.0), (3.2, math.radians(10.5)), (3.3, 0.0)])
+    s = _summary(_trace(x, y, phi, theta))
+    assert s.waypoint_reach_times_s == pytest.approx((1.0, 0.5), abs=1e-9)
+    assert s.waypoint_settle_times_s[0] == pytest.approx(1.8, abs=1e-9)
+    assert s.waypoint_settle_times_s[1] is None
+    # max over waypoints of the farthest point after first arrival: 0.2 (wp 1) vs 0.08 (wp 2)
+    assert s.max_overshoot_m == pytest.approx(0.2, abs=1e-12)
+    assert s.time_outside_bound_s == pytest.approx(0.3, abs=1e-9)
+    assert s.max_actual_over_bound_deg == pytest.approx(1.0, abs=1e-9)
+    js = s.to_json()
+    assert js["waypoint_settle_times_s"][1] is None
+
+
+def test_settles_at_once_and_never_reached():
+    n = 6000
+    x = _piecewise(n, [(0, 0.0), (1.0, 1.0)])  # on waypoint 1 the moment it is given
+    s = _summary(_trace(x, np.zeros(n), np.zeros(n), np.zeros(n)))
+    assert s.waypoint_reach_times_s[0] == 0.0 and s.waypoint_settle_times_s[0] == 0.0
+    assert s.waypoint_reach_times_s[1] is None and s.waypoint_settle_times_s[1] is None
+    assert s.max_overshoot_m == 0.0
+    assert s.time_outside_bound_s == 0.0 and s.max_actual_over_bound_deg == pytest.approx(-10.0)
+
+
+def test_waypoints_never_given_are_null_in_json_and_said_so():
+    # Gravity 100: it hits the floor in about 0.2 s, before the waypoint at 0.5 s.
+    sc = small_scenario("plant: {gravity_mps2: 100}", t_waypoint=0.5)
+    res = simulate(sc)
+    assert res.summary.crashed
+    js = json.loads(json.dumps(res.summary.to_json(), allow_nan=False))  # no NaN anywhere
+    assert js["waypoint_errors_m"] == [None] and js["waypoint_settle_times_s"] == [None]
+    text = format_summary(res)
+    assert f"not given (run ended at {res.summary.sim_time_s:.2f} s)" in text
+    assert "never within" not in text
+
+
+def _small(*overrides):
+    sc = small_scenario()
+    text = (
+        "name: t\nduration_s: 1.0\nframe: paper\ncontrol_rate_hz: 200\n"
+        "initial: {position_m: [0, 0, -0.8]}\n"
+        "reference: {waypoints: [{t_s: 0.2, position_m: [-0.1, 0.1, -0.8]}]}\n"
+    )
+    assert sc.reference.waypoints[0].t_s == 0.2  # the same flight as small_scenario()
+    return parse_scenario(text, overrides=overrides)
+
+
+def test_ude_has_no_bound_column_or_flags():
+    sc = _small("controller.type=ude", "controller.bounds.roll_deg=1",
+                "controller.bounds.pitch_deg=1")  # fmt: skip
+    res = simulate(sc)
+    assert res.summary.max_abs_roll_ref_deg > 1.0  # it would be flagged if it had the bound
+    text = format_summary(res)
+    rows = [line for line in text.splitlines() if line.lstrip().startswith(("roll", "pitch"))]
+    assert len(rows) == 2 and all(r.rstrip().endswith("none") and "!" not in r for r in rows)
+    assert "1.0 deg" not in text and "at or over the bound" not in text
+    bounded = format_summary(simulate(_small("controller.bounds.roll_deg=1")))
+    assert "1.0 deg" in bounded
+
+
+def test_measured_values_show_why_a_limit_fails():
+    assert format_measured(12.0, 12.0) == "12.0 = the limit"
+    near = math.nextafter(12.0, 0.0)
+    assert format_measured(near, 12.0) == repr(near) != "12"
+    assert float(format_measured(near, 12.0)) == near
+    assert format_measured(11.5, 12.0) == "11.5"
+    assert format_measured([0.01, None, math.nan], 0.05) == "[0.01, none, none]"
+    assert format_measured(True, True) == "True"
+
+
+def _yaw_scenario(yaw, initial=None, yaw_map="paper", controller="bounded_ude"):
+    init = yaw if initial is None else initial
+    return parse_scenario(
+        f"name: y\nduration_s: 1\ninitial: {{position_m: [0, 0, 0.8], yaw_deg: {init}}}\n"
+        f"reference: {{yaw_deg: {yaw}}}\ncontroller: {{type: {controller}, yaw_map: {yaw_map}}}\n"
+    )
+
+
+@pytest.mark.parametrize("name", sorted(PAPER_YAW_MAP_LIMIT_DEG))
+def test_yaw_warning_only_past_the_measured_limit_and_only_for_the_paper_map(name):
+    limit = PAPER_YAW_MAP_LIMIT_DEG[name]
+    assert yaw_warnings(_yaw_scenario(limit, controller=name)) == []
+    assert yaw_warnings(_yaw_scenario(-limit, controller=name)) == []
+    (msg,) = yaw_warnings(_yaw_scenario(limit + 1, controller=name))
+    assert "controller.yaw_map: rotate" in msg and "\n" not in msg and name in msg
+    assert len(yaw_warnings(_yaw_scenario(-(limit + 1), controller=name))) == 1
+    assert len(yaw_warnings(_yaw_scenario(360 + limit + 1, controller=name))) == 1
+    assert yaw_warnings(_yaw_scenario(limit + 1, controller=name, yaw_map="rotate")) == []
+    # The controller a run flies decides (compare flies several).
+    other = "bounded_ude" if name != "bounded_ude" else "ude"
+    s = _yaw_scenario(limit + 0.5, controller=other)
+    assert bool(yaw_warnings(s, name)) is True
+
+
+def test_yaw_step_warning_holds_for_both_maps():
+    for yaw_map in ("paper", "rotate"):
+        s = _yaw_scenario(YAW_STEP_LIMIT_DEG + 5, initial=0, yaw_map=yaw_map)
+        assert any("steps by" in m for m in yaw_warnings(s))
+    assert yaw_warnings(_yaw_scenario(20, initial=0)) == []
+
+
+def test_simulate_warns_and_rotate_does_not():
+    sc = parse_scenario(
+        "name: w\nduration_s: 0.05\ninitial: {position_m: [0, 0, 0.8], yaw_deg: 60}\n"
+        "reference: {yaw_deg: 60}\n"
+    )
+    with pytest.warns(YawMapWarning, match="yaw_map: rotate"):
+        simulate(sc)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        simulate(parse_scenario(
+            "name: w\nduration_s: 0.05\ninitial: {position_m: [0, 0, 0.8], yaw_deg: 60}\n"
+            "reference: {yaw_deg: 60}\ncontroller: {yaw_map: rotate}\n"))  # fmt: skip
+
+
+def test_cli_warning_is_one_stderr_line_and_compare_prints_the_bound_rows(tmp_path):
+    import subprocess
+    import sys
+
+    p = tmp_path / "s.yaml"
+    p.write_text(SCENARIO.replace("duration_s: 6.0", "duration_s: 4.5"))
+
+    def mambo(*args):
+        return subprocess.run([sys.executable, "-m", "mambo_sim.cli", *args], cwd=tmp_path,
+                              capture_output=True, text=True, timeout=120)  # fmt: skip
+
+    r = mambo("run", str(p), "--no-record", "--set", "reference.yaw_deg=50",
+              "--set", "initial.yaw_deg=50")  # fmt: skip
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("mambo-sim: warning: s: reference.yaw_deg")
+    assert "controller.yaw_map: rotate" in lines[0]
+    r = mambo("run", str(p), "--no-record", "--set", "reference.yaw_deg=50",
+              "--set", "initial.yaw_deg=50", "--set", "controller.yaw_map=rotate")  # fmt: skip
+    assert "warning" not in r.stderr
+    r = mambo("compare", str(p), "--no-record", "--controllers", "bounded_ude,ude",
+              "--summary-json", "c.json")  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    data = json.loads((tmp_path / "c.json").read_text())
+    row = next(ln for ln in r.stdout.splitlines() if "actual outside the bound s" in ln)
+    assert row.split()[-2:] == [f"{d['time_outside_bound_s']:.3f}" for d in data]
+    row = next(ln for ln in r.stdout.splitlines() if "actual past the bound deg" in ln)
+    assert row.split()[-2:] == [f"{d['max_actual_over_bound_deg']:+.2f}" for d in data]
+
+
+def test_a_reference_latched_on_its_bound_reads_as_the_limit_in_run_and_inspect(tmp_path):
+    """1 deg bounds and a 0.7 m step latch the integrators (k_b < 1e-8, so u_b rounds to
+    u_max): ``below: 1`` fails by 0 deg, and both commands say so."""
+    import subprocess
+    import sys
+
+    p = tmp_path / "latch.yaml"
+    p.write_text(
+        "name: latch\nduration_s: 0.6\nframe: paper\ncontrol_rate_hz: 200\n"
+        "initial: {position_m: [0, 0, -0.8]}\n"
+        "reference: {waypoints: [{t_s: 0.1, position_m: [-0.5, 0.5, -0.8]}]}\n"
+        "controller: {bounds: {roll_deg: 1, pitch_deg: 1}}\n"
+        "expect: {bounded_ude: {max_abs_roll_ref_deg: {below: 1}}}\n"
+    )
+
+    def mambo(*args):
+        return subprocess.run([sys.executable, "-m", "mambo_sim.cli", *args], cwd=tmp_path,
+                              capture_output=True, text=True, timeout=120)  # fmt: skip
+
+    r = mambo("run", str(p), "-o", "r.rrd")
+    assert "FAIL bounded_ude: max_abs_roll_ref_deg below 1.0 (measured 1.0 = the limit)" in r.stdout
+    r = mambo("inspect", "r.rrd")
+    assert r.returncode == 0, r.stderr
+    assert "FAIL: max_abs_roll_ref_deg below 1.0 (measured 1.0 = the limit)" in r.stdout
