@@ -45,8 +45,8 @@ def _trace(x, y, phi, theta):
     zero = np.zeros(n)
     state = State(x, y, z, zero, zero, zero, phi, theta, zero, zero, zero, zero, zero, zero,
                   zero)  # fmt: skip
-    command = Command(*([zero] * 4), phi, theta, *([zero] * 5), np.ones(n), np.ones(n),
-                      *([zero] * 12))  # fmt: skip
+    command = Command(*([zero] * 4), phi, theta, zero,
+                      signals={"k_b1": np.ones(n), "k_b2": np.ones(n)})  # fmt: skip
     return SimpleNamespace(t=np.arange(n) * DT, state=state, command=command,
                            saturated=np.zeros((n, 4), dtype=bool))  # fmt: skip
 
