@@ -357,15 +357,22 @@ def format_comparison(results) -> str:
 
     ss = [r.summary for r in results]
     ng = "not given"  # a controller without attitude references
-    row(f"max |phi_r| deg (bound {s0.roll_bound_deg:g})", [s.max_abs_roll_ref_deg for s in ss],
+    from mambo_sim.run.metrics import BOUNDED_DESIGNS
+
+    # A bound in the labels only when some design in the table has one (ude has none).
+    bounded = any(s.controller in BOUNDED_DESIGNS for s in ss)
+    rb = f" (bound {s0.roll_bound_deg:g})" if bounded else ""
+    pb = f" (bound {s0.pitch_bound_deg:g})" if bounded else ""
+    row(f"max |phi_r| deg{rb}", [s.max_abs_roll_ref_deg for s in ss],
         none=ng)
-    row(f"max |theta_r| deg (bound {s0.pitch_bound_deg:g})",
+    row(f"max |theta_r| deg{pb}",
         [s.max_abs_pitch_ref_deg for s in ss], none=ng)  # fmt: skip
     row("max |phi| deg (actual)", [s.max_abs_roll_deg for s in ss])
     row("max |theta| deg (actual)", [s.max_abs_pitch_deg for s in ss])
     # Measured against controller.bounds for every design (ude has no bound of its own).
-    row("actual past the bound deg (worst)", [s.max_actual_over_bound_deg for s in ss], "{:+.2f}")
-    row("actual outside the bound s", [s.time_outside_bound_s for s in ss], "{:.3f}")
+    which = "the bound" if bounded else "controller.bounds"
+    row(f"actual past {which} deg (worst)", [s.max_actual_over_bound_deg for s in ss], "{:+.2f}")
+    row(f"actual outside {which} s", [s.time_outside_bound_s for s in ss], "{:.3f}")
     for i, tw in enumerate(s0.waypoint_times_s):
         row(f"waypoint {i + 1} error m", [s.waypoint_errors_m[i] for s in ss], "{:.3f}")
         row(f"waypoint {i + 1} reach 5 cm after s (t={tw:g})",
