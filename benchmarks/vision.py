@@ -214,8 +214,9 @@ def figure(res: dict, path: Path) -> None:
         ax.legend(fontsize=7)
         ax.grid(alpha=0.3)
     ax2.axhline(30, color="red", lw=1, label="lost below")
-    ax1.set_ylabel("lost frames (of 750)")
+    ax1.set_ylabel("lost frames (of the flight's)")
     ax1.set_yscale("symlog", linthresh=1)
+    ax1.set_ylim(bottom=0)
     ax2.set_ylabel("fewest RANSAC inliers in a frame")
     fig.suptitle("Bounded UDE, paper's path: visual tracking against the bound "
                  "(benchmarks/vision.py)")  # fmt: skip

@@ -32,7 +32,7 @@ sensors:
   rate_noise_degps: 0.2    # choice
   position: visual         # x, y, vx, vy from the camera (docs/vision.md)
 vision: {}
-# Measured with this file (seed 0; docs/reproduction.md section 6 has five seeds,
+# Measured with this file (seed 0; docs/reproduction.md section 9 has five seeds,
 # benchmarks/vision.py):
 #   bounded_ude:   loses 16 frames at the 7 s step (up to 507 deg/s) and flips at 8.34 s.
 #   ude:           loses 10 frames and flips at 7.89 s.

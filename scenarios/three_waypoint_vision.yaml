@@ -3,7 +3,7 @@
 # homography on the rendered 160 x 120, 30 Hz, 20 ms-exposure down camera over the seeded
 # textured floor, scaled by the measured altitude); attitude and altitude stay true.
 #
-# Measured with this file (seed 0; docs/reproduction.md section 6, benchmarks/vision.py):
+# Measured with this file (seed 0; docs/reproduction.md section 9, benchmarks/vision.py):
 #   bounded_ude:   0 of 750 frames lost, fewest inliers 56, VO error <= 9 mm, end 5 mm.
 #   ude:           0 lost (fewest 67) at 24.5 deg actual tilt and 245 deg/s: the
 #                  traditional design does not lose tracking on this flight either.
