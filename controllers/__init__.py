@@ -11,23 +11,46 @@ from __future__ import annotations
 
 import difflib
 
-from controllers.base import Bounds, Command, Controller, NominalModel, Reference, State
+from controllers.base import (
+    Bounds,
+    Command,
+    Controller,
+    ControllerContext,
+    NominalModel,
+    Reference,
+    State,
+)
 from controllers.cascade import CascadeUDE
 from controllers.gains import PRESETS, Gains, gains_with
 
+#: The paper's three designs (``make_controller`` builds them; each has a vectorised port).
 CONTROLLER_NAMES = ("bounded_ude", "ude", "saturated_ude")
+UDE_NAMES = CONTROLLER_NAMES
+
+#: Every built-in controller name -> the ``module:factory`` it is built from, as a plug-in
+#: is (``mambo_sim.run.controllers``): ``factory(context=ControllerContext, **params)``.
+#: ``pid`` is written against mambo_sim's public API only (imported when it is asked for).
+BUILTIN_CONTROLLERS = {
+    "bounded_ude": "controllers.cascade:bounded_ude",
+    "ude": "controllers.cascade:ude",
+    "saturated_ude": "controllers.cascade:saturated_ude",
+    "pid": "controllers.pid:CascadedPID",
+}
 
 #: The ``CascadeUDE`` position output of each controller name.
 POSITION_MODE_OF = {"bounded_ude": "bounded", "ude": "ude", "saturated_ude": "saturated"}
 
 __all__ = [
+    "BUILTIN_CONTROLLERS",
     "CONTROLLER_NAMES",
     "POSITION_MODE_OF",
     "PRESETS",
+    "UDE_NAMES",
     "Bounds",
     "CascadeUDE",
     "Command",
     "Controller",
+    "ControllerContext",
     "Gains",
     "NominalModel",
     "Reference",

@@ -66,9 +66,9 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-from controllers.base import Bounds, Command, NominalModel, Reference, State
+from controllers.base import Bounds, Command, ControllerContext, NominalModel, Reference, State
 from controllers.bounded import BoundedIntegrator
-from controllers.gains import Gains
+from controllers.gains import PRESETS, Gains
 from controllers.ude import AttitudeUDE, PositionUDE
 
 POSITION_MODES = ("bounded", "ude", "saturated")
@@ -522,3 +522,24 @@ class CascadeUDE:
             yl.d_hat,
             zl.d_hat,
         ))
+
+
+def _design(name: str, position: str):
+    def build(*, context: ControllerContext, gains: Gains | None = None,
+              attitude_ref_rate: bool = False, yaw_map: str = "paper") -> CascadeUDE:
+        return CascadeUDE(name=name, position=position,
+                          gains=PRESETS["calibrated"] if gains is None else gains,
+                          bounds=context.bounds, nominal=context.nominal, dt_s=context.dt_s,
+                          attitude_ref_rate=attitude_ref_rate, yaw_map=yaw_map)  # fmt: skip
+
+    build.__name__ = build.__qualname__ = name
+    build.__doc__ = (f"``{name}`` built from a ControllerContext (its bounds, nominal model and "
+                     "period): the testbed's factory of this design.")  # fmt: skip
+    return build
+
+
+#: The three designs as factories of the one construction contract
+#: (``factory(context=ControllerContext, **params)``, ``controllers.BUILTIN_CONTROLLERS``).
+bounded_ude = _design("bounded_ude", "bounded")
+ude = _design("ude", "ude")
+saturated_ude = _design("saturated_ude", "saturated")

@@ -1,3 +1,130 @@
-"""mambo-sim: a MuJoCo testbed for the bounded UDE control of a SLAM-equipped Parrot Mambo."""
+"""mambo-sim: a MuJoCo testbed for the bounded UDE control of a SLAM-equipped Parrot Mambo.
+
+The public API (docs/api.md has a runnable walk-through)::
+
+    import mambo_sim as ms
+
+    sc = ms.load_scenario("three_waypoint")              # a shipped name or a YAML path
+    res = ms.simulate(sc, controller="pid")              # a name, "pkg.mod:Class", a class
+    res.trace.state.x, res.trace.command.signals         # named (n,) arrays, SI units
+    ms.write_recording("run.rrd", [res])                 # open with: rerun run.rrd
+    rec = ms.read_recording("run.rrd")                   # the same arrays back
+
+Frames and units, once: every array and record is in the paper's frame, world NED
+(x north, y east, z down: altitude is -z) and body FRD, Z-Y-X Euler angles; SI units
+(m, m/s, rad, rad/s, N, N m, s); MuJoCo's z-up world appears only in ``Trace.qpos`` and in
+the recording's 3D scene.
+
+A controller is any object with ``update(t, state, reference) -> Command`` (and optional
+``reset(t, state, reference)`` and ``signals``, a name -> unit mapping of what it records);
+the testbed builds one as ``Class(context=ControllerContext, **params)``.
+
+Attributes are imported on first use: ``import mambo_sim`` itself loads no MuJoCo, numpy
+or rerun (the CLI's start-up stays what it was).
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
 
 __version__ = "0.1.0"
+
+#: Public name -> the module that defines it.
+_EXPORTS = {
+    "load_scenario": "mambo_sim.scenario.spec",
+    "parse_scenario": "mambo_sim.scenario.spec",
+    "Scenario": "mambo_sim.scenario.spec",
+    "simulate": "mambo_sim.run.simulate",
+    "Result": "mambo_sim.run.trace",
+    "Trace": "mambo_sim.run.trace",
+    "NamedArrays": "mambo_sim.run.trace",
+    "Summary": "mambo_sim.run.metrics",
+    "controller_context": "mambo_sim.run.controllers",
+    "build_controller": "mambo_sim.run.controllers",
+    "write_recording": "mambo_sim.recording.writer",
+    "read_recording": "mambo_sim.recording.runs",
+    "RecordedRun": "mambo_sim.recording.runs",
+    "Controller": "controllers.base",
+    "ControllerContext": "controllers.base",
+    "State": "controllers.base",
+    "Reference": "controllers.base",
+    "Command": "controllers.base",
+    "NominalModel": "controllers.base",
+    "Bounds": "controllers.base",
+    "MamboSimError": "mambo_sim.errors",
+    "ScenarioError": "mambo_sim.errors",
+    "ControllerError": "mambo_sim.errors",
+    "ModelError": "mambo_sim.errors",
+    "RecordingError": "mambo_sim.errors",
+    "SweepError": "mambo_sim.errors",
+}
+
+__all__ = [
+    "Bounds",
+    "Command",
+    "Controller",
+    "ControllerContext",
+    "ControllerError",
+    "MamboSimError",
+    "ModelError",
+    "NamedArrays",
+    "NominalModel",
+    "RecordedRun",
+    "RecordingError",
+    "Reference",
+    "Result",
+    "Scenario",
+    "ScenarioError",
+    "State",
+    "Summary",
+    "SweepError",
+    "Trace",
+    "build_controller",
+    "controller_context",
+    "load_scenario",
+    "parse_scenario",
+    "read_recording",
+    "simulate",
+    "write_recording",
+]
+
+
+def __getattr__(name: str) -> Any:
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'mambo_sim' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value  # the next lookup is a plain attribute
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *__all__})
+
+
+if TYPE_CHECKING:  # for type checkers and IDEs; nothing of this runs
+    from controllers.base import (
+        Bounds,
+        Command,
+        Controller,
+        ControllerContext,
+        NominalModel,
+        Reference,
+        State,
+    )
+    from mambo_sim.errors import (
+        ControllerError,
+        MamboSimError,
+        ModelError,
+        RecordingError,
+        ScenarioError,
+        SweepError,
+    )
+    from mambo_sim.recording.runs import RecordedRun, read_recording
+    from mambo_sim.recording.writer import write_recording
+    from mambo_sim.run.controllers import build_controller, controller_context
+    from mambo_sim.run.metrics import Summary
+    from mambo_sim.run.simulate import simulate
+    from mambo_sim.run.trace import NamedArrays, Result, Trace
+    from mambo_sim.scenario.spec import Scenario, load_scenario, parse_scenario

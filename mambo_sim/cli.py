@@ -53,15 +53,11 @@ def _load(path: str, overrides: Sequence[str]):
 
 
 def _controller_arg(name: str | None, *, flag: str = "--controller") -> str | None:
-    from controllers import CONTROLLER_NAMES
-    from mambo_sim.scenario.config import did_you_mean
+    """A built-in name or a plug-in type that imports and is a controller (exit 2 if not)."""
+    if name is not None:
+        from mambo_sim.run.controllers import load_factory
 
-    if name is not None and name not in CONTROLLER_NAMES:
-        raise ScenarioError(
-            f"expected one of {', '.join(CONTROLLER_NAMES)}, got {name!r}"
-            + did_you_mean(name, CONTROLLER_NAMES),
-            file=flag,
-        )
+        load_factory(name, where=flag)
     return name
 
 
@@ -558,7 +554,8 @@ def build_parser() -> argparse.ArgumentParser:
                "--set controller.bounds.roll_deg=8 -o ude.rrd",
     )  # fmt: skip
     r.add_argument("scenario", help=SCENARIO_HELP)
-    r.add_argument("--controller", help="bounded_ude, ude or saturated_ude (default: the file's)")
+    r.add_argument("--controller", help="bounded_ude, ude, saturated_ude, pid, or a plug-in "
+                   "package.module:ClassName (default: the file's controller.type)")
     add_set(r)
     add_record(r)
     r.add_argument("--video", metavar="FILE.mp4",

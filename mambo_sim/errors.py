@@ -1,6 +1,16 @@
-"""The project's exception hierarchy; the CLI maps each to a message and an exit code."""
+"""The project's exception hierarchy (the CLI maps each to a message and an exit code) and
+the 'did you mean' hint their messages share."""
 
 from __future__ import annotations
+
+import difflib
+from collections.abc import Iterable
+
+
+def did_you_mean(name: str, choices: Iterable[str]) -> str:
+    """' (did you mean 'x'?)' for the closest choice, or '': the hint of an error message."""
+    close = difflib.get_close_matches(name, list(choices), n=1, cutoff=0.6)
+    return f" (did you mean {close[0]!r}?)" if close else ""
 
 
 class MamboSimError(Exception):

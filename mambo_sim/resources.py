@@ -53,7 +53,7 @@ def find_scenario(arg: Path | str) -> Path:
     ``ScenarioError`` (naming ``arg``, with the closest existing file or shipped name) when
     it is neither.
     """
-    from mambo_sim.scenario.config import did_you_mean
+    from mambo_sim.errors import did_you_mean
 
     path = Path(arg)
     if path.exists():

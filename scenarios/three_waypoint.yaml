@@ -33,6 +33,12 @@ expect:
     max_abs_pitch_ref_deg: {below: 12}
     waypoint_errors_m: {below: 0.05}     # within 5 cm before the next waypoint, and at the end
     crashed: {equals: false}
+  pid:                      # the fourth baseline (controllers/pid.py): a plain tilt clip
+    max_abs_roll_ref_deg: {at_most: 12}  # clipped: the reference sits on the bound
+    max_abs_roll_deg: {below: 12}
+    max_abs_pitch_deg: {below: 12}
+    waypoint_errors_m: {below: 0.05}
+    crashed: {equals: false}
   ude:                      # Fig. 5 right column: the traditional UDE breaks the bound ...
     max_abs_roll_ref_deg: {above: 12}
     max_abs_pitch_ref_deg: {above: 12}

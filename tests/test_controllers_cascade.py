@@ -101,6 +101,9 @@ def test_make_controller_names_and_errors() -> None:
 def test_controllers_package_is_pure_python() -> None:
     """No mujoco and no mambo_sim anywhere in controllers/; numpy only in the vectorised port.
 
+    One exception, asked for by issue 15: ``pid.py`` is written against the public API,
+    ``import mambo_sim`` itself (whose import pulls in no MuJoCo: tests/test_api.py).
+
     The scalar controllers run every physics step on plain floats (numpy 3-vector math costs
     10x more a call); ``vectorized`` steps many variants at once, where numpy pays.
     """
@@ -124,6 +127,8 @@ def test_controllers_package_is_pure_python() -> None:
                 continue
             for mod in mods:
                 ok = allowed | ({"numpy"} if path.name == "vectorized.py" else set())
+                if path.name == "pid.py" and mod == "mambo_sim":
+                    continue  # the example plug-in: mambo_sim's public API, nothing deeper
                 assert mod.split(".")[0] in ok, f"{path.name} imports {mod}"
 
 

@@ -17,6 +17,7 @@ from mambo_sim.plant.build import build_plant
 from mambo_sim.plant.frames import mujoco_from_state, state_from_mujoco
 from mambo_sim.plant.model import SCENE_XML
 from mambo_sim.run import simulate as simmod
+from mambo_sim.run.controllers import build_controller, controller_context, scenario_params
 from tests.small_scenario import small_scenario
 
 H_F = 4.72e-8  # N/(rad/s)^2, mambo-parameters.md
@@ -327,7 +328,8 @@ def _reference_run(s):
     dt, n, decim = s.physics.timestep_s, s.n_steps, s.control_decimation
     t = np.arange(n) * dt
     refs = reference_steps(s, t)
-    ctrl = simmod._make_controller(s, s.controller.type, dt * decim)  # same controller
+    ctrl = build_controller(s.controller.type, controller_context(s),
+                            scenario_params(s, s.controller.type), where="t")  # the same one
     state0 = simmod.initial_state(s)
     qpos0, qvel0 = mujoco_from_state(state0)
     d.qpos[:], d.qvel[:] = qpos0, qvel0

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import textwrap
 
 import pytest
@@ -194,7 +195,9 @@ def test_schema_is_json_and_describes_every_field():
     assert schema["required"] == ["name", "duration_s"]
     assert props["duration_s"]["exclusiveMinimum"] == 0
     ctrl = schema["$defs"]["ControllerConfig"]["properties"]["type"]
-    assert ctrl["enum"] == ["bounded_ude", "ude", "saturated_ude"]
+    assert ctrl["anyOf"][0]["enum"] == ["bounded_ude", "ude", "saturated_ude", "pid"]
+    assert re.match(ctrl["anyOf"][1]["pattern"], "my_pkg.ctrl:MyController")
+    assert not re.match(ctrl["anyOf"][1]["pattern"], "my_pkg.ctrl")
     dist = schema["$defs"]["Disturbance"]["properties"]
     assert set(dist["shape"]["enum"]) == {
         "constant", "step", "ramp", "sine", "gust", "impulse", "random"

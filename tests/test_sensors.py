@@ -13,6 +13,7 @@ from controllers.base import State
 from mambo_sim.errors import ScenarioError
 from mambo_sim.plant.sensors import build_sensors, update_steps
 from mambo_sim.run import simulate as simmod
+from mambo_sim.run.controllers import build_controller, controller_context, scenario_params
 from mambo_sim.scenario.spec import SensorsConfig
 from tests.small_scenario import small_scenario
 
@@ -48,9 +49,8 @@ def test_delay_must_be_a_multiple_of_the_physics_step() -> None:
         simmod.simulate(scenario("sensors: {delay_s: 0.0025}"))
 
 
-def test_the_controller_is_given_the_measured_state(monkeypatch) -> None:
+def test_the_controller_is_given_the_measured_state() -> None:
     seen = []
-    real = simmod.make_controller
 
     class Spy:
         def __init__(self, inner) -> None:
@@ -63,12 +63,10 @@ def test_the_controller_is_given_the_measured_state(monkeypatch) -> None:
             seen.append(state)
             return self.inner.update(t, state, ref)
 
-    def spy(*args, **kwargs):
-        return Spy(real(*args, **kwargs))
-
-    monkeypatch.setattr(simmod, "make_controller", spy)
     s = scenario("sensors: {delay_s: 0.003, position_noise_m: 0.01, rate_noise_degps: 1}", 0.5)
-    res = simmod.simulate(s)
+    inner = build_controller(s.controller.type, controller_context(s),
+                             scenario_params(s, s.controller.type), where="test")  # fmt: skip
+    res = simmod.simulate(s, controller=Spy(inner))
     measured = np.column_stack(res.trace.measured)
     np.testing.assert_array_equal(np.array(seen), measured[::5])  # every 5th step at 200 Hz
     assert not np.array_equal(measured, np.column_stack(res.trace.state))

@@ -285,7 +285,7 @@ def test_eight_variant_sweep(short, tmp_path):
         ["--random", "plant.payload_kg=exec('1')", "--n", "2"],
         ["--random", "plant.payload_kg=uniform(0,0.01)"],
         ["--random", "plant.payload_kg=normal(0,0.01)", "--n", "50"],  # negative draws
-        ["--grid", "plant.mass_kg=0.07", "--controller", "pid"],
+        ["--grid", "plant.mass_kg=0.07", "--controller", "lqr"],
         ["--grid", "plant.mass_kg=0.07", "--set", "duration_s=-1"],
         [],
     ],

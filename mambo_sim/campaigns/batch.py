@@ -85,9 +85,9 @@ if tuple(COMMAND_ROWS)[_NHEAD:] != tuple(UDE_SIGNALS):
 
 def batch_ineligibility(scenario, controller: str | None = None) -> str | None:
     """Why ``scenario`` cannot fly in a Batch (None: it can), from its fields alone."""
-    name = controller or scenario.controller.type
-    if name not in POSITION_MODE_OF:
-        return f"controller {name!r} has no vectorised port"
+    why = no_vector_port(controller or scenario.controller.type)
+    if why is not None:
+        return why
     if getattr(scenario, "camera", None) is not None:
         return "camera images"
     if getattr(scenario, "vision", None) is not None:
@@ -104,6 +104,13 @@ def batch_ineligibility(scenario, controller: str | None = None) -> str | None:
             or any(p.rotor_drag_kg_per_rad)):  # fmt: skip
         return "plant effects (gyroscopic, drag or ground effect)"
     return None
+
+
+def no_vector_port(controller: str) -> str | None:
+    """Why ``controller`` cannot fly in a Batch (None: it has a vectorised port)."""
+    if controller in POSITION_MODE_OF:
+        return None
+    return f"controller {controller!r} has no vectorised port (only {', '.join(POSITION_MODE_OF)})"
 
 
 def _group_key(scenario, name: str) -> tuple:

@@ -405,8 +405,10 @@ def make_executor(workers: int | None, kind: str = "process", *, plan: Plan | No
 
     ``process``: ``SerialExecutor`` for one worker, else a ``ProcessExecutor``; ``batch``:
     a ``mambo_sim.campaigns.batch.BatchExecutor`` (variants that cannot batch fall back to
-    ``simulate()`` inside it); ``auto``: ``batch`` when every variant of ``plan`` can batch
-    and there are at least ``AUTO_BATCH_MIN_PER_WORKER`` of them per worker, else ``process``.
+    ``simulate()`` inside it), or the process executor when the controller has no vectorised
+    port at all (a plug-in; ``campaigns.batch.no_vector_port``); ``auto``: ``batch`` when
+    every variant of ``plan`` can batch and there are at least ``AUTO_BATCH_MIN_PER_WORKER``
+    of them per worker, else ``process``.
     """
     n = workers if workers is not None else (os.cpu_count() or 1)
     if n < 1:
@@ -419,9 +421,12 @@ def make_executor(workers: int | None, kind: str = "process", *, plan: Plan | No
         many = plan is not None and len(plan.variants) >= AUTO_BATCH_MIN_PER_WORKER * n
         kind = "batch" if many and not plan.unbatchable else "process"
     if kind == "batch":
-        from mambo_sim.campaigns.batch import DEFAULT_BATCH_SIZE, BatchExecutor
+        from mambo_sim.campaigns.batch import DEFAULT_BATCH_SIZE, BatchExecutor, no_vector_port
 
-        return BatchExecutor(n, batch_size=batch_size or DEFAULT_BATCH_SIZE)
+        why = no_vector_port(plan.controller) if plan is not None else None
+        if why is None:
+            return BatchExecutor(n, batch_size=batch_size or DEFAULT_BATCH_SIZE)
+        # no variant can batch (a plug-in, pid): the process executor, as ``main`` says
     return SerialExecutor() if n == 1 else ProcessExecutor(n)
 
 
@@ -502,16 +507,11 @@ class Plan:
 def plan_sweep(scenario_path: str | Path, spec: SweepSpec, *, overrides: Sequence[str] = (),
                controller: str | None = None) -> Plan:  # fmt: skip
     """Read the scenario and validate every variant; ``ScenarioError``/``SweepError``."""
-    from controllers import CONTROLLER_NAMES
-    from mambo_sim.scenario.config import did_you_mean
+    from mambo_sim.run.controllers import load_factory
     from mambo_sim.scenario.spec import load_scenario, parse_scenario
 
-    if controller is not None and controller not in CONTROLLER_NAMES:
-        raise ScenarioError(
-            f"expected one of {', '.join(CONTROLLER_NAMES)}, got {controller!r}"
-            + did_you_mean(controller, CONTROLLER_NAMES),
-            file="--controller",
-        )
+    if controller is not None:  # a plug-in must import here, not fail in every worker
+        load_factory(controller, where="--controller")
     path = Path(scenario_path)
     base = load_scenario(path, overrides=overrides)  # the file itself: ScenarioError
     text = path.read_text(encoding="utf-8")
@@ -813,8 +813,16 @@ def main(args) -> int:
 
     spec = SweepSpec.parse(args.grid, args.random, args.n, args.seed)
     plan = plan_sweep(args.scenario, spec, overrides=args.set, controller=args.controller)
-    executor = make_executor(args.workers, getattr(args, "executor", "auto"), plan=plan,
+    kind = getattr(args, "executor", "auto")
+    executor = make_executor(args.workers, kind, plan=plan,
                              batch_size=getattr(args, "batch_size", None))  # fmt: skip
+    if kind == "batch":
+        from mambo_sim.campaigns.batch import no_vector_port
+
+        why = no_vector_port(plan.controller)
+        if why is not None:
+            print(f"mambo-sim: --executor batch: {why}; the variants run on the process "
+                  "executor", file=sys.stderr)  # fmt: skip
     out = Path(args.output)
     prepare_output(out, overwrite=args.overwrite)
     progress = Progress(f"sweep {plan.scenario.name}", stream=sys.stderr, unit="runs",

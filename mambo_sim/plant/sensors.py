@@ -28,7 +28,6 @@ import numpy as np
 from controllers.base import State
 from mambo_sim.errors import ScenarioError
 from mambo_sim.plant.frames import euler_rates_from_body_rates
-from mambo_sim.scenario.config import ConfigError
 
 SENSOR_STREAM = 0x5E4_5025  # SeedSequence spawn key: sensors draw apart from disturbances
 
@@ -46,19 +45,16 @@ class Sensors:
 
 
 def check_scenario(scenario) -> None:
-    """Cross-field checks of ``sensors:`` against the physics step; ``ConfigError`` (with the
-    field path) if one fails.  Meant for ``scenario._validate``; ``build_sensors`` runs the
-    same checks (as ``ScenarioError``) in any case."""
+    """Cross-field checks of ``sensors:`` against the physics step; ``ScenarioError`` (with
+    the field path) if one fails.  Meant for ``scenario.spec._validate``; ``build_sensors``
+    runs the same checks in any case."""
     cfg = getattr(scenario, "sensors", None)
     if cfg is None:
         return
     dt = scenario.physics.timestep_s
-    try:
-        delay_steps(cfg.delay_s, dt)
-        if cfg.pose_rate_hz is not None:
-            update_steps(cfg.pose_rate_hz, 0, dt)
-    except ScenarioError as exc:
-        raise ConfigError(exc.path or "sensors", exc.message) from None
+    delay_steps(cfg.delay_s, dt)
+    if cfg.pose_rate_hz is not None:
+        update_steps(cfg.pose_rate_hz, 0, dt)
 
 
 def delay_steps(delay_s: float, dt: float) -> int:

@@ -67,7 +67,7 @@ def flight_of_recording(path: Path, *, run: str | None = None) -> Flight:
     elif run in names:
         chosen = ins.runs[names.index(run)]
     else:
-        from mambo_sim.scenario.config import did_you_mean
+        from mambo_sim.errors import did_you_mean
 
         raise RecordingError(f"--run: expected one of {', '.join(names)}, got {run!r}"
                              + did_you_mean(run, names))  # fmt: skip

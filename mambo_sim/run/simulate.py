@@ -12,6 +12,7 @@ vision (mambo_sim.vision), which can change the flight, renders inside ``_loop_f
 from __future__ import annotations
 
 import contextlib
+import inspect
 import itertools
 import math
 import struct
@@ -22,8 +23,7 @@ from collections.abc import Callable, Iterator, Sequence
 import mujoco
 import numpy as np
 
-from controllers import make_controller
-from controllers.base import Bounds, Reference, State
+from controllers.base import Reference, State
 from mambo_sim.errors import ControllerError, YawMapWarning
 from mambo_sim.plant.aero import plant_effects
 from mambo_sim.plant.build import Plant, build_plant
@@ -34,6 +34,13 @@ from mambo_sim.plant.frames import (
     state_from_mujoco,
 )
 from mambo_sim.plant.sensors import Sensors, build_sensors
+from mambo_sim.run.controllers import (
+    build_controller,
+    build_from,
+    check_controller,
+    controller_context,
+    scenario_params,
+)
 from mambo_sim.run.metrics import summarize
 from mambo_sim.run.references import reference_steps, to_paper_vec, to_paper_yaw
 from mambo_sim.run.trace import (
@@ -63,25 +70,30 @@ def simulate(
     scenario,
     *,
     controller=None,
+    params: dict | None = None,
     progress: ProgressFn | None = None,
 ) -> Result:
-    """Fly one scenario with one controller (default: the scenario's) and return the result.
+    """Fly one scenario with one controller and return the ``Result``.
 
-    ``controller``: a name (``bounded_ude``, ...), or a controller object (anything with
-    ``update``; ``controllers.base.Controller``), flown as it is after its ``reset``.
+    ``controller``: None (the scenario's ``controller.type`` with its ``controller.params``),
+    a built-in name (``bounded_ude``, ``ude``, ``saturated_ude``, ``pid``), a plug-in type
+    ``"package.module:ClassName"``, a controller class, or a controller object flown as it
+    is (after its ``reset``).  Names and classes are built as ``factory(context=
+    controller_context(scenario), **params)``; ``params`` default to the scenario's
+    ``controller.params`` when the type is the scenario's own, else none.  A controller
+    that cannot be loaded or built raises ``ControllerError``.
 
     Ctrl-C (KeyboardInterrupt) or ``Terminated`` (raised by a SIGTERM handler, as the CLI
     installs) stops the loop; the result then holds everything simulated until then and
     ``summary.interrupted`` is set.  A yaw the paper's yaw map was measured not to
     tolerate gives a ``YawMapWarning`` (``mambo_sim.scenario.spec.yaw_warnings``).
     """
-    given = None if controller is None or isinstance(controller, str) else controller
-    name = controller_name(given) if given is not None else (controller or
-                                                              scenario.controller.type)
+    ctrl, name = _controller_of(scenario, controller, params)
     from mambo_sim.scenario.spec import yaw_warnings  # spec imports run.metrics: no cycle
 
     # A controller object brings its own map: only the yaw-step warning applies to it.
-    for message in yaw_warnings(scenario, name if given is None else ""):
+    built_here = controller is None or isinstance(controller, str)
+    for message in yaw_warnings(scenario, name if built_here else ""):
         warnings.warn(message, YawMapWarning, stacklevel=2)
     plant = build_plant(scenario)
     m, d = plant.model, plant.data
@@ -98,7 +110,6 @@ def simulate(
         from mambo_sim.vision.session import build_vision  # OpenGL and OpenCV only when asked
 
         vision = build_vision(plant, scenario, n, dt)
-    ctrl = given if given is not None else _make_controller(scenario, name, dt * decim)
     units = dict(getattr(ctrl, "signals", None) or {})
     state0 = initial_state(scenario)
     qpos0, qvel0 = mujoco_from_state(state0)
@@ -172,22 +183,27 @@ def controller_name(ctrl) -> str:
     name = getattr(ctrl, "name", None)
     if isinstance(name, str) and name:
         return name
-    cls = type(ctrl)
+    cls = ctrl if inspect.isclass(ctrl) else type(ctrl)
     return f"{cls.__module__}:{cls.__qualname__}"
 
 
-def _make_controller(scenario, name: str, dt_s: float):
-    """The scenario's controller (gains, bounds, nominal model), stepped every ``dt_s``."""
-    cfg = scenario.controller
-    return make_controller(
-        name,
-        gains=cfg.gains_values(),
-        bounds=Bounds(math.radians(cfg.bounds.roll_deg), math.radians(cfg.bounds.pitch_deg)),
-        nominal=cfg.nominal.model(),
-        dt_s=dt_s,
-        attitude_ref_rate=cfg.reference_rate == "closed_form",
-        yaw_map=cfg.yaw_map,
-    )
+def _controller_of(scenario, controller, params) -> tuple[object, str]:
+    """The controller object to fly and its name (``simulate``'s ``controller`` argument)."""
+    if controller is None or isinstance(controller, str):
+        type_ = controller or scenario.controller.type
+        where = "controller.type" if type_ == scenario.controller.type else "controller"
+        kw = scenario_params(scenario, type_) if params is None else dict(params)
+        return build_controller(type_, controller_context(scenario), kw, where=where), type_
+    if inspect.isclass(controller):
+        name = controller_name(controller)
+        kw = {} if params is None else dict(params)
+        return build_from(controller, name, controller_context(scenario), kw,
+                          where="controller"), name  # fmt: skip
+    if params:
+        raise ControllerError("params go to a controller the testbed builds (a name, a type or "
+                              "a class); this one is built already", file="params")  # fmt: skip
+    check_controller(controller, controller_name(controller), where="controller")
+    return controller, controller_name(controller)
 
 
 def _raised_in_loop(exc: BaseException) -> bool:

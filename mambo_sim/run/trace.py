@@ -16,11 +16,12 @@ import numpy as np
 from controllers.base import COMMAND_FIELDS, Command, Reference, State
 
 
-class Signals(Mapping):
-    """A controller's declared signals over a run: name -> (n,) array, in declared order.
+class NamedArrays(Mapping):
+    """Named (n,) arrays with units, in order: a controller's declared signals over a run
+    (``Trace.command.signals``), or a group of a read-back recording (``RecordedRun``).
 
     Read by name (``signals["k_b1"]``) or as an attribute (``signals.k_b1``); ``units`` maps
-    each name to the unit the controller declared.
+    each name to its unit.
     """
 
     __slots__ = ("_arrays", "units")
@@ -54,7 +55,7 @@ class Signals(Mapping):
         self._arrays, self.units = state
 
     def __repr__(self) -> str:
-        return f"Signals({', '.join(f'{k} [{u}]' for k, u in self.units.items())})"
+        return f"NamedArrays({', '.join(f'{k} [{u}]' for k, u in self.units.items())})"
 
 
 @dataclass(frozen=True)
@@ -77,8 +78,8 @@ class Trace:
     (paper frame, same units as the records).  ``command`` is a ``Command`` of (n,) arrays:
     ``F`` (N) and the torques (N m, FRD body) always; ``phi_r``, ``theta_r``, ``psi_r``
     (rad) None when the controller never gave them (NaN on the steps it did not);
-    ``command.signals`` the controller's declared ``Signals``.  Row i's command is the one
-    applied over [t[i], t[i+1]) (held between control steps).
+    ``command.signals`` the controller's declared signals (``NamedArrays``).  Row i's
+    command is the one applied over [t[i], t[i+1]) (held between control steps).
     """
 
     t: np.ndarray  # (n,) s
@@ -98,7 +99,7 @@ class Trace:
     plant_wrench_world: np.ndarray | None = None  # (n, 6) gyroscopic + drag + ground effect
 
     @property
-    def signals(self) -> Signals:
+    def signals(self) -> NamedArrays:
         """The controller's declared signals (``command.signals``)."""
         return self.command.signals
 
@@ -145,7 +146,7 @@ def command_arrays(command: Sequence[np.ndarray], signals: Sequence[np.ndarray],
     (in the order of ``units``): a reference column that is NaN throughout becomes None."""
     F, tp, tt, ts, *refs = command
     refs = [None if (len(a) and np.isnan(a).all()) else a for a in refs]
-    return Command(F, tp, tt, ts, *refs, Signals(dict(zip(units, signals, strict=True)), units))
+    return Command(F, tp, tt, ts, *refs, NamedArrays(dict(zip(units, signals, strict=True)), units))
 
 
 def true_disturbance(state: State, wrench: np.ndarray, plant, dist, k: int) -> Channels:

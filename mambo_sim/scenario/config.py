@@ -13,12 +13,12 @@ Supported field types: float, int, bool, str, ``Literal[...]``, ``X | None``,
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import math
 import types
-import typing
 from collections.abc import Callable, Mapping
 from typing import Any, Literal, Union, get_args, get_origin, get_type_hints
+
+from mambo_sim.errors import did_you_mean
 
 
 class ConfigError(ValueError):
@@ -42,14 +42,10 @@ def spec(
     return {"doc": doc, "unit": unit, "gt": gt, "ge": ge, "le": le}
 
 
-def did_you_mean(name: str, choices: typing.Iterable[str]) -> str:
-    """' (did you mean 'x'?)' for the closest choice, or ''."""
-    close = difflib.get_close_matches(name, list(choices), n=1, cutoff=0.6)
-    return f" (did you mean {close[0]!r}?)" if close else ""
-
-
 def _describe(tp: Any) -> str:
     origin = get_origin(tp)
+    if tp is Any:
+        return "any YAML value"
     if tp is float:
         return "a number"
     if tp is int:
@@ -89,6 +85,8 @@ def _check_bounds(path: str, value: float, meta: Mapping[str, Any]) -> None:
 def convert(tp: Any, value: Any, path: str, meta: Mapping[str, Any] | None = None) -> Any:
     """Convert plain YAML data to ``tp``, or raise ``ConfigError`` naming ``path``."""
     meta = meta or {}
+    if tp is Any:  # plain YAML data, passed on as it is (a plug-in's params)
+        return value
     origin = get_origin(tp)
     if origin in (Union, types.UnionType):
         args = get_args(tp)
@@ -205,6 +203,8 @@ def json_schema(cls: type) -> dict[str, Any]:
             if type(None) in get_args(tp):
                 alts.append({"type": "null"})
             return {"anyOf": alts} if len(alts) > 1 else alts[0]
+        if tp is Any:
+            return {}
         if tp is float:
             out = {"type": "number"}
         elif tp is int:

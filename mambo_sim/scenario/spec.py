@@ -16,12 +16,13 @@ from typing import Any, Literal
 
 import yaml
 
-from controllers import CONTROLLER_NAMES, PRESETS
+from controllers import BUILTIN_CONTROLLERS, PRESETS, UDE_NAMES
 from controllers.base import NominalModel
 from controllers.gains import Gains
-from mambo_sim.errors import ScenarioError
+from mambo_sim.errors import ControllerError, ScenarioError
 from mambo_sim.plant.sensors import check_scenario as check_sensors
 from mambo_sim.resources import find_scenario
+from mambo_sim.run.controllers import PLUGIN_TYPE_PATTERN, check_params, check_type, load_factory
 from mambo_sim.run.metrics import EXPECTABLE_METRICS, RELATIONS
 from mambo_sim.scenario.config import (
     ConfigError,
@@ -139,9 +140,16 @@ class NominalConfig:
 class ControllerConfig:
     """Which controller flies, with which gains and bounds."""
 
-    type: Literal["bounded_ude", "ude", "saturated_ude"] = field(
-        default="bounded_ude", metadata=spec("controller name")
-    )
+    type: str = field(
+        default="bounded_ude",
+        metadata=spec("a built-in controller (bounded_ude, ude, saturated_ude, pid) or a "
+                      "plug-in, package.module:ClassName (docs/api.md)"),
+    )  # fmt: skip
+    params: dict[str, Any] = field(
+        default_factory=dict,
+        metadata=spec("keyword arguments of the controller's constructor (pid and plug-ins; "
+                      "the UDE designs take gains, bounds, reference_rate, yaw_map instead)"),
+    )  # fmt: skip
     gains: GainsConfig = field(default_factory=GainsConfig, metadata=spec("gains"))  # type: ignore[valid-type]
     bounds: BoundsConfig = field(default_factory=BoundsConfig, metadata=spec("angle bounds"))
     nominal: NominalConfig = field(default_factory=NominalConfig, metadata=spec("nominal model"))
@@ -162,6 +170,13 @@ class ControllerConfig:
     )
 
     def __post_init__(self) -> None:
+        problem = check_type(self.type)
+        if problem is not None:
+            raise ConfigError("type", problem)
+        if self.type in UDE_NAMES and self.params:
+            raise ConfigError("params", f"expected no params for {self.type} (its settings are "
+                              "controller.gains, bounds, reference_rate and yaw_map), got "
+                              f"{sorted(self.params)}")  # fmt: skip
         if self.gains.preset not in PRESETS:
             raise ConfigError(
                 "gains.preset",
@@ -524,26 +539,42 @@ def _validate(s: Scenario) -> None:
                 f"disturbances.{i}.frame",
                 "expected 'world' (accel_xi and accel_eta are the paper's own d terms)",
             )
-    check_sensors(s)
+    try:
+        check_sensors(s)
+    except ScenarioError as exc:
+        raise ConfigError(exc.path or "sensors", exc.message) from None
     if s.sensors is not None and s.sensors.position == "visual" and s.vision is None:
         raise ConfigError(
             "sensors.position",
             "expected 'truth' without a vision: section ('visual' needs the camera and front "
             "end; add vision: {})",
         )
+    _check_plugin(s.controller.type, "controller.type", s.controller.params)
     for ctrl, conds in s.expect.items():
-        if ctrl not in CONTROLLER_NAMES:
-            raise ConfigError(
-                f"expect.{ctrl}",
-                f"expected a controller name ({', '.join(CONTROLLER_NAMES)})"
-                + did_you_mean(ctrl, CONTROLLER_NAMES),
-            )
+        problem = check_type(ctrl)
+        if problem is not None:
+            raise ConfigError(f"expect.{ctrl}", problem)
+        _check_plugin(ctrl, f"expect.{ctrl}",
+                      s.controller.params if ctrl == s.controller.type else {})  # fmt: skip
         for metric in conds:
             if metric not in EXPECTABLE_METRICS:
                 raise ConfigError(
                     f"expect.{ctrl}.{metric}",
                     "unknown metric" + did_you_mean(metric, EXPECTABLE_METRICS),
                 )
+
+
+def _check_plugin(type_: str, path: str, params: dict) -> None:
+    """A plug-in type must import, be a controller and take its params (built-ins: known)."""
+    if type_ in BUILTIN_CONTROLLERS:
+        return
+    try:
+        factory = load_factory(type_, where=path)
+        if path == "controller.type":
+            check_params(factory, type_, params, where="controller.params")
+    except ControllerError as exc:
+        where = exc.file if exc.file == "controller.params" else path
+        raise ConfigError(where, exc.message) from None
 
 
 # --- loading -------------------------------------------------------------------------------
@@ -734,7 +765,9 @@ def scenario_schema() -> dict[str, Any]:
     """JSON Schema of the scenario format."""
     schema = json_schema(Scenario)
     schema["title"] = "mambo-sim scenario"
-    schema["properties"]["expect"]["propertyNames"] = {"enum": list(CONTROLLER_NAMES)}
+    names = {"anyOf": [{"enum": list(BUILTIN_CONTROLLERS)}, {"pattern": PLUGIN_TYPE_PATTERN}]}
+    schema["properties"]["expect"]["propertyNames"] = names
+    schema["$defs"]["ControllerConfig"]["properties"]["type"].update(names)
     schema["properties"]["expect"]["additionalProperties"] = {
         "type": "object",
         "propertyNames": {"enum": sorted(EXPECTABLE_METRICS)},
