@@ -314,7 +314,8 @@ def test_recording_has_the_slam_tab_and_series(tmp_path) -> None:
         rr.set_strict_mode(previous)
     ins = recording.inspect_recording(path)
     v = r.vision
-    for entity in ("/slam/image", "/slam/image/keypoints", "/slam/image/inliers"):
+    for entity in ("/slam/image", "/slam/image/keypoints", "/slam/image/inliers",
+                   "/slam/inliers_vs_rate", "/slam/inliers_vs_tilt"):
         assert entity in ins.entities, entity
     for key, want in (("/slam/inliers[inliers]", v.inliers), ("/slam/lost[lost]", v.lost),
                       ("/slam/rate[body_rate]", v.rate_degps), ("/slam/tilt[tilt]", v.tilt_deg),

@@ -108,5 +108,9 @@ def _slam_tab(rrb, ts, prefixes):
     )
     log = rrb.TextLogView(name="Tracking events", origin="/",
                           contents=[f"{p}/slam/events" for p in prefixes])  # fmt: skip
+    scatter = rrb.Vertical(*[rrb.Spatial2DView(
+        name=f"Inliers (up) against {what}; lost frames red", origin="/",
+        contents=[f"{p}/slam/inliers_vs_{key}" for p in prefixes])
+        for key, what in (("rate", "body rate deg/s"), ("tilt", "10 x tilt deg"))])  # fmt: skip
     return rrb.Horizontal(rrb.Vertical(*images, log, row_shares=[*([2] * len(images)), 1]),
-                          series, column_shares=[1, 1.2], name="SLAM")  # fmt: skip
+                          series, scatter, column_shares=[1, 1.2, 0.8], name="SLAM")  # fmt: skip

@@ -629,6 +629,13 @@ def write_slam(rec, r, p: str, color, tag: str, layout: dict) -> None:
         rec.log(entity, rr.Points2D.from_fields(colors=[col], radii=[radius]), static=True)
         rec.send_columns(entity, indexes=time, columns=rr.Points2D.columns(
             positions=pts).partition(np.diff(off)))  # fmt: skip
+    # Scatter plots (static): inliers against body rate, and against tilt (x = 10 x tilt so
+    # that 0-50 deg spans like 0-500 deg/s); y = -inliers (rerun's 2D y points down); lost
+    # frames red.
+    cols = np.where(v.lost[:, None], np.array([_BOUND_COLOR]), np.array([color]))
+    for name, x in (("inliers_vs_rate", v.rate_degps), ("inliers_vs_tilt", 10.0 * v.tilt_deg)):
+        rec.log(f"{p}/slam/{name}", rr.Points2D(np.column_stack([x, -v.inliers.astype(float)]),
+                                                 colors=cols, radii=2.0), static=True)  # fmt: skip
     groups = (
         _Group(f"{p}/slam/inliers", "-", ("inliers", "matches"),
                np.column_stack([v.inliers, v.matches]).astype(float),
