@@ -79,6 +79,8 @@ controller: {type: bounded_ude, gains: {preset: calibrated}}
 TARGETS = {
     "B >= 50% of A": ("run_over_bare", ">=", 0.5),
     "C within 10% of B": ("recorded_over_run", ">=", 0.9),
+    "--live: B slowed by less than 20 %": ("live_over_run", "<", 1.2),
+    "--serve: B slowed by less than 20 %": ("serve_over_run", "<", 1.2),
     "D under 2 s (--no-record)": ("cli_wall_s", "<", 2.0),
     "D under 2 s (with recording)": ("cli_recorded_wall_s", "<", 2.0),
     "V: 25 s flight with camera, blur and front end in the loop under 20 s": (
@@ -192,6 +194,56 @@ def bench_abc(scenario, repeat: int, tmp: Path) -> tuple[dict, object]:
     # write's own best, timed inside C's rounds): the bests come from different rounds.
     fig["record_overhead_s"] = fig["recorded_wall_s"] - fig["run_wall_s"]
     return fig, result
+
+
+def bench_live(scenario, repeat: int, tmp: Path) -> dict:
+    """B against B streamed live (recording/live.py), in interleaved rounds: to a rerun
+    receiver in another process (``rerun --port P --save``, as ``--live URL``) and to a
+    gRPC server plus web viewer in this process (``--serve``); each includes the stream's
+    set-up and its final flush."""
+    import socket
+
+    from mambo_sim.recording.live import LiveStream
+
+    def free_port() -> int:
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            return s.getsockname()[1]
+
+    exe = shutil.which("rerun") or str(Path(sys.executable).with_name("rerun"))
+    port = free_port()
+    recv = subprocess.Popen([exe, "--port", str(port), "--save", str(tmp / "live.rrd")],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            env={**os.environ, "RERUN_ANALYTICS": "0"})  # fmt: skip
+    time.sleep(2.0)
+    tb, tl, ts = Timer(), Timer(), Timer()
+    sent = {}
+
+    def streamed(**sink):
+        live = LiveStream(scenario, scenario.controller.type, **sink)
+        try:
+            simulate(scenario, live=live)
+        finally:
+            live.close()
+        sent.update(rows=live.rows_sent, sends=live.sends, send_s=live.send_time_s)
+
+    try:
+        for _ in range(repeat):
+            tb(lambda: simulate(scenario))
+            tl(lambda: streamed(connect=f"rerun+http://127.0.0.1:{port}/proxy"))
+            ts(lambda: streamed(serve=True, grpc_port=free_port(), web_port=free_port()))
+    finally:
+        recv.terminate()
+        recv.wait()
+    return {
+        "live_run_wall_s": tb.best_wall, "live_wall_s": tl.best_wall,
+        "serve_wall_s": ts.best_wall, "live_over_run": tl.best_wall / tb.best_wall,
+        "serve_over_run": ts.best_wall / tb.best_wall,
+        "live_over_run_cpu": tl.best_cpu / tb.best_cpu,
+        "serve_over_run_cpu": ts.best_cpu / tb.best_cpu,
+        "live_rows_sent": sent.get("rows"), "live_sends": sent.get("sends"),
+        "live_send_s": sent.get("send_s"),
+    }  # fmt: skip
 
 
 # --- controller and loop breakdown ----------------------------------------------------------
@@ -694,6 +746,14 @@ def markdown(fig: dict) -> str:
         f"{fig['record_write_s']:.3f} s (first, with `import rerun`: "
         f"{fig['record_write_first_s']:.3f} s) | |",
         f"| | C - B: what the recording adds to a run | {fig['record_overhead_s']:.3f} s | |",
+        *([f"| L | simulate() streamed live (`--live URL`: to a rerun receiver process; "
+           f"{fig['live_rows_sent']} rows in {fig['live_sends']} sends) | "
+           f"{fig['live_wall_s']:.3f} s, {fig['live_over_run']:.2f} x B "
+           f"({fig['live_run_wall_s']:.3f} s in the same rounds) | "
+           f"{fig['live_over_run_cpu']:.2f} x B |",
+           f"| L | simulate() served (`--serve`: gRPC server and web viewer in the process) | "
+           f"{fig['serve_wall_s']:.3f} s, {fig['serve_over_run']:.2f} x B | "
+           f"{fig['serve_over_run_cpu']:.2f} x B |"] if "live_wall_s" in fig else []),
         f"| D | `mambo-sim run --no-record`, start to exit | {fig['cli_wall_s']:.2f} s | "
         f"{fig['cli_cpu_s']:.2f} s |",
         f"| D | `mambo-sim run -o FILE`, start to exit | {fig['cli_recorded_wall_s']:.2f} s | "
@@ -844,6 +904,8 @@ def main(argv=None) -> int:
         say("A, B, C: bare physics, simulate(), simulate() + write_recording")
         abc, result = bench_abc(scenario, repeat, tmp)
         fig.update(abc)
+        say("--live / --serve: B streamed to a viewer")
+        fig.update(bench_live(scenario, repeat, tmp))
         say("D: mambo-sim run, start to exit")
         fig.update(bench_cli(scenario_path, repeat, tmp))
         say("controller and loop breakdown")

@@ -65,6 +65,7 @@ def _controller_arg(name: str | None, *, flag: str = "--controller") -> str | No
 _CONFLICTS = (
     ("output", "-o/--output", "no_record", "--no-record"),
     ("overwrite", "--overwrite", "no_record", "--no-record"),
+    ("live", "--live", "serve", "--serve"),
 )
 
 
@@ -198,25 +199,77 @@ def cmd_run(args) -> int:
         from mambo_sim.recording.video import check_video_path
 
         check_video_path(Path(args.video), overwrite=args.overwrite)
-    progress = Progress(f"{scenario.name} {controller}", quiet=args.quiet)
+    live = _live_stream(args, scenario, controller)
     try:
-        result = simulate(scenario, controller=controller, progress=progress)
+        progress = Progress(f"{scenario.name} {controller}", quiet=args.quiet)
+        try:
+            result = simulate(scenario, controller=controller, progress=progress, live=live)
+        finally:
+            progress.close()
+        if out is not None:
+            from mambo_sim import recording
+
+            recording.write_recording(out, [result], overwrite=args.overwrite)
+        print(format_summary(result))
+        if out is not None:
+            print(f"recording: {out}  (open with: rerun {out})")
+        if args.video:
+            from mambo_sim.recording.video import flight_of_result
+
+            _write_video(flight_of_result(result), Path(args.video), args)
+        if args.summary_json:
+            _write_json(Path(args.summary_json), result.summary.to_json())
+        if live is not None and live.served is not None and not result.summary.interrupted:
+            _serve_until_interrupted(live)
     finally:
-        progress.close()
-    if out is not None:
-        from mambo_sim import recording
-
-        recording.write_recording(out, [result], overwrite=args.overwrite)
-    print(format_summary(result))
-    if out is not None:
-        print(f"recording: {out}  (open with: rerun {out})")
-    if args.video:
-        from mambo_sim.recording.video import flight_of_result
-
-        _write_video(flight_of_result(result), Path(args.video), args)
-    if args.summary_json:
-        _write_json(Path(args.summary_json), result.summary.to_json())
+        if live is not None:
+            live.close()
     return _run_code([result])
+
+
+def _live_stream(args, scenario, controller: str):
+    """The LiveStream that --live / --serve ask for, or None."""
+    if not (args.live or args.serve):
+        return None
+    from mambo_sim.recording import live
+
+    opts = {"rate_hz": args.live_rate}
+    if args.serve:
+        stream = live.LiveStream(scenario, controller, serve=True, grpc_port=args.grpc_port,
+                                 web_port=args.web_port, **opts)  # fmt: skip
+        print(f"live: web viewer at {stream.served.web_url} (gRPC {stream.served.grpc_url})",
+              flush=True)  # fmt: skip
+        return stream
+    if args.live == _SPAWN:
+        if not live.has_display():
+            raise RecordingError("--live: no display here (DISPLAY and WAYLAND_DISPLAY are "
+                                 "unset) for a native viewer; use --serve for the web viewer, "
+                                 "or --live URL of a viewer elsewhere")  # fmt: skip
+        stream = live.LiveStream(scenario, controller, spawn=True, **opts)
+        print("live: streaming to a new rerun viewer", flush=True)
+        return stream
+    if not args.live.startswith(("rerun://", "rerun+http://", "rerun+https://")):
+        raise RecordingError(f"--live: expected a viewer URL like "
+                             f"rerun+http://127.0.0.1:9876/proxy, got {args.live!r}")  # fmt: skip
+    stream = live.LiveStream(scenario, controller, connect=args.live, **opts)
+    print(f"live: streaming to {args.live}", flush=True)
+    return stream
+
+
+def _serve_until_interrupted(live) -> None:
+    """After the run, --serve keeps the web viewer up until Ctrl-C."""
+    import time
+
+    print(f"live: the run is over; still serving at {live.served.web_url} until Ctrl-C",
+          flush=True)  # fmt: skip
+    try:
+        while True:
+            time.sleep(0.2)
+    except KeyboardInterrupt:
+        print("live: stopped serving", flush=True)
+
+
+_SPAWN = "spawn"
 
 
 def _run_code(results) -> int:
@@ -550,6 +603,7 @@ def build_parser() -> argparse.ArgumentParser:
         "run", help="fly one scenario and print what happened", formatter_class=fmt,
         description="Fly one scenario with one controller; print a summary; write a recording.",
         epilog="examples:\n  mambo-sim run scenarios/three_waypoint.yaml\n"
+               "  mambo-sim run three_waypoint --serve      # watch it in a browser\n"
                "  mambo-sim run scenarios/three_waypoint.yaml --controller ude "
                "--set controller.bounds.roll_deg=8 -o ude.rrd",
     )  # fmt: skip
@@ -561,6 +615,18 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--video", metavar="FILE.mp4",
                    help="also write a video of the flight (see mambo-sim video --help)")
     add_video_options(r)
+    lv = r.add_argument_group("live view (the .rrd written after the run stays lossless)")
+    lv.add_argument("--live", nargs="?", const=_SPAWN, metavar="URL",
+                    help="stream the flight to a rerun viewer while it flies: a new native "
+                         "viewer (needs a display), or the viewer / proxy at URL, e.g. "
+                         "rerun+http://127.0.0.1:9876/proxy")  # fmt: skip
+    lv.add_argument("--serve", action="store_true",
+                    help="no display: serve rerun's web viewer, print its address, stream "
+                         "the flight to it, keep serving after the run until Ctrl-C")
+    lv.add_argument("--live-rate", type=float, default=100.0, metavar="HZ",
+                    help="rows per simulated second sent to the viewer (default 100)")
+    lv.add_argument("--web-port", type=int, default=9090, help="--serve: HTTP port (9090)")
+    lv.add_argument("--grpc-port", type=int, default=9876, help="--serve: gRPC port (9876)")
     add_quiet(r)
     r.set_defaults(func=cmd_run)
 

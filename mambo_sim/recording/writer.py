@@ -290,13 +290,21 @@ def _send_group(rec, g: _Group, t: np.ndarray, layout: dict, full_time=None) -> 
     every_row = len(idx) == len(g.values) == len(t)
     values = g.values if every_row else g.values[idx]
     t = t if every_row else t[idx]
+    index = full_time if full_time is not None and every_row else _time(t)
+    send_scalar_rows(rec, g.entity, values, index)
+
+
+def send_scalar_rows(rec, entity: str, values: np.ndarray, index) -> None:
+    """``values`` (rows, k) as k scalars a row on the time column ``index``."""
+    import rerun as rr
+
+    n, k = values.shape
     # n rows of k instances; the offsets given directly (rr.Scalars.columns + partition
     # computes them from float lengths: ~0.5 ms a series)
     flat = rr.components.ScalarBatch(np.ascontiguousarray(values, dtype=np.float64).ravel())
-    offsets = np.arange(0, len(idx) * k + 1, k, dtype=np.int32)
+    offsets = np.arange(0, n * k + 1, k, dtype=np.int32)
     cols = [rr.ComponentColumn(rr.Scalars.descriptor_scalars(), flat, offsets=offsets)]
-    index = full_time if full_time is not None and every_row else _time(t)
-    rec.send_columns(g.entity, indexes=[index], columns=cols)
+    rec.send_columns(entity, indexes=[index], columns=cols)
 
 
 _DEG = 180.0 / math.pi
@@ -393,11 +401,22 @@ def _waypoints_world(scenario) -> np.ndarray:
 
 
 def _write_scene(rec, results) -> None:
+    paths = [np.asarray(r.trace.qpos, dtype=float)[:, :3] for r in results]
+    _write_scene_of(rec, results[0].scenario, paths)
+
+
+def write_live_scene(rec, scenario) -> None:
+    """The static scene and vehicle of a run not flown yet (recording/live.py)."""
+    _write_scene_of(rec, scenario, [])
+    _write_vehicle_static(rec, "/world/vehicle", _RUN_COLORS[0])
+
+
+def _write_scene_of(rec, scenario, paths: list) -> None:
+    """Floor (around the waypoints and ``paths``), waypoints and the reference path."""
     import rerun as rr
 
-    scenario = results[0].scenario
     pts = _waypoints_world(scenario)
-    every = [pts] + [np.asarray(r.trace.qpos, dtype=float)[:, :3] for r in results]
+    every = [pts, *paths]
     allp = np.concatenate([e for e in every if len(e)])
     finite = allp[np.all(np.isfinite(allp), axis=1)]
     lo = np.minimum(finite.min(axis=0), 0.0) - FLOOR_MARGIN_M
@@ -416,13 +435,10 @@ def _write_scene(rec, results) -> None:
             static=True)  # fmt: skip
 
 
-def _write_vehicle(rec, r, p: str, color) -> None:
+def _write_vehicle_static(rec, v: str, color) -> None:
+    """The vehicle's drawing (hull, nose, arms, rotors) under entity ``v``, body FLU."""
     import rerun as rr
 
-    tr = r.trace
-    qpos = np.asarray(tr.qpos, dtype=float).reshape(-1, 7)
-    n = len(qpos)
-    v = f"{p}/world/vehicle"
     hull = tuple(min(255, int(0.6 * c + 100)) for c in color)
     rec.log(f"{v}/body", rr.Boxes3D(half_sizes=[HULL_HALF_SIZE], colors=[hull],
                                    fill_mode="solid"), static=True)  # fmt: skip
@@ -434,6 +450,16 @@ def _write_vehicle(rec, r, p: str, color) -> None:
         lengths=[0.0016] * 4, radii=[ROTOR_RADIUS_M] * 4, centers=ROTOR_CENTERS,
         labels=["1", "2", "3", "4"], fill_mode="solid",
     ), static=True)  # fmt: skip
+
+
+def _write_vehicle(rec, r, p: str, color) -> None:
+    import rerun as rr
+
+    tr = r.trace
+    qpos = np.asarray(tr.qpos, dtype=float).reshape(-1, 7)
+    n = len(qpos)
+    v = f"{p}/world/vehicle"
+    _write_vehicle_static(rec, v, color)
     path = qpos[:, :3]
     path = path[np.all(np.isfinite(path), axis=1)]
     if len(path) >= 2:

@@ -72,6 +72,7 @@ def simulate(
     controller=None,
     params: dict | None = None,
     progress: ProgressFn | None = None,
+    live=None,
 ) -> Result:
     """Fly one scenario with one controller and return the ``Result``.
 
@@ -87,6 +88,8 @@ def simulate(
     installs) stops the loop; the result then holds everything simulated until then and
     ``summary.interrupted`` is set.  A yaw the paper's yaw map was measured not to
     tolerate gives a ``YawMapWarning`` (``mambo_sim.scenario.spec.yaw_warnings``).
+    ``live`` (a ``mambo_sim.recording.live.LiveStream``) streams the rows to a viewer while
+    the loop runs, through the progress hook.
     """
     ctrl, name = _controller_of(scenario, controller, params)
     from mambo_sim.scenario.spec import yaw_warnings  # spec imports run.metrics: no cycle
@@ -124,6 +127,8 @@ def simulate(
         if reset is not None:
             reset(0.0, state0, refs[0] if n else Reference(state0.x, state0.y, state0.z))
         buf = RowBuffer(n, units, measured=sensors is not None, effects=effects is not None)
+        if live is not None:  # sends the rows written so far, in chunks, from the progress hook
+            progress = live.attach(buf, refs, plant, dt, progress)
         start = time.perf_counter()
         interrupted = False
         done = 0
@@ -152,6 +157,8 @@ def simulate(
             if vision is not None:
                 vision.close()
     wall = time.perf_counter() - start
+    if live is not None:
+        live.finish(done)
     crash_time = None
     if reason is not None:
         crash_time = float(t[done - 1]) if done else 0.0

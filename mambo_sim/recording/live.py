@@ -1,0 +1,194 @@
+"""Watching a run while it flies: its series streamed to a rerun viewer, decimated.
+
+``LiveStream`` hangs on the step loop's progress hook (``simulate(..., live=...)``): every
+``flush_s`` of wall time it takes the rows the loop has written since the last send, keeps
+one every ``1 / rate_hz`` s of simulated time, and sends them with ``send_columns`` (one call
+per entity), under the entity paths, names and colours of the recording (writer.py) and
+with its default blueprint.  Nothing is logged per step; the ``.rrd`` written after the run
+is the writer's, lossless, and does not depend on this.
+
+Sinks: ``connect`` (a gRPC URL of a running viewer or proxy, ``rerun+http://host:port/proxy``),
+``spawn`` (start a native viewer: needs a display), or ``serve`` (a gRPC server in this
+process plus rerun's web viewer over HTTP, for machines without a display).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import sys
+import time
+import uuid
+from dataclasses import dataclass
+from types import SimpleNamespace
+from urllib.parse import quote
+
+import numpy as np
+
+from mambo_sim.errors import RecordingError
+from mambo_sim.recording.entities import APP_ID, UDE_GROUPS
+
+DEFAULT_RATE_HZ = 100.0  # rows per simulated second sent to the viewer
+FLUSH_S = 0.25  # wall time between sends: each costs ~0.3-0.7 ms an entity
+DEFAULT_GRPC_PORT = 9876
+DEFAULT_WEB_PORT = 9090
+#: Series the loop does not know while it runs (the true disturbance is computed after it).
+NOT_LIVE = tuple(f"/disturbance/{loop}" for loop, _, _ in UDE_GROUPS)
+
+
+@dataclass(frozen=True)
+class Served:
+    """Where ``serve`` listens."""
+
+    grpc_url: str  # rerun+http://127.0.0.1:PORT/proxy
+    web_url: str  # the web viewer, connected to grpc_url
+
+
+def has_display() -> bool:
+    """A native viewer can open a window here (Linux needs X11 or Wayland)."""
+    if sys.platform.startswith("linux"):
+        return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+    return True
+
+
+class LiveStream:
+    """A live view of one run; pass it to ``simulate(..., live=stream)``, then ``close()``."""
+
+    def __init__(self, scenario, controller: str, *, connect: str | None = None,
+                 spawn: bool = False, serve: bool = False, grpc_port: int = DEFAULT_GRPC_PORT,
+                 web_port: int = DEFAULT_WEB_PORT, rate_hz: float = DEFAULT_RATE_HZ,
+                 flush_s: float = FLUSH_S) -> None:  # fmt: skip
+        import rerun as rr
+
+        from mambo_sim.recording.blueprint import blueprint
+
+        if sum((connect is not None, spawn, serve)) != 1:
+            raise ValueError("exactly one of connect, spawn, serve")
+        if not rate_hz > 0:
+            raise RecordingError(f"--live-rate: expected a rate > 0 Hz, got {rate_hz}")
+        self.scenario = scenario
+        self.controller = controller
+        self.rate_hz = rate_hz
+        self.flush_s = flush_s
+        self.served: Served | None = None
+        self.rows_sent = 0
+        self.sends = 0
+        self.send_time_s = 0.0  # wall time spent in sending (the cost to the run)
+        self._rec = rr.RecordingStream(APP_ID, recording_id=str(uuid.uuid4()))
+        bp = blueprint([], [""])
+        try:
+            if connect is not None:
+                self._rec.connect_grpc(connect, default_blueprint=bp)
+            elif spawn:
+                self._rec.spawn(default_blueprint=bp)
+            else:
+                url = self._rec.serve_grpc(grpc_port=grpc_port, default_blueprint=bp)
+                rr.serve_web_viewer(web_port=web_port, open_browser=False, connect_to=url)
+                self.served = Served(url, f"http://127.0.0.1:{web_port}/?url={quote(url, safe='')}")
+        except RecordingError:
+            raise
+        except Exception as exc:  # rerun raises RuntimeError and others (port in use, ...)
+            raise RecordingError(f"live viewer: {exc}") from None
+        self._rec.send_recording_name(f"{scenario.name}: {controller} (live)")
+        self._static_sent = False
+        self._attached = None
+        self._next = 0  # next row to send
+        self._last = 0.0
+
+    # --- the loop side -----------------------------------------------------------------------
+
+    def attach(self, buf, refs, plant, dt: float, progress=None):
+        """The progress callback for the loop: calls ``progress`` and sends what is new.
+
+        ``buf`` is the loop's row buffer (``packed`` rows, ``COLUMNS`` slices); rows below
+        the ``done`` count a progress call reports are final.
+        """
+        self._attached = SimpleNamespace(buf=buf, refs=refs, h_F=plant.constants.h_F, dt=dt,
+                                         stride=max(1, round(1.0 / (self.rate_hz * dt))))
+        self._last = time.perf_counter()
+
+        def hook(done: int, total: int) -> None:
+            if progress is not None:
+                progress(done, total)
+            now = time.perf_counter()
+            if now - self._last >= self.flush_s:
+                self.send(done)
+                self._last = time.perf_counter()
+
+        return hook
+
+    def send(self, done: int) -> None:
+        """Send rows ``[next, done)`` (decimated) of the attached buffer."""
+        a = self._attached
+        if a is None or done <= self._next:
+            return
+        t0 = time.perf_counter()
+        start = self._next + (-self._next) % a.stride  # keep the rows on the stride grid
+        idx = np.arange(start, done, a.stride)
+        self._next = done
+        if len(idx):
+            self._send_rows(idx)
+        self.send_time_s += time.perf_counter() - t0
+
+    def _send_rows(self, idx: np.ndarray) -> None:
+        import rerun as rr
+
+        from controllers.base import Reference, State
+        from mambo_sim.plant.frames import quat_wxyz_to_xyzw
+        from mambo_sim.recording.writer import (
+            _RUN_COLORS,
+            _scalar_groups,
+            _time,
+            send_scalar_rows,
+        )
+        from mambo_sim.run.trace import command_arrays
+
+        a = self._attached
+        cols = a.buf.COLUMNS
+        rows = a.buf.packed[idx]
+        part = {k: rows[:, c] for k, c in cols.items()}
+        thrust = part["thrust"]
+        sat = part["sat"][:, 0].astype(np.int64)
+        ref = np.array([a.refs[i] for i in idx], dtype=float).reshape(len(idx), -1)
+        zero = np.zeros(len(idx))
+        trace = SimpleNamespace(
+            t=idx * a.dt, state=State(*part["state"].T),
+            command=command_arrays(part["command"].T, part["signals"].T, a.buf.units),
+            reference=Reference(*ref.T), rotor_speed_radps=np.sqrt(np.maximum(thrust, 0) / a.h_F),
+            saturated=((sat[:, None] >> np.arange(4)) & 1).astype(bool),
+            disturbance=SimpleNamespace(phi=zero, theta=zero, psi=zero, x=zero, y=zero, z=zero),
+        )  # fmt: skip
+        time_col = _time(trace.t)
+        rec = self._rec
+        for g in _scalar_groups(SimpleNamespace(trace=trace), "", _RUN_COLORS[0], ""):
+            if g.entity in NOT_LIVE:
+                continue
+            if not self._static_sent:
+                rec.log(g.entity, rr.SeriesLines(names=list(g.names), colors=list(g.colors)),
+                        static=True)  # fmt: skip
+            send_scalar_rows(rec, g.entity, g.values, time_col)
+        q = part["qpos"]
+        if not self._static_sent:
+            from mambo_sim.recording.writer import write_live_scene
+
+            write_live_scene(rec, self.scenario)
+            self._static_sent = True
+        rec.send_columns("/world/vehicle", indexes=[time_col], columns=rr.Transform3D.columns(
+            translation=q[:, :3], quaternion=quat_wxyz_to_xyzw(q[:, 3:7])))  # fmt: skip
+        self.rows_sent += len(idx)
+        self.sends += 1
+
+    # --- after the run -----------------------------------------------------------------------
+
+    def finish(self, done: int) -> None:
+        """Send what is left of the run (``done`` rows were written)."""
+        self.send(done)
+        self._attached = None
+        with contextlib.suppress(Exception):
+            self._rec.flush(timeout_sec=5.0)
+
+    def close(self) -> None:
+        with contextlib.suppress(Exception):
+            self._rec.flush(timeout_sec=5.0)
+        with contextlib.suppress(Exception):
+            self._rec.disconnect()

@@ -1,0 +1,161 @@
+"""--live / --serve: the flight streamed to a real rerun client while it flies."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mambo_sim.recording import inspect_recording, read_columns, write_recording
+from mambo_sim.recording.live import LiveStream
+from mambo_sim.run.simulate import simulate
+from tests.small_scenario import small_scenario
+from tests.test_cli import SHORT
+
+RERUN = shutil.which("rerun") or str(Path(sys.executable).with_name("rerun"))
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _stop(proc: subprocess.Popen, timeout: float = 20) -> None:
+    """Ctrl-C: the rerun client writes its file out and exits."""
+    proc.send_signal(signal.SIGINT)
+    try:
+        proc.wait(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+
+
+def _env() -> dict[str, str]:
+    return {**os.environ, "RERUN_ANALYTICS": "0"}
+
+
+def _receiver(port: int, out: Path) -> subprocess.Popen:
+    """The rerun CLI as a gRPC server that saves what it receives (no window)."""
+    proc = subprocess.Popen([RERUN, "--port", str(port), "--save", str(out)], env=_env(),
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline:  # wait until it listens
+        with socket.socket() as s:
+            if s.connect_ex(("127.0.0.1", port)) == 0:
+                return proc
+        time.sleep(0.1)
+    proc.kill()
+    raise RuntimeError("the rerun receiver did not start")
+
+
+def _assert_decimated_copy(got: Path, run, rate_hz: float) -> None:
+    """The received rows: every 1/rate_hz s exactly, values those of the run's Trace."""
+    cols, _, _ = read_columns(got)
+    stride = round(1 / (rate_hz * 0.001))
+    rows = np.arange(0, len(run.trace.t), stride)
+    roll = cols[("/attitude/roll", "Scalars:scalars")]
+    np.testing.assert_array_equal(np.rint(roll.t * 1e9), np.rint(rows * 1e6))  # no gap or repeat
+    deg = 180.0 / np.pi
+    v = roll.numpy()
+    np.testing.assert_array_equal(v[:, 0], run.trace.state.phi[rows] * deg)
+    np.testing.assert_array_equal(v[:, 1], run.trace.command.phi_r[rows] * deg)
+    tr = cols[("/world/vehicle", "Transform3D:translation")]
+    np.testing.assert_allclose(tr.numpy().reshape(-1, 3), run.trace.qpos[rows, :3], atol=1e-6)
+    x = cols[("/position/x", "Scalars:scalars")].numpy()
+    np.testing.assert_array_equal(x[:, 0], run.trace.state.x[rows])
+
+
+def test_live_stream_sends_every_chunk_once_to_a_real_receiver(tmp_path):
+    port = _free_port()
+    got = tmp_path / "got.rrd"
+    recv = _receiver(port, got)
+    try:
+        sc = small_scenario(duration=1.5)
+        live = LiveStream(sc, "bounded_ude", connect=f"rerun+http://127.0.0.1:{port}/proxy",
+                          rate_hz=50.0, flush_s=0.0)  # fmt: skip
+        try:
+            run = simulate(sc, live=live)
+        finally:
+            live.close()
+        assert live.sends > 10  # many chunks, sent from the progress hook while it flew
+        assert live.rows_sent == 75
+        time.sleep(0.5)
+    finally:
+        _stop(recv)
+    _assert_decimated_copy(got, run, 50.0)
+    # the recording written after the run is the lossless one, untouched by streaming
+    full = inspect_recording(write_recording(tmp_path / "full.rrd", [run]))
+    np.testing.assert_array_equal(full.resample("/attitude/roll[phi]", run.trace.t),
+                                  run.trace.state.phi * (180.0 / np.pi))  # fmt: skip
+
+
+def test_serve_prints_the_web_viewer_and_streams_to_a_connecting_client(tmp_path):
+    scenario = tmp_path / "short.yaml"
+    scenario.write_text(SHORT)
+    web, grpc = _free_port(), _free_port()
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "mambo_sim.cli", "run", str(scenario), "--serve", "-q",
+         "--web-port", str(web), "--grpc-port", str(grpc), "-o", "full.rrd"],
+        cwd=tmp_path, env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )  # fmt: skip
+    client = None
+    try:
+        first = proc.stdout.readline()
+        assert first.startswith(f"live: web viewer at http://127.0.0.1:{web}/?url="), first
+        grpc_url = first.split("(gRPC ")[1].rstrip(")\n")
+        assert grpc_url == f"rerun+http://127.0.0.1:{grpc}/proxy"
+        page = urllib.request.urlopen(first.split()[4], timeout=20)
+        assert page.status == 200 and b"<html" in page.read().lower()
+        client = subprocess.Popen([RERUN, "--connect", grpc_url, "--save", "got.rrd", "--port",
+                                   str(_free_port())], cwd=tmp_path, env=_env(),
+                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+        lines = []
+        while not any("still serving" in x for x in lines):
+            line = proc.stdout.readline()
+            assert line, proc.stderr.read()
+            lines.append(line)
+        time.sleep(1.0)  # the client pulls what the server holds
+        _stop(proc)
+        assert proc.returncode == 0, proc.stderr.read()
+        client.wait(timeout=20)  # the stream ended: the client saves and exits
+    finally:
+        for p in (proc, client):
+            if p is not None and p.poll() is None:
+                p.kill()
+    run = simulate(parse_short(scenario))
+    _assert_decimated_copy(tmp_path / "got.rrd", run, 100.0)
+    assert (tmp_path / "full.rrd").exists()
+
+
+def parse_short(path: Path):
+    from mambo_sim.scenario.spec import load_scenario
+
+    return load_scenario(path)
+
+
+@pytest.mark.parametrize(("flags", "words"), [
+    (["--live", "localhost:9876"], "expected a viewer URL like rerun+http://"),
+    (["--live", "rerun+http://127.0.0.1:9/proxy", "--serve"], "contradict"),
+    (["--live"], "no display here"),
+    (["--live-rate", "0", "--serve", "--grpc-port", "0"], "--live-rate: expected a rate > 0"),
+])  # fmt: skip
+def test_bad_live_flags_exit_2(tmp_path, flags, words):
+    scenario = tmp_path / "short.yaml"
+    scenario.write_text(SHORT)
+    env = {k: v for k, v in _env().items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    r = subprocess.run([sys.executable, "-m", "mambo_sim.cli", "run", str(scenario),
+                        "--no-record", *flags], capture_output=True, text=True, cwd=tmp_path,
+                       env=env)  # fmt: skip
+    assert r.returncode == 2 and words in r.stderr and len(r.stderr.splitlines()) == 1
