@@ -60,8 +60,6 @@ class LiveStream:
                  flush_s: float = FLUSH_S) -> None:  # fmt: skip
         import rerun as rr
 
-        from mambo_sim.recording.blueprint import blueprint
-
         if sum((connect is not None, spawn, serve)) != 1:
             raise ValueError("exactly one of connect, spawn, serve")
         if not rate_hz > 0:
@@ -75,14 +73,13 @@ class LiveStream:
         self.sends = 0
         self.send_time_s = 0.0  # wall time spent in sending (the cost to the run)
         self._rec = rr.RecordingStream(APP_ID, recording_id=str(uuid.uuid4()))
-        bp = blueprint([], [""])
-        try:
+        try:  # the blueprint follows in attach(), when the controller's signals are known
             if connect is not None:
-                self._rec.connect_grpc(connect, default_blueprint=bp)
+                self._rec.connect_grpc(connect)
             elif spawn:
-                self._rec.spawn(default_blueprint=bp)
+                self._rec.spawn()
             else:
-                url = self._rec.serve_grpc(grpc_port=grpc_port, default_blueprint=bp)
+                url = self._rec.serve_grpc(grpc_port=grpc_port)
                 rr.serve_web_viewer(web_port=web_port, open_browser=False, connect_to=url)
                 self.served = Served(url, f"http://127.0.0.1:{web_port}/?url={quote(url, safe='')}")
         except RecordingError:
@@ -103,8 +100,15 @@ class LiveStream:
         ``buf`` is the loop's row buffer (``packed`` rows, ``COLUMNS`` slices); rows below
         the ``done`` count a progress call reports are final.
         """
+        from mambo_sim.recording.blueprint import blueprint
+        from mambo_sim.run.trace import Signals
+
         self._attached = SimpleNamespace(buf=buf, refs=refs, h_F=plant.constants.h_F, dt=dt,
                                          stride=max(1, round(1.0 / (self.rate_hz * dt))))
+        # The recording's blueprint for a run whose controller declares these signals.
+        sig = Signals({k: np.zeros(0) for k in buf.units}, buf.units)
+        run = SimpleNamespace(trace=SimpleNamespace(command=SimpleNamespace(signals=sig)))
+        self._rec.send_blueprint(blueprint([run], [""]), make_active=True, make_default=True)
         self._last = time.perf_counter()
 
         def hook(done: int, total: int) -> None:
