@@ -215,7 +215,12 @@ def bench_live(scenario, repeat: int, tmp: Path) -> dict:
     recv = subprocess.Popen([exe, "--port", str(port), "--save", str(tmp / "live.rrd")],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                             env={**os.environ, "RERUN_ANALYTICS": "0"})  # fmt: skip
-    time.sleep(2.0)
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline:  # until it listens
+        with socket.socket() as s:
+            if s.connect_ex(("127.0.0.1", port)) == 0:
+                break
+        time.sleep(0.05)
     tb, tl, ts = Timer(), Timer(), Timer()
     sent = {}
 

@@ -43,14 +43,10 @@ def _pyplot():
 def plot_recording(path: Path, out: Path, *, overwrite: bool = False) -> Path:
     """Draw Fig. 5 and Fig. 6 of the recording at ``path`` into the PNG ``out``; return it."""
     from mambo_sim.recording import inspect_recording
+    from mambo_sim.recording.writer import check_new_file
 
     path, out = Path(path), Path(out)
-    if out.suffix.lower() != ".png":
-        raise RecordingError(f"{out}: the figure is written as PNG; name it *.png")
-    if out.is_dir():
-        raise RecordingError(f"{out}: is a directory")
-    if out.exists() and not overwrite:
-        raise RecordingError(f"{out} exists; pass --overwrite to replace it")
+    check_new_file(out, suffixes=(".png",), kind="PNG figure", overwrite=overwrite)
     plt = _pyplot()
     ins = inspect_recording(path)
     if not ins.runs:

@@ -141,13 +141,12 @@ def write_tables(tables: dict[str, Any], out: Path, *, overwrite: bool = False) 
     """Write ``tables`` (name -> Table) to ``out`` in the format its suffix names; return the
     files written.  An existing file is only replaced with ``overwrite``; each file is
     written under a temporary name and renamed."""
+    from mambo_sim.recording.writer import check_new_file
+
     paths = export_paths(out, list(tables))
     targets = sorted(set(paths.values()))
     for p in targets:
-        if p.is_dir():
-            raise RecordingError(f"{p}: is a directory")
-        if p.exists() and not overwrite:
-            raise RecordingError(f"{p} exists; pass --overwrite to replace it")
+        check_new_file(p, suffixes=tuple(FORMATS), kind="table", overwrite=overwrite)
     try:
         Path(out).parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:

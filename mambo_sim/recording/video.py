@@ -248,12 +248,9 @@ def write_video(flight: Flight, out: Path, *, fps: int = DEFAULT_FPS,
 
 
 def check_video_path(out: Path, *, overwrite: bool) -> None:
-    if out.suffix.lower() != ".mp4":
-        raise RecordingError(f"{out}: a video file name must end in .mp4")
-    if out.is_dir():
-        raise RecordingError(f"{out}: is a directory")
-    if out.exists() and not overwrite:
-        raise RecordingError(f"{out} exists; pass --overwrite to replace it")
+    from mambo_sim.recording.writer import check_new_file
+
+    check_new_file(out, suffixes=(".mp4",), kind="video", overwrite=overwrite)
 
 
 def _commit(tmp: Path, out: Path, *, overwrite: bool) -> None:

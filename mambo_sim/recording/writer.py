@@ -85,6 +85,20 @@ def _safe(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.+-]+", "_", name).strip("._") or "run"
 
 
+def check_new_file(path: Path, *, suffixes: tuple[str, ...], kind: str,
+                   overwrite: bool) -> None:  # fmt: skip
+    """``RecordingError`` unless ``path`` ends in one of ``suffixes`` and is free (or
+    ``overwrite``): the check of every file mambo-sim writes from a recording."""
+    path = Path(path)
+    if path.suffix.lower() not in suffixes:
+        raise RecordingError(f"{path}: expected a {kind} file name ending in "
+                             f"{', '.join(suffixes)}")  # fmt: skip
+    if path.is_dir():
+        raise RecordingError(f"{path}: is a directory")
+    if path.exists() and not overwrite:
+        raise RecordingError(f"{path} exists; pass --overwrite to replace it")
+
+
 def check_writable(path: Path, *, overwrite: bool) -> None:
     """Raise ``RecordingError`` unless a recording can be written to ``path``."""
     path = Path(path)
