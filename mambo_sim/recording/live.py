@@ -101,12 +101,12 @@ class LiveStream:
         the ``done`` count a progress call reports are final.
         """
         from mambo_sim.recording.blueprint import blueprint
-        from mambo_sim.run.trace import Signals
+        from mambo_sim.run.trace import NamedArrays
 
         self._attached = SimpleNamespace(buf=buf, refs=refs, h_F=plant.constants.h_F, dt=dt,
                                          stride=max(1, round(1.0 / (self.rate_hz * dt))))
         # The recording's blueprint for a run whose controller declares these signals.
-        sig = Signals({k: np.zeros(0) for k in buf.units}, buf.units)
+        sig = NamedArrays({k: np.zeros(0) for k in buf.units}, buf.units)
         run = SimpleNamespace(trace=SimpleNamespace(command=SimpleNamespace(signals=sig)))
         self._rec.send_blueprint(blueprint([run], [""]), make_active=True, make_default=True)
         self._last = time.perf_counter()
