@@ -37,6 +37,7 @@ vision: {}
 #   bounded_ude:   loses 16 frames at the 7 s step (up to 507 deg/s) and flips at 8.34 s.
 #   ude:           loses 10 frames and flips at 7.89 s.
 #   saturated_ude: loses no frame (fewest inliers 38) and finishes within 1.2 cm.
+#   pid:           loses no frame (fewest inliers 36) and finishes 1.5 cm off (5 of 5 seeds).
 # On the true position all three fly this plant (docs/plant.md). The flight on vision sits
 # on a knife's edge: which design survives changes with the seed and with estimator details
 # (docs/vision.md); the expect block states what seed 0 does, so any change shows in CI.
@@ -51,3 +52,6 @@ expect:
     crashed: {equals: false}
     tracking_lost_frames: {at_most: 0}
     waypoint_errors_m: {below: 0.05}
+  pid:
+    crashed: {equals: false}
+    tracking_lost_frames: {at_most: 0}
