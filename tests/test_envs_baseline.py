@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import mambo_sim.envs as envs
-from mambo_sim.errors import RecordingError
+from mambo_sim.errors import ControllerError, RecordingError
 from mambo_sim.recording.reader import inspect_recording
 from mambo_sim.resources import find_scenario
 from mambo_sim.run.simulate import simulate
@@ -65,8 +65,13 @@ def test_baseline_flies_the_attitude_action_and_needs_attitude_references() -> N
     obs, _ = env.reset(seed=0)
     with pytest.raises(ValueError, match="no attitude references"):
         policy(obs)
-    with pytest.raises(ValueError, match="controller: expected"):
+    with pytest.raises(ControllerError, match="without update"):
         envs.ControllerPolicy(env, object())
+    # the built-in pid (the public API's plug-in path) flies the rotor-thrust action
+    env = gymnasium.make("mambo_sim/Waypoint-v0", scenario="three_waypoint", overrides=SHORT,
+                         action="rotor_thrusts").unwrapped  # fmt: skip
+    info = fly(env, envs.ControllerPolicy(env, "pid"))
+    assert not info["summary"]["crashed"] and info["summary"]["waypoint_errors_m"][0] < 0.05
 
 
 def test_episodes_are_recorded_with_the_runs_blueprint(tmp_path) -> None:

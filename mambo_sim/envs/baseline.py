@@ -1,10 +1,13 @@
 """A testbed controller as the env's policy: the baseline a learned policy is compared with.
 
-``ControllerPolicy(env, "bounded_ude")`` (or any object with the ``Controller`` protocol's
-``reset`` and ``update``, e.g. a plug-in) reads the seen state from the observation and the
-reference from the env (``MamboEnv.current_reference``: the observation holds only its
-position), runs the controller at the env's rate, and maps its ``Command`` onto the env's
-action space, the inverse of ``mambo_sim.envs.actions``:
+``ControllerPolicy(env, controller)`` takes what ``simulate(controller=...)`` takes: None (the
+scenario's), a built-in name (``bounded_ude``, ``pid``, ...), a plug-in type
+``"package.module:ClassName"``, a controller class, or a controller object; names and
+classes are built by ``mambo_sim.run.controllers`` with the scenario's params and a
+``ControllerContext`` whose ``dt_s`` is the env's step.  It reads the seen state from the
+observation and the reference from the env (``MamboEnv.current_reference``: the
+observation holds only its position), runs the controller at the env's rate, and maps its
+``Command`` onto the env's action space, the inverse of ``mambo_sim.envs.actions``:
 
 - ``rotor_thrusts``: the mixer's thrusts (eqs 1-4, clipped to the rotor range), normalised;
 - ``thrust_torques``: F and the torques, normalised (the env clips |a| > 1);
@@ -15,13 +18,21 @@ action space, the inverse of ``mambo_sim.envs.actions``:
 
 from __future__ import annotations
 
+import dataclasses
+import inspect
 import math
 from typing import Any
 
 import numpy as np
 
-from controllers import make_controller
-from controllers.base import Bounds, State
+from controllers.base import State
+from mambo_sim.run.controllers import (
+    build_controller,
+    build_from,
+    check_controller,
+    controller_context,
+    scenario_params,
+)
 
 _NS = len(State._fields)
 
@@ -34,20 +45,17 @@ class ControllerPolicy:
         self.env = u
         sc = u.scenario
         cfg = sc.controller
+        # built as simulate() builds it (mambo_sim.run.controllers), stepped at the env's rate
+        context = controller_context(dataclasses.replace(sc, control_rate_hz=u.control_rate_hz))
         if controller is None or isinstance(controller, str):
-            # the scenario's gains, bounds and nominal model, stepped at the env's rate
-            bounds = Bounds(math.radians(cfg.bounds.roll_deg), math.radians(cfg.bounds.pitch_deg))
-            controller = make_controller(
-                controller or cfg.type, gains=cfg.gains_values(), bounds=bounds,
-                nominal=cfg.nominal.model(), dt_s=1.0 / u.control_rate_hz,
-                attitude_ref_rate=cfg.reference_rate == "closed_form", yaw_map=cfg.yaw_map,
-            )  # fmt: skip
-        elif not (callable(getattr(controller, "update", None))
-                  and callable(getattr(controller, "reset", None))):  # fmt: skip
-            raise ValueError(
-                "controller: expected a controller name or an object with reset(t, state, "
-                f"reference) and update(t, state, reference), got {controller!r}"
-            )
+            type_ = controller or cfg.type
+            controller = build_controller(type_, context, scenario_params(sc, type_),
+                                          where="controller")  # fmt: skip
+        elif inspect.isclass(controller):
+            name = f"{controller.__module__}:{controller.__qualname__}"
+            controller = build_from(controller, name, context, {}, where="controller")
+        else:
+            check_controller(controller, type(controller).__name__, where="controller")
         self.controller = controller
         self.last_command = None
         self._thrusts = [0.0] * 4
@@ -55,7 +63,9 @@ class ControllerPolicy:
     def reset(self, obs: np.ndarray | None = None) -> None:
         u = self.env
         state = u.seen_state if obs is None else State(*np.asarray(obs)[:_NS].tolist())
-        self.controller.reset(u.time_s, state, u.current_reference())
+        reset = getattr(self.controller, "reset", None)  # optional (controllers.base.Controller)
+        if reset is not None:
+            reset(u.time_s, state, u.current_reference())
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         u = self.env
