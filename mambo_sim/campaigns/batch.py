@@ -47,6 +47,14 @@ from controllers import POSITION_MODE_OF
 from controllers.base import COMMAND_FIELDS, Bounds, Reference, State
 from controllers.cascade import UDE_SIGNALS
 from controllers.vectorized import COMMAND_ROWS, make_vector_controller
+from mambo_sim.campaigns.executors import (
+    ProcessExecutor,
+    SerialExecutor,
+    VariantRunner,
+    drain,
+    stop_pool,
+    worker_init,
+)
 from mambo_sim.errors import SweepError
 from mambo_sim.plant.aero import plant_effects
 from mambo_sim.plant.build import Plant, build_plant
@@ -592,8 +600,8 @@ def _outcome_error(run: int, exc: BaseException, wall: float, cpu: float) -> dic
 def run_batch_jobs(text: str, source: str, controller: str | None, jobs: Sequence,
                    nthread: int = 1, batch_size: int = DEFAULT_BATCH_SIZE,
                    pool: RowBuffers | None = None) -> list[dict]:  # fmt: skip
-    """Parse and fly sweep jobs (``sweep.Job``) as batches; one outcome per job, in order,
-    in ``sweep.VariantRunner``'s format.  Never raises for a job: its failure is its outcome.
+    """Parse and fly sweep jobs (``executors.Job``) as batches; one outcome per job, in order,
+    in ``executors.VariantRunner``'s format.  Never raises for a job: its failure is its outcome.
 
     wall_s and cpu_s of each outcome are the call's totals shared equally by its jobs.
     """
@@ -646,7 +654,7 @@ class BatchExecutor:
     """The sweep's ``Executor`` with ``mujoco.batch.Batch``: ``workers`` processes, each
     flying chunks of up to ``batch_size`` variants as one Batch of ``threads`` threads.
 
-    Only ``sweep.VariantRunner`` jobs batch; jobs that record (``Job.record``), and any
+    Only ``executors.VariantRunner`` jobs batch; jobs that record (``Job.record``), and any
     other ``fn``, go to the ordinary executors.  Workers are spawned with
     ``exact_numpy_env()`` (``exact=True``) so that results equal the process pool's.  A
     variant that raises is its own error outcome; a chunk whose worker dies is re-run
@@ -667,21 +675,15 @@ class BatchExecutor:
         self.exact = exact
 
     def _pool(self, workers: int) -> ProcessPoolExecutor:
-        from mambo_sim.campaigns.sweep import _worker_init
-
         ctx = multiprocessing.get_context("spawn")  # a fresh numpy import, with exact_env
         return ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
-                                   initializer=_worker_init,
+                                   initializer=worker_init,
                                    initargs=(("mambo_sim.campaigns.batch",),))
 
     def _fallback(self, workers: int):
-        from mambo_sim.campaigns.sweep import ProcessExecutor, SerialExecutor
-
         return SerialExecutor() if workers == 1 else ProcessExecutor(workers)
 
     def map(self, fn: Callable, items: Iterable) -> Iterator[tuple[Any, Any]]:
-        from mambo_sim.campaigns.sweep import VariantRunner, _stop, drain
-
         items = list(items)
         if not items:
             return
@@ -709,6 +711,6 @@ class BatchExecutor:
             yield from drain(pending, lost, on_error=lambda chunk, exc: [
                 _outcome_error(j.run, exc, math.nan, 0.0) for j in chunk])  # fmt: skip
         finally:
-            _stop(pool)
+            stop_pool(pool)
         if lost:  # one by one, so that one bad variant cannot take others with it
             yield from self._fallback(min(self.workers, len(lost))).map(fn, lost)

@@ -29,7 +29,8 @@ output folder gets:
 * ``run-NNNN.rrd``: the recording of the worst run of each failing expectation, re-run
   deterministically at the end (cheaper than recording every run: docs/performance.md).
 
-Runs execute behind the small ``Executor`` interface: ``ProcessExecutor`` (worker processes
+Runs execute behind the small ``Executor`` interface (``campaigns.executors``, with the job
+a worker runs): ``ProcessExecutor`` (worker processes
 from a ``forkserver`` that has imported the simulator once), ``SerialExecutor`` (in this
 process) or ``campaigns.batch.BatchExecutor`` (``--executor batch``: each worker flies a chunk
 of variants in one ``mujoco.batch.Batch``, with the same results).  A campaign that
@@ -42,25 +43,27 @@ import csv
 import itertools
 import json
 import math
-import multiprocessing
 import os
 import re
-import signal
 import sys
 import time
-import traceback
-import warnings
-from collections.abc import Callable, Iterable, Iterator, Sequence
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-from concurrent.futures.process import BrokenProcessPool
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol, TypeVar
+from typing import Any, TypeVar
 
 import numpy as np
 import yaml
 
-from mambo_sim.errors import MamboSimWarning, ScenarioError, SweepError
+from mambo_sim.campaigns.executors import (
+    Executor,
+    Job,
+    ProcessExecutor,
+    SerialExecutor,
+    VariantRunner,
+    WorkerDied,  # noqa: F401 - part of the sweep's interface (the error of a lost run)
+)
+from mambo_sim.errors import ScenarioError, SweepError
 
 EXIT_OK, EXIT_FAILED = 0, 1
 RUNS_CSV, SUMMARY_JSON = "runs.csv", "summary.json"
@@ -245,152 +248,6 @@ class SweepSpec:
         }  # fmt: skip
 
 
-# --- executors -----------------------------------------------------------------------------
-
-
-class WorkerDied(RuntimeError):  # noqa: N818 - it is what happened
-    """The process running an item died (e.g. killed, or a crash inside a C library)."""
-
-
-class Executor(Protocol):
-    """Runs ``fn`` on every item; yields ``(item, fn(item))`` in completion order.
-
-    ``fn`` and the items must be picklable.  If ``fn`` raises, or its process dies, the
-    exception takes the place of the result; an executor never stops on one item.
-    """
-
-    workers: int
-
-    def map(self, fn: Callable[[T], R], items: Sequence[T]) -> Iterator[tuple[T, Any]]: ...
-
-
-class SerialExecutor:
-    """Everything in this process, in order (``--workers 1``; tests; debugging)."""
-
-    workers = 1
-
-    def map(self, fn: Callable[[T], R], items: Sequence[T]) -> Iterator[tuple[T, Any]]:
-        for item in items:
-            try:
-                yield item, fn(item)
-            except Exception as exc:
-                yield item, exc
-
-
-def _worker_init(preload: Sequence[str]) -> None:
-    # Ctrl-C is the parent's business: a worker would otherwise turn it into an
-    # "interrupted" run.  The parent terminates the workers.
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    # A campaign over yaw would print a warning per variant; runs.csv has the outcome.
-    warnings.simplefilter("ignore", MamboSimWarning)
-    for name in preload:
-        __import__(name)
-
-
-def _run_chunk(fn: Callable[[T], R], chunk: Sequence[T]) -> list[Any]:
-    out: list[Any] = []
-    for item in chunk:
-        try:
-            out.append(fn(item))
-        except Exception as exc:
-            out.append(exc)
-    return out
-
-
-class ProcessExecutor:
-    """A pool of worker processes, each importing the simulator once and taking chunks.
-
-    ``context`` is ``forkserver`` (default on Linux: the server imports ``preload`` once, every
-    worker forks from it) or ``spawn``.  Workers live for the whole ``map``: the import and
-    model compilation are paid once per worker, not per item.  An item whose worker died is
-    retried alone in a fresh process; if that dies too, its result is ``WorkerDied``.
-    """
-
-    def __init__(self, workers: int, *, context: str | None = None, chunksize: int | None = None,
-                 preload: Sequence[str] = ("mambo_sim.run.simulate",)) -> None:  # fmt: skip
-        if workers < 1:
-            raise SweepError(f"--workers: expected at least 1, got {workers}")
-        methods = multiprocessing.get_all_start_methods()
-        self.context = context or ("forkserver" if "forkserver" in methods else "spawn")
-        self.workers = workers
-        self.chunksize = chunksize
-        self.preload = tuple(preload)
-
-    def _pool(self, workers: int) -> ProcessPoolExecutor:
-        ctx = multiprocessing.get_context(self.context)
-        if self.context == "forkserver":
-            ctx.set_forkserver_preload(list(self.preload))
-        return ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
-                                   initializer=_worker_init, initargs=(self.preload,))  # fmt: skip
-
-    def map(self, fn: Callable[[T], R], items: Sequence[T]) -> Iterator[tuple[T, Any]]:
-        items = list(items)
-        if not items:
-            return
-        # Small chunks: results (and the progress bar) arrive steadily and the last chunks
-        # balance the load; each costs one round trip (~1 ms) against runs of ~1 s.
-        cs = self.chunksize or max(1, min(4, len(items) // (4 * self.workers)))
-        chunks = [items[i : i + cs] for i in range(0, len(items), cs)]
-        lost: list[T] = []
-        pool = self._pool(min(self.workers, len(chunks)))
-        try:
-            pending = {pool.submit(_run_chunk, fn, c): c for c in chunks}
-            yield from drain(pending, lost)
-        finally:
-            _stop(pool)
-        for item in lost:  # alone, so that one bad item cannot take others with it
-            pool = self._pool(1)
-            try:
-                yield item, pool.submit(fn, item).result()
-            except BrokenProcessPool:
-                yield item, WorkerDied("the worker process died while running this item")
-            except Exception as exc:
-                yield item, exc
-            finally:
-                _stop(pool)
-
-
-def drain(pending: dict, lost: list, on_error: Callable[[Any, Exception], list] | None = None,
-          ) -> Iterator[tuple[Any, Any]]:  # fmt: skip
-    """Yield ``(item, result)`` of each chunk's future as it finishes, removing it from ``pending``.
-
-    The items of a chunk whose worker process died go to ``lost`` (for a re-run alone); a
-    chunk whose future raised gets ``on_error(chunk, exc)`` as its results (or the error
-    propagates when there is no ``on_error``).
-    """
-    while pending:
-        done, _ = wait(pending, return_when=FIRST_COMPLETED)
-        for fut in done:
-            chunk = pending.pop(fut)
-            try:
-                results = fut.result()
-            except BrokenProcessPool:
-                lost.extend(chunk)
-                continue
-            except Exception as exc:
-                if on_error is None:
-                    raise
-                results = on_error(chunk, exc)
-            yield from zip(chunk, results, strict=True)
-
-
-def _stop(pool: ProcessPoolExecutor) -> None:
-    """Shut a pool down now: cancel what has not started, terminate what is still running."""
-    procs = dict(getattr(pool, "_processes", None) or {})
-    # shutdown(wait=False) forgets the pool's manager thread, so the second shutdown cannot
-    # join it: keep it here.  A manager thread still running at interpreter exit races
-    # CPython 3.11's atexit wake-up ("Exception ignored ... Bad file descriptor" on stderr).
-    manager = getattr(pool, "_executor_manager_thread", None)
-    pool.shutdown(wait=False, cancel_futures=True)
-    for p in procs.values():
-        if p.is_alive():
-            p.terminate()
-    if manager is not None:
-        manager.join(timeout=30.0)
-    pool.shutdown(wait=True)
-
-
 EXECUTORS = ("auto", "batch", "process")
 #: ``auto`` batches only with at least this many variants per worker: a Batch's numpy step
 #: costs ~0.2-0.35 ms whatever its size, which a handful of variants cannot share.  Measured
@@ -428,48 +285,6 @@ def make_executor(workers: int | None, kind: str = "process", *, plan: Plan | No
             return BatchExecutor(n, batch_size=batch_size or DEFAULT_BATCH_SIZE)
         # no variant can batch (a plug-in, pid): the process executor, as ``main`` says
     return SerialExecutor() if n == 1 else ProcessExecutor(n)
-
-
-# --- running one variant -------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class Job:
-    """One run for a worker: which variant, the full override list, where to record."""
-
-    run: int
-    overrides: tuple[str, ...]
-    record: str | None = None
-
-
-@dataclass(frozen=True)
-class VariantRunner:
-    """Parse and fly one variant in a worker; never raises (a failure becomes the outcome)."""
-
-    text: str
-    source: str
-    controller: str | None
-
-    def __call__(self, job: Job) -> dict[str, Any]:
-        start, cpu = time.perf_counter(), time.process_time()
-        try:
-            from mambo_sim.run.simulate import simulate
-            from mambo_sim.scenario.spec import parse_scenario
-
-            scenario = parse_scenario(self.text, source=self.source, overrides=job.overrides)
-            result = simulate(scenario, controller=self.controller)
-            if job.record is not None:
-                from mambo_sim import recording
-
-                recording.write_recording(Path(job.record), [result], overwrite=False)
-            return {"run": job.run, "summary": result.summary.to_json(), "error": None,
-                    "wall_s": time.perf_counter() - start,
-                    "cpu_s": time.process_time() - cpu}  # fmt: skip
-        except Exception as exc:
-            return {"run": job.run, "summary": None, "error": f"{type(exc).__name__}: {exc}",
-                    "traceback": traceback.format_exc(),
-                    "wall_s": time.perf_counter() - start,
-                    "cpu_s": time.process_time() - cpu}  # fmt: skip
 
 
 # --- the campaign --------------------------------------------------------------------------
