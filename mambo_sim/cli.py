@@ -15,8 +15,17 @@ import textwrap
 from collections.abc import Sequence
 from pathlib import Path
 
-from mambo_sim.errors import MamboSimError, ModelError, RecordingError, ScenarioError, SweepError
+from mambo_sim.errors import (
+    MamboSimError,
+    ModelError,
+    RecordingError,
+    ScenarioError,
+    SweepError,
+    Terminated,
+)
+from mambo_sim.files import check_new_file, write_atomic
 from mambo_sim.progress import Progress
+from mambo_sim.signals import SIGNALS
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERNAL = 0, 1, 2, 3
 EXIT_SIGINT, EXIT_SIGTERM = 130, 143
@@ -72,8 +81,9 @@ _CONFLICTS = (
 def _conflict(args) -> str | None:
     """The first pair of given flags that contradict each other, as a message, or None."""
     for a, flag_a, b, flag_b in _CONFLICTS:
-        if a == "overwrite" and getattr(args, "video", None):
-            continue  # --overwrite then applies to the video
+        if a == "overwrite" and (getattr(args, "video", None)
+                                 or getattr(args, "summary_json", None)):
+            continue  # --overwrite then applies to the video or the --summary-json file
         if getattr(args, a, None) and getattr(args, b, None):
             return f"{flag_a} and {flag_b} contradict each other; give one"
     return None
@@ -199,6 +209,7 @@ def cmd_run(args) -> int:
         from mambo_sim.recording.video import check_video_path
 
         check_video_path(Path(args.video), overwrite=args.overwrite)
+    summary_json = _summary_json_path(args, out)
     live = _live_stream(args, scenario, controller)
     try:
         progress = Progress(f"{scenario.name} {controller}", quiet=args.quiet)
@@ -209,7 +220,8 @@ def cmd_run(args) -> int:
         if out is not None:
             from mambo_sim import recording
 
-            recording.write_recording(out, [result], overwrite=args.overwrite)
+            with SIGNALS.hold():  # a signal now waits for the file
+                recording.write_recording(out, [result], overwrite=args.overwrite)
         print(format_summary(result))
         if out is not None:
             print(f"recording: {out}  (open with: rerun {out})")
@@ -217,8 +229,8 @@ def cmd_run(args) -> int:
             from mambo_sim.recording.video import flight_of_result
 
             _write_video(flight_of_result(result), Path(args.video), args)
-        if args.summary_json:
-            _write_json(Path(args.summary_json), result.summary.to_json())
+        if summary_json is not None:
+            _write_json(summary_json, result.summary.to_json(), overwrite=args.overwrite)
         if live is not None and live.served is not None and not result.summary.interrupted:
             _serve_until_interrupted(live)
     finally:
@@ -266,6 +278,7 @@ def _serve_until_interrupted(live) -> None:
         while True:
             time.sleep(0.2)
     except KeyboardInterrupt:
+        SIGNALS.first = None  # this Ctrl-C ends the serving, not the run (docs/cli.md)
         print("live: stopped serving", flush=True)
 
 
@@ -274,28 +287,39 @@ _SPAWN = "spawn"
 
 def _run_code(results) -> int:
     """``run``/``compare``: 130/143 interrupted; 1 a run crashed or an expectation failed."""
-    if any(r.summary.interrupted for r in results):
-        return EXIT_SIGTERM if _last_signal.get("term") else EXIT_SIGINT
+    if any(r.summary.interrupted for r in results) or SIGNALS.first is not None:
+        return SIGNALS.code
     if any(r.summary.crashed or not r.summary.passed for r in results):
         return EXIT_FAILED
     return EXIT_OK
 
 
-_last_signal: dict[str, bool] = {}
 
 
-def _write_json(path: Path, data) -> None:
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
-    except OSError as exc:
-        raise RecordingError(f"{path}: cannot write ({exc.strerror})") from None
+def _summary_json_path(args, recording: Path | None) -> Path | None:
+    """``--summary-json``, checked before the run as a recording path is (files.py)."""
+    if not args.summary_json:
+        return None
+    path = Path(args.summary_json)
+    if recording is not None and path.absolute() == recording.absolute():
+        raise RecordingError(f"{path}: --summary-json names the recording's own file")
+    check_new_file(path, overwrite=args.overwrite)
+    return path
+
+
+def _write_json(path: Path, data, *, overwrite: bool) -> None:
+    text = json.dumps(data, indent=2, allow_nan=False) + "\n"  # to_json has no NaN left
+    with SIGNALS.hold():
+        write_atomic(path, text, overwrite=overwrite)
 
 
 def cmd_check(args) -> int:
     from mambo_sim.run.simulate import simulate
 
     scenarios = [(p, _load(p, args.set)) for p in args.scenarios]  # validate all first
+    junit = Path(args.junit) if args.junit else None
+    if junit is not None:
+        check_new_file(junit, overwrite=args.overwrite)
     failed = 0
     cases = []
     total_steps = sum(sc.n_steps * len(sc.expect) for _, sc in scenarios)
@@ -305,15 +329,23 @@ def cmd_check(args) -> int:
     def step_progress(done: int, total: int) -> None:
         progress(offset + done, total_steps)
 
+    todo = [(path, sc, c) for path, sc in scenarios for c in sc.expect]
     for path, scenario in scenarios:
         if not scenario.expect:
             print(f"{path}: no expect block; nothing to check")
-            continue
-        for controller in scenario.expect:
+    done = 0
+    interrupted = None  # the (path, scenario, controller) a signal stopped
+    try:
+        for path, scenario, controller in todo:
+            interrupted = (path, scenario, controller)
             try:
                 result = simulate(scenario, controller=controller, progress=step_progress)
             finally:
                 offset += scenario.n_steps
+            if result.summary.interrupted:
+                break  # its expectations are not results: not one of them is reported
+            interrupted = None
+            done += 1
             for e in result.summary.expectations:
                 status = "PASS" if e.passed else "FAIL"
                 failed += not e.passed
@@ -323,20 +355,37 @@ def cmd_check(args) -> int:
             if result.summary.crashed:
                 print(f"     {path} {controller}: crashed at t = {result.summary.crash_time_s:.3f}"
                       f" s: {result.summary.crash_reason}")  # fmt: skip
-    progress.close()
+    except (KeyboardInterrupt, Terminated):  # outside a run's loop (set-up, printing)
+        if interrupted is None:
+            interrupted = todo[min(done, len(todo) - 1)]
+    finally:
+        progress.close()
     total = len(cases)
-    print(f"{total - failed} passed, {failed} failed")
-    if args.junit:
-        _write_junit(Path(args.junit), cases)
+    if interrupted is not None:
+        path, scenario, controller = interrupted
+        print(f"INTERRUPTED at {path} {controller}: {total - failed} passed, {failed} failed, "
+              f"{len(todo) - done} run(s) not checked")  # fmt: skip
+    else:
+        print(f"{total - failed} passed, {failed} failed")
+    if junit is not None:
+        stopped = (todo[done:] or [interrupted]) if interrupted is not None else []
+        with SIGNALS.hold():
+            write_atomic(junit, _junit_xml(cases, stopped), overwrite=args.overwrite)
+    if interrupted is not None:
+        return SIGNALS.code
     return EXIT_FAILED if failed else EXIT_OK
 
 
-def _write_junit(path: Path, cases) -> None:
+def _junit_xml(cases, stopped) -> bytes:
+    """JUnit XML: one testcase per expectation; a run a signal stopped is an ``error``
+    (interrupted), each run after it ``skipped``: an interrupted check never reads green."""
     import xml.etree.ElementTree as ET
 
+    failures = sum(not c[3].passed for c in cases)
     suite = ET.Element(
-        "testsuite", name="mambo-sim check", tests=str(len(cases)),
-        failures=str(sum(not c[3].passed for c in cases)),
+        "testsuite", name="mambo-sim check", tests=str(len(cases) + len(stopped)),
+        failures=str(failures), errors=str(1 if stopped else 0),
+        skipped=str(max(len(stopped) - 1, 0)),
     )  # fmt: skip
     for file, name, controller, e, wall in cases:
         case = ET.SubElement(
@@ -345,8 +394,20 @@ def _write_junit(path: Path, cases) -> None:
         )  # fmt: skip
         if not e.passed:
             ET.SubElement(case, "failure", message=f"measured {_fmt_value(e.value, e.limit)}")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    ET.ElementTree(suite).write(path, encoding="utf-8", xml_declaration=True)
+    for k, (file, scenario, controller) in enumerate(stopped):
+        case = ET.SubElement(suite, "testcase", classname=f"{scenario.name}.{controller}",
+                             name="interrupted" if k == 0 else "not run", file=str(file),
+                             time="0.000")  # fmt: skip
+        if k == 0:
+            ET.SubElement(case, "error", type="interrupted",
+                          message=f"interrupted by {_signal_name()} during this run")
+        else:
+            ET.SubElement(case, "skipped", message="not run: the check was interrupted")
+    return ET.tostring(suite, encoding="utf-8", xml_declaration=True)
+
+
+def _signal_name() -> str:
+    return "SIGTERM" if SIGNALS.code == EXIT_SIGTERM else "SIGINT"
 
 
 def cmd_compare(args) -> int:
@@ -366,23 +427,30 @@ def cmd_compare(args) -> int:
         out = Path(args.output) if args.output else recording.default_path(scenario.name,
                                                                              "compare")
         recording.check_writable(out, overwrite=args.overwrite)
+    summary_json = _summary_json_path(args, out)
     results = []
-    for c in names:
-        progress = Progress(f"{scenario.name} {c}", quiet=args.quiet)
-        try:
-            results.append(simulate(scenario, controller=c, progress=progress))
-        finally:
-            progress.close()
-        if results[-1].summary.interrupted:
-            break
+    try:
+        for c in names:
+            progress = Progress(f"{scenario.name} {c}", quiet=args.quiet)
+            try:
+                results.append(simulate(scenario, controller=c, progress=progress))
+            finally:
+                progress.close()
+            if results[-1].summary.interrupted:
+                break
+    except (KeyboardInterrupt, Terminated):  # between two runs: keep the runs so far
+        if not results:
+            raise
     print(format_comparison(results))
     if out is not None:
         from mambo_sim import recording
 
-        recording.write_recording(out, results, overwrite=args.overwrite)
+        with SIGNALS.hold():
+            recording.write_recording(out, results, overwrite=args.overwrite)
         print(f"recording: {out}  (open with: rerun {out})")
-    if args.summary_json:
-        _write_json(Path(args.summary_json), [r.summary.to_json() for r in results])
+    if summary_json is not None:
+        _write_json(summary_json, [r.summary.to_json() for r in results],
+                    overwrite=args.overwrite)  # fmt: skip
     return _run_code(results)
 
 
@@ -596,7 +664,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="recording path (default: runs/<scenario>-<controller>-<UTC>.rrd)")
         sp.add_argument("--no-record", action="store_true", help="write no recording")
         sp.add_argument("--overwrite", action="store_true",
-                        help="replace an existing recording at the path")
+                        help="replace an existing recording (and --summary-json file)")
         sp.add_argument("--summary-json", metavar="FILE", help="write the summary as JSON")
 
     r = sub.add_parser(
@@ -640,6 +708,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("scenarios", nargs="+",
                    help="scenario YAML files or shipped scenario names")
     c.add_argument("--junit", metavar="FILE", help="also write JUnit XML")
+    c.add_argument("--overwrite", action="store_true", help="replace an existing --junit file")
     add_set(c)
     add_quiet(c)
     c.set_defaults(func=cmd_check)
@@ -798,43 +867,50 @@ def _warnings_as_lines() -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    conflict = _conflict(args)
-    if conflict:
-        print(f"mambo-sim {args.command}: error: {conflict}", file=sys.stderr)
-        return EXIT_USAGE
-    import signal
+    with SIGNALS.installed():
+        return _main(argv)
 
-    def on_term(signum, frame):
-        _last_signal["term"] = True
-        from mambo_sim.run.simulate import Terminated
 
-        raise Terminated
-
-    signal.signal(signal.SIGTERM, on_term)
+def _main(argv: Sequence[str] | None) -> int:
     _warnings_as_lines()
     try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        conflict = _conflict(args)
+        if conflict:
+            print(f"mambo-sim {args.command}: error: {conflict}", file=sys.stderr)
+            return EXIT_USAGE
         return args.func(args)
-    except (ScenarioError, SweepError, RecordingError) as exc:
-        print(f"mambo-sim: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
-    except ModelError as exc:
-        print(f"mambo-sim: model error: {exc}", file=sys.stderr)
-        return EXIT_INTERNAL
-    except MamboSimError as exc:
-        print(f"mambo-sim: error: {exc}", file=sys.stderr)
-        return EXIT_INTERNAL
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, Terminated):
         print("mambo-sim: interrupted", file=sys.stderr)
-        return EXIT_SIGINT
-    except BrokenPipeError:
-        return EXIT_OK
+        return SIGNALS.code
     except Exception as exc:
-        if args.command is not None and _last_signal.get("term"):
-            return EXIT_SIGTERM
-        print(f"mambo-sim: internal error: {type(exc).__name__}: {exc}", file=sys.stderr)
-        return EXIT_INTERNAL
+        return _error_code(exc)
+
+
+def _error_code(exc: Exception) -> int:
+    """The message (one line) and exit code of an exception; after a signal, the signal's."""
+    if SIGNALS.first is not None:  # whatever a signal broke is the signal's doing
+        print("mambo-sim: interrupted", file=sys.stderr)
+        return SIGNALS.code
+    if isinstance(exc, BrokenPipeError):
+        return EXIT_OK
+    if isinstance(exc, (ScenarioError, SweepError, RecordingError)):
+        kind, code = "error", EXIT_USAGE
+    elif isinstance(exc, ModelError):
+        kind, code = "model error", EXIT_INTERNAL
+    elif isinstance(exc, MamboSimError):
+        kind, code = "error", EXIT_INTERNAL
+    else:
+        kind, code = "internal error", EXIT_INTERNAL
+        exc = f"{type(exc).__name__}: {exc}"
+    print(f"mambo-sim: {kind}: {one_line(str(exc))}", file=sys.stderr)
+    return code
+
+
+def one_line(text: str) -> str:
+    """A message on one line: line breaks (and other control characters) become spaces."""
+    return " ".join("".join(c if c.isprintable() else " " for c in text).split())
 
 
 if __name__ == "__main__":

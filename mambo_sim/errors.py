@@ -69,3 +69,10 @@ class MamboSimWarning(UserWarning):
 
 class YawMapWarning(MamboSimWarning):
     """A scenario flies at a yaw the paper's yaw map (eqs 36-37) was measured not to tolerate."""
+
+
+class Terminated(BaseException):
+    """SIGTERM arrived (the CLI's handler raises it); a run stops like on Ctrl-C.
+
+    A ``BaseException``, like ``KeyboardInterrupt``: no ``except Exception`` may swallow it.
+    """

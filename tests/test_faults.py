@@ -108,3 +108,139 @@ def test_check_and_compare_fail_on_the_blow_up(tmp_path):
               cwd=tmp_path)  # fmt: skip
     assert r.returncode == 1
     assert r.stdout.count("crashed at t = 0.000 s: MuJoCo warning") == 2
+
+
+# --- signals -----------------------------------------------------------------------------------
+
+LONG = """\
+name: long
+duration_s: 600
+frame: paper
+initial: {position_m: [0, 0, -0.8]}
+expect:
+  bounded_ude:
+    crashed: {equals: false}
+"""
+
+
+def _signalled(args, sig, *, after_s: float, cwd: Path) -> subprocess.CompletedProcess:
+    """Run the CLI, send ``sig`` after ``after_s`` seconds, wait for the exit."""
+    from tests.test_recording_cli import env, popen_with_default_sigint
+
+    proc = popen_with_default_sigint([sys.executable, "-m", "mambo_sim.cli", *map(str, args)],
+                                     env=env(), cwd=cwd, stdout=subprocess.PIPE,
+                                     stderr=subprocess.PIPE, text=True)  # fmt: skip
+    try:
+        import time
+
+        time.sleep(after_s)
+        assert proc.poll() is None, proc.communicate()
+        proc.send_signal(sig)
+        out, err = proc.communicate(timeout=90)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    return subprocess.CompletedProcess(proc.args, proc.returncode, out, err)
+
+
+SIGNAL_CASES = pytest.mark.parametrize(("sig", "code"), [(2, 130), (15, 143)],
+                                       ids=["SIGINT", "SIGTERM"])  # fmt: skip
+
+
+@SIGNAL_CASES
+@pytest.mark.parametrize("after_s", [0.5, 1.0])  # imports, set-up (from 0.1 s: ours)
+def test_an_early_signal_gives_its_code_never_an_internal_error(tmp_path, sig, code, after_s):
+    (tmp_path / "long.yaml").write_text(LONG)
+    r = _signalled(["run", "long.yaml", "--no-record"], sig, after_s=after_s, cwd=tmp_path)
+    assert r.returncode == code, r.stderr
+    assert "internal error" not in r.stderr and "Traceback" not in r.stderr, r.stderr
+
+
+@SIGNAL_CASES
+def test_an_interrupted_check_is_not_green(tmp_path, sig, code):
+    import xml.etree.ElementTree as ET
+
+    (tmp_path / "long.yaml").write_text(LONG)
+    (tmp_path / "second.yaml").write_text(LONG.replace("name: long", "name: second"))
+    r = _signalled(["check", "long.yaml", "second.yaml", "--junit", "j.xml"], sig, after_s=2.5,
+                   cwd=tmp_path)  # fmt: skip
+    assert r.returncode == code, r.stdout + r.stderr
+    assert "PASS" not in r.stdout  # the interrupted run's expectations are not results
+    assert "INTERRUPTED at long.yaml bounded_ude" in r.stdout
+    suite = ET.parse(tmp_path / "j.xml").getroot()
+    assert suite.get("errors") == "1" and suite.get("skipped") == "1"
+    names = [(c.get("classname"), c.get("name")) for c in suite.iter("testcase")]
+    assert names == [("long.bounded_ude", "interrupted"), ("second.bounded_ude", "not run")]
+
+
+@SIGNAL_CASES
+def test_an_interrupted_serial_sweep_keeps_the_old_results(tmp_path, sig, code):
+    (tmp_path / "long.yaml").write_text(LONG)
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "runs.csv").write_text("old results\n")
+    (out / "run-0007.rrd").write_text("old recording")
+    r = _signalled(["sweep", "long.yaml", "--grid", "plant.payload_kg=0,0.001", "--workers", "1",
+                    "-o", "out", "--overwrite"], sig, after_s=2.5, cwd=tmp_path)  # fmt: skip
+    assert r.returncode == code, r.stdout + r.stderr
+    assert "PASS" not in r.stdout
+    assert sorted(p.name for p in out.iterdir()) == ["run-0007.rrd", "runs.csv"]
+    assert (out / "runs.csv").read_text() == "old results\n"
+
+
+def test_sweep_overwrite_replaces_old_results_once_it_has_new_ones(tmp_path):
+    (tmp_path / "s.yaml").write_text(LONG.replace("duration_s: 600", "duration_s: 0.3"))
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "runs.csv").write_text("old results\n")
+    (out / "run-0007.rrd").write_text("old recording")
+    r = mambo("sweep", "s.yaml", "--grid", "plant.payload_kg=0,0.001", "--workers", "1",
+              "-o", "out", "--overwrite", cwd=tmp_path)  # fmt: skip
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert sorted(p.name for p in out.iterdir()) == ["runs.csv", "summary.json"]
+    assert (out / "runs.csv").read_text().startswith("run,plant.payload_kg,")
+
+
+def test_a_signal_while_a_file_is_written_waits_for_the_file(tmp_path):
+    import os
+    import signal
+
+    from mambo_sim.errors import Terminated
+    from mambo_sim.files import write_atomic
+    from mambo_sim.signals import SIGNALS
+
+    target = tmp_path / "f.json"
+    with SIGNALS.installed():
+        with pytest.raises(Terminated), SIGNALS.hold():
+            os.kill(os.getpid(), signal.SIGTERM)  # first signal, inside the write
+            os.kill(os.getpid(), signal.SIGINT)  # and a second one
+            write_atomic(target, "complete\n", overwrite=False)
+        assert SIGNALS.code == 143  # the first signal's
+    assert target.read_text() == "complete\n"
+    assert [p.name for p in tmp_path.iterdir()] == ["f.json"]  # no temporary left
+
+
+# --- nothing overwritten, nothing half-written ---------------------------------------------------
+
+
+def test_summary_json_and_junit_follow_the_recording_rules(tmp_path):
+    (tmp_path / "s.yaml").write_text(LONG.replace("duration_s: 600", "duration_s: 0.2"))
+    old = tmp_path / "old.rrd"
+    old.write_bytes(b"a recording")
+    for args in (["run", "s.yaml", "--no-record", "--summary-json", "old.rrd"],
+                 ["compare", "s.yaml", "--no-record", "--summary-json", "old.rrd"],
+                 ["check", "s.yaml", "--junit", "old.rrd"],
+                 ["run", "s.yaml", "-o", "new.rrd", "--summary-json", "new.rrd"],
+                 ["run", "s.yaml", "-o", "new.rrd", "--summary-json", "old.rrd/x.json"],
+                 ["check", "s.yaml", "--junit", "old.rrd/j.xml"]):  # fmt: skip
+        r = mambo(*args, cwd=tmp_path)
+        assert r.returncode == 2, (args, r.stdout, r.stderr)
+        assert r.stdout == "" and len(r.stderr.strip().splitlines()) == 1, r.stderr
+        assert sorted(p.name for p in tmp_path.iterdir()) == ["old.rrd", "s.yaml"], args
+        assert old.read_bytes() == b"a recording"
+    r = mambo("run", "s.yaml", "--no-record", "--summary-json", "old.rrd", "--overwrite",
+              cwd=tmp_path)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert _strict_json(old.read_text())["steps"] == 200
+    r = mambo("check", "s.yaml", "--junit", "old.rrd", "--overwrite", cwd=tmp_path)
+    assert r.returncode == 0 and old.read_text().startswith("<?xml")

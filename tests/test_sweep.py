@@ -163,7 +163,8 @@ def test_output_folder_must_be_empty(tmp_path):
     (out / "runs.csv").write_text("old")
     (out / "run-0001.rrd").write_text("old")
     prepare_output(out, overwrite=True)
-    assert sorted(p.name for p in out.iterdir()) == ["keep.txt"]  # only our own files go
+    # old results stay until a campaign has new ones (run_sweep; tests/test_faults.py)
+    assert sorted(p.name for p in out.iterdir()) == ["keep.txt", "run-0001.rrd", "runs.csv"]
 
 
 # --- executors -------------------------------------------------------------------------------

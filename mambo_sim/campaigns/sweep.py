@@ -45,6 +45,7 @@ import json
 import math
 import os
 import re
+import shutil
 import sys
 import time
 from collections.abc import Callable, Iterable, Sequence
@@ -348,16 +349,12 @@ def plan_sweep(scenario_path: str | Path, spec: SweepSpec, *, overrides: Sequenc
 
 
 def prepare_output(out: Path, *, overwrite: bool) -> None:
-    """Refuse a non-empty folder unless ``overwrite``; then remove this module's old files."""
+    """Refuse a non-empty folder unless ``overwrite``; create it.  Old results stay until
+    ``run_sweep`` has new ones to put in their place (``_publish``)."""
     if out.exists() and not out.is_dir():
         raise SweepError(f"{out}: exists and is not a folder")
-    if out.is_dir() and any(out.iterdir()):
-        if not overwrite:
-            raise SweepError(f"{out}: folder is not empty (use --overwrite to reuse it)")
-        for name in (RUNS_CSV, SUMMARY_JSON):
-            (out / name).unlink(missing_ok=True)
-        for old in out.glob(RECORDING_GLOB):
-            old.unlink()
+    if out.is_dir() and any(out.iterdir()) and not overwrite:
+        raise SweepError(f"{out}: folder is not empty (use --overwrite to reuse it)")
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -366,7 +363,40 @@ def prepare_output(out: Path, *, overwrite: bool) -> None:
 
 def run_sweep(plan: Plan, out: Path, *, executor: Executor,
               progress: Callable[[int, int], None] | None = None) -> SweepResult:  # fmt: skip
-    """Run every variant, write runs.csv, summary.json and the worst runs' recordings."""
+    """Run every variant, write runs.csv, summary.json and the worst runs' recordings.
+
+    Everything is written into a staging folder inside ``out`` and moved into place at the
+    end, replacing the old results of the same names: an interrupted campaign (a signal,
+    or a run that a signal stopped: ``KeyboardInterrupt``/``Terminated`` propagate) writes
+    nothing and leaves the old results as they were.
+    """
+    staging = out / f".staging-{os.getpid()}-{time.monotonic_ns()}"
+    staging.mkdir()
+    try:
+        res = _run_sweep(plan, out, staging, executor=executor, progress=progress)
+        _publish(staging, out)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    return res
+
+
+def _publish(staging: Path, out: Path) -> None:
+    """Move the new results over the old ones; old recordings not made again go."""
+    from mambo_sim.signals import SIGNALS
+
+    with SIGNALS.hold():
+        new = {p.name for p in staging.iterdir()}
+        for p in sorted(staging.glob(RECORDING_GLOB)):
+            os.replace(p, out / p.name)
+        for old in out.glob(RECORDING_GLOB):
+            if old.name not in new:
+                old.unlink()
+        for name in (RUNS_CSV, SUMMARY_JSON):
+            os.replace(staging / name, out / name)
+
+
+def _run_sweep(plan: Plan, out: Path, staging: Path, *, executor: Executor,
+               progress: Callable[[int, int], None] | None = None) -> SweepResult:  # fmt: skip
     start = time.perf_counter()
     runner = VariantRunner(plan.text, plan.source, plan.controller)
     outcomes: dict[int, dict[str, Any]] = {}
@@ -378,6 +408,9 @@ def run_sweep(plan: Plan, out: Path, *, executor: Executor,
         if isinstance(res, BaseException):  # the executor lost the item (its process died)
             res = {"run": job.run, "summary": None, "error": f"{type(res).__name__}: {res}",
                    "wall_s": math.nan}  # fmt: skip
+        if res.get("summary") is not None and res["summary"].get("interrupted"):
+            # the run's own loop caught the signal (SerialExecutor): the campaign stops
+            raise KeyboardInterrupt(f"run {job.run} was interrupted")
         outcomes[job.run] = res
         if progress is not None:
             progress(len(outcomes), total)
@@ -385,12 +418,12 @@ def run_sweep(plan: Plan, out: Path, *, executor: Executor,
     ordered = [outcomes[v.run] for v in plan.variants]
     rows = [_row(v, o) for v, o in zip(plan.variants, ordered, strict=True)]
     expectations = _expectations(ordered)
-    recordings = _record_worst(plan, out, executor, expectations)
+    recordings = _record_worst(plan, staging, executor, expectations)
     summary = _summary(plan, ordered, rows, expectations, recordings, executor,
                        run_wall, time.perf_counter() - start)  # fmt: skip
-    _write_csv(out / RUNS_CSV, plan.spec.paths, rows)
+    _write_csv(staging / RUNS_CSV, plan.spec.paths, rows)
     text = json.dumps(_json_value(summary), indent=2, allow_nan=False)  # NaN/inf -> null
-    (out / SUMMARY_JSON).write_text(text + "\n", encoding="utf-8")
+    (staging / SUMMARY_JSON).write_text(text + "\n", encoding="utf-8")
     failed = summary["counts"]["errors"] > 0 or any(
         e["failed"] for e in summary["expectations"].values()
     )
@@ -500,6 +533,8 @@ def _record_worst(plan: Plan, out: Path, executor: Executor,
     done: dict[int, str | None] = {}
     for job, res in rec_exec.map(runner, jobs):
         ok = isinstance(res, dict) and res["error"] is None
+        if ok and res["summary"].get("interrupted"):
+            raise KeyboardInterrupt(f"the recording of run {job.run} was interrupted")
         done[job.run] = Path(job.record).name if ok and job.record else None
     return done
 

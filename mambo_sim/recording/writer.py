@@ -14,9 +14,7 @@ from __future__ import annotations
 import contextlib
 import json
 import math
-import os
 import re
-import tempfile
 import uuid
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -27,6 +25,8 @@ from typing import Any
 import numpy as np
 
 from mambo_sim.errors import RecordingError
+from mambo_sim.files import check_new_file as check_path
+from mambo_sim.files import commit, temporary_beside
 from mambo_sim.plant.frames import quat_wxyz_to_xyzw, vec_paper_to_mujoco
 from mambo_sim.recording.blueprint import blueprint
 from mambo_sim.recording.entities import (
@@ -93,10 +93,7 @@ def check_new_file(path: Path, *, suffixes: tuple[str, ...], kind: str,
     if path.suffix.lower() not in suffixes:
         raise RecordingError(f"{path}: expected a {kind} file name ending in "
                              f"{', '.join(suffixes)}")  # fmt: skip
-    if path.is_dir():
-        raise RecordingError(f"{path}: is a directory")
-    if path.exists() and not overwrite:
-        raise RecordingError(f"{path} exists; pass --overwrite to replace it")
+    check_path(path, overwrite=overwrite)  # exists, folder, permission (mambo_sim/files.py)
 
 
 def check_writable(path: Path, *, overwrite: bool) -> None:
@@ -104,26 +101,7 @@ def check_writable(path: Path, *, overwrite: bool) -> None:
     path = Path(path)
     if path.suffix != ".rrd":
         raise RecordingError(f"{path}: a recording file name must end in .rrd")
-    if path.is_dir():
-        raise RecordingError(f"{path}: is a directory")
-    if path.exists() and not overwrite:
-        raise RecordingError(f"{path} exists; pass --overwrite to replace it")
-    parent = path.parent
-    while not parent.exists() and parent != parent.parent:  # nearest existing ancestor
-        parent = parent.parent
-    if not parent.is_dir():
-        raise RecordingError(f"{path}: cannot create its folder ({parent} is not a folder)")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise RecordingError(f"{path}: cannot write into {parent} (permission denied)")
-    # os.access says yes to root everywhere; only creating a file proves it (before a run,
-    # not after it).
-    try:
-        fd, probe = tempfile.mkstemp(prefix=".mambo-sim-probe-", dir=parent)
-    except OSError as exc:
-        raise RecordingError(f"{path}: cannot write into {parent} ({exc.strerror})") from None
-    os.close(fd)
-    with contextlib.suppress(OSError):
-        os.unlink(probe)
+    check_path(path, overwrite=overwrite)
 
 
 # --- writing ---------------------------------------------------------------------------------
@@ -155,15 +133,11 @@ def write_recording(path: Path, results: Sequence[Any], *, overwrite: bool = Fal
     if not results:
         raise RecordingError(f"{path}: nothing to record (no runs)")
     check_writable(path, overwrite=overwrite)
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise RecordingError(f"{path}: cannot create its folder ({exc.strerror})") from None
     compare = len(results) > 1
     prefixes = [f"/{_safe(r.controller)}" if compare else "" for r in results]
     if len(set(prefixes)) != len(prefixes):
         prefixes = [f"{p}_{i + 1}" for i, p in enumerate(prefixes)]
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
+    tmp = temporary_beside(path)
     rec = rr.RecordingStream(APP_ID, recording_id=str(uuid.uuid4()))
     try:
         try:
@@ -185,7 +159,7 @@ def write_recording(path: Path, results: Sequence[Any], *, overwrite: bool = Fal
         rec.send_recording_name(f"{results[0].summary.scenario}: {names}")
         rec.flush()
         rec.disconnect()
-        _commit(tmp, path, overwrite=overwrite)
+        commit(tmp, path, overwrite=overwrite)
     except BaseException:
         with contextlib.suppress(Exception):
             rec.disconnect()
@@ -193,28 +167,6 @@ def write_recording(path: Path, results: Sequence[Any], *, overwrite: bool = Fal
             tmp.unlink()
         raise
     return path
-
-
-def _commit(tmp: Path, path: Path, *, overwrite: bool) -> None:
-    """Move the finished temporary file onto ``path`` in one step."""
-    try:
-        if overwrite:
-            os.replace(tmp, path)
-            return
-        try:
-            os.link(tmp, path)  # fails if path exists: no clobbering a file made meanwhile
-        except FileExistsError:
-            raise RecordingError(f"{path} exists; pass --overwrite to replace it") from None
-        except OSError:  # no hard links here (some file systems)
-            if path.exists():
-                raise RecordingError(f"{path} exists; pass --overwrite to replace it") from None
-            os.replace(tmp, path)
-            return
-        tmp.unlink()
-    except RecordingError:
-        raise
-    except OSError as exc:
-        raise RecordingError(f"{path}: cannot write ({exc.strerror})") from None
 
 
 def _write_all(rec, results, prefixes) -> dict[str, dict[str, Any]]:

@@ -24,7 +24,7 @@ import mujoco
 import numpy as np
 
 from controllers.base import Reference, State
-from mambo_sim.errors import ControllerError, YawMapWarning
+from mambo_sim.errors import ControllerError, Terminated, YawMapWarning
 from mambo_sim.plant.aero import plant_effects
 from mambo_sim.plant.build import Plant, build_plant
 from mambo_sim.plant.disturbances import DisturbanceSeries, disturbance_series
@@ -59,8 +59,6 @@ __all__ = ["Channels", "Result", "RowBuffer", "Terminated", "Trace", "crash_reas
 _NAN = math.nan
 
 
-class Terminated(Exception):  # noqa: N818 - named after the signal
-    """SIGTERM arrived; the run stops like on Ctrl-C and keeps what it has."""
 
 
 ProgressFn = Callable[[int, int], None]
