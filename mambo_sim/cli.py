@@ -22,6 +22,7 @@ from mambo_sim.errors import (
     ScenarioError,
     SweepError,
     Terminated,
+    one_line,
 )
 from mambo_sim.files import check_new_file, write_atomic
 from mambo_sim.progress import Progress
@@ -908,9 +909,6 @@ def _error_code(exc: Exception) -> int:
     return code
 
 
-def one_line(text: str) -> str:
-    """A message on one line: line breaks (and other control characters) become spaces."""
-    return " ".join("".join(c if c.isprintable() else " " for c in text).split())
 
 
 if __name__ == "__main__":

@@ -13,6 +13,12 @@ def did_you_mean(name: str, choices: Iterable[str]) -> str:
     return f" (did you mean {close[0]!r}?)" if close else ""
 
 
+def one_line(text: str) -> str:
+    """``text`` on one printable line: a line break reads ``\\n`` (a key with a newline
+    stays recognisable), other control characters and lone surrogates as escapes."""
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in str(text))
+
+
 class MamboSimError(Exception):
     """Base of every error mambo-sim raises on purpose."""
 
@@ -40,11 +46,11 @@ class ScenarioError(MamboSimError):
         self.line = line
         self.path = path
         self.message = message
-        where = file or "<scenario>"
+        where = one_line(file or "<scenario>")
         if line is not None:
             where += f":{line}"
-        field = f" {path}:" if path else ""
-        super().__init__(f"{where}:{field} {message}")
+        field = f" {one_line(path)}:" if path else ""
+        super().__init__(f"{where}:{field} {one_line(message)}")
 
 
 class RecordingError(MamboSimError):

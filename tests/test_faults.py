@@ -19,10 +19,11 @@ from mambo_sim.campaigns.batch import simulate_batch
 from mambo_sim.run.simulate import simulate, warning_crash
 from tests.small_scenario import small_scenario
 
-# An impulse of 1e-300 s width: a force of 1e298 N for one step at t = 0.5 s.
+# A step of 1e11 N at t = 0.5 s (valid input: within +-1e12): 1.4e12 m/s^2 on 73 g, past
+# MuJoCo's 1e10 "huge value" in qacc.
 BLOW_AT_HALF = """\
 disturbances:
-  - {kind: force, vector: [0.01, 0, 0], shape: impulse, start_s: 0.5, duration_s: 1.0e-300}
+  - {kind: force, vector: [1.0e+11, 0, 0], shape: step, start_s: 0.5}
 """
 
 
@@ -81,7 +82,7 @@ def mambo(*args: str, cwd: Path) -> subprocess.CompletedProcess:
 def test_cli_run_reports_the_blow_up_as_a_crash_with_null_metrics(tmp_path):
     scen = Path(__file__).resolve().parents[1] / "scenarios" / "three_waypoint.yaml"
     r = mambo("run", str(scen), "--no-record", "--summary-json", "s.json",
-              "--set", "disturbances=[{kind: force, vector: [1.0e+300,0,0]}]", cwd=tmp_path)
+              "--set", "disturbances=[{kind: force, vector: [1.0e+11,0,0]}]", cwd=tmp_path)
     assert r.returncode == 1, r.stderr  # a crash is not a good run
     assert "CRASH at t = 0.000 s: MuJoCo warning: Nan, Inf or huge value in QACC" in r.stdout
     assert "crash: none" not in r.stdout
@@ -100,7 +101,7 @@ def test_check_and_compare_fail_on_the_blow_up(tmp_path):
     p = tmp_path / "blow.yaml"
     scen = Path(__file__).resolve().parents[1] / "scenarios" / "three_waypoint.yaml"
     text = scen.read_text()
-    p.write_text(text + "\ndisturbances:\n  - {kind: force, vector: [1.0e+300, 0, 0]}\n")
+    p.write_text(text + "\ndisturbances:\n  - {kind: force, vector: [1.0e+11, 0, 0]}\n")
     r = mambo("check", str(p), cwd=tmp_path)
     assert r.returncode == 1
     assert "FAIL" in r.stdout and "MuJoCo warning" in r.stdout

@@ -111,8 +111,11 @@ def parse_distribution(text: str, *, option: str = "--random") -> Distribution:
         raise SweepError(f"{option}: expected normal(mu,sigma) or uniform(lo,hi) with numbers, "
                          f"got {text!r}")  # fmt: skip
     kind, a, b = m.group(1), float(m.group(2)), float(m.group(3))
-    if not (math.isfinite(a) and math.isfinite(b)):
-        raise SweepError(f"{option}: expected finite numbers, got {text!r}")
+    from mambo_sim.scenario.config import MAX_ABS_NUMBER
+
+    if not (abs(a) <= MAX_ABS_NUMBER and abs(b) <= MAX_ABS_NUMBER):  # also inf, NaN
+        raise SweepError(f"{option}: expected finite numbers within +-{MAX_ABS_NUMBER:g}, "
+                         f"got {text!r}")  # fmt: skip
     if kind == "normal" and b < 0:
         raise SweepError(f"{option}: normal(mu,sigma) needs sigma >= 0, got {text!r}")
     if kind == "uniform" and not a < b:

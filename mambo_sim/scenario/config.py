@@ -30,6 +30,19 @@ class ConfigError(ValueError):
         self.message = message
 
 
+#: Every number in a scenario: beyond MuJoCo's own "huge value" (1e10) with room for units,
+#: below what turns into an overflow (1e12 s / 1e-5 s steps is still an int64).
+MAX_ABS_NUMBER = 1e12
+MAX_INT = 2**63 - 1
+MAX_STRING = 10_000
+
+
+def _short(value: Any) -> str:
+    """repr of a value, cut to 60 characters (a 5000-digit number, a long list)."""
+    text = repr(value) if not isinstance(value, int) or abs(value) < 10**60 else "a huge integer"
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
 def spec(
     doc: str,
     *,
@@ -104,15 +117,19 @@ def convert(tp: Any, value: Any, path: str, meta: Mapping[str, Any] | None = Non
         raise ConfigError(path, f"expected {_describe(tp)}, got {value!r}")
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(path, f"expected a number, got {value!r}")
+            raise ConfigError(path, f"expected a number, got {_short(value)}")
+        if not -MAX_ABS_NUMBER <= value <= MAX_ABS_NUMBER:  # also NaN, inf, 10**400
+            raise ConfigError(path, f"expected a finite number within +-{MAX_ABS_NUMBER:g}, "
+                                    f"got {_short(value)}")  # fmt: skip
         value = float(value)
-        if not math.isfinite(value):
-            raise ConfigError(path, f"expected a finite number, got {value!r}")
         _check_bounds(path, value, meta)
         return value
     if tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(path, f"expected an integer, got {value!r}")
+            raise ConfigError(path, f"expected an integer, got {_short(value)}")
+        if not -MAX_INT <= value <= MAX_INT:
+            raise ConfigError(path, f"expected an integer within +-(2**63 - 1), got "
+                                    f"{_short(value)}")  # fmt: skip
         _check_bounds(path, value, meta)
         return value
     if tp is bool:
@@ -121,7 +138,13 @@ def convert(tp: Any, value: Any, path: str, meta: Mapping[str, Any] | None = Non
         return value
     if tp is str:
         if not isinstance(value, str):
-            raise ConfigError(path, f"expected a string, got {value!r}")
+            raise ConfigError(path, f"expected a string, got {_short(value)}")
+        if len(value) > MAX_STRING:
+            raise ConfigError(path, f"expected at most {MAX_STRING} characters, got {len(value)}")
+        try:
+            value.encode("utf-8")
+        except UnicodeEncodeError:
+            raise ConfigError(path, f"expected text (no lone surrogates), got {value!r}") from None
         return value
     if origin is Literal:
         choices = get_args(tp)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -281,7 +282,7 @@ class SensorsConfig:
     pose_rate_hz: float | None = field(
         default=None,
         metadata=spec("rate of the position and velocity estimate, held between updates "
-                      "(null: every physics step)", unit="Hz", gt=0),
+                      "(null: every physics step)", unit="Hz", ge=0.001),
     )  # fmt: skip
     pose_dropout: float = field(
         default=0.0,
@@ -502,6 +503,62 @@ class Scenario:
         return math.floor(self.duration_s / self.physics.timestep_s + 1e-9)
 
 
+#: What MuJoCo compiles (its mjMINVAL is 1e-15) and a 1 ms step can resolve, with margin.
+MIN_PLANT_MASS_KG = 1e-6
+MIN_PLANT_INERTIA_KGM2 = 1e-12
+MAX_IMAGE_PX = 4096
+
+
+def _validate_simulable(s: Scenario) -> None:
+    """Values that pass their own field's bounds but not what the simulator can take:
+    time scales below the physics step, rates above its rate, a plant MuJoCo refuses."""
+    dt = s.physics.timestep_s
+    rate = 1.0 / dt
+    for i, d in enumerate(s.disturbances):
+        here = f"disturbances.{i}"
+        if d.shape == "sine" and d.period_s < 2 * dt:
+            raise ConfigError(f"{here}.period_s",
+                              f"expected at least two physics steps ({2 * dt:g} s), got "
+                              f"{d.period_s:g}")  # fmt: skip
+        if d.shape in ("ramp", "gust", "impulse") and d.duration_s < dt:
+            raise ConfigError(f"{here}.duration_s",
+                              f"expected at least one physics step ({dt:g} s), got "
+                              f"{d.duration_s:g}")  # fmt: skip
+        if d.shape == "random" and d.bandwidth_hz > rate / 2:
+            raise ConfigError(f"{here}.bandwidth_hz",
+                              f"expected at most half the physics rate ({rate / 2:g} Hz), got "
+                              f"{d.bandwidth_hz:g}")  # fmt: skip
+    if s.sensors is not None and s.sensors.delay_s > s.duration_s:
+        raise ConfigError("sensors.delay_s", f"expected at most duration_s = {s.duration_s:g} s, "
+                                             f"got {s.sensors.delay_s:g}")  # fmt: skip
+    if s.camera is not None:
+        c = s.camera
+        if c.rate_hz > rate:
+            raise ConfigError("camera.rate_hz", f"expected at most the physics rate {rate:g} Hz, "
+                                                f"got {c.rate_hz:g}")  # fmt: skip
+        for name in ("width_px", "height_px"):
+            if getattr(c, name) > MAX_IMAGE_PX:
+                raise ConfigError(f"camera.{name}", f"expected at most {MAX_IMAGE_PX} px, "
+                                                    f"got {getattr(c, name)}")  # fmt: skip
+    p = s.plant
+    mass = (p.mass_kg if p.mass_kg is not None else _NOMINAL.m_kg) + p.payload_kg
+    if mass < MIN_PLANT_MASS_KG:
+        raise ConfigError("plant.mass_kg", f"expected a plant mass of at least "
+                                           f"{MIN_PLANT_MASS_KG:g} kg, got {mass:g}")  # fmt: skip
+    given = p.inertia_kgm2 is not None
+    base = p.inertia_kgm2 if given else (_NOMINAL.I_x_kgm2, _NOMINAL.I_y_kgm2, _NOMINAL.I_z_kgm2)
+    inertia = [v * p.inertia_scale for v in base]
+    where = "plant.inertia_kgm2" if given else "plant.inertia_scale"
+    if min(inertia) < MIN_PLANT_INERTIA_KGM2:
+        raise ConfigError(where, f"expected every principal inertia (times inertia_scale) to "
+                                 f"be at least {MIN_PLANT_INERTIA_KGM2:g} kg m^2, got "
+                                 f"{min(inertia):g}")  # fmt: skip
+    a, b, c = sorted(inertia)
+    if a + b < c * (1 - 1e-9):  # what MuJoCo's compiler refuses ("A + B >= C")
+        raise ConfigError("plant.inertia_kgm2", f"expected principal inertias that satisfy "
+                                                f"A + B >= C, got {list(base)}")  # fmt: skip
+
+
 def _validate(s: Scenario) -> None:
     """Cross-field checks that no single field can make; raise ``ConfigError``."""
     times = [w.t_s for w in s.reference.waypoints]
@@ -539,6 +596,7 @@ def _validate(s: Scenario) -> None:
                 f"disturbances.{i}.frame",
                 "expected 'world' (accel_xi and accel_eta are the paper's own d terms)",
             )
+    _validate_simulable(s)
     try:
         check_sensors(s)
     except ScenarioError as exc:
@@ -606,6 +664,69 @@ def _construct_mapping(loader: yaml.SafeLoader, node: yaml.MappingNode, deep: bo
 _UniqueKeyLoader.add_constructor(
     yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping
 )
+# YAML 1.1 reads 1e6 (no dot) as a string; a number is meant (YAML 1.2 reads it so).
+_UniqueKeyLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"),
+    list("-+0123456789."),
+)
+
+#: At most this many nodes once every alias is expanded, and this deep: a scenario has a
+#: few hundred; an alias bomb (a few lines that expand a million-fold) or a nesting that
+#: would exhaust the recursion limit is refused before anything walks it.
+MAX_YAML_NODES = 100_000
+MAX_YAML_DEPTH = 64
+
+
+def _check_expansion(node: yaml.Node | None) -> None:
+    """Refuse self-referencing aliases, nesting past MAX_YAML_DEPTH and more than
+    MAX_YAML_NODES nodes after alias expansion (counted without expanding: shared nodes are
+    counted once a use, each node's size computed once)."""
+    sizes: dict[int, int] = {}
+    on_path: set[int] = set()
+
+    def size(n: yaml.Node, depth: int) -> int:
+        key = id(n)
+        if key in sizes:
+            return sizes[key]
+        if key in on_path:
+            raise ScenarioError(f"an alias refers to its own anchor (line {n.start_mark.line + 1})")
+        if depth > MAX_YAML_DEPTH:
+            raise ScenarioError(f"expected at most {MAX_YAML_DEPTH} levels of nesting "
+                                f"(line {n.start_mark.line + 1})")  # fmt: skip
+        on_path.add(key)
+        total = 1
+        if isinstance(n, yaml.MappingNode):
+            for k, v in n.value:
+                total += size(k, depth + 1) + size(v, depth + 1)
+        elif isinstance(n, yaml.SequenceNode):
+            for v in n.value:
+                total += size(v, depth + 1)
+        on_path.discard(key)
+        sizes[key] = total
+        if total > MAX_YAML_NODES:
+            raise ScenarioError(
+                f"expected at most {MAX_YAML_NODES} values once aliases are expanded, got more "
+                f"(an alias bomb?)"
+            )
+        return total
+
+    if node is not None:
+        size(node, 0)
+
+
+def _load_yaml(text: str) -> tuple[yaml.Node | None, Any]:
+    """The composed node tree (for line numbers) and the data, parsed once and checked by
+    ``_check_expansion`` before anything is built from it.  Raises ``yaml.YAMLError``,
+    ``ScenarioError`` (no file named), or ValueError (e.g. an integer of over 4300 digits)."""
+    loader = _UniqueKeyLoader(text)
+    try:
+        node = loader.get_single_node()
+        _check_expansion(node)
+        data = loader.construct_document(node) if node is not None else None
+    finally:
+        loader.dispose()
+    return node, data
 
 
 def _line_map(node: yaml.Node | None, prefix: str = "", out: dict | None = None) -> dict[str, int]:
@@ -634,6 +755,22 @@ def _line_for(lines: dict[str, int], path: str) -> int | None:
         path = path.rsplit(".", 1)[0]
 
 
+def _related(a: str, b: str) -> bool:
+    """One dotted path is the other or inside it."""
+    return a == b or a.startswith(b + ".") or b.startswith(a + ".")
+
+
+def _index(part: str) -> bool:
+    """A list index: ASCII digits only ('²' and '٣' are digits to str.isdigit)."""
+    return part.isascii() and part.isdigit() and len(part) < 10
+
+
+def _reason(exc: BaseException) -> str:
+    if isinstance(exc, RecursionError):
+        return "nested too deeply"
+    return str(exc).split("\n", 1)[0]
+
+
 def _apply_override(data: dict, assignment: str) -> str:
     """Apply one ``PATH=VALUE``; return the path. VALUE is YAML (a scalar or a [list])."""
     if "=" not in assignment:
@@ -646,15 +783,22 @@ def _apply_override(data: dict, assignment: str) -> str:
     if not path or any(not p for p in path.split(".")):
         raise ScenarioError(f"expected a dotted field path, got {path!r}", file="--set")
     try:
-        value = yaml.load(raw, Loader=_UniqueKeyLoader)
+        _, value = _load_yaml(raw)
     except yaml.YAMLError as exc:
-        raise ScenarioError(f"value is not valid YAML: {exc}", file="--set", path=path) from None
+        problem = getattr(exc, "problem", None) or str(exc).split("\n", 1)[0]
+        raise ScenarioError(f"value is not valid YAML: {problem}", file="--set",
+                            path=path) from None  # fmt: skip
+    except ScenarioError as exc:
+        raise ScenarioError(exc.message, file="--set", path=path) from None
+    except (ValueError, RecursionError) as exc:
+        raise ScenarioError(f"value cannot be read: {_reason(exc)}", file="--set",
+                            path=path) from None  # fmt: skip
     node: Any = data
     parts = path.split(".")
     for i, part in enumerate(parts[:-1]):
         here = ".".join(parts[: i + 1])
         if isinstance(node, list):
-            if not part.isdigit() or int(part) >= len(node):
+            if not _index(part) or int(part) >= len(node):
                 raise ScenarioError(
                     f"expected a list index below {len(node)}, got {part!r}", file="--set",
                     path=here,
@@ -670,7 +814,7 @@ def _apply_override(data: dict, assignment: str) -> str:
             raise ScenarioError("cannot set a field inside a scalar", file="--set", path=here)
     last = parts[-1]
     if isinstance(node, list):
-        if not last.isdigit() or int(last) >= len(node):
+        if not _index(last) or int(last) >= len(node):
             raise ScenarioError(
                 f"expected a list index below {len(node)}, got {last!r}", file="--set", path=path
             )
@@ -685,15 +829,19 @@ def parse_scenario(
 ) -> Scenario:
     """Parse and validate scenario YAML text; ``ScenarioError`` on any problem."""
     try:
-        node = yaml.compose(text, Loader=yaml.SafeLoader)
-        data = yaml.load(text, Loader=_UniqueKeyLoader)
+        node, data = _load_yaml(text)
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         line = mark.line + 1 if mark is not None else None
         problem = exc.problem or str(exc)
         raise ScenarioError(f"YAML syntax error: {problem}", file=source, line=line) from None
-    except yaml.YAMLError as exc:
-        raise ScenarioError(f"YAML error: {exc}", file=source) from None
+    except yaml.YAMLError as exc:  # e.g. a NUL byte: the reason, without the position lines
+        problem = str(exc).split("\n", 1)[0]
+        raise ScenarioError(f"YAML error: {problem}", file=source) from None
+    except ScenarioError as exc:
+        raise ScenarioError(exc.message, file=source) from None
+    except (ValueError, RecursionError) as exc:  # int("1" * 5000), nesting past the stack
+        raise ScenarioError(f"cannot be read: {_reason(exc)}", file=source) from None
     if data is None:
         raise ScenarioError("the file is empty; expected a mapping of scenario fields", file=source)
     if not isinstance(data, dict):
@@ -707,7 +855,7 @@ def parse_scenario(
         scenario = from_data(Scenario, data)
         _validate(scenario)
     except ConfigError as exc:
-        if any(exc.path == p or exc.path.startswith(p + ".") for p in overridden):
+        if any(_related(exc.path, p) for p in overridden):
             raise ScenarioError(exc.message, file=f"{source} (--set)", path=exc.path) from None
         raise ScenarioError(
             exc.message, file=source, line=_line_for(lines, exc.path), path=exc.path
