@@ -19,6 +19,7 @@ from mambo_sim.errors import (
     MamboSimError,
     ModelError,
     RecordingError,
+    ResourceError,
     ScenarioError,
     SweepError,
     Terminated,
@@ -211,6 +212,7 @@ def cmd_run(args) -> int:
 
         check_video_path(Path(args.video), overwrite=args.overwrite)
     summary_json = _summary_json_path(args, out)
+    _check_memory([scenario], args.scenario, record=out is not None)
     live = _live_stream(args, scenario, controller)
     try:
         progress = Progress(f"{scenario.name} {controller}", quiet=args.quiet)
@@ -297,6 +299,13 @@ def _run_code(results) -> int:
 
 
 
+def _check_memory(scenarios, source: str, *, record: bool = False,
+                  together: bool = False) -> None:  # fmt: skip
+    from mambo_sim.run.memory import check_runs
+
+    check_runs(scenarios, source=source, record=record, together=together)
+
+
 def _summary_json_path(args, recording: Path | None) -> Path | None:
     """``--summary-json``, checked before the run as a recording path is (files.py)."""
     if not args.summary_json:
@@ -318,6 +327,8 @@ def cmd_check(args) -> int:
     from mambo_sim.run.simulate import simulate
 
     scenarios = [(p, _load(p, args.set)) for p in args.scenarios]  # validate all first
+    for p, sc in scenarios:
+        _check_memory([sc], p)
     junit = Path(args.junit) if args.junit else None
     if junit is not None:
         check_new_file(junit, overwrite=args.overwrite)
@@ -429,6 +440,7 @@ def cmd_compare(args) -> int:
                                                                              "compare")
         recording.check_writable(out, overwrite=args.overwrite)
     summary_json = _summary_json_path(args, out)
+    _check_memory([scenario] * len(names), args.scenario, record=out is not None, together=True)
     results = []
     try:
         for c in names:
@@ -896,7 +908,7 @@ def _error_code(exc: Exception) -> int:
         return SIGNALS.code
     if isinstance(exc, BrokenPipeError):
         return EXIT_OK
-    if isinstance(exc, (ScenarioError, SweepError, RecordingError)):
+    if isinstance(exc, (ScenarioError, SweepError, RecordingError, ResourceError)):
         kind, code = "error", EXIT_USAGE
     elif isinstance(exc, ModelError):
         kind, code = "model error", EXIT_INTERNAL

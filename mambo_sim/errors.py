@@ -61,6 +61,10 @@ class SweepError(MamboSimError):
     """A sweep specification is invalid."""
 
 
+class ResourceError(MamboSimError):
+    """A run or a campaign would need more memory than there is (checked before it starts)."""
+
+
 class ControllerError(ScenarioError):
     """A controller cannot be imported or built, or its ``update`` returned no ``Command``.
 

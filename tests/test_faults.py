@@ -245,3 +245,38 @@ def test_summary_json_and_junit_follow_the_recording_rules(tmp_path):
     assert _strict_json(old.read_text())["steps"] == 200
     r = mambo("check", "s.yaml", "--junit", "old.rrd", "--overwrite", cwd=tmp_path)
     assert r.returncode == 0 and old.read_text().startswith("<?xml")
+
+
+# --- memory --------------------------------------------------------------------------------------
+
+
+def test_a_plan_too_large_for_memory_is_refused_before_it_is_made(tmp_path):
+    import time
+
+    (tmp_path / "s.yaml").write_text(LONG)
+    start = time.perf_counter()
+    r = mambo("sweep", "s.yaml", "--random", "plant.payload_kg=uniform(0,0.01)",
+              "--n", "100000000", "-o", "out", cwd=tmp_path)  # fmt: skip
+    assert r.returncode == 2, r.stderr
+    assert time.perf_counter() - start < 20  # 1e8 variants would take minutes and 15 GB
+    line = r.stderr.strip()
+    assert "\n" not in line and "100000000 runs" in line and "TB of memory" in line, line
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_run_too_large_for_the_memory_limit_is_refused_with_estimate_and_limit(tmp_path):
+    import os
+
+    (tmp_path / "s.yaml").write_text(LONG)
+    env = dict(os.environ, MAMBO_SIM_MEMORY_LIMIT="200M")
+    r = subprocess.run([sys.executable, "-m", "mambo_sim.cli", "run", "s.yaml", "-o", "x.rrd"],
+                       cwd=tmp_path, env=env, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2, r.stderr
+    line = r.stderr.strip()
+    assert "s.yaml: duration_s: a run of 600000 steps with its recording needs about" in line
+    assert "more than the 200.0 MB of MAMBO_SIM_MEMORY_LIMIT" in line, line
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.yaml"]
+    r = subprocess.run([sys.executable, "-m", "mambo_sim.cli", "sweep", "s.yaml", "--grid",
+                        "seed=1,2", "--workers", "2", "-o", "out"], cwd=tmp_path, env=env,
+                       capture_output=True, text=True, timeout=60)  # fmt: skip
+    assert r.returncode == 2 and "the campaign on 2 worker(s) needs about" in r.stderr, r.stderr

@@ -333,6 +333,7 @@ def plan_sweep(scenario_path: str | Path, spec: SweepSpec, *, overrides: Sequenc
         load_factory(controller, where="--controller")
     path = Path(scenario_path)
     base = load_scenario(path, overrides=overrides)  # the file itself: ScenarioError
+    _check_plan_memory(spec, path)
     text = path.read_text(encoding="utf-8")
     source = str(path)
     from mambo_sim.campaigns.batch import batch_ineligibility
@@ -349,6 +350,39 @@ def plan_sweep(scenario_path: str | Path, spec: SweepSpec, *, overrides: Sequenc
             unbatchable.append(f"run {v.run}: {why}")
     return Plan(source, text, base, controller or base.controller.type, tuple(overrides), spec,
                 tuple(variants), tuple(unbatchable))  # fmt: skip
+
+
+def _check_plan_memory(spec: SweepSpec, source: Path) -> None:
+    """Refuse a campaign whose plan alone (variants, outcomes, rows) would not fit, before
+    a single variant is made (``--n 100000000`` would otherwise grow the planner for ever)."""
+    from mambo_sim.run.memory import SWEEP_BYTES_PER_RUN, check
+
+    points = math.prod(len(v) for _, v in spec.grid)
+    runs = points * (spec.n if spec.random else 1)
+    check(runs * SWEEP_BYTES_PER_RUN, f"{source}: the campaign's {runs} runs (--grid x --n)",
+          hint="fewer values or a smaller --n")  # fmt: skip
+
+
+def check_campaign_memory(plan: Plan, executor: Executor) -> None:
+    """Refuse a campaign whose workers would not fit: each worker flies one variant at a time
+    (process executor) or a chunk of variants in one Batch (batch executor)."""
+    from mambo_sim.run.memory import (
+        BATCH_BYTES_PER_STEP,
+        RUN_BASE_BYTES,
+        SWEEP_BYTES_PER_RUN,
+        check,
+        run_bytes,
+    )
+
+    per_worker = run_bytes(plan.scenario)
+    size = getattr(executor, "batch_size", None)
+    if size is not None:
+        per_worker = max(per_worker, RUN_BASE_BYTES
+                         + min(size, len(plan.variants)) * plan.scenario.n_steps
+                         * BATCH_BYTES_PER_STEP)  # fmt: skip
+    needed = executor.workers * per_worker + len(plan.variants) * SWEEP_BYTES_PER_RUN
+    check(needed, f"{plan.source}: the campaign on {executor.workers} worker(s)",
+          hint="fewer --workers, a smaller --batch-size or a shorter duration_s")
 
 
 def prepare_output(out: Path, *, overwrite: bool) -> None:
@@ -676,6 +710,7 @@ def main(args) -> int:
         if why is not None:
             print(f"mambo-sim: --executor batch: {why}; the variants run on the process "
                   "executor", file=sys.stderr)  # fmt: skip
+    check_campaign_memory(plan, executor)
     out = Path(args.output)
     prepare_output(out, overwrite=args.overwrite)
     progress = Progress(f"sweep {plan.scenario.name}", stream=sys.stderr, unit="runs",
