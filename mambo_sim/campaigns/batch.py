@@ -315,7 +315,7 @@ class _LayoutError(Exception):
 @dataclass
 class _NCon:
     ncon: int  # what simulate.crash_reason reads of MjData (the warnings: after each step)
-    warning: tuple = ()
+    warning: None = None  # none here: the batch reads Batch.warning itself
 
 
 def _fly(preps: list[_Prep], t: np.ndarray, name: str, nthread: int, copy: bool,
