@@ -483,12 +483,15 @@ def warning_stats(d) -> list[tuple[int, int]]:
     """``d.warning`` of an MjData as ``(lastinfo, number)`` pairs.
 
     Through the list's ``lastinfo``/``number`` arrays (~0.5 us); iterating ``d.warning``
-    itself costs ~200 us.  Anything without warnings (``warning = None``) has none.
+    itself costs ~200 us.  A stand-in without warnings (``warning = None`` or ``()``) has
+    none.
     """
     w = d.warning
     if w is None:
         return []
-    return list(zip(w.lastinfo.tolist(), w.number.tolist(), strict=True))
+    if hasattr(w, "number"):
+        return list(zip(w.lastinfo.tolist(), w.number.tolist(), strict=True))
+    return [tuple(x) for x in w]  # already (lastinfo, number) pairs, or none: ()
 
 
 @contextlib.contextmanager
