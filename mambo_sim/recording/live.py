@@ -140,10 +140,10 @@ class LiveStream:
         from controllers.base import Reference, State
         from mambo_sim.plant.frames import quat_wxyz_to_xyzw
         from mambo_sim.recording.writer import (
-            _RUN_COLORS,
-            _scalar_groups,
-            _time,
+            RUN_COLORS,
+            scalar_groups,
             send_scalar_rows,
+            time_column,
         )
         from mambo_sim.run.trace import command_arrays
 
@@ -162,9 +162,9 @@ class LiveStream:
             saturated=((sat[:, None] >> np.arange(4)) & 1).astype(bool),
             disturbance=SimpleNamespace(phi=zero, theta=zero, psi=zero, x=zero, y=zero, z=zero),
         )  # fmt: skip
-        time_col = _time(trace.t)
+        time_col = time_column(trace.t)
         rec = self._rec
-        for g in _scalar_groups(SimpleNamespace(trace=trace), "", _RUN_COLORS[0], ""):
+        for g in scalar_groups(SimpleNamespace(trace=trace), "", RUN_COLORS[0], ""):
             if g.entity in NOT_LIVE:
                 continue
             if not self._static_sent:

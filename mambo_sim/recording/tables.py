@@ -55,9 +55,9 @@ def units(table) -> dict[str, str]:
 def trace_table(trace):
     """A Trace (mambo_sim.run.simulate) as the table a recording of it exports (the same
     columns and values, without the bounds, which belong to the scenario)."""
-    from mambo_sim.recording.writer import _scalar_groups
+    from mambo_sim.recording.writer import scalar_groups
 
-    groups = _scalar_groups(SimpleNamespace(trace=trace), "", (0, 0, 0), "")
+    groups = scalar_groups(SimpleNamespace(trace=trace), "", (0, 0, 0), "")
     cols = [(_column_name(g.entity, key, ""), g.unit, g.values[:, i])
             for g in groups for i, key in enumerate(g.keys)]  # fmt: skip
     return make_table(np.asarray(trace.t, dtype=float), cols)

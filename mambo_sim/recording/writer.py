@@ -52,7 +52,7 @@ ROTOR_RADIUS_M = 0.033
 ROTOR_CENTERS = ((ARM_M, 0.0, ROTOR_Z_M), (0.0, -ARM_M, ROTOR_Z_M), (-ARM_M, 0.0, ROTOR_Z_M),
                  (0.0, ARM_M, ROTOR_Z_M))  # fmt: skip
 
-_RUN_COLORS = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (148, 103, 189), (140, 86, 75),
+RUN_COLORS = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (148, 103, 189), (140, 86, 75),
                (227, 119, 194))  # fmt: skip
 _REF_COLOR = (110, 110, 110)
 _BOUND_COLOR = (214, 39, 40)
@@ -193,11 +193,11 @@ def _write_all(rec, results, prefixes) -> dict[str, dict[str, Any]]:
     if any(has_signals(r.trace.command.signals, BOUNDED_SIGNALS) for r in results):
         _write_ellipse(rec)
     for i, (r, p) in enumerate(zip(results, prefixes, strict=True)):
-        color = _RUN_COLORS[i % len(_RUN_COLORS)]
+        color = RUN_COLORS[i % len(RUN_COLORS)]
         tag = f" {r.controller}" if len(results) > 1 else ""
         t = np.asarray(r.trace.t, dtype=float)
-        full_time = _time(t)  # one time column for every series that keeps all its rows
-        for g in _scalar_groups(r, p, color, tag):
+        full_time = time_column(t)  # one time column for every series that keeps all its rows
+        for g in scalar_groups(r, p, color, tag):
             _send_group(rec, g, t, layout, full_time)
         bounded = has_signals(r.trace.command.signals, BOUNDED_SIGNALS)
         if bounded:  # the bounded design's own views (Fig. 3): only with its signals
@@ -215,7 +215,7 @@ def _write_all(rec, results, prefixes) -> dict[str, dict[str, Any]]:
     return layout
 
 
-def _time(t):
+def time_column(t):
     """``sim_time`` column of times in s, rounded to whole ns (rerun would truncate)."""
     import rerun as rr
 
@@ -243,7 +243,7 @@ def kept_rows(values: np.ndarray) -> np.ndarray:
 
 
 def _send_group(rec, g: _Group, t: np.ndarray, layout: dict, full_time=None) -> None:
-    """Send one entity's series; ``full_time`` is ``_time(t)``, reused when every row is kept."""
+    """Send one entity's series; ``full_time`` is ``time_column(t)``, kept when every row is."""
     import rerun as rr
 
     k = g.values.shape[1]
@@ -256,7 +256,7 @@ def _send_group(rec, g: _Group, t: np.ndarray, layout: dict, full_time=None) -> 
     every_row = len(idx) == len(g.values) == len(t)
     values = g.values if every_row else g.values[idx]
     t = t if every_row else t[idx]
-    index = full_time if full_time is not None and every_row else _time(t)
+    index = full_time if full_time is not None and every_row else time_column(t)
     send_scalar_rows(rec, g.entity, values, index)
 
 
@@ -276,7 +276,7 @@ def send_scalar_rows(rec, entity: str, values: np.ndarray, index) -> None:
 _DEG = 180.0 / math.pi
 
 
-def _scalar_groups(r, p: str, color, tag: str) -> list[_Group]:
+def scalar_groups(r, p: str, color, tag: str) -> list[_Group]:
     """Every time series of one run, one entity per plot (see docs/recordings.md)."""
     tr = r.trace
     n = len(tr.t)
@@ -374,7 +374,7 @@ def _write_scene(rec, results) -> None:
 def write_live_scene(rec, scenario) -> None:
     """The static scene and vehicle of a run not flown yet (recording/live.py)."""
     _write_scene_of(rec, scenario, [])
-    _write_vehicle_static(rec, "/world/vehicle", _RUN_COLORS[0])
+    _write_vehicle_static(rec, "/world/vehicle", RUN_COLORS[0])
 
 
 def _write_scene_of(rec, scenario, paths: list) -> None:
@@ -435,7 +435,7 @@ def _write_vehicle(rec, r, p: str, color) -> None:
         return
     idx = _view_rows(n, _dt(r))
     t = np.asarray(tr.t, dtype=float)[idx]
-    time = [_time(t)]
+    time = [time_column(t)]
     q = qpos[idx]
     rec.send_columns(v, indexes=time, columns=rr.Transform3D.columns(
         translation=q[:, :3], quaternion=quat_wxyz_to_xyzw(q[:, 3:7])))  # fmt: skip
@@ -499,7 +499,7 @@ def _write_phase(rec, r, p: str, color) -> None:
         radii=[0.02], colors=[color, tuple(int(0.55 * v) for v in color)],
         labels=["j=1", "j=2"]), static=True)  # fmt: skip
     rec.send_columns(f"{p}/bounded/phase/current",
-                     indexes=[_time(np.asarray(r.trace.t)[idx])],
+                     indexes=[time_column(np.asarray(r.trace.t)[idx])],
                      columns=rr.Points2D.columns(positions=pts).partition(np.full(len(idx), 2)))
 
 
@@ -517,7 +517,7 @@ def _write_events(rec, r, p: str) -> None:
         qpos = np.asarray(r.trace.qpos, dtype=float).reshape(-1, 7)
         where = qpos[-1, :3] if len(qpos) else _waypoints_world(r.scenario)[0]
         rec.send_columns(f"{p}/world/crash",
-                         indexes=[_time([tc])],
+                         indexes=[time_column([tc])],
                          columns=rr.Points3D.columns(positions=[where], radii=[0.03],
                                                      colors=[_BOUND_COLOR],
                                                      labels=[f"crash: {s.crash_reason}"]))
@@ -526,7 +526,7 @@ def _write_events(rec, r, p: str) -> None:
         events.append((end, "WARN", f"INTERRUPTED after {end:.3f} s of simulated time"))
     events.append((end, "INFO", f"end: {end:.3f} s simulated, {s.steps} steps"))
     events.sort(key=lambda e: e[0])
-    times = [_time([e[0] for e in events])]
+    times = [time_column([e[0] for e in events])]
     rec.send_columns(f"{p}/events", indexes=times,
                      columns=rr.TextLog.columns(text=[e[2] for e in events],
                                                 level=[e[1] for e in events]))  # fmt: skip
@@ -576,7 +576,7 @@ def write_camera(rec, r, p: str) -> None:
     if cam is None or len(cam.t) == 0:
         return
     k, h, w, _ = cam.images.shape
-    time = [_time(cam.t)]
+    time = [time_column(cam.t)]
     rec.log(f"{p}/camera/image", rr.Image.from_fields(format=rr.components.ImageFormat(
         width=w, height=h, color_model="RGB", channel_datatype="U8")), static=True)  # fmt: skip
     rec.send_columns(f"{p}/camera/image", indexes=time,
@@ -608,7 +608,7 @@ def write_slam(rec, r, p: str, color, tag: str, layout: dict) -> None:
     if v is None or len(v.t) == 0:
         return
     k, h, w = v.images.shape
-    time = [_time(v.t)]
+    time = [time_column(v.t)]
     rec.log(f"{p}/slam/image", rr.Image.from_fields(format=rr.components.ImageFormat(
         width=w, height=h, color_model="L", channel_datatype="U8")), static=True)  # fmt: skip
     rec.send_columns(f"{p}/slam/image", indexes=time,
@@ -660,6 +660,6 @@ def write_slam(rec, r, p: str, color, tag: str, layout: dict) -> None:
                        f"LEFT THE TEXTURED FLOOR at t = {v.t[out[0]]:.3f} s"))  # fmt: skip
     if events:
         events.sort(key=lambda e: e[0])
-        rec.send_columns(f"{p}/slam/events", indexes=[_time([e[0] for e in events])],
+        rec.send_columns(f"{p}/slam/events", indexes=[time_column([e[0] for e in events])],
                          columns=rr.TextLog.columns(text=[e[2] for e in events],
                                                     level=[e[1] for e in events]))  # fmt: skip
