@@ -322,7 +322,7 @@ def bench_breakdown(scenario, result, repeat: int) -> dict:
     dt = scenario.physics.timestep_s * scenario.control_decimation
     plant = build_plant(scenario)
 
-    def controller(fused: bool):
+    def controller():
         ctrl = CascadeUDE(
             name=result.controller,
             position=POSITION_MODE_OF[result.controller],
@@ -331,7 +331,7 @@ def bench_breakdown(scenario, result, repeat: int) -> dict:
             nominal=cfg.nominal.model(),
             dt_s=dt,
             attitude_ref_rate=cfg.reference_rate == "closed_form",
-            fused=fused,
+            yaw_map=cfg.yaw_map,
         )
         ctrl.reset(0.0, states[0], refs[0])
         update, t = ctrl.update, tr.t.tolist()
@@ -340,8 +340,7 @@ def bench_breakdown(scenario, result, repeat: int) -> dict:
             update(t[i], states[i], refs[i])
         return time.perf_counter() - t0
 
-    ctrl_s = min(controller(True) for _ in range(repeat))
-    composed_s = min(controller(False) for _ in range(repeat))
+    ctrl_s = min(controller() for _ in range(repeat))
 
     mj = [mujoco_from_state(s) for s in states]
     mj = [(list(q), list(v)) for q, v in mj]
@@ -379,7 +378,6 @@ def bench_breakdown(scenario, result, repeat: int) -> dict:
     rows_s = min(rows() for _ in range(repeat))
     return {
         "controller_us_per_step": 1e6 * ctrl_s / n,
-        "controller_composed_us_per_step": 1e6 * composed_s / n,
         "state_conversion_us_per_step": 1e6 * conv_s / n,
         "mixer_us_per_step": 1e6 * mix_s / n,
         "row_writes_us_per_step": 1e6 * rows_s / n,
@@ -445,7 +443,7 @@ def bench_flight_step(scenario, repeat: int) -> float:
         spent[0] = 0.0
         mujoco.mj_step = timed
         try:
-            simulate(scenario)
+            simulate(scenario, compiled=False)  # the Python loop: its mj_step calls are seen
         finally:
             mujoco.mj_step = real
         best = min(best, spent[0] / n - pair)
@@ -791,8 +789,6 @@ def markdown(fig: dict) -> str:
         f"| mj_step at rest (1e6 / A) | {1e6 / fig['bare_steps_per_s']:.1f} |",
         f"| mj_step in flight (timed inside B's loop) | {fig['flight_mj_step_us']:.1f} |",
         f"| controller update (`controller_us_per_step`) | {fig['controller_us_per_step']:.1f} |",
-        f"| ... the same, composed from the per-axis laws (the reference) | "
-        f"{fig['controller_composed_us_per_step']:.1f} |",
         f"| state conversion (state_from_mujoco) | {fig['state_conversion_us_per_step']:.1f} |",
         f"| mixer | {fig['mixer_us_per_step']:.1f} |",
         f"| row write (one packed row) | {fig['row_writes_us_per_step']:.1f} |",

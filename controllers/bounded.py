@@ -60,6 +60,10 @@ Optional latch-up remedy ``k_b_floor`` (0.0 = the paper, off): sigma is kept in
 [-sigma_f, sigma_f] with r sech(sigma_f) = k_b_floor, i.e. the state is rotated back along
 the ellipse so that k_b >= k_b_floor.  That caps the memory of a saturation and so the
 recovery time; it also caps |u_b| at u_max * sqrt(1 - k_b_floor^2) on the ellipse.
+
+The per-step math is pure functions on float tuples (``bounded_reset``, ``bounded_advance``,
+``bounded_rate``; state ``BOUNDED_FIELDS``, constants ``BOUNDED_PARAMS``), the one copy that
+the cascade calls, ``mambo_sim.fast`` compiles and ``BoundedIntegrator`` wraps.
 """
 
 from __future__ import annotations
@@ -67,195 +71,64 @@ from __future__ import annotations
 import math
 
 # |sigma| above which cosh overflows; sech(sigma) = 2 exp(-|sigma|) to double precision there.
-_SIGMA_COSH_MAX = 700.0
+SIGMA_COSH_MAX = 700.0
+
+#: One axis's state: the coordinate sigma = atanh(a / r), tanh(sigma), s = r^2, the floor's
+#: sigma limit, and the outputs u_b, k_b, u_b_dot (eq 38 at the state).
+BOUNDED_FIELDS = ("sigma", "th", "s", "sigma_f", "u_b", "k_b", "u_b_dot")
+#: One axis's constants.
+BOUNDED_PARAMS = ("u_max", "inv_u_max", "c1", "c2", "k_b_floor")
 
 
-class BoundedIntegrator:
-    """One axis of eqs (38)-(39): the virtual output u_b and the time-varying gain k_b.
 
-    ``step(u_xi, dt)`` advances the state by ``dt`` with ``u_xi`` held and returns the new
-    ``(u_b, k_b, u_b_dot)``, where ``u_b_dot`` is eq (38) evaluated at the new state with that
-    ``u_xi``.  ``advance`` does the same without building the tuple (used per control step).
+
+def bounded_floor_limit(floor: float, r: float) -> float:
+    """sigma_f with r sech(sigma_f) = k_b_floor (inf when there is no floor)."""
+    if floor <= 0.0:
+        return math.inf
+    if r <= floor:
+        return 0.0
+    return math.acosh(r / floor)
+
+
+def bounded_reset(prm: tuple, u_b0: float, k_b0: float) -> tuple:
+    """The state (``BOUNDED_FIELDS``) at (u_b0, k_b0), with u_b_dot for u_xi = 0.
+
+    ``prm`` is (u_max, inv_u_max, c1, c2, k_b_floor); k_b0 > 0 (the caller checks).
     """
-
-    __slots__ = (
-        "_c1",
-        "_c2",
-        "_floor",
-        "_inv_u_max",
-        "_s",
-        "_sigma",
-        "_sigma_floor",
-        "_th",
-        "k_b",
-        "u_b",
-        "u_b_dot",
-        "u_max",
-    )
-
-    def __init__(
-        self,
-        *,
-        u_max: float,
-        c1: float,
-        c2: float,
-        k_b_floor: float = 0.0,
-        u_b0: float = 0.0,
-        k_b0: float = 1.0,
-    ) -> None:
-        if not u_max > 0.0:
-            raise ValueError(f"u_max must be > 0, got {u_max}")
-        if not c1 > 0.0:
-            raise ValueError(f"c1 must be > 0, got {c1}")
-        if not c2 > 0.0:
-            raise ValueError(f"c2 must be > 0, got {c2}")
-        if not 0.0 <= k_b_floor < 1.0:
-            raise ValueError(f"k_b_floor must be in [0, 1), got {k_b_floor}")
-        self.u_max = float(u_max)
-        self._inv_u_max = 1.0 / self.u_max
-        self._c1 = float(c1)
-        self._c2 = float(c2)
-        self._floor = float(k_b_floor)
-        self._sigma_floor = math.inf
-        self.reset(u_b0=u_b0, k_b0=k_b0)
-
-    def reset(self, *, u_b0: float = 0.0, k_b0: float = 1.0) -> None:
-        """Restart from (u_b0, k_b0); the paper starts on the ellipse at (0, 1)."""
-        if not k_b0 > 0.0:
-            # k_b = 0 is absorbing (findings sec 7) and has no finite sigma.
-            raise ValueError(f"k_b0 must be > 0, got {k_b0}")
-        a0 = u_b0 * self._inv_u_max
-        s0 = a0 * a0 + k_b0 * k_b0
-        if s0 == 1.0 or abs(s0 - 1.0) <= 1e-15:
-            s0 = 1.0  # on the ellipse: keep r exactly 1 so the radial part is the identity
-        self._s = s0
-        r0 = math.sqrt(s0)
-        self._sigma = math.atanh(a0 / r0)
-        self._sigma_floor = self._floor_limit(r0)
-        if self._sigma > self._sigma_floor:
-            self._sigma = self._sigma_floor
-        elif self._sigma < -self._sigma_floor:
-            self._sigma = -self._sigma_floor
-        self._th = math.tanh(self._sigma)
-        self._output(r0, s0, 0.0)  # u_b_dot for u_xi = 0; use rate(u_xi) for another input
-
-    def _floor_limit(self, r: float) -> float:
-        """sigma_f with r sech(sigma_f) = k_b_floor (inf when there is no floor)."""
-        if self._floor <= 0.0:
-            return math.inf
-        if r <= self._floor:
-            return 0.0
-        return math.acosh(r / self._floor)
-
-    def _output(self, r: float, s: float, u_xi: float) -> None:
-        sigma = self._sigma
-        a_sig = abs(sigma)
-        # Beyond |sigma| = 700 cosh overflows; 2 exp(-|sigma|) underflows to 0.0 gracefully
-        # while sigma itself keeps the memory of the saturation.
-        sech = 1.0 / math.cosh(sigma) if a_sig < _SIGMA_COSH_MAX else 2.0 * math.exp(-a_sig)
-        u_b = self.u_max * r * self._th
-        k_b = r * sech
-        self.u_b = u_b
-        self.k_b = k_b
-        # eq (38) at the new state; a^2 + k_b^2 - 1 = r^2 - 1 = s - 1 exactly here.
-        self.u_b_dot = -self._c1 * u_b * (s - 1.0) - self._c2 * k_b * k_b * (u_b - u_xi)
-
-    def rate(self, u_xi: float) -> float:
-        """Eq (38): d(u_b)/dt at the current state for input ``u_xi`` (no state change)."""
-        k_b = self.k_b
-        return -self._c1 * self.u_b * (self._s - 1.0) - self._c2 * k_b * k_b * (self.u_b - u_xi)
-
-    def advance(self, u_xi: float, dt: float) -> None:
-        """Advance by ``dt`` with ``u_xi`` held; results in ``u_b``, ``k_b``, ``u_b_dot``."""
-        c2 = self._c2
-        a_xi = u_xi * self._inv_u_max
-        s = self._s
-        sigma = self._sigma
-        th = self._th
-        sigma_f = self._sigma_floor
-        # Sub-steps only when the sigma-coordinate stiffness c2 r^2 exceeds 1/h.
-        n_sub = 1
-        hc2 = dt * c2 * (s if s > 1.0 else 1.0)
-        if hc2 > 1.0:
-            n_sub = math.ceil(hc2)
-        elif s == 1.0:
-            # The paper's case, one step on the ellipse (r = 1): the loop below with n_sub = 1,
-            # h = dt and r = 1 written out, the same operations less the loop's overhead.
-            f0 = a_xi - th
-            if f0 != 0.0:
-                sigma = _midpoint_sigma(sigma, th, f0, hc2, 1.0, a_xi)
-                th = math.tanh(sigma)
-            if f0 * (a_xi - th) < 0.0:
-                th = a_xi
-                sigma = math.atanh(th)
-            if sigma > sigma_f:
-                sigma = sigma_f
-                th = math.tanh(sigma)
-            elif sigma < -sigma_f:
-                sigma = -sigma_f
-                th = math.tanh(sigma)
-            self._sigma = sigma
-            self._th = th
-            a_sig = abs(sigma)
-            sech = 1.0 / math.cosh(sigma) if a_sig < _SIGMA_COSH_MAX else 2.0 * math.exp(-a_sig)
-            u_b = self.u_max * th
-            self.u_b = u_b
-            self.k_b = sech
-            self.u_b_dot = -self._c1 * u_b * 0.0 - c2 * sech * sech * (u_b - u_xi)  # eq (38)
-            return
-        h = dt / n_sub
-        for _ in range(n_sub):
-            if s != 1.0:
-                # Radial part, closed form of r^2' = -2 c1 r^2 (r^2 - 1): half and full step.
-                e_half = math.exp(-self._c1 * h)
-                s_mid = s / (s + (1.0 - s) * e_half)
-                s = s / (s + (1.0 - s) * e_half * e_half)
-                r = math.sqrt(s_mid)
-                if self._floor > 0.0:
-                    sigma_f = self._floor_limit(math.sqrt(s))
-            else:
-                r = 1.0
-            f0 = a_xi - r * th  # sigma' / (c2 r) at the start of the step
-            if f0 != 0.0:
-                sigma = _midpoint_sigma(sigma, th, f0, h * c2 * r, r, a_xi)
-                th = math.tanh(sigma)
-            # Exact-flow property: sigma cannot cross the fixed point atanh(a_xi / r).
-            if f0 * (a_xi - r * th) < 0.0:
-                th = a_xi / r
-                sigma = math.atanh(th)
-            # Optional remedy (off by default): keep k_b >= k_b_floor by rotating back.
-            if sigma > sigma_f:
-                sigma = sigma_f
-                th = math.tanh(sigma)
-            elif sigma < -sigma_f:
-                sigma = -sigma_f
-                th = math.tanh(sigma)
-        self._sigma = sigma
-        self._th = th
-        self._s = s
-        self._sigma_floor = sigma_f
-        # Outputs (as _output, inlined: this runs every control step).
-        r = math.sqrt(s) if s != 1.0 else 1.0
-        a_sig = abs(sigma)
-        sech = 1.0 / math.cosh(sigma) if a_sig < _SIGMA_COSH_MAX else 2.0 * math.exp(-a_sig)
-        u_b = self.u_max * r * th
-        k_b = r * sech
-        self.u_b = u_b
-        self.k_b = k_b
-        self.u_b_dot = -self._c1 * u_b * (s - 1.0) - c2 * k_b * k_b * (u_b - u_xi)  # eq (38)
-
-    def step(self, u_xi: float, dt: float) -> tuple[float, float, float]:
-        """Advance by ``dt`` with ``u_xi`` held; return the new (u_b, k_b, u_b_dot)."""
-        self.advance(u_xi, dt)
-        return self.u_b, self.k_b, self.u_b_dot
-
-    @property
-    def sigma(self) -> float:
-        """The internal coordinate atanh(a / r); |sigma| measures how latched the axis is."""
-        return self._sigma
+    u_max, inv_u_max, c1, c2, floor = prm
+    a0 = u_b0 * inv_u_max
+    s0 = a0 * a0 + k_b0 * k_b0
+    if s0 == 1.0 or abs(s0 - 1.0) <= 1e-15:
+        s0 = 1.0  # on the ellipse: keep r exactly 1 so the radial part is the identity
+    r0 = math.sqrt(s0)
+    sigma = math.atanh(a0 / r0)
+    sigma_f = bounded_floor_limit(floor, r0)
+    if sigma > sigma_f:
+        sigma = sigma_f
+    elif sigma < -sigma_f:
+        sigma = -sigma_f
+    th = math.tanh(sigma)
+    a_sig = abs(sigma)
+    sech = 1.0 / math.cosh(sigma) if a_sig < SIGMA_COSH_MAX else 2.0 * math.exp(-a_sig)
+    u_b = u_max * r0 * th
+    k_b = r0 * sech
+    u_b_dot = -c1 * u_b * (s0 - 1.0) - c2 * k_b * k_b * (u_b - 0.0)
+    return sigma, th, s0, sigma_f, u_b, k_b, u_b_dot
 
 
-def _midpoint_sigma(sigma0: float, th0: float, f0: float, g: float, r: float, a_xi: float) -> float:
+def bounded_rate(prm: tuple, st: tuple, u_xi: float) -> float:
+    """Eq (38): d(u_b)/dt at state ``st`` for input ``u_xi``."""
+    c1 = prm[2]
+    c2 = prm[3]
+    s = st[2]
+    u_b = st[4]
+    k_b = st[5]
+    return -c1 * u_b * (s - 1.0) - c2 * k_b * k_b * (u_b - u_xi)
+
+
+def midpoint_sigma(sigma0: float, th0: float, f0: float, g: float, r: float, a_xi: float
+                   ) -> float:  # fmt: skip
     """Implicit midpoint step of sigma' = c2 r (a_xi - r tanh sigma), f0 = a_xi - r tanh sigma0.
 
     g = h c2 r, th0 = tanh(sigma0).
@@ -294,3 +167,143 @@ def _midpoint_sigma(sigma0: float, th0: float, f0: float, g: float, r: float, a_
                 return x_new
         x = x_new
     return x
+
+
+def bounded_advance(prm: tuple, st: tuple, u_xi: float, dt: float) -> tuple:
+    """Advance one axis of eqs (38)-(39) by ``dt`` with ``u_xi`` held; the new state."""
+    u_max, inv_u_max, c1, c2, floor = prm
+    sigma, th, s, sigma_f, _, _, _ = st
+    a_xi = u_xi * inv_u_max
+    # Sub-steps only when the sigma-coordinate stiffness c2 r^2 exceeds 1/h.
+    n_sub = 1
+    hc2 = dt * c2 * (s if s > 1.0 else 1.0)
+    if hc2 > 1.0:
+        n_sub = math.ceil(hc2)
+    elif s == 1.0:
+        # The paper's case, one step on the ellipse (r = 1): the loop below with n_sub = 1,
+        # h = dt and r = 1 written out, the same operations less the loop's overhead.
+        f0 = a_xi - th
+        if f0 != 0.0:
+            sigma = midpoint_sigma(sigma, th, f0, hc2, 1.0, a_xi)
+            th = math.tanh(sigma)
+        if f0 * (a_xi - th) < 0.0:
+            th = a_xi
+            sigma = math.atanh(th)
+        if sigma > sigma_f:
+            sigma = sigma_f
+            th = math.tanh(sigma)
+        elif sigma < -sigma_f:
+            sigma = -sigma_f
+            th = math.tanh(sigma)
+        a_sig = abs(sigma)
+        sech = 1.0 / math.cosh(sigma) if a_sig < SIGMA_COSH_MAX else 2.0 * math.exp(-a_sig)
+        u_b = u_max * th
+        u_b_dot = -c1 * u_b * 0.0 - c2 * sech * sech * (u_b - u_xi)  # eq (38)
+        return sigma, th, s, sigma_f, u_b, sech, u_b_dot
+    h = dt / n_sub
+    for _ in range(n_sub):
+        if s != 1.0:
+            # Radial part, closed form of r^2' = -2 c1 r^2 (r^2 - 1): half and full step.
+            e_half = math.exp(-c1 * h)
+            s_mid = s / (s + (1.0 - s) * e_half)
+            s = s / (s + (1.0 - s) * e_half * e_half)
+            r = math.sqrt(s_mid)
+            if floor > 0.0:
+                sigma_f = bounded_floor_limit(floor, math.sqrt(s))
+        else:
+            r = 1.0
+        f0 = a_xi - r * th  # sigma' / (c2 r) at the start of the step
+        if f0 != 0.0:
+            sigma = midpoint_sigma(sigma, th, f0, h * c2 * r, r, a_xi)
+            th = math.tanh(sigma)
+        # Exact-flow property: sigma cannot cross the fixed point atanh(a_xi / r).
+        if f0 * (a_xi - r * th) < 0.0:
+            th = a_xi / r
+            sigma = math.atanh(th)
+        # Optional remedy (off by default): keep k_b >= k_b_floor by rotating back.
+        if sigma > sigma_f:
+            sigma = sigma_f
+            th = math.tanh(sigma)
+        elif sigma < -sigma_f:
+            sigma = -sigma_f
+            th = math.tanh(sigma)
+    r = math.sqrt(s) if s != 1.0 else 1.0
+    a_sig = abs(sigma)
+    sech = 1.0 / math.cosh(sigma) if a_sig < SIGMA_COSH_MAX else 2.0 * math.exp(-a_sig)
+    u_b = u_max * r * th
+    k_b = r * sech
+    u_b_dot = -c1 * u_b * (s - 1.0) - c2 * k_b * k_b * (u_b - u_xi)  # eq (38)
+    return sigma, th, s, sigma_f, u_b, k_b, u_b_dot
+
+
+class BoundedIntegrator:
+    """One axis of eqs (38)-(39) as an object: the pure functions above with their state.
+
+    ``step(u_xi, dt)`` advances the state by ``dt`` with ``u_xi`` held and returns the new
+    ``(u_b, k_b, u_b_dot)``, where ``u_b_dot`` is eq (38) evaluated at the new state with that
+    ``u_xi``.  ``advance`` does the same without returning it.
+    """
+
+    __slots__ = ("_prm", "_st", "u_max")
+
+    def __init__(
+        self,
+        *,
+        u_max: float,
+        c1: float,
+        c2: float,
+        k_b_floor: float = 0.0,
+        u_b0: float = 0.0,
+        k_b0: float = 1.0,
+    ) -> None:
+        if not u_max > 0.0:
+            raise ValueError(f"u_max must be > 0, got {u_max}")
+        if not c1 > 0.0:
+            raise ValueError(f"c1 must be > 0, got {c1}")
+        if not c2 > 0.0:
+            raise ValueError(f"c2 must be > 0, got {c2}")
+        if not 0.0 <= k_b_floor < 1.0:
+            raise ValueError(f"k_b_floor must be in [0, 1), got {k_b_floor}")
+        self.u_max = float(u_max)
+        self._prm = (self.u_max, 1.0 / self.u_max, float(c1), float(c2), float(k_b_floor))
+        self.reset(u_b0=u_b0, k_b0=k_b0)
+
+    def reset(self, *, u_b0: float = 0.0, k_b0: float = 1.0) -> None:
+        """Restart from (u_b0, k_b0); the paper starts on the ellipse at (0, 1)."""
+        if not k_b0 > 0.0:
+            # k_b = 0 is absorbing (findings sec 7) and has no finite sigma.
+            raise ValueError(f"k_b0 must be > 0, got {k_b0}")
+        self._st = bounded_reset(self._prm, u_b0, k_b0)
+
+    @property
+    def u_b(self) -> float:
+        """The bounded virtual output (eq 38)."""
+        return self._st[4]
+
+    @property
+    def k_b(self) -> float:
+        """The time-varying gain (eq 39)."""
+        return self._st[5]
+
+    @property
+    def u_b_dot(self) -> float:
+        """Eq (38) at the state, for the last step's input (0 after a reset)."""
+        return self._st[6]
+
+    @property
+    def sigma(self) -> float:
+        """The internal coordinate atanh(a / r); |sigma| measures how latched the axis is."""
+        return self._st[0]
+
+    def rate(self, u_xi: float) -> float:
+        """Eq (38): d(u_b)/dt at the current state for input ``u_xi`` (no state change)."""
+        return bounded_rate(self._prm, self._st, u_xi)
+
+    def advance(self, u_xi: float, dt: float) -> None:
+        """Advance by ``dt`` with ``u_xi`` held; results in ``u_b``, ``k_b``, ``u_b_dot``."""
+        self._st = bounded_advance(self._prm, self._st, u_xi, dt)
+
+    def step(self, u_xi: float, dt: float) -> tuple[float, float, float]:
+        """Advance by ``dt`` with ``u_xi`` held; return the new (u_b, k_b, u_b_dot)."""
+        self.advance(u_xi, dt)
+        return self.u_b, self.k_b, self.u_b_dot

@@ -59,6 +59,21 @@ psi the measured yaw.  What is rotated in the bounded design:
 
 ``UDESignals.u_xi1``/``u_xi2`` stay the world-frame outputs of eq (35); ``u_b1``/``u_b2`` and
 ``k_b1``/``k_b2`` are the forward/right ones under ``rotate``.
+
+One source of the math: ``cascade_params`` / ``cascade_reset`` / ``cascade_step`` are pure
+functions on float tuples (the controller's constants ``P``, its state ``C``, the ``State``
+and ``Reference`` records as tuples in field order; a new ``C`` and the ``Command`` fields
+out), built from the per-axis laws of ``controllers.ude`` and the integrator of
+``controllers.bounded``.  ``CascadeUDE`` calls them in plain CPython; ``mambo_sim.fast``
+compiles the same functions with numba (no fastmath: every operation the IEEE one, in the
+order written) for the compiled step loop and the batch path's loop over variants, and
+tests check that both give the same bits.  They use only what numba compiles with CPython's
+results: float arithmetic, ``math`` functions of the C library, tuples; ``math.remainder``
+is not among them, so ``remainder_2pi`` computes it exactly from ``fmod``.
+
+Layouts (floats; flags 1.0 / 0.0): ``P`` is ``PARAM_FIELDS``; ``C`` is ``STATE_FIELDS``: per
+UDE channel (phi, theta, psi, x, y, z) its (a, b) of ``controllers.ude.ude_term``, then per
+bounded axis (x, y) ``controllers.bounded.BOUNDED_FIELDS``.
 """
 
 from __future__ import annotations
@@ -67,23 +82,69 @@ import math
 from typing import NamedTuple
 
 from controllers.base import Bounds, Command, ControllerContext, NominalModel, Reference, State
-from controllers.bounded import BoundedIntegrator
+from controllers.bounded import (
+    BOUNDED_FIELDS,
+    BOUNDED_PARAMS,
+    bounded_advance,
+    bounded_rate,
+    bounded_reset,
+)
 from controllers.gains import PRESETS, Gains
-from controllers.ude import AttitudeUDE, PositionUDE
+from controllers.ude import attitude_axis, position_axis, ude_start
 
 POSITION_MODES = ("bounded", "ude", "saturated")
 YAW_MAPS = ("paper", "rotate")
 
 _TWO_PI = 2.0 * math.pi
+_PI = math.pi  # = _TWO_PI / 2 exactly
 _new_tuple = tuple.__new__
 
-# The fused update unpacks the records whole, so it relies on their field order.
+PARAM_FIELDS = (
+    "m", "g", "F_floor", "dt", "K_x", "K_y", "phi_max", "theta_max",
+    "bounded", "clip", "ref_rate", "literal", "rotate",
+    "lam_phi", "k_phi", "c_phi", "I_x", "lam_theta", "k_theta", "c_theta", "I_y",
+    "lam_psi", "k_psi", "c_psi", "I_z",
+    "lam_x", "k_x", "c_x", "lam_y", "k_y", "c_y", "lam_z", "k_z", "c_z",
+    *(f"bx_{f}" for f in BOUNDED_PARAMS), *(f"by_{f}" for f in BOUNDED_PARAMS),
+)  # fmt: skip
+STATE_FIELDS = (
+    *(f"{a}_{ch}" for ch in ("phi", "theta", "psi", "x", "y", "z") for a in ("a", "b")),
+    *(f"bx_{f}" for f in BOUNDED_FIELDS), *(f"by_{f}" for f in BOUNDED_FIELDS),
+)  # fmt: skip
+
+# The pure functions take the records as plain tuples in field order.
 _STATE_ORDER = "x y z vx vy vz phi theta psi phi_dot theta_dot psi_dot p q r"
 _REFERENCE_ORDER = "x y z vx vy vz ax ay az psi psi_dot psi_ddot"
 if State._fields != tuple(_STATE_ORDER.split()) or Reference._fields != tuple(
     _REFERENCE_ORDER.split()
 ):
-    raise ImportError("controllers.base: State/Reference field order changed (cascade.update)")
+    raise ImportError("controllers.base: State/Reference field order changed (cascade_step)")
+
+def remainder_2pi(x: float) -> float:
+    """``math.remainder(x, 2 pi)`` exactly (IEEE remainder, |result| <= pi).
+
+    r = fmod(x, 2 pi) is exact; for x > 0 it is ``x % 2pi`` (numba has no ``math.fmod``,
+    and ``%`` on positive operands is fmod in CPython and numba alike), for x < 0
+    -((-x) % 2pi), and x itself for zeros (and NaN).  r -+ 2 pi is exact for
+    pi < |r| < 2 pi (Sterbenz).  On an exact tie
+    (|r| == pi) the even quotient decides: x - r is q 2pi exactly in the reals, so the
+    rounded quotient is q.
+    """
+    if x > 0.0:
+        r = x % _TWO_PI
+    elif x < 0.0:
+        r = -((-x) % _TWO_PI)
+    else:
+        r = x
+    if r > _PI:
+        return r - _TWO_PI
+    if r < -_PI:
+        return r + _TWO_PI
+    if r == _PI or r == -_PI:
+        q = round((x - r) / _TWO_PI)
+        if q % 2 != 0:
+            return -r
+    return r
 
 
 def body_from_world(c: float, s: float, u1: float, u2: float) -> tuple[float, float]:
@@ -99,6 +160,209 @@ def k_b_world(c: float, s: float, k_b1: float, k_b2: float) -> tuple[float, floa
     cc = c * c
     ss = s * s
     return cc * k_b1 + ss * k_b2, c * s * (k_b1 - k_b2), ss * k_b1 + cc * k_b2
+
+
+def cascade_params(position: str, gains, bounds, nominal, dt_s: float, *, literal: bool = False,
+                   attitude_ref_rate: bool = False, yaw_map: str = "paper") -> tuple:  # fmt: skip
+    """``P`` (``PARAM_FIELDS``) of a cascade; ``position`` is bounded, ude or saturated,
+    ``yaw_map`` paper or rotate.
+
+    The caller validates the records (``CascadeUDE`` does).  The UDE constant c is 1/T for
+    the integral form, 1 - exp(-dt/T) (exact zero-order-hold discretisation of 1/(Ts + 1))
+    for the literal one.
+    """
+    g = gains
+    bounded = position == "bounded"
+
+    def c(T: float) -> float:
+        return -math.expm1(-dt_s / T) if literal else 1.0 / T
+
+    def axis(u_max: float, c1: float, c2: float) -> tuple:
+        u_max = float(u_max)
+        return u_max, 1.0 / u_max, float(c1), float(c2), float(g.k_b_floor)
+
+    flag = {True: 1.0, False: 0.0}
+    return (
+        nominal.m_kg, nominal.g_mps2, 0.1 * nominal.m_kg * nominal.g_mps2, float(dt_s),
+        g.K_x, g.K_y, bounds.phi_max_rad, bounds.theta_max_rad,
+        flag[bounded], flag[position == "saturated"], flag[bool(attitude_ref_rate) and bounded],
+        flag[bool(literal)], flag[yaw_map == "rotate"],
+        g.lambda_eta1, g.k_eta1, c(g.T_eta1), nominal.I_x_kgm2,
+        g.lambda_eta2, g.k_eta2, c(g.T_eta2), nominal.I_y_kgm2,
+        g.lambda_eta3, g.k_eta3, c(g.T_eta3), nominal.I_z_kgm2,
+        g.lambda_xi1, g.k_xi1, c(g.T_xi1),
+        g.lambda_xi2, g.k_xi2, c(g.T_xi2),
+        g.lambda_xi3, g.k_xi3, c(g.T_xi3),
+        *axis(bounds.theta_max_rad * g.K_x, g.c1_xi1, g.c2_xi1),
+        *axis(bounds.phi_max_rad * g.K_y, g.c1_xi2, g.c2_xi2),
+    )  # fmt: skip
+
+
+def cascade_reset(P: tuple, state: tuple, ref: tuple) -> tuple:
+    """The controller state ``C`` at t0: UDE terms at zero with eps(t0) from this state (eq 29),
+    the bounded integrators on the ellipse at (u_b, k_b) = (0, 1) (findings sec 4)."""
+    (m, g, F_floor, _, K_x, K_y, phi_max, theta_max, bounded, clip, ref_rate, lit, rotate,
+     lam_p, _, _, _, lam_t, _, _, _, lam_s, _, _, _,
+     lam_x, k_x, _, lam_y, k_y, _, lam_z, k_z, _,
+     bx0, bx1, bx2, bx3, bx4, by0, by1, by2, by3, by4) = P  # fmt: skip
+    x, y, z, vx, vy, vz, phi, theta, psi, phi_dot, theta_dot, psi_dot, _, _, _ = state
+    x_r, y_r, z_r, vx_r, vy_r, vz_r, ax_r, ay_r, az_r, psi_r, psi_r_dot, _ = ref
+    ex, ey, ez = x_r - x, y_r - y, z_r - z
+    evx, evy, evz = vx_r - vx, vy_r - vy, vz_r - vz
+    eps_x = lam_x * ex + evx  # eq (33)
+    eps_y = lam_y * ey + evy
+    eps_z = lam_z * ez + evz
+    # The laws at t0 with u_d(t0) = 0, to get the attitude references at t0.
+    F0 = m * (g - (1.0 * k_z * eps_z + lam_z * evz + az_r + 0.0))
+    inv_B = m / (F0 if F_floor < F0 else F_floor)
+    u_xi1 = -inv_B * (1.0 * k_x * eps_x + lam_x * evx + ax_r + 0.0)
+    u_xi2 = -inv_B * (1.0 * k_y * eps_y + lam_y * evy + ay_r + 0.0)
+    if rotate != 0.0:
+        u_xi1, u_xi2 = body_from_world(math.cos(psi), math.sin(psi), u_xi1, u_xi2)
+    prm_x = (bx0, bx1, bx2, bx3, bx4)
+    prm_y = (by0, by1, by2, by3, by4)
+    stx = bounded_reset(prm_x, 0.0, 1.0)
+    sty = bounded_reset(prm_y, 0.0, 1.0)
+    if bounded != 0.0:
+        theta_r = stx[4] / K_x
+        phi_r = -sty[4] / K_y
+        if ref_rate != 0.0:
+            theta_r_dot = bounded_rate(prm_x, stx, u_xi1) / K_x
+            phi_r_dot = -bounded_rate(prm_y, sty, u_xi2) / K_y
+        else:
+            theta_r_dot = 0.0
+            phi_r_dot = 0.0
+    else:
+        theta_r = u_xi1 / K_x
+        phi_r = -u_xi2 / K_y
+        if clip != 0.0:
+            theta_r = min(theta_max, max(-theta_max, theta_r))
+            phi_r = min(phi_max, max(-phi_max, phi_r))
+        theta_r_dot = 0.0
+        phi_r_dot = 0.0
+    eps_p = lam_p * (phi_r - phi) + (phi_r_dot - phi_dot)  # eq (21)
+    eps_t = lam_t * (theta_r - theta) + (theta_r_dot - theta_dot)
+    eps_s = lam_s * remainder_2pi(psi_r - psi) + (psi_r_dot - psi_dot)
+    a_p, b_p = ude_start(lit, eps_p)
+    a_t, b_t = ude_start(lit, eps_t)
+    a_s, b_s = ude_start(lit, eps_s)
+    a_x, b_x = ude_start(lit, eps_x)
+    a_y, b_y = ude_start(lit, eps_y)
+    a_z, b_z = ude_start(lit, eps_z)
+    return (a_p, b_p, a_t, b_t, a_s, b_s, a_x, b_x, a_y, b_y, a_z, b_z, *stx, *sty)
+
+
+def cascade_step(P: tuple, C: tuple, state: tuple, ref: tuple) -> tuple[tuple, tuple]:
+    """One control step of the cascade (every dt): returns (new ``C``, the command tuple).
+
+    Order (``controllers.cascade``'s docstring gives the reasons):
+
+    1. altitude, eq (40): F;
+    2. x and y, eq (35), B = F/m with this step's F (floored at 0.1 m g), k_b at t_n;
+    3. bounded: the integrators advance over dt with u_xi(t_n) held;
+    4. attitude references (36)-(37) and their derivatives;
+    5. attitude, eq (30), three axes; the yaw error wrapped to [-pi, pi].
+
+    The command tuple is ``Command``'s F, torques and references, then ``UDESignals`` (25).
+    """
+    (m, g, F_floor, dt, K_x, K_y, phi_max, theta_max, bounded, clip, ref_rate, lit, rotate,
+     lam_p, k_p, c_p, I_p, lam_t, k_t, c_t, I_t, lam_s, k_s, c_s, I_s,
+     lam_x, k_x, c_x, lam_y, k_y, c_y, lam_z, k_z, c_z,
+     bx0, bx1, bx2, bx3, bx4, by0, by1, by2, by3, by4) = P  # fmt: skip
+    (a_p, b_p, a_t, b_t, a_s, b_s, a_x, b_x, a_y, b_y, a_z, b_z,
+     sx0, sx1, sx2, sx3, sx4, sx5, sx6, sy0, sy1, sy2, sy3, sy4, sy5, sy6) = C  # fmt: skip
+    x, y, z, vx, vy, vz, phi, theta, psi, phi_dot, theta_dot, psi_dot, _, _, _ = state
+    (x_r, y_r, z_r, vx_r, vy_r, vz_r, ax_r, ay_r, az_r, psi_r, psi_r_dot,
+     psi_r_ddot) = ref  # fmt: skip
+    stx = (sx0, sx1, sx2, sx3, sx4, sx5, sx6)
+    sty = (sy0, sy1, sy2, sy3, sy4, sy5, sy6)
+
+    # 1. Altitude, eq (40) with k_b = 1, B = 1/m, g_hat = g.
+    e_dot_z = vz_r - vz
+    eps_z = lam_z * (z_r - z) + e_dot_z  # eq (33)
+    a_z, b_z, u_d_z, F = position_axis(lit, a_z, b_z, lam_z, c_z, eps_z, k_z * eps_z, e_dot_z,
+                                       az_r, m, g, dt)  # fmt: skip
+
+    # 2. Horizontal, eq (35): B = F/m (floored), k -> k_b k, g_hat = 0.
+    inv_B = m / (F if F_floor < F else F_floor)
+    if bounded != 0.0:
+        k_b1 = sx5
+        k_b2 = sy5
+    else:
+        k_b1 = 1.0
+        k_b2 = 1.0
+    e_dot_x = vx_r - vx
+    eps_x = lam_x * (x_r - x) + e_dot_x
+    e_dot_y = vy_r - vy
+    eps_y = lam_y * (y_r - y) + e_dot_y
+    c_psi = 1.0
+    s_psi = 0.0
+    if rotate != 0.0:
+        c_psi = math.cos(psi)
+        s_psi = math.sin(psi)
+    if rotate != 0.0 and bounded != 0.0:
+        # k_b k eps with K_b = R diag(k_b1, k_b2) R^T (module docstring).
+        kxx, kxy, kyy = k_b_world(c_psi, s_psi, k_b1, k_b2)
+        t_x = kxx * k_x * eps_x + kxy * k_x * eps_y
+        t_y = kyy * k_y * eps_y + kxy * k_y * eps_x
+    else:
+        t_x = k_b1 * k_x * eps_x
+        t_y = k_b2 * k_y * eps_y
+    a_x, b_x, u_d_x, u_xi1 = position_axis(lit, a_x, b_x, lam_x, c_x, eps_x, t_x, e_dot_x,
+                                           ax_r, inv_B, 0.0, dt)  # fmt: skip
+    a_y, b_y, u_d_y, u_xi2 = position_axis(lit, a_y, b_y, lam_y, c_y, eps_y, t_y, e_dot_y,
+                                           ay_r, inv_B, 0.0, dt)  # fmt: skip
+    if rotate != 0.0:
+        v1, v2 = body_from_world(c_psi, s_psi, u_xi1, u_xi2)
+    else:
+        v1 = u_xi1
+        v2 = u_xi2
+
+    # 3.-4. Position output -> attitude references.
+    if bounded != 0.0:
+        stx = bounded_advance((bx0, bx1, bx2, bx3, bx4), stx, v1, dt)  # eqs (38)-(39)
+        sty = bounded_advance((by0, by1, by2, by3, by4), sty, v2, dt)
+        u_b1 = stx[4]
+        u_b2 = sty[4]
+        k_b1 = stx[5]
+        k_b2 = sty[5]
+        theta_r = u_b1 / K_x  # eq (36)
+        phi_r = -u_b2 / K_y  # eq (37)
+        if ref_rate != 0.0:
+            theta_r_dot = stx[6] / K_x  # closed form from eq (38)
+            phi_r_dot = -sty[6] / K_y
+        else:
+            theta_r_dot = 0.0
+            phi_r_dot = 0.0
+    else:
+        u_b1 = v1
+        u_b2 = v2
+        theta_r = v1 / K_x
+        phi_r = -v2 / K_y
+        if clip != 0.0:
+            tm = theta_max
+            pm = phi_max
+            theta_r = tm if theta_r > tm else (-tm if theta_r < -tm else theta_r)
+            phi_r = pm if phi_r > pm else (-pm if phi_r < -pm else phi_r)
+        theta_r_dot = 0.0
+        phi_r_dot = 0.0
+
+    # 5. Attitude, eq (30) per axis; the second derivatives of phi_r and theta_r are 0.
+    a_p, b_p, eps_p, u_d_p, tau_phi = attitude_axis(lit, a_p, b_p, lam_p, k_p, c_p, I_p,
+                                                    phi_r - phi, phi_r_dot - phi_dot, 0.0, dt)
+    a_t, b_t, eps_t, u_d_t, tau_theta = attitude_axis(
+        lit, a_t, b_t, lam_t, k_t, c_t, I_t, theta_r - theta, theta_r_dot - theta_dot, 0.0, dt)
+    a_s, b_s, eps_s, u_d_s, tau_psi = attitude_axis(
+        lit, a_s, b_s, lam_s, k_s, c_s, I_s, remainder_2pi(psi_r - psi), psi_r_dot - psi_dot,
+        psi_r_ddot, dt)  # fmt: skip
+
+    C_new = (a_p, b_p, a_t, b_t, a_s, b_s, a_x, b_x, a_y, b_y, a_z, b_z, *stx, *sty)
+    cmd = (
+        F, tau_phi, tau_theta, tau_psi, phi_r, theta_r, psi_r, u_xi1, u_xi2, u_b1, u_b2,
+        k_b1, k_b2, eps_p, eps_t, eps_s, eps_x, eps_y, eps_z,
+        -u_d_p, -u_d_t, -u_d_s, -u_d_x, -u_d_y, -u_d_z,
+    )  # fmt: skip
+    return C_new, cmd
 
 
 class UDESignals(NamedTuple):
@@ -136,41 +400,16 @@ UDE_SIGNALS = dict(zip(UDESignals._fields, (
 
 
 class CascadeUDE:
-    """UDE attitude (30) + altitude (40) + position (35) with a bounded/plain/saturated output."""
+    """UDE attitude (30) + altitude (40) + position (35) with a bounded/plain/saturated output.
+
+    The records' wrapper around ``cascade_reset`` / ``cascade_step``: it validates the
+    configuration once, holds the constants ``params`` and the state ``C``, and turns the
+    command tuple into a ``Command``.
+    """
 
     signals = UDE_SIGNALS
 
-    __slots__ = (
-        "_K_x",
-        "_K_y",
-        "_acc",
-        "_bounded",
-        "_bx",
-        "_by",
-        "_clip",
-        "_composed",
-        "_consts",
-        "_dt",
-        "_eps0",
-        "_g",
-        "_m",
-        "_phi",
-        "_phi_max",
-        "_psi",
-        "_ref_rate",
-        "_rotate",
-        "_theta",
-        "_theta_max",
-        "_thrust_floor",
-        "_x",
-        "_y",
-        "_z",
-        "bounds",
-        "gains",
-        "name",
-        "nominal",
-        "yaw_map",
-    )
+    __slots__ = ("_C", "bounds", "gains", "name", "nominal", "params", "position", "yaw_map")
 
     def __init__(
         self,
@@ -184,7 +423,6 @@ class CascadeUDE:
         literal_ude: bool = False,
         attitude_ref_rate: bool = False,
         yaw_map: str = "paper",
-        fused: bool = True,
     ) -> None:
         if position not in POSITION_MODES:
             raise ValueError(f"position must be one of {POSITION_MODES}, got {position!r}")
@@ -199,329 +437,31 @@ class CascadeUDE:
                 raise ValueError(f"nominal.{field} must be > 0, got {getattr(nominal, field)}")
         gains.check()
         self.name = name
+        self.position = position
         self.gains = gains
         self.bounds = bounds
         self.nominal = nominal
-        self._dt = float(dt_s)
-        self._m = nominal.m_kg
-        self._g = nominal.g_mps2
-        self._thrust_floor = 0.1 * nominal.m_kg * nominal.g_mps2
-        self._K_x = gains.K_x
-        self._K_y = gains.K_y
-        self._phi_max = bounds.phi_max_rad
-        self._theta_max = bounds.theta_max_rad
-        self._bounded = position == "bounded"
-        self._clip = position == "saturated"
-        self._ref_rate = bool(attitude_ref_rate) and self._bounded
         self.yaw_map = yaw_map
-        self._rotate = yaw_map == "rotate"
-        g = gains
-        lit = literal_ude
-        self._phi = AttitudeUDE(
-            lambda_=g.lambda_eta1, k=g.k_eta1, T=g.T_eta1, inertia=nominal.I_x_kgm2,
-            dt_s=dt_s, literal=lit,
-        )  # fmt: skip
-        self._theta = AttitudeUDE(
-            lambda_=g.lambda_eta2, k=g.k_eta2, T=g.T_eta2, inertia=nominal.I_y_kgm2,
-            dt_s=dt_s, literal=lit,
-        )  # fmt: skip
-        self._psi = AttitudeUDE(
-            lambda_=g.lambda_eta3, k=g.k_eta3, T=g.T_eta3, inertia=nominal.I_z_kgm2,
-            dt_s=dt_s, literal=lit,
-        )  # fmt: skip
-        self._x = PositionUDE(lambda_=g.lambda_xi1, k=g.k_xi1, T=g.T_xi1, dt_s=dt_s, literal=lit)
-        self._y = PositionUDE(lambda_=g.lambda_xi2, k=g.k_xi2, T=g.T_xi2, dt_s=dt_s, literal=lit)
-        self._z = PositionUDE(lambda_=g.lambda_xi3, k=g.k_xi3, T=g.T_xi3, dt_s=dt_s, literal=lit)
-        # Integrators exist for every mode (cheap); only the bounded mode steps them.
-        self._bx = BoundedIntegrator(
-            u_max=bounds.theta_max_rad * gains.K_x, c1=g.c1_xi1, c2=g.c2_xi1,
-            k_b_floor=g.k_b_floor,
-        )  # fmt: skip
-        self._by = BoundedIntegrator(
-            u_max=bounds.phi_max_rad * gains.K_y, c1=g.c1_xi2, c2=g.c2_xi2,
-            k_b_floor=g.k_b_floor,
-        )  # fmt: skip
-        # The fused update (default) is the composed one with every UDE law inlined and the
-        # UDE integrals held here; the composed update is its reference (tests compare the
-        # two bit for bit) and the only one with the literal eq (28) filter.
-        self._composed = bool(literal_ude) or not fused
-        inv_T = [1.0 / T for T in (g.T_eta1, g.T_eta2, g.T_eta3, g.T_xi1, g.T_xi2, g.T_xi3)]
-        self._consts = (
-            self._m, self._g, self._thrust_floor, self._dt, self._K_x, self._K_y,
-            self._phi_max, self._theta_max, self._bounded, self._clip, self._ref_rate,
-            self._rotate, g.lambda_eta1, g.k_eta1, inv_T[0], nominal.I_x_kgm2,
-            g.lambda_eta2, g.k_eta2, inv_T[1], nominal.I_y_kgm2,
-            g.lambda_eta3, g.k_eta3, inv_T[2], nominal.I_z_kgm2,
-            g.lambda_xi1, g.k_xi1, inv_T[3],
-            g.lambda_xi2, g.k_xi2, inv_T[4],
-            g.lambda_xi3, g.k_xi3, inv_T[5],
-        )  # fmt: skip
-        self._acc = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-        self._eps0 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        #: The constants of ``cascade_step`` (``PARAM_FIELDS``).
+        self.params = cascade_params(position, gains, bounds, nominal, dt_s,
+                                     literal=literal_ude, attitude_ref_rate=attitude_ref_rate,
+                                     yaw_map=yaw_map)  # fmt: skip
+        self._C = cascade_reset(self.params, (0.0,) * 15, (0.0,) * 12)
 
-    # ------------------------------------------------------------------ reset
+    @property
+    def controller_state(self) -> tuple:
+        """The state ``C`` (``STATE_FIELDS``) after the last reset or update."""
+        return self._C
+
     def reset(self, t: float, state: State, reference: Reference) -> None:
-        """Start every loop at t: UDE integrals at zero with eps(t0) from this state (eq 29)."""
-        m = self._m
-        ex, ey, ez = reference.x - state.x, reference.y - state.y, reference.z - state.z
-        evx, evy, evz = reference.vx - state.vx, reference.vy - state.vy, reference.vz - state.vz
-        self._x.reset(ex, evx)
-        self._y.reset(ey, evy)
-        self._z.reset(ez, evz)
-        # The laws at t0 with u_d(t0) = 0, to get the attitude references at t0.
-        F0 = m * (self._g - self._z.law(self._z.eps, evz, reference.az, 1.0, 0.0))
-        inv_B = m / (F0 if self._thrust_floor < F0 else self._thrust_floor)
-        u_xi1 = -inv_B * self._x.law(self._x.eps, evx, reference.ax, 1.0, 0.0)
-        u_xi2 = -inv_B * self._y.law(self._y.eps, evy, reference.ay, 1.0, 0.0)
-        if self._rotate:
-            u_xi1, u_xi2 = body_from_world(math.cos(state.psi), math.sin(state.psi), u_xi1, u_xi2)
-        self._bx.reset(u_b0=0.0, k_b0=1.0)  # start on the ellipse (findings sec 4)
-        self._by.reset(u_b0=0.0, k_b0=1.0)
-        if self._bounded:
-            theta_r = self._bx.u_b / self._K_x
-            phi_r = -self._by.u_b / self._K_y
-            if self._ref_rate:
-                theta_r_dot = self._bx.rate(u_xi1) / self._K_x
-                phi_r_dot = -self._by.rate(u_xi2) / self._K_y
-            else:
-                theta_r_dot = phi_r_dot = 0.0
-        else:
-            theta_r = u_xi1 / self._K_x
-            phi_r = -u_xi2 / self._K_y
-            if self._clip:
-                theta_r = min(self._theta_max, max(-self._theta_max, theta_r))
-                phi_r = min(self._phi_max, max(-self._phi_max, phi_r))
-            theta_r_dot = phi_r_dot = 0.0
-        self._phi.reset(phi_r - state.phi, phi_r_dot - state.phi_dot)
-        self._theta.reset(theta_r - state.theta, theta_r_dot - state.theta_dot)
-        e_psi = math.remainder(reference.psi - state.psi, _TWO_PI)
-        self._psi.reset(e_psi, reference.psi_dot - state.psi_dot)
-        # The fused update's copy of the UDE integrals: sum k eps dt = 0 and eps(t0) (eq 29).
-        self._acc = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-        self._eps0 = (self._phi.eps, self._theta.eps, self._psi.eps, self._x.eps, self._y.eps,
-                      self._z.eps)  # fmt: skip
+        """Start every loop at t: UDE terms at zero with eps(t0) from this state (eq 29)."""
+        self._C = cascade_reset(self.params, state, reference)
 
-    # ----------------------------------------------------------------- update
     def update(self, t: float, state: State, reference: Reference) -> Command:
-        """One control step (every dt_s); returns the wrench and the recorded signals.
-
-        Steps 1-5 of the module docstring, with the UDE laws of ``controllers.ude`` written
-        out in place: nine method calls a step cost as much as all their arithmetic.  The
-        order of every floating-point operation is the composed update's, so both give the
-        same bits (tests/test_controllers_cascade.py).
-        """
-        if self._composed:
-            return self._update_composed(t, state, reference)
-        (m, g, F_floor, dt, K_x, K_y, phi_max, theta_max, bounded, clip, ref_rate, rotate,
-         lam_p, k_p, iT_p, I_p, lam_t, k_t, iT_t, I_t, lam_s, k_s, iT_s, I_s,
-         lam_x, k_x, iT_x, lam_y, k_y, iT_y, lam_z, k_z, iT_z) = self._consts  # fmt: skip
-        S_p, S_t, S_s, S_x, S_y, S_z = self._acc
-        e0_p, e0_t, e0_s, e0_x, e0_y, e0_z = self._eps0
-        x, y, z, vx, vy, vz, phi, theta, psi, phi_dot, theta_dot, psi_dot, _, _, _ = state
-        (x_r, y_r, z_r, vx_r, vy_r, vz_r, ax_r, ay_r, az_r, psi_r, psi_r_dot,
-         psi_r_ddot) = reference  # fmt: skip
-
-        # 1. Altitude, eq (40) with k_b = 1: eps (33), integral (29), D_hat = -u_d (25).
-        e_dot = vz_r - vz
-        eps_z = lam_z * (z_r - z) + e_dot
-        S_z = S_z + k_z * eps_z * dt
-        u_d_z = iT_z * (eps_z - e0_z + S_z)
-        F = m * (g - (k_z * eps_z + lam_z * e_dot + az_r + u_d_z))
-
-        # 2. Horizontal, eq (35): B = F/m (floored), k -> k_b k, g_hat = 0.
-        inv_B = m / (F if F_floor < F else F_floor)
-        if bounded:
-            bx = self._bx
-            by = self._by
-            k_b1 = bx.k_b
-            k_b2 = by.k_b
-        else:
-            k_b1 = k_b2 = 1.0
-        e_dot_x = vx_r - vx
-        eps_x = lam_x * (x_r - x) + e_dot_x
-        e_dot_y = vy_r - vy
-        eps_y = lam_y * (y_r - y) + e_dot_y
-        if rotate:
-            c_psi = math.cos(psi)
-            s_psi = math.sin(psi)
-        if rotate and bounded:
-            # k_b k eps with K_b = R diag(k_b1, k_b2) R^T (module docstring).
-            kxx, kxy, kyy = k_b_world(c_psi, s_psi, k_b1, k_b2)
-            t_x = kxx * k_x * eps_x + kxy * k_x * eps_y
-            t_y = kyy * k_y * eps_y + kxy * k_y * eps_x
-        else:
-            t_x = k_b1 * k_x * eps_x
-            t_y = k_b2 * k_y * eps_y
-        S_x = S_x + t_x * dt
-        u_d_x = iT_x * (eps_x - e0_x + S_x)
-        u_xi1 = inv_B * (0.0 - (t_x + lam_x * e_dot_x + ax_r + u_d_x))
-        S_y = S_y + t_y * dt
-        u_d_y = iT_y * (eps_y - e0_y + S_y)
-        u_xi2 = inv_B * (0.0 - (t_y + lam_y * e_dot_y + ay_r + u_d_y))
-        if rotate:
-            v1, v2 = body_from_world(c_psi, s_psi, u_xi1, u_xi2)
-        else:
-            v1 = u_xi1
-            v2 = u_xi2
-
-        # 3.-4. Position output -> attitude references.
-        if bounded:
-            bx.advance(v1, dt)  # eqs (38)-(39)
-            by.advance(v2, dt)
-            u_b1 = bx.u_b
-            u_b2 = by.u_b
-            k_b1 = bx.k_b
-            k_b2 = by.k_b
-            theta_r = u_b1 / K_x  # eq (36)
-            phi_r = -u_b2 / K_y  # eq (37)
-            if ref_rate:
-                theta_r_dot = bx.u_b_dot / K_x  # closed form from eq (38)
-                phi_r_dot = -by.u_b_dot / K_y
-            else:
-                theta_r_dot = phi_r_dot = 0.0
-        else:
-            u_b1 = v1
-            u_b2 = v2
-            theta_r = v1 / K_x
-            phi_r = -v2 / K_y
-            if clip:
-                tm = theta_max
-                pm = phi_max
-                theta_r = tm if theta_r > tm else (-tm if theta_r < -tm else theta_r)
-                phi_r = pm if phi_r > pm else (-pm if phi_r < -pm else phi_r)
-            theta_r_dot = phi_r_dot = 0.0
-
-        # 5. Attitude, eq (30) per axis: eps (21), integral (29), torque (30).
-        e = phi_r - phi
-        e_dot = phi_r_dot - phi_dot
-        eps_p = lam_p * e + e_dot
-        S_p = S_p + k_p * eps_p * dt
-        u_d_p = iT_p * (eps_p - e0_p + S_p)
-        tau_phi = I_p * (k_p * eps_p + lam_p * e_dot + 0.0 + u_d_p)
-        e = theta_r - theta
-        e_dot = theta_r_dot - theta_dot
-        eps_t = lam_t * e + e_dot
-        S_t = S_t + k_t * eps_t * dt
-        u_d_t = iT_t * (eps_t - e0_t + S_t)
-        tau_theta = I_t * (k_t * eps_t + lam_t * e_dot + 0.0 + u_d_t)
-        e = math.remainder(psi_r - psi, _TWO_PI)
-        e_dot = psi_r_dot - psi_dot
-        eps_s = lam_s * e + e_dot
-        S_s = S_s + k_s * eps_s * dt
-        u_d_s = iT_s * (eps_s - e0_s + S_s)
-        tau_psi = I_s * (k_s * eps_s + lam_s * e_dot + psi_r_ddot + u_d_s)
-
-        self._acc = (S_p, S_t, S_s, S_x, S_y, S_z)
+        """One control step (every dt_s); returns the wrench and the recorded signals."""
+        self._C, cmd = cascade_step(self.params, self._C, state, reference)
         # tuple.__new__ skips the NamedTuple's Python-level __new__ (0.3 us of 25 arguments).
-        return _new_tuple(Command, (
-            F, tau_phi, tau_theta, tau_psi, phi_r, theta_r, psi_r, _new_tuple(UDESignals, (
-                u_xi1, u_xi2, u_b1, u_b2, k_b1, k_b2, eps_p, eps_t, eps_s, eps_x, eps_y, eps_z,
-                -u_d_p, -u_d_t, -u_d_s, -u_d_x, -u_d_y, -u_d_z)),
-        ))  # fmt: skip
-
-    def _update_composed(self, t: float, state: State, reference: Reference) -> Command:
-        """The same step from the per-axis laws of ``controllers.ude`` (the reference)."""
-        m = self._m
-        zl = self._z
-        xl = self._x
-        yl = self._y
-        bx = self._bx
-        by = self._by
-
-        # 1. Altitude, eq (40): B_xi3 = 1/m, g_hat_3 = g.
-        evz = reference.vz - state.vz
-        F = zl.update(reference.z - state.z, evz, reference.az, 1.0, m, self._g)
-
-        # 2. Horizontal, eq (35): B = F/m with this step's F (floored), g_hat = 0.
-        inv_B = m / (F if self._thrust_floor < F else self._thrust_floor)
-        if self._bounded:
-            k_b1 = bx.k_b
-            k_b2 = by.k_b
-        else:
-            k_b1 = k_b2 = 1.0
-        if self._rotate:
-            c_psi = math.cos(state.psi)
-            s_psi = math.sin(state.psi)
-        if self._rotate and self._bounded:
-            # K_b = R diag(k_b1, k_b2) R^T couples the two axes' k_b k eps terms.
-            ex, evx = reference.x - state.x, reference.vx - state.vx
-            ey, evy = reference.y - state.y, reference.vy - state.vy
-            eps_x, eps_y = xl.filtered_error(ex, evx), yl.filtered_error(ey, evy)
-            kxx, kxy, kyy = k_b_world(c_psi, s_psi, k_b1, k_b2)
-            k_x, k_y = xl.k, yl.k
-            u_xi1 = xl.update_term(ex, evx, reference.ax, kxx * k_x * eps_x + kxy * k_x * eps_y,
-                                   inv_B, 0.0)  # fmt: skip
-            u_xi2 = yl.update_term(ey, evy, reference.ay, kyy * k_y * eps_y + kxy * k_y * eps_x,
-                                   inv_B, 0.0)  # fmt: skip
-        else:
-            u_xi1 = xl.update(
-                reference.x - state.x, reference.vx - state.vx, reference.ax, k_b1, inv_B, 0.0
-            )
-            u_xi2 = yl.update(
-                reference.y - state.y, reference.vy - state.vy, reference.ay, k_b2, inv_B, 0.0
-            )
-        if self._rotate:
-            v1, v2 = body_from_world(c_psi, s_psi, u_xi1, u_xi2)
-        else:
-            v1, v2 = u_xi1, u_xi2
-
-        # 3.-4. Position output -> attitude references.
-        if self._bounded:
-            bx.advance(v1, self._dt)  # eqs (38)-(39)
-            by.advance(v2, self._dt)
-            u_b1 = bx.u_b
-            u_b2 = by.u_b
-            k_b1 = bx.k_b
-            k_b2 = by.k_b
-            theta_r = u_b1 / self._K_x  # eq (36)
-            phi_r = -u_b2 / self._K_y  # eq (37)
-            if self._ref_rate:
-                theta_r_dot = bx.u_b_dot / self._K_x  # closed form from eq (38)
-                phi_r_dot = -by.u_b_dot / self._K_y
-            else:
-                theta_r_dot = phi_r_dot = 0.0
-        else:
-            u_b1 = v1
-            u_b2 = v2
-            theta_r = v1 / self._K_x
-            phi_r = -v2 / self._K_y
-            if self._clip:
-                tm = self._theta_max
-                pm = self._phi_max
-                theta_r = tm if theta_r > tm else (-tm if theta_r < -tm else theta_r)
-                phi_r = pm if phi_r > pm else (-pm if phi_r < -pm else phi_r)
-            theta_r_dot = phi_r_dot = 0.0
-
-        # 5. Attitude, eq (30); second derivatives of phi_r, theta_r are 0 (module docstring).
-        pl = self._phi
-        tl = self._theta
-        ql = self._psi
-        tau_phi = pl.update(phi_r - state.phi, phi_r_dot - state.phi_dot, 0.0)
-        tau_theta = tl.update(theta_r - state.theta, theta_r_dot - state.theta_dot, 0.0)
-        psi_r = reference.psi
-        e_psi = math.remainder(psi_r - state.psi, _TWO_PI)
-        tau_psi = ql.update(e_psi, reference.psi_dot - state.psi_dot, reference.psi_ddot)
-
-        return Command(F, tau_phi, tau_theta, tau_psi, phi_r, theta_r, psi_r, UDESignals(
-            u_xi1,
-            u_xi2,
-            u_b1,
-            u_b2,
-            k_b1,
-            k_b2,
-            pl.eps,
-            tl.eps,
-            ql.eps,
-            xl.eps,
-            yl.eps,
-            zl.eps,
-            pl.d_hat,
-            tl.d_hat,
-            ql.d_hat,
-            xl.d_hat,
-            yl.d_hat,
-            zl.d_hat,
-        ))
+        return _new_tuple(Command, (*cmd[:7], _new_tuple(UDESignals, cmd[7:])))
 
 
 def _design(name: str, position: str):

@@ -97,7 +97,8 @@ def format_summary(result) -> str:
     sc = result.scenario
     lines = [
         f"{s.scenario} with {s.controller}: {s.sim_time_s:.3f} s simulated in "
-        f"{s.wall_time_s:.2f} s ({s.real_time_factor:.0f}x real time), {s.steps} steps",
+        f"{s.wall_time_s:.2f} s ({s.real_time_factor:.0f}x real time), {s.steps} steps, "
+        f"{s.loop} loop" + (f" ({s.loop_reason})" if s.loop_reason else ""),
         f"  {'':14}{'max |reference|':>17}{'max |actual|':>15}{'bound':>10}",
     ]
     from mambo_sim.run.metrics import BOUNDED_DESIGNS

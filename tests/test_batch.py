@@ -1,4 +1,4 @@
-"""The Batch path: the vectorised controller against CascadeUDE, simulate_batch against
+"""The Batch path: its loop over variants against CascadeUDE, simulate_batch against
 simulate(), the batch executor against the process pool, and the fallbacks."""
 
 from __future__ import annotations
@@ -23,14 +23,7 @@ from controllers import (
     State,
     make_controller,
 )
-from controllers.bounded import BoundedIntegrator
-from controllers.vectorized import (
-    COMMAND_ROWS,
-    VectorBoundedIntegrator,
-    VectorCascadeUDE,
-    make_vector_controller,
-    remainder_2pi,
-)
+from controllers.cascade import STATE_FIELDS, remainder_2pi
 from mambo_sim.campaigns import batch as batch_mod
 from mambo_sim.campaigns.batch import (
     BatchExecutor,
@@ -82,12 +75,19 @@ def close(a, b, rel: float = 1e-12) -> bool:
     return bool(np.all(same | (np.abs(a - b) <= rel * np.maximum(1.0, np.abs(a)))))
 
 
-# --- the vectorised controller, step for step --------------------------------------------------
+# --- the batch controller: cascade_step over variants, step for step ------------------------
+
+
+def _variants_kernel(compiled: bool):
+    from mambo_sim.fast import jit, kernels
+
+    return jit.kernels().cascade_variants if compiled else kernels.cascade_variants
 
 
 def _fly_both(name: str, gains: list, *, ref_rate: bool, scale: float, steps: int = 300,
-              seed: int = 0):  # fmt: skip
-    """Feed the same random state sequence to NSIM CascadeUDEs and one VectorCascadeUDE."""
+              seed: int = 0, compiled: bool = True):  # fmt: skip
+    """Feed the same random state sequence to NSIM CascadeUDEs and to the batch path's loop
+    over variants (``kernels.cascade_variants``); every Command field equal to the bit."""
     rng = np.random.default_rng(seed)
     bounds = [Bounds(math.radians(8 + 2 * i), math.radians(12 - i)) for i in range(NSIM)]
     nominal = [NominalModel(m_kg=0.073 + 0.002 * i, I_x_kgm2=5.8e-5 * (1 + 0.1 * i))
@@ -95,50 +95,60 @@ def _fly_both(name: str, gains: list, *, ref_rate: bool, scale: float, steps: in
     scalar = [make_controller(name, gains=gains[i], bounds=bounds[i], nominal=nominal[i],
                               dt_s=DT, attitude_ref_rate=ref_rate)
               for i in range(NSIM)]  # fmt: skip
-    vec = make_vector_controller(name, nsim=NSIM, gains=gains, bounds=bounds, nominal=nominal,
-                                 dt_s=DT, attitude_ref_rate=ref_rate)  # fmt: skip
     S = rng.normal(0.0, 0.3, (15, NSIM)) * scale
     S[2] -= 0.8
     R = np.zeros(12)
     R[2] = -0.8
     for j, c in enumerate(scalar):
-        c.reset(0.0, State(*S[:, j]), Reference(*R))
-    vec.reset(S, R)
-    worst = 0.0
+        c.reset(0.0, State(*S[:, j].tolist()), Reference(*R.tolist()))
+    P = np.array([c.params for c in scalar])
+    C = np.array([c.controller_state for c in scalar])
+    out = np.zeros((25, NSIM))  # Command's F, torques, references, then its 18 signals
+    active = np.ones(NSIM, dtype=bool)
+    active[NSIM - 1] = False  # a finished variant: its column is left alone
+    update = _variants_kernel(compiled)
     for i in range(steps):
         if i == 40:  # a waypoint step (and a yaw reference past pi: the wrap)
             R = np.array([-scale, scale, -0.8, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 3.5, 0.1, 0.01])
         S = S + rng.normal(0.0, 0.01, S.shape)
-        out = vec.update(S, R)
-        for j, c in enumerate(scalar):
-            c_ = c.update(i * DT, State(*S[:, j]), Reference(*R))
-            cmd = np.array([*c_[:-1], *c_.signals])  # the vectorised rows: COMMAND_ROWS
-            assert close(cmd, out[:, j]), (i, j, [
-                (f, cmd[k], out[k, j]) for k, f in enumerate(COMMAND_ROWS)
-                if not close(cmd[k], out[k, j])])  # fmt: skip
-            worst = max(worst, float(np.max(np.abs(cmd - out[:, j]))))
-    return vec, worst
+        update(P, C, S, np.broadcast_to(R[:, None], (12, NSIM)), out, active)
+        for j, c in enumerate(scalar[: NSIM - 1]):
+            cmd = c.update(i * DT, State(*S[:, j].tolist()), Reference(*R.tolist()))
+            bits = tuple(map(float.hex, (*cmd[:-1], *cmd.signals)))
+            assert bits == tuple(map(float.hex, out[:, j].tolist())), (i, j)
+            assert tuple(C[j]) == c.controller_state
+    assert np.all(out[:, NSIM - 1] == 0.0)
+    return C
 
 
 def _gains(**kw) -> list:
     return [dataclasses.replace(CAL, K_x=CAL.K_x * (1 + 0.1 * i), **kw) for i in range(NSIM)]
 
 
+_KB = STATE_FIELDS.index("bx_k_b"), STATE_FIELDS.index("by_k_b")
+_SIGMA = STATE_FIELDS.index("bx_sigma"), STATE_FIELDS.index("by_sigma")
+
+
 @pytest.mark.parametrize("ref_rate", [True, False])
 @pytest.mark.parametrize("name", ["bounded_ude", "ude", "saturated_ude"])
-def test_vector_controller_equals_cascade_step_for_step(name, ref_rate):
+def test_batch_controller_equals_cascade_step_for_step(name, ref_rate):
     _fly_both(name, _gains(), ref_rate=ref_rate, scale=1.0)
 
 
-def test_vector_controller_with_k_b_floor():
-    vec, _ = _fly_both("bounded_ude", _gains(k_b_floor=0.05), ref_rate=True, scale=50.0)
-    assert np.all(vec.integrator.k_b >= 0.05 - 1e-12)  # the floor held, so it was reached
+def test_batch_controller_in_plain_python_equals_cascade_step():
+    _fly_both("bounded_ude", _gains(), ref_rate=True, scale=1.0, steps=60, compiled=False)
 
 
-def test_vector_controller_latch_up_and_sub_steps():
+def test_batch_controller_with_k_b_floor():
+    C = _fly_both("bounded_ude", _gains(k_b_floor=0.05), ref_rate=True, scale=50.0)
+    assert np.all(C[: NSIM - 1, list(_KB)] >= 0.05 - 1e-12)  # the floor held
+    assert np.min(C[: NSIM - 1, list(_KB)]) < 0.06  # and was reached
+
+
+def test_batch_controller_latch_up_and_sub_steps():
     # 50 m steps latch the integrators (sigma far past 700: k_b = 2 exp(-|sigma|)).
-    vec, _ = _fly_both("bounded_ude", _gains(), ref_rate=True, scale=50.0, seed=1)
-    assert np.max(np.abs(vec.integrator.sigma)) > 700.0
+    C = _fly_both("bounded_ude", _gains(), ref_rate=True, scale=50.0, seed=1)
+    assert np.max(np.abs(C[: NSIM - 1, list(_SIGMA)])) > 700.0
     # c2 dt > 1: every step is split into ceil(c2 dt) sub-steps, different per variant.
     sub = [dataclasses.replace(g, c2_xi1=3000.0 + 700 * i, c2_xi2=1500.0)
            for i, g in enumerate(_gains())]  # fmt: skip
@@ -146,46 +156,24 @@ def test_vector_controller_latch_up_and_sub_steps():
     _fly_both("bounded_ude", sub, ref_rate=True, scale=5.0, seed=2)
 
 
-def test_vector_integrator_off_the_ellipse_equals_the_scalar_one():
-    rng = np.random.default_rng(3)
-    n = 8
-    u_max = rng.uniform(0.1, 0.3, n)
-    c1, c2 = rng.uniform(50, 150, n), rng.uniform(20, 2500, n)  # some sub-step at 1 ms
-    floor = np.where(np.arange(n) % 2 == 0, 0.0, 0.1)
-    u_b0, k_b0 = rng.uniform(-0.5, 0.5, n) * u_max, rng.uniform(0.2, 1.5, n)
-    u_b0[0], k_b0[0] = 0.0, 1.0  # one on the ellipse
-    scalar = [BoundedIntegrator(u_max=u_max[j], c1=c1[j], c2=c2[j], k_b_floor=floor[j],
-                                u_b0=u_b0[j], k_b0=k_b0[j]) for j in range(n)]  # fmt: skip
-    vec = VectorBoundedIntegrator(shape=(n,), u_max=u_max, c1=c1, c2=c2, k_b_floor=floor)
-    vec.reset(u_b0=u_b0, k_b0=k_b0)
-    for step in range(200):
-        u_xi = rng.normal(0.0, 3.0 if step > 100 else 0.3, n) * u_max
-        vec.advance(u_xi, DT)
-        for j, s in enumerate(scalar):
-            s.advance(float(u_xi[j]), DT)
-            for got, want in ((vec.u_b[j], s.u_b), (vec.k_b[j], s.k_b),
-                              (vec.u_b_dot[j], s.u_b_dot), (vec.sigma[j], s.sigma)):  # fmt: skip
-                assert close(want, got), (step, j, want, got)
-    assert close([s.rate(0.01) for s in scalar], vec.rate(np.full(n, 0.01)))
+@pytest.mark.parametrize("compiled", [False, True])
+def test_remainder_is_ieee_remainder(compiled):
+    from mambo_sim.fast import jit
 
-
-def test_remainder_is_ieee_remainder():
-    edge = [math.pi, -math.pi, 3 * math.pi, -5 * math.pi, 0.0, -0.0, 1e9]
+    rem = jit.kernels().remainder_2pi if compiled else remainder_2pi
+    edge = [math.pi, -math.pi, 3 * math.pi, -5 * math.pi, 0.0, -0.0, 1e9, math.nan]
+    edge += [k * math.pi for k in range(-41, 42)]
     x = np.concatenate([np.random.default_rng(4).normal(0, 30, 1000), edge])
-    assert np.array_equal(remainder_2pi(x), [math.remainder(v, 2 * math.pi) for v in x])
+    want = [math.remainder(v, 2 * math.pi) for v in x.tolist()]
+    got = [rem(v) for v in x.tolist()]
+    assert [float.hex(v) for v in got] == [float.hex(v) for v in want]
 
 
-def test_vector_controller_refuses_what_it_does_not_port():
-    with pytest.raises(ValueError, match="literal_ude"):
-        VectorCascadeUDE(nsim=2, position="bounded", gains=CAL, bounds=Bounds(0.2, 0.2),
-                         nominal=NominalModel(), dt_s=DT, literal_ude=True)  # fmt: skip
-    with pytest.raises(KeyError, match="pid"):
-        make_vector_controller("pid", nsim=2, gains=CAL, bounds=Bounds(0.2, 0.2),
-                               nominal=NominalModel(), dt_s=DT)  # fmt: skip
-    with pytest.raises(ValueError, match="bounds"):
-        make_vector_controller("ude", nsim=2, gains=CAL, bounds=[Bounds(0.2, 0.2)],
-                               nominal=NominalModel(), dt_s=DT)  # fmt: skip
+def test_only_the_papers_cascades_batch():
     assert set(POSITION_MODE_OF) == {"bounded_ude", "ude", "saturated_ude"}
+    sc = small_scenario()
+    assert batch_ineligibility(sc, "pid") is not None
+    assert batch_ineligibility(sc, "bounded_ude") is None
 
 
 # --- the frame boundary ----------------------------------------------------------------------
@@ -231,7 +219,7 @@ def variant(overrides) -> object:
 
 def _metrics(summary) -> dict:
     out = summary.to_json()
-    for k in ("wall_time_s", "real_time_factor"):
+    for k in ("wall_time_s", "real_time_factor", "loop", "loop_reason"):
         out.pop(k)
     return out
 

@@ -19,7 +19,7 @@ FIGURES = (
     "cli_wall_s", "cli_recorded_wall_s", "python_startup_s", "import_sim_s",
     "controller_us_per_step", "state_conversion_us_per_step", "mixer_us_per_step",
     "row_writes_us_per_step", "sweep_1000_s", "sweep_1000_cpu_projection_s",
-    "controller_composed_us_per_step", "flight_mj_step_us", "free_controller_run_steps_per_s",
+    "flight_mj_step_us", "free_controller_run_steps_per_s",
     "controller_over_flight_step", "vision_flight_wall_s", "vision_over_plain",
     "vision_render_ms_per_subframe", "vision_frontend_ms_per_frame", "env_steps_per_s",
     "env_vec_steps_per_s", "env_sync_steps_per_s", "env_physics_steps_per_s",

@@ -23,7 +23,8 @@ from controllers import (
     gains_with,
     make_controller,
 )
-from controllers.cascade import CascadeUDE
+from controllers.cascade import STATE_FIELDS, CascadeUDE
+from mambo_sim.fast import jit
 from tests.paper_model import paper_waypoints, simulate
 
 B12 = Bounds(math.radians(12.0), math.radians(12.0))
@@ -99,13 +100,11 @@ def test_make_controller_names_and_errors() -> None:
 
 
 def test_controllers_package_is_pure_python() -> None:
-    """No mujoco and no mambo_sim anywhere in controllers/; numpy only in the vectorised port.
+    """No mujoco, numpy or mambo_sim anywhere in controllers/: plain floats (numpy 3-vector
+    math costs 10x more a call), pure functions that numba compiles as they are.
 
     One exception, asked for by issue 15: ``pid.py`` is written against the public API,
     ``import mambo_sim`` itself (whose import pulls in no MuJoCo: tests/test_api.py).
-
-    The scalar controllers run every physics step on plain floats (numpy 3-vector math costs
-    10x more a call); ``vectorized`` steps many variants at once, where numpy pays.
     """
     allowed = {
         "__future__",
@@ -126,10 +125,9 @@ def test_controllers_package_is_pure_python() -> None:
             else:
                 continue
             for mod in mods:
-                ok = allowed | ({"numpy"} if path.name == "vectorized.py" else set())
                 if path.name == "pid.py" and mod == "mambo_sim":
                     continue  # the example plug-in: mambo_sim's public API, nothing deeper
-                assert mod.split(".")[0] in ok, f"{path.name} imports {mod}"
+                assert mod.split(".")[0] in allowed, f"{path.name} imports {mod}"
 
 
 # ---------------------------------------------------------------------- Command record
@@ -298,21 +296,30 @@ def _flight_states(n: int, seed: int) -> list[tuple[State, Reference]]:
         ("saturated", True, {}),
     ],
 )
-def test_fused_update_equals_composed_bit_for_bit(position, ref_rate, overrides) -> None:
-    """The inlined update (default) returns exactly the composed update's Command."""
+@pytest.mark.parametrize("literal", [False, True])
+def test_compiled_cascade_equals_cpython_bit_for_bit(position, ref_rate, overrides,
+                                                     literal) -> None:  # fmt: skip
+    """The one cascade_step, compiled by numba (the compiled loop's, the batch path's), returns
+    exactly CascadeUDE's Command (the same function in CPython), the literal form too."""
+    if jit.jit_unavailable() is not None:
+        pytest.skip(jit.jit_unavailable())
+    k = jit.kernels()
     gains = gains_with("calibrated", overrides)
     kw = {"name": "c", "position": position, "gains": gains, "bounds": B12, "nominal": NOM,
-          "dt_s": 1e-3, "attitude_ref_rate": ref_rate}  # fmt: skip
-    fused, composed = CascadeUDE(**kw), CascadeUDE(**kw, fused=False)
+          "dt_s": 1e-3, "attitude_ref_rate": ref_rate, "literal_ude": literal}  # fmt: skip
+    py = CascadeUDE(**kw)
     samples = _flight_states(2000, seed=3)
     s0, r0 = samples[0]
-    fused.reset(0.0, s0, r0)
-    composed.reset(0.0, s0, r0)
+    py.reset(0.0, s0, r0)
+    C = k.cascade_reset(py.params, tuple(s0), tuple(r0))
+    assert py.controller_state == C
+    sigma = STATE_FIELDS.index("bx_sigma")
     latched = 0.0
     for i, (s, r) in enumerate(samples):
-        a, b = fused.update(i * 1e-3, s, r), composed.update(i * 1e-3, s, r)
-        assert _bits(a) == _bits(b), i
-        latched = max(latched, abs(composed._bx.sigma))
+        a = py.update(i * 1e-3, s, r)
+        C, b = k.cascade_step(py.params, C, tuple(s), tuple(r))
+        assert _bits(a) == tuple(map(float.hex, b)), i
+        latched = max(latched, abs(C[sigma]))
     if position == "bounded":
         assert latched > 3.0  # far references drive it into latch-up (or onto the floor)
 
@@ -322,7 +329,7 @@ def _bits(cmd: Command) -> tuple[str, ...]:
     return tuple(map(float.hex, (*cmd[:-1], *cmd.signals)))
 
 
-def test_literal_ude_uses_the_composed_update() -> None:
+def test_literal_ude_is_the_eq_28_filter() -> None:
     kw = {"name": "c", "position": "bounded", "gains": PRESETS["calibrated"], "bounds": B12,
           "nominal": NOM, "dt_s": 1e-3}  # fmt: skip
     lit, ref = CascadeUDE(**kw, literal_ude=True), CascadeUDE(**kw)

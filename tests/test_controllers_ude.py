@@ -16,7 +16,7 @@ import pytest
 
 from controllers import PRESETS, Bounds, NominalModel, Reference, make_controller
 from controllers.cascade import CascadeUDE
-from controllers.ude import AttitudeUDE, PositionUDE, UDEIntegral, UDELiteral
+from controllers.ude import attitude_axis, position_axis, ude_start, ude_term
 from tests.paper_model import PlantParams, rk4_step, simulate
 
 G = PRESETS["calibrated"]
@@ -34,12 +34,12 @@ def test_integral_form_matches_continuous_closed_form() -> None:
     k dt^2 |f'(t_n) - f'(0)| / (12 T) <= k w dt^2 / (6 T).
     """
     T, k, w, dt = 0.05, 20.0, 3.0, 1e-3
-    term = UDEIntegral(T=T, dt_s=dt)
-    term.reset(0.0)
+    a, b = ude_start(0.0, 0.0)
     worst_raw = worst = 0.0
     for n in range(1, 3001):
         t = n * dt
-        u_d = term.update(math.sin(w * t), k)
+        eps = math.sin(w * t)
+        a, b, u_d = ude_term(0.0, a, b, eps, k * eps, dt, 1.0 / T)
         exact = (math.sin(w * t) + k * (1.0 - math.cos(w * t)) / w) / T
         worst_raw = max(worst_raw, abs(u_d - exact))
         worst = max(worst, abs(u_d - exact - k * dt / (2.0 * T) * math.sin(w * t)))
@@ -52,15 +52,15 @@ def test_literal_filter_is_the_integral_form_times_the_discretisation_gain() -> 
     u_d) equals c * integral form, c = (1 - exp(-dt/T)) T / dt = 1 - dt/(2T) + ..."""
     rng = np.random.default_rng(7)
     for T, dt in ((0.05, 1e-3), (0.25, 1e-2), (0.01, 1e-4)):
-        c = -math.expm1(-dt / T) * T / dt
-        a, b = UDEIntegral(T=T, dt_s=dt), UDELiteral(T=T, dt_s=dt)
+        beta = -math.expm1(-dt / T)  # exact ZOH discretisation of 1/(T s + 1)
+        c = beta * T / dt
         eps0 = float(rng.normal())
-        a.reset(eps0)
-        b.reset(eps0)
+        sa, sb = ude_start(0.0, eps0), ude_start(1.0, eps0)
         for _ in range(2000):
             eps = float(rng.normal())
             k = float(rng.uniform(0.0, 30.0))  # time-varying, like k_b k
-            ua, ub = a.update(eps, k), b.update(eps, k)
+            *sa, ua = ude_term(0.0, *sa, eps, k * eps, dt, 1.0 / T)
+            *sb, ub = ude_term(1.0, *sb, eps, k * eps, dt, beta)
             assert ub == pytest.approx(c * ua, rel=1e-9, abs=1e-9)
         assert abs(1.0 - c) <= dt / (2.0 * T)
 
@@ -103,18 +103,18 @@ def _attitude_alone(axis: int, dt: float, *, d: float = 0.0, t_d: float = 0.0, t
     lam, k, T = [(G.lambda_eta1, G.k_eta1, G.T_eta1), (G.lambda_eta2, G.k_eta2, G.T_eta2),
                  (G.lambda_eta3, G.k_eta3, G.T_eta3)][axis]  # fmt: skip
     inertia = (EXACT.I_x, EXACT.I_y, EXACT.I_z)[axis]
-    loop = AttitudeUDE(lambda_=lam, k=k, T=T, inertia=inertia, dt_s=dt)
     s = [0.0] * 12
     s[2] = -0.8
     if d == 0.0:
         s[6 + axis], s[9 + axis] = 0.2, -0.5  # initial error e = -0.2 rad, e_dot = 0.5 rad/s
-    loop.reset(-s[6 + axis], -s[9 + axis])
+    a, b = ude_start(0.0, lam * -s[6 + axis] + -s[9 + axis])  # eps(t0), eq (21)
     eps, dhat = [], []
     for n in range(round(t_end / dt)):
         t = n * dt
-        tau = loop.update(-s[6 + axis], -s[9 + axis], 0.0)  # eta_r = 0
-        eps.append(loop.eps)
-        dhat.append(loop.d_hat)
+        a, b, e, u_d, tau = attitude_axis(0.0, a, b, lam, k, 1.0 / T, inertia, -s[6 + axis],
+                                          -s[9 + axis], 0.0, dt)  # eta_r = 0  # fmt: skip
+        eps.append(e)
+        dhat.append(-u_d)
         u = [EXACT.m * EXACT.g, 0.0, 0.0, 0.0]
         u[1 + axis] = tau
         dist = [0.0] * 6
@@ -159,14 +159,15 @@ def test_horizontal_loop_follows_designed_error_dynamics(axis: int) -> None:
     F = m * 10.0
     err = {}
     for dt in (1e-3, 1e-4):
-        loop = PositionUDE(lambda_=lam, k=k, T=T, dt_s=dt)
         x, v = 0.3, -0.2
-        loop.reset(-x, -v)
-        eps0 = loop.eps
+        eps0 = lam * -x + -v  # eq (33)
+        a, b = ude_start(0.0, eps0)
         worst = 0.0
         for n in range(round(5.0 / dt)):
-            u = loop.update(-x, -v, 0.0, 1.0, m / F, 0.0)
-            worst = max(worst, abs(loop.eps - eps0 * math.exp(-k * n * dt)))
+            eps = lam * -x + -v
+            a, b, _, u = position_axis(0.0, a, b, lam, 1.0 / T, eps, k * eps, -v, 0.0, m / F,
+                                       0.0, dt)  # fmt: skip
+            worst = max(worst, abs(eps - eps0 * math.exp(-k * n * dt)))
             acc = -(F / m) * u  # exact over the step for a held input
             x += v * dt + 0.5 * acc * dt * dt
             v += acc * dt

@@ -78,7 +78,9 @@ def test_signal_mid_run_keeps_a_valid_recording(tmp_path, sig, code):
         env=env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
     try:
-        time.sleep(2.0)  # imports and set-up take ~0.5-1 s; then the loop runs
+        # imports and set-up take ~0.5-1 s, loading the compiled loop ~0.5-1.5 s on a loaded
+        # machine; then the loop runs (600 s of flight: 6-15 s)
+        time.sleep(4.0)
         assert proc.poll() is None, proc.communicate()
         proc.send_signal(sig)
         stdout, stderr = proc.communicate(timeout=60)

@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 
 from controllers import PRESETS, Bounds, NominalModel, Reference, State, make_controller
-from controllers.cascade import CascadeUDE, body_from_world, k_b_world
-from controllers.vectorized import make_vector_controller
+from controllers.cascade import STATE_FIELDS, CascadeUDE, body_from_world, k_b_world
 from mambo_sim.errors import YawMapWarning
+from mambo_sim.fast import jit
 from mambo_sim.run.simulate import simulate
 from tests.small_scenario import small_scenario
 
@@ -108,77 +108,51 @@ def _states(n: int, seed: int, *, psi: float | None):
 def test_rotate_at_zero_yaw_is_the_paper_bit_for_bit(position):
     kw = {"name": "c", "position": position, "gains": GAINS, "bounds": B, "nominal": NOM,
           "dt_s": 1e-3, "attitude_ref_rate": True}  # fmt: skip
-    for fused in (True, False):
-        paper, rot = CascadeUDE(**kw, fused=fused), CascadeUDE(**kw, yaw_map="rotate",
-                                                                fused=fused)  # fmt: skip
-        samples = _states(600, seed=5, psi=0.0)
-        for c in (paper, rot):
-            c.reset(0.0, *samples[0])
-        for i, (s, r) in enumerate(samples):
-            assert paper.update(i * 1e-3, s, r) == rot.update(i * 1e-3, s, r), i
+    paper, rot = CascadeUDE(**kw), CascadeUDE(**kw, yaw_map="rotate")
+    samples = _states(600, seed=5, psi=0.0)
+    for c in (paper, rot):
+        c.reset(0.0, *samples[0])
+    for i, (s, r) in enumerate(samples):
+        assert paper.update(i * 1e-3, s, r) == rot.update(i * 1e-3, s, r), i
 
 
-@pytest.mark.parametrize("fused", [True, False])
-def test_bound_holds_at_any_yaw_and_differs_from_the_paper(fused):
+def test_bound_holds_at_any_yaw_and_differs_from_the_paper():
     """Random states at random yaw, far references (latch-up): |theta_r| <= 8 deg and
     |phi_r| <= 10 deg at every step, exactly; the integrators see the rotated u_xi."""
     kw = {"name": "c", "position": "bounded", "gains": GAINS, "bounds": B, "nominal": NOM,
-          "dt_s": 1e-3, "yaw_map": "rotate", "fused": fused}  # fmt: skip
+          "dt_s": 1e-3, "yaw_map": "rotate"}  # fmt: skip
     c = CascadeUDE(**kw)
     samples = _states(1500, seed=2, psi=None)
     c.reset(0.0, *samples[0])
     for i, (s, r) in enumerate(samples):
         cmd = c.update(i * 1e-3, s, r)
         assert abs(cmd.theta_r) <= B.theta_max_rad and abs(cmd.phi_r) <= B.phi_max_rad
-    assert c._bx.sigma != 0.0 and abs(c._bx.sigma) > 3.0  # it did latch
+    sigma = c.controller_state[STATE_FIELDS.index("bx_sigma")]
+    assert abs(sigma) > 3.0  # it did latch
 
 
-def test_fused_and_composed_rotate_agree_bit_for_bit():
+@pytest.mark.skipif(jit.jit_unavailable() is not None, reason="numba unavailable")
+def test_compiled_cascade_rotates_like_cpython_bit_for_bit():
+    """The compiled cascade_step (the compiled loop's and the batch's) is CascadeUDE's."""
+    k = jit.kernels()
     base = {"name": "c", "gains": GAINS, "bounds": B, "nominal": NOM, "dt_s": 1e-3,
             "yaw_map": "rotate"}  # fmt: skip
     for position in ("bounded", "ude", "saturated"):
-        fused, comp = CascadeUDE(**base, position=position), CascadeUDE(**base, position=position,
-                                                                         fused=False)  # fmt: skip
+        c = CascadeUDE(**base, position=position)
         samples = _states(800, seed=9, psi=None)
-        for c in (fused, comp):
-            c.reset(0.0, *samples[0])
+        c.reset(0.0, *samples[0])
+        C = k.cascade_reset(c.params, tuple(samples[0][0]), tuple(samples[0][1]))
+        assert c.controller_state == C
         for i, (s, r) in enumerate(samples):
-            a, b = fused.update(i * 1e-3, s, r), comp.update(i * 1e-3, s, r)
-            assert tuple(map(float.hex, (*a[:-1], *a.signals))) == tuple(
-                map(float.hex, (*b[:-1], *b.signals))), (position, i)
-
-
-@pytest.mark.parametrize("name", ["bounded_ude", "ude", "saturated_ude"])
-def test_vector_controller_rotates_like_the_scalar_one(name):
-    nsim = 4
-    rng = np.random.default_rng(4)
-    kw = {"gains": GAINS, "bounds": B, "nominal": NOM, "dt_s": 1e-3, "yaw_map": "rotate"}
-    scalar = [make_controller(name, **kw) for _ in range(nsim)]
-    vec = make_vector_controller(name, nsim=nsim, **kw)
-    S = rng.normal(0.0, 0.3, (15, nsim))
-    S[2] -= 0.8
-    S[8] = [0.3, 1.6, -2.5, 3.0]  # yaws far from 0
-    R = np.array([0.5, -0.4, -0.8] + [0.0] * 9)
-    for j, c in enumerate(scalar):
-        c.reset(0.0, State(*S[:, j]), Reference(*R))
-    vec.reset(S, R)
-    for i in range(300):
-        if i == 100:
-            R = np.array([-4.0, 3.0, -0.8] + [0.0] * 9)  # latch
-        S = S + rng.normal(0.0, 0.01, S.shape)
-        out = vec.update(S, R)
-        for j, c in enumerate(scalar):
-            c_ = c.update(i * 1e-3, State(*S[:, j]), Reference(*R))
-            cmd = np.array([*c_[:-1], *c_.signals])  # as the vectorised rows
-            np.testing.assert_allclose(out[:, j], cmd, rtol=1e-12, atol=1e-300)
+            a = c.update(i * 1e-3, s, r)
+            C, b = k.cascade_step(c.params, C, tuple(s), tuple(r))
+            assert tuple(map(float.hex, (*a[:-1], *a.signals))) == tuple(map(float.hex, b)), (
+                position, i)
 
 
 def test_unknown_yaw_map_is_refused():
     with pytest.raises(ValueError, match="yaw_map"):
         make_controller("ude", gains=GAINS, bounds=B, nominal=NOM, dt_s=1e-3, yaw_map="turn")
-    with pytest.raises(ValueError, match="yaw_map"):
-        make_vector_controller("ude", nsim=2, gains=GAINS, bounds=B, nominal=NOM, dt_s=1e-3,
-                               yaw_map="turn")  # fmt: skip
 
 
 def test_flight_at_90_deg_yaw_reaches_the_waypoint_only_when_rotated():

@@ -4,15 +4,17 @@
 it: the same initial state, hover controls, controller reset, control decimation, mixer,
 crash rule and Trace, with the physics of all variants stepped by one ``Batch`` (C++, per
 simulation models through ``Batch.set_models``, so each variant flies its own compiled
-plant) and the controller vectorised (``controllers.vectorized``).  A Batch step is bit for
-bit an ``mj_step``; the controller is the scalar one's arithmetic in the same order, so a
-variant's numbers are those of ``simulate()`` exactly when numpy's SIMD transcendental
-functions are off (``exact_numpy_env``, what ``BatchExecutor``'s workers do) and within a
+plant) and the controller the scalar one itself: ``controllers.cascade.cascade_step`` for
+every variant in a loop over variants (``mambo_sim.fast.kernels.cascade_variants``, compiled
+with numba when it is there, plain Python otherwise).  A Batch step is bit for bit an
+``mj_step`` and the controller is the same function, so a variant's numbers are those of
+``simulate()`` exactly when numpy's SIMD transcendental functions are off in the vectorised
+state conversion (``exact_numpy_env``, what ``BatchExecutor``'s workers do) and within a
 few ulps otherwise.
 
 What batches: no plant effects (``mambo_sim.plant.aero``), no sensors, no camera, disturbances in
 the world frame only (force, torque, accel_xi: a wrench series known before the run, written
-into a bound ``xfrc_applied``), a controller with a vectorised port; variants are grouped
+into a bound ``xfrc_applied``), one of the paper's cascades; variants are grouped
 by time step, integrator, steps, control decimation, controller and model sizes.  Every
 other scenario, and any group ``Batch`` refuses, runs through ``simulate()`` itself.
 ``batch_ineligibility`` says why a scenario does not batch.
@@ -29,6 +31,7 @@ campaign at the default 128 a chunk (measured; 4.3 GB a worker at 256 with textu
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import itertools
 import math
 import multiprocessing
@@ -44,9 +47,8 @@ import mujoco
 import numpy as np
 
 from controllers import POSITION_MODE_OF
-from controllers.base import COMMAND_FIELDS, Bounds, Reference, State
+from controllers.base import COMMAND_FIELDS, Reference, State
 from controllers.cascade import UDE_SIGNALS
-from controllers.vectorized import COMMAND_ROWS, make_vector_controller
 from mambo_sim.campaigns.executors import (
     ProcessExecutor,
     SerialExecutor,
@@ -60,6 +62,7 @@ from mambo_sim.plant.aero import plant_effects
 from mambo_sim.plant.build import Plant, build_plant
 from mambo_sim.plant.disturbances import disturbance_series
 from mambo_sim.plant.frames import mujoco_from_state, states_from_mujoco
+from mambo_sim.run.controllers import build_controller, controller_context, scenario_params
 from mambo_sim.run.metrics import Summary, summarize
 from mambo_sim.run.references import reference_steps
 
@@ -82,10 +85,8 @@ from mambo_sim.run.trace import Channels, Result, Trace, command_arrays, true_di
 #: the caches, and page faults).  128 keeps a 2-worker campaign within a laptop's memory.
 DEFAULT_BATCH_SIZE = 128
 
-_NS, _NC, _NR = len(State._fields), len(COMMAND_ROWS), len(Reference._fields)
-_NHEAD = len(COMMAND_FIELDS)  # the vectorised command's rows: COMMAND_FIELDS, then signals
-if tuple(COMMAND_ROWS)[_NHEAD:] != tuple(UDE_SIGNALS):
-    raise ImportError("controllers.vectorized: COMMAND_ROWS no longer end in UDE_SIGNALS")
+_NHEAD = len(COMMAND_FIELDS)  # the command rows: COMMAND_FIELDS, then the cascade's signals
+_NS, _NC, _NR = len(State._fields), _NHEAD + len(UDE_SIGNALS), len(Reference._fields)
 
 
 # --- eligibility -----------------------------------------------------------------------------
@@ -327,17 +328,12 @@ def _fly(preps: list[_Prep], t: np.ndarray, name: str, nthread: int, copy: bool,
     nsim = len(preps)
     sc0 = preps[0].scenario
     n = len(t)
-    dt = sc0.physics.timestep_s
     decim = sc0.control_decimation
-    cfgs = [p.scenario.controller for p in preps]
-    # as sim._make_controller, per variant
-    ctrl = make_vector_controller(
-        name, nsim=nsim, gains=[c.gains_values() for c in cfgs],
-        bounds=[Bounds(math.radians(c.bounds.roll_deg), math.radians(c.bounds.pitch_deg))
-                for c in cfgs],
-        nominal=[c.nominal.model() for c in cfgs], dt_s=dt * decim,
-        attitude_ref_rate=cfgs[0].reference_rate == "closed_form", yaw_map=cfgs[0].yaw_map,
-    )  # fmt: skip
+    # as simulate() builds it, per variant: each variant's cascade constants and state
+    ctrls = [build_controller(name, controller_context(p.scenario),
+                              scenario_params(p.scenario, name), where="controller.type")
+             for p in preps]  # fmt: skip
+    P = np.array([c.params for c in ctrls], dtype=float)  # (nsim, len(PARAM_FIELDS))
     models = [p.plant.model for p in preps]
     b = Batch(models[0], nsim, nthread=nthread)
     try:
@@ -376,9 +372,11 @@ def _fly(preps: list[_Prep], t: np.ndarray, name: str, nthread: int, copy: bool,
     def ref_at(i: int) -> np.ndarray:
         return refs[i] if ref_col is None else refs[i][:, ref_col]
 
-    S0 = np.stack([np.array(p.state0, dtype=float) for p in preps], axis=1)  # (15, nsim)
     R0 = np.broadcast_to(ref_at(0), (_NR, nsim))
-    ctrl.reset(S0, ref_at(0))
+    for j, (c, p) in enumerate(zip(ctrls, preps, strict=True)):
+        c.reset(0.0, p.state0, Reference(*R0[:, j].tolist()))
+    C = np.array([c.controller_state for c in ctrls], dtype=float)  # (nsim, len(STATE_FIELDS))
+    update = _cascade_variants()
 
     # Mixer (mixer.Mixer.mix, per variant): rows of the inverse and the thrust limits.
     inv = np.stack([p.plant.mixer.inverse_matrix for p in preps], axis=-1)  # (4, 4, nsim)
@@ -397,21 +395,17 @@ def _fly(preps: list[_Prep], t: np.ndarray, name: str, nthread: int, copy: bool,
     errors: list[BaseException | None] = [None] * nsim
     active = np.ones(nsim, dtype=bool)
     step_ids: np.ndarray | None = None  # None: step every simulation
-    parked = False  # some variants finished: feed them their initial state from now on
     S = np.empty((_NS, nsim))
-    cmd = thr = mask = None
+    cmd = np.zeros((_NC, nsim))
+    thr = mask = None
     interrupted = False
     done = 0
 
     def finish(j: int, k: int) -> None:
-        nonlocal step_ids, parked
+        nonlocal step_ids
         rows[j] = k
         active[j] = False
         step_ids = np.flatnonzero(active).astype(np.int32)
-        parked = True
-        # Reset its controller column on a benign state: a finished variant's columns must
-        # not grow garbage (NaN, inf) that could slow the others' vector operations.
-        ctrl.reset(S0, R0, ids=[j])
 
     def warned(k: int) -> None:
         """simulate.warning_crash for the active variants MuJoCo warned about: crash, k rows."""
@@ -445,14 +439,9 @@ def _fly(preps: list[_Prep], t: np.ndarray, name: str, nthread: int, copy: bool,
                             finish(j, i)
                     if not active.any():
                         break
-                if parked:
-                    S[:, ~active] = S0[:, ~active]
                 if i % decim == 0:
-                    R = ref_at(i)
-                    if parked:
-                        R = np.array(np.broadcast_to(R, (_NR, nsim)))
-                        R[:, ~active] = R0[:, ~active]
-                    cmd = ctrl.update(S, R)
+                    # each active variant's cascade_step (compiled loop over variants)
+                    update(P, C, S, np.broadcast_to(ref_at(i), (_NR, nsim)), cmd, active)
                     F, tp, tt, ts = cmd[0], cmd[1], cmd[2], cmd[3]
                     req = A0 * F + A1 * tp + A2 * tt + A3 * ts  # (4, nsim), mixer.mix's order
                     bad = np.isnan(req).any(axis=0) & active
@@ -508,6 +497,7 @@ def _fly(preps: list[_Prep], t: np.ndarray, name: str, nthread: int, copy: bool,
             crash_time_s=(float(t[k - 1]) if k else 0.0) if reason is not None else None,
             interrupted=bool(stopped[j]),
         )  # fmt: skip
+        summary = dataclasses.replace(summary, loop="batch")
         yield p.index, Result(scenario=p.scenario, controller=name, trace=trace, summary=summary)
     if interrupted:
         yield _STOP
@@ -551,6 +541,15 @@ def _trace(k: int, t: np.ndarray, prep: _Prep, ref_id: int, refs: np.ndarray, j:
     )
 
 
+def _cascade_variants():
+    """``kernels.cascade_variants``, compiled when numba can (plain Python otherwise)."""
+    from mambo_sim.fast import jit, kernels
+
+    if jit.jit_unavailable() is None:
+        return jit.kernels().cascade_variants
+    return kernels.cascade_variants
+
+
 # --- exact numpy in worker processes -----------------------------------------------------------
 
 
@@ -559,7 +558,7 @@ def exact_numpy_env() -> dict[str, str]:
 
     numpy's SIMD versions of these differ from the C library's by an ulp or so; with its
     runtime-dispatched CPU features off (``NPY_DISABLE_CPU_FEATURES``, read once at import)
-    numpy calls the C library, and the vectorised controller equals the scalar one bit for
+    numpy calls the C library, and the vectorised state conversion equals the scalar one bit for
     bit.  Costs ~10 ns per element of each transcendental call, under 2 % of a batch step.
     """
     try:
@@ -678,7 +677,8 @@ class BatchExecutor:
         ctx = multiprocessing.get_context("spawn")  # a fresh numpy import, with exact_env
         return ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
                                    initializer=worker_init,
-                                   initargs=(("mambo_sim.campaigns.batch",),))
+                                   initargs=(("mambo_sim.campaigns.batch",
+                                              "mambo_sim.fast.warm"),))  # fmt: skip
 
     def _fallback(self, workers: int):
         return SerialExecutor() if workers == 1 else ProcessExecutor(workers)

@@ -88,7 +88,8 @@ class ProcessExecutor:
     """
 
     def __init__(self, workers: int, *, context: str | None = None, chunksize: int | None = None,
-                 preload: Sequence[str] = ("mambo_sim.run.simulate",)) -> None:  # fmt: skip
+                 preload: Sequence[str] = ("mambo_sim.run.simulate", "mambo_sim.fast.warm"),
+                 ) -> None:  # fmt: skip
         if workers < 1:
             raise SweepError(f"--workers: expected at least 1, got {workers}")
         methods = multiprocessing.get_all_start_methods()
@@ -131,16 +132,23 @@ class ProcessExecutor:
                 stop_pool(pool)
 
 
+#: Seconds between two ``poll`` calls of ``drain`` (batched campaigns' progress).
+POLL_S = 0.25
+
+
 def drain(pending: dict, lost: list, on_error: Callable[[Any, Exception], list] | None = None,
-          ) -> Iterator[tuple[Any, Any]]:  # fmt: skip
+          poll: Callable[[], None] | None = None) -> Iterator[tuple[Any, Any]]:  # fmt: skip
     """Yield ``(item, result)`` of each chunk's future as it finishes, removing it from ``pending``.
 
     The items of a chunk whose worker process died go to ``lost`` (for a re-run alone); a
     chunk whose future raised gets ``on_error(chunk, exc)`` as its results (or the error
-    propagates when there is no ``on_error``).
+    propagates when there is no ``on_error``).  ``poll`` is called at least every
+    ``POLL_S`` while chunks run (a side channel's progress).
     """
     while pending:
-        done, _ = wait(pending, return_when=FIRST_COMPLETED)
+        done, _ = wait(pending, timeout=POLL_S if poll else None, return_when=FIRST_COMPLETED)
+        if poll is not None:
+            poll()
         for fut in done:
             chunk = pending.pop(fut)
             try:

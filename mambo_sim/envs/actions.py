@@ -10,7 +10,7 @@ Three maps, chosen by name (docs/envs.md gives the table):
   axis (M the mixer's allocation matrix); the mixer clips, as for any controller;
 - ``attitude``       (4): references phi_r = a_0 max_tilt, theta_r = a_1 max_tilt,
   psi_r = a_2 pi and the thrust F as above; the paper's UDE attitude loop (eq 30, the
-  scenario's gains and nominal inertia, ``controllers.ude.AttitudeUDE``) turns them into
+  scenario's gains and nominal inertia, ``controllers.ude.attitude_axis``) turns them into
   torques at every env step.  ``max_tilt`` defaults to 30 deg, above the scenario's bound on
   purpose: a policy can break the bound, and the reward's ``tilt`` term says so.
 
@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 from controllers.base import State
 from controllers.gains import Gains
-from controllers.ude import AttitudeUDE
+from controllers.ude import attitude_axis, ude_start
 
 ACTIONS = ("rotor_thrusts", "thrust_torques", "attitude")
 
@@ -117,14 +117,17 @@ class Attitude:
         self.scaling = scaling
         self._fresh = True
         g = gains
-        self.loops = (
-            AttitudeUDE(lambda_=g.lambda_eta1, k=g.k_eta1, T=g.T_eta1,
-                        inertia=nominal.I_x_kgm2, dt_s=dt_s),
-            AttitudeUDE(lambda_=g.lambda_eta2, k=g.k_eta2, T=g.T_eta2,
-                        inertia=nominal.I_y_kgm2, dt_s=dt_s),
-            AttitudeUDE(lambda_=g.lambda_eta3, k=g.k_eta3, T=g.T_eta3,
-                        inertia=nominal.I_z_kgm2, dt_s=dt_s),
-        )  # fmt: skip
+        self._dt = dt_s
+        # (lambda, k, 1/T, inertia) of each axis (eq 30, integral UDE form) and its UDE state
+        self._axes = (
+            (g.lambda_eta1, g.k_eta1, 1.0 / g.T_eta1, nominal.I_x_kgm2),
+            (g.lambda_eta2, g.k_eta2, 1.0 / g.T_eta2, nominal.I_y_kgm2),
+            (g.lambda_eta3, g.k_eta3, 1.0 / g.T_eta3, nominal.I_z_kgm2),
+        )
+        self._ude = [(0.0, 0.0)] * 3
+        #: eps (eq 21, rad/s) and D_hat (eq 25, rad/s^2) of (phi, theta, psi) after a command.
+        self.eps = (0.0, 0.0, 0.0)
+        self.d_hat = (0.0, 0.0, 0.0)
 
     def references(self, a: list[float]) -> tuple[float, float, float]:
         tilt = self.scaling.max_tilt_rad
@@ -137,16 +140,23 @@ class Attitude:
 
     def command(self, a: list[float], seen: State) -> tuple[float, ...]:
         phi_r, theta_r, psi_r = self.references(a)
-        lp, lt, ls = self.loops
+        errors = ((phi_r - seen.phi, -seen.phi_dot), (theta_r - seen.theta, -seen.theta_dot),
+                  (math.remainder(psi_r - seen.psi, _TWO_PI), -seen.psi_dot))  # (19), (20)
         if self._fresh:
             self._fresh = False
-            lp.reset(phi_r - seen.phi, -seen.phi_dot)
-            lt.reset(theta_r - seen.theta, -seen.theta_dot)
-            ls.reset(math.remainder(psi_r - seen.psi, _TWO_PI), -seen.psi_dot)
-        tau_phi = lp.update(phi_r - seen.phi, -seen.phi_dot, 0.0)  # eq (30), e_dot (20)
-        tau_theta = lt.update(theta_r - seen.theta, -seen.theta_dot, 0.0)
-        tau_psi = ls.update(math.remainder(psi_r - seen.psi, _TWO_PI), -seen.psi_dot, 0.0)
-        return (self.scaling.thrust(a[3]), tau_phi, tau_theta, tau_psi, phi_r, theta_r, psi_r)
+            self._ude = [ude_start(0.0, lam * e + e_dot)  # eps(t0), eq (21)
+                         for (lam, _, _, _), (e, e_dot) in zip(self._axes, errors, strict=True)]
+        tau, eps, d_hat = [], [], []
+        for j, ((lam, k, c, inertia), (e, e_dot)) in enumerate(zip(self._axes, errors,
+                                                                   strict=True)):  # fmt: skip
+            a_j, b_j, eps_j, u_d, t_j = attitude_axis(0.0, *self._ude[j], lam, k, c, inertia, e,
+                                                      e_dot, 0.0, self._dt)  # eq (30)  # fmt: skip
+            self._ude[j] = (a_j, b_j)
+            tau.append(t_j)
+            eps.append(eps_j)
+            d_hat.append(-u_d)
+        self.eps, self.d_hat = tuple(eps), tuple(d_hat)
+        return (self.scaling.thrust(a[3]), *tau, phi_r, theta_r, psi_r)
 
 
 def make_action_map(name: str, scaling: Scaling, *, gains: Gains, nominal, dt_s: float):

@@ -337,8 +337,7 @@ class MamboEnv(gymnasium.Env):
         flies the attitude loops, none otherwise."""
         if self._map.name != "attitude":
             return ()
-        lp, lt, ls = self._map.loops
-        return (lp.eps, lt.eps, ls.eps, lp.d_hat, lt.d_hat, ls.d_hat)
+        return (*self._map.eps, *self._map.d_hat)
 
     def _physics(self, cmd: tuple, thrusts: list, mask: int, warned: list) -> float:
         """Up to ``physics_per_step`` physics steps with ``cmd`` held, as simulate's loop;

@@ -31,7 +31,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from controllers.base import COMMAND_FIELDS, Reference, State
-from controllers.vectorized import remainder_2pi
+from controllers.cascade import remainder_2pi
 from mambo_sim.campaigns.batch import batch_ineligibility
 from mambo_sim.envs.core import MamboEnv
 from mambo_sim.envs.reward import TERMS
@@ -284,12 +284,12 @@ class MamboVectorEnv(VectorEnv):
         cmd[0] = F
         if env.action_name == "thrust_torques":
             cmd[1:4] = a[:, 1:4].T * self._tau_max[:, None]
-        else:  # the UDE attitude loop, eq (30), per axis as controllers.ude.AttitudeUDE
+        else:  # the UDE attitude loop, eq (30), per axis as controllers.ude.attitude_axis
             S = self._S
             tilt = s.max_tilt_rad
             ref = np.stack([a[:, 0] * tilt, a[:, 1] * tilt, a[:, 2] * math.pi])
             e = ref - S[6:9]
-            e[2] = remainder_2pi(e[2])
+            e[2] = [remainder_2pi(v) for v in e[2].tolist()]  # the cascade's own wrap
             e_dot = -S[9:12]
             lam, kk = self._lam, self._kk
             eps = lam * e + e_dot

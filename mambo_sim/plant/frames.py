@@ -106,6 +106,13 @@ def state_from_mujoco(qpos: Sequence[float], qvel: Sequence[float]) -> State:
     MuJoCo's free-joint qvel holds the linear velocity in the world frame and the angular
     velocity in the body frame.
     """
+    # tuple.__new__ skips the NamedTuple's Python-level __new__ (0.2 us of 15 arguments).
+    return _new_tuple(State, state_tuple_from_mujoco(qpos, qvel))
+
+
+def state_tuple_from_mujoco(qpos, qvel) -> tuple:
+    """``state_from_mujoco`` as a plain tuple in ``State`` field order, from any indexable
+    qpos and qvel (lists, arrays): the pure function that ``mambo_sim.fast`` compiles."""
     # quat_mujoco_to_paper, euler_from_quat and euler_rates_from_body_rates inlined, operation
     # for operation (this runs every physics step; the calls cost as much as the math).
     w, x, y, z = qpos[3], qpos[4], -qpos[5], -qpos[6]
@@ -119,14 +126,13 @@ def state_from_mujoco(qpos: Sequence[float], qvel: Sequence[float]) -> State:
     ttheta = math.sin(theta) / ctheta
     a = sphi * q + cphi * r
     phi_dot, theta_dot, psi_dot = p + a * ttheta, cphi * q - sphi * r, a / ctheta
-    # tuple.__new__ skips the NamedTuple's Python-level __new__ (0.2 us of 15 arguments).
-    return _new_tuple(State, (
+    return (
         qpos[0], -qpos[1], -qpos[2],
         qvel[0], -qvel[1], -qvel[2],
         phi, theta, psi,
         phi_dot, theta_dot, psi_dot,
         p, q, r,
-    ))  # fmt: skip
+    )  # fmt: skip
 
 
 def states_from_mujoco(qpos: np.ndarray, qvel: np.ndarray, out: np.ndarray | None = None

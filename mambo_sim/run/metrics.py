@@ -110,6 +110,8 @@ class Summary:
     final_vo_error_m: float | None = None  # at the last frame (the drift)
     left_textured_area_s: float | None = None  # first frame whose view leaves the floor
     expectations: tuple[ExpectationResult, ...] = ()
+    loop: str = "python"  # the loop that flew it: compiled, python or batch (not an outcome)
+    loop_reason: str | None = None  # why the Python loop, when it was
 
     def to_json(self) -> dict[str, Any]:
         """Plain JSON data; a value that is not a finite number (none is) becomes null."""

@@ -3,15 +3,18 @@
 Nothing flows backwards: the loop writes one row of preallocated arrays per physics step;
 metrics and recordings read the finished (or interrupted) Trace.  The loop touches plain
 floats and preallocated arrays only; what is switched off costs nothing, because the loop
-is chosen before it starts: with no plant effects (mambo_sim.plant.aero) and no sensors
-(mambo_sim.plant.sensors) the plain ``_loop`` runs, exactly as without those modules; otherwise
-``_loop_full``.  The camera (mambo_sim.plant.camera) renders after the loop from the Trace;
+is chosen before it starts: the compiled loop (mambo_sim.fast) for the paper's cascades
+without sensors, plant effects or vision, the same bits as the Python loops; else with no
+plant effects (mambo_sim.plant.aero) and no sensors (mambo_sim.plant.sensors) the plain
+``_loop`` runs, exactly as without those modules; otherwise ``_loop_full``.  The camera
+(mambo_sim.plant.camera) renders after the loop from the Trace;
 vision (mambo_sim.vision), which can change the flight, renders inside ``_loop_full``.
 """
 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import inspect
 import itertools
 import math
@@ -25,6 +28,8 @@ import numpy as np
 
 from controllers.base import Reference, State
 from mambo_sim.errors import ControllerError, Terminated, YawMapWarning
+from mambo_sim.fast import kernels as fast_kernels
+from mambo_sim.fast import loop as fast_loop
 from mambo_sim.plant.aero import plant_effects
 from mambo_sim.plant.build import Plant, build_plant
 from mambo_sim.plant.disturbances import DisturbanceSeries, disturbance_series
@@ -71,6 +76,7 @@ def simulate(
     params: dict | None = None,
     progress: ProgressFn | None = None,
     live=None,
+    compiled: bool | None = None,
 ) -> Result:
     """Fly one scenario with one controller and return the ``Result``.
 
@@ -88,6 +94,12 @@ def simulate(
     tolerate gives a ``YawMapWarning`` (``mambo_sim.scenario.spec.yaw_warnings``).
     ``live`` (a ``mambo_sim.recording.live.LiveStream``) streams the rows to a viewer while
     the loop runs, through the progress hook.
+
+    ``compiled``: None (default) flies the compiled loop (``mambo_sim.fast``) whenever it can
+    (the paper's cascades without sensors, plant effects or vision) and the Python loop
+    otherwise; False always the Python loop; True the compiled loop or a ValueError saying
+    why not.  ``summary.loop`` says which flew it, ``summary.loop_reason`` why the Python
+    loop did.  Both give the same bits.
     """
     ctrl, name = _controller_of(scenario, controller, params)
     from mambo_sim.scenario.spec import yaw_warnings  # spec imports run.metrics: no cycle
@@ -112,6 +124,11 @@ def simulate(
 
         vision = build_vision(plant, scenario, n, dt)
     units = dict(getattr(ctrl, "signals", None) or {})
+    loop_reason = ("compiled=False" if compiled is False else "vision" if vision is not None
+                   else fast_loop.ineligibility(ctrl, effects, sensors))  # fmt: skip
+    if compiled is True and loop_reason is not None:
+        raise ValueError(f"compiled=True: the compiled loop cannot fly this run ({loop_reason})")
+    fast = None
     state0 = initial_state(scenario)
     qpos0, qvel0 = mujoco_from_state(state0)
     d.qpos[:] = qpos0
@@ -132,7 +149,14 @@ def simulate(
         done = 0
         try:
             reason = warning_crash(warning_stats(d))  # the set-up's mj_forward
-            if reason is None and effects is None and sensors is None and vision is None:
+            if reason is None and loop_reason is None:
+                fast = fast_loop.CompiledLoop(plant, ctrl, _reference_array(refs, n), dist,
+                                              buf.wrench, buf.packed, buf.COLUMNS, decim, dt,
+                                              plant.hover_ctrl_N)  # fmt: skip
+                fast.load()  # the machine code: from the cache, or compiled (announced) once
+                start = time.perf_counter()
+                done, reason = _loop_compiled(fast, plant, buf, n, progress)
+            elif reason is None and effects is None and sensors is None and vision is None:
                 done, reason = _loop(plant, ctrl, refs, dist, buf, n, decim, dt, progress,
                                      warned)  # fmt: skip
             elif reason is None:
@@ -172,6 +196,8 @@ def simulate(
         interrupted=interrupted,
         vision=frames,
     )
+    summary = dataclasses.replace(summary, loop="python" if fast is None else "compiled",
+                                  loop_reason=loop_reason)  # fmt: skip
     camera = None
     if getattr(scenario, "camera", None) is not None:
         from mambo_sim.plant.camera import record_camera  # OpenGL only when a camera is asked for
@@ -361,6 +387,36 @@ def _loop(plant: Plant, ctrl, refs, dist: DisturbanceSeries, buf: RowBuffer, n: 
     if progress is not None:
         progress(n, n)
     return n, warning_crash(warning_stats(d))  # the last step's
+
+
+def _loop_compiled(fast: fast_loop.CompiledLoop, plant: Plant, buf: RowBuffer, n: int,
+                   progress: ProgressFn | None) -> tuple[int, str | None]:  # fmt: skip
+    """``_loop`` in compiled chunks: the same rows, the same outcomes (a MuJoCo warning in a
+    step ends the run after that step's row, as the Python loop's next screen does)."""
+    d = plant.data
+    # as often as the Python loop reports progress, at most CHUNK_STEPS (a call costs ~us)
+    chunk = min(fast_loop.CHUNK_STEPS, max(n // 200, 1))
+    i = 0
+    skip = -1
+    try:
+        while i < n:
+            i, status = fast.run(i, min(i + chunk, n), skip)
+            skip = -1
+            buf.rows = i
+            if status == fast_kernels.SCREEN:
+                reason = crash_reason(state_from_mujoco(d.qpos.tolist(), d.qvel.tolist()), d)
+                if reason is not None:
+                    return i, reason
+                skip = i  # a false alarm of the cheap screen: go on from this very step
+            elif status == fast_kernels.NAN_WRENCH:
+                raise FloatingPointError("mixer received a non-finite wrench")
+            elif status == fast_kernels.WARNING:
+                return i, warning_crash(warning_stats(d))
+            if progress is not None:
+                progress(i, n)
+    finally:
+        buf.rows = i
+    return n, None
 
 
 def _loop_full(plant: Plant, ctrl, refs, dist: DisturbanceSeries, buf: RowBuffer, n: int,

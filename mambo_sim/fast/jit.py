@@ -1,0 +1,183 @@
+"""numba, where it is installed: the pure functions compiled once, cached per source.
+
+``kernels()`` compiles (lazily, on first call) every function of ``KERNEL_SOURCES`` with
+``numba.njit(cache=True)`` from a copy of its module's globals in which each of those
+functions is replaced by its compiled version, so that compiled code only calls compiled
+code.  Nothing is compiled twice: the source of each function is the one in its module.
+
+The cache is keyed on every source file the kernels are compiled from.  numba's own cache
+checks only the file of the function it loads, so a cached loop would keep calling the old
+machine code of a function from another file after an edit; here every kernel's cache lives
+in a directory named by a hash of all those files (and of the numba, llvmlite, mujoco and
+Python versions), so any edit of any of them starts a fresh directory: a cold compile
+(about 3-10 s, announced once on stderr), never stale code.
+
+``mj_step`` is called through its C address in ``libmujoco`` (shipped in the mujoco wheel)
+with a small numba intrinsic that casts an integer argument to the function pointer: the
+address is an argument, not a global, so the machine code can be cached (numba refuses to
+cache a ctypes function global).  ``MjModel._address`` / ``MjData._address`` are the struct
+pointers.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import functools
+import glob
+import hashlib
+import importlib
+import os
+import sys
+import threading
+import types
+from pathlib import Path
+
+#: The functions compiled, by module: the controllers' pure functions, the frame boundary's
+#: state conversion and the loops themselves.
+KERNEL_SOURCES = {
+    "controllers.ude": ("ude_term", "ude_start", "attitude_axis", "position_axis"),
+    "controllers.bounded": ("bounded_floor_limit", "bounded_reset", "bounded_rate",
+                            "midpoint_sigma", "bounded_advance"),
+    "controllers.cascade": ("remainder_2pi", "body_from_world", "k_b_world", "cascade_reset",
+                            "cascade_step"),
+    "mambo_sim.plant.frames": ("state_tuple_from_mujoco", "body_rates_from_euler_rates"),
+    "mambo_sim.fast.kernels": ("step_chunk", "cascade_variants"),
+}  # fmt: skip
+
+COMPILE_NOTICE = "mambo-sim: compiling the fast loop, first run only (a few seconds)"
+
+_lock = threading.Lock()
+_announced = False
+
+
+def jit_unavailable() -> str | None:
+    """Why the compiled kernels cannot be used here (None: they can)."""
+    try:
+        import numba
+    except ImportError:
+        return "numba is not installed"
+    if numba.config.DISABLE_JIT:
+        return "NUMBA_DISABLE_JIT is set"
+    return None
+
+
+def source_files(sources: dict[str, tuple[str, ...]] | None = None) -> list[Path]:
+    """The files the kernels are compiled from (and this one, which builds them)."""
+    files = [Path(__file__)]
+    for name in sources or KERNEL_SOURCES:
+        files.append(Path(importlib.import_module(name).__file__))
+    return files
+
+
+def cache_dir(sources: dict[str, tuple[str, ...]] | None = None, root: Path | None = None
+              ) -> Path:  # fmt: skip
+    """The cache directory of these sources: ``root`` (default ``$MAMBO_SIM_CACHE_DIR`` or
+    ``~/.cache/mambo-sim``) / ``numba-<hash of every source file and the versions>``."""
+    import llvmlite
+    import mujoco
+    import numba
+
+    h = hashlib.sha256()
+    for part in (numba.__version__, llvmlite.__version__, mujoco.__version__, sys.version):
+        h.update(part.encode())
+    for path in source_files(sources):
+        h.update(path.name.encode())
+        h.update(path.read_bytes())
+    if root is None:
+        env = os.environ.get("MAMBO_SIM_CACHE_DIR")
+        root = Path(env) if env else Path.home() / ".cache" / "mambo-sim"
+    return root / f"numba-{h.hexdigest()[:20]}"
+
+
+def compile_sources(sources: dict[str, tuple[str, ...]], cache: Path,
+                    extra: dict[str, object] | None = None) -> types.SimpleNamespace:  # fmt: skip
+    """numba dispatchers (``cache=True`` into ``cache``) of ``sources``' functions, each
+    seeing the others compiled; ``extra`` binds further global names (intrinsics)."""
+    import numba
+
+    funcs = {}
+    spaces = {}
+    for modname, names in sources.items():
+        mod = importlib.import_module(modname)
+        spaces[modname] = dict(vars(mod))
+        for name in names:
+            funcs[name] = (modname, getattr(mod, name))
+    compiled: dict[str, object] = {}
+    saved = numba.config.CACHE_DIR
+    numba.config.CACHE_DIR = str(cache)  # read when each dispatcher picks its cache locator
+    try:
+        for name, (modname, fn) in funcs.items():
+            copy = types.FunctionType(fn.__code__, spaces[modname], fn.__name__,
+                                      fn.__defaults__, fn.__closure__)  # fmt: skip
+            copy.__qualname__ = fn.__qualname__
+            copy.__module__ = fn.__module__
+            compiled[name] = numba.njit(cache=True)(copy)
+    finally:
+        numba.config.CACHE_DIR = saved
+    for space in spaces.values():
+        space.update(compiled)
+        space.update(extra or {})
+    return types.SimpleNamespace(**compiled)
+
+
+def announce_cold_compile(cache: Path) -> None:
+    """Say once a process, on stderr, that the kernels are being compiled (nothing cached)."""
+    global _announced
+    if _announced:
+        return
+    if not any(cache.rglob("*.nbi")):
+        print(COMPILE_NOTICE, file=sys.stderr, flush=True)
+    _announced = True
+
+
+@functools.cache
+def kernels() -> types.SimpleNamespace:
+    """The compiled kernels of ``KERNEL_SOURCES`` (RuntimeError when ``jit_unavailable()``)."""
+    reason = jit_unavailable()
+    if reason is not None:
+        raise RuntimeError(f"compiled kernels unavailable: {reason}")
+    from numba.np.unsafe.ndarray import to_fixed_tuple
+
+    cache = cache_dir()
+    with _lock:
+        ns = compile_sources(KERNEL_SOURCES, cache,
+                             extra={"mj_step_raw": _mj_step_intrinsic(),
+                                    "to_fixed_tuple": to_fixed_tuple})  # fmt: skip
+    ns.cache_dir = cache
+    return ns
+
+
+def _mj_step_intrinsic():
+    """``mj_step_raw(fn, m, d)``: call the C function at address ``fn`` with two pointers."""
+    from llvmlite import ir
+    from numba import types as nt
+    from numba.extending import intrinsic
+
+    @intrinsic
+    def mj_step_raw(typingctx, fn, m, d):
+        sig = nt.void(nt.intp, nt.intp, nt.intp)
+
+        def codegen(context, builder, signature, args):
+            vp = ir.IntType(8).as_pointer()
+            fnty = ir.FunctionType(ir.VoidType(), [vp, vp])
+            f = builder.inttoptr(args[0], fnty.as_pointer())
+            builder.call(f, [builder.inttoptr(args[1], vp), builder.inttoptr(args[2], vp)])
+            return context.get_dummy_value()
+
+        return sig, codegen
+
+    return mj_step_raw
+
+
+@functools.cache
+def mj_step_address() -> int:
+    """The C address of ``mj_step`` in the libmujoco that the mujoco module loaded."""
+    import mujoco
+
+    here = Path(mujoco.__file__).parent
+    libs = [*sorted(glob.glob(str(here / "libmujoco*"))),
+            *sorted(glob.glob(str(here / "mujoco*.dll")))]  # fmt: skip
+    if not libs:
+        raise RuntimeError(f"no libmujoco next to {mujoco.__file__}")
+    lib = ctypes.CDLL(libs[0])  # already loaded by mujoco: the same library, the same symbols
+    return int(ctypes.cast(lib.mj_step, ctypes.c_void_p).value)

@@ -1,0 +1,187 @@
+"""The compiled loops' source: plain Python that ``mambo_sim.fast.jit`` hands to numba.
+
+``step_chunk`` is ``mambo_sim.run.simulate._loop`` for the paper's cascade, step for step
+and operation for operation: state conversion (``frames.state_tuple_from_mujoco``), the
+crash screen, ``controllers.cascade.cascade_step`` every ``decim`` steps, the mixer
+(``plant.mixer.Mixer.mix``), the disturbance wrench (``simulate._disturbance_applier``),
+``mj_step`` through its C address (``mj_step_raw``), one packed row.  It runs steps
+``i0 .. i1 - 1`` and returns ``(i, status)`` so that the Python driver
+(``mambo_sim.fast.loop``) can report progress, take Ctrl-C between chunks and turn what the
+kernel saw into the Python loop's outcome:
+
+* ``DONE``: steps up to ``i1`` ran;
+* ``SCREEN``: the cheap crash screen fired before step ``i`` (the driver names the crash
+  with ``simulate._crash`` or resumes with ``skip_screen = i``);
+* ``NAN_WRENCH``: the mixer got a non-finite wrench at step ``i`` (the driver raises, as
+  ``Mixer.mix`` does);
+* ``WARNING``: MuJoCo raised a warning in step ``i`` (its row is written).
+
+``cascade_variants`` is the batch path's controller: ``cascade_step`` for every active
+variant, one after the other.
+
+The names ``mj_step_raw`` and ``to_fixed_tuple`` are bound by ``mambo_sim.fast.jit`` to a
+numba intrinsic and numba's own; the plain-Python stand-ins below let
+``cascade_variants`` run without numba (the batch path's fallback), never ``step_chunk``.
+"""
+
+from __future__ import annotations
+
+import math
+
+from controllers.cascade import cascade_step
+from mambo_sim.plant.frames import body_rates_from_euler_rates, state_tuple_from_mujoco
+
+DONE, SCREEN, NAN_WRENCH, WARNING = 0, 1, 2, 3
+
+#: Lengths of the controller records and tuples (literal constants for numba).
+N_STATE, N_REF, N_CMD, N_PARAMS, N_CSTATE = 15, 12, 25, 44, 26
+
+
+def mj_step_raw(fn: int, m: int, d: int) -> None:
+    """``mj_step(m, d)`` through its C address; only the compiled kernel can do that."""
+    raise RuntimeError("mj_step_raw runs only inside the compiled loop (mambo_sim.fast.jit)")
+
+
+def to_fixed_tuple(a, n: int) -> tuple:
+    """The first ``n`` elements of a 1-D array as a tuple (numba's has the same name)."""
+    return tuple(a[:n].tolist())
+
+
+def step_chunk(i0, i1, skip_screen, decim, dt, P, C_arr, hold, refs, fn, m_addr, d_addr,
+               qpos, qvel, ctrl, xfrc, xmat, act_force, ncon, warn, warn0,
+               inv, lo, hi, bid, dist_mode, fw, tw, fb, tb, eta, inertia, wrench,
+               rows, cols):  # fmt: skip
+    """Steps ``i0 .. i1 - 1`` of the compiled loop; returns ``(i, status)``.
+
+    ``C_arr`` (the controller state) and ``hold`` (the held command, thrusts and saturation
+    mask) are read at the start and written back at the end.  ``dist_mode``: 0 no
+    disturbance; 1 world-frame force/torque only; 2 with body-frame or accel_eta terms.
+    ``cols`` are the column offsets of a packed row: state, command, thrust_cmd, thrust,
+    qpos, saturation.
+    """
+    C = to_fixed_tuple(C_arr, N_CSTATE)
+    cmd = to_fixed_tuple(hold, N_CMD)
+    t0 = hold[N_CMD]
+    t1 = hold[N_CMD + 1]
+    t2 = hold[N_CMD + 2]
+    t3 = hold[N_CMD + 3]
+    mask = hold[N_CMD + 4]
+    a0, a1, a2, a3 = inv[0, 0], inv[0, 1], inv[0, 2], inv[0, 3]
+    b0, b1, b2, b3 = inv[1, 0], inv[1, 1], inv[1, 2], inv[1, 3]
+    c0, c1, c2, c3 = inv[2, 0], inv[2, 1], inv[2, 2], inv[2, 3]
+    d0, d1, d2, d3 = inv[3, 0], inv[3, 1], inv[3, 2], inv[3, 3]
+    l0, l1, l2, l3 = lo[0], lo[1], lo[2], lo[3]
+    h0, h1, h2, h3 = hi[0], hi[1], hi[2], hi[3]
+    Ix, Iy, Iz = inertia[0], inertia[1], inertia[2]
+    c_state, c_cmd, c_tc, c_th, c_qpos, c_sat = cols[0], cols[1], cols[2], cols[3], cols[4], cols[5]
+    nwarn = warn.shape[0]
+    i = i0
+    status = DONE
+    while i < i1:
+        state = state_tuple_from_mujoco(qpos, qvel)
+        # The Python loop's screen: non-finite, body z below the horizon, or a contact.
+        finite = math.isfinite(state[0] + state[2] + state[5] + state[6] + state[12])
+        tipped = qpos[4] * qpos[4] + qpos[5] * qpos[5] > 0.5
+        if i != skip_screen and (not finite or tipped or ncon[0] != 0):
+            status = SCREEN
+            break
+        if i % decim == 0:
+            ref = to_fixed_tuple(refs[i], N_REF)
+            C, cmd = cascade_step(P, C, state, ref)
+            F, tp, tt, ts = cmd[0], cmd[1], cmd[2], cmd[3]
+            f0 = a0 * F + a1 * tp + a2 * tt + a3 * ts
+            f1 = b0 * F + b1 * tp + b2 * tt + b3 * ts
+            f2 = c0 * F + c1 * tp + c2 * tt + c3 * ts
+            f3 = d0 * F + d1 * tp + d2 * tt + d3 * ts
+            if not (f0 == f0 and f1 == f1 and f2 == f2 and f3 == f3):
+                status = NAN_WRENCH
+                break
+            m = 0
+            if f0 < l0:
+                f0, m = l0, m | 1
+            elif f0 > h0:
+                f0, m = h0, m | 1
+            if f1 < l1:
+                f1, m = l1, m | 2
+            elif f1 > h1:
+                f1, m = h1, m | 2
+            if f2 < l2:
+                f2, m = l2, m | 4
+            elif f2 > h2:
+                f2, m = h2, m | 4
+            if f3 < l3:
+                f3, m = l3, m | 8
+            elif f3 > h3:
+                f3, m = h3, m | 8
+            t0, t1, t2, t3 = f0, f1, f2, f3
+            mask = float(m)
+            ctrl[0], ctrl[1], ctrl[2], ctrl[3] = t0, t1, t2, t3
+        if dist_mode != 0:
+            fx, fy, fz = fw[i, 0], fw[i, 1], fw[i, 2]
+            tx, ty, tz = tw[i, 0], tw[i, 1], tw[i, 2]
+            if dist_mode == 2:
+                # simulate._disturbance_applier: body terms through the body axes, d_eta
+                # through I W^-1 d_eta (FRD) turned into FLU.
+                r0, r1, r2 = xmat[bid, 0], xmat[bid, 1], xmat[bid, 2]
+                r3, r4, r5 = xmat[bid, 3], xmat[bid, 4], xmat[bid, 5]
+                r6, r7, r8 = xmat[bid, 6], xmat[bid, 7], xmat[bid, 8]
+                bx, by, bz = fb[i, 0], fb[i, 1], fb[i, 2]
+                fx += r0 * bx + r1 * by + r2 * bz
+                fy += r3 * bx + r4 * by + r5 * bz
+                fz += r6 * bx + r7 * by + r8 * bz
+                bx, by, bz = tb[i, 0], tb[i, 1], tb[i, 2]
+                if eta.shape[0] != 0:
+                    wp, wq, wr = body_rates_from_euler_rates(state[6], state[7], eta[i, 0],
+                                                             eta[i, 1], eta[i, 2])  # fmt: skip
+                    bx, by, bz = bx + Ix * wp, by - Iy * wq, bz - Iz * wr
+                tx += r0 * bx + r1 * by + r2 * bz
+                ty += r3 * bx + r4 * by + r5 * bz
+                tz += r6 * bx + r7 * by + r8 * bz
+            xfrc[bid, 0], xfrc[bid, 1], xfrc[bid, 2] = fx, fy, fz
+            xfrc[bid, 3], xfrc[bid, 4], xfrc[bid, 5] = tx, ty, tz
+            wrench[i, 0], wrench[i, 1], wrench[i, 2] = fx, fy, fz
+            wrench[i, 3], wrench[i, 4], wrench[i, 5] = tx, ty, tz
+        row = rows[i]
+        for k in range(N_STATE):
+            row[c_state + k] = state[k]
+        for k in range(N_CMD):
+            row[c_cmd + k] = cmd[k]
+        row[c_tc], row[c_tc + 1], row[c_tc + 2], row[c_tc + 3] = t0, t1, t2, t3
+        for k in range(7):
+            row[c_qpos + k] = qpos[k]
+        row[c_sat] = mask
+        mj_step_raw(fn, m_addr, d_addr)
+        row[c_th] = act_force[0]
+        row[c_th + 1] = act_force[1]
+        row[c_th + 2] = act_force[2]
+        row[c_th + 3] = act_force[3]
+        i += 1
+        for k in range(nwarn):
+            if warn[k] != warn0[k]:
+                status = WARNING
+        if status == WARNING:
+            break
+    for k in range(N_CSTATE):
+        C_arr[k] = C[k]
+    for k in range(N_CMD):
+        hold[k] = cmd[k]
+    hold[N_CMD], hold[N_CMD + 1], hold[N_CMD + 2], hold[N_CMD + 3] = t0, t1, t2, t3
+    hold[N_CMD + 4] = mask
+    return i, status
+
+
+def cascade_variants(P, C, S, R, out, active) -> None:
+    """``cascade_step`` for each active variant j: parameters ``P[j]`` (nsim, N_PARAMS), state
+    ``C[j]`` (nsim, N_CSTATE, updated), states ``S[:, j]`` (15, nsim), references
+    ``R[:, j]`` (12, nsim), commands into ``out[:, j]`` (25, nsim)."""
+    for j in range(P.shape[0]):
+        if not active[j]:
+            continue
+        state = to_fixed_tuple(S[:, j].copy(), N_STATE)
+        ref = to_fixed_tuple(R[:, j].copy(), N_REF)
+        c_new, cmd = cascade_step(to_fixed_tuple(P[j], N_PARAMS), to_fixed_tuple(C[j], N_CSTATE),
+                                  state, ref)  # fmt: skip
+        for k in range(N_CSTATE):
+            C[j, k] = c_new[k]
+        for k in range(N_CMD):
+            out[k, j] = cmd[k]

@@ -1,0 +1,161 @@
+"""The compiled step loop's Python side: what it can fly, and its arrays.
+
+``ineligibility(ctrl, effects, sensors)`` says why a run needs the Python loop (None: the
+compiled one can fly it).  ``CompiledLoop`` holds everything ``kernels.step_chunk`` reads
+and writes for one run; ``mambo_sim.run.simulate`` drives it chunk by chunk (progress,
+Ctrl-C and SIGTERM act between chunks of ``CHUNK_STEPS``, about 20-40 ms each) and turns its
+statuses into the Python loop's outcomes.
+
+MuJoCo errors: a raw ``mj_step`` cannot raise (an ``mju_error`` inside it would end the
+process), so the loop feeds it only what the Python loop would: every input is checked
+before it is written (the state screen, a NaN wrench stops the run, disturbance series are
+checked finite when they are built), and MuJoCo's own warnings (``d.warning``, a bad qacc
+for instance) are watched after every step and end the run as a crash.  What would be an
+``mju_error`` in ``mj_step`` for a model that ``mj_forward`` accepted is an arena overflow,
+which MuJoCo reports as a warning.
+
+``d.ncon`` has no array view; it is read through its offset in ``mjData``, found from the
+``timer`` array that precedes it (mjdata.h) and checked once a process on a model with a
+known contact (``ncon_offset``).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import functools
+
+import mujoco
+import numpy as np
+
+from mambo_sim.fast.jit import announce_cold_compile, jit_unavailable, kernels, mj_step_address
+from mambo_sim.fast.kernels import N_CMD
+
+#: Steps per call of the compiled kernel: Ctrl-C and progress wait at most one chunk.
+CHUNK_STEPS = 2048
+
+
+def ineligibility(ctrl, effects, sensors) -> str | None:
+    """Why this run goes through the Python loop (None: the compiled loop flies it)."""
+    from controllers.cascade import CascadeUDE
+
+    reason = jit_unavailable()
+    if reason is not None:
+        return reason
+    if type(ctrl) is not CascadeUDE:
+        return f"controller {getattr(ctrl, 'name', type(ctrl).__name__)!r} is not the cascade"
+    if sensors is not None:
+        return "sensors"
+    if effects is not None:
+        return "plant effects"
+    try:
+        ncon_offset()
+        mj_step_address()
+    except RuntimeError as exc:
+        return str(exc)
+    return None
+
+
+@functools.cache
+def ncon_offset() -> int:
+    """Byte offset of ``ncon`` in ``mjData``: right after ``timer[mjNTIMER]`` (mjdata.h),
+    checked on a sphere resting in a plane (ncon 1) and a free sphere (ncon 0)."""
+    xml = """<mujoco><worldbody><geom type="plane" size="1 1 .1"/>
+             <body pos="0 0 {z}"><freejoint/><geom size=".1"/></body></worldbody></mujoco>"""
+    offsets = set()
+    for z, want in ((0.05, 1), (1.0, 0)):
+        m = mujoco.MjModel.from_xml_string(xml.format(z=z))
+        d = mujoco.MjData(m)
+        mujoco.mj_forward(m, d)
+        timer = d.timer.duration
+        off = timer.ctypes.data - d._address + len(d.timer) * timer.strides[0]
+        got = ctypes.c_int.from_address(d._address + off).value
+        if got != d.ncon or d.ncon != want:
+            raise RuntimeError(f"mjData.ncon is not after mjData.timer here (read {got}, "
+                               f"ncon {d.ncon}): unknown MuJoCo layout")  # fmt: skip
+        offsets.add(off)
+    if len(offsets) != 1:
+        raise RuntimeError("mjData.ncon offset differs between models")
+    return offsets.pop()
+
+
+def ncon_view(d: mujoco.MjData) -> np.ndarray:
+    """A (1,) int32 array over ``d.ncon`` (valid while ``d`` lives)."""
+    return np.ctypeslib.as_array((ctypes.c_int * 1).from_address(d._address + ncon_offset()))
+
+
+_EMPTY3 = np.zeros((0, 3))
+
+
+class CompiledLoop:
+    """One run's arrays for ``kernels.step_chunk``; ``run(i0, i1, skip)`` -> (i, status)."""
+
+    def __init__(self, plant, ctrl, refs: np.ndarray, dist, wrench: np.ndarray,
+                 rows: np.ndarray, cols: dict[str, slice], decim: int, dt: float,
+                 hover_N: float) -> None:  # fmt: skip
+        self._k = kernels()
+        m, d = plant.model, plant.data
+        n = len(refs)
+        self._plant = plant  # keeps the MjModel/MjData (and so the addresses) alive
+        self._P = tuple(float(v) for v in ctrl.params)
+        self._C = np.array(ctrl.controller_state, dtype=float)
+        self._hold = np.zeros(N_CMD + 5)  # held command, thrusts, saturation mask
+        self._hold[N_CMD : N_CMD + 4] = hover_N
+        self._refs = np.ascontiguousarray(refs, dtype=float)
+        mixer = plant.mixer
+        self._inv = np.ascontiguousarray(mixer.inverse_matrix, dtype=float)
+        self._lo = np.array(mixer.thrust_min_N, dtype=float)
+        self._hi = np.array(mixer.thrust_max_N, dtype=float)
+        zeros = np.zeros((n, 3))
+
+        def series(a):
+            return zeros if a is None else np.ascontiguousarray(a, dtype=float)
+
+        body_terms = dist.force_body is not None or dist.torque_body is not None or (
+            dist.accel_eta is not None)  # fmt: skip
+        self._dist_mode = 0 if not dist.active else (2 if body_terms else 1)
+        self._dist = (series(dist.force_world), series(dist.torque_world),
+                      series(dist.force_body), series(dist.torque_body),
+                      _EMPTY3 if dist.accel_eta is None else series(dist.accel_eta))  # fmt: skip
+        self._inertia = np.array(plant.inertia_kgm2, dtype=float)
+        self._wrench = wrench
+        self._rows = rows
+        # the row layout (mambo_sim.run.trace.row_layout): the kernel writes the cascade's
+        # command and its signals as one run of N_CMD columns
+        if cols["signals"].start != cols["command"].stop or (
+                cols["signals"].stop - cols["command"].start != N_CMD):  # fmt: skip
+            raise ValueError(f"row layout {cols}: command and signals are not {N_CMD} columns")
+        self._cols = np.array([cols[k].start for k in ("state", "command", "thrust_cmd", "thrust",
+                                                       "qpos", "sat")], dtype=np.int64)
+        self._decim = int(decim)
+        self._dt = float(dt)
+        self._fn = mj_step_address()
+        self._m_addr = m._address
+        self._d_addr = d._address
+        self._d = d
+        self._ncon = ncon_view(d)
+        self._warn = d.warning.number
+        self._warn0 = self._warn.copy()
+        self._bid = int(plant.body)
+
+    def load(self) -> None:
+        """Get the machine code (run no step): loaded from the cache, or compiled once, which
+        is announced on stderr."""
+        announce_cold_compile(self._k.cache_dir)
+        self.run(0, 0)
+
+    def run(self, i0: int, i1: int, skip_screen: int = -1) -> tuple[int, int]:
+        """Steps ``i0 .. i1 - 1`` (fewer on a status other than DONE)."""
+        d = self._d
+        fw, tw, fb, tb, eta = self._dist
+        i, status = self._k.step_chunk(
+            i0, i1, skip_screen, self._decim, self._dt, self._P, self._C, self._hold,
+            self._refs, self._fn, self._m_addr, self._d_addr, d.qpos, d.qvel, d.ctrl,
+            d.xfrc_applied, d.xmat, d.actuator_force, self._ncon, self._warn, self._warn0,
+            self._inv, self._lo, self._hi, self._bid, self._dist_mode, fw, tw, fb, tb, eta,
+            self._inertia, self._wrench, self._rows, self._cols,
+        )  # fmt: skip
+        return int(i), int(status)
+
+    def new_warnings(self) -> list[int]:
+        """Indices of the MuJoCo warnings raised since the loop started."""
+        return [k for k in range(len(self._warn)) if self._warn[k] != self._warn0[k]]

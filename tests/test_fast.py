@@ -1,0 +1,129 @@
+"""The compiled loop (mambo_sim.fast): the same bits as the Python loop, chosen automatically,
+MuJoCo warnings as crashes, and a cache that never serves machine code of an edited file."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+from mambo_sim.fast import jit
+from mambo_sim.fast.loop import ncon_offset
+from mambo_sim.run.simulate import simulate
+from tests.small_scenario import small_scenario
+from tests.test_batch import variant
+
+pytestmark = pytest.mark.skipif(jit.jit_unavailable() is not None,
+                                reason=f"compiled loop unavailable: {jit.jit_unavailable()}")
+
+
+def _arrays(trace) -> dict[str, np.ndarray]:
+    out = {f: getattr(trace, f) for f in ("t", "thrust_cmd_N", "thrust_N", "saturated", "qpos",
+                                          "wrench_world")}  # fmt: skip
+    for rec in ("state", "reference", "command"):
+        r = getattr(trace, rec)
+        out.update({f"{rec}.{k}": getattr(r, k) for k in r._fields})
+    out.update({f"d.{k}": getattr(trace.disturbance, k) for k in ("phi", "x", "z")})
+    return out
+
+
+CASES = {  # --set style overrides of tests/test_batch.py's small flight
+    "plain": (),
+    "world disturbances": (
+        "disturbances=[{kind: force, vector: [0.03, 0.01, 0], shape: step, start_s: 0.3}, "
+        "{kind: torque, vector: [0.00001, 0, 0.00002], shape: sine, period_s: 0.4}]",),
+    "body and d_eta": (
+        "disturbances=[{kind: force, frame: body, vector: [0.01, 0, 0]}, "
+        "{kind: accel_eta, vector: [2, -1, 0.5], shape: step, start_s: 0.2}]",),
+    "flip": ("controller.gains.lambda_eta1=3000", "controller.gains.k_eta1=3000"),
+    "floor": ("plant.gravity_mps2=100",),
+    "rotate at 60 deg": ("controller.yaw_map=rotate", "initial.yaw_deg=60",
+                         "reference.yaw_deg=60"),
+}
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_compiled_loop_equals_python_loop_bit_for_bit(case):
+    sc = variant(CASES[case])
+    fast, slow = simulate(sc), simulate(sc, compiled=False)
+    assert fast.summary.loop == "compiled" and fast.summary.loop_reason is None
+    assert slow.summary.loop == "python" and slow.summary.loop_reason == "compiled=False"
+    a, b = _arrays(fast.trace), _arrays(slow.trace)
+    for k in a:
+        assert a[k].shape == b[k].shape and np.array_equal(a[k], b[k], equal_nan=True), k
+    assert fast.summary.crash_reason == slow.summary.crash_reason
+    if case == "flip":
+        assert fast.summary.crash_reason.startswith("flipped")
+    if case == "floor":
+        assert "floor" in fast.summary.crash_reason
+
+
+def test_the_loop_is_chosen_automatically_and_named():
+    sc = small_scenario("sensors: {delay_s: 0.005}")
+    res = simulate(sc)
+    assert res.summary.loop == "python" and res.summary.loop_reason == "sensors"
+    with pytest.raises(ValueError, match=r"compiled=True.*sensors"):
+        simulate(sc, compiled=True)
+    assert simulate(small_scenario(), compiled=True).summary.loop == "compiled"
+
+
+def test_progress_is_reported_by_chunks():
+    calls = []
+    simulate(small_scenario(), progress=lambda i, n: calls.append((i, n)))
+    assert calls[-1] == (1000, 1000) and len(calls) >= 1
+    assert all(0 < i <= n for i, n in calls)
+
+
+def test_a_mujoco_warning_is_a_crash_not_an_exit():
+    """A force past MuJoCo's limits makes it warn (bad qacc) inside the raw mj_step: the run
+    ends as a crash with the warning's name, the process lives on."""
+    sc = small_scenario("disturbances: [{kind: force, vector: [1.0e+12, 0, 0], shape: step, "
+                        "start_s: 0.1}]")  # fmt: skip
+    res = simulate(sc, compiled=True)
+    assert res.summary.crashed and "MuJoCo warning" in res.summary.crash_reason
+    assert "QACC" in res.summary.crash_reason  # MuJoCo's own text (simulate.warning_crash)
+    assert 100 <= res.summary.steps <= 102
+
+
+def test_ncon_offset_is_checked():
+    assert ncon_offset() > 0
+
+
+_KERNEL_A = "def f(x):\n    return x + {add}\n"
+_KERNEL_B = "from pkg_a import f\n\n\ndef g(x):\n    return 2 * f(x)\n"
+_RUN = textwrap.dedent("""
+    import sys
+    from pathlib import Path
+    from mambo_sim.fast import jit
+    sources = {"pkg_a": ("f",), "pkg_b": ("g",)}
+    root = Path(sys.argv[1])
+    cache = jit.cache_dir(sources, root=root)
+    jit.announce_cold_compile(cache)
+    ns = jit.compile_sources(sources, cache)
+    print(ns.g(1.0))
+""")
+
+
+def test_cache_follows_every_source_file(tmp_path):
+    """numba's own cache would serve g's old machine code (with the old f inlined) after an
+    edit of f's file; the cache keyed on every source file compiles afresh instead."""
+    (tmp_path / "pkg_a.py").write_text(_KERNEL_A.format(add=1.0))
+    (tmp_path / "pkg_b.py").write_text(_KERNEL_B)
+    (tmp_path / "run.py").write_text(_RUN)
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), os.getcwd()])}
+
+    def run():
+        p = subprocess.run([sys.executable, str(tmp_path / "run.py"), str(tmp_path / "cache")],
+                           capture_output=True, text=True, env=env, timeout=300)  # fmt: skip
+        assert p.returncode == 0, p.stderr
+        return float(p.stdout.split()[-1]), jit.COMPILE_NOTICE in p.stderr
+
+    assert run() == (4.0, True)  # cold: compiled, announced
+    assert run() == (4.0, False)  # warm: loaded from the cache, silent
+    (tmp_path / "pkg_a.py").write_text(_KERNEL_A.format(add=2.0))
+    assert run() == (6.0, True)  # f's file changed: compiled again, the new f
+    assert len(list((tmp_path / "cache").iterdir())) == 2
