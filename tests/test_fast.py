@@ -11,6 +11,7 @@ import textwrap
 import numpy as np
 import pytest
 
+from controllers.base import Command
 from mambo_sim.fast import jit
 from mambo_sim.fast.loop import ncon_offset
 from mambo_sim.run.simulate import simulate
@@ -26,7 +27,8 @@ def _arrays(trace) -> dict[str, np.ndarray]:
                                           "wrench_world")}  # fmt: skip
     for rec in ("state", "reference", "command"):
         r = getattr(trace, rec)
-        out.update({f"{rec}.{k}": getattr(r, k) for k in r._fields})
+        out.update({f"{rec}.{k}": getattr(r, k) for k in r._fields if k != "signals"})
+    out.update({f"signals.{k}": v for k, v in trace.signals.items()})
     out.update({f"d.{k}": getattr(trace.disturbance, k) for k in ("phi", "x", "z")})
     return out
 
@@ -69,6 +71,15 @@ def test_the_loop_is_chosen_automatically_and_named():
     with pytest.raises(ValueError, match=r"compiled=True.*sensors"):
         simulate(sc, compiled=True)
     assert simulate(small_scenario(), compiled=True).summary.loop == "compiled"
+
+    class Hover:  # a plug-in controller: only the Python loop can call it
+        signals = ()  # declares no signals
+
+        def update(self, t, state, reference):
+            return Command(0.73 * 9.81, 0.0, 0.0, 0.0)
+
+    res = simulate(small_scenario(duration=0.05), controller=Hover())
+    assert res.summary.loop == "python" and "not the cascade" in res.summary.loop_reason
 
 
 def test_progress_is_reported_by_chunks():
