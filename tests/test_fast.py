@@ -78,7 +78,7 @@ def test_the_loop_is_chosen_automatically_and_named():
         def update(self, t, state, reference):
             return Command(0.73 * 9.81, 0.0, 0.0, 0.0)
 
-    res = simulate(small_scenario(duration=0.05), controller=Hover())
+    res = simulate(small_scenario(duration=0.05, t_waypoint=0.01), controller=Hover())
     assert res.summary.loop == "python" and "not the cascade" in res.summary.loop_reason
 
 

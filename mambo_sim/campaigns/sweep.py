@@ -252,7 +252,7 @@ class SweepSpec:
         }  # fmt: skip
 
 
-EXECUTORS = ("auto", "batch", "process")
+EXECUTORS = ("auto", "batch", "process", "ray")
 #: ``auto`` batches only with at least this many variants per worker: a Batch's numpy step
 #: costs ~0.2-0.35 ms whatever its size, which a handful of variants cannot share.  Measured
 #: on the 25 s flight, 2 workers: even at 16 a worker (9.1 s process, 9.4 s batch), batch
@@ -261,7 +261,8 @@ AUTO_BATCH_MIN_PER_WORKER = 24
 
 
 def make_executor(workers: int | None, kind: str = "process", *, plan: Plan | None = None,
-                  batch_size: int | None = None) -> Executor:  # fmt: skip
+                  batch_size: int | None = None, address: str | None = None,
+                  ) -> Executor:  # fmt: skip
     """The executor of ``--executor KIND`` with ``--workers`` processes (default: all cores).
 
     ``process``: ``SerialExecutor`` for one worker, else a ``ProcessExecutor``; ``batch``:
@@ -269,8 +270,16 @@ def make_executor(workers: int | None, kind: str = "process", *, plan: Plan | No
     ``simulate()`` inside it), or the process executor when the controller has no vectorised
     port at all (a plug-in; ``campaigns.batch.no_vector_port``); ``auto``: ``batch`` when
     every variant of ``plan`` can batch and there are at least ``AUTO_BATCH_MIN_PER_WORKER``
-    of them per worker, else ``process``.
+    of them per worker, else ``process``;
+    ``ray``: a ``mambo_sim.campaigns.distributed.RayExecutor`` on the cluster at ``address``
+    (HOST:PORT; None: Ray started on this machine), ``--workers`` CPUs of it (None: all).
     """
+    if address is not None and kind != "ray":
+        raise SweepError(f"--address is for --executor ray, got --executor {kind}")
+    if kind == "ray":
+        from mambo_sim.campaigns.distributed import RayExecutor
+
+        return RayExecutor(address, workers=workers)
     n = workers if workers is not None else (os.cpu_count() or 1)
     if n < 1:
         raise SweepError(f"--workers: expected at least 1, got {n}")
@@ -702,7 +711,8 @@ def main(args) -> int:
     plan = plan_sweep(args.scenario, spec, overrides=args.set, controller=args.controller)
     kind = getattr(args, "executor", "auto")
     executor = make_executor(args.workers, kind, plan=plan,
-                             batch_size=getattr(args, "batch_size", None))  # fmt: skip
+                             batch_size=getattr(args, "batch_size", None),
+                             address=getattr(args, "address", None))  # fmt: skip
     if kind == "batch":
         from mambo_sim.campaigns.batch import no_vector_port
 
