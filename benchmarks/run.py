@@ -6,7 +6,8 @@ Everything is measured in this one process (D and the sweeps in child processes)
 model, integrator and time step (the three-waypoint scenario: RK4, 1 ms, 25 s):
 
   A  bare physics: a Python loop of mj_step with constant (hover) ctrl
-  B  simulate(): the three-waypoint run with the bounded controller, no recording
+  B  simulate(): the three-waypoint run with the bounded controller, no recording (the
+     compiled loop, mambo_sim.fast, when numba is installed; Bpy: the Python loop)
   C  the same plus recording.write_recording to a temporary file
   D  the whole `mambo-sim run` process, start to exit (--no-record, and with a recording)
   +  the controller update alone on recorded states, and a breakdown of a loop step
@@ -77,6 +78,9 @@ controller: {type: bounded_ude, gains: {preset: calibrated}}
 """
 
 TARGETS = {
+    "B >= 80% of A (compiled loop)": ("run_over_bare", ">=", 0.8),
+    "D under 1.5 s warm (--no-record)": ("cli_wall_s", "<", 1.5),
+    "1000 variants <= 120 s on 2 cores": ("sweep_1000_s", "<=", 120.0),
     "B >= 50% of A": ("run_over_bare", ">=", 0.5),
     "C within 10% of B": ("recorded_over_run", ">=", 0.9),
     "--live: B slowed by less than 20 %": ("live_over_run", "<", 1.2),
@@ -154,13 +158,16 @@ def bench_abc(scenario, repeat: int, tmp: Path) -> tuple[dict, object]:
         for _ in range(n):
             step(m, d)
 
-    ta, tb, tc, tw = Timer(), Timer(), Timer(), Timer()
+    ta, tb, tc, tw, tp = Timer(), Timer(), Timer(), Timer(), Timer()
     loops: list[float] = []
+    loops_py: list[float] = []
     result = None
+    simulate(scenario)  # the compiled loop's machine code loaded (D times the cold start)
     for k in range(repeat):
         ta(bare)
         result = tb(lambda: simulate(scenario))
         loops.append(result.summary.wall_time_s)
+        loops_py.append(tp(lambda: simulate(scenario, compiled=False)).summary.wall_time_s)
         # A new file each round, as `mambo-sim run -o NEW.rrd` writes: replacing the last
         # round's file would add the file system's cost of freeing 11 MB (~10 ms here).
         path = tmp / f"bench-{k}.rrd"
@@ -186,6 +193,10 @@ def bench_abc(scenario, repeat: int, tmp: Path) -> tuple[dict, object]:
         "record_write_first_s": tw.wall[0],  # includes `import rerun`
         "recording_bytes": size,
     }
+    fig["run_loop"] = result.summary.loop
+    fig["run_python_steps_per_s"] = n / tp.best_wall
+    fig["run_python_loop_steps_per_s"] = n / min(loops_py)
+    fig["run_python_over_bare"] = fig["run_python_steps_per_s"] / fig["bare_steps_per_s"]
     fig["run_over_bare"] = fig["run_steps_per_s"] / fig["bare_steps_per_s"]
     fig["recorded_over_run"] = fig["recorded_steps_per_s"] / fig["run_steps_per_s"]
     fig["run_over_bare_cpu"] = fig["run_cpu_steps_per_s"] / fig["bare_cpu_steps_per_s"]
@@ -521,11 +532,12 @@ def _env() -> dict:
     return env
 
 
-def _child(cmd: list[str], cwd: Path) -> tuple[float, float]:
+def _child(cmd: list[str], cwd: Path, extra_env: dict | None = None) -> tuple[float, float]:
     """Wall time and CPU time (user + system) of one child process."""
     r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, cwd=cwd, env=_env())
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                   cwd=cwd, env={**_env(), **(extra_env or {})})  # fmt: skip
     wall = time.perf_counter() - t0
     r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     return wall, (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
@@ -554,6 +566,9 @@ def bench_cli(scenario_path: Path, repeat: int, tmp: Path) -> dict:
     for k in cases:
         out[f"{k}_wall_s" if k.startswith("cli") else f"{k}_s"] = min(walls[k])
         out[f"{k}_cpu_s"] = min(cpus[k])
+    # Cold: an empty compile cache (first run after an install or an edit), once.
+    cold_env = {"MAMBO_SIM_CACHE_DIR": str(tmp / "cold-cache")}
+    out["cli_cold_wall_s"], out["cli_cold_cpu_s"] = _child(cases["cli"], tmp, cold_env)
     return out
 
 
@@ -718,7 +733,7 @@ def check_targets(fig: dict) -> dict:
         v = fig.get(key)
         if v is None:
             continue
-        ok = v >= limit if rel == ">=" else v < limit
+        ok = v >= limit if rel == ">=" else (v <= limit if rel == "<=" else v < limit)
         out[name] = {"figure": key, "value": v, "limit": limit, "met": bool(ok)}
     return out
 
@@ -739,8 +754,11 @@ def markdown(fig: dict) -> str:
         "|---|---|---|---|",
         f"| A | bare physics, mj_step loop | {fig['bare_steps_per_s']:,.0f} steps/s | "
         f"{fig['bare_cpu_steps_per_s']:,.0f} steps/s |",
-        f"| B | simulate(), no recording | {fig['run_steps_per_s']:,.0f} steps/s "
+        f"| B | simulate(), no recording ({fig['run_loop']} loop) | "
+        f"{fig['run_steps_per_s']:,.0f} steps/s "
         f"({fig['run_wall_s']:.3f} s) | {fig['run_cpu_steps_per_s']:,.0f} steps/s |",
+        f"| Bpy | simulate(compiled=False): the Python loop | "
+        f"{fig['run_python_steps_per_s']:,.0f} steps/s | |",
         f"| | B's step loop alone (summary wall time) | {fig['run_loop_steps_per_s']:,.0f} "
         "steps/s | |",
         f"| C | simulate() + write_recording | {fig['recorded_steps_per_s']:,.0f} steps/s "
@@ -759,6 +777,8 @@ def markdown(fig: dict) -> str:
            f"{fig['serve_over_run_cpu']:.2f} x B |"] if "live_wall_s" in fig else []),
         f"| D | `mambo-sim run --no-record`, start to exit | {fig['cli_wall_s']:.2f} s | "
         f"{fig['cli_cpu_s']:.2f} s |",
+        f"| D cold | the same, compile cache empty (first run after an install or edit) | "
+        f"{fig['cli_cold_wall_s']:.2f} s | {fig['cli_cold_cpu_s']:.2f} s |",
         f"| D | `mambo-sim run -o FILE`, start to exit | {fig['cli_recorded_wall_s']:.2f} s | "
         f"{fig['cli_recorded_cpu_s']:.2f} s |",
         f"| | `python -c pass` | {fig['python_startup_s']:.2f} s | "
@@ -768,10 +788,11 @@ def markdown(fig: dict) -> str:
         f"| | ... + `mambo_sim.recording, rerun` | {fig['import_sim_recording_s']:.2f} s | "
         f"{fig['import_sim_recording_cpu_s']:.2f} s |",
         f"| | B / A | {fig['run_over_bare']:.2f} | {fig['run_over_bare_cpu']:.2f} |",
+        f"| | Bpy / A (the Python loop) | {fig['run_python_over_bare']:.2f} | |",
         f"| | C / B | {fig['recorded_over_run']:.2f} | {fig['recorded_over_run_cpu']:.2f} |",
-        f"| B0 | simulate() with a free controller (B's commands replayed) | "
+        f"| B0 | simulate() with a free controller (B's commands replayed; Python loop) | "
         f"{fig['free_controller_run_steps_per_s']:,.0f} steps/s | |",
-        f"| | B0 / A: the most B / A can be with this loop | "
+        f"| | B0 / A: the most Bpy / A can be with the Python loop | "
         f"{fig['free_controller_run_steps_per_s'] / fig['bare_steps_per_s']:.2f} | |",
         f"| E | `MamboEnv.step` (attitude action, {fig['env_control_rate_hz']:g} Hz: "
         f"{fig['env_physics_per_step']} physics steps) | {fig['env_steps_per_s']:,.0f} env "
@@ -782,7 +803,7 @@ def markdown(fig: dict) -> str:
         f"| E | {fig['env_copies']} copies, SyncVectorEnv of MamboEnv | "
         f"{fig['env_sync_steps_per_s']:,.0f} env steps/s | |",
         "",
-        "One loop step, us (the loop is `mambo_sim.run.simulate._loop`):",
+        "One step of the Python loop, us (`mambo_sim.run.simulate._loop`):",
         "",
         "| piece | us/step |",
         "|---|---|",
@@ -794,7 +815,8 @@ def markdown(fig: dict) -> str:
         f"| row write (one packed row) | {fig['row_writes_us_per_step']:.1f} |",
         f"| rest of the loop (crash check, tolist, ctrl write; by difference) | "
         f"{fig['loop_other_us_per_step']:.1f} |",
-        f"| whole loop step (1e6 / loop rate) | {1e6 / fig['run_loop_steps_per_s']:.1f} |",
+        f"| whole loop step (1e6 / Bpy's loop rate) | "
+        f"{1e6 / fig['run_python_loop_steps_per_s']:.1f} |",
         "",
         *(["**The pieces add up to more than the whole loop step: they were timed while the "
            "machine was busier than during B. Run the benchmark again.**", ""]
@@ -850,7 +872,10 @@ def markdown(fig: dict) -> str:
         if e:
             how = "measured" if e["measured"] else f"scaled from {e['from_variants']} variants"
             L += ["", f"1000 variants on {e['workers']} workers, `--executor {e['executor']}`: "
-                  f"{e['sweep_1000_s']:.0f} s ({how})."]  # fmt: skip
+                  f"{e['sweep_1000_s']:.0f} s ({how}); the physics limit of "
+                  f"{e['workers']} cores (1000 x {fig['steps']} steps at {e['workers']} x A) is "
+                  f"{fig['sweep_1000_physics_limit_s']:.0f} s, so the campaign runs at "
+                  f"{fig['sweep_1000_fraction_of_limit']:.2f} of it."]  # fmt: skip
     return "\n".join(L)
 
 
@@ -914,7 +939,7 @@ def main(argv=None) -> int:
         parts = (fig["flight_mj_step_us"] + fig["controller_us_per_step"]
                  + fig["state_conversion_us_per_step"] + fig["mixer_us_per_step"]
                  + fig["row_writes_us_per_step"])  # fmt: skip
-        fig["loop_other_us_per_step"] = 1e6 / fig["run_loop_steps_per_s"] - parts
+        fig["loop_other_us_per_step"] = 1e6 / fig["run_python_loop_steps_per_s"] - parts
         # The issue's gloss on "B >= 50% of A": the controller stack costs no more than the
         # physics. This figure is that reading; the printed target stays B / A.
         fig["controller_over_flight_step"] = (fig["controller_us_per_step"]
@@ -942,6 +967,10 @@ def main(argv=None) -> int:
             if fig["sweep_1000"] is not None:
                 fig["sweep_1000_s"] = fig["sweep_1000"]["sweep_1000_s"]
                 fig["sweep_1000_cpu_projection_s"] = fig["sweep_1000"]["cpu_projection_s"]
+                w = fig["sweep_1000"]["workers"]
+                limit = 1000 * n / (w * fig["bare_steps_per_s"])
+                fig["sweep_1000_physics_limit_s"] = limit
+                fig["sweep_1000_fraction_of_limit"] = limit / fig["sweep_1000_s"]
         fig["targets"] = check_targets(fig)
 
     text = markdown(fig)
