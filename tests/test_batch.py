@@ -374,6 +374,21 @@ def test_batch_sweep_writes_the_process_pools_runs_csv(tmp_path):
     assert sorted(p.name for p in outs["batch"].glob("*.rrd"))
 
 
+def test_batched_progress_moves_between_finished_chunks(tmp_path):
+    """One chunk of 6 variants: the progress moves with the chunk's steps (runs' worth flown,
+    fractions of a run), not only when the chunk ends, and never backwards."""
+    src = tmp_path / "long.yaml"
+    src.write_text(SHORT.replace("duration_s: 1.5", "duration_s: 8.0"))
+    plan = plan_sweep(src, SweepSpec.parse(random=["plant.payload_kg=uniform(0,0.01)"], n=6))
+    out = tmp_path / "out"
+    prepare_output(out, overwrite=False)
+    seen = []
+    run_sweep(plan, out, executor=BatchExecutor(1), progress=lambda d, t: seen.append(d))
+    assert seen[0] == 0 and seen[-1] == 6
+    assert any(0 < d < 6 for d in seen), seen  # moved inside the one chunk
+    assert seen == sorted(seen)
+
+
 def test_cli_executor_options(tmp_path):
     src = tmp_path / "short.yaml"
     src.write_text(SHORT)
@@ -406,7 +421,7 @@ def test_make_executor_auto_batches_only_large_batchable_campaigns(tmp_path):
     assert isinstance(make_executor(2, "auto", plan=mixed), ProcessExecutor)
     assert isinstance(make_executor(2, "batch", plan=mixed), BatchExecutor)  # falls back inside
     assert make_executor(2, "batch", batch_size=64).batch_size == 64
-    assert EXECUTORS == ("auto", "batch", "process")
+    assert EXECUTORS == ("auto", "batch", "process", "ray")
     from mambo_sim.errors import SweepError
 
     with pytest.raises(SweepError, match="--batch-size"):

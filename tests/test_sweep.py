@@ -229,7 +229,8 @@ def test_eight_variant_sweep(short, tmp_path):
     p = mambo("sweep", str(short), "--grid", GRID, "--random", RANDOM, "--n", "4",
               "--workers", "2", "--seed", "11", "-o", str(out), cwd=tmp_path)  # fmt: skip
     assert p.returncode == 1, p.stderr  # the crashes fail "crashed equals False"
-    assert p.stderr == ""  # no progress bar off a terminal
+    # off a terminal no bar, only the plain progress lines (one every 5 s on a slow machine)
+    assert all(x.startswith("sweep short: ") for x in p.stderr.splitlines()), p.stderr
     rows = read_rows(out / "runs.csv")
     assert [r["run"] for r in rows] == [str(i) for i in range(8)]
     assert [r["plant.gravity_mps2"] for r in rows] == ["9.81"] * 4 + ["100"] * 4

@@ -227,6 +227,11 @@ class RowBuffers:
 
 _STOP = object()  # _run_group's marker: the chunk was interrupted, stop the campaign
 
+#: Called by _fly every REPORTS_PER_RUN-th of its steps with the runs' worth flown since
+#: (nsim x steps / n): a batch worker sends it to the campaign's progress (BatchExecutor).
+_STEP_REPORT: Callable[[float], None] | None = None
+REPORTS_PER_RUN = 50
+
 
 def _simulate_one(scenario, controller: str | None) -> Result | BaseException:
     try:
@@ -417,6 +422,8 @@ def _fly(preps: list[_Prep], t: np.ndarray, name: str, nthread: int, copy: bool,
     quiet = contextlib.ExitStack()
     quiet.enter_context(caught_mujoco_warnings())
     b.forward()
+    report = _STEP_REPORT
+    report_every = max(n // REPORTS_PER_RUN, 1)
     start = time.perf_counter()
     if warn_n.any():  # in b.forward(), at the initial state: as sim.simulate, no rows
         warned(0)
@@ -473,6 +480,8 @@ def _fly(preps: list[_Prep], t: np.ndarray, name: str, nthread: int, copy: bool,
                 b_th[i] = force_b.T
                 b_sat[i] = mask
                 done = i + 1
+                if report is not None and done % report_every == 0:
+                    report(nsim * report_every / n)
     except (KeyboardInterrupt, Terminated):
         interrupted = True
     finally:
@@ -633,10 +642,23 @@ def run_batch_jobs(text: str, source: str, controller: str | None, jobs: Sequenc
 
 
 _WORKER_ROWS = RowBuffers()  # a worker process's rows, reused from chunk to chunk
+_WORKER_PROGRESS = None  # a worker's queue to the parent: (chunk token, runs' worth flown)
 
 
-def _batch_worker(text, source, controller, jobs, nthread, batch_size) -> list[dict]:
-    return run_batch_jobs(text, source, controller, jobs, nthread, batch_size, _WORKER_ROWS)
+def _batch_worker_init(preload, progress_queue) -> None:
+    global _WORKER_PROGRESS
+    worker_init(preload)
+    _WORKER_PROGRESS = progress_queue
+
+
+def _batch_worker(text, source, controller, jobs, nthread, batch_size, token) -> list[dict]:
+    global _STEP_REPORT
+    queue = _WORKER_PROGRESS
+    _STEP_REPORT = None if queue is None else (lambda runs: queue.put((token, runs)))
+    try:
+        return run_batch_jobs(text, source, controller, jobs, nthread, batch_size, _WORKER_ROWS)
+    finally:
+        _STEP_REPORT = None
 
 
 def split_jobs(items: Sequence, workers: int, batch_size: int) -> list[list]:
@@ -673,12 +695,16 @@ class BatchExecutor:
         self.batch_size = batch_size
         self.exact = exact
 
-    def _pool(self, workers: int) -> ProcessPoolExecutor:
+    #: Called during ``map`` with the runs' worth flown in chunks not yet finished (a float):
+    #: the sweep's progress between finished chunks (``sweep.run_sweep`` sets it).
+    partial: Callable[[float], None] | None = None
+
+    def _pool(self, workers: int, queue) -> ProcessPoolExecutor:
         ctx = multiprocessing.get_context("spawn")  # a fresh numpy import, with exact_env
         return ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
-                                   initializer=worker_init,
+                                   initializer=_batch_worker_init,
                                    initargs=(("mambo_sim.campaigns.batch",
-                                              "mambo_sim.fast.warm"),))  # fmt: skip
+                                              "mambo_sim.fast.warm"), queue))  # fmt: skip
 
     def _fallback(self, workers: int):
         return SerialExecutor() if workers == 1 else ProcessExecutor(workers)
@@ -698,19 +724,40 @@ class BatchExecutor:
         if not chunks:
             return
         lost: list = []
-        pool = self._pool(min(self.workers, len(chunks)))
+        queue = multiprocessing.get_context("spawn").Queue()
+        pool = self._pool(min(self.workers, len(chunks)), queue)
+        flown = [0.0] * len(chunks)  # runs' worth flown per chunk, until its results are out
+        chunk_of = {id(j): k for k, c in enumerate(chunks) for j in c}
+        futures: list = []
+
+        def poll() -> None:
+            """The workers' step reports -> ``partial``."""
+            while True:
+                try:
+                    token, runs = queue.get_nowait()
+                except Exception:  # queue.Empty
+                    break
+                if flown[token] >= 0.0:
+                    flown[token] += runs
+            if self.partial is not None:
+                self.partial(sum(min(f, len(c)) for f, c in zip(flown, chunks, strict=True)
+                                 if f > 0.0))  # fmt: skip
+
         try:
             with _environment(exact_numpy_env() if self.exact else None):
                 # spawn starts every worker at the first submit, with this environment
-                pending = {
-                    pool.submit(_batch_worker, fn.text, fn.source, fn.controller, c,
-                                self.threads, self.batch_size): c
-                    for c in chunks
-                }  # fmt: skip
+                for k, c in enumerate(chunks):
+                    futures.append(pool.submit(_batch_worker, fn.text, fn.source, fn.controller,
+                                               c, self.threads, self.batch_size, k))  # fmt: skip
+                pending = dict(zip(futures, chunks, strict=True))
             # a chunk that failed as a whole: each of its jobs raised that error
-            yield from drain(pending, lost, on_error=lambda chunk, exc: [
-                _outcome_error(j.run, exc, math.nan, 0.0) for j in chunk])  # fmt: skip
+            for item, res in drain(pending, lost, on_error=lambda chunk, exc: [
+                    _outcome_error(j.run, exc, math.nan, 0.0) for j in chunk],
+                    poll=poll):  # fmt: skip
+                flown[chunk_of[id(item)]] = -1.0  # its results are out: counted as runs
+                yield item, res
         finally:
             stop_pool(pool)
+            queue.close()
         if lost:  # one by one, so that one bad variant cannot take others with it
             yield from self._fallback(min(self.workers, len(lost))).map(fn, lost)

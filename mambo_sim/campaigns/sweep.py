@@ -450,6 +450,15 @@ def _run_sweep(plan: Plan, out: Path, staging: Path, *, executor: Executor,
     if progress is not None:
         progress(0, total)
     jobs = [plan.job(v) for v in plan.variants]
+    shown = [0.0]  # the progress never goes back while a chunk's results come in
+
+    def report(done: float) -> None:
+        shown[0] = max(shown[0], done)
+        progress(round(shown[0], 1) if shown[0] % 1 else int(shown[0]), total)
+
+    if progress is not None and hasattr(executor, "partial"):
+        # runs in flight (a batch's steps) move the progress between finished variants
+        executor.partial = lambda flown: report(len(outcomes) + flown)
     for job, res in executor.map(runner, jobs):
         if isinstance(res, BaseException):  # the executor lost the item (its process died)
             res = {"run": job.run, "summary": None, "error": f"{type(res).__name__}: {res}",
@@ -459,7 +468,7 @@ def _run_sweep(plan: Plan, out: Path, staging: Path, *, executor: Executor,
             raise KeyboardInterrupt(f"run {job.run} was interrupted")
         outcomes[job.run] = res
         if progress is not None:
-            progress(len(outcomes), total)
+            report(len(outcomes))
     run_wall = time.perf_counter() - start
     ordered = [outcomes[v.run] for v in plan.variants]
     rows = [_row(v, o) for v, o in zip(plan.variants, ordered, strict=True)]
