@@ -73,7 +73,8 @@ def test_the_loop_is_chosen_automatically_and_named():
     assert simulate(small_scenario(), compiled=True).summary.loop == "compiled"
 
     class Hover:  # a plug-in controller: only the Python loop can call it
-        signals = ()  # declares no signals
+        def __init__(self) -> None:
+            self.signals: dict[str, str] = {}  # declares no signals
 
         def update(self, t, state, reference):
             return Command(0.73 * 9.81, 0.0, 0.0, 0.0)
