@@ -16,12 +16,8 @@ from mambo_sim.cli import format_summary
 from mambo_sim.errors import YawMapWarning
 from mambo_sim.run.metrics import format_measured, summarize
 from mambo_sim.run.simulate import simulate
-from mambo_sim.scenario.spec import (
-    PAPER_YAW_MAP_LIMIT_DEG,
-    YAW_STEP_LIMIT_DEG,
-    parse_scenario,
-    yaw_warnings,
-)
+from mambo_sim.run.yaw import PAPER_YAW_MAP_LIMIT_DEG, YAW_STEP_LIMIT_DEG, yaw_warnings
+from mambo_sim.scenario.spec import parse_scenario
 from tests.small_scenario import small_scenario
 
 DT = 0.001

@@ -20,11 +20,11 @@ import pytest
 from mambo_sim.errors import ScenarioError
 from mambo_sim.plant import camera as cammod
 from mambo_sim.plant.build import build_plant
+from mambo_sim.plant.texture import floor_texture
 from mambo_sim.run.simulate import simulate
 from mambo_sim.scenario.spec import VisionConfig, parse_scenario
 from mambo_sim.vision.frontend import FrontEnd
 from mambo_sim.vision.odometry import CameraGeometry
-from mambo_sim.vision.texture import floor_texture
 from tests.small_scenario import small_scenario
 
 CFG = VisionConfig()

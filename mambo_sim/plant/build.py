@@ -90,7 +90,7 @@ def build_plant(scenario, *, textures: bool | None = None) -> Plant:
 
     ``textures`` (the sky gradient and the floor checker, 5 MB) are for rendering; by
     default (None) they are compiled only when the scenario has a ``camera:`` or a
-    ``vision:`` (which also lays its floor, mambo_sim.vision.texture).  They are 20
+    ``vision:`` (which also lays its floor, mambo_sim.plant.texture).  They are 20
     of the 21 ms a compile takes here, and a sweep compiles one plant a variant.  Textures
     are visual only: the physics is the same to the bit (tests/test_camera.py).
     """
@@ -127,7 +127,7 @@ def build_plant(scenario, *, textures: bool | None = None) -> Plant:
         _set_arm_length(spec, arm)
     vision = getattr(scenario, "vision", None)
     if vision is not None:
-        from mambo_sim.vision.texture import edit_spec  # OpenCV only when vision is on
+        from mambo_sim.plant.texture import edit_spec  # OpenCV only when vision is on
 
         edit_spec(spec, vision)
     wants = getattr(scenario, "camera", None) is not None or vision is not None

@@ -56,6 +56,7 @@ from mambo_sim.run.trace import (
     row_layout,
     true_disturbance,
 )
+from mambo_sim.run.yaw import yaw_warnings
 
 __all__ = ["Channels", "Result", "RowBuffer", "Terminated", "Trace", "crash_reason",
            "disturbance_applier", "initial_state", "simulate"]  # fmt: skip
@@ -91,7 +92,7 @@ def simulate(
     Ctrl-C (KeyboardInterrupt) or ``Terminated`` (raised by a SIGTERM handler, as the CLI
     installs) stops the loop; the result then holds everything simulated until then and
     ``summary.interrupted`` is set.  A yaw the paper's yaw map was measured not to
-    tolerate gives a ``YawMapWarning`` (``mambo_sim.scenario.spec.yaw_warnings``).
+    tolerate gives a ``YawMapWarning`` (``mambo_sim.run.yaw.yaw_warnings``).
     ``live`` (a ``mambo_sim.recording.live.LiveStream``) streams the rows to a viewer while
     the loop runs, through the progress hook.
 
@@ -102,7 +103,6 @@ def simulate(
     loop did.  Both give the same bits.
     """
     ctrl, name = _controller_of(scenario, controller, params)
-    from mambo_sim.scenario.spec import yaw_warnings  # spec imports run.metrics: no cycle
 
     # A controller object brings its own map: only the yaw-step warning applies to it.
     built_here = controller is None or isinstance(controller, str)
