@@ -704,7 +704,7 @@ class BatchExecutor:
         return ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
                                    initializer=_batch_worker_init,
                                    initargs=(("mambo_sim.campaigns.batch",
-                                              "mambo_sim.fast.warm"), queue))  # fmt: skip
+                                              "mambo_sim.campaigns.warm"), queue))  # fmt: skip
 
     def _fallback(self, workers: int):
         return SerialExecutor() if workers == 1 else ProcessExecutor(workers)

@@ -88,7 +88,7 @@ class ProcessExecutor:
     """
 
     def __init__(self, workers: int, *, context: str | None = None, chunksize: int | None = None,
-                 preload: Sequence[str] = ("mambo_sim.run.simulate", "mambo_sim.fast.warm"),
+                 preload: Sequence[str] = ("mambo_sim.run.simulate", "mambo_sim.campaigns.warm"),
                  ) -> None:  # fmt: skip
         if workers < 1:
             raise SweepError(f"--workers: expected at least 1, got {workers}")
