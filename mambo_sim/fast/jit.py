@@ -1,9 +1,11 @@
 """numba, where it is installed: the pure functions compiled once, cached per source.
 
 ``kernels()`` compiles (lazily, on first call) every function of ``KERNEL_SOURCES`` with
-``numba.njit(cache=True)`` from a copy of its module's globals in which each of those
-functions is replaced by its compiled version, so that compiled code only calls compiled
-code.  Nothing is compiled twice: the source of each function is the one in its module.
+``numba.njit(cache=True, nogil=True)`` from a copy of its module's globals in which each of
+those functions is replaced by its compiled version, so that compiled code only calls
+compiled code.  Nothing is compiled twice: the source of each function is the one in its
+module.  ``nogil``: a chunk of steps releases the GIL, so that another thread (the live
+viewer's sender, recording/live.py) runs beside the physics instead of between its chunks.
 
 The cache is keyed on every source file the kernels are compiled from.  numba's own cache
 checks only the file of the function it loads, so a cached loop would keep calling the old
@@ -111,7 +113,7 @@ def compile_sources(sources: dict[str, tuple[str, ...]], cache: Path,
                                       fn.__defaults__, fn.__closure__)  # fmt: skip
             copy.__qualname__ = fn.__qualname__
             copy.__module__ = fn.__module__
-            compiled[name] = numba.njit(cache=True)(copy)
+            compiled[name] = numba.njit(cache=True, nogil=True)(copy)
     finally:
         numba.config.CACHE_DIR = saved
     for space in spaces.values():

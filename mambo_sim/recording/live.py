@@ -1,11 +1,15 @@
 """Watching a run while it flies: its series streamed to a rerun viewer, decimated.
 
-``LiveStream`` hangs on the step loop's progress hook (``simulate(..., live=...)``): every
-``flush_s`` of wall time it takes the rows the loop has written since the last send, keeps
-one every ``1 / rate_hz`` s of simulated time, and sends them with ``send_columns`` (one call
-per entity), under the entity paths, names and colours of the recording (writer.py) and
-with its default blueprint.  Nothing is logged per step; the ``.rrd`` written after the run
-is the writer's, lossless, and does not depend on this.
+``LiveStream`` hangs on the step loop's progress hook (``simulate(..., live=...)``), which
+only notes how many rows are final.  A sender thread, every ``flush_s`` of wall time, takes
+the rows written since its last send, keeps one every ``1 / rate_hz`` s of simulated time,
+and sends them with ``send_columns`` (one call per entity), under the entity paths, names
+and colours of the recording (writer.py) and with its default blueprint.  The thread is
+what keeps the stream off the run's time: the compiled loop releases the GIL while it
+steps, so on a machine with a second core the sends (about 0.5 ms an entity) overlap the
+physics; with the Python loop they take turns with it for the GIL.  Nothing is logged per
+step; the ``.rrd`` written after the run is the writer's, lossless, and does not depend on
+this.
 
 Sinks: ``connect`` (a gRPC URL of a running viewer or proxy, ``rerun+http://host:port/proxy``),
 ``spawn`` (start a native viewer: needs a display), or ``serve`` (a gRPC server in this
@@ -17,6 +21,7 @@ from __future__ import annotations
 import contextlib
 import os
 import sys
+import threading
 import time
 import uuid
 from dataclasses import dataclass
@@ -29,7 +34,7 @@ from mambo_sim.errors import RecordingError
 from mambo_sim.recording.entities import APP_ID, UDE_GROUPS
 
 DEFAULT_RATE_HZ = 100.0  # rows per simulated second sent to the viewer
-FLUSH_S = 0.25  # wall time between sends: each costs ~0.3-0.7 ms an entity
+FLUSH_S = 0.1  # wall time between sends, from the sender thread (a viewer's ~10 updates/s)
 DEFAULT_GRPC_PORT = 9876
 DEFAULT_WEB_PORT = 9090
 #: Series the loop does not know while it runs (the true disturbance is computed after it).
@@ -90,7 +95,10 @@ class LiveStream:
         self._static_sent = False
         self._attached = None
         self._next = 0  # next row to send
-        self._last = 0.0
+        self._done = 0  # rows the loop has finished (the hook's latest count)
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._error: BaseException | None = None
 
     # --- the loop side -----------------------------------------------------------------------
 
@@ -108,18 +116,34 @@ class LiveStream:
         # The recording's blueprint for a run whose controller declares these signals.
         sig = NamedArrays({k: np.zeros(0) for k in buf.units}, buf.units)
         run = SimpleNamespace(trace=SimpleNamespace(command=SimpleNamespace(signals=sig)))
-        self._rec.send_blueprint(blueprint([run], [""]), make_active=True, make_default=True)
-        self._last = time.perf_counter()
+        layout = blueprint([run], [""])
+        self._done = 0
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._sender, args=(layout,),
+                                        name="mambo-sim-live", daemon=True)  # fmt: skip
+        self._thread.start()
 
         def hook(done: int, total: int) -> None:
             if progress is not None:
                 progress(done, total)
-            now = time.perf_counter()
-            if now - self._last >= self.flush_s:
-                self.send(done)
-                self._last = time.perf_counter()
+            self._done = done  # one int store: the loop never waits for the viewer
 
         return hook
+
+    def _sender(self, layout) -> None:
+        """The sender thread: the blueprint, then what is new every ``flush_s``."""
+        try:
+            self._rec.send_blueprint(layout, make_active=True, make_default=True)
+            while not self._stop.wait(self.flush_s):
+                self.send(self._done)
+        except Exception as exc:  # kept for finish(): a viewer gone must not kill the run
+            self._error = exc
+
+    def _stop_sender(self) -> None:
+        if self._thread is not None:
+            self._stop.set()
+            self._thread.join()
+            self._thread = None
 
     def send(self, done: int) -> None:
         """Send rows ``[next, done)`` (decimated) of the attached buffer."""
@@ -185,13 +209,20 @@ class LiveStream:
     # --- after the run -----------------------------------------------------------------------
 
     def finish(self, done: int) -> None:
-        """Send what is left of the run (``done`` rows were written)."""
+        """Send what is left of the run (``done`` rows were written); a send that failed in
+        the sender thread is raised here as a ``RecordingError``."""
+        self._stop_sender()
+        error, self._error = self._error, None
+        if error is not None:
+            self._attached = None
+            raise RecordingError(f"live viewer: {error}") from None
         self.send(done)
         self._attached = None
         with contextlib.suppress(Exception):
             self._rec.flush(timeout_sec=5.0)
 
     def close(self) -> None:
+        self._stop_sender()  # a run that raised never reached finish()
         with contextlib.suppress(Exception):
             self._rec.flush(timeout_sec=5.0)
         with contextlib.suppress(Exception):
