@@ -3,10 +3,17 @@ MuJoCo warnings as crashes, and a cache that never serves machine code of an edi
 
 from __future__ import annotations
 
+import contextlib
+import json
 import os
+import queue
+import re
+import signal
 import subprocess
 import sys
 import textwrap
+import threading
+import time
 
 import numpy as np
 import pytest
@@ -17,6 +24,8 @@ from mambo_sim.fast.loop import ncon_offset
 from mambo_sim.run.simulate import simulate
 from tests.small_scenario import small_scenario
 from tests.test_batch import variant
+from tests.test_faults import LONG
+from tests.test_recording_cli import env, popen_with_default_sigint
 
 pytestmark = pytest.mark.skipif(jit.jit_unavailable() is not None,
                                 reason=f"compiled loop unavailable: {jit.jit_unavailable()}")
@@ -99,6 +108,55 @@ def test_a_mujoco_warning_is_a_crash_not_an_exit():
     assert res.summary.crashed and "MuJoCo warning" in res.summary.crash_reason
     assert "QACC" in res.summary.crash_reason  # MuJoCo's own text (simulate.warning_crash)
     assert 100 <= res.summary.steps <= 102
+
+
+# The real CLI's main with a plain progress line every 0.05 s (instead of every 5 s) so that the
+# test sees the moment the loop is flying; nothing else differs from `mambo-sim run`.
+_CLI_WITH_FAST_PROGRESS = ("import sys, mambo_sim.progress as p; p.INTERVAL_S = 0.05; "
+                           "from mambo_sim.cli import main; sys.exit(main(sys.argv[1:]))")
+_PROGRESS_LINE = re.compile(r": (\d+)/(\d+) steps")
+
+
+@pytest.mark.parametrize(("sig", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)],
+                         ids=["SIGINT", "SIGTERM"])  # fmt: skip
+def test_a_signal_stops_the_compiled_loop_within_a_fraction_of_a_second(tmp_path, sig, code):
+    """Ctrl-C and SIGTERM act between the kernel's chunks (CHUNK_STEPS, tens of ms): the run
+    ends at once with the signal's exit code and an interrupted partial result."""
+    simulate(small_scenario(duration=0.02, t_waypoint=0.01), compiled=True)  # machine code in the cache
+    (tmp_path / "long.yaml").write_text(LONG)  # 600 s of flight: several seconds compiled
+    proc = popen_with_default_sigint(
+        [sys.executable, "-c", _CLI_WITH_FAST_PROGRESS, "run", "long.yaml", "--no-record",
+         "--summary-json", "s.json"],
+        cwd=tmp_path, env=env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    lines: queue.Queue = queue.Queue()
+    reader = threading.Thread(target=lambda: [lines.put(x) for x in proc.stderr], daemon=True)
+    reader.start()
+    try:
+        flying = None
+        deadline = time.monotonic() + 120  # a cold compile on a loaded machine included
+        while flying is None and time.monotonic() < deadline and proc.poll() is None:
+            with contextlib.suppress(queue.Empty):
+                m = _PROGRESS_LINE.search(lines.get(timeout=0.5))
+                if m and 0 < int(m[1]) < int(m[2]):
+                    flying = int(m[1])
+        assert flying is not None, "no progress line of a flying loop"
+        sent = time.monotonic()
+        proc.send_signal(sig)
+        stdout = proc.stdout.read()
+        proc.wait(timeout=60)
+        took = time.monotonic() - sent
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    reader.join(timeout=5)
+    err = "".join(lines.queue)
+    assert proc.returncode == code, err
+    assert took < 2.0, f"exited {took:.2f} s after the signal"
+    assert "INTERRUPTED" in stdout and "Traceback" not in err, stdout + err
+    s = json.loads((tmp_path / "s.json").read_text())
+    assert s["loop"] == "compiled" and s["interrupted"] is True
+    assert flying <= s["steps"] < 600_000  # it flew on until the signal, and stopped there
 
 
 def test_ncon_offset_is_checked():
