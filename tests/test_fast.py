@@ -122,7 +122,7 @@ _PROGRESS_LINE = re.compile(r": (\d+)/(\d+) steps")
 def test_a_signal_stops_the_compiled_loop_within_a_fraction_of_a_second(tmp_path, sig, code):
     """Ctrl-C and SIGTERM act between the kernel's chunks (CHUNK_STEPS, tens of ms): the run
     ends at once with the signal's exit code and an interrupted partial result."""
-    simulate(small_scenario(duration=0.02, t_waypoint=0.01), compiled=True)  # machine code in the cache
+    simulate(small_scenario(duration=0.02, t_waypoint=0.01), compiled=True)  # warms the cache
     (tmp_path / "long.yaml").write_text(LONG)  # 600 s of flight: several seconds compiled
     proc = popen_with_default_sigint(
         [sys.executable, "-c", _CLI_WITH_FAST_PROGRESS, "run", "long.yaml", "--no-record",
