@@ -39,6 +39,9 @@ def _arrays(trace) -> dict[str, np.ndarray]:
         out.update({f"{rec}.{k}": getattr(r, k) for k in r._fields if k != "signals"})
     out.update({f"signals.{k}": v for k, v in trace.signals.items()})
     out.update({f"d.{k}": getattr(trace.disturbance, k) for k in ("phi", "x", "z")})
+    # what only some runs have: None (no such array) compares as an empty one
+    w = trace.plant_wrench_world
+    out["plant_wrench_world"] = np.zeros((0, 6)) if w is None else w
     return out
 
 
@@ -54,6 +57,23 @@ CASES = {  # --set style overrides of tests/test_batch.py's small flight
     "floor": ("plant.gravity_mps2=100",),
     "rotate at 60 deg": ("controller.yaw_map=rotate", "initial.yaw_deg=60",
                          "reference.yaw_deg=60"),
+    # plant effects (plant.aero.effects_wrench), each alone, then all with motor lag
+    "gyroscopic": ("plant.gyroscopic=true",),
+    "gyroscopic, motor lag": ("plant.gyroscopic=true", "plant.motor_tau_s=0.02"),
+    "body drag, wind": ("plant.body_drag_Ns_per_m=[0.02, 0.03, 0.05]",
+                        "disturbances=[{kind: force, vector: [0.03, 0.01, 0], shape: step, "
+                        "start_s: 0.3}]"),
+    "rotor drag": ("plant.rotor_drag_kg_per_rad=[1.0e-6, 1.0e-6, 5.0e-7]",),
+    "ground effect at 6 cm": ("plant.ground_effect=true", "initial.position_m=[0, 0, -0.06]",
+                              "reference.waypoints.0.position_m=[-0.1, 0.1, -0.05]"),
+    "ground effect clamped": ("plant.ground_effect=true", "initial.position_m=[0, 0, -0.06]",
+                              "plant.ground_effect_min_z_over_R=3"),
+    "all effects, lag, body disturbances": (
+        "plant.gyroscopic=true", "plant.motor_tau_s=0.02", "plant.ground_effect=true",
+        "plant.body_drag_Ns_per_m=[0.02, 0.03, 0.05]", "initial.position_m=[0, 0, -0.1]",
+        "plant.rotor_drag_kg_per_rad=[1.0e-6, 1.0e-6, 5.0e-7]",
+        "disturbances=[{kind: force, frame: body, vector: [0.01, 0, 0]}, "
+        "{kind: accel_eta, vector: [2, -1, 0.5], shape: step, start_s: 0.2}]"),
 }
 
 
@@ -71,6 +91,8 @@ def test_compiled_loop_equals_python_loop_bit_for_bit(case):
         assert fast.summary.crash_reason.startswith("flipped")
     if case == "floor":
         assert "floor" in fast.summary.crash_reason
+    if slow.trace.plant_wrench_world is not None:  # the effects acted: a real comparison
+        assert np.count_nonzero(a["plant_wrench_world"]) > len(a["t"])
 
 
 def test_the_loop_is_chosen_automatically_and_named():

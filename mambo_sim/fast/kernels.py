@@ -1,9 +1,10 @@
 """The compiled loops' source: plain Python that ``mambo_sim.fast.jit`` hands to numba.
 
-``step_chunk`` is ``mambo_sim.run.simulate._loop`` for the paper's cascade, step for step
-and operation for operation: state conversion (``frames.state_tuple_from_mujoco``), the
-crash screen, ``controllers.cascade.cascade_step`` every ``decim`` steps, the mixer
-(``plant.mixer.Mixer.mix``), the disturbance wrench (``simulate._disturbance_applier``),
+``step_chunk`` is ``mambo_sim.run.simulate._loop`` (and ``_loop_full`` with plant effects)
+for the paper's cascade, step for step and operation for operation: state conversion
+(``frames.state_tuple_from_mujoco``), the crash screen, ``controllers.cascade.cascade_step``
+every ``decim`` steps, the mixer (``plant.mixer.Mixer.mix``), the disturbance wrench
+(``simulate.disturbance_applier``) plus the plant effects' (``plant.aero.effects_wrench``),
 ``mj_step`` through its C address (``mj_step_raw``), one packed row.  It runs steps
 ``i0 .. i1 - 1`` and returns ``(i, status)`` so that the Python driver
 (``mambo_sim.fast.loop``) can report progress, take Ctrl-C between chunks and turn what the
@@ -29,6 +30,7 @@ from __future__ import annotations
 import math
 
 from controllers.cascade import cascade_step
+from mambo_sim.plant.aero import LAGGED, effects_wrench
 from mambo_sim.plant.frames import body_rates_from_euler_rates, state_tuple_from_mujoco
 
 DONE, SCREEN, NAN_WRENCH, WARNING = 0, 1, 2, 3
@@ -50,12 +52,15 @@ def to_fixed_tuple(a, n: int) -> tuple:
 def step_chunk(i0, i1, skip_screen, decim, dt, P, C_arr, hold, refs, fn, m_addr, d_addr,
                qpos, qvel, ctrl, xfrc, xmat, act_force, ncon, warn, warn0,
                inv, lo, hi, bid, dist_mode, fw, tw, fb, tb, eta, inertia, wrench,
-               rows, cols):  # fmt: skip
+               E, act, effects, rows, cols):  # fmt: skip
     """Steps ``i0 .. i1 - 1`` of the compiled loop; returns ``(i, status)``.
 
     ``C_arr`` (the controller state) and ``hold`` (the held command, thrusts and saturation
     mask) are read at the start and written back at the end.  ``dist_mode``: 0 no
     disturbance; 1 world-frame force/torque only; 2 with body-frame or accel_eta terms.
+    ``E``: the plant effects' parameters (``aero.effects_params``) when ``effects`` (their
+    per-step wrench rows, (n, 6)) has rows, else unused; ``act`` is ``d.act`` (the lagged
+    rotor thrusts, read when ``E`` says so).
     ``cols`` are the column offsets of a packed row: state, command, thrust_cmd, thrust,
     qpos, saturation.
     """
@@ -75,6 +80,8 @@ def step_chunk(i0, i1, skip_screen, decim, dt, P, C_arr, hold, refs, fn, m_addr,
     Ix, Iy, Iz = inertia[0], inertia[1], inertia[2]
     c_state, c_cmd, c_tc, c_th, c_qpos, c_sat = cols[0], cols[1], cols[2], cols[3], cols[4], cols[5]
     nwarn = warn.shape[0]
+    eff_on = effects.shape[0] != 0
+    lagged = E[LAGGED] != 0.0
     i = i0
     status = DONE
     while i < i1:
@@ -116,11 +123,13 @@ def step_chunk(i0, i1, skip_screen, decim, dt, P, C_arr, hold, refs, fn, m_addr,
             t0, t1, t2, t3 = f0, f1, f2, f3
             mask = float(m)
             ctrl[0], ctrl[1], ctrl[2], ctrl[3] = t0, t1, t2, t3
-        if dist_mode != 0:
-            fx, fy, fz = fw[i, 0], fw[i, 1], fw[i, 2]
-            tx, ty, tz = tw[i, 0], tw[i, 1], tw[i, 2]
+        if dist_mode != 0 or eff_on:
+            fx = fy = fz = tx = ty = tz = 0.0
+            if dist_mode != 0:
+                fx, fy, fz = fw[i, 0], fw[i, 1], fw[i, 2]
+                tx, ty, tz = tw[i, 0], tw[i, 1], tw[i, 2]
             if dist_mode == 2:
-                # simulate._disturbance_applier: body terms through the body axes, d_eta
+                # simulate.disturbance_applier: body terms through the body axes, d_eta
                 # through I W^-1 d_eta (FRD) turned into FLU.
                 r0, r1, r2 = xmat[bid, 0], xmat[bid, 1], xmat[bid, 2]
                 r3, r4, r5 = xmat[bid, 3], xmat[bid, 4], xmat[bid, 5]
@@ -137,10 +146,24 @@ def step_chunk(i0, i1, skip_screen, decim, dt, P, C_arr, hold, refs, fn, m_addr,
                 tx += r0 * bx + r1 * by + r2 * bz
                 ty += r3 * bx + r4 * by + r5 * bz
                 tz += r6 * bx + r7 * by + r8 * bz
+            if dist_mode != 0:
+                wrench[i, 0], wrench[i, 1], wrench[i, 2] = fx, fy, fz
+                wrench[i, 3], wrench[i, 4], wrench[i, 5] = tx, ty, tz
+            if eff_on:
+                # simulate._loop_full: the effects' wrench, added to the disturbance's
+                if lagged:
+                    e = effects_wrench(E, qpos, qvel, act[0], act[1], act[2], act[3])
+                else:
+                    e = effects_wrench(E, qpos, qvel, t0, t1, t2, t3)
+                for k in range(6):
+                    effects[i, k] = e[k]
+                if dist_mode != 0:
+                    fx, fy, fz = fx + e[0], fy + e[1], fz + e[2]
+                    tx, ty, tz = tx + e[3], ty + e[4], tz + e[5]
+                else:
+                    fx, fy, fz, tx, ty, tz = e
             xfrc[bid, 0], xfrc[bid, 1], xfrc[bid, 2] = fx, fy, fz
             xfrc[bid, 3], xfrc[bid, 4], xfrc[bid, 5] = tx, ty, tz
-            wrench[i, 0], wrench[i, 1], wrench[i, 2] = fx, fy, fz
-            wrench[i, 3], wrench[i, 4], wrench[i, 5] = tx, ty, tz
         row = rows[i]
         for k in range(N_STATE):
             row[c_state + k] = state[k]

@@ -29,13 +29,16 @@ import numpy as np
 
 from mambo_sim.fast.jit import announce_cold_compile, jit_unavailable, kernels, mj_step_address
 from mambo_sim.fast.kernels import N_CMD
+from mambo_sim.plant.aero import N_EFFECTS
 
 #: Steps per call of the compiled kernel: Ctrl-C and progress wait at most one chunk.
 CHUNK_STEPS = 2048
 
 
 def ineligibility(ctrl, effects, sensors) -> str | None:
-    """Why this run goes through the Python loop (None: the compiled loop flies it)."""
+    """Why this run goes through the Python loop (None: the compiled loop flies it).
+
+    Plant effects (``effects``) the compiled loop flies (``aero.effects_wrench``)."""
     from controllers.cascade import CascadeUDE
 
     reason = jit_unavailable()
@@ -45,8 +48,6 @@ def ineligibility(ctrl, effects, sensors) -> str | None:
         return f"controller {getattr(ctrl, 'name', type(ctrl).__name__)!r} is not the cascade"
     if sensors is not None:
         return "sensors"
-    if effects is not None:
-        return "plant effects"
     try:
         ncon_offset()
         mj_step_address()
@@ -87,11 +88,16 @@ _EMPTY3 = np.zeros((0, 3))
 
 
 class CompiledLoop:
-    """One run's arrays for ``kernels.step_chunk``; ``run(i0, i1, skip)`` -> (i, status)."""
+    """One run's arrays for ``kernels.step_chunk``; ``run(i0, i1, skip)`` -> (i, status).
+
+    ``effects``: the plant effects' parameters (``aero.effects_params``) or None; their
+    wrench goes into ``effect_rows`` ((n, 6), ``RowBuffer.effects``) as the Python loop's.
+    """
 
     def __init__(self, plant, ctrl, refs: np.ndarray, dist, wrench: np.ndarray,
                  rows: np.ndarray, cols: dict[str, slice], decim: int, dt: float,
-                 hover_N: float) -> None:  # fmt: skip
+                 hover_N: float, *, effects: tuple | None = None,
+                 effect_rows: np.ndarray | None = None) -> None:  # fmt: skip
         self._k = kernels()
         m, d = plant.model, plant.data
         n = len(refs)
@@ -117,6 +123,11 @@ class CompiledLoop:
                       series(dist.force_body), series(dist.torque_body),
                       _EMPTY3 if dist.accel_eta is None else series(dist.accel_eta))  # fmt: skip
         self._inertia = np.array(plant.inertia_kgm2, dtype=float)
+        if (effects is None) != (effect_rows is None):
+            raise ValueError("effects and effect_rows go together")
+        # without effects: a zero E of the same type (one compiled signature) and no rows
+        self._E = tuple(float(v) for v in effects) if effects is not None else (0.0,) * N_EFFECTS
+        self._effect_rows = effect_rows if effect_rows is not None else np.zeros((0, 6))
         self._wrench = wrench
         self._rows = rows
         # the row layout (mambo_sim.run.trace.row_layout): the kernel writes the cascade's
@@ -152,7 +163,8 @@ class CompiledLoop:
             self._refs, self._fn, self._m_addr, self._d_addr, d.qpos, d.qvel, d.ctrl,
             d.xfrc_applied, d.xmat, d.actuator_force, self._ncon, self._warn, self._warn0,
             self._inv, self._lo, self._hi, self._bid, self._dist_mode, fw, tw, fb, tb, eta,
-            self._inertia, self._wrench, self._rows, self._cols,
+            self._inertia, self._wrench, self._E, d.act, self._effect_rows, self._rows,
+            self._cols,
         )  # fmt: skip
         return int(i), int(status)
 

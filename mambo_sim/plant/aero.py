@@ -53,13 +53,25 @@ def rotor_drag_force_body(
     return tuple(-ki * speed_sum_radps * vi for ki, vi in zip(k, v_body, strict=True))  # type: ignore[return-value]
 
 
-def plant_effects(plant, cfg) -> EffectsFn | None:
-    """The per-step wrench function of a scenario's plant config, or None when all are off.
+#: Layout of the effects parameters ``E`` of ``effects_wrench`` (floats; flags 1.0 / 0.0):
+#: the four switches, whether the thrusts are the rotors' lagged state ``d.act``, the ESC's
+#: map 1 / h_F (nominal), the propeller inertia J, the plant's thrust gain, the rotor radius
+#: R, the ground effect's height clamp, the floor's world z, the body drag D and rotor drag
+#: k per body axis, the rotors' (x, y) from the centre of mass and their (x, y, z) from the
+#: body origin (FLU, m).
+EFFECTS_FIELDS = (
+    "gyroscopic", "body_drag", "rotor_drag", "ground_effect", "lagged",
+    "inv_h_F", "J", "thrust_gain", "R", "z_min", "floor",
+    "D_x", "D_y", "D_z", "k_x", "k_y", "k_z",
+    *(f"rotor{k}_{a}" for k in range(1, 5) for a in ("px", "py")),
+    *(f"rotor{k}_{a}" for k in range(1, 5) for a in ("ox", "oy", "oz")),
+)  # fmt: skip
+N_EFFECTS = len(EFFECTS_FIELDS)
+LAGGED = EFFECTS_FIELDS.index("lagged")
 
-    ``effects(qpos, qvel, thrusts, d)`` returns (fx, fy, fz, tx, ty, tz) in the world frame,
-    about the centre of mass.  ``thrusts`` are the commanded rotor thrusts (the mixer's
-    output); with motor lag the rotors' state ``d.act`` is used instead.
-    """
+
+def effects_params(plant, cfg) -> tuple | None:
+    """``E`` (``EFFECTS_FIELDS``) of a scenario's plant config, or None when all are off."""
     gyro = bool(cfg.gyroscopic)
     Dx, Dy, Dz = (float(v) for v in cfg.body_drag_Ns_per_m)
     kx, ky, kz = (float(v) for v in cfg.rotor_drag_kg_per_rad)
@@ -68,71 +80,114 @@ def plant_effects(plant, cfg) -> EffectsFn | None:
     ground = bool(cfg.ground_effect)
     if not (gyro or body_drag or rotor_drag or ground):
         return None
-    lagged = plant.model.na > 0
     nominal = plant.nominal_constants or plant.constants
-    inv_hF = 1.0 / nominal.h_F  # commanded thrust -> rotor speed^2 (the ESC's map)
-    J = plant.constants.propeller_inertia
-    gain = plant.thrust_gain
-    R = plant.rotor_radius_m
-    zmin = float(cfg.ground_effect_min_z_over_R) * R
-    floor = plant.floor_height_m
+    R = float(plant.rotor_radius_m)
     com = tuple(float(v) for v in plant.model.body_ipos[plant.body])
     rotors = plant.rotor_pos_body  # FLU, from the centre of mass
-    # rotor positions from the body origin (qpos[0:3]) for their heights
-    rotors_origin = tuple((x + com[0], y + com[1], z + com[2]) for x, y, z in rotors)
-    need_speeds = gyro or rotor_drag
-    need_v = body_drag or rotor_drag
-    sqrt = math.sqrt
+    flags = (gyro, body_drag, rotor_drag, ground, plant.model.na > 0)
+    return (
+        *(1.0 if f else 0.0 for f in flags),
+        1.0 / nominal.h_F,  # commanded thrust -> rotor speed^2 (the ESC's map)
+        float(plant.constants.propeller_inertia), float(plant.thrust_gain), R,
+        float(cfg.ground_effect_min_z_over_R) * R, float(plant.floor_height_m),
+        Dx, Dy, Dz, kx, ky, kz,
+        *(float(v) for x, y, _ in rotors for v in (x, y)),
+        # from the body origin (qpos[0:3]), for the rotors' heights
+        *(float(v) for x, y, z in rotors for v in (x + com[0], y + com[1], z + com[2])),
+    )  # fmt: skip
+
+
+def rotor_speed(f: float, inv_hF: float) -> float:
+    """Rotor speed (rad/s) of a thrust f (N): w = sqrt(f / h_F), eq (1); 0 for f <= 0."""
+    return math.sqrt(f * inv_hF) if f > 0.0 else 0.0
+
+
+def ground_extra(z0: float, r20: float, r21: float, r22: float, ox: float, oy: float,
+                 oz: float, zmin: float, R: float, gain: float, f: float) -> float:  # fmt: skip
+    """The thrust (N, along body +z) that ground effect adds to a rotor at (ox, oy, oz) from
+    the body origin (FLU) making f: (T_IGE / T_OGE - 1) gain f, ``ground_effect_ratio`` with
+    the rotor's height above the floor (z0: the origin's; r2*: the body axes' world z)."""
+    h = z0 + r20 * ox + r21 * oy + r22 * oz
+    if h < zmin:  # ground_effect_ratio's clamp
+        h = zmin
+    q = R / (4.0 * h)
+    return (1.0 / (1.0 - q * q) - 1.0) * gain * f
+
+
+def effects_wrench(E: tuple, qpos, qvel, f0: float, f1: float, f2: float, f3: float) -> tuple:
+    """The effects' wrench (fx, fy, fz, tx, ty, tz): world frame, about the centre of mass.
+
+    ``E`` is ``effects_params``; ``qpos``, ``qvel`` MuJoCo's at the start of the step (any
+    indexable: lists, arrays); f0..f3 the rotor thrusts (N): the mixer's commanded ones, or
+    with motor lag the rotors' state ``d.act``.  The one source of the effects: the Python
+    loops call it through ``plant_effects``, ``mambo_sim.fast`` compiles it (no fastmath:
+    every operation the IEEE one, in the order written, so the same bits).
+    """
+    (gyro, body_drag, rotor_drag, ground, _, inv_hF, J, gain, R, zmin, floor,
+     Dx, Dy, Dz, kx, ky, kz, p1x, p1y, p2x, p2y, p3x, p3y, p4x, p4y,
+     o1x, o1y, o1z, o2x, o2y, o2z, o3x, o3y, o3z, o4x, o4y, o4z) = E  # fmt: skip
+    w, a, b, c = qpos[3], qpos[4], qpos[5], qpos[6]
+    # R: body FLU -> world z-up, from the unit quaternion (w, a, b, c)
+    r00, r01, r02 = 1.0 - 2.0 * (b * b + c * c), 2.0 * (a * b - w * c), 2.0 * (a * c + w * b)
+    r10, r11, r12 = 2.0 * (a * b + w * c), 1.0 - 2.0 * (a * a + c * c), 2.0 * (b * c - w * a)
+    r20, r21, r22 = 2.0 * (a * c - w * b), 2.0 * (b * c + w * a), 1.0 - 2.0 * (a * a + b * b)
+    fbx = fby = fbz = tbx = tby = 0.0
+    s1 = s2 = s3 = s4 = 0.0
+    if gyro != 0.0 or rotor_drag != 0.0:
+        s1, s2, s3, s4 = (rotor_speed(f0, inv_hF), rotor_speed(f1, inv_hF),
+                          rotor_speed(f2, inv_hF), rotor_speed(f3, inv_hF))  # fmt: skip
+        if gyro != 0.0:
+            # gyroscopic_torque_frd in FLU: -w x h, h = J Omega z, Omega = w2 + w4 - w1 - w3
+            jo = J * (s2 + s4 - s1 - s3)
+            tbx = -jo * qvel[4]
+            tby = jo * qvel[3]
+    if body_drag != 0.0 or rotor_drag != 0.0:
+        vx, vy, vz = qvel[0], qvel[1], qvel[2]  # world
+        ux = r00 * vx + r10 * vy + r20 * vz  # body = R^T world
+        uy = r01 * vx + r11 * vy + r21 * vz
+        uz = r02 * vx + r12 * vy + r22 * vz
+        cx, cy, cz = Dx, Dy, Dz
+        if rotor_drag != 0.0:  # rotor_drag_force_body: k times the sum of rotor speeds
+            ssum = s1 + s2 + s3 + s4
+            cx, cy, cz = cx + kx * ssum, cy + ky * ssum, cz + kz * ssum
+        fbx, fby, fbz = -cx * ux, -cy * uy, -cz * uz
+    tbz = 0.0
+    if ground != 0.0:
+        # each rotor's extra thrust along body +z at (px, py) from the centre of mass: the
+        # torque r x (0, 0, extra)
+        z0 = qpos[2] - floor
+        e = ground_extra(z0, r20, r21, r22, o1x, o1y, o1z, zmin, R, gain, f0)
+        fbz, tbx, tby = fbz + e, tbx + p1y * e, tby - p1x * e
+        e = ground_extra(z0, r20, r21, r22, o2x, o2y, o2z, zmin, R, gain, f1)
+        fbz, tbx, tby = fbz + e, tbx + p2y * e, tby - p2x * e
+        e = ground_extra(z0, r20, r21, r22, o3x, o3y, o3z, zmin, R, gain, f2)
+        fbz, tbx, tby = fbz + e, tbx + p3y * e, tby - p3x * e
+        e = ground_extra(z0, r20, r21, r22, o4x, o4y, o4z, zmin, R, gain, f3)
+        fbz, tbx, tby = fbz + e, tbx + p4y * e, tby - p4x * e
+    return (
+        r00 * fbx + r01 * fby + r02 * fbz,
+        r10 * fbx + r11 * fby + r12 * fbz,
+        r20 * fbx + r21 * fby + r22 * fbz,
+        r00 * tbx + r01 * tby + r02 * tbz,
+        r10 * tbx + r11 * tby + r12 * tbz,
+        r20 * tbx + r21 * tby + r22 * tbz,
+    )
+
+
+def plant_effects(plant, cfg) -> EffectsFn | None:
+    """The per-step wrench function of a scenario's plant config, or None when all are off.
+
+    ``effects(qpos, qvel, thrusts, d)`` returns ``effects_wrench``'s (fx, fy, fz, tx, ty, tz)
+    in the world frame, about the centre of mass.  ``thrusts`` are the commanded rotor
+    thrusts (the mixer's output); with motor lag the rotors' state ``d.act`` is used instead.
+    """
+    E = effects_params(plant, cfg)
+    if E is None:
+        return None
+    lagged = E[LAGGED] != 0.0
 
     def effects(qpos, qvel, thrusts, d):
         f = d.act.tolist() if lagged else thrusts
-        w, a, b, c = qpos[3], qpos[4], qpos[5], qpos[6]
-        # R: body FLU -> world z-up, from the unit quaternion (w, a, b, c)
-        r00, r01, r02 = 1.0 - 2.0 * (b * b + c * c), 2.0 * (a * b - w * c), 2.0 * (a * c + w * b)
-        r10, r11, r12 = 2.0 * (a * b + w * c), 1.0 - 2.0 * (a * a + c * c), 2.0 * (b * c - w * a)
-        r20, r21, r22 = 2.0 * (a * c - w * b), 2.0 * (b * c + w * a), 1.0 - 2.0 * (a * a + b * b)
-        fbx = fby = fbz = tbx = tby = 0.0
-        if need_speeds:
-            s1 = sqrt(f[0] * inv_hF) if f[0] > 0.0 else 0.0
-            s2 = sqrt(f[1] * inv_hF) if f[1] > 0.0 else 0.0
-            s3 = sqrt(f[2] * inv_hF) if f[2] > 0.0 else 0.0
-            s4 = sqrt(f[3] * inv_hF) if f[3] > 0.0 else 0.0
-            if gyro:
-                # -w x h with h = J Omega z (FLU): (-J Omega w_y, J Omega w_x, 0)
-                jo = J * (s2 + s4 - s1 - s3)
-                tbx = -jo * qvel[4]
-                tby = jo * qvel[3]
-        if need_v:
-            vx, vy, vz = qvel[0], qvel[1], qvel[2]  # world
-            ux = r00 * vx + r10 * vy + r20 * vz  # body = R^T world
-            uy = r01 * vx + r11 * vy + r21 * vz
-            uz = r02 * vx + r12 * vy + r22 * vz
-            cx, cy, cz = Dx, Dy, Dz
-            if rotor_drag:
-                ssum = s1 + s2 + s3 + s4
-                cx, cy, cz = cx + kx * ssum, cy + ky * ssum, cz + kz * ssum
-            fbx, fby, fbz = -cx * ux, -cy * uy, -cz * uz
-        tbz = 0.0
-        if ground:
-            z0 = qpos[2] - floor
-            for k in range(4):
-                ox, oy, oz = rotors_origin[k]
-                h = z0 + r20 * ox + r21 * oy + r22 * oz
-                if h < zmin:
-                    h = zmin
-                q = R / (4.0 * h)
-                extra = (1.0 / (1.0 - q * q) - 1.0) * gain * f[k]  # along body +z
-                px, py, _ = rotors[k]
-                fbz += extra
-                tbx += py * extra  # r x (0, 0, extra)
-                tby -= px * extra
-        return (
-            r00 * fbx + r01 * fby + r02 * fbz,
-            r10 * fbx + r11 * fby + r12 * fbz,
-            r20 * fbx + r21 * fby + r22 * fbz,
-            r00 * tbx + r01 * tby + r02 * tbz,
-            r10 * tbx + r11 * tby + r12 * tbz,
-            r20 * tbx + r21 * tby + r22 * tbz,
-        )
+        return effects_wrench(E, qpos, qvel, f[0], f[1], f[2], f[3])
 
     return effects

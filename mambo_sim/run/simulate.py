@@ -4,7 +4,7 @@ Nothing flows backwards: the loop writes one row of preallocated arrays per phys
 metrics and recordings read the finished (or interrupted) Trace.  The loop touches plain
 floats and preallocated arrays only; what is switched off costs nothing, because the loop
 is chosen before it starts: the compiled loop (mambo_sim.fast) for the paper's cascades
-without sensors, plant effects or vision, the same bits as the Python loops; else with no
+without sensors or vision, the same bits as the Python loops; else with no
 plant effects (mambo_sim.plant.aero) and no sensors (mambo_sim.plant.sensors) the plain
 ``_loop`` runs, exactly as without those modules; otherwise ``_loop_full``.  The camera
 (mambo_sim.plant.camera) renders after the loop from the Trace;
@@ -30,7 +30,7 @@ from controllers.base import Reference, State
 from mambo_sim.errors import ControllerError, Terminated, YawMapWarning
 from mambo_sim.fast import kernels as fast_kernels
 from mambo_sim.fast import loop as fast_loop
-from mambo_sim.plant.aero import plant_effects
+from mambo_sim.plant.aero import effects_params, plant_effects
 from mambo_sim.plant.build import Plant, build_plant
 from mambo_sim.plant.disturbances import DisturbanceSeries, disturbance_series
 from mambo_sim.plant.frames import (
@@ -97,7 +97,7 @@ def simulate(
     the loop runs, through the progress hook.
 
     ``compiled``: None (default) flies the compiled loop (``mambo_sim.fast``) whenever it can
-    (the paper's cascades without sensors, plant effects or vision) and the Python loop
+    (the paper's cascades without sensors or vision) and the Python loop
     otherwise; False always the Python loop; True the compiled loop or a ValueError saying
     why not.  ``summary.loop`` says which flew it, ``summary.loop_reason`` why the Python
     loop did.  Both give the same bits.
@@ -152,7 +152,9 @@ def simulate(
             if reason is None and loop_reason is None:
                 fast = fast_loop.CompiledLoop(plant, ctrl, _reference_array(refs, n), dist,
                                               buf.wrench, buf.packed, buf.COLUMNS, decim, dt,
-                                              plant.hover_ctrl_N)  # fmt: skip
+                                              plant.hover_ctrl_N, effect_rows=buf.effects,
+                                              effects=effects_params(plant, scenario.plant),
+                                              )  # fmt: skip
                 fast.load()  # the machine code: from the cache, or compiled (announced) once
                 start = time.perf_counter()
                 done, reason = _loop_compiled(fast, plant, buf, n, progress)
