@@ -11,6 +11,14 @@ def small_scenario(
     extra: str = "", *, duration: float = 1.0, t_waypoint: float = 0.2, integrator: str = "RK4"
 ) -> Scenario:
     """Hover at 0.8 m (paper frame), step 0.14 m sideways at ``t_waypoint``, control at 200 Hz."""
+    return parse_scenario(small_scenario_text(extra, duration=duration, t_waypoint=t_waypoint,
+                                              integrator=integrator))  # fmt: skip
+
+
+def small_scenario_text(
+    extra: str = "", *, duration: float = 1.0, t_waypoint: float = 0.2, integrator: str = "RK4"
+) -> str:
+    """The YAML text of ``small_scenario`` (for files and ``--set`` style overrides)."""
     text = textwrap.dedent(
         f"""\
         name: t
@@ -25,4 +33,4 @@ def small_scenario(
         controller: {{type: bounded_ude, gains: {{preset: calibrated}}}}
         """
     )
-    return parse_scenario(text + textwrap.dedent(extra))
+    return text + textwrap.dedent(extra)

@@ -47,21 +47,9 @@ from mambo_sim.campaigns.sweep import (
 from mambo_sim.plant.frames import state_from_mujoco, states_from_mujoco
 from mambo_sim.run.simulate import simulate
 from mambo_sim.scenario.spec import parse_scenario
-from tests.small_scenario import small_scenario
+from tests.small_scenario import small_scenario, small_scenario_text
 
-# The text of tests/small_scenario.py's flight, for variants made with --set style overrides.
-SMALL = """\
-name: t
-duration_s: 1.0
-frame: paper
-physics: {timestep_s: 0.001, integrator: RK4}
-control_rate_hz: 200
-initial: {position_m: [0, 0, -0.8]}
-reference:
-  waypoints:
-    - {t_s: 0.2, position_m: [-0.1, 0.1, -0.8]}
-controller: {type: bounded_ude, gains: {preset: calibrated}}
-"""
+SMALL = small_scenario_text()  # for variants made with --set style overrides
 
 CAL = PRESETS["calibrated"]
 NSIM = 5

@@ -22,21 +22,12 @@ from mambo_sim.campaigns.sweep import (  # noqa: E402
     run_sweep,
 )
 from mambo_sim.errors import SweepError  # noqa: E402
+from tests.small_scenario import small_scenario_text  # noqa: E402
 
-SCENARIO = """\
-name: short
-duration_s: 1.0
-frame: paper
-physics: {timestep_s: 0.001, integrator: RK4}
-control_rate_hz: 200
-initial: {position_m: [0, 0, -0.8]}
-reference:
-  waypoints:
-    - {t_s: 0.2, position_m: [-0.1, 0.1, -0.8]}
-controller: {type: bounded_ude, gains: {preset: calibrated}}
-expect:
-  bounded_ude: {crashed: {equals: false}}
-"""
+SCENARIO = small_scenario_text("""\
+    expect:
+      bounded_ude: {crashed: {equals: false}}
+    """)
 
 
 @pytest.fixture(scope="module")

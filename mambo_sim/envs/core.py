@@ -30,7 +30,7 @@ from mambo_sim.envs.scenarios import resolve_scenario
 from mambo_sim.plant.aero import plant_effects
 from mambo_sim.plant.build import build_plant
 from mambo_sim.plant.disturbances import disturbance_series
-from mambo_sim.plant.frames import mujoco_from_state, state_from_mujoco
+from mambo_sim.plant.frames import state_from_mujoco
 from mambo_sim.plant.sensors import build_sensors
 from mambo_sim.run.metrics import summarize
 from mambo_sim.run.references import reference_steps
@@ -40,7 +40,7 @@ from mambo_sim.run.simulate import (
     caught_mujoco_warnings,
     crash_reason,
     disturbance_applier,
-    initial_state,
+    place_at_start,
 )
 
 TASKS = ("waypoint", "hover")
@@ -200,13 +200,7 @@ class MamboEnv(gymnasium.Env):
         p = self.plant
         m, d = p.model, p.data
         mujoco.mj_resetData(m, d)
-        state0 = initial_state(sc)
-        qpos0, qvel0 = mujoco_from_state(state0)
-        d.qpos[:] = qpos0
-        d.qvel[:] = qvel0
-        d.ctrl[:] = p.hover_ctrl_N
-        if m.na:
-            d.act[:] = p.hover_ctrl_N  # rotors already spinning at hover
+        place_at_start(p, sc)
         mujoco.mj_forward(m, d)
         self._thrusts = [p.hover_ctrl_N] * 4
         self._buf.rows = 0

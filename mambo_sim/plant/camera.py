@@ -94,6 +94,17 @@ def open_gl_context(width: int, height: int, backend: str = "auto"):
     )
 
 
+def free_gl(gl, ctx) -> None:
+    """Free a MuJoCo render context ``ctx`` and then the GL context ``gl`` it was made in
+    (either may be None): the render context's buffers belong to its GL context, which must
+    be current when they are freed."""
+    if ctx is not None:
+        gl.make_current()
+        ctx.free()
+    if gl is not None:
+        gl.free()
+
+
 class OffscreenCamera:
     """Renders one model camera into (H, W, 3) uint8 images; ``close`` frees the context."""
 
@@ -148,13 +159,8 @@ class OffscreenCamera:
         return self._buf
 
     def close(self) -> None:
-        if self._ctx is not None:
-            self._gl.make_current()
-            self._ctx.free()
-            self._ctx = None
-        if self._gl is not None:
-            self._gl.free()
-            self._gl = None
+        free_gl(self._gl, self._ctx)
+        self._gl = self._ctx = None
 
     def __enter__(self) -> OffscreenCamera:
         return self

@@ -147,13 +147,10 @@ class _Renderer:
         return np.flipud(self._buf)
 
     def close(self) -> None:
-        if self._ctx is not None:
-            self._gl.make_current()
-            self._ctx.free()
-            self._ctx = None
-        if self._gl is not None:
-            self._gl.free()
-            self._gl = None
+        from mambo_sim.plant.camera import free_gl
+
+        free_gl(self._gl, self._ctx)
+        self._gl = self._ctx = None
 
 
 BAR_GREEN = (0.2, 0.75, 0.3, 1.0)

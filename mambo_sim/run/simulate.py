@@ -59,7 +59,7 @@ from mambo_sim.run.trace import (
 from mambo_sim.run.yaw import yaw_warnings
 
 __all__ = ["Channels", "Result", "RowBuffer", "Terminated", "Trace", "crash_reason",
-           "disturbance_applier", "initial_state", "simulate"]  # fmt: skip
+           "disturbance_applier", "initial_state", "place_at_start", "simulate"]  # fmt: skip
 
 
 _NAN = math.nan
@@ -129,13 +129,7 @@ def simulate(
     if compiled is True and loop_reason is not None:
         raise ValueError(f"compiled=True: the compiled loop cannot fly this run ({loop_reason})")
     fast = None
-    state0 = initial_state(scenario)
-    qpos0, qvel0 = mujoco_from_state(state0)
-    d.qpos[:] = qpos0
-    d.qvel[:] = qvel0
-    d.ctrl[:] = plant.hover_ctrl_N
-    if m.na:
-        d.act[:] = plant.hover_ctrl_N  # rotors already spinning at hover
+    state0 = place_at_start(plant, scenario)
     with caught_mujoco_warnings() as warned:
         mujoco.mj_forward(m, d)
         reset = getattr(ctrl, "reset", None)
@@ -245,6 +239,20 @@ def _raised_in_loop(exc: BaseException) -> bool:
     while tb is not None and tb.tb_next is not None:
         tb = tb.tb_next
     return tb is not None and tb.tb_frame.f_code in (_loop.__code__, _loop_full.__code__)
+
+
+def place_at_start(plant: Plant, scenario) -> State:
+    """Put the plant in the scenario's initial state, the rotors at hover thrust (the caller
+    then runs ``mj_forward``); returns that state."""
+    m, d = plant.model, plant.data
+    state0 = initial_state(scenario)
+    qpos0, qvel0 = mujoco_from_state(state0)
+    d.qpos[:] = qpos0
+    d.qvel[:] = qvel0
+    d.ctrl[:] = plant.hover_ctrl_N
+    if m.na:
+        d.act[:] = plant.hover_ctrl_N  # rotors already spinning at hover
+    return state0
 
 
 def initial_state(scenario) -> State:
