@@ -84,11 +84,19 @@ def test_live_stream_sends_every_chunk_once_to_a_real_receiver(tmp_path):
         sc = small_scenario(duration=1.5)
         live = LiveStream(sc, "bounded_ude", connect=f"rerun+http://127.0.0.1:{port}/proxy",
                           rate_hz=50.0, flush_s=0.0)  # fmt: skip
+        sent_in_flight = []
+
+        def slow(done: int, total: int) -> None:  # a flight long enough to watch (~0.4 s)
+            time.sleep(0.002)
+            sent_in_flight.append(live.rows_sent)
+
         try:
-            run = simulate(sc, live=live)
+            run = simulate(sc, live=live, progress=slow)
         finally:
             live.close()
-        assert live.sends > 10  # many chunks, sent from the progress hook while it flew
+        # the sender thread sent while the loop flew, chunk after chunk, not all at the end
+        assert live.sends > 10
+        assert sent_in_flight[len(sent_in_flight) // 2] > 0
         assert live.rows_sent == 75
         time.sleep(0.5)
     finally:
