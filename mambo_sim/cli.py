@@ -213,12 +213,13 @@ def cmd_run(args) -> int:
 
         check_video_path(Path(args.video), overwrite=args.overwrite)
     summary_json = _summary_json_path(args, out)
-    _check_memory([scenario], args.scenario, record=out is not None)
+    where = _check_memory([scenario], args.scenario, record=out is not None, args=args)
     live = _live_stream(args, scenario, controller)
     try:
         progress = Progress(f"{scenario.name} {controller}", quiet=args.quiet)
         try:
-            result = simulate(scenario, controller=controller, progress=progress, live=live)
+            result = simulate(scenario, controller=controller, progress=progress, live=live,
+                              **where)  # fmt: skip
         finally:
             progress.close()
         if out is not None:
@@ -300,11 +301,18 @@ def _run_code(results) -> int:
 
 
 
-def _check_memory(scenarios, source: str, *, record: bool = False,
-                  together: bool = False) -> None:  # fmt: skip
+def _check_memory(scenarios, source: str, *, record: bool = False, together: bool = False,
+                  args=None) -> dict:  # fmt: skip
+    """Refuse runs that fit neither in memory nor with their traces on disk; the keywords
+    ``simulate`` takes for where the traces go (one stderr line when that is on disk)."""
     from mambo_sim.run.memory import check_runs
 
-    check_runs(scenarios, source=source, record=record, together=together)
+    asked = bool(getattr(args, "trace_on_disk", False))
+    placement = check_runs(scenarios, source=source, record=record, together=together,
+                           on_disk=True if asked else None)  # fmt: skip
+    if placement.on_disk:
+        print(f"mambo-sim: {placement.describe()}", file=sys.stderr, flush=True)
+    return {"trace_on_disk": placement.on_disk, "trace_dir": placement.directory}
 
 
 def _summary_json_path(args, recording: Path | None) -> Path | None:
@@ -328,8 +336,7 @@ def cmd_check(args) -> int:
     from mambo_sim.run.simulate import simulate
 
     scenarios = [(p, _load(p, args.set)) for p in args.scenarios]  # validate all first
-    for p, sc in scenarios:
-        _check_memory([sc], p)
+    where = {p: _check_memory([sc], p, args=args) for p, sc in scenarios}
     junit = Path(args.junit) if args.junit else None
     if junit is not None:
         check_new_file(junit, overwrite=args.overwrite)
@@ -352,7 +359,8 @@ def cmd_check(args) -> int:
         for path, scenario, controller in todo:
             interrupted = (path, scenario, controller)
             try:
-                result = simulate(scenario, controller=controller, progress=step_progress)
+                result = simulate(scenario, controller=controller, progress=step_progress,
+                                  **where[path])  # fmt: skip
             finally:
                 offset += scenario.n_steps
             if result.summary.interrupted:
@@ -441,13 +449,14 @@ def cmd_compare(args) -> int:
                                                                              "compare")
         recording.check_writable(out, overwrite=args.overwrite)
     summary_json = _summary_json_path(args, out)
-    _check_memory([scenario] * len(names), args.scenario, record=out is not None, together=True)
+    where = _check_memory([scenario] * len(names), args.scenario, record=out is not None,
+                          together=True, args=args)  # fmt: skip
     results = []
     try:
         for c in names:
             progress = Progress(f"{scenario.name} {c}", quiet=args.quiet)
             try:
-                results.append(simulate(scenario, controller=c, progress=progress))
+                results.append(simulate(scenario, controller=c, progress=progress, **where))
             finally:
                 progress.close()
             if results[-1].summary.interrupted:
@@ -673,6 +682,12 @@ def build_parser() -> argparse.ArgumentParser:
         sp.add_argument("--speed", type=float, default=1.0,
                         help="simulated seconds per video second (default 1: real time)")
 
+    def add_trace(sp):
+        sp.add_argument("--trace-on-disk", action="store_true",
+                        help="keep the run's trace in files on disk, not in memory (in "
+                             "MAMBO_SIM_TRACE_DIR, default the temporary directory; done "
+                             "anyway when only that fits: docs/performance.md, Memory)")
+
     def add_record(sp):
         sp.add_argument("-o", "--output", metavar="OUT.rrd",
                         help="recording path (default: runs/<scenario>-<controller>-<UTC>.rrd)")
@@ -710,6 +725,7 @@ def build_parser() -> argparse.ArgumentParser:
     lv.add_argument("--web-port", type=int, default=9090, help="--serve: HTTP port (9090)")
     lv.add_argument("--grpc-port", type=int, default=9876, help="--serve: gRPC port (9876)")
     add_quiet(r)
+    add_trace(r)
     r.set_defaults(func=cmd_run)
 
     c = sub.add_parser(
@@ -725,6 +741,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--overwrite", action="store_true", help="replace an existing --junit file")
     add_set(c)
     add_quiet(c)
+    add_trace(c)
     c.set_defaults(func=cmd_check)
 
     k = sub.add_parser(
@@ -741,6 +758,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_set(k)
     add_record(k)
     add_quiet(k)
+    add_trace(k)
     k.set_defaults(func=cmd_compare)
 
     sc = sub.add_parser(

@@ -274,7 +274,9 @@ def test_a_run_too_large_for_the_memory_limit_is_refused_with_estimate_and_limit
     assert r.returncode == 2, r.stderr
     line = r.stderr.strip()
     assert "s.yaml: duration_s: a run of 600000 steps with its recording needs about" in line
-    assert "more than the 200.0 MB of MAMBO_SIM_MEMORY_LIMIT" in line, line
+    # with its trace on disk it does not fit either (tests/test_trace_disk.py: what does)
+    assert "with its trace on disk (or" in line, line
+    assert "there are 200.0 MB of MAMBO_SIM_MEMORY_LIMIT" in line, line
     assert sorted(p.name for p in tmp_path.iterdir()) == ["s.yaml"]
     r = subprocess.run([sys.executable, "-m", "mambo_sim.cli", "sweep", "s.yaml", "--grid",
                         "seed=1,2", "--workers", "2", "-o", "out"], cwd=tmp_path, env=env,

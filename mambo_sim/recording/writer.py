@@ -12,6 +12,7 @@ half overwritten.  docs/recordings.md lists every entity, its unit and frame.
 from __future__ import annotations
 
 import contextlib
+import functools
 import json
 import math
 import re
@@ -109,19 +110,53 @@ def check_writable(path: Path, *, overwrite: bool) -> None:
 
 @dataclass(frozen=True)
 class _Group:
-    """One scalar entity: k named series over the run's rows (or over ``t`` if given)."""
+    """One scalar entity: k named series over the run's rows (or over ``t`` if given).
+
+    The series are kept as the run's own (rows,) arrays and turned into (rows, k) values a
+    slice at a time (``rows``): a long run's recording is sent in chunks of ``SEND_ROWS``
+    without ever holding all its values at once (its trace may be on disk).
+    """
 
     entity: str
     unit: str
     keys: tuple[str, ...]  # series names, e.g. ("phi", "phi_r")
-    values: np.ndarray  # (rows, k)
+    columns: tuple[np.ndarray, ...]  # k (rows,) series
     colors: tuple[tuple[int, ...], ...]
     t: np.ndarray | None = None  # own time stamps (bounds: start and end only)
     tag: str = ""  # " <controller>" in a comparison: appended to the legend names
+    scale: float = 1.0  # the series' unit from the trace's (rad -> deg)
 
     @property
     def names(self) -> list[str]:
         return [k + self.tag for k in self.keys]
+
+    def __len__(self) -> int:
+        return len(self.columns[0]) if self.columns else 0
+
+    def rows(self, s: slice = slice(None)) -> np.ndarray:
+        """The (rows, k) values of the rows ``s``, in the entity's unit."""
+        part = [a[s] for a in self.columns]
+        values = np.empty((len(part[0]) if part else 0, len(part)))
+        for i, a in enumerate(part):
+            values[:, i] = a
+        if self.scale != 1.0:
+            values *= self.scale
+        return values
+
+    @functools.cached_property
+    def values(self) -> np.ndarray:
+        """Every row's (rows, k) values."""
+        return self.rows()
+
+
+#: Rows a ``send_columns`` call of a scalar entity carries: a run up to this long goes in one
+#: call; a longer one in chunks, which the viewer reads as the same rows.
+SEND_ROWS = 100_000
+
+
+def _columns(values) -> tuple[np.ndarray, ...]:
+    """The columns of a (rows, k) array, as _Group keeps them."""
+    return tuple(np.asarray(values, dtype=float).T)
 
 
 def write_recording(path: Path, results: Sequence[Any], *, overwrite: bool = False) -> Path:
@@ -182,10 +217,10 @@ def _write_all(rec, results, prefixes) -> dict[str, dict[str, Any]]:
     pitch_b = float(scenario.controller.bounds.pitch_deg)
     shared = [
         _Group("/attitude/roll_bound", "deg", ("+phi_max", "-phi_max"),
-               np.array([[roll_b, -roll_b], [roll_b, -roll_b]]), (_BOUND_COLOR,) * 2,
+               _columns([[roll_b, -roll_b], [roll_b, -roll_b]]), (_BOUND_COLOR,) * 2,
                t=np.array([0.0, end])),
         _Group("/attitude/pitch_bound", "deg", ("+theta_max", "-theta_max"),
-               np.array([[pitch_b, -pitch_b], [pitch_b, -pitch_b]]), (_BOUND_COLOR,) * 2,
+               _columns([[pitch_b, -pitch_b], [pitch_b, -pitch_b]]), (_BOUND_COLOR,) * 2,
                t=np.array([0.0, end])),
     ]  # fmt: skip
     for g in shared:
@@ -202,7 +237,7 @@ def _write_all(rec, results, prefixes) -> dict[str, dict[str, Any]]:
         bounded = has_signals(r.trace.command.signals, BOUNDED_SIGNALS)
         if bounded:  # the bounded design's own views (Fig. 3): only with its signals
             u1, u2 = _u_max(r)
-            lim = np.array([[u1, -u1, u2, -u2]] * 2)
+            lim = _columns([[u1, -u1, u2, -u2]] * 2)
             _send_group(rec, _Group(f"{p}/bounded/u_max", "-", ("+u_max1", "-u_max1",
                                     "+u_max2", "-u_max2"), lim, (_BOUND_COLOR,) * 4, tag=tag),
                         np.array([0.0, float(r.summary.sim_time_s)]), layout)  # fmt: skip
@@ -243,21 +278,37 @@ def kept_rows(values: np.ndarray) -> np.ndarray:
 
 
 def _send_group(rec, g: _Group, t: np.ndarray, layout: dict, full_time=None) -> None:
-    """Send one entity's series; ``full_time`` is ``time_column(t)``, kept when every row is."""
+    """Send one entity's series; ``full_time`` is ``time_column(t)``, kept when every row is.
+
+    More than ``SEND_ROWS`` rows go in chunks of that many; which rows are kept is decided
+    with each chunk's neighbouring rows, so the chunks keep exactly the rows one call keeps.
+    """
     import rerun as rr
 
-    k = g.values.shape[1]
+    k = len(g.keys)
     rec.log(g.entity, rr.SeriesLines(names=list(g.names), colors=list(g.colors),
                                      widths=[1.5] * k), static=True)  # fmt: skip
     layout[g.entity] = {"names": list(g.keys), "unit": g.unit}
-    if len(g.values) == 0:
+    n = len(g)
+    if n == 0:
         return
-    idx = kept_rows(g.values)
-    every_row = len(idx) == len(g.values) == len(t)
-    values = g.values if every_row else g.values[idx]
-    t = t if every_row else t[idx]
-    index = full_time if full_time is not None and every_row else time_column(t)
-    send_scalar_rows(rec, g.entity, values, index)
+    if n <= SEND_ROWS:
+        values = g.rows()
+        idx = kept_rows(values)
+        every_row = len(idx) == n == len(t)
+        values = values if every_row else values[idx]
+        t = t if every_row else t[idx]
+        index = full_time if full_time is not None and every_row else time_column(t)
+        send_scalar_rows(rec, g.entity, values, index)
+        return
+    for a in range(0, n, SEND_ROWS):
+        b = min(a + SEND_ROWS, n)
+        lo, hi = max(a - 1, 0), min(b + 1, n)  # with the neighbours kept_rows compares
+        values = g.rows(slice(lo, hi))
+        idx = kept_rows(values) + lo
+        idx = idx[(idx >= a) & (idx < b)]
+        if len(idx):
+            send_scalar_rows(rec, g.entity, values[idx - lo], time_column(t[idx]))
 
 
 def send_scalar_rows(rec, entity: str, values: np.ndarray, index) -> None:
@@ -288,15 +339,12 @@ def scalar_groups(r, p: str, color, tag: str) -> list[_Group]:
     dim = tuple(tuple(int(0.55 * v) for v in col) for col in chan)
 
     def g(entity, unit, keys, arrays, colors, scale=1.0):
-        values = np.empty((n, len(keys)))
-        for i, a in enumerate(arrays):
-            values[:, i] = a
-        if scale != 1.0:
-            values *= scale
-        return _Group(p + entity, unit, tuple(keys), values, tuple(colors), tag=tag)
+        columns = tuple(np.asarray(a) for a in arrays)  # as they are: rows() converts a slice
+        return _Group(p + entity, unit, tuple(keys), columns, tuple(colors), tag=tag,
+                      scale=scale)  # fmt: skip
 
     w = np.asarray(tr.rotor_speed_radps, dtype=float).reshape(n, 4)
-    sat = np.asarray(tr.saturated, dtype=float).reshape(n, 4)
+    sat = np.asarray(tr.saturated).reshape(n, 4)  # bool; 0/1 as float a slice at a time
     groups = []
     for entity, key, actual, ref_key, ref_arr in (
         ("/attitude/roll", "phi", s.phi, "phi_r", c.phi_r),

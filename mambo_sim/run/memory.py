@@ -1,17 +1,22 @@
 """How much memory a run (or a campaign) will take, checked before it starts.
 
-A run keeps every physics step in memory (the Trace, and the buffers it is built from), so
-its memory grows with its steps; the figures below are measured peaks of ``simulate()``
-and ``write_recording`` (docs/performance.md, "Memory"), rounded up.  ``check`` refuses
-what would not fit in the memory available now (Linux ``MemAvailable``; the environment
-variable ``MAMBO_SIM_MEMORY_LIMIT``, e.g. ``4G``, sets another limit), with the estimate
-and the limit in the message.
+A run keeps every physics step (the Trace, and the buffers it is built from), so its
+memory grows with its steps; the figures below are measured peaks of ``simulate()`` and
+``write_recording`` (docs/performance.md, "Memory"), rounded up.  What fits in the memory
+available now (Linux ``MemAvailable``; the environment variable ``MAMBO_SIM_MEMORY_LIMIT``,
+e.g. ``4G``, sets another limit) runs in memory; what does not, but fits with its trace on
+disk (mambo_sim.run.storage: files in ``MAMBO_SIM_TRACE_DIR``, default the temporary
+directory, with room checked by ``shutil.disk_usage``), runs with its trace on disk; what
+fits neither is refused (``ResourceError``) with both estimates and both limits.
 """
 
 from __future__ import annotations
 
 import os
 import re
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
 
 from mambo_sim.errors import ResourceError
 
@@ -29,18 +34,68 @@ SWEEP_BYTES_PER_RUN = 12_000
 BATCH_BYTES_PER_STEP = 500
 
 
-def run_bytes(scenario, *, record: bool = False) -> int:
-    """Estimated peak memory of one ``simulate()`` of ``scenario`` (and its recording)."""
+#: With the trace on disk, what a step still holds in memory at the peak: the time and
+#: reference steps, the disturbance series, the summary's and the recording's temporaries.
+DISK_RUN_BYTES_PER_STEP = 200
+DISK_RECORD_BYTES_PER_STEP = 200
+#: A reference of a ``min_jerk`` profile is a tuple of its own every step (a ``step``
+#: profile shares one between waypoints): 12 floats and the tuple.
+MIN_JERK_BYTES_PER_STEP = 460
+#: Bytes a step of the files of a trace on disk (mambo_sim.run.storage): the packed rows
+#: and their transposed copy (2 x 56 columns with the cascade's 18 signals), the wrench and
+#: the references twice, time, thrusts, rotor speeds, saturation, qpos, the disturbance.
+DISK_BYTES_PER_STEP = 1400
+#: Sensors add the measured state twice (15 columns), plant effects their wrench twice.
+DISK_SENSORS_BYTES_PER_STEP = 240
+DISK_EFFECTS_BYTES_PER_STEP = 96
+
+
+@dataclass(frozen=True)
+class Footprint:
+    """A run's estimated peak: memory with its trace in memory (``memory_bytes``); memory
+    and disk with its trace on disk (``disk_memory_bytes``, ``disk_bytes``)."""
+
+    memory_bytes: int
+    disk_memory_bytes: int
+    disk_bytes: int
+
+
+def footprint(scenario, *, record: bool = False) -> Footprint:
+    """The estimated peak of one ``simulate()`` of ``scenario`` (and its recording)."""
     n = scenario.n_steps
-    per = RUN_BYTES_PER_STEP + (SENSORS_BYTES_PER_STEP if scenario.sensors is not None else 0)
+    sensors = scenario.sensors is not None
+    per = RUN_BYTES_PER_STEP + (SENSORS_BYTES_PER_STEP if sensors else 0)
+    disk_per = DISK_RUN_BYTES_PER_STEP + (SENSORS_BYTES_PER_STEP if sensors else 0)
+    if scenario.reference.profile != "step":
+        per += MIN_JERK_BYTES_PER_STEP
+        disk_per += MIN_JERK_BYTES_PER_STEP
     if record:
         per += RECORD_BYTES_PER_STEP
-    total = RUN_BASE_BYTES + n * per
+        disk_per += DISK_RECORD_BYTES_PER_STEP
+    fixed = RUN_BASE_BYTES
     for cam in (getattr(scenario, "camera", None), getattr(scenario, "vision", None)):
         if cam is not None and hasattr(cam, "rate_hz"):
             frames = int(scenario.duration_s * cam.rate_hz) + 1
-            total += frames * cam.width_px * cam.height_px * 3 * (2 if record else 1)
-    return total
+            fixed += frames * cam.width_px * cam.height_px * 3 * (2 if record else 1)
+    disk = DISK_BYTES_PER_STEP + (DISK_SENSORS_BYTES_PER_STEP if sensors else 0)
+    if _has_effects(scenario):
+        disk += DISK_EFFECTS_BYTES_PER_STEP
+    return Footprint(fixed + n * per, fixed + n * disk_per, n * disk)
+
+
+def _has_effects(scenario) -> bool:
+    p = getattr(scenario, "plant", None)
+    if p is None:
+        return False
+    return bool(getattr(p, "gyroscopic", False) or getattr(p, "ground_effect", False)
+                or any(getattr(p, "body_drag_Ns_per_m", ()) or ())
+                or any(getattr(p, "rotor_drag_kg_per_rad", ()) or ()))  # fmt: skip
+
+
+def run_bytes(scenario, *, record: bool = False) -> int:
+    """Estimated peak memory of one ``simulate()`` of ``scenario`` (and its recording), with
+    its trace in memory."""
+    return footprint(scenario, record=record).memory_bytes
 
 
 def available_bytes() -> tuple[int, str]:
@@ -86,13 +141,66 @@ def check(needed: int, what: str, *, hint: str = "") -> None:
                             f"{fmt_bytes(limit)} of {source}" + (f"; {hint}" if hint else ""))
 
 
-def check_runs(scenarios, *, source: str, record: bool = False, together: bool = False) -> None:
-    """Refuse runs that would not fit: each alone, or (``together``) all kept at once."""
-    sizes = [run_bytes(sc, record=record) for sc in scenarios]
-    if not sizes:
-        return
-    needed = sum(sizes) if together else max(sizes)
+@dataclass(frozen=True)
+class Placement:
+    """Where runs keep their traces: in memory (``directory`` None) or in files there."""
+
+    directory: Path | None = None
+    disk_bytes: int = 0  # the estimate of the files, all runs kept at once
+    reason: str = ""  # why on disk: "asked", or the memory estimate and limit
+
+    @property
+    def on_disk(self) -> bool:
+        return self.directory is not None
+
+    def describe(self) -> str:
+        """One line for the user: where the trace goes, how much, why."""
+        size = fmt_bytes(self.disk_bytes)
+        return f"trace on disk: {self.directory}, about {size} ({self.reason})"
+
+
+def check_runs(scenarios, *, source: str, record: bool = False, together: bool = False,
+               on_disk: bool | None = None,
+               directory: str | os.PathLike | None = None) -> Placement:  # fmt: skip
+    """Where the runs' traces go, or a ``ResourceError`` for runs that fit nowhere.
+
+    Each run alone, or (``together``) all kept at once.  ``on_disk``: None puts the traces
+    in memory when the in-memory estimate fits the memory available, else on disk when that
+    fits (memory and the directory's free space); True always on disk (checked); False
+    always in memory (checked).  ``directory``: where a trace on disk goes
+    (``storage.trace_dir``).
+    """
+    from mambo_sim.run.storage import trace_dir
+
+    prints = [footprint(sc, record=record) for sc in scenarios]
+    if not prints:
+        return Placement()
+
+    def total(values):
+        return sum(values) if together else max(values)
+
+    memory = total(p.memory_bytes for p in prints)
     steps = max(sc.n_steps for sc in scenarios)
-    runs = f"{len(sizes)} runs of {steps} steps" if together else f"a run of {steps} steps"
-    check(needed, f"{source}: duration_s: {runs}" + (" with its recording" if record else ""),
-          hint="shorten duration_s or raise physics.timestep_s")
+    runs = f"{len(prints)} runs of {steps} steps" if together else f"a run of {steps} steps"
+    what = f"{source}: duration_s: {runs}" + (" with its recording" if record else "")
+    limit, limit_source = available_bytes()
+    hint = "shorten duration_s or raise physics.timestep_s"
+    if on_disk is False or (on_disk is None and memory <= limit):
+        check(memory, what, hint=hint)
+        return Placement()
+    where = trace_dir(directory)
+    if not where.is_dir() or not os.access(where, os.W_OK | os.X_OK):
+        raise ResourceError(f"{where}: the trace directory (MAMBO_SIM_TRACE_DIR) is not a "
+                            f"writable directory")  # fmt: skip
+    disk_memory = total(p.disk_memory_bytes for p in prints)
+    disk = total(p.disk_bytes for p in prints)
+    free = shutil.disk_usage(where).free
+    if disk_memory <= limit and disk <= free:
+        reason = ("asked" if on_disk else f"{fmt_bytes(memory)} in memory would exceed the "
+                  f"{fmt_bytes(limit)} of {limit_source}")  # fmt: skip
+        return Placement(where, disk, reason)
+    other = "" if on_disk else f" (or {fmt_bytes(memory)} of memory with it in memory)"
+    raise ResourceError(f"{what} needs about {fmt_bytes(disk_memory)} of memory and "
+                        f"{fmt_bytes(disk)} of disk with its trace on disk{other}: there are "
+                        f"{fmt_bytes(limit)} of {limit_source} and {fmt_bytes(free)} free in "
+                        f"{where}; {hint}")  # fmt: skip

@@ -18,6 +18,7 @@ import dataclasses
 import inspect
 import itertools
 import math
+import os
 import struct
 import time
 import warnings
@@ -48,6 +49,7 @@ from mambo_sim.run.controllers import (
 )
 from mambo_sim.run.metrics import summarize
 from mambo_sim.run.references import reference_steps, to_paper_vec, to_paper_yaw
+from mambo_sim.run.storage import TraceStore
 from mambo_sim.run.trace import (
     Channels,
     Result,
@@ -78,6 +80,8 @@ def simulate(
     progress: ProgressFn | None = None,
     live=None,
     compiled: bool | None = None,
+    trace_on_disk: bool | None = None,
+    trace_dir: str | os.PathLike | None = None,
 ) -> Result:
     """Fly one scenario with one controller and return the ``Result``.
 
@@ -135,16 +139,19 @@ def simulate(
         reset = getattr(ctrl, "reset", None)
         if reset is not None:
             reset(0.0, state0, refs[0] if n else Reference(state0.x, state0.y, state0.z))
-        buf = RowBuffer(n, units, measured=sensors is not None, effects=effects is not None)
+        buf = RowBuffer(n, units, measured=sensors is not None, effects=effects is not None,
+                        store=_trace_store(scenario, trace_on_disk, trace_dir))  # fmt: skip
         if live is not None:  # sends the rows written so far, in chunks, from the progress hook
             progress = live.attach(buf, refs, plant, dt, progress)
         start = time.perf_counter()
         interrupted = False
         done = 0
+        ref_array = None
         try:
             reason = warning_crash(warning_stats(d))  # the set-up's mj_forward
             if reason is None and loop_reason is None:
-                fast = fast_loop.CompiledLoop(plant, ctrl, _reference_array(refs, n), dist,
+                ref_array = buf.reference_array(refs, n)  # the compiled loop's, then the Trace's
+                fast = fast_loop.CompiledLoop(plant, ctrl, ref_array, dist,
                                               buf.wrench, buf.packed, buf.COLUMNS, decim, dt,
                                               plant.hover_ctrl_N, effect_rows=buf.effects,
                                               effects=effects_params(plant, scenario.plant),
@@ -180,7 +187,10 @@ def simulate(
     crash_time = None
     if reason is not None:
         crash_time = float(t[done - 1]) if done else 0.0
-    trace = buf.trace(done, t, plant, dist, refs, sensors)
+    trace = buf.trace(done, t, plant, dist, refs, sensors, ref_array=ref_array)
+    # the loop's rows (also held by the compiled loop) go before the summary's temporaries
+    loop = "python" if fast is None else "compiled"
+    del buf, fast, ref_array, refs
     frames = vision.frames() if vision is not None else None
     summary = summarize(
         scenario=scenario,
@@ -192,7 +202,7 @@ def simulate(
         interrupted=interrupted,
         vision=frames,
     )
-    summary = dataclasses.replace(summary, loop="python" if fast is None else "compiled",
+    summary = dataclasses.replace(summary, loop=loop,
                                   loop_reason=loop_reason)  # fmt: skip
     camera = None
     if getattr(scenario, "camera", None) is not None:
@@ -203,6 +213,23 @@ def simulate(
         camera = record_camera(plant, scenario.camera, trace.t, trace.qpos, rates_flu, dt)
     return Result(scenario=scenario, controller=name, trace=trace, summary=summary,
                   camera=camera, vision=frames)  # fmt: skip
+
+
+def _trace_store(scenario, on_disk: bool | None, directory) -> TraceStore:
+    """Where this run's rows and Trace go (``simulate``'s ``trace_on_disk``, ``trace_dir``)."""
+    if on_disk is False:
+        return TraceStore()
+    from mambo_sim.errors import ResourceError
+    from mambo_sim.run.memory import check_runs
+
+    source = f"scenario {scenario.name!r}"
+    try:
+        placement = check_runs([scenario], source=source, on_disk=on_disk, directory=directory)
+    except ResourceError:
+        if on_disk:
+            raise
+        return TraceStore()  # fits nowhere: in memory, as every run was before (the CLI refuses)
+    return TraceStore(placement.directory)
 
 
 def controller_name(ctrl) -> str:
@@ -269,20 +296,32 @@ class RowBuffer:
     The loops write one packed row a step, laid out as ``trace.row_layout`` says (``ROW``),
     with one ``struct.pack_into``: six numpy row assignments from Python floats cost 2.8 us
     a step, the one pack 0.6 us.  ``units`` are the controller's declared signals.
+    ``store`` (``mambo_sim.run.storage.TraceStore``) allocates the rows and the Trace built
+    from them: in memory (default), or in files when the trace goes to disk.
     """
 
     def __init__(self, n: int, units: dict[str, str], *, measured: bool = False,
-                 effects: bool = False) -> None:  # fmt: skip
+                 effects: bool = False, store: TraceStore | None = None) -> None:  # fmt: skip
         self.units = units
+        self.store = store if store is not None else TraceStore()
         self.COLUMNS = row_layout(len(units))
         self.WIDTH = max(c.stop for c in self.COLUMNS.values())
         self.ROW = struct.Struct(f"<{self.WIDTH}d")
-        self.packed = np.zeros((n, self.WIDTH))
+        self.packed = self.store.zeros((n, self.WIDTH))
         self.view = memoryview(self.packed).cast("B")  # what pack_into writes
-        self.wrench = np.zeros((n, 6))
-        self.measured = np.zeros((n, len(State._fields))) if measured else None
-        self.effects = np.zeros((n, 6)) if effects else None
+        self.wrench = self.store.zeros((n, 6))
+        self.measured = self.store.zeros((n, len(State._fields))) if measured else None
+        self.effects = self.store.zeros((n, 6)) if effects else None
         self.rows = 0
+
+    def reference_array(self, refs: list, k: int) -> np.ndarray:
+        """The first k references as a (k, 12) array in this buffer's store."""
+        if not self.store.on_disk:
+            return _reference_array(refs, k)
+        out = self.store.zeros((k, len(Reference._fields)))
+        for s in self.store.blocks(k):
+            out[s] = _reference_array(refs[s], s.stop - s.start)
+        return out
 
     def trace(
         self,
@@ -292,32 +331,61 @@ class RowBuffer:
         dist: DisturbanceSeries,
         refs: list,
         sensors: Sensors | None = None,
+        *,
+        ref_array: np.ndarray | None = None,
     ) -> Trace:
+        """The Trace of the first ``k`` rows; ``ref_array`` the references as a (>= k, 12)
+        array when the loop made one already (``reference_array``)."""
+        store = self.store
         # One transposed copy: every per-field array is then a contiguous row of it.
-        cols = self.packed[:k].T.copy()
+        cols = store.transposed(self.packed, k)
         part = {name: cols[c] for name, c in self.COLUMNS.items()}
         state = State(*part["state"])
         command = command_arrays(part["command"], part["signals"], self.units)
-        thrust = np.ascontiguousarray(part["thrust"].T)  # (k, 4) arrays stay row-major
-        reference = Reference(*_reference_array(refs, k).T.copy())
-        sat = part["sat"][0].astype(np.int8)
         h_F = plant.constants.h_F
+        bits = np.arange(4)
+
+        def rows_of(s: slice) -> list[np.ndarray]:
+            thrust = np.ascontiguousarray(part["thrust"][:, s].T)  # (k, 4) arrays stay row-major
+            sat = part["sat"][0, s].astype(np.int8)
+            return [np.ascontiguousarray(part["thrust_cmd"][:, s].T), thrust,
+                    np.sqrt(np.maximum(thrust, 0.0) / h_F),
+                    ((sat[:, None] >> bits) & 1).astype(bool),
+                    np.ascontiguousarray(part["qpos"][:, s].T), self.wrench[s].copy()]  # fmt: skip
+
+        thrust_cmd, thrust, speed, saturated, qpos, wrench = store.computed(k, rows_of)
+        if ref_array is None:
+            ref_array = self.reference_array(refs, k)
+        reference = Reference(*store.transposed(ref_array, k))
+
+        def disturbance_of(s: slice) -> list[np.ndarray]:
+            sub = State(*(a[s] for a in state))
+            return list(vars(true_disturbance(sub, wrench[s], plant, dist, s.stop - s.start))
+                        .values())  # fmt: skip
+
+        if k and dist.active:
+            disturbance = Channels(*store.computed(k, disturbance_of))
+        else:
+            disturbance = Channels(*(store.zeros(k) for _ in range(6)))
+        measured = None
+        if self.measured is not None:
+            measured = State(*store.transposed(self.measured, k))
         return Trace(
-            t=t[:k].copy(),
+            t=store.computed(k, lambda s: [t[s].copy()])[0],
             state=state,
             reference=reference,
             command=command,
-            thrust_cmd_N=np.ascontiguousarray(part["thrust_cmd"].T),
+            thrust_cmd_N=thrust_cmd,
             thrust_N=thrust,
-            rotor_speed_radps=np.sqrt(np.maximum(thrust, 0.0) / h_F),
-            saturated=((sat[:, None] >> np.arange(4)) & 1).astype(bool),
-            disturbance=true_disturbance(state, self.wrench[:k], plant, dist, k),
-            qpos=np.ascontiguousarray(part["qpos"].T),
-            wrench_world=self.wrench[:k].copy(),
-            measured=None if self.measured is None else State(
-                *(self.measured[:k, i].copy() for i in range(len(State._fields)))),
+            rotor_speed_radps=speed,
+            saturated=saturated,
+            disturbance=disturbance,
+            qpos=qpos,
+            wrench_world=wrench,
+            measured=measured,
             pose_updated=None if sensors is None else sensors.pose_update[:k].copy(),
-            plant_wrench_world=None if self.effects is None else self.effects[:k].copy(),
+            plant_wrench_world=None if self.effects is None else store.computed(
+                k, lambda s: [self.effects[s].copy()])[0],
         )  # fmt: skip
 
 
