@@ -309,6 +309,9 @@ def _send_group(rec, g: _Group, t: np.ndarray, layout: dict, full_time=None) -> 
         idx = idx[(idx >= a) & (idx < b)]
         if len(idx):
             send_scalar_rows(rec, g.entity, values[idx - lo], time_column(t[idx]))
+        # rerun's file sink queues what it has not written yet without a bound: a long run
+        # sent faster than it is written would hold much of its recording in memory
+        rec.flush()
 
 
 def send_scalar_rows(rec, entity: str, values: np.ndarray, index) -> None:

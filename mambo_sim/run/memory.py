@@ -20,12 +20,16 @@ from pathlib import Path
 
 from mambo_sim.errors import ResourceError
 
-#: Peak bytes a physics step of ``simulate()`` holds: buffers, Trace, summary (measured
-#: 1.36-1.48 kB on the 60 s and 180 s flights; sensors add their measured state).
+#: Peak bytes a physics step of ``simulate()`` holds with its trace in memory: buffers,
+#: Trace, summary (measured 1.36-1.44 kB a step on the three-waypoint flight, slopes of
+#: 60-360 s flights; benchmarks/memory.py, docs/performance.md "Memory").
 RUN_BYTES_PER_STEP = 1600
-SENSORS_BYTES_PER_STEP = 300
-#: What ``write_recording`` adds at its peak (measured slope 0.56 kB a step).
-RECORD_BYTES_PER_STEP = 700
+#: The sensor model's per-step noise and update lists (plant/sensors.py), in memory however
+#: the trace is kept (realistic_three_waypoint: 2.13 kB a step in memory, 0.60 on disk).
+SENSORS_BYTES_PER_STEP = 500
+#: What ``write_recording`` adds above the run's peak: series are sent a slice at a time
+#: (``recording.writer.SEND_ROWS``); what is left is the whole-run 3D path and phase loops.
+RECORD_BYTES_PER_STEP = 200
 #: A run's fixed cost besides its steps: compiled model, controller, imports' arenas.
 RUN_BASE_BYTES = 64 * 2**20
 #: What a sweep keeps per variant in the parent (its Variant, outcome and row: 8-11 kB).
@@ -35,11 +39,10 @@ BATCH_BYTES_PER_STEP = 500
 
 
 #: With the trace on disk, what a step still holds in memory at the peak: the time and
-#: reference steps, the disturbance series, the summary's and the recording's temporaries.
+#: reference steps, the disturbance series, the summary's temporaries (measured 83 B a step).
 DISK_RUN_BYTES_PER_STEP = 200
-DISK_RECORD_BYTES_PER_STEP = 200
 #: A reference of a ``min_jerk`` profile is a tuple of its own every step (a ``step``
-#: profile shares one between waypoints): 12 floats and the tuple.
+#: profile shares one between waypoints): 12 floats and the tuple (measured 369 B).
 MIN_JERK_BYTES_PER_STEP = 460
 #: Bytes a step of the files of a trace on disk (mambo_sim.run.storage): the packed rows
 #: and their transposed copy (2 x 56 columns with the cascade's 18 signals), the wrench and
@@ -64,21 +67,25 @@ def footprint(scenario, *, record: bool = False) -> Footprint:
     """The estimated peak of one ``simulate()`` of ``scenario`` (and its recording)."""
     n = scenario.n_steps
     sensors = scenario.sensors is not None
-    per = RUN_BYTES_PER_STEP + (SENSORS_BYTES_PER_STEP if sensors else 0)
+    effects = _has_effects(scenario)
+    # in memory, the measured state's and the effects' arrays (on disk: files) take RAM too
+    per = RUN_BYTES_PER_STEP + (SENSORS_BYTES_PER_STEP + DISK_SENSORS_BYTES_PER_STEP
+                                if sensors else 0) + (DISK_EFFECTS_BYTES_PER_STEP if effects
+                                                      else 0)  # fmt: skip
     disk_per = DISK_RUN_BYTES_PER_STEP + (SENSORS_BYTES_PER_STEP if sensors else 0)
     if scenario.reference.profile != "step":
         per += MIN_JERK_BYTES_PER_STEP
         disk_per += MIN_JERK_BYTES_PER_STEP
     if record:
         per += RECORD_BYTES_PER_STEP
-        disk_per += DISK_RECORD_BYTES_PER_STEP
+        disk_per += RECORD_BYTES_PER_STEP
     fixed = RUN_BASE_BYTES
     for cam in (getattr(scenario, "camera", None), getattr(scenario, "vision", None)):
         if cam is not None and hasattr(cam, "rate_hz"):
             frames = int(scenario.duration_s * cam.rate_hz) + 1
             fixed += frames * cam.width_px * cam.height_px * 3 * (2 if record else 1)
     disk = DISK_BYTES_PER_STEP + (DISK_SENSORS_BYTES_PER_STEP if sensors else 0)
-    if _has_effects(scenario):
+    if effects:
         disk += DISK_EFFECTS_BYTES_PER_STEP
     return Footprint(fixed + n * per, fixed + n * disk_per, n * disk)
 
