@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from mambo_sim.errors import ResourceError
+from mambo_sim.run.storage import trace_dir
 
 #: Peak bytes a physics step of ``simulate()`` holds with its trace in memory: buffers,
 #: Trace, summary (measured 1.36-1.44 kB a step on the three-waypoint flight, slopes of
@@ -177,8 +178,6 @@ def check_runs(scenarios, *, source: str, record: bool = False, together: bool =
     always in memory (checked).  ``directory``: where a trace on disk goes
     (``storage.trace_dir``).
     """
-    from mambo_sim.run.storage import trace_dir
-
     prints = [footprint(sc, record=record) for sc in scenarios]
     if not prints:
         return Placement()

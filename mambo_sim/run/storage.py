@@ -128,8 +128,6 @@ class TraceStore:
 def _reserve(fd: int, nbytes: int, directory: Path) -> None:
     """The file's blocks, allocated now: a disk that fills up during the run would otherwise
     kill the process with SIGBUS at the first row that finds no block."""
-    from mambo_sim.run.memory import fmt_bytes
-
     try:
         os.posix_fallocate(fd, 0, nbytes)
         return
@@ -137,12 +135,16 @@ def _reserve(fd: int, nbytes: int, directory: Path) -> None:
         pass
     except OSError as exc:
         if exc.errno in (errno.ENOSPC, errno.EDQUOT):
-            raise ResourceError(f"{directory}: no room on disk for the trace ({fmt_bytes(nbytes)} "
-                                f"more needed, {fmt_bytes(_free(directory))} free)") from None
+            raise ResourceError(f"{directory}: no room on disk for the trace ({_mb(nbytes)} "
+                                f"more needed, {_mb(_free(directory))} free)") from None
         if exc.errno not in (errno.EOPNOTSUPP, errno.EINVAL, errno.ENOSYS):
             raise ResourceError(f"{directory}: cannot reserve the trace's file "
                                 f"({exc.strerror})") from None  # fmt: skip
     os.ftruncate(fd, nbytes)  # a filesystem that cannot reserve: a sparse file
+
+
+def _mb(n: int) -> str:
+    return f"{n / 2**20:.1f} MB"
 
 
 def _free(directory: Path) -> int:
