@@ -14,6 +14,7 @@ import sys
 import textwrap
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -22,10 +23,13 @@ from controllers.base import Command
 from mambo_sim.fast import jit
 from mambo_sim.fast.loop import ncon_offset
 from mambo_sim.run.simulate import simulate
+from mambo_sim.scenario.spec import parse_scenario
 from tests.small_scenario import small_scenario
 from tests.test_batch import variant
 from tests.test_faults import LONG
 from tests.test_recording_cli import env, popen_with_default_sigint
+
+SHIPPED = Path(__file__).resolve().parent.parent / "scenarios"
 
 pytestmark = pytest.mark.skipif(jit.jit_unavailable() is not None,
                                 reason=f"compiled loop unavailable: {jit.jit_unavailable()}")
@@ -42,6 +46,10 @@ def _arrays(trace) -> dict[str, np.ndarray]:
     # what only some runs have: None (no such array) compares as an empty one
     w = trace.plant_wrench_world
     out["plant_wrench_world"] = np.zeros((0, 6)) if w is None else w
+    m = trace.measured
+    out["measured"] = np.zeros((0, 15)) if m is None else np.column_stack(m)
+    u = trace.pose_updated
+    out["pose_updated"] = np.zeros(0, dtype=bool) if u is None else u
     return out
 
 
@@ -74,6 +82,20 @@ CASES = {  # --set style overrides of tests/test_batch.py's small flight
         "plant.rotor_drag_kg_per_rad=[1.0e-6, 1.0e-6, 5.0e-7]",
         "disturbances=[{kind: force, frame: body, vector: [0.01, 0, 0]}, "
         "{kind: accel_eta, vector: [2, -1, 0.5], shape: step, start_s: 0.2}]"),
+    # sensors (plant.sensors.sensor_reading on the pre-drawn noise)
+    "sensor delay": ("sensors={delay_s: 0.005}",),
+    "sensor noise, no delay": ("sensors={position_noise_m: 0.005, attitude_noise_deg: 0.5, "
+                               "rate_noise_degps: 1, seed: 3}",),
+    "sensors, 30 Hz pose, dropout": (
+        "sensors={delay_s: 0.003, pose_rate_hz: 30, position_noise_m: 0.005, "
+        "velocity_noise_mps: 0.02, attitude_noise_deg: 0.1, rate_noise_degps: 0.2, "
+        "pose_dropout: 0.3}",),
+    "sensors, effects, lag, body disturbances": (
+        "sensors={delay_s: 0.002, pose_rate_hz: 100, position_noise_m: 0.002}",
+        "plant.gyroscopic=true", "plant.motor_tau_s=0.02",
+        "plant.body_drag_Ns_per_m=[0.02, 0.03, 0.05]",
+        "disturbances=[{kind: force, frame: body, vector: [0.01, 0, 0]}, "
+        "{kind: accel_eta, vector: [2, -1, 0.5], shape: step, start_s: 0.2}]"),
 }
 
 
@@ -93,14 +115,24 @@ def test_compiled_loop_equals_python_loop_bit_for_bit(case):
         assert "floor" in fast.summary.crash_reason
     if slow.trace.plant_wrench_world is not None:  # the effects acted: a real comparison
         assert np.count_nonzero(a["plant_wrench_world"]) > len(a["t"])
+    if slow.trace.measured is not None:  # the controller saw something else than the truth
+        assert not np.array_equal(a["measured"], np.column_stack(slow.trace.state))
+
+
+def test_the_shipped_realistic_flight_is_compiled_bit_for_bit():
+    """scenarios/realistic_three_waypoint.yaml: motor lag, gyroscopic torque and every sensor
+    option of the Mambo's flight software at once, 25 s."""
+    sc = parse_scenario(SHIPPED.joinpath("realistic_three_waypoint.yaml").read_text())
+    fast, slow = simulate(sc), simulate(sc, compiled=False)
+    assert fast.summary.loop == "compiled" and fast.summary.steps == 25_000
+    a, b = _arrays(fast.trace), _arrays(slow.trace)
+    for k in a:
+        assert a[k].shape == b[k].shape and np.array_equal(a[k], b[k], equal_nan=True), k
 
 
 def test_the_loop_is_chosen_automatically_and_named():
-    sc = small_scenario("sensors: {delay_s: 0.005}")
-    res = simulate(sc)
-    assert res.summary.loop == "python" and res.summary.loop_reason == "sensors"
-    with pytest.raises(ValueError, match=r"compiled=True.*sensors"):
-        simulate(sc, compiled=True)
+    sc = small_scenario("sensors: {delay_s: 0.005}\nplant: {ground_effect: true}")
+    assert simulate(sc).summary.loop == "compiled"
     assert simulate(small_scenario(), compiled=True).summary.loop == "compiled"
 
     class Hover:  # a plug-in controller: only the Python loop can call it
@@ -110,8 +142,11 @@ def test_the_loop_is_chosen_automatically_and_named():
         def update(self, t, state, reference):
             return Command(0.73 * 9.81, 0.0, 0.0, 0.0)
 
-    res = simulate(small_scenario(duration=0.05, t_waypoint=0.01), controller=Hover())
+    hover = small_scenario(duration=0.05, t_waypoint=0.01)
+    res = simulate(hover, controller=Hover())
     assert res.summary.loop == "python" and "not the cascade" in res.summary.loop_reason
+    with pytest.raises(ValueError, match=r"compiled=True.*not the cascade"):
+        simulate(hover, controller=Hover(), compiled=True)
 
 
 def test_progress_is_reported_by_chunks():

@@ -205,6 +205,7 @@ def test_vision_with_true_position_does_not_change_the_flight() -> None:
     plain = simulate(small_scenario(duration=1.0))
     seen = vision_run()
     np.testing.assert_array_equal(plain.trace.qpos, seen.trace.qpos)
+    assert seen.summary.loop == "python" and seen.summary.loop_reason == "vision"
 
 
 def test_blur_sub_frames_follow_the_image_motion() -> None:

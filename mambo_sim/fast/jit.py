@@ -35,15 +35,17 @@ import types
 from pathlib import Path
 
 #: The functions compiled, by module: the controllers' pure functions, the frame boundary's
-#: state conversion, the plant effects' wrench and the loops themselves.
+#: state conversion, the plant effects' wrench, the sensors' reading and the loops themselves.
 KERNEL_SOURCES = {
     "controllers.ude": ("ude_term", "ude_start", "attitude_axis", "position_axis"),
     "controllers.bounded": ("bounded_floor_limit", "bounded_reset", "bounded_rate",
                             "midpoint_sigma", "bounded_advance"),
     "controllers.cascade": ("remainder_2pi", "body_from_world", "k_b_world", "cascade_reset",
                             "cascade_step"),
-    "mambo_sim.plant.frames": ("state_tuple_from_mujoco", "body_rates_from_euler_rates"),
+    "mambo_sim.plant.frames": ("state_tuple_from_mujoco", "body_rates_from_euler_rates",
+                               "euler_rates_from_body_rates"),
     "mambo_sim.plant.aero": ("rotor_speed", "ground_extra", "effects_wrench"),
+    "mambo_sim.plant.sensors": ("pose_sample", "sensor_reading"),
     "mambo_sim.fast.kernels": ("step_chunk", "cascade_variants"),
 }  # fmt: skip
 

@@ -1,12 +1,13 @@
 """The compiled loops' source: plain Python that ``mambo_sim.fast.jit`` hands to numba.
 
-``step_chunk`` is ``mambo_sim.run.simulate._loop`` (and ``_loop_full`` with plant effects)
+``step_chunk`` is ``mambo_sim.run.simulate._loop`` (and ``_loop_full`` without vision)
 for the paper's cascade, step for step and operation for operation: state conversion
 (``frames.state_tuple_from_mujoco``), the crash screen, ``controllers.cascade.cascade_step``
 every ``decim`` steps, the mixer (``plant.mixer.Mixer.mix``), the disturbance wrench
 (``simulate.disturbance_applier``) plus the plant effects' (``plant.aero.effects_wrench``),
-``mj_step`` through its C address (``mj_step_raw``), one packed row.  It runs steps
-``i0 .. i1 - 1`` and returns ``(i, status)`` so that the Python driver
+the measured state when there are sensors (``plant.sensors.sensor_reading`` on the
+pre-drawn noise), ``mj_step`` through its C address (``mj_step_raw``), one packed row.  It
+runs steps ``i0 .. i1 - 1`` and returns ``(i, status)`` so that the Python driver
 (``mambo_sim.fast.loop``) can report progress, take Ctrl-C between chunks and turn what the
 kernel saw into the Python loop's outcome:
 
@@ -32,6 +33,7 @@ import math
 from controllers.cascade import cascade_step
 from mambo_sim.plant.aero import LAGGED, effects_wrench
 from mambo_sim.plant.frames import body_rates_from_euler_rates, state_tuple_from_mujoco
+from mambo_sim.plant.sensors import pose_sample, sensor_reading
 
 DONE, SCREEN, NAN_WRENCH, WARNING = 0, 1, 2, 3
 
@@ -52,7 +54,8 @@ def to_fixed_tuple(a, n: int) -> tuple:
 def step_chunk(i0, i1, skip_screen, decim, dt, P, C_arr, hold, refs, fn, m_addr, d_addr,
                qpos, qvel, ctrl, xfrc, xmat, act_force, ncon, warn, warn0,
                inv, lo, hi, bid, dist_mode, fw, tw, fb, tb, eta, inertia, wrench,
-               E, act, effects, rows, cols):  # fmt: skip
+               E, act, effects, delay, refreshed, pose_count, pose_noise, att_noise,
+               rate_noise, pose_hold, measured, rows, cols):  # fmt: skip
     """Steps ``i0 .. i1 - 1`` of the compiled loop; returns ``(i, status)``.
 
     ``C_arr`` (the controller state) and ``hold`` (the held command, thrusts and saturation
@@ -60,7 +63,11 @@ def step_chunk(i0, i1, skip_screen, decim, dt, P, C_arr, hold, refs, fn, m_addr,
     disturbance; 1 world-frame force/torque only; 2 with body-frame or accel_eta terms.
     ``E``: the plant effects' parameters (``aero.effects_params``) when ``effects`` (their
     per-step wrench rows, (n, 6)) has rows, else unused; ``act`` is ``d.act`` (the lagged
-    rotor thrusts, read when ``E`` says so).
+    rotor thrusts, read when ``E`` says so).  Sensors (``plant.sensors``), when ``measured``
+    (the measured states, (n, 15)) has rows: the controller gets
+    ``sensors.sensor_reading`` of the true state ``delay`` steps back (from ``rows``), the
+    pose held in ``pose_hold`` (read and written back like ``hold``) and refreshed where
+    ``refreshed``, with the noise arrays of ``sensors.Sensors``.
     ``cols`` are the column offsets of a packed row: state, command, thrust_cmd, thrust,
     qpos, saturation.
     """
@@ -81,6 +88,8 @@ def step_chunk(i0, i1, skip_screen, decim, dt, P, C_arr, hold, refs, fn, m_addr,
     c_state, c_cmd, c_tc, c_th, c_qpos, c_sat = cols[0], cols[1], cols[2], cols[3], cols[4], cols[5]
     nwarn = warn.shape[0]
     eff_on = effects.shape[0] != 0
+    sens_on = measured.shape[0] != 0
+    pose = to_fixed_tuple(pose_hold, 6)
     lagged = E[LAGGED] != 0.0
     i = i0
     status = DONE
@@ -92,9 +101,22 @@ def step_chunk(i0, i1, skip_screen, decim, dt, P, C_arr, hold, refs, fn, m_addr,
         if i != skip_screen and (not finite or tipped or ncon[0] != 0):
             status = SCREEN
             break
+        seen = state
+        if sens_on:
+            # sensors.Sensors.measure: the sample of step j = max(i - delay, 0), true state
+            j = i - delay if i >= delay else 0
+            sample = state if j == i else to_fixed_tuple(
+                rows[j, c_state : c_state + N_STATE], N_STATE)  # fmt: skip
+            if refreshed[i]:
+                en = pose_noise[pose_count[i] - 1]
+                pose = pose_sample(sample, en[0], en[1], en[2], en[3], en[4], en[5])
+            seen = sensor_reading(sample, pose, att_noise[j, 0], att_noise[j, 1], att_noise[j, 2],
+                                  rate_noise[j, 0], rate_noise[j, 1], rate_noise[j, 2])
+            for k in range(N_STATE):
+                measured[i, k] = seen[k]
         if i % decim == 0:
             ref = to_fixed_tuple(refs[i], N_REF)
-            C, cmd = cascade_step(P, C, state, ref)
+            C, cmd = cascade_step(P, C, seen, ref)
             F, tp, tt, ts = cmd[0], cmd[1], cmd[2], cmd[3]
             f0 = a0 * F + a1 * tp + a2 * tt + a3 * ts
             f1 = b0 * F + b1 * tp + b2 * tt + b3 * ts
@@ -190,6 +212,8 @@ def step_chunk(i0, i1, skip_screen, decim, dt, P, C_arr, hold, refs, fn, m_addr,
         hold[k] = cmd[k]
     hold[N_CMD], hold[N_CMD + 1], hold[N_CMD + 2], hold[N_CMD + 3] = t0, t1, t2, t3
     hold[N_CMD + 4] = mask
+    for k in range(6):
+        pose_hold[k] = pose[k]
     return i, status
 
 

@@ -1,6 +1,6 @@
 """The compiled step loop's Python side: what it can fly, and its arrays.
 
-``ineligibility(ctrl, effects, sensors)`` says why a run needs the Python loop (None: the
+``ineligibility(ctrl, vision=...)`` says why a run needs the Python loop (None: the
 compiled one can fly it).  ``CompiledLoop`` holds everything ``kernels.step_chunk`` reads
 and writes for one run; ``mambo_sim.run.simulate`` drives it chunk by chunk (progress,
 Ctrl-C and SIGTERM act between chunks of ``CHUNK_STEPS``, about 20-40 ms each) and turns its
@@ -35,10 +35,14 @@ from mambo_sim.plant.aero import N_EFFECTS
 CHUNK_STEPS = 2048
 
 
-def ineligibility(ctrl, effects, sensors) -> str | None:
+def ineligibility(ctrl, *, vision: bool = False) -> str | None:
     """Why this run goes through the Python loop (None: the compiled loop flies it).
 
-    Plant effects (``effects``) the compiled loop flies (``aero.effects_wrench``)."""
+    Disturbances, plant effects and sensors it flies (``aero.effects_wrench``,
+    ``sensors.sensor_reading``); vision, which renders and tracks images inside the loop,
+    it does not."""
+    if vision:
+        return "vision"
     from controllers.cascade import CascadeUDE
 
     reason = jit_unavailable()
@@ -46,8 +50,6 @@ def ineligibility(ctrl, effects, sensors) -> str | None:
         return reason
     if type(ctrl) is not CascadeUDE:
         return f"controller {getattr(ctrl, 'name', type(ctrl).__name__)!r} is not the cascade"
-    if sensors is not None:
-        return "sensors"
     try:
         ncon_offset()
         mj_step_address()
@@ -92,12 +94,15 @@ class CompiledLoop:
 
     ``effects``: the plant effects' parameters (``aero.effects_params``) or None; their
     wrench goes into ``effect_rows`` ((n, 6), ``RowBuffer.effects``) as the Python loop's.
+    ``sensors``: a ``plant.sensors.Sensors`` or None; the measured states go into
+    ``measured_rows`` ((n, 15), ``RowBuffer.measured``).
     """
 
     def __init__(self, plant, ctrl, refs: np.ndarray, dist, wrench: np.ndarray,
                  rows: np.ndarray, cols: dict[str, slice], decim: int, dt: float,
                  hover_N: float, *, effects: tuple | None = None,
-                 effect_rows: np.ndarray | None = None) -> None:  # fmt: skip
+                 effect_rows: np.ndarray | None = None, sensors=None,
+                 measured_rows: np.ndarray | None = None) -> None:  # fmt: skip
         self._k = kernels()
         m, d = plant.model, plant.data
         n = len(refs)
@@ -128,6 +133,21 @@ class CompiledLoop:
         # without effects: a zero E of the same type (one compiled signature) and no rows
         self._E = tuple(float(v) for v in effects) if effects is not None else (0.0,) * N_EFFECTS
         self._effect_rows = effect_rows if effect_rows is not None else np.zeros((0, 6))
+        if (sensors is None) != (measured_rows is None):
+            raise ValueError("sensors and measured_rows go together")
+        if sensors is None:  # empty arrays of the same types: one compiled signature
+            self._sensors = (0, np.zeros(0, dtype=bool), np.zeros(0, dtype=np.int64),
+                             np.zeros((0, 6)), np.zeros((0, 3)), np.zeros((0, 3)))  # fmt: skip
+            self._measured = np.zeros((0, 15))
+        else:
+            self._sensors = (int(sensors.delay_steps),
+                             np.ascontiguousarray(sensors.pose_update, dtype=bool),
+                             np.ascontiguousarray(sensors.pose_count, dtype=np.int64),
+                             *(np.ascontiguousarray(a, dtype=float) for a in (
+                                 sensors.pose_noise, sensors.attitude_noise,
+                                 sensors.rate_noise)))  # fmt: skip
+            self._measured = measured_rows
+        self._pose = np.zeros(6)  # the held pose estimate (sensors.Sensors.measure's)
         self._wrench = wrench
         self._rows = rows
         # the row layout (mambo_sim.run.trace.row_layout): the kernel writes the cascade's
@@ -163,8 +183,8 @@ class CompiledLoop:
             self._refs, self._fn, self._m_addr, self._d_addr, d.qpos, d.qvel, d.ctrl,
             d.xfrc_applied, d.xmat, d.actuator_force, self._ncon, self._warn, self._warn0,
             self._inv, self._lo, self._hi, self._bid, self._dist_mode, fw, tw, fb, tb, eta,
-            self._inertia, self._wrench, self._E, d.act, self._effect_rows, self._rows,
-            self._cols,
+            self._inertia, self._wrench, self._E, d.act, self._effect_rows, *self._sensors,
+            self._pose, self._measured, self._rows, self._cols,
         )  # fmt: skip
         return int(i), int(status)
 

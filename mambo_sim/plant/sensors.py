@@ -14,6 +14,11 @@ All noise is drawn before the loop from one ``numpy.random.Generator`` seeded fr
 scenario seed (or ``sensors.seed``), in a fixed order, so a run is reproducible and one
 channel's std does not change another channel's draws.  The per-step function touches plain
 floats only.
+
+One source for both loops: ``measure`` (the Python loop) and the compiled loop
+(``mambo_sim.fast.kernels.step_chunk``) both call ``pose_sample`` and ``sensor_reading`` on
+the arrays ``Sensors`` keeps (the noise, the pose updates); the compiled loop takes the
+delayed true state from the rows it has written, ``measure`` from its own queue.
 """
 
 from __future__ import annotations
@@ -29,6 +34,8 @@ from controllers.base import State
 from mambo_sim.errors import ScenarioError
 from mambo_sim.plant.frames import euler_rates_from_body_rates
 
+_new_tuple = tuple.__new__
+
 SENSOR_STREAM = 0x5E4_5025  # SeedSequence spawn key: sensors draw apart from disturbances
 
 MeasureFn = Callable[[int, State], State]
@@ -36,12 +43,22 @@ MeasureFn = Callable[[int, State], State]
 
 @dataclass(frozen=True)
 class Sensors:
-    """A built sensor model: the per-step function and what it decided before the loop."""
+    """A built sensor model: the per-step function and what it decided before the loop.
+
+    The per-step arrays are what ``measure`` reads (and what the compiled loop reads in its
+    place, ``mambo_sim.fast``): at step i the sample of step j = max(i - delay_steps, 0)
+    gets ``attitude_noise[j]`` and ``rate_noise[j]``; where ``refreshed[i]`` the held pose
+    becomes that sample plus ``pose_noise[pose_count[i] - 1]``.
+    """
 
     measure: MeasureFn  # (step index, true state) -> measured state
     delay_steps: int
     pose_update: np.ndarray  # (n,) bool: the held pose is refreshed at this step
     seed: int
+    pose_count: np.ndarray  # (n,) int64: pose updates due up to step i, lost ones included
+    pose_noise: np.ndarray  # (updates due, 6): x, y, z, vx, vy, vz noise (paper frame)
+    attitude_noise: np.ndarray  # (n, 3) rad: phi, theta, psi
+    rate_noise: np.ndarray  # (n, 3) rad/s: p, q, r
 
 
 def check_scenario(scenario) -> None:
@@ -111,34 +128,50 @@ def build_sensors(scenario, n: int, dt: float) -> Sensors | None:
         lost[0] = False
     refreshed = upd.copy()
     refreshed[np.flatnonzero(upd)[lost]] = False
-    measure = _measure_fn(
-        N,
-        refreshed.tolist(),
-        np.cumsum(upd).tolist(),
-        np.hstack([pos, vel]).tolist(),
-        att.tolist(),
-        rate.tolist(),
-    )
-    return Sensors(measure=measure, delay_steps=N, pose_update=refreshed, seed=seed)
+    count = np.cumsum(upd, dtype=np.int64)
+    pose_noise = np.ascontiguousarray(np.hstack([pos, vel]))
+    measure = _measure_fn(N, refreshed.tolist(), count.tolist(), pose_noise.tolist(),
+                          att.tolist(), rate.tolist())  # fmt: skip
+    return Sensors(measure=measure, delay_steps=N, pose_update=refreshed, seed=seed,
+                   pose_count=count, pose_noise=pose_noise, attitude_noise=att,
+                   rate_noise=rate)  # fmt: skip
+
+
+def pose_sample(m: tuple, e0: float, e1: float, e2: float, e3: float, e4: float,
+                e5: float) -> tuple:  # fmt: skip
+    """The pose estimate from the true state ``m`` (a ``State`` tuple) plus its noise:
+    (x, y, z, vx, vy, vz)."""
+    x, y, z, vx, vy, vz, _, _, _, _, _, _, _, _, _ = m
+    return (x + e0, y + e1, z + e2, vx + e3, vy + e4, vz + e5)
+
+
+def sensor_reading(m: tuple, pose: tuple, a0: float, a1: float, a2: float, w0: float,
+                   w1: float, w2: float) -> tuple:  # fmt: skip
+    """The measured state (a ``State`` tuple): the held ``pose``, the attitude and body rates
+    of the (delayed) true state ``m`` plus noise a and w, the Euler rates from those
+    (``frames.euler_rates_from_body_rates``, as the flight software would).  The one source:
+    ``measure`` calls it, ``mambo_sim.fast`` compiles it."""
+    _, _, _, _, _, _, phi_t, theta_t, psi_t, _, _, _, p_t, q_t, r_t = m
+    phi, theta, psi = phi_t + a0, theta_t + a1, psi_t + a2
+    p, q, r = p_t + w0, q_t + w1, r_t + w2
+    phi_dot, theta_dot, psi_dot = euler_rates_from_body_rates(phi, theta, p, q, r)
+    x, y, z, vx, vy, vz = pose
+    return (x, y, z, vx, vy, vz, phi, theta, psi, phi_dot, theta_dot, psi_dot, p, q, r)
 
 
 def _measure_fn(N: int, refreshed: list, count: list, pose_noise: list, att: list,
                 rate: list) -> MeasureFn:  # fmt: skip
     past: deque = deque(maxlen=N + 1)  # true states of steps max(i - N, 0) .. i
-    pose = [0.0] * 6
+    pose = (0.0,) * 6
 
     def measure(i: int, s: State) -> State:
+        nonlocal pose
         past.append(s)
         m = past[0]  # the sample this step delivers: step max(i - N, 0)
         j = i - N if i >= N else 0
         if refreshed[i]:
-            e = pose_noise[count[i] - 1]
-            pose[:] = (m.x + e[0], m.y + e[1], m.z + e[2], m.vx + e[3], m.vy + e[4], m.vz + e[5])
+            pose = pose_sample(m, *pose_noise[count[i] - 1])
         a, w = att[j], rate[j]
-        phi, theta, psi = m.phi + a[0], m.theta + a[1], m.psi + a[2]
-        p, q, r = m.p + w[0], m.q + w[1], m.r + w[2]
-        phi_dot, theta_dot, psi_dot = euler_rates_from_body_rates(phi, theta, p, q, r)
-        x, y, z, vx, vy, vz = pose
-        return State(x, y, z, vx, vy, vz, phi, theta, psi, phi_dot, theta_dot, psi_dot, p, q, r)
+        return _new_tuple(State, sensor_reading(m, pose, a[0], a[1], a[2], w[0], w[1], w[2]))
 
     return measure

@@ -4,7 +4,7 @@ Nothing flows backwards: the loop writes one row of preallocated arrays per phys
 metrics and recordings read the finished (or interrupted) Trace.  The loop touches plain
 floats and preallocated arrays only; what is switched off costs nothing, because the loop
 is chosen before it starts: the compiled loop (mambo_sim.fast) for the paper's cascades
-without sensors or vision, the same bits as the Python loops; else with no
+without vision, the same bits as the Python loops; else with no
 plant effects (mambo_sim.plant.aero) and no sensors (mambo_sim.plant.sensors) the plain
 ``_loop`` runs, exactly as without those modules; otherwise ``_loop_full``.  The camera
 (mambo_sim.plant.camera) renders after the loop from the Trace;
@@ -101,7 +101,8 @@ def simulate(
     the loop runs, through the progress hook.
 
     ``compiled``: None (default) flies the compiled loop (``mambo_sim.fast``) whenever it can
-    (the paper's cascades without sensors or vision) and the Python loop
+    (the paper's cascades, with any disturbances, plant effects and sensors, without
+    vision) and the Python loop
     otherwise; False always the Python loop; True the compiled loop or a ValueError saying
     why not.  ``summary.loop`` says which flew it, ``summary.loop_reason`` why the Python
     loop did.  Both give the same bits.
@@ -128,8 +129,8 @@ def simulate(
 
         vision = build_vision(plant, scenario, n, dt)
     units = dict(getattr(ctrl, "signals", None) or {})
-    loop_reason = ("compiled=False" if compiled is False else "vision" if vision is not None
-                   else fast_loop.ineligibility(ctrl, effects, sensors))  # fmt: skip
+    loop_reason = ("compiled=False" if compiled is False
+                   else fast_loop.ineligibility(ctrl, vision=vision is not None))  # fmt: skip
     if compiled is True and loop_reason is not None:
         raise ValueError(f"compiled=True: the compiled loop cannot fly this run ({loop_reason})")
     fast = None
@@ -155,6 +156,7 @@ def simulate(
                                               buf.wrench, buf.packed, buf.COLUMNS, decim, dt,
                                               plant.hover_ctrl_N, effect_rows=buf.effects,
                                               effects=effects_params(plant, scenario.plant),
+                                              sensors=sensors, measured_rows=buf.measured,
                                               )  # fmt: skip
                 fast.load()  # the machine code: from the cache, or compiled (announced) once
                 start = time.perf_counter()
