@@ -86,7 +86,8 @@ def small_blocks(monkeypatch):
 @pytest.mark.parametrize(("extra", "compiled", "loop"), [
     (DISTURBED, None, "compiled"),
     (DISTURBED, False, "python"),
-    (REALISTIC, None, "python"),  # sensors and plant effects: _loop_full
+    (REALISTIC, None, "compiled"),  # sensors and plant effects
+    (REALISTIC, False, "python"),  # the same through _loop_full
 ])  # fmt: skip
 def test_a_trace_on_disk_is_bit_identical_to_the_trace_in_memory(tmp_path, small_blocks, extra,
                                                                   compiled, loop):  # fmt: skip
@@ -98,7 +99,7 @@ def test_a_trace_on_disk_is_bit_identical_to_the_trace_in_memory(tmp_path, small
     assert a.summary.loop == b.summary.loop == loop
     assert_same_trace(a.trace, b.trace)
     assert same_summary(a.summary, b.summary)
-    if loop == "python" and extra is REALISTIC:
+    if extra is REALISTIC:
         assert b.trace.measured is not None and b.trace.plant_wrench_world is not None
         assert not np.array_equal(b.trace.measured.x, b.trace.state.x)  # the noise is there
     assert np.any(b.trace.disturbance.x != 0) and np.any(b.trace.disturbance.phi != 0)

@@ -23,6 +23,7 @@ delayed true state from the rows it has written, ``measure`` from its own queue.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections import deque
 from collections.abc import Callable
@@ -51,7 +52,6 @@ class Sensors:
     becomes that sample plus ``pose_noise[pose_count[i] - 1]``.
     """
 
-    measure: MeasureFn  # (step index, true state) -> measured state
     delay_steps: int
     pose_update: np.ndarray  # (n,) bool: the held pose is refreshed at this step
     seed: int
@@ -59,6 +59,15 @@ class Sensors:
     pose_noise: np.ndarray  # (updates due, 6): x, y, z, vx, vy, vz noise (paper frame)
     attitude_noise: np.ndarray  # (n, 3) rad: phi, theta, psi
     rate_noise: np.ndarray  # (n, 3) rad/s: p, q, r
+
+    @functools.cached_property
+    def measure(self) -> MeasureFn:
+        """(step index, true state) -> measured state, for the Python loops: one function
+        with its own memory of past states (built on first use, with the arrays as lists of
+        floats, which the compiled loop does not need)."""
+        return _measure_fn(self.delay_steps, self.pose_update.tolist(),
+                           self.pose_count.tolist(), self.pose_noise.tolist(),
+                           self.attitude_noise.tolist(), self.rate_noise.tolist())  # fmt: skip
 
 
 def check_scenario(scenario) -> None:
@@ -130,11 +139,8 @@ def build_sensors(scenario, n: int, dt: float) -> Sensors | None:
     refreshed[np.flatnonzero(upd)[lost]] = False
     count = np.cumsum(upd, dtype=np.int64)
     pose_noise = np.ascontiguousarray(np.hstack([pos, vel]))
-    measure = _measure_fn(N, refreshed.tolist(), count.tolist(), pose_noise.tolist(),
-                          att.tolist(), rate.tolist())  # fmt: skip
-    return Sensors(measure=measure, delay_steps=N, pose_update=refreshed, seed=seed,
-                   pose_count=count, pose_noise=pose_noise, attitude_noise=att,
-                   rate_noise=rate)  # fmt: skip
+    return Sensors(delay_steps=N, pose_update=refreshed, seed=seed, pose_count=count,
+                   pose_noise=pose_noise, attitude_noise=att, rate_noise=rate)  # fmt: skip
 
 
 def pose_sample(m: tuple, e0: float, e1: float, e2: float, e3: float, e4: float,
