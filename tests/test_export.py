@@ -135,5 +135,10 @@ def test_to_pandas_needs_pandas_only_when_called(runs):
         with pytest.raises(RecordingError, match="needs pandas"):
             runs[0].trace.to_pandas()
     else:
-        df = runs[0].trace.to_pandas()
-        np.testing.assert_array_equal(df["position/x/x"].to_numpy(), runs[0].trace.state.x)
+        trace = runs[0].trace
+        df = trace.to_pandas()
+        table = trace.to_arrow()
+        assert list(df.columns) == table.column_names and len(df) == len(trace.t)
+        for name in table.column_names:  # every column, value for value
+            np.testing.assert_array_equal(df[name].to_numpy(), table[name].to_numpy())
+        np.testing.assert_array_equal(df["position/x/x"].to_numpy(), trace.state.x)
