@@ -864,11 +864,10 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--n", type=int, default=None, help="number of random variants")
     sw.add_argument("--workers", type=int, default=None, help="worker processes (default: cores)")
     sw.add_argument("--executor", choices=("auto", "batch", "process", "ray"), default="auto",
-                    help="batch: many variants per worker in one mujoco.batch.Batch (fastest "
-                         "for large campaigns); process: one variant at a time per worker; "
-                         "ray: one variant per task on a Ray cluster (--address; the 'ray' "
-                         "extra); auto (default): batch when every variant can and there are "
-                         "at least 24 per worker")
+                    help="process: one variant at a time per worker, on the compiled loop "
+                         "where it can fly (the fastest); batch: many variants per worker in "
+                         "one mujoco.batch.Batch; ray: one variant per task on a Ray cluster "
+                         "(--address; the 'ray' extra); auto (default): process")
     sw.add_argument("--address", default=None, metavar="HOST:PORT",
                     help="--executor ray: the cluster's head (ray start --head prints it); "
                          "default: Ray started on this machine for the campaign")

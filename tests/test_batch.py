@@ -394,7 +394,7 @@ def test_cli_executor_options(tmp_path):
     assert not (tmp_path / "c").exists()
 
 
-def test_make_executor_auto_batches_only_large_batchable_campaigns(tmp_path):
+def test_make_executor_auto_is_the_process_pool_and_batch_falls_back_inside(tmp_path):
     src = tmp_path / "short.yaml"
     src.write_text(SHORT)
     many = plan_sweep(src, SweepSpec.parse([], ["plant.payload_kg=uniform(0,0.01)"], n=48))
@@ -402,7 +402,8 @@ def test_make_executor_auto_batches_only_large_batchable_campaigns(tmp_path):
     spec = SweepSpec.parse(["plant.gyroscopic=false,true"], ["plant.payload_kg=uniform(0,0.01)"],
                            n=24)  # fmt: skip
     mixed = plan_sweep(src, spec)
-    assert isinstance(make_executor(2, "auto", plan=many), BatchExecutor)
+    assert isinstance(make_executor(2, "auto", plan=many), ProcessExecutor)
+    assert isinstance(make_executor(2, "batch", plan=many), BatchExecutor)
     assert isinstance(make_executor(2, "auto", plan=few), ProcessExecutor)
     assert isinstance(make_executor(1, "auto", plan=few), SerialExecutor)
     assert len(mixed.unbatchable) == 24 and "plant effects" in mixed.unbatchable[0]

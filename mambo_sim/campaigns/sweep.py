@@ -253,11 +253,11 @@ class SweepSpec:
 
 
 EXECUTORS = ("auto", "batch", "process", "ray")
-#: ``auto`` batches only with at least this many variants per worker: a Batch's numpy step
-#: costs ~0.2-0.35 ms whatever its size, which a handful of variants cannot share.  Measured
-#: on the 25 s flight, 2 workers: even at 16 a worker (9.1 s process, 9.4 s batch), batch
-#: 22 % faster at 32 a worker (14.4 s against 18.4 s).
-AUTO_BATCH_MIN_PER_WORKER = 24
+#: ``auto`` is the process executor.  It batched large campaigns while the controller ran in
+#: CPython; since one variant at a time flies the compiled loop (mambo_sim.fast), the Batch
+#: path is the slower one: 64 variants of the 25 s flight on 2 workers took 19.1 s against
+#: 30.8 s batched (0.28 against 0.43 CPU s a run), and 0.52 against 0.77 CPU s a run with
+#: numba's JIT off (docs/performance.md, "Sweeps").
 
 
 def make_executor(workers: int | None, kind: str = "process", *, plan: Plan | None = None,
@@ -268,9 +268,8 @@ def make_executor(workers: int | None, kind: str = "process", *, plan: Plan | No
     ``process``: ``SerialExecutor`` for one worker, else a ``ProcessExecutor``; ``batch``:
     a ``mambo_sim.campaigns.batch.BatchExecutor`` (variants that cannot batch fall back to
     ``simulate()`` inside it), or the process executor when the controller has no vectorised
-    port at all (a plug-in; ``campaigns.batch.no_vector_port``); ``auto``: ``batch`` when
-    every variant of ``plan`` can batch and there are at least ``AUTO_BATCH_MIN_PER_WORKER``
-    of them per worker, else ``process``;
+    port at all (a plug-in; ``campaigns.batch.no_vector_port``); ``auto``: ``process`` (the
+    faster, measured: see ``EXECUTORS``);
     ``ray``: a ``mambo_sim.campaigns.distributed.RayExecutor`` on the cluster at ``address``
     (HOST:PORT; None: Ray started on this machine), ``--workers`` CPUs of it (None: all).
     """
@@ -288,8 +287,7 @@ def make_executor(workers: int | None, kind: str = "process", *, plan: Plan | No
     if batch_size is not None and batch_size < 1:
         raise SweepError(f"--batch-size: expected at least 1, got {batch_size}")
     if kind == "auto":
-        many = plan is not None and len(plan.variants) >= AUTO_BATCH_MIN_PER_WORKER * n
-        kind = "batch" if many and not plan.unbatchable else "process"
+        kind = "process"
     if kind == "batch":
         from mambo_sim.campaigns.batch import DEFAULT_BATCH_SIZE, BatchExecutor, no_vector_port
 
