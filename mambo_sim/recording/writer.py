@@ -681,16 +681,14 @@ def write_slam(rec, r, p: str, color, tag: str, layout: dict) -> None:
                                                  colors=cols, radii=2.0), static=True)  # fmt: skip
     groups = (
         _Group(f"{p}/slam/inliers", "-", ("inliers", "matches"),
-               np.column_stack([v.inliers, v.matches]).astype(float),
+               (v.inliers.astype(float), v.matches.astype(float)),
                (_INLIER_COLOR, _shades(color, 2)[1]), tag=tag),
-        _Group(f"{p}/slam/lost", "0/1", ("lost",), v.lost.astype(float)[:, None],
-               (_BOUND_COLOR,), tag=tag),
-        _Group(f"{p}/slam/rate", "deg/s", ("body_rate",), v.rate_degps[:, None], (color,),
+        _Group(f"{p}/slam/lost", "0/1", ("lost",), (v.lost.astype(float),), (_BOUND_COLOR,),
                tag=tag),
-        _Group(f"{p}/slam/tilt", "deg", ("tilt",), v.tilt_deg[:, None], (color,), tag=tag),
-        _Group(f"{p}/slam/vo_error", "m", ("vo_error",), v.vo_error_m[:, None], (color,),
-               tag=tag),
-        _Group(f"{p}/slam/subframes", "-", ("subframes",), v.subframes.astype(float)[:, None],
+        _Group(f"{p}/slam/rate", "deg/s", ("body_rate",), (v.rate_degps,), (color,), tag=tag),
+        _Group(f"{p}/slam/tilt", "deg", ("tilt",), (v.tilt_deg,), (color,), tag=tag),
+        _Group(f"{p}/slam/vo_error", "m", ("vo_error",), (v.vo_error_m,), (color,), tag=tag),
+        _Group(f"{p}/slam/subframes", "-", ("subframes",), (v.subframes.astype(float),),
                (color,), tag=tag),
     )  # fmt: skip
     for g in groups:
