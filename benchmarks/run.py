@@ -8,6 +8,8 @@ model, integrator and time step (the three-waypoint scenario: RK4, 1 ms, 25 s):
   A  bare physics: a Python loop of mj_step with constant (hover) ctrl
   B  simulate(): the three-waypoint run with the bounded controller, no recording (the
      compiled loop, mambo_sim.fast, when numba is installed; Bpy: the Python loop)
+  R  the same on realistic_three_waypoint.yaml's plant effects and sensors, compiled and
+     Python loop in alternation (Rpy)
   C  the same plus recording.write_recording to a temporary file
   D  the whole `mambo-sim run` process, start to exit (--no-record, and with a recording)
   +  the controller update alone on recorded states, and a breakdown of a loop step
@@ -61,6 +63,7 @@ from mambo_sim.run.simulate import simulate  # noqa: E402
 from mambo_sim.scenario.spec import load_scenario  # noqa: E402
 
 SCENARIO_FILE = ROOT / "scenarios" / "three_waypoint.yaml"
+REALISTIC_FILE = ROOT / "scenarios" / "realistic_three_waypoint.yaml"
 DOCS = ROOT / "docs" / "performance.md"
 BEGIN, END = "<!-- BEGIN benchmarks/run.py -->", "<!-- END benchmarks/run.py -->"
 
@@ -205,6 +208,28 @@ def bench_abc(scenario, repeat: int, tmp: Path) -> tuple[dict, object]:
     # write's own best, timed inside C's rounds): the bests come from different rounds.
     fig["record_overhead_s"] = fig["recorded_wall_s"] - fig["run_wall_s"]
     return fig, result
+
+
+def bench_realistic(scenario_path: Path, repeat: int) -> dict:
+    """R: the scenario on scenarios/realistic_three_waypoint.yaml's plant and sensors (motor
+    lag, gyroscopic torque, a delayed noisy state with a 30 Hz pose), the compiled loop and
+    the Python loop in interleaved rounds (the same bits: tests/test_fast.py)."""
+    import yaml
+
+    shipped = yaml.safe_load(REALISTIC_FILE.read_text(encoding="utf-8"))
+    sc = load_scenario(scenario_path, overrides=[f"{k}={json.dumps(shipped[k])}"
+                                                 for k in ("plant", "sensors")])  # fmt: skip
+    simulate(sc)  # its machine code loaded
+    fast, slow = Timer(), Timer()
+    res = None
+    for _ in range(repeat):
+        res = fast(lambda: simulate(sc))
+        slow(lambda: simulate(sc, compiled=False))
+    n = sc.n_steps
+    return {"realistic_loop": res.summary.loop,
+            "realistic_steps_per_s": n / fast.best_wall,
+            "realistic_python_steps_per_s": n / slow.best_wall,
+            "realistic_compiled_over_python": slow.best_wall / fast.best_wall}  # fmt: skip
 
 
 def bench_live(scenario, repeat: int, tmp: Path) -> dict:
@@ -761,6 +786,12 @@ def markdown(fig: dict) -> str:
         f"{fig['run_python_steps_per_s']:,.0f} steps/s | |",
         f"| | B's step loop alone (summary wall time) | {fig['run_loop_steps_per_s']:,.0f} "
         "steps/s | |",
+        f"| R | simulate() with the realistic plant and sensors (motor lag, gyroscopic, delayed "
+        f"noisy state, 30 Hz pose; {fig['realistic_loop']} loop) | "
+        f"{fig['realistic_steps_per_s']:,.0f} steps/s | |",
+        f"| Rpy | the same, compiled=False: the Python loop | "
+        f"{fig['realistic_python_steps_per_s']:,.0f} steps/s | |",
+        f"| | Rpy time / R time (same rounds) | {fig['realistic_compiled_over_python']:.2f} | |",
         f"| C | simulate() + write_recording | {fig['recorded_steps_per_s']:,.0f} steps/s "
         f"({fig['recorded_wall_s']:.3f} s) | {fig['recorded_cpu_steps_per_s']:,.0f} steps/s |",
         f"| | C's write_recording alone ({fig['recording_bytes'] / 1e6:.1f} MB) | "
@@ -930,6 +961,8 @@ def main(argv=None) -> int:
         say("A, B, C: bare physics, simulate(), simulate() + write_recording")
         abc, result = bench_abc(scenario, repeat, tmp)
         fig.update(abc)
+        say("R: plant effects and sensors, compiled and Python loop")
+        fig.update(bench_realistic(scenario_path, repeat))
         say("--live / --serve: B streamed to a viewer")
         fig.update(bench_live(scenario, repeat, tmp))
         say("D: mambo-sim run, start to exit")

@@ -26,6 +26,7 @@ FIGURES = (
     "live_over_run", "serve_over_run", "live_wall_s",
     "run_python_steps_per_s", "run_python_over_bare", "cli_cold_wall_s",
     "sweep_1000_physics_limit_s", "sweep_1000_fraction_of_limit",
+    "realistic_steps_per_s", "realistic_python_steps_per_s", "realistic_compiled_over_python",
 )  # fmt: skip
 
 

@@ -53,6 +53,15 @@ def _arrays(trace) -> dict[str, np.ndarray]:
     return out
 
 
+def _same_arrays(fast, slow) -> dict[str, np.ndarray]:
+    """Every array of two Traces the same bits (NaN where NaN); the first's arrays."""
+    a, b = _arrays(fast), _arrays(slow)
+    assert a.keys() == b.keys()
+    for k in a:
+        assert a[k].shape == b[k].shape and np.array_equal(a[k], b[k], equal_nan=True), k
+    return a
+
+
 CASES = {  # --set style overrides of tests/test_batch.py's small flight
     "plain": (),
     "world disturbances": (
@@ -105,9 +114,7 @@ def test_compiled_loop_equals_python_loop_bit_for_bit(case):
     fast, slow = simulate(sc), simulate(sc, compiled=False)
     assert fast.summary.loop == "compiled" and fast.summary.loop_reason is None
     assert slow.summary.loop == "python" and slow.summary.loop_reason == "compiled=False"
-    a, b = _arrays(fast.trace), _arrays(slow.trace)
-    for k in a:
-        assert a[k].shape == b[k].shape and np.array_equal(a[k], b[k], equal_nan=True), k
+    a = _same_arrays(fast.trace, slow.trace)
     assert fast.summary.crash_reason == slow.summary.crash_reason
     if case == "flip":
         assert fast.summary.crash_reason.startswith("flipped")
@@ -125,9 +132,7 @@ def test_the_shipped_realistic_flight_is_compiled_bit_for_bit():
     sc = parse_scenario(SHIPPED.joinpath("realistic_three_waypoint.yaml").read_text())
     fast, slow = simulate(sc), simulate(sc, compiled=False)
     assert fast.summary.loop == "compiled" and fast.summary.steps == 25_000
-    a, b = _arrays(fast.trace), _arrays(slow.trace)
-    for k in a:
-        assert a[k].shape == b[k].shape and np.array_equal(a[k], b[k], equal_nan=True), k
+    _same_arrays(fast.trace, slow.trace)
 
 
 def test_the_loop_is_chosen_automatically_and_named():
