@@ -26,10 +26,12 @@ disturbances:
   - {kind: force, vector: [0.02, -0.01, 0.0], shape: gust, start_s: 0.3, duration_s: 0.4}
   - {kind: torque, frame: body, vector: [0.0005, 0, 0.0002], shape: sine, period_s: 0.3}
 """
-# what takes the Python loop: the measured state (``RowBuffer.measured``) and the plant
-# effects' wrench (``RowBuffer.effects``)
-REALISTIC = DISTURBED + """\
+# the plant effects' wrench (``RowBuffer.effects``) and the measured state
+# (``RowBuffer.measured``): the compiled loop and the Python loop write both
+EFFECTS = DISTURBED + """\
 plant: {motor_tau_s: 0.02, gyroscopic: true, body_drag_Ns_per_m: [0.01, 0.01, 0.02]}
+"""
+REALISTIC = EFFECTS + """\
 sensors: {delay_s: 0.005, pose_rate_hz: 30, position_noise_m: 0.005}
 seed: 3
 """
@@ -86,21 +88,25 @@ def small_blocks(monkeypatch):
 @pytest.mark.parametrize(("extra", "compiled", "loop"), [
     (DISTURBED, None, "compiled"),
     (DISTURBED, False, "python"),
+    (EFFECTS, None, "compiled"),
+    (EFFECTS, False, "python"),
     (REALISTIC, None, "compiled"),  # sensors and plant effects
     (REALISTIC, False, "python"),  # the same through _loop_full
 ])  # fmt: skip
 def test_a_trace_on_disk_is_bit_identical_to_the_trace_in_memory(tmp_path, small_blocks, extra,
                                                                   compiled, loop):  # fmt: skip
     sc = small_scenario(extra, duration=1.0)
-    if compiled is None and loop == "compiled":
+    if loop == "compiled":
         pytest.importorskip("numba")
     a = simulate(sc, compiled=compiled, trace_on_disk=False)
     b = simulate(sc, compiled=compiled, trace_on_disk=True, trace_dir=tmp_path)
     assert a.summary.loop == b.summary.loop == loop
     assert_same_trace(a.trace, b.trace)
     assert same_summary(a.summary, b.summary)
+    if extra is not DISTURBED:
+        assert np.any(b.trace.plant_wrench_world != 0)
     if extra is REALISTIC:
-        assert b.trace.measured is not None and b.trace.plant_wrench_world is not None
+        assert b.trace.measured is not None
         assert not np.array_equal(b.trace.measured.x, b.trace.state.x)  # the noise is there
     assert np.any(b.trace.disturbance.x != 0) and np.any(b.trace.disturbance.phi != 0)
     # the arrays are maps of files in tmp_path, already unlinked (nothing to see there)

@@ -130,6 +130,10 @@ class _Group:
     def names(self) -> list[str]:
         return [k + self.tag for k in self.keys]
 
+    def __post_init__(self) -> None:
+        if not isinstance(self.columns, tuple):
+            raise TypeError(f"{self.entity}: columns must be a tuple of (rows,) arrays")
+
     def __len__(self) -> int:
         return len(self.columns[0]) if self.columns else 0
 
