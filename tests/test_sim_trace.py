@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -24,6 +25,20 @@ reference:
   transition_s: 0.3
   waypoints:
     - {t_s: 0.2, position_m: [-0.1, 0.1, -0.8]}
+controller: {type: bounded_ude, gains: {preset: calibrated}}
+"""
+
+_STEP_EDGES = """\
+name: t
+duration_s: 1.0
+frame: paper
+initial: {position_m: [0, 0, -0.8]}
+reference:
+  waypoints:
+    - {t_s: 0.2, position_m: [-0.1, 0.1, -0.8]}
+    - {t_s: 0.3000000000004, position_m: [0.1, 0.1, -0.8]}
+    - {t_s: 0.4000000000000004, position_m: [0.1, -0.1, -0.8]}
+    - {t_s: 0.5005, position_m: [0, 0, -0.8]}
 controller: {type: bounded_ude, gains: {preset: calibrated}}
 """
 
@@ -64,3 +79,35 @@ def test_trace_fields_are_the_recorded_rows() -> None:
     for a in (tr.thrust_N, tr.thrust_cmd_N, tr.qpos, tr.rotor_speed_radps):
         assert a.flags.c_contiguous
     assert math.isclose(res.summary.sim_time_s, n * s.physics.timestep_s)
+
+
+def _step_references_by_definition(s, t):
+    """Step k holds the last waypoint reached (t_k >= t_s - 1e-12), waypoints in order."""
+    from controllers.base import Reference
+    from mambo_sim.run.references import to_paper_vec, to_paper_yaw
+
+    psi = to_paper_yaw(s.frame, s.reference.yaw_deg)
+    current = Reference(*to_paper_vec(s.frame, s.initial.position_m), psi=psi)
+    targets = [(w.t_s, to_paper_vec(s.frame, w.position_m)) for w in s.reference.waypoints]
+    out, k = [], 0
+    for tk in t:
+        while k < len(targets) and tk >= targets[k][0] - 1e-12:
+            current = Reference(*targets[k][1], psi=psi)
+            k += 1
+        out.append(current)
+    return out
+
+
+@pytest.mark.parametrize("name", ["three_waypoint", "long_steps_2m", "three_waypoint_yaw90_rotate"])
+def test_step_references_are_the_waypoints_reached(name: str) -> None:
+    from mambo_sim.scenario.spec import load_scenario
+
+    path = Path(__file__).resolve().parents[1] / "scenarios" / f"{name}.yaml"
+    s = load_scenario(path)
+    # waypoints on a step time, a hair after one, and between steps
+    extra = parse_scenario(_STEP_EDGES)
+    for sc in (s, extra):
+        t = np.arange(sc.n_steps) * sc.physics.timestep_s
+        got, want = reference_steps(sc, t), _step_references_by_definition(sc, t)
+        assert len(got) == len(want) and all(a == b for a, b in zip(got, want, strict=True))
+        assert reference_steps(sc, t[:0]) == []
