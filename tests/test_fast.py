@@ -221,6 +221,39 @@ def test_a_signal_stops_the_compiled_loop_within_a_fraction_of_a_second(tmp_path
     assert flying <= s["steps"] < 600_000  # it flew on until the signal, and stopped there
 
 
+def _bits(values) -> list[int]:
+    return np.array(values, dtype=float).view(np.int64).tolist()
+
+
+def test_effects_and_sensor_functions_compiled_give_the_python_bits():
+    """The pure functions on inputs a flight rarely reaches: negative thrusts (rotor speed
+    0), rotors below the ground effect's clamp, large tilts, every noise sign."""
+    from mambo_sim.plant import aero, sensors
+    from mambo_sim.plant.build import build_plant
+
+    k = jit.kernels()
+    sc = variant(("plant.gyroscopic=true", "plant.motor_tau_s=0.02", "plant.ground_effect=true",
+                  "plant.body_drag_Ns_per_m=[0.02, 0.03, 0.05]",
+                  "plant.rotor_drag_kg_per_rad=[1.0e-6, 1.0e-6, 5.0e-7]"))  # fmt: skip
+    E = aero.effects_params(build_plant(sc), sc.plant)
+    rng = np.random.default_rng(18)
+    for _ in range(300):
+        q = rng.standard_normal(4)
+        qpos = np.array([*rng.uniform(-1, 1, 2), rng.uniform(-0.02, 0.2), *(q / np.linalg.norm(q))])
+        qvel = rng.uniform(-3, 3, 6)
+        f = rng.uniform(-0.05, 0.5, 4).tolist()
+        want = aero.effects_wrench(E, qpos.tolist(), qvel.tolist(), *f)
+        assert _bits(k.effects_wrench(E, qpos, qvel, *f)) == _bits(want)
+        m = tuple(rng.uniform(-1.5, 1.5, 15).tolist())
+        pose = tuple(rng.standard_normal(6).tolist())
+        noise = rng.standard_normal(6).tolist()
+        assert _bits(k.sensor_reading(m, pose, *noise)) == _bits(
+            sensors.sensor_reading(m, pose, *noise))
+        assert _bits(k.pose_sample(m, *noise)) == _bits(sensors.pose_sample(m, *noise))
+    # and the compile cache follows the files they come from
+    assert {"aero.py", "sensors.py"} <= {p.name for p in jit.source_files()}
+
+
 def test_ncon_offset_is_checked():
     assert ncon_offset() > 0
 
