@@ -933,6 +933,8 @@ def main(argv=None) -> int:
     )
     ap.add_argument("--sweep-sizes", default=None, help="comma-separated variant counts")
     ap.add_argument("--sweep-workers", default="1,2", help="comma-separated worker counts")
+    ap.add_argument("--sweep-executors", default="process,batch",
+                    help="comma-separated executors (process, batch)")  # fmt: skip
     ap.add_argument(
         "--update-docs",
         action="store_true",
@@ -995,7 +997,8 @@ def main(argv=None) -> int:
                      .split(",")]  # fmt: skip
             workers = [int(x) for x in args.sweep_workers.split(",")]
             say(f"sweeps {sizes} x workers {workers}")
-            fig["sweeps"] = bench_sweeps(scenario_path, sizes, workers, tmp, n)
+            fig["sweeps"] = bench_sweeps(scenario_path, sizes, workers, tmp, n,
+                                         tuple(args.sweep_executors.split(",")))  # fmt: skip
             fig["sweep_1000"] = extrapolate_1000(fig["sweeps"])
             if fig["sweep_1000"] is not None:
                 fig["sweep_1000_s"] = fig["sweep_1000"]["sweep_1000_s"]
