@@ -222,6 +222,8 @@ def cmd_run(args) -> int:
                               **where)  # fmt: skip
         finally:
             progress.close()
+        if live is not None and live.error is not None:
+            print(f"mambo-sim: warning: {live.error}; the run went on", file=sys.stderr)
         if out is not None:
             from mambo_sim import recording
 

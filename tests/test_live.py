@@ -167,3 +167,35 @@ def test_bad_live_flags_exit_2(tmp_path, flags, words):
                         "--no-record", *flags], capture_output=True, text=True, cwd=tmp_path,
                        env=env)  # fmt: skip
     assert r.returncode == 2 and words in r.stderr and len(r.stderr.splitlines()) == 1
+
+
+class _FailingStream(LiveStream):
+    """A stream whose third send fails, as a send to a broken connection would."""
+
+    def _send_rows(self, idx):
+        if self.sends == 2:
+            raise OSError("connection reset")
+        super()._send_rows(idx)
+
+
+def test_a_failing_live_send_never_costs_the_run(tmp_path):
+    port = _free_port()
+    recv = _receiver(port, tmp_path / "got.rrd")
+    try:
+        sc = small_scenario(duration=1.5)
+        live = _FailingStream(sc, "bounded_ude", connect=f"rerun+http://127.0.0.1:{port}/proxy",
+                              rate_hz=50.0, flush_s=0.0)  # fmt: skip
+        try:
+            run = simulate(sc, live=live, progress=lambda done, total: time.sleep(0.002))
+        finally:
+            live.close()
+    finally:
+        _stop(recv)
+    # the flight is whole and its own; the stream stopped at the failure and says why
+    assert not run.summary.interrupted and run.summary.crash_reason is None
+    assert len(run.trace.t) == sc.n_steps
+    timing = ("wall_time_s", "real_time_factor")
+    alone = simulate(sc).summary.to_json()
+    assert {k: v for k, v in run.summary.to_json().items() if k not in timing} == {
+        k: v for k, v in alone.items() if k not in timing}
+    assert live.sends == 2 and live.error == "live viewer: connection reset"

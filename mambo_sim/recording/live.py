@@ -208,15 +208,21 @@ class LiveStream:
 
     # --- after the run -----------------------------------------------------------------------
 
+    @property
+    def error(self) -> str | None:
+        """Why streaming stopped early (a send raised), or None."""
+        return None if self._error is None else f"live viewer: {self._error}"
+
     def finish(self, done: int) -> None:
-        """Send what is left of the run (``done`` rows were written); a send that failed in
-        the sender thread is raised here as a ``RecordingError``."""
+        """Send what is left of the run (``done`` rows were written).  A send that failed
+        (in the sender thread or here) does not fail the run, whose Result and recording
+        do not depend on the viewer: ``error`` then says what went wrong."""
         self._stop_sender()
-        error, self._error = self._error, None
-        if error is not None:
-            self._attached = None
-            raise RecordingError(f"live viewer: {error}") from None
-        self.send(done)
+        if self._error is None:
+            try:
+                self.send(done)
+            except Exception as exc:
+                self._error = exc
         self._attached = None
         with contextlib.suppress(Exception):
             self._rec.flush(timeout_sec=5.0)
