@@ -273,6 +273,26 @@ def test_cli_puts_the_trace_on_disk_when_only_that_fits_and_says_so(tmp_path):
     assert list(traces.iterdir()) == []
 
 
+def test_cli_compare_and_check_keep_their_traces_on_disk_when_asked(tmp_path):
+    expect = "expect:\n  bounded_ude:\n    crashed: {equals: false}\n"
+    (tmp_path / "s.yaml").write_text(SHORT + expect)
+    traces = tmp_path / "traces"
+    traces.mkdir()
+    env = dict(os.environ, MAMBO_SIM_TRACE_DIR=str(traces))
+    env.pop("MAMBO_SIM_MEMORY_LIMIT", None)
+    r = mambo("compare", "s.yaml", "--controllers", "bounded_ude,ude", "--no-record",
+              "--trace-on-disk", "--summary-json", "c.json", cwd=tmp_path, env=env)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    # both runs are kept together: one line for both traces' files
+    line = [ln for ln in r.stderr.splitlines() if "trace on disk" in ln]
+    assert len(line) == 1 and "(asked)" in line[0], r.stderr
+    assert [s["controller"] for s in json.loads((tmp_path / "c.json").read_text())] == [
+        "bounded_ude", "ude"]
+    r = mambo("check", "s.yaml", "--trace-on-disk", cwd=tmp_path, env=env)
+    assert r.returncode == 0 and r.stderr.count("trace on disk") == 1, r.stderr
+    assert list(traces.iterdir()) == []
+
+
 def test_cli_refuses_a_run_that_fits_neither_in_memory_nor_on_disk(tmp_path):
     (tmp_path / "s.yaml").write_text(SHORT)
     env = dict(os.environ, MAMBO_SIM_MEMORY_LIMIT="1M", MAMBO_SIM_TRACE_DIR=str(tmp_path))

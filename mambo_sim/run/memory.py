@@ -25,8 +25,9 @@ from mambo_sim.run.storage import trace_dir
 #: Trace, summary (measured 1.36-1.44 kB a step on the three-waypoint flight, slopes of
 #: 60-360 s flights; benchmarks/memory.py, docs/performance.md "Memory").
 RUN_BYTES_PER_STEP = 1600
-#: The sensor model's per-step noise and update lists (plant/sensors.py), in memory however
-#: the trace is kept (realistic_three_waypoint: 2.13 kB a step in memory, 0.60 on disk).
+#: The sensor model's pre-drawn noise and pose updates (plant/sensors.py), in memory however
+#: the trace is kept, and the Python loop's per-step lists of them (realistic_three_waypoint:
+#: 1.83 kB a step in memory and 0.30 on disk compiled; 2.13 and 0.60 with those lists).
 SENSORS_BYTES_PER_STEP = 500
 #: What ``write_recording`` adds above the run's peak: series are sent a slice at a time
 #: (``recording.writer.SEND_ROWS``); what is left is the whole-run 3D path and phase loops.
