@@ -43,12 +43,17 @@ def test_warning_rule_names_the_first_counted_warning():
     assert reason.startswith("MuJoCo warning: ") and "QACC" in reason and "DOF 2" in reason
 
 
-@pytest.mark.parametrize("sensors", [False, True], ids=["plain loop", "full loop"])
-def test_a_warning_mid_run_ends_the_run_at_that_step(sensors):
+@pytest.mark.parametrize(("sensors", "compiled", "loop"), [
+    (False, None, "compiled"), (True, None, "compiled"),  # the compiled loop, when numba is in
+    (False, False, "python"), (True, False, "python"),  # _loop and _loop_full
+], ids=["compiled", "compiled with sensors", "python loop", "python full loop"])
+def test_a_warning_mid_run_ends_the_run_at_that_step(sensors, compiled, loop):
     extra = BLOW_AT_HALF + ("sensors: {delay_s: 0.002}\n" if sensors else "")
     sc = small_scenario(extra)
-    r = simulate(sc)
+    r = simulate(sc, compiled=compiled)
     s = r.summary
+    if compiled is False or s.loop_reason is None:  # (NUMBA_DISABLE_JIT: the Python loop)
+        assert s.loop == loop
     assert s.crashed and s.crash_reason.startswith("MuJoCo warning: ")
     assert "QACC" in s.crash_reason
     # the step from t = 0.5 s failed: its row (the state it started from) is the last one

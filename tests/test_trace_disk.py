@@ -17,6 +17,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from mambo_sim.fast.jit import jit_unavailable
+
 from mambo_sim.run import storage
 from mambo_sim.run.simulate import simulate
 from tests.small_scenario import small_scenario
@@ -96,8 +98,8 @@ def small_blocks(monkeypatch):
 def test_a_trace_on_disk_is_bit_identical_to_the_trace_in_memory(tmp_path, small_blocks, extra,
                                                                   compiled, loop):  # fmt: skip
     sc = small_scenario(extra, duration=1.0)
-    if loop == "compiled":
-        pytest.importorskip("numba")
+    if loop == "compiled" and jit_unavailable() is not None:
+        pytest.skip(f"no compiled loop here: {jit_unavailable()}")
     a = simulate(sc, compiled=compiled, trace_on_disk=False)
     b = simulate(sc, compiled=compiled, trace_on_disk=True, trace_dir=tmp_path)
     assert a.summary.loop == b.summary.loop == loop
