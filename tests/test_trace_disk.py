@@ -18,7 +18,6 @@ import numpy as np
 import pytest
 
 from mambo_sim.fast.jit import jit_unavailable
-
 from mambo_sim.run import storage
 from mambo_sim.run.simulate import simulate
 from tests.small_scenario import small_scenario
