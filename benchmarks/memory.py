@@ -12,8 +12,9 @@ drops under memory pressure), and the peak disk the trace files take (the sizes 
 maps in /proc/<pid>/maps: they are unlinked, and reserved in full).  Per-step figures are
 slopes between two durations, which removes the fixed cost (interpreter, MuJoCo, numba).
 
-``--hour`` adds the one-hour flight (3.6 million steps) in memory and on disk, about a
-minute each on an idle 2-core machine.  Not a test: nothing fails here.
+``--hour`` adds the one-hour flight (3.6 million steps) in memory and on disk, and on disk
+with its recording (a 1.5 GB .rrd): about a minute each on a lightly loaded 2-core machine.
+Not a test: nothing fails here.
 """
 
 from __future__ import annotations
@@ -69,7 +70,7 @@ def measure(duration_s: float, *, disk: bool, record: bool) -> dict:
         start = time.perf_counter()
         proc = subprocess.Popen(args, env=env, cwd=tmp, stdout=subprocess.PIPE,
                                 stderr=subprocess.PIPE, text=True)  # fmt: skip
-        peak = {"VmHWM": 0, "RssAnon": 0, "RssFile": 0, "RssShmem": 0, "disk": 0}
+        peak = {"VmHWM": 0, "RssAnon": 0, "RssFile": 0, "RssShmem": 0, "disk_bytes": 0}
         while proc.poll() is None:
             try:
                 s = status(proc.pid)
@@ -78,7 +79,7 @@ def measure(duration_s: float, *, disk: bool, record: bool) -> dict:
             for k, v in s.items():
                 peak[k] = max(peak[k], v)
             with contextlib.suppress(OSError):
-                peak["disk"] = max(peak["disk"], mapped_trace_bytes(proc.pid, traces))
+                peak["disk_bytes"] = max(peak["disk_bytes"], mapped_trace_bytes(proc.pid, traces))
             time.sleep(0.02)
         _, err = proc.communicate()
         wall = time.perf_counter() - start
@@ -110,16 +111,17 @@ def main() -> None:
             print(f"trace in {where:6s} record={record!s:5s}: per step VmHWM "
                   f"{(b['VmHWM'] - a['VmHWM']) / ds:6.0f} B, RssAnon "
                   f"{(b['RssAnon'] - a['RssAnon']) / ds:6.0f} B, disk "
-                  f"{(b['disk'] - a['disk']) / ds:6.0f} B; at {d2:g} s: VmHWM "
+                  f"{(b['disk_bytes'] - a['disk_bytes']) / ds:6.0f} B; at {d2:g} s: VmHWM "
                   f"{b['VmHWM'] / 2**20:.0f} MB, RssAnon {b['RssAnon'] / 2**20:.0f} MB, "
                   f"wall {b['wall_s']} s", flush=True)  # fmt: skip
     if opts.hour:
-        for disk in (False, True):
-            h = measure(3600.0, disk=disk, record=False)
+        for disk, record in ((False, False), (True, False), (True, True)):
+            h = measure(3600.0, disk=disk, record=record)
             rows.append(h)
-            print(f"one hour, trace in {'disk' if disk else 'memory'}: wall {h['wall_s']} s, "
+            print(f"one hour, trace in {'disk' if disk else 'memory'}, record={record}: wall "
+                  f"{h['wall_s']} s, rrd {h['rrd_bytes'] / 2**30:.2f} GB, "
                   f"VmHWM {h['VmHWM'] / 2**30:.2f} GB, RssAnon {h['RssAnon'] / 2**30:.2f} GB, "
-                  f"RssFile {h['RssFile'] / 2**30:.2f} GB, disk {h['disk'] / 2**30:.2f} GB "
+                  f"RssFile {h['RssFile'] / 2**30:.2f} GB, disk {h['disk_bytes'] / 2**30:.2f} GB "
                   f"{h['stderr']}", flush=True)  # fmt: skip
     if opts.json:
         Path(opts.json).write_text(json.dumps(rows, indent=1) + "\n")
