@@ -6,6 +6,7 @@ import json
 import math
 import re
 import textwrap
+from pathlib import Path
 
 import pytest
 import yaml
@@ -324,3 +325,19 @@ def test_mutated_valid_documents_load_or_raise_scenario_error(edits, text_noise)
             parse_scenario(text, source="m.yaml")
         except ScenarioError as e:
             assert str(e).startswith("m.yaml")
+
+
+def test_a_text_parsed_again_is_read_afresh_whatever_the_overrides_before():
+    # parse_scenario keeps a text's parse for the next call (sweeps): overrides must apply
+    # to a copy, never to what is kept
+    text = (Path(__file__).resolve().parents[1] / "scenarios" / "three_waypoint.yaml").read_text()
+    plain = parse_scenario(text)
+    changed = parse_scenario(text, overrides=["duration_s=19", "reference.waypoints.0.t_s=0.5",
+                                              "plant.payload_kg=0.004"])  # fmt: skip
+    assert (changed.duration_s, changed.reference.waypoints[0].t_s) == (19.0, 0.5)
+    again = parse_scenario(text)
+    assert again == plain and again.duration_s != 19.0
+    assert again.reference.waypoints[0].t_s == plain.reference.waypoints[0].t_s != 0.5
+    with pytest.raises(ScenarioError, match=r"\(--set\).*duration_s"):
+        parse_scenario(text, overrides=["duration_s=-1"])
+    assert parse_scenario(text) == plain

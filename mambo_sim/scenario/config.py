@@ -13,6 +13,7 @@ Supported field types: float, int, bool, str, ``Literal[...]``, ``X | None``,
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import types
 from collections.abc import Callable, Mapping
@@ -178,7 +179,9 @@ def convert(tp: Any, value: Any, path: str, meta: Mapping[str, Any] | None = Non
     raise TypeError(f"unsupported field type {tp!r} at {path}")  # a programming error
 
 
+@functools.cache
 def _hints(cls: type) -> dict[str, Any]:
+    # once a class: get_type_hints evaluates every annotation's string (3 ms a scenario)
     return get_type_hints(cls, include_extras=False)
 
 

@@ -7,7 +7,9 @@ Every field is documented in docs/scenarios.md and in the JSON Schema that
 
 from __future__ import annotations
 
+import copy
 import dataclasses
+import functools
 import math
 import re
 from collections.abc import Sequence
@@ -719,6 +721,16 @@ def _load_yaml(text: str) -> tuple[yaml.Node | None, Any]:
     return node, data
 
 
+@functools.lru_cache(maxsize=8)
+def _parsed(text: str) -> tuple[Any, dict[str, int]]:
+    """``_load_yaml(text)``'s data and its line map, kept for the next parse of the same text:
+    a sweep parses one text with other overrides for every variant (YAML was 5 ms of the 6 a
+    parse).  Callers get the data to read only; ``parse_scenario`` copies it before the
+    overrides.  A text that raises is not kept."""
+    node, data = _load_yaml(text)
+    return data, _line_map(node)
+
+
 def _line_map(node: yaml.Node | None, prefix: str = "", out: dict | None = None) -> dict[str, int]:
     """Dotted path -> 1-based line of every node in a composed YAML document."""
     out = {} if out is None else out
@@ -819,7 +831,7 @@ def parse_scenario(
 ) -> Scenario:
     """Parse and validate scenario YAML text; ``ScenarioError`` on any problem."""
     try:
-        node, data = _load_yaml(text)
+        data, lines = _parsed(text)
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         line = mark.line + 1 if mark is not None else None
@@ -839,7 +851,7 @@ def parse_scenario(
             f"expected a mapping of scenario fields at the top level, got {type(data).__name__}",
             file=source, line=1,
         )  # fmt: skip
-    lines = _line_map(node)
+    data = copy.deepcopy(data)  # the kept parse stays as it was read
     overridden = {_apply_override(data, a) for a in overrides}
     try:
         scenario = from_data(Scenario, data)
