@@ -76,28 +76,33 @@ def _assert_decimated_copy(got: Path, run, rate_hz: float) -> None:
     np.testing.assert_array_equal(x[:, 0], run.trace.state.x[rows])
 
 
-def test_live_stream_sends_every_chunk_once_to_a_real_receiver(tmp_path):
+@pytest.mark.parametrize(("compiled", "duration", "pause"), [
+    (False, 1.5, 0.002),  # the Python loop reports progress ~200 times a run
+    (None, 30.0, 0.02),  # the compiled loop once every 2048 steps: 15 times
+], ids=["python loop", "compiled loop"])
+def test_live_stream_sends_every_chunk_once_to_a_real_receiver(tmp_path, compiled, duration,
+                                                               pause):  # fmt: skip
     port = _free_port()
     got = tmp_path / "got.rrd"
     recv = _receiver(port, got)
     try:
-        sc = small_scenario(duration=1.5)
+        sc = small_scenario(duration=duration)
         live = LiveStream(sc, "bounded_ude", connect=f"rerun+http://127.0.0.1:{port}/proxy",
                           rate_hz=50.0, flush_s=0.0)  # fmt: skip
         sent_in_flight = []
 
-        def slow(done: int, total: int) -> None:  # a flight long enough to watch (~0.4 s)
-            time.sleep(0.002)
+        def slow(done: int, total: int) -> None:  # a flight long enough to watch (~0.3 s)
+            time.sleep(pause)
             sent_in_flight.append(live.rows_sent)
 
         try:
-            run = simulate(sc, live=live, progress=slow)
+            run = simulate(sc, live=live, progress=slow, compiled=compiled)
         finally:
             live.close()
         # the sender thread sent while the loop flew, chunk after chunk, not all at the end
-        assert live.sends > 10
+        assert live.sends >= 5
         assert sent_in_flight[len(sent_in_flight) // 2] > 0
-        assert live.rows_sent == 75
+        assert live.rows_sent == round(duration * 50)
         time.sleep(0.5)
     finally:
         _stop(recv)
@@ -186,7 +191,8 @@ def test_a_failing_live_send_never_costs_the_run(tmp_path):
         live = _FailingStream(sc, "bounded_ude", connect=f"rerun+http://127.0.0.1:{port}/proxy",
                               rate_hz=50.0, flush_s=0.0)  # fmt: skip
         try:
-            run = simulate(sc, live=live, progress=lambda done, total: time.sleep(0.002))
+            run = simulate(sc, live=live, progress=lambda done, total: time.sleep(0.002),
+                           compiled=False)  # many progress calls: many sends  # fmt: skip
         finally:
             live.close()
     finally:
@@ -195,7 +201,7 @@ def test_a_failing_live_send_never_costs_the_run(tmp_path):
     assert not run.summary.interrupted and run.summary.crash_reason is None
     assert len(run.trace.t) == sc.n_steps
     timing = ("wall_time_s", "real_time_factor")
-    alone = simulate(sc).summary.to_json()
+    alone = simulate(sc, compiled=False).summary.to_json()
     assert {k: v for k, v in run.summary.to_json().items() if k not in timing} == {
         k: v for k, v in alone.items() if k not in timing}
     assert live.sends == 2 and live.error == "live viewer: connection reset"

@@ -34,7 +34,7 @@ from mambo_sim.errors import RecordingError
 from mambo_sim.recording.entities import APP_ID, UDE_GROUPS
 
 DEFAULT_RATE_HZ = 100.0  # rows per simulated second sent to the viewer
-FLUSH_S = 0.1  # wall time between sends, from the sender thread (a viewer's ~10 updates/s)
+FLUSH_S = 0.25  # wall time between sends, from the sender thread (4 viewer updates a second)
 DEFAULT_GRPC_PORT = 9876
 DEFAULT_WEB_PORT = 9090
 #: Series the loop does not know while it runs (the true disturbance is computed after it).
