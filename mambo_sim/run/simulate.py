@@ -474,11 +474,12 @@ def _loop_compiled(fast: fast_loop.CompiledLoop, plant: Plant, buf: RowBuffer, n
     """``_loop`` in compiled chunks: the same rows, the same outcomes (a MuJoCo warning in a
     step ends the run after that step's row, as the Python loop's next screen does)."""
     d = plant.data
-    # CHUNK_STEPS a call (~20 ms): progress and Ctrl-C wait that long at most.  Each return
-    # to Python costs ~15 us and takes the GIL back, which the live viewer's sender thread
-    # may hold for a few ms: 200 returns a run (the Python loop's progress rate) cost 1 % of
-    # a run alone and 10-15 % beside a live stream, a dozen next to nothing.
-    chunk = fast_loop.CHUNK_STEPS
+    # At most CHUNK_STEPS a call (~20 ms: progress and Ctrl-C wait that long at most), and
+    # 16 calls for a short run (its progress still moves).  Each return to Python costs
+    # ~15 us and takes the GIL back, which the live viewer's sender thread may hold for a
+    # few ms: 200 returns a run (the Python loop's progress rate) cost 1 % of a run alone
+    # and 10-15 % beside a live stream, 16 next to nothing.
+    chunk = min(fast_loop.CHUNK_STEPS, max(n // 16, 1))
     i = 0
     skip = -1
     try:
