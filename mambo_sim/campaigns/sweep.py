@@ -253,11 +253,6 @@ class SweepSpec:
 
 
 EXECUTORS = ("auto", "batch", "process", "ray")
-#: ``auto`` is the process executor.  It batched large campaigns while the controller ran in
-#: CPython; since one variant at a time flies the compiled loop (mambo_sim.fast), the Batch
-#: path is the slower one: 64 variants of the 25 s flight on 2 workers took 19.1 s against
-#: 30.8 s batched (0.28 against 0.43 CPU s a run), and 0.52 against 0.77 CPU s a run with
-#: numba's JIT off (docs/performance.md, "Sweeps").
 
 
 def make_executor(workers: int | None, kind: str = "process", *, plan: Plan | None = None,
@@ -269,7 +264,7 @@ def make_executor(workers: int | None, kind: str = "process", *, plan: Plan | No
     a ``mambo_sim.campaigns.batch.BatchExecutor`` (variants that cannot batch fall back to
     ``simulate()`` inside it), or the process executor when the controller has no vectorised
     port at all (a plug-in; ``campaigns.batch.no_vector_port``); ``auto``: ``process`` (the
-    faster, measured: see ``EXECUTORS``);
+    faster, measured);
     ``ray``: a ``mambo_sim.campaigns.distributed.RayExecutor`` on the cluster at ``address``
     (HOST:PORT; None: Ray started on this machine), ``--workers`` CPUs of it (None: all).
     """
@@ -287,6 +282,11 @@ def make_executor(workers: int | None, kind: str = "process", *, plan: Plan | No
     if batch_size is not None and batch_size < 1:
         raise SweepError(f"--batch-size: expected at least 1, got {batch_size}")
     if kind == "auto":
+        # It batched large campaigns while the controller ran in CPython; since one variant
+        # at a time flies the compiled loop (mambo_sim.fast) the Batch path is the slower:
+        # 64 variants of the 25 s flight on 2 workers, 9.5 s against 14.8 s batched (0.24
+        # against 0.39 CPU s a run), and 0.52 against 0.77 CPU s a run with numba's JIT off
+        # (docs/performance.md, "Sweeps").
         kind = "process"
     if kind == "batch":
         from mambo_sim.campaigns.batch import DEFAULT_BATCH_SIZE, BatchExecutor, no_vector_port
