@@ -5,7 +5,9 @@
 Everything is measured in this one process (D and the sweeps in child processes) on the same
 model, integrator and time step (the three-waypoint scenario: RK4, 1 ms, 25 s):
 
-  A  bare physics: a Python loop of mj_step with constant (hover) ctrl
+  A  bare physics: a Python loop of mj_step with constant (hover) ctrl, MuJoCo's profiling
+     clock off as in every run (mambo_sim.plant.mjlib.timers_off; Aclk: with the clock the
+     mujoco bindings install, their default)
   B  simulate(): the three-waypoint run with the bounded controller, no recording (the
      compiled loop, mambo_sim.fast, when numba is installed; Bpy: the Python loop)
   R  the same on realistic_three_waypoint.yaml's plant effects and sensors, compiled and
@@ -58,6 +60,7 @@ from controllers.cascade import UDE_SIGNALS, CascadeUDE, UDESignals  # noqa: E40
 from mambo_sim import recording  # noqa: E402
 from mambo_sim.plant.build import INTEGRATORS, build_plant  # noqa: E402
 from mambo_sim.plant.frames import mujoco_from_state, state_from_mujoco  # noqa: E402
+from mambo_sim.plant.mjlib import timers_off  # noqa: E402
 from mambo_sim.run import simulate as sim_module  # noqa: E402
 from mambo_sim.run.simulate import simulate  # noqa: E402
 from mambo_sim.scenario.spec import load_scenario  # noqa: E402
@@ -154,20 +157,25 @@ def bench_abc(scenario, repeat: int, tmp: Path) -> tuple[dict, object]:
     m, d = plant.model, plant.data
     step = mujoco.mj_step
 
-    def bare():  # A: mj_step in a Python loop on the scenario's plant, hover thrust
+    def bare_clock():  # Aclk: mj_step in a Python loop on the scenario's plant, hover thrust
         mujoco.mj_resetData(m, d)
         d.ctrl[:] = plant.hover_thrust_N
         mujoco.mj_forward(m, d)
         for _ in range(n):
             step(m, d)
 
-    ta, tb, tc, tw, tp = Timer(), Timer(), Timer(), Timer(), Timer()
+    def bare():  # A: the same with MuJoCo's profiling clock off, as simulate() flies
+        with timers_off():
+            bare_clock()
+
+    ta, tb, tc, tw, tp, tk = Timer(), Timer(), Timer(), Timer(), Timer(), Timer()
     loops: list[float] = []
     loops_py: list[float] = []
     result = None
     simulate(scenario)  # the compiled loop's machine code loaded (D times the cold start)
     for k in range(repeat):
         ta(bare)
+        tk(bare_clock)
         result = tb(lambda: simulate(scenario))
         loops.append(result.summary.wall_time_s)
         loops_py.append(tp(lambda: simulate(scenario, compiled=False)).summary.wall_time_s)
@@ -185,6 +193,7 @@ def bench_abc(scenario, repeat: int, tmp: Path) -> tuple[dict, object]:
     fig = {
         "bare_steps_per_s": n / ta.best_wall,
         "bare_cpu_steps_per_s": n / ta.best_cpu,
+        "bare_clock_steps_per_s": n / tk.best_wall,
         "run_wall_s": tb.best_wall,
         "run_steps_per_s": n / tb.best_wall,
         "run_cpu_steps_per_s": n / tb.best_cpu,
@@ -616,12 +625,13 @@ def bench_batch(scenario, sizes, threads, steps: int) -> list[dict]:
                 qpos, qvel, ctrl = b.bind("qpos"), b.bind("qvel"), b.bind("ctrl")
                 qpos[:, 2] = 0.8 + 0.01 * np.linspace(-1, 1, nsim)  # every variant differs
                 b.forward()
-                t0 = time.perf_counter()
-                for _ in range(steps):
-                    f = hover * (1.0 + 2.0 * (0.8 - qpos[:, 2]) - 0.5 * qvel[:, 2])
-                    ctrl[:] = f[:, None]
-                    b.step()
-                wall = time.perf_counter() - t0
+                with timers_off():  # as the batch path flies
+                    t0 = time.perf_counter()
+                    for _ in range(steps):
+                        f = hover * (1.0 + 2.0 * (0.8 - qpos[:, 2]) - 0.5 * qvel[:, 2])
+                        ctrl[:] = f[:, None]
+                        b.step()
+                    wall = time.perf_counter() - t0
                 out.append({"integrator": integrator, "nsim": nsim, "nthread": nthread,
                             "sim_steps_per_s": nsim * steps / wall})  # fmt: skip
     return out
@@ -656,30 +666,31 @@ def bench_batch_cascade(scenario, sizes, threads, steps: int) -> list[dict]:
         mx_phi = np.zeros(nsim)
         crashed = np.zeros(nsim, bool)
         t_ctrl = 0.0
-        t0 = time.perf_counter()
-        for _ in range(steps):
-            c0 = time.perf_counter()
-            w, x, y, z = qpos[:, 3], qpos[:, 4], qpos[:, 5], qpos[:, 6]
-            phi = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-            theta = np.arcsin(np.clip(2 * (w * y - z * x), -1, 1))
-            psi = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-            p, q, r = qvel[:, 3], qvel[:, 4], qvel[:, 5]
-            a = 2.0 * (ref - qpos[:, :3]) - 2.5 * qvel[:, :3]
-            a[:, 2] = 4.0 * (ref[:, 2] - qpos[:, 2]) - 4.0 * qvel[:, 2]
-            theta_r = bound * np.tanh(a[:, 0] / g / bound)
-            phi_r = -bound * np.tanh(a[:, 1] / g / bound)
-            cc = np.cos(phi) * np.cos(theta)
-            F = mass * (g + a[:, 2]) / cc
-            tx = Ix * (400 * (phi_r - phi) - 40 * p)
-            ty = Iy * (400 * (theta_r - theta) - 40 * q)
-            tz = Iz * (100 * (0 - psi) - 20 * r)
-            wrench = np.stack([F, tx, -ty, -tz], 1)
-            ctrl[:] = np.clip(wrench @ inv_t, lo, hi)
-            crashed |= ~np.isfinite(F) | (cc < 0)
-            np.maximum(mx_phi, np.abs(phi_r), out=mx_phi)
-            t_ctrl += time.perf_counter() - c0
-            b.step()
-        wall = time.perf_counter() - t0
+        with timers_off():  # as the batch path flies
+            t0 = time.perf_counter()
+            for _ in range(steps):
+                c0 = time.perf_counter()
+                w, x, y, z = qpos[:, 3], qpos[:, 4], qpos[:, 5], qpos[:, 6]
+                phi = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+                theta = np.arcsin(np.clip(2 * (w * y - z * x), -1, 1))
+                psi = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+                p, q, r = qvel[:, 3], qvel[:, 4], qvel[:, 5]
+                a = 2.0 * (ref - qpos[:, :3]) - 2.5 * qvel[:, :3]
+                a[:, 2] = 4.0 * (ref[:, 2] - qpos[:, 2]) - 4.0 * qvel[:, 2]
+                theta_r = bound * np.tanh(a[:, 0] / g / bound)
+                phi_r = -bound * np.tanh(a[:, 1] / g / bound)
+                cc = np.cos(phi) * np.cos(theta)
+                F = mass * (g + a[:, 2]) / cc
+                tx = Ix * (400 * (phi_r - phi) - 40 * p)
+                ty = Iy * (400 * (theta_r - theta) - 40 * q)
+                tz = Iz * (100 * (0 - psi) - 20 * r)
+                wrench = np.stack([F, tx, -ty, -tz], 1)
+                ctrl[:] = np.clip(wrench @ inv_t, lo, hi)
+                crashed |= ~np.isfinite(F) | (cc < 0)
+                np.maximum(mx_phi, np.abs(phi_r), out=mx_phi)
+                t_ctrl += time.perf_counter() - c0
+                b.step()
+            wall = time.perf_counter() - t0
         err = np.linalg.norm(qpos[:, :3] - ref, axis=1)
         out.append({"nsim": nsim, "nthread": nthread, "sim_steps_per_s": nsim * steps / wall,
                     "controller_us_per_batch_step": 1e6 * t_ctrl / steps,
@@ -777,8 +788,11 @@ def markdown(fig: dict) -> str:
         "",
         "| | figure | wall (best) | CPU (best) |",
         "|---|---|---|---|",
-        f"| A | bare physics, mj_step loop | {fig['bare_steps_per_s']:,.0f} steps/s | "
-        f"{fig['bare_cpu_steps_per_s']:,.0f} steps/s |",
+        f"| A | bare physics, mj_step loop (MuJoCo's profiling clock off, as runs fly) | "
+        f"{fig['bare_steps_per_s']:,.0f} steps/s | {fig['bare_cpu_steps_per_s']:,.0f} steps/s |",
+        *([f"| Aclk | the same with the clock the mujoco bindings install (their default) | "
+           f"{fig['bare_clock_steps_per_s']:,.0f} steps/s | |"]
+          if "bare_clock_steps_per_s" in fig else []),
         f"| B | simulate(), no recording ({fig['run_loop']} loop) | "
         f"{fig['run_steps_per_s']:,.0f} steps/s "
         f"({fig['run_wall_s']:.3f} s) | {fig['run_cpu_steps_per_s']:,.0f} steps/s |",

@@ -62,6 +62,7 @@ from mambo_sim.plant.aero import plant_effects
 from mambo_sim.plant.build import Plant, build_plant
 from mambo_sim.plant.disturbances import disturbance_series
 from mambo_sim.plant.frames import mujoco_from_state, states_from_mujoco
+from mambo_sim.plant.mjlib import timers_off
 from mambo_sim.run.controllers import build_controller, controller_context, scenario_params
 from mambo_sim.run.metrics import Summary, summarize
 from mambo_sim.run.references import reference_steps
@@ -421,6 +422,7 @@ def _fly(preps: list[_Prep], t: np.ndarray, name: str, nthread: int, copy: bool,
     # MuJoCo's messages would go to stdout and MUJOCO_LOG.TXT: the counters say it all.
     quiet = contextlib.ExitStack()
     quiet.enter_context(caught_mujoco_warnings())
+    quiet.enter_context(timers_off())  # MuJoCo's profiling clock: a third of a step
     b.forward()
     report = _STEP_REPORT
     report_every = max(n // REPORTS_PER_RUN, 1)

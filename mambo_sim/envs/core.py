@@ -31,6 +31,7 @@ from mambo_sim.plant.aero import plant_effects
 from mambo_sim.plant.build import build_plant
 from mambo_sim.plant.disturbances import disturbance_series
 from mambo_sim.plant.frames import state_from_mujoco
+from mambo_sim.plant.mjlib import timers_off
 from mambo_sim.plant.sensors import build_sensors
 from mambo_sim.run.metrics import summarize
 from mambo_sim.run.references import reference_steps
@@ -297,7 +298,8 @@ class MamboEnv(gymnasium.Env):
                 mask = p.mixer.mix(head[0], head[1], head[2], head[3], thrusts)
             cmd = (*head, *self._tail())
             d.ctrl[:] = thrusts
-            with caught_mujoco_warnings() as warned:  # no stdout, no MUJOCO_LOG.TXT
+            # no stdout, no MUJOCO_LOG.TXT; MuJoCo's profiling clock off (plant/mjlib.py)
+            with caught_mujoco_warnings() as warned, timers_off():
                 tilt = self._physics(cmd, thrusts, mask, warned)
             crashed = self._crash_reason is not None
         self._wall += time.perf_counter() - start

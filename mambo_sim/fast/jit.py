@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import ctypes
 import functools
-import glob
 import hashlib
 import importlib
 import os
@@ -33,6 +32,8 @@ import sys
 import threading
 import types
 from pathlib import Path
+
+from mambo_sim.plant.mjlib import libmujoco
 
 #: The functions compiled, by module: the controllers' pure functions, the frame boundary's
 #: state conversion, the plant effects' wrench, the sensors' reading and the loops themselves.
@@ -177,12 +178,4 @@ def _mj_step_intrinsic():
 @functools.cache
 def mj_step_address() -> int:
     """The C address of ``mj_step`` in the libmujoco that the mujoco module loaded."""
-    import mujoco
-
-    here = Path(mujoco.__file__).parent
-    libs = [*sorted(glob.glob(str(here / "libmujoco*"))),
-            *sorted(glob.glob(str(here / "mujoco*.dll")))]  # fmt: skip
-    if not libs:
-        raise RuntimeError(f"no libmujoco next to {mujoco.__file__}")
-    lib = ctypes.CDLL(libs[0])  # already loaded by mujoco: the same library, the same symbols
-    return int(ctypes.cast(lib.mj_step, ctypes.c_void_p).value)
+    return int(ctypes.cast(libmujoco().mj_step, ctypes.c_void_p).value)

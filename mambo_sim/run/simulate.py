@@ -39,6 +39,7 @@ from mambo_sim.plant.frames import (
     mujoco_from_state,
     state_from_mujoco,
 )
+from mambo_sim.plant.mjlib import timers_off
 from mambo_sim.plant.sensors import Sensors, build_sensors
 from mambo_sim.run.controllers import (
     build_controller,
@@ -135,7 +136,8 @@ def simulate(
         raise ValueError(f"compiled=True: the compiled loop cannot fly this run ({loop_reason})")
     fast = None
     state0 = place_at_start(plant, scenario)
-    with caught_mujoco_warnings() as warned:
+    # MuJoCo's profiling clock off while the run flies: a third of mj_step (plant/mjlib.py)
+    with caught_mujoco_warnings() as warned, timers_off():
         mujoco.mj_forward(m, d)
         reset = getattr(ctrl, "reset", None)
         if reset is not None:
