@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import threading
 from pathlib import Path
+from typing import ClassVar
 
 import mujoco
 import numpy as np
@@ -97,7 +98,7 @@ def test_a_timer_set_from_python_is_left_alone():
 class _Watcher:
     """Hovers open loop; notes whether the clock is on at each step, raises at ``fail_at``."""
 
-    signals: dict[str, str] = {}
+    signals: ClassVar[dict[str, str]] = {}
 
     def __init__(self, fail_at: int | None = None) -> None:
         self.fail_at, self.seen, self.calls = fail_at, set(), 0

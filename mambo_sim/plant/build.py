@@ -15,6 +15,7 @@ limits in commanded units, so the limits stay w_min .. w_max of the model.
 
 from __future__ import annotations
 
+import copy
 import functools
 import math
 from dataclasses import dataclass
@@ -93,47 +94,21 @@ def build_plant(scenario, *, textures: bool | None = None) -> Plant:
     ``vision:`` (which also lays its floor, mambo_sim.plant.texture).  They are 20
     of the 21 ms a compile takes here, and a sweep compiles one plant a variant.  Textures
     are visual only: the physics is the same to the bit (tests/test_camera.py).
+
+    Without vision the model is compiled once a process for each (physics, plant, textures)
+    and each call gets its own copy (``copy.copy`` of an MjModel is a full copy): 0.2 ms
+    instead of 1.7 ms for a sweep's every variant.
     """
     _, mixer, nominal_constants = nominal_model()
-    spec = load_spec(SCENE_XML)
     p = scenario.plant
-    spec.option.timestep = scenario.physics.timestep_s
-    spec.option.integrator = INTEGRATORS[scenario.physics.integrator]
-    if p.gravity_mps2 is not None:
-        spec.option.gravity = [0.0, 0.0, -p.gravity_mps2]
-    body = spec.body(BODY_NAME)
-    if body is None:
-        raise ModelError(f"{SCENE_XML}: no body named {BODY_NAME!r}")
-    if p.mass_kg is not None:
-        body.mass = p.mass_kg
-    body.mass = body.mass + p.payload_kg  # a point mass at the CoM adds no inertia
-    inertia = list(p.inertia_kgm2) if p.inertia_kgm2 is not None else list(body.inertia)
-    body.inertia = [v * p.inertia_scale for v in inertia]
-    if p.motor_tau_s is not None:
-        # filterexact is exact for the implicit integrators; with RK4/Euler use filter
-        # (platform-facts.md: error 5e-9 at 1 ms).
-        exact = scenario.physics.integrator in ("implicit", "implicitfast")
-        dyn = mujoco.mjtDyn.mjDYN_FILTEREXACT if exact else mujoco.mjtDyn.mjDYN_FILTER
-        for name in ROTOR_ACTUATORS:
-            act = spec.actuator(name)
-            act.dyntype = dyn
-            act.dynprm[0] = p.motor_tau_s
-    thrust_gain = float(p.h_F_scale)
-    torque_scale = float(p.h_M_scale)
-    if thrust_gain != 1.0 or torque_scale != 1.0:
-        _scale_rotor_constants(spec, thrust_gain, torque_scale)
-    arm = p.arm_length_m
-    if arm is not None:
-        _set_arm_length(spec, arm)
     vision = getattr(scenario, "vision", None)
-    if vision is not None:
-        from mambo_sim.plant.texture import edit_spec  # OpenCV only when vision is on
-
-        edit_spec(spec, vision)
     wants = getattr(scenario, "camera", None) is not None or vision is not None
-    if not (textures if textures is not None else wants):
-        _drop_textures(spec)
-    model = compile_spec(spec)
+    keep = bool(textures if textures is not None else wants)
+    thrust_gain = float(p.h_F_scale)
+    if vision is None:
+        model = copy.copy(_compiled_plant(scenario.physics, p, keep))
+    else:
+        model = compile_spec(_plant_spec(scenario.physics, p, vision, keep))
     data = mujoco.MjData(model)
     bid = body_id(model)
     g = float(-model.opt.gravity[2])
@@ -155,6 +130,52 @@ def build_plant(scenario, *, textures: bool | None = None) -> Plant:
         rotor_pos_body=rotor_pos,  # type: ignore[arg-type]
         floor_height_m=_floor_height(model),
     )
+
+
+@functools.lru_cache(maxsize=16)
+def _compiled_plant(physics, plant, textures: bool) -> mujoco.MjModel:
+    """The compiled model of a plant without vision; never handed out (callers copy it)."""
+    return compile_spec(_plant_spec(physics, plant, None, textures))
+
+
+def _plant_spec(physics, p, vision, textures: bool) -> mujoco.MjSpec:
+    """The scene's spec with the physics options and plant changes ``p`` applied."""
+    spec = load_spec(SCENE_XML)
+    spec.option.timestep = physics.timestep_s
+    spec.option.integrator = INTEGRATORS[physics.integrator]
+    if p.gravity_mps2 is not None:
+        spec.option.gravity = [0.0, 0.0, -p.gravity_mps2]
+    body = spec.body(BODY_NAME)
+    if body is None:
+        raise ModelError(f"{SCENE_XML}: no body named {BODY_NAME!r}")
+    if p.mass_kg is not None:
+        body.mass = p.mass_kg
+    body.mass = body.mass + p.payload_kg  # a point mass at the CoM adds no inertia
+    inertia = list(p.inertia_kgm2) if p.inertia_kgm2 is not None else list(body.inertia)
+    body.inertia = [v * p.inertia_scale for v in inertia]
+    if p.motor_tau_s is not None:
+        # filterexact is exact for the implicit integrators; with RK4/Euler use filter
+        # (platform-facts.md: error 5e-9 at 1 ms).
+        exact = physics.integrator in ("implicit", "implicitfast")
+        dyn = mujoco.mjtDyn.mjDYN_FILTEREXACT if exact else mujoco.mjtDyn.mjDYN_FILTER
+        for name in ROTOR_ACTUATORS:
+            act = spec.actuator(name)
+            act.dyntype = dyn
+            act.dynprm[0] = p.motor_tau_s
+    thrust_gain = float(p.h_F_scale)
+    torque_scale = float(p.h_M_scale)
+    if thrust_gain != 1.0 or torque_scale != 1.0:
+        _scale_rotor_constants(spec, thrust_gain, torque_scale)
+    arm = p.arm_length_m
+    if arm is not None:
+        _set_arm_length(spec, arm)
+    if vision is not None:
+        from mambo_sim.plant.texture import edit_spec  # OpenCV only when vision is on
+
+        edit_spec(spec, vision)
+    if not textures:
+        _drop_textures(spec)
+    return spec
 
 
 def _drop_textures(spec: mujoco.MjSpec) -> None:

@@ -26,8 +26,24 @@ def to_paper_yaw(frame: str, yaw_deg: float) -> float:
     return math.radians(-yaw_deg if frame == "mujoco" else yaw_deg)
 
 
+class HeldReferences(list):
+    """A step profile's references, one a step: a list (``refs[i]`` at list speed in the
+    Python loop) that also says which objects it repeats: ``refs[i] is held[index[i]]``."""
+
+    def __init__(self, held: list[Reference], index: np.ndarray) -> None:
+        super().__init__(map(held.__getitem__, index.tolist()))
+        self.held = held
+        self.index = index
+
+    def table(self, k: int) -> np.ndarray:
+        """The first ``k`` references as a (k, 12) float array."""
+        rows = np.array(self.held, dtype=float).reshape(len(self.held), len(Reference._fields))
+        return rows[self.index[:k]]
+
+
 def reference_steps(scenario, times: np.ndarray) -> list[Reference]:
-    """One ``Reference`` (paper frame) per time in ``times``; shared objects between changes."""
+    """One ``Reference`` (paper frame) per time in ``times``; shared objects between changes
+    (a ``HeldReferences`` for the step profile)."""
     frame = scenario.frame
     ref = scenario.reference
     start = to_paper_vec(frame, scenario.initial.position_m)
@@ -43,7 +59,7 @@ def reference_steps(scenario, times: np.ndarray) -> list[Reference]:
         first = np.searchsorted(times, [tk - 1e-12 for tk, _ in targets], side="left")
         first = np.maximum.accumulate(first) if len(first) else first
         reached = np.searchsorted(first, np.arange(len(times)), side="right")
-        return [held[j] for j in reached.tolist()]
+        return HeldReferences(held, reached)
     T = ref.transition_s
     origin, goal, t0 = start, start, -math.inf
     k = 0

@@ -49,7 +49,12 @@ from mambo_sim.run.controllers import (
     scenario_params,
 )
 from mambo_sim.run.metrics import summarize
-from mambo_sim.run.references import reference_steps, to_paper_vec, to_paper_yaw
+from mambo_sim.run.references import (
+    HeldReferences,
+    reference_steps,
+    to_paper_vec,
+    to_paper_yaw,
+)
 from mambo_sim.run.storage import TraceStore
 from mambo_sim.run.trace import (
     Channels,
@@ -399,17 +404,17 @@ def _reference_array(refs: list, k: int) -> np.ndarray:
     Step references share one object between waypoints (``reference_steps``): each distinct
     object is converted once and repeated, instead of converting k tuples of 12 floats.
     """
+    if isinstance(refs, HeldReferences):  # a step profile says which objects it repeats
+        return refs.table(k)
     nf = len(Reference._fields)
-    distinct, starts = [], []
-    prev = None
-    for i, r in enumerate(itertools.islice(refs, k)):
-        if r is not prev:
-            distinct.append(r)
-            starts.append(i)
-            prev = r
-    if len(distinct) > k // 4:
+    # where the object changes, from the objects' ids (one C-level pass, not a Python loop)
+    ids = np.fromiter(map(id, itertools.islice(refs, k)), np.uintp, k)
+    starts = np.flatnonzero(ids[1:] != ids[:-1]) + 1
+    if len(starts) + 1 > k // 4:
         return np.fromiter(itertools.chain.from_iterable(refs[:k]), float, k * nf).reshape(k, nf)
+    starts = [0, *starts.tolist()] if k else []
     counts = np.diff([*starts, k])
+    distinct = [refs[i] for i in starts]
     return np.repeat(np.array(distinct, dtype=float).reshape(-1, nf), counts, axis=0)
 
 

@@ -34,6 +34,9 @@ from mambo_sim.errors import ResourceError
 #: ~30 MB of memory at a time, large enough that the per-block overhead is lost in the copy.
 BLOCK_ROWS = 1 << 16
 
+#: Rows transposed at a time (``transposed``): 512 rows of ~56 columns fit in the L2 cache.
+TRANSPOSE_ROWS = 512
+
 #: Prefix of the (already unlinked) files: what /proc/<pid>/maps shows for them.
 FILE_PREFIX = "mambo-sim-trace-"
 
@@ -67,6 +70,13 @@ class TraceStore:
             return np.zeros(shape, dtype)
         return self._mapped(shape, np.dtype(dtype))
 
+    def empty(self, shape: int | tuple[int, ...], dtype=np.float64) -> np.ndarray:
+        """An uninitialised C-contiguous array in memory (zeroed over a new file on disk), for
+        what is written whole before it is read."""
+        if self.directory is None:
+            return np.empty(shape, dtype)
+        return self._mapped(shape, np.dtype(dtype))
+
     def blocks(self, k: int) -> Iterator[slice]:
         """Row slices covering ``0 .. k``: one in memory, ``BLOCK_ROWS`` each on disk."""
         step = BLOCK_ROWS if self.on_disk else max(k, 1)
@@ -76,11 +86,14 @@ class TraceStore:
     def transposed(self, rows: np.ndarray, k: int) -> np.ndarray:
         """``rows[:k].T`` as a C-contiguous (width, k) array: each column of the rows becomes
         one contiguous row, so that every per-field array of the Trace is contiguous."""
-        if not self.on_disk:
-            return rows[:k].T.copy()
-        out = self.zeros((rows.shape[1], k), rows.dtype)
+        out = self.empty((rows.shape[1], k), rows.dtype)
+        # In blocks of TRANSPOSE_ROWS: a whole-array transposed copy walks the output with a
+        # stride of k elements and misses the cache on every element (3.0 ms for a 25 s
+        # run's rows here, 1.0 ms in blocks).
         for s in self.blocks(k):
-            out[:, s] = rows[s].T
+            for a in range(s.start, s.stop, TRANSPOSE_ROWS):
+                b = min(a + TRANSPOSE_ROWS, s.stop)
+                out[:, a:b] = rows[a:b].T
         return out
 
     def computed(self, k: int, make: Callable[[slice], Sequence[np.ndarray]]) -> list[np.ndarray]:
