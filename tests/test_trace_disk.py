@@ -213,17 +213,21 @@ def test_the_disk_estimate_covers_what_a_run_writes(tmp_path, monkeypatch):
     stores = []
     real = simulate_module._trace_store
 
-    def keep(*args):
-        stores.append(real(*args))
+    def keep(*args, **kwargs):
+        stores.append(real(*args, **kwargs))
         return stores[-1]
 
     monkeypatch.setattr(simulate_module, "_trace_store", keep)
+    loops = [False, None] if jit_unavailable() is None else [False]  # Python, compiled
     for extra in (DISTURBED, REALISTIC):
         sc = small_scenario(extra, duration=0.3)
-        simulate(sc, trace_on_disk=True, trace_dir=tmp_path)
-        used = stores[-1].disk_bytes
-        estimate = memory.footprint(sc).disk_bytes
-        assert used <= estimate <= 1.25 * used, (extra, used, estimate)
+        for compiled in loops:
+            res = simulate(sc, trace_on_disk=True, trace_dir=tmp_path, compiled=compiled)
+            used = stores[-1].disk_bytes
+            estimate = memory.footprint(sc, compiled=res.summary.loop == "compiled").disk_bytes
+            assert used <= estimate <= 1.25 * used, (extra, res.summary.loop, used, estimate)
+            # what a caller that cannot know the loop gets covers both
+            assert memory.footprint(sc).disk_bytes >= used
 
 
 def mambo(*args: str, cwd: Path, env: dict) -> subprocess.CompletedProcess:

@@ -37,6 +37,7 @@ from mambo_sim.envs.core import MamboEnv
 from mambo_sim.envs.reward import TERMS
 from mambo_sim.plant.disturbances import disturbance_series
 from mambo_sim.plant.frames import mujoco_from_state, state_from_mujoco, states_from_mujoco
+from mambo_sim.plant.mjlib import timers_off
 from mambo_sim.run.metrics import summarize
 from mambo_sim.run.simulate import (
     Result,
@@ -414,7 +415,8 @@ class MamboVectorEnv(VectorEnv):
         self._excess[:] = 0.0
         ids = np.flatnonzero(live)
         if len(ids):
-            with caught_mujoco_warnings():  # the counters say it all (no stdout, no log file)
+            # the counters say it all (no stdout, no log file); MuJoCo's profiling clock off
+            with caught_mujoco_warnings(), timers_off():
                 self._physics(ids, thr, np.minimum(self._idx + self.k, n))
         self._read(self._ar[live])
         excess = self._excess * dt

@@ -35,6 +35,11 @@ from mambo_sim.recording.entities import APP_ID, UDE_GROUPS
 
 DEFAULT_RATE_HZ = 100.0  # rows per simulated second sent to the viewer
 FLUSH_S = 0.25  # wall time between sends, from the sender thread (4 viewer updates a second)
+#: Wall time before the first send of rows.  The static parts (blueprint, series names and
+#: colours, scene: 15 ms here, the costliest send) go at once, while the loop flies; rows
+#: from the first FIRST_SEND_S go next, so that a run shorter than FLUSH_S (the 25 s flight
+#: is 0.16 s compiled) does not leave everything to the send after its last step.
+FIRST_SEND_S = 0.05
 DEFAULT_GRPC_PORT = 9876
 DEFAULT_WEB_PORT = 9090
 #: Series the loop does not know while it runs (the true disturbance is computed after it).
@@ -92,7 +97,6 @@ class LiveStream:
         except Exception as exc:  # rerun raises RuntimeError and others (port in use, ...)
             raise RecordingError(f"live viewer: {exc}") from None
         self._rec.send_recording_name(f"{scenario.name}: {controller} (live)")
-        self._static_sent = False
         self._attached = None
         self._next = 0  # next row to send
         self._done = 0  # rows the loop has finished (the hook's latest count)
@@ -131,11 +135,17 @@ class LiveStream:
         return hook
 
     def _sender(self, layout) -> None:
-        """The sender thread: the blueprint, then what is new every ``flush_s``."""
+        """The sender thread: the blueprint and the static parts, the rows of the first
+        ``FIRST_SEND_S``, then what is new every ``flush_s``."""
         try:
+            t0 = time.perf_counter()
             self._rec.send_blueprint(layout, make_active=True, make_default=True)
-            while not self._stop.wait(self.flush_s):
+            self._send_static()
+            self.send_time_s += time.perf_counter() - t0
+            wait = min(FIRST_SEND_S, self.flush_s)
+            while not self._stop.wait(wait):
                 self.send(self._done)
+                wait = self.flush_s
         except Exception as exc:  # kept for finish(): a viewer gone must not kill the run
             self._error = exc
 
@@ -158,17 +168,23 @@ class LiveStream:
             self._send_rows(idx)
         self.send_time_s += time.perf_counter() - t0
 
-    def _send_rows(self, idx: np.ndarray) -> None:
+    def _send_static(self) -> None:
+        """Each series' names and colours, and the scene, once (before any row)."""
         import rerun as rr
 
+        from mambo_sim.recording.writer import write_live_scene
+
+        rec = self._rec
+        for g in self._groups(np.zeros(0, dtype=np.int64))[0]:
+            rec.log(g.entity, rr.SeriesLines(names=list(g.names), colors=list(g.colors)),
+                    static=True)  # fmt: skip
+        write_live_scene(rec, self.scenario)
+
+    def _groups(self, idx: np.ndarray) -> tuple[list, object, np.ndarray]:
+        """The recording's scalar groups of rows ``idx`` (those live), their time column and
+        the rows' qpos."""
         from controllers.base import Reference, State
-        from mambo_sim.plant.frames import quat_wxyz_to_xyzw
-        from mambo_sim.recording.writer import (
-            RUN_COLORS,
-            scalar_groups,
-            send_scalar_rows,
-            time_column,
-        )
+        from mambo_sim.recording.writer import RUN_COLORS, scalar_groups, time_column
         from mambo_sim.run.trace import command_arrays
 
         a = self._attached
@@ -177,7 +193,8 @@ class LiveStream:
         part = {k: rows[:, c] for k, c in cols.items()}
         thrust = part["thrust"]
         sat = part["sat"][:, 0].astype(np.int64)
-        ref = np.array([a.refs[i] for i in idx], dtype=float).reshape(len(idx), -1)
+        ref = np.array([a.refs[i] for i in idx], dtype=float).reshape(
+            len(idx), len(Reference._fields))
         zero = np.zeros(len(idx))
         trace = SimpleNamespace(
             t=idx * a.dt, state=State(*part["state"].T),
@@ -186,21 +203,20 @@ class LiveStream:
             saturated=((sat[:, None] >> np.arange(4)) & 1).astype(bool),
             disturbance=SimpleNamespace(phi=zero, theta=zero, psi=zero, x=zero, y=zero, z=zero),
         )  # fmt: skip
-        time_col = time_column(trace.t)
-        rec = self._rec
-        for g in scalar_groups(SimpleNamespace(trace=trace), "", RUN_COLORS[0], ""):
-            if g.entity in NOT_LIVE:
-                continue
-            if not self._static_sent:
-                rec.log(g.entity, rr.SeriesLines(names=list(g.names), colors=list(g.colors)),
-                        static=True)  # fmt: skip
-            send_scalar_rows(rec, g.entity, g.values, time_col)
-        q = part["qpos"]
-        if not self._static_sent:
-            from mambo_sim.recording.writer import write_live_scene
+        groups = [g for g in scalar_groups(SimpleNamespace(trace=trace), "", RUN_COLORS[0], "")
+                  if g.entity not in NOT_LIVE]  # fmt: skip
+        return groups, time_column(trace.t), part["qpos"]
 
-            write_live_scene(rec, self.scenario)
-            self._static_sent = True
+    def _send_rows(self, idx: np.ndarray) -> None:
+        import rerun as rr
+
+        from mambo_sim.plant.frames import quat_wxyz_to_xyzw
+        from mambo_sim.recording.writer import send_scalar_rows
+
+        groups, time_col, q = self._groups(idx)
+        rec = self._rec
+        for g in groups:
+            send_scalar_rows(rec, g.entity, g.values, time_col)
         rec.send_columns("/world/vehicle", indexes=[time_col], columns=rr.Transform3D.columns(
             translation=q[:, :3], quaternion=quat_wxyz_to_xyzw(q[:, 3:7])))  # fmt: skip
         self.rows_sent += len(idx)

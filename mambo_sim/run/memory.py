@@ -50,6 +50,9 @@ MIN_JERK_BYTES_PER_STEP = 460
 #: and their transposed copy (2 x 56 columns with the cascade's 18 signals), the wrench and
 #: the references twice, time, thrusts, rotor speeds, saturation, qpos, the disturbance.
 DISK_BYTES_PER_STEP = 1400
+#: What the compiled loop does not write: it writes the rows by column, so that the Trace's
+#: per-field arrays are the rows themselves, not a transposed copy (56 columns of 8 bytes).
+COMPILED_SAVES_BYTES_PER_STEP = 448
 #: Sensors add the measured state twice (15 columns), plant effects their wrench twice.
 DISK_SENSORS_BYTES_PER_STEP = 240
 DISK_EFFECTS_BYTES_PER_STEP = 96
@@ -65,8 +68,13 @@ class Footprint:
     disk_bytes: int
 
 
-def footprint(scenario, *, record: bool = False) -> Footprint:
-    """The estimated peak of one ``simulate()`` of ``scenario`` (and its recording)."""
+def footprint(scenario, *, record: bool = False, compiled: bool = False) -> Footprint:
+    """The estimated peak of one ``simulate()`` of ``scenario`` (and its recording).
+
+    ``compiled``: the compiled loop flies it (one copy of the rows fewer); False, the
+    default, is the larger figure of the Python loop, for callers that cannot know which
+    loop a run will take.  Only the disk figure uses it: the in-memory one stays the Python
+    loop's measured peak (an upper bound for both)."""
     n = scenario.n_steps
     sensors = scenario.sensors is not None
     effects = _has_effects(scenario)
@@ -87,6 +95,8 @@ def footprint(scenario, *, record: bool = False) -> Footprint:
             frames = int(scenario.duration_s * cam.rate_hz) + 1
             fixed += frames * cam.width_px * cam.height_px * 3 * (2 if record else 1)
     disk = DISK_BYTES_PER_STEP + (DISK_SENSORS_BYTES_PER_STEP if sensors else 0)
+    if compiled:
+        disk -= COMPILED_SAVES_BYTES_PER_STEP
     if effects:
         disk += DISK_EFFECTS_BYTES_PER_STEP
     return Footprint(fixed + n * per, fixed + n * disk_per, n * disk)
@@ -169,17 +179,17 @@ class Placement:
 
 
 def check_runs(scenarios, *, source: str, record: bool = False, together: bool = False,
-               on_disk: bool | None = None,
-               directory: str | os.PathLike | None = None) -> Placement:  # fmt: skip
+               on_disk: bool | None = None, directory: str | os.PathLike | None = None,
+               compiled: bool = False) -> Placement:  # fmt: skip
     """Where the runs' traces go, or a ``ResourceError`` for runs that fit nowhere.
 
     Each run alone, or (``together``) all kept at once.  ``on_disk``: None puts the traces
     in memory when the in-memory estimate fits the memory available, else on disk when that
     fits (memory and the directory's free space); True always on disk (checked); False
     always in memory (checked).  ``directory``: where a trace on disk goes
-    (``storage.trace_dir``).
+    (``storage.trace_dir``).  ``compiled``: the runs fly the compiled loop (``footprint``).
     """
-    prints = [footprint(sc, record=record) for sc in scenarios]
+    prints = [footprint(sc, record=record, compiled=compiled) for sc in scenarios]
     if not prints:
         return Placement()
 

@@ -148,7 +148,9 @@ def simulate(
         if reset is not None:
             reset(0.0, state0, refs[0] if n else Reference(state0.x, state0.y, state0.z))
         buf = RowBuffer(n, units, measured=sensors is not None, effects=effects is not None,
-                        store=_trace_store(scenario, trace_on_disk, trace_dir))  # fmt: skip
+                        store=_trace_store(scenario, trace_on_disk, trace_dir,
+                                           compiled=loop_reason is None),
+                        by_column=loop_reason is None)  # fmt: skip
         if live is not None:  # sends the rows written so far, in chunks, from the progress hook
             progress = live.attach(buf, refs, plant, dt, progress)
         start = time.perf_counter()
@@ -224,8 +226,10 @@ def simulate(
                   camera=camera, vision=frames)  # fmt: skip
 
 
-def _trace_store(scenario, on_disk: bool | None, directory) -> TraceStore:
-    """Where this run's rows and Trace go (``simulate``'s ``trace_on_disk``, ``trace_dir``)."""
+def _trace_store(scenario, on_disk: bool | None, directory, *, compiled: bool = False
+                 ) -> TraceStore:  # fmt: skip
+    """Where this run's rows and Trace go (``simulate``'s ``trace_on_disk``, ``trace_dir``;
+    ``compiled``: the compiled loop flies it)."""
     if on_disk is False:
         return TraceStore()
     from mambo_sim.errors import ResourceError
@@ -233,7 +237,8 @@ def _trace_store(scenario, on_disk: bool | None, directory) -> TraceStore:
 
     source = f"scenario {scenario.name!r}"
     try:
-        placement = check_runs([scenario], source=source, on_disk=on_disk, directory=directory)
+        placement = check_runs([scenario], source=source, on_disk=on_disk, directory=directory,
+                               compiled=compiled)  # fmt: skip
     except ResourceError:
         if on_disk:
             raise
@@ -310,18 +315,26 @@ class RowBuffer:
     """
 
     def __init__(self, n: int, units: dict[str, str], *, measured: bool = False,
-                 effects: bool = False, store: TraceStore | None = None) -> None:  # fmt: skip
+                 effects: bool = False, store: TraceStore | None = None,
+                 by_column: bool = False) -> None:  # fmt: skip
         self.units = units
         self.store = store if store is not None else TraceStore()
         self.COLUMNS = row_layout(len(units))
         self.WIDTH = max(c.stop for c in self.COLUMNS.values())
         self.ROW = struct.Struct(f"<{self.WIDTH}d")
-        self.packed = self.store.zeros((n, self.WIDTH))
-        self.view = memoryview(self.packed).cast("B")  # what pack_into writes
+        # by_column (the compiled loop): the rows are a transposed view of a (width, n)
+        # array, so that the Trace's per-field arrays are its rows, no copy of the run.
+        self._by_column = self.store.zeros((self.WIDTH, n)) if by_column else None
+        self.packed = self._by_column.T if by_column else self.store.zeros((n, self.WIDTH))
         self.wrench = self.store.zeros((n, 6))
         self.measured = self.store.zeros((n, len(State._fields))) if measured else None
         self.effects = self.store.zeros((n, 6)) if effects else None
         self.rows = 0
+
+    @property
+    def view(self) -> memoryview:
+        """The rows' bytes, what ``struct.pack_into`` writes (row-major buffers only)."""
+        return memoryview(self.packed).cast("B")
 
     def reference_array(self, refs: list, k: int) -> np.ndarray:
         """The first k references as a (k, 12) array in this buffer's store."""
@@ -347,7 +360,10 @@ class RowBuffer:
         array when the loop made one already (``reference_array``)."""
         store = self.store
         # One transposed copy: every per-field array is then a contiguous row of it.
-        cols = store.transposed(self.packed, k)
+        if self._by_column is not None and k == len(self.packed):
+            cols = self._by_column
+        else:
+            cols = store.transposed(self.packed, k)
         part = {name: cols[c] for name, c in self.COLUMNS.items()}
         state = State(*part["state"])
         command = command_arrays(part["command"], part["signals"], self.units)
