@@ -323,8 +323,10 @@ class RowBuffer:
         self.WIDTH = max(c.stop for c in self.COLUMNS.values())
         self.ROW = struct.Struct(f"<{self.WIDTH}d")
         # by_column (the compiled loop): the rows are a transposed view of a (width, n)
-        # array, so that the Trace's per-field arrays are its rows, no copy of the run.
-        self._by_column = self.store.zeros((self.WIDTH, n)) if by_column else None
+        # array, so that the Trace's per-field arrays are its rows, no copy of the run.  Not
+        # zeroed (1 ms for a 25 s run): every row is written before anything reads it (the
+        # Trace, the live view and a sensor delay read only rows below ``rows``).
+        self._by_column = self.store.empty((self.WIDTH, n)) if by_column else None
         self.packed = self._by_column.T if by_column else self.store.zeros((n, self.WIDTH))
         self.wrench = self.store.zeros((n, 6))
         self.measured = self.store.zeros((n, len(State._fields))) if measured else None
