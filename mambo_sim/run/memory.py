@@ -51,8 +51,9 @@ MIN_JERK_BYTES_PER_STEP = 460
 #: the references twice, time, thrusts, rotor speeds, saturation, qpos, the disturbance.
 DISK_BYTES_PER_STEP = 1400
 #: What the compiled loop does not write: it writes the rows by column, so that the Trace's
-#: per-field arrays are the rows themselves, not a transposed copy (56 columns of 8 bytes).
-COMPILED_SAVES_BYTES_PER_STEP = 448
+#: per-field arrays are the rows themselves, not a transposed copy (56 columns of 8 bytes;
+#: measured 364 B a step less, 1.34 -> 0.98 kB, benchmarks/memory.py 120 / 360 s).
+COMPILED_SAVES_BYTES_PER_STEP = 360
 #: Sensors add the measured state twice (15 columns), plant effects their wrench twice.
 DISK_SENSORS_BYTES_PER_STEP = 240
 DISK_EFFECTS_BYTES_PER_STEP = 96
