@@ -329,13 +329,27 @@ def _rows(path) -> list[dict]:
         return list(csv.DictReader(fh))
 
 
+def _unbatchable(plan) -> list[str]:
+    """Why each of a plan's variants that cannot fly in a Batch cannot."""
+    from mambo_sim.campaigns.batch import batch_ineligibility
+    from mambo_sim.scenario.spec import parse_scenario
+
+    out = []
+    for v in plan.variants:
+        sc = parse_scenario(plan.text, source=plan.source, overrides=plan.job(v).overrides)
+        why = batch_ineligibility(sc, None)
+        if why is not None:
+            out.append(why)
+    return out
+
+
 def test_batch_sweep_writes_the_process_pools_runs_csv(tmp_path):
     src = tmp_path / "short.yaml"
     src.write_text(SHORT)
     spec = SweepSpec.parse(["plant.gravity_mps2=9.81,100"], ["plant.payload_kg=uniform(0,0.01)"],
                            n=3, seed=4)  # fmt: skip
     plan = plan_sweep(src, spec)
-    assert plan.unbatchable == ()
+    assert _unbatchable(plan) == []
     outs = {}
     for name, ex in (("serial", SerialExecutor()), ("batch", BatchExecutor(1)),
                      ("again", BatchExecutor(2, batch_size=2))):  # fmt: skip
@@ -406,7 +420,8 @@ def test_make_executor_auto_is_the_process_pool_and_batch_falls_back_inside(tmp_
     assert isinstance(make_executor(2, "batch", plan=many), BatchExecutor)
     assert isinstance(make_executor(2, "auto", plan=few), ProcessExecutor)
     assert isinstance(make_executor(1, "auto", plan=few), SerialExecutor)
-    assert len(mixed.unbatchable) == 24 and "plant effects" in mixed.unbatchable[0]
+    why = _unbatchable(mixed)
+    assert len(why) == 24 and "plant effects" in why[0]  # the gyroscopic half
     assert isinstance(make_executor(2, "auto", plan=mixed), ProcessExecutor)
     assert isinstance(make_executor(2, "batch", plan=mixed), BatchExecutor)  # falls back inside
     assert make_executor(2, "batch", batch_size=64).batch_size == 64

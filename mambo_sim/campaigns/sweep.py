@@ -322,9 +322,6 @@ class Plan:
     base_overrides: tuple[str, ...]
     spec: SweepSpec
     variants: tuple[Variant, ...]
-    #: Why variants cannot fly in a mujoco.batch.Batch (mambo_sim.campaigns.batch), one reason per
-    #: variant that cannot; empty when every variant can.
-    unbatchable: tuple[str, ...] = ()
 
     def job(self, v: Variant, record: str | None = None) -> Job:
         return Job(v.run, self.base_overrides + v.assignments, record)
@@ -343,20 +340,14 @@ def plan_sweep(scenario_path: str | Path, spec: SweepSpec, *, overrides: Sequenc
     _check_plan_memory(spec, path)
     text = path.read_text(encoding="utf-8")
     source = str(path)
-    from mambo_sim.campaigns.batch import batch_ineligibility
-
     variants = spec.variants()
-    unbatchable = []
-    for v in variants:
+    for v in variants:  # every variant valid before one flies
         try:
-            sc = parse_scenario(text, source=source, overrides=(*overrides, *v.assignments))
+            parse_scenario(text, source=source, overrides=(*overrides, *v.assignments))
         except ScenarioError as exc:
             raise SweepError(f"run {v.run} ({', '.join(v.assignments)}): {exc}") from None
-        why = batch_ineligibility(sc, controller)
-        if why is not None:
-            unbatchable.append(f"run {v.run}: {why}")
     return Plan(source, text, base, controller or base.controller.type, tuple(overrides), spec,
-                tuple(variants), tuple(unbatchable))  # fmt: skip
+                tuple(variants))  # fmt: skip
 
 
 def _check_plan_memory(spec: SweepSpec, source: Path) -> None:
