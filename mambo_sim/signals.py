@@ -3,13 +3,23 @@ that a signal never cuts in half (``Signals.hold``).
 
 The CLI installs ``SIGNALS`` for the whole command (``SIGNALS.installed()``); library code
 that writes results (recordings, a sweep's folder) wraps the write in ``SIGNALS.hold()``,
-which is harmless when nothing is installed.
+and the step loops call ``SIGNALS.check()`` between chunks; both are harmless when nothing
+is installed.
+
+A signal that lands while C code is calling back into Python (numba's compiler and its
+cache do, through ctypes: llvmlite's ``_raw_object_cache_notify``) raises inside that
+callback, where Python cannot pass the exception on: it prints "Exception ignored on calling
+ctypes callback function" with a traceback and goes on as if nothing happened, so the signal
+would be lost for the rest of the run.  While ``SIGNALS`` is installed, such an exception of
+its own is kept quiet (``sys.unraisablehook``) and remembered, and the next ``check()``
+raises it where it can propagate.
 """
 
 from __future__ import annotations
 
 import contextlib
 import signal
+import sys
 
 from mambo_sim.errors import Terminated
 
@@ -27,6 +37,7 @@ class Signals:
         self.first: int | None = None
         self._held = 0
         self._pending = False
+        self._lost = False  # raised inside a C callback, swallowed there: check() re-raises
 
     def handle(self, signum: int, frame) -> None:
         if self.first is None:
@@ -40,6 +51,23 @@ class Signals:
         if self.first == signal.SIGTERM:
             raise Terminated
         raise KeyboardInterrupt
+
+    def check(self) -> None:
+        """Raise the signal whose exception a C callback swallowed (module docstring), if
+        any; nothing otherwise (and nothing when not installed)."""
+        if self._lost and not self._held:
+            self._lost = False
+            self._raise()
+
+    def _unraisable(self, previous):
+        def hook(unraisable) -> None:
+            if self.first is not None and isinstance(unraisable.exc_value,
+                                                     (KeyboardInterrupt, Terminated)):
+                self._lost = True  # ours: quiet, and raised again at the next check()
+                return
+            previous(unraisable)
+
+        return hook
 
     @property
     def code(self) -> int:
@@ -59,11 +87,14 @@ class Signals:
 
     @contextlib.contextmanager
     def installed(self):
-        self.first, self._held, self._pending = None, 0, False
+        self.first, self._held, self._pending, self._lost = None, 0, False, False
         old = {s: signal.signal(s, self.handle) for s in (signal.SIGINT, signal.SIGTERM)}
+        old_hook = sys.unraisablehook
+        sys.unraisablehook = self._unraisable(old_hook)
         try:
             yield self
         finally:
+            sys.unraisablehook = old_hook
             for s, h in old.items():
                 signal.signal(s, h)
 

@@ -287,3 +287,34 @@ def test_a_run_too_large_for_the_memory_limit_is_refused_with_estimate_and_limit
                         "seed=1,2", "--workers", "2", "-o", "out"], cwd=tmp_path, env=env,
                        capture_output=True, text=True, timeout=60)  # fmt: skip
     assert r.returncode == 2 and "the campaign on 2 worker(s) needs about" in r.stderr, r.stderr
+
+
+@pytest.mark.parametrize("compiled", [None, False], ids=["compiled loop", "Python loop"])
+def test_a_signal_that_a_c_callback_swallows_still_stops_the_run(compiled, capsys):
+    """A signal landing while C calls back into Python (numba's cache, through llvmlite and
+    ctypes) raises inside the callback, where Python drops the exception with an
+    "Exception ignored" traceback: the run must still stop, at its next chunk, quietly."""
+    import ctypes
+    import os
+    import signal as sg
+
+    from mambo_sim.errors import Terminated
+    from mambo_sim.signals import SIGNALS
+
+    def inside() -> None:  # Python called from C, as llvmlite calls numba's cache
+        os.kill(os.getpid(), sg.SIGTERM)
+        for _ in range(10_000):  # the handler runs here, between two bytecodes
+            pass
+
+    callback = ctypes.CFUNCTYPE(None)(inside)
+    with SIGNALS.installed():
+        callback()  # Terminated raised inside, dropped by ctypes
+        assert SIGNALS.first == sg.SIGTERM
+        res = simulate(small_scenario(duration=2.0), compiled=compiled)
+        assert res.summary.interrupted and res.summary.steps <= 1  # stopped at once
+        SIGNALS.check()  # raised once, not again
+        callback()
+        with pytest.raises(Terminated):
+            SIGNALS.check()
+    err = capsys.readouterr().err
+    assert "Exception ignored" not in err and "Traceback" not in err, err

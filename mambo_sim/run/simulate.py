@@ -65,6 +65,7 @@ from mambo_sim.run.trace import (
     true_disturbance,
 )
 from mambo_sim.run.yaw import yaw_warnings
+from mambo_sim.signals import SIGNALS
 
 __all__ = ["Channels", "Result", "RowBuffer", "Terminated", "Trace", "crash_reason",
            "disturbance_applier", "initial_state", "place_at_start", "simulate"]  # fmt: skip
@@ -485,8 +486,10 @@ def _loop(plant: Plant, ctrl, refs, dist: DisturbanceSeries, buf: RowBuffer, n: 
             pack(view, i * width, *state, F, tp, tt, ts, pr, qr, sr, *sig, *thrusts,
                  *act_force.tolist(), *qpos, mask)  # fmt: skip
             done = i + 1
-            if progress is not None and i % report_every == 0:
-                progress(i, n)
+            if i % report_every == 0:
+                SIGNALS.check()  # a signal a C callback swallowed: raised here
+                if progress is not None:
+                    progress(i, n)
     finally:
         buf.rows = done
     if progress is not None:
@@ -509,6 +512,7 @@ def _loop_compiled(fast: fast_loop.CompiledLoop, plant: Plant, buf: RowBuffer, n
     skip = -1
     try:
         while i < n:
+            SIGNALS.check()  # a signal a C callback swallowed (numba's cache): raised here
             i, status = fast.run(i, min(i + chunk, n), skip)
             skip = -1
             buf.rows = i
@@ -593,8 +597,10 @@ def _loop_full(plant: Plant, ctrl, refs, dist: DisturbanceSeries, buf: RowBuffer
         if b_meas is not None:
             b_meas[i] = seen
         buf.rows = i + 1
-        if progress is not None and i % report_every == 0:
-            progress(i, n)
+        if i % report_every == 0:
+            SIGNALS.check()  # a signal a C callback swallowed: raised here
+            if progress is not None:
+                progress(i, n)
     if progress is not None:
         progress(n, n)
     return n, warning_crash(warning_stats(d))  # the last step's
