@@ -97,7 +97,9 @@ def build_plant(scenario, *, textures: bool | None = None) -> Plant:
 
     Without vision the model is compiled once a process for each (physics, plant, textures)
     and each call gets its own copy (``copy.copy`` of an MjModel is a full copy): 0.2 ms
-    instead of 1.7 ms for a sweep's every variant.
+    instead of 1.7 ms for runs that share a plant (repeated runs; sweeps over gains, seeds,
+    disturbances or references).  A sweep over plant values compiles each variant's plant
+    as before (the last 16 are kept).
     """
     _, mixer, nominal_constants = nominal_model()
     p = scenario.plant
