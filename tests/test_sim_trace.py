@@ -49,7 +49,7 @@ def test_reference_array_equals_the_references(profile: str) -> None:
     t = np.arange(s.n_steps) * s.physics.timestep_s
     refs = reference_steps(s, t)
     for k in (0, 1, 150, len(refs)):
-        got = sim._reference_array(refs, k)
+        got = sim._reference_rows(refs, slice(0, k))
         want = np.array(refs[:k], dtype=float).reshape(k, 12)
         assert got.shape == (k, 12) and np.array_equal(got, want)
 

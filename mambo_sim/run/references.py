@@ -35,10 +35,10 @@ class HeldReferences(list):
         self.held = held
         self.index = index
 
-    def table(self, k: int) -> np.ndarray:
-        """The first ``k`` references as a (k, 12) float array."""
+    def table(self, s: slice) -> np.ndarray:
+        """References ``s`` as a (rows, 12) float array."""
         rows = np.array(self.held, dtype=float).reshape(len(self.held), len(Reference._fields))
-        return rows[self.index[:k]]
+        return rows[self.index[s]]
 
 
 def reference_steps(scenario, times: np.ndarray) -> list[Reference]:

@@ -329,23 +329,20 @@ class RowBuffer:
         # Trace, the live view and a sensor delay read only rows below ``rows``).
         self._by_column = self.store.empty((self.WIDTH, n)) if by_column else None
         self.packed = self._by_column.T if by_column else self.store.zeros((n, self.WIDTH))
+        # what pack_into writes (the Python loops'; a by-column buffer has no row bytes)
+        self.view = None if by_column else memoryview(self.packed).cast("B")
         self.wrench = self.store.zeros((n, 6))
         self.measured = self.store.zeros((n, len(State._fields))) if measured else None
         self.effects = self.store.zeros((n, 6)) if effects else None
         self.rows = 0
 
-    @property
-    def view(self) -> memoryview:
-        """The rows' bytes, what ``struct.pack_into`` writes (row-major buffers only)."""
-        return memoryview(self.packed).cast("B")
-
     def reference_array(self, refs: list, k: int) -> np.ndarray:
         """The first k references as a (k, 12) array in this buffer's store."""
         if not self.store.on_disk:
-            return _reference_array(refs, k)
+            return _reference_rows(refs, slice(0, k))
         out = self.store.zeros((k, len(Reference._fields)))
         for s in self.store.blocks(k):
-            out[s] = _reference_array(refs[s], s.stop - s.start)
+            out[s] = _reference_rows(refs, s)
         return out
 
     def trace(
@@ -417,24 +414,18 @@ class RowBuffer:
         )  # fmt: skip
 
 
-def _reference_array(refs: list, k: int) -> np.ndarray:
-    """The first k references as a (k, 12) array.
+def _reference_rows(refs: list, s: slice) -> np.ndarray:
+    """References ``s`` as a (rows, 12) array.
 
-    Step references share one object between waypoints (``reference_steps``): each distinct
-    object is converted once and repeated, instead of converting k tuples of 12 floats.
+    A step profile's (``HeldReferences``) from the few objects it repeats, instead of
+    converting a tuple of 12 floats a step; a ``min_jerk`` profile's, a tuple of its own a
+    step, element by element.
     """
-    if isinstance(refs, HeldReferences):  # a step profile says which objects it repeats
-        return refs.table(k)
+    if isinstance(refs, HeldReferences):
+        return refs.table(s)
     nf = len(Reference._fields)
-    # where the object changes, from the objects' ids (one C-level pass, not a Python loop)
-    ids = np.fromiter(map(id, itertools.islice(refs, k)), np.uintp, k)
-    starts = np.flatnonzero(ids[1:] != ids[:-1]) + 1
-    if len(starts) + 1 > k // 4:
-        return np.fromiter(itertools.chain.from_iterable(refs[:k]), float, k * nf).reshape(k, nf)
-    starts = [0, *starts.tolist()] if k else []
-    counts = np.diff([*starts, k])
-    distinct = [refs[i] for i in starts]
-    return np.repeat(np.array(distinct, dtype=float).reshape(-1, nf), counts, axis=0)
+    k = s.stop - s.start
+    return np.fromiter(itertools.chain.from_iterable(refs[s]), float, k * nf).reshape(k, nf)
 
 
 def _loop(plant: Plant, ctrl, refs, dist: DisturbanceSeries, buf: RowBuffer, n: int, decim: int,
