@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from mambo_sim.campaigns.batch import simulate_batch
+from mambo_sim.fast.jit import jit_unavailable
 from mambo_sim.run.simulate import simulate, warning_crash
 from tests.small_scenario import small_scenario
 
@@ -318,3 +319,31 @@ def test_a_signal_that_a_c_callback_swallows_still_stops_the_run(compiled, capsy
             SIGNALS.check()
     err = capsys.readouterr().err
     assert "Exception ignored" not in err and "Traceback" not in err, err
+
+
+@pytest.mark.skipif(jit_unavailable() is not None, reason="no compiled loop here")
+def test_a_signal_during_the_compiled_loops_load_waits_for_it(monkeypatch):
+    """numba's compile and cache cannot be interrupted cleanly: a signal that lands while the
+    machine code loads is raised after it, before the first step."""
+    import os
+    import signal as sg
+
+    from mambo_sim.fast import loop as fast_loop
+    from mambo_sim.signals import SIGNALS
+
+    finished = []
+    real = fast_loop.announce_cold_compile
+
+    def announce(cache) -> None:  # the first thing load() does: the signal lands here
+        os.kill(os.getpid(), sg.SIGINT)
+        for _ in range(10_000):
+            pass
+        real(cache)
+        finished.append(True)
+
+    monkeypatch.setattr(fast_loop, "announce_cold_compile", announce)
+    with SIGNALS.installed():
+        res = simulate(small_scenario(duration=2.0))
+    assert finished == [True]  # the load was not cut short
+    assert res.summary.loop == "compiled" and res.summary.interrupted
+    assert res.summary.steps == 0

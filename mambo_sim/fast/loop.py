@@ -30,6 +30,7 @@ import numpy as np
 from mambo_sim.fast.jit import announce_cold_compile, jit_unavailable, kernels, mj_step_address
 from mambo_sim.fast.kernels import N_CMD
 from mambo_sim.plant.aero import N_EFFECTS
+from mambo_sim.signals import SIGNALS
 
 #: Steps per call of the compiled kernel: Ctrl-C and progress wait at most one chunk.
 CHUNK_STEPS = 2048
@@ -170,9 +171,16 @@ class CompiledLoop:
 
     def load(self) -> None:
         """Get the machine code (run no step): loaded from the cache, or compiled once, which
-        is announced on stderr."""
-        announce_cold_compile(self._k.cache_dir)
-        self.run(0, 0)
+        is announced on stderr.
+
+        A signal waits for it (``SIGNALS.hold``: 0.35 s from the cache, a few seconds for a
+        cold compile): numba's compiler and cache cannot be interrupted cleanly.  A
+        KeyboardInterrupt raised inside them lands in llvmlite's callbacks and finalizers
+        ("Exception ignored ..." tracebacks, half-built objects) or in a cache file being
+        written.  The signal is raised when the code is loaded, before the first step."""
+        with SIGNALS.hold():
+            announce_cold_compile(self._k.cache_dir)
+            self.run(0, 0)
 
     def run(self, i0: int, i1: int, skip_screen: int = -1) -> tuple[int, int]:
         """Steps ``i0 .. i1 - 1`` (fewer on a status other than DONE)."""
