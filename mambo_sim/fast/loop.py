@@ -173,7 +173,7 @@ class CompiledLoop:
         """Get the machine code (run no step): loaded from the cache, or compiled once, which
         is announced on stderr.
 
-        A signal waits for it (``SIGNALS.hold``: 0.35 s from the cache, a few seconds for a
+        A signal waits for it (``SIGNALS.hold``: 0.24 s from the cache here, a few seconds for a
         cold compile): numba's compiler and cache cannot be interrupted cleanly.  A
         KeyboardInterrupt raised inside them lands in llvmlite's callbacks and finalizers
         ("Exception ignored ..." tracebacks, half-built objects) or in a cache file being
