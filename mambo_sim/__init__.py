@@ -26,9 +26,33 @@ or rerun (the CLI's start-up stays what it was).
 from __future__ import annotations
 
 import importlib
+import os
+import sys
 from typing import TYPE_CHECKING, Any
 
 __version__ = "0.1.0"
+
+#: Where a ``MUJOCO_GL`` value ``import mujoco`` would refuse is kept (and seen by workers).
+INVALID_MUJOCO_GL_VAR = "MAMBO_SIM_INVALID_MUJOCO_GL"
+_MUJOCO_GL_OK = {"linux": ("glx", "egl", "osmesa"), "win32": ("wgl",), "darwin": ("cgl",)}
+
+
+def _set_aside_invalid_mujoco_gl() -> None:
+    """``import mujoco`` raises on a ``MUJOCO_GL`` it does not know (mujoco 4.0.1,
+    rendering/classic/gl_context.py), which would break runs that render nothing.  Such a
+    value is moved to ``MAMBO_SIM_INVALID_MUJOCO_GL`` before mujoco is imported; only a run
+    that renders then fails, with a message naming it (mambo_sim.plant.camera)."""
+    value = os.environ.get("MUJOCO_GL")
+    if value is None or "mujoco" in sys.modules:
+        return
+    valid = ("disable", "disabled", "off", "false", "0", "enable", "enabled", "on", "true",
+             "1", "glfw", "", *_MUJOCO_GL_OK.get(sys.platform, ()))  # fmt: skip
+    if value.lower().strip() not in valid:
+        os.environ[INVALID_MUJOCO_GL_VAR] = value
+        del os.environ["MUJOCO_GL"]
+
+
+_set_aside_invalid_mujoco_gl()
 
 #: Public name -> the module that defines it.
 _EXPORTS = {

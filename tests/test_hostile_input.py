@@ -177,6 +177,7 @@ def mambo(*args, cwd: Path) -> subprocess.CompletedProcess:
     (BASE, ["sensors.pose_rate_hz=1e-30"], "sensors.pose_rate_hz"),
     (BASE, ["camera.rate_hz=1e9"], "camera.rate_hz: expected at most the physics rate"),
     (BASE, ["camera.width_px=100000"], "camera.width_px: expected at most 4096"),
+    (BASE, ["vision={rate_hz: 5000}"], "vision.rate_hz: expected at most the physics rate"),
     (BASE, ["plant.mass_kg=1.0e-300"], "plant.mass_kg"),
     (BASE, ["plant.inertia_kgm2=[1.0e-5,1.0e-5,1.0e-4]"], "A + B >= C"),
     (BASE, ["disturbances=[{kind: force, vector: [1,0,0], shape: sine, period_s: 1.0e-300}]"],
@@ -224,3 +225,40 @@ def test_sweep_refuses_an_unbounded_distribution(tmp_path):
     err = r.stderr.decode("utf-8")
     assert r.returncode == 2 and len(err.strip().splitlines()) == 1, err
     assert "uniform" in err and not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("text", [
+    "SECRET-TOKEN=abc123 do not print me\nsecond line\n",  # one scalar
+    "aws_secret_access_key: AKIA-do-not-print-me\nregion: eu\n",  # a mapping, no field
+    "- hunter2-do-not-print-me\n- b\n",  # a list
+])  # fmt: skip
+def test_a_foreign_file_is_not_a_scenario_and_none_of_it_is_quoted(tmp_path, text):
+    (tmp_path / "creds.txt").write_text(text)
+    r = mambo("run", "creds.txt", "--no-record", cwd=tmp_path)
+    err = r.stderr.decode("utf-8")
+    assert r.returncode == 2 and len(err.strip().splitlines()) == 1, err
+    assert "creds.txt: not a scenario YAML" in err, err
+    assert "print-me" not in err and "aws" not in err and "SECRET" not in err, err
+
+
+def test_a_bogus_mujoco_gl_fails_only_the_runs_that_render(tmp_path):
+    """mujoco's import refuses a MUJOCO_GL it does not know; a run without a camera must not
+    care, a run with one fails with one line naming the variable (exit 3, no traceback)."""
+    import os
+
+    (tmp_path / "s.yaml").write_text(BASE.replace("duration_s: 2", "duration_s: 0.2"))
+    env = {**os.environ, "MUJOCO_GL": "bogus"}
+
+    def run(*extra):
+        return subprocess.run([sys.executable, "-m", "mambo_sim.cli", "run", "s.yaml",
+                               "--no-record", "-q", *extra], cwd=tmp_path, env=env,
+                              capture_output=True, text=True, timeout=300)  # fmt: skip
+
+    plain = run()
+    assert plain.returncode == 0, plain.stderr
+    assert "crash: none" in plain.stdout
+    cam = run("--set", "camera={rate_hz: 10}")
+    assert cam.returncode == 3, cam.stdout + cam.stderr
+    lines = cam.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in cam.stderr, cam.stderr
+    assert "MUJOCO_GL='bogus' is not an OpenGL backend" in lines[0], lines[0]

@@ -310,3 +310,15 @@ def test_all_passing_sweep_exits_0_with_no_recordings(short, tmp_path):
     assert [r["roll_bound_deg"] for r in rows] == ["10.0", "12.0"]
     assert sorted(x.name for x in out.iterdir()) == ["runs.csv", "summary.json"]
     assert sweep.RUNS_CSV == "runs.csv"
+
+
+def test_sweep_takes_a_shipped_scenario_by_name(tmp_path):
+    """``sweep three_waypoint`` (a name, as for run and compare; no such file here)."""
+    out = tmp_path / "named"
+    p = mambo("sweep", "three_waypoint", "--grid", "controller.bounds.roll_deg=10",
+              "--set", "duration_s=0.3", "--set", "reference={waypoints: []}", "--set",
+              "expect={}", "--workers", "1", "-q", "-o", str(out), cwd=tmp_path)  # fmt: skip
+    assert p.returncode == 0, p.stdout + p.stderr
+    rows = read_rows(out / "runs.csv")
+    assert [(r["steps"], r["crashed"]) for r in rows] == [("300", "False")]
+    assert "three_waypoint" in (out / "summary.json").read_text()

@@ -335,7 +335,9 @@ def plan_sweep(scenario_path: str | Path, spec: SweepSpec, *, overrides: Sequenc
 
     if controller is not None:  # a plug-in must import here, not fail in every worker
         load_factory(controller, where="--controller")
-    path = Path(scenario_path)
+    from mambo_sim.resources import find_scenario
+
+    path = find_scenario(scenario_path)  # a path, or a shipped scenario's name
     base = load_scenario(path, overrides=overrides)  # the file itself: ScenarioError
     _check_plan_memory(spec, path)
     text = path.read_text(encoding="utf-8")

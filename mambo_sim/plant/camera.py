@@ -67,6 +67,12 @@ class CameraFrames:
 
 def open_gl_context(width: int, height: int, backend: str = "auto"):
     """(name, context) of the first offscreen backend that works; CameraError if none."""
+    from mambo_sim import INVALID_MUJOCO_GL_VAR
+
+    bad = os.environ.get(INVALID_MUJOCO_GL_VAR)
+    if bad is not None:  # set aside when mambo_sim was imported (mambo_sim/__init__.py)
+        raise CameraError(f"MUJOCO_GL={bad!r} is not an OpenGL backend: expected egl or "
+                          "osmesa (or unset: EGL, then OSMesa) for offscreen rendering")
     if backend == "auto":
         env = os.environ.get("MUJOCO_GL", "").strip().lower()
         order = [env] if env in BACKENDS else []

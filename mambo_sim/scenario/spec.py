@@ -523,11 +523,13 @@ def _validate_simulable(s: Scenario) -> None:
     if s.sensors is not None and s.sensors.delay_s > s.duration_s:
         raise ConfigError("sensors.delay_s", f"expected at most duration_s = {s.duration_s:g} s, "
                                              f"got {s.sensors.delay_s:g}")  # fmt: skip
+    for name in ("camera", "vision"):  # a frame at most every physics step
+        section = getattr(s, name)
+        if section is not None and section.rate_hz > rate:
+            raise ConfigError(f"{name}.rate_hz", f"expected at most the physics rate "
+                                                 f"{rate:g} Hz, got {section.rate_hz:g}")
     if s.camera is not None:
         c = s.camera
-        if c.rate_hz > rate:
-            raise ConfigError("camera.rate_hz", f"expected at most the physics rate {rate:g} Hz, "
-                                                f"got {c.rate_hz:g}")  # fmt: skip
         for name in ("width_px", "height_px"):
             if getattr(c, name) > MAX_IMAGE_PX:
                 raise ConfigError(f"camera.{name}", f"expected at most {MAX_IMAGE_PX} px, "
@@ -826,6 +828,10 @@ def _apply_override(data: dict, assignment: str) -> str:
     return path
 
 
+_SCENARIO_KEYS = frozenset(f.name for f in dataclasses.fields(Scenario))
+_FIELD_HINT = "name, duration_s, reference, controller, ...: mambo-sim schema --markdown"
+
+
 def parse_scenario(
     text: str, *, source: str = "<string>", overrides: Sequence[str] = ()
 ) -> Scenario:
@@ -846,11 +852,16 @@ def parse_scenario(
         raise ScenarioError(f"cannot be read: {_reason(exc)}", file=source) from None
     if data is None:
         raise ScenarioError("the file is empty; expected a mapping of scenario fields", file=source)
+    # A file that is not a scenario at all (a config, a key file, a document): say so and
+    # quote nothing of it (its first line or keys may be a secret).
     if not isinstance(data, dict):
         raise ScenarioError(
-            f"expected a mapping of scenario fields at the top level, got {type(data).__name__}",
-            file=source, line=1,
+            f"not a scenario YAML: its top level is a {type(data).__name__}, expected a "
+            f"mapping of scenario fields ({_FIELD_HINT})", file=source,
         )  # fmt: skip
+    if data and not any(isinstance(k, str) and k in _SCENARIO_KEYS for k in data):
+        raise ScenarioError(f"not a scenario YAML: none of its {len(data)} top-level keys is "
+                            f"a scenario field ({_FIELD_HINT})", file=source)  # fmt: skip
     data = copy.deepcopy(data)  # the kept parse stays as it was read
     overridden = {_apply_override(data, a) for a in overrides}
     try:
