@@ -1,8 +1,10 @@
 """The ``mambo-sim`` command line: parse arguments, call the library, map errors to exit codes.
 
 Exit codes (docs/cli.md, per command): 0 success; 1 a run crashed or an expectation failed;
-2 bad input (scenario, override, arguments, a recording that would be overwritten);
-3 model or internal error; 130 interrupted by Ctrl-C; 143 stopped by SIGTERM.
+2 bad input (scenario, override, arguments, a recording that would be overwritten, a
+controller that cannot be loaded or built); 3 model or internal error; 4 a controller failed
+in flight (raised, returned NaN/inf or no Command); 130 interrupted by Ctrl-C; 143 stopped
+by SIGTERM.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from mambo_sim.errors import (
+    ControllerError,
     MamboSimError,
     ModelError,
     RecordingError,
@@ -29,7 +32,7 @@ from mambo_sim.files import check_new_file, write_atomic
 from mambo_sim.progress import Progress
 from mambo_sim.signals import SIGNALS
 
-EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERNAL = 0, 1, 2, 3
+EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERNAL, EXIT_CONTROLLER = 0, 1, 2, 3, 4
 EXIT_SIGINT, EXIT_SIGTERM = 130, 143
 SCENARIO_HELP = "scenario YAML file, or the name of a shipped one (mambo-sim scenarios)"
 
@@ -176,6 +179,9 @@ def format_summary(result) -> str:
         lines.append("  crash: none")
     if s.interrupted:
         lines.append(f"  INTERRUPTED after {s.sim_time_s:.3f} s of simulated time")
+    if s.controller_error is not None:
+        lines.append(f"  CONTROLLER FAILED after {s.sim_time_s:.3f} s of simulated time: "
+                     f"{s.controller_error}")
     for e in s.expectations:
         lines.append(f"  {'PASS' if e.passed else 'FAIL'} {e.controller}: {e.name} "
                      f"(measured {_fmt_value(e.value, e.limit)})")  # fmt: skip
@@ -218,8 +224,8 @@ def cmd_run(args) -> int:
     try:
         progress = Progress(f"{scenario.name} {controller}", quiet=args.quiet)
         try:
-            result = simulate(scenario, controller=controller, progress=progress, live=live,
-                              **where)  # fmt: skip
+            result, fault = _fly(simulate, scenario, controller=controller, progress=progress,
+                                 live=live, **where)  # fmt: skip
         finally:
             progress.close()
         if live is not None and live.error is not None:
@@ -243,7 +249,37 @@ def cmd_run(args) -> int:
     finally:
         if live is not None:
             live.close()
-    return _run_code([result])
+    return _run_code([result], [fault])
+
+
+def _fly(simulate, scenario, **kw):
+    """``(result, None)``, or for a controller that failed in flight ``(its flight so far,
+    the ControllerError)``: the caller summarises and records it like any run, then
+    reports the error (``_report_faults``)."""
+    try:
+        return simulate(scenario, **kw), None
+    except ControllerError as exc:
+        if exc.result is None:  # set-up: nothing flew
+            raise
+        return exc.result, exc
+
+
+def _report_faults(faults) -> bool:
+    """One stderr line per controller that failed in flight (``--traceback``: and where);
+    True if there was one."""
+    faults = [f for f in faults if f is not None]
+    for f in faults:
+        hint = "" if _TRACEBACK[0] or f.cause is None else " (--traceback shows where)"
+        print(f"mambo-sim: controller error: {f}{hint}", file=sys.stderr)
+        if _TRACEBACK[0] and f.cause is not None:
+            import traceback
+
+            print("".join(traceback.format_exception(f.cause)).rstrip(), file=sys.stderr)
+    return bool(faults)
+
+
+#: ``--traceback`` given (set once the arguments are parsed).
+_TRACEBACK = [False]
 
 
 def _live_stream(args, scenario, controller: str):
@@ -292,10 +328,14 @@ def _serve_until_interrupted(live) -> None:
 _SPAWN = "spawn"
 
 
-def _run_code(results) -> int:
-    """``run``/``compare``: 130/143 interrupted; 1 a run crashed or an expectation failed."""
+def _run_code(results, faults=()) -> int:
+    """``run``/``compare``: 130/143 interrupted; 4 a controller failed in flight; 1 a run
+    crashed or an expectation failed."""
+    faulty = _report_faults(faults)
     if any(r.summary.interrupted for r in results) or SIGNALS.first is not None:
         return SIGNALS.code
+    if faulty:
+        return EXIT_CONTROLLER
     if any(r.summary.crashed or not r.summary.passed for r in results):
         return EXIT_FAILED
     return EXIT_OK
@@ -344,6 +384,8 @@ def cmd_check(args) -> int:
         check_new_file(junit, overwrite=args.overwrite)
     failed = 0
     cases = []
+    errored: list = []  # (file, scenario name, controller, message, wall) of failed controllers
+    faults: list = []
     total_steps = sum(sc.n_steps * len(sc.expect) for _, sc in scenarios)
     progress = Progress("check", quiet=args.quiet)
     offset = 0
@@ -361,14 +403,20 @@ def cmd_check(args) -> int:
         for path, scenario, controller in todo:
             interrupted = (path, scenario, controller)
             try:
-                result = simulate(scenario, controller=controller, progress=step_progress,
-                                  **where[path])  # fmt: skip
+                result, fault = _fly(simulate, scenario, controller=controller,
+                                     progress=step_progress, **where[path])  # fmt: skip
             finally:
                 offset += scenario.n_steps
             if result.summary.interrupted:
                 break  # its expectations are not results: not one of them is reported
             interrupted = None
             done += 1
+            if fault is not None:  # an error testcase; its partial flight's values are not
+                faults.append(fault)  # results; the other runs and files go on
+                print(f"ERROR {path} {controller}: {fault}")
+                errored.append((path, scenario.name, controller, str(fault),
+                                result.summary.wall_time_s))  # fmt: skip
+                continue
             for e in result.summary.expectations:
                 status = "PASS" if e.passed else "FAIL"
                 failed += not e.passed
@@ -389,27 +437,38 @@ def cmd_check(args) -> int:
         print(f"INTERRUPTED at {path} {controller}: {total - failed} passed, {failed} failed, "
               f"{len(todo) - done} run(s) not checked")  # fmt: skip
     else:
-        print(f"{total - failed} passed, {failed} failed")
+        errors = f", {len(errored)} controller error(s)" if errored else ""
+        print(f"{total - failed} passed, {failed} failed{errors}")
     if junit is not None:
         stopped = (todo[done:] or [interrupted]) if interrupted is not None else []
         with SIGNALS.hold():
-            write_atomic(junit, _junit_xml(cases, stopped), overwrite=args.overwrite)
+            write_atomic(junit, _junit_xml(cases, stopped, errored), overwrite=args.overwrite)
+    _report_faults(faults)
     if interrupted is not None:
         return SIGNALS.code
+    if faults:
+        return EXIT_CONTROLLER
     return EXIT_FAILED if failed else EXIT_OK
 
 
-def _junit_xml(cases, stopped) -> bytes:
-    """JUnit XML: one testcase per expectation; a run a signal stopped is an ``error``
+def _junit_xml(cases, stopped, errored=()) -> bytes:
+    """JUnit XML: one testcase per expectation; a run whose controller failed in flight is
+    one ``error`` testcase (type ``controller``); a run a signal stopped is an ``error``
     (interrupted), each run after it ``skipped``: an interrupted check never reads green."""
     import xml.etree.ElementTree as ET
 
     failures = sum(not c[3].passed for c in cases)
     suite = ET.Element(
-        "testsuite", name="mambo-sim check", tests=str(len(cases) + len(stopped)),
-        failures=str(failures), errors=str(1 if stopped else 0),
+        "testsuite", name="mambo-sim check",
+        tests=str(len(cases) + len(stopped) + len(errored)), failures=str(failures),
+        errors=str((1 if stopped else 0) + len(errored)),
         skipped=str(max(len(stopped) - 1, 0)),
     )  # fmt: skip
+    for file, name, controller, message, wall in errored:
+        case = ET.SubElement(suite, "testcase", classname=f"{name}.{controller}",
+                             name="controller failed", file=str(file),
+                             time=f"{wall:.3f}")  # fmt: skip
+        ET.SubElement(case, "error", type="controller", message=one_line(message))
     for file, name, controller, e, wall in cases:
         case = ET.SubElement(
             suite, "testcase", classname=f"{name}.{controller}", name=e.name,
@@ -453,14 +512,17 @@ def cmd_compare(args) -> int:
     summary_json = _summary_json_path(args, out)
     where = _check_memory([scenario] * len(names), args.scenario, record=out is not None,
                           together=True, args=args)  # fmt: skip
-    results = []
+    results, faults = [], []
     try:
         for c in names:
             progress = Progress(f"{scenario.name} {c}", quiet=args.quiet)
-            try:
-                results.append(simulate(scenario, controller=c, progress=progress, **where))
+            try:  # a controller that fails in flight: its flight so far, and the next one
+                result, fault = _fly(simulate, scenario, controller=c, progress=progress,
+                                     **where)  # fmt: skip
             finally:
                 progress.close()
+            results.append(result)
+            faults.append(fault)
             if results[-1].summary.interrupted:
                 break
     except (KeyboardInterrupt, Terminated):  # between two runs: keep the runs so far
@@ -476,7 +538,7 @@ def cmd_compare(args) -> int:
     if summary_json is not None:
         _write_json(summary_json, [r.summary.to_json() for r in results],
                     overwrite=args.overwrite)  # fmt: skip
-    return _run_code(results)
+    return _run_code(results, faults)
 
 
 def format_comparison(results) -> str:
@@ -539,6 +601,8 @@ def format_comparison(results) -> str:
             rows.append(
                 f"  {s.controller}: crashed at t = {s.crash_time_s:.3f} s: {s.crash_reason}"
             )
+        if s.controller_error is not None:
+            rows.append(f"  {s.controller}: CONTROLLER FAILED: {s.controller_error}")
         for e in s.expectations:
             rows.append(f"  {'PASS' if e.passed else 'FAIL'} {s.controller}: {e.name} "
                         f"(measured {_fmt_value(e.value, e.limit)})")  # fmt: skip
@@ -664,6 +728,9 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=fmt,
     )
     p.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
+    traceback_help = ("after an error's one line, also print its Python traceback (a "
+                      "controller that failed: the traceback of its own exception)")
+    p.add_argument("--traceback", action="store_true", help=traceback_help)
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
 
@@ -883,6 +950,9 @@ def build_parser() -> argparse.ArgumentParser:
     add_set(sw)
     add_quiet(sw)
     sw.set_defaults(func=cmd_sweep)
+    for command in sub.choices.values():  # before or after the command's name
+        command.add_argument("--traceback", action="store_true", default=argparse.SUPPRESS,
+                             help=traceback_help)  # fmt: skip
     return p
 
 
@@ -913,6 +983,7 @@ def _main(argv: Sequence[str] | None) -> int:
     try:
         parser = build_parser()
         args = parser.parse_args(argv)
+        _TRACEBACK[0] = bool(getattr(args, "traceback", False))
         conflict = _conflict(args)
         if conflict:
             print(f"mambo-sim {args.command}: error: {conflict}", file=sys.stderr)
@@ -932,7 +1003,11 @@ def _error_code(exc: Exception) -> int:
         return SIGNALS.code
     if isinstance(exc, BrokenPipeError):
         return EXIT_OK
-    if isinstance(exc, (ScenarioError, SweepError, RecordingError, ResourceError)):
+    original = exc
+    if isinstance(exc, ControllerError) and exc.t_s is not None:  # in flight, nothing kept
+        kind, code = "controller error", EXIT_CONTROLLER
+    elif isinstance(exc, (ScenarioError, SweepError, RecordingError, ResourceError,
+                          ControllerError)):  # fmt: skip
         kind, code = "error", EXIT_USAGE
     elif isinstance(exc, ModelError):
         kind, code = "model error", EXIT_INTERNAL
@@ -942,6 +1017,11 @@ def _error_code(exc: Exception) -> int:
         kind, code = "internal error", EXIT_INTERNAL
         exc = f"{type(exc).__name__}: {exc}"
     print(f"mambo-sim: {kind}: {one_line(str(exc))}", file=sys.stderr)
+    if _TRACEBACK[0]:
+        import traceback
+
+        cause = getattr(original, "cause", None) or original
+        print("".join(traceback.format_exception(cause)).rstrip(), file=sys.stderr)
     return code
 
 

@@ -65,12 +65,46 @@ class ResourceError(MamboSimError):
     """A run or a campaign would need more memory than there is (checked before it starts)."""
 
 
-class ControllerError(ScenarioError):
-    """A controller cannot be imported or built, or its ``update`` returned no ``Command``.
+class ControllerError(MamboSimError):
+    """The controller is at fault, not the testbed: it cannot be imported or built with its
+    params (before anything flies), or it failed during a flight.
 
-    Named like a ``ScenarioError`` after where the controller was chosen: the scenario
-    file's ``controller.type`` / ``controller.params`` / ``expect`` field, or a CLI option.
+    Set-up (``t_s`` None): named like a ``ScenarioError`` after where the controller was
+    chosen: ``file`` is the scenario field (``controller.type`` / ``controller.params`` /
+    ``expect``) or the CLI option; the CLI exits 2 (bad input, nothing ran).
+
+    In flight (``t_s`` the sim time, s): ``update`` (or ``reset``) raised (``SystemExit``
+    too), or returned something that is not a ``Command`` of finite floats (NaN or +-inf
+    in a field: ``field`` names it).  ``controller`` is its name, ``cause`` the exception it
+    raised (None when it returned a bad value), ``result`` the flight until then (a
+    ``Result`` whose ``summary.controller_error`` is this message; None when nothing could
+    be kept).  The CLI prints the summary and writes the recording, then this one line,
+    and exits 4 (``EXIT_CONTROLLER``).  Not a ``ScenarioError``: the scenario is valid.
     """
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        file: str | None = None,
+        line: int | None = None,
+        path: str | None = None,
+        controller: str | None = None,
+        t_s: float | None = None,
+        field: str | None = None,
+        cause: BaseException | None = None,
+    ) -> None:
+        self.file, self.line, self.path, self.message = file, line, path, message
+        self.controller, self.t_s, self.field, self.cause = controller, t_s, field, cause
+        self.result = None  # the flight so far (simulate sets it)
+        if t_s is not None:
+            text = f"controller {controller!r} failed at t = {t_s:.3f} s: {message}"
+        else:
+            where = one_line(file or "<controller>")
+            if line is not None:
+                where += f":{line}"
+            text = f"{where}:{f' {one_line(path)}:' if path else ''} {message}"
+        super().__init__(one_line(text))
 
 
 class MamboSimWarning(UserWarning):

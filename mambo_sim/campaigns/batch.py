@@ -57,7 +57,7 @@ from mambo_sim.campaigns.executors import (
     stop_pool,
     worker_init,
 )
-from mambo_sim.errors import SweepError
+from mambo_sim.errors import ControllerError, SweepError
 from mambo_sim.plant.aero import plant_effects
 from mambo_sim.plant.build import Plant, build_plant
 from mambo_sim.plant.disturbances import disturbance_series
@@ -70,6 +70,7 @@ from mambo_sim.run.references import reference_steps
 # One definition each of the initial state and the crash rules (simulate.py), the Trace and
 # the true disturbance (trace.py).
 from mambo_sim.run.simulate import (
+    NAN_WRENCH_MESSAGE,
     Terminated,
     caught_mujoco_warnings,
     crash_reason,
@@ -456,7 +457,8 @@ def _fly(preps: list[_Prep], t: np.ndarray, name: str, nthread: int, copy: bool,
                     bad = np.isnan(req).any(axis=0) & active
                     if bad.any():  # mixer.mix raises on a NaN wrench: the run raises
                         for j in np.flatnonzero(bad):
-                            errors[j] = FloatingPointError("mixer received a non-finite wrench")
+                            errors[j] = ControllerError(NAN_WRENCH_MESSAGE, controller=name,
+                                                        t_s=float(t[i]))  # as simulate()
                             finish(j, i)
                         if not active.any():
                             break

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol, TypeVar
 
-from mambo_sim.errors import MamboSimWarning, SweepError
+from mambo_sim.errors import MamboSimWarning, SweepError, Terminated
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -214,7 +214,9 @@ class VariantRunner:
             return {"run": job.run, "summary": result.summary.to_json(), "error": None,
                     "wall_s": time.perf_counter() - start,
                     "cpu_s": time.process_time() - cpu}  # fmt: skip
-        except Exception as exc:
+        except (KeyboardInterrupt, Terminated):
+            raise
+        except BaseException as exc:  # SystemExit too: one failed row, as on Ray
             return {"run": job.run, "summary": None, "error": f"{type(exc).__name__}: {exc}",
                     "traceback": traceback.format_exc(),
                     "wall_s": time.perf_counter() - start,

@@ -72,7 +72,8 @@ RECORDING_GLOB = "run-*.rrd"
 
 #: Summary fields that are not run outcomes (wall time would break determinism).
 _NOT_IN_CSV = frozenset({"scenario", "controller", "wall_time_s", "real_time_factor",
-                         "expectations", "interrupted", "loop", "loop_reason"})  # fmt: skip
+                         "expectations", "interrupted", "loop", "loop_reason",
+                         "controller_error"})  # fmt: skip
 #: Metrics whose smallest value is the worst case; for every other metric it is the largest.
 LOWER_IS_WORSE = frozenset({"min_k_b", "min_tracking_inliers"})
 

@@ -579,6 +579,8 @@ def _write_events(rec, r, p: str) -> None:
     end = float(s.sim_time_s)
     if s.interrupted:
         events.append((end, "WARN", f"INTERRUPTED after {end:.3f} s of simulated time"))
+    if s.controller_error is not None:
+        events.append((end, "ERROR", f"CONTROLLER FAILED: {s.controller_error}"))
     events.append((end, "INFO", f"end: {end:.3f} s simulated, {s.steps} steps"))
     events.sort(key=lambda e: e[0])
     times = [time_column([e[0] for e in events])]
@@ -594,6 +596,8 @@ def _deg(v: float | None) -> str:
 def _summary_markdown(r) -> str:
     s = r.summary
     status = "crashed" if s.crashed else ("interrupted" if s.interrupted else "completed")
+    if s.controller_error is not None:
+        status = "controller failed"
     lines = [
         f"# {s.scenario} with {s.controller}",
         "",

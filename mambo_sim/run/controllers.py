@@ -24,7 +24,7 @@ from typing import Any
 
 from controllers import BUILTIN_CONTROLLERS, UDE_NAMES
 from controllers.base import Bounds, ControllerContext
-from mambo_sim.errors import ControllerError
+from mambo_sim.errors import ControllerError, MamboSimError, Terminated
 
 #: ``package.module:ClassName`` (the JSON Schema's pattern of a plug-in type).
 PLUGIN_TYPE_PATTERN = (r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*:"
@@ -64,7 +64,9 @@ def load_factory(type_: str, *, where: str) -> Callable[..., Any]:
         raise ControllerError(f"cannot import {module_name!r} for {type_!r} ({exc}); expected "
                               "a module on the Python path (installed, or a .py file in the "
                               "current folder)", file=where) from None  # fmt: skip
-    except Exception as exc:  # the plug-in's own import-time error
+    except (KeyboardInterrupt, Terminated):
+        raise
+    except BaseException as exc:  # the plug-in's own import-time error (SystemExit too)
         raise ControllerError(f"importing {module_name!r} for {type_!r} raised "
                               f"{type(exc).__name__}: {exc}", file=where) from None  # fmt: skip
     for part in attr.split("."):
@@ -116,6 +118,11 @@ def build_from(factory: Callable, type_: str, context: ControllerContext,
     except (TypeError, ValueError, KeyError) as exc:
         raise ControllerError(f"{type_!r} refused its params {dict(params)!r}: {exc}",
                               file=where) from None  # fmt: skip
+    except (KeyboardInterrupt, Terminated, MamboSimError):
+        raise
+    except BaseException as exc:  # its own failure (SystemExit too): not the testbed's
+        raise ControllerError(f"building {type_!r} raised {type(exc).__name__}: {exc}",
+                              file=where, cause=exc) from None  # fmt: skip
     check_controller(ctrl, type_, where=where)
     return ctrl
 

@@ -109,6 +109,9 @@ class Summary:
     max_vo_error_m: float | None = None  # worst horizontal visual-odometry error
     final_vo_error_m: float | None = None  # at the last frame (the drift)
     left_textured_area_s: float | None = None  # first frame whose view leaves the floor
+    # The controller failed in flight (a ControllerError's one line: which controller, when,
+    # why); the summary is of the flight until then.  None: it did not.
+    controller_error: str | None = None
     expectations: tuple[ExpectationResult, ...] = ()
     loop: str = "python"  # the loop that flew it: compiled, python or batch (not an outcome)
     loop_reason: str | None = None  # why the Python loop, when it was
@@ -119,7 +122,8 @@ class Summary:
 
     @property
     def passed(self) -> bool:
-        return all(e.passed for e in self.expectations)
+        """Every expectation held, and the controller did not fail in flight."""
+        return self.controller_error is None and all(e.passed for e in self.expectations)
 
 
 def _json_safe(v: Any) -> Any:
@@ -161,6 +165,7 @@ def summarize(
     crash_time_s: float | None,
     interrupted: bool,
     vision=None,
+    controller_error: str | None = None,
 ) -> Summary:
     """The summary of a finished (or stopped) run, with its expectations evaluated.
 
@@ -255,6 +260,7 @@ def summarize(
         crash_time_s=crash_time_s,
         interrupted=interrupted,
         **tracking_metrics(vision),
+        controller_error=controller_error,
     )
     checks = evaluate(summary, scenario.expect.get(controller, {}), controller)
     return Summary(**{**summary.__dict__, "expectations": checks})

@@ -145,9 +145,6 @@ def simulate(
     # MuJoCo's profiling clock off while the run flies: a third of mj_step (plant/mjlib.py)
     with caught_mujoco_warnings() as warned, timers_off():
         mujoco.mj_forward(m, d)
-        reset = getattr(ctrl, "reset", None)
-        if reset is not None:
-            reset(0.0, state0, refs[0] if n else Reference(state0.x, state0.y, state0.z))
         buf = RowBuffer(n, units, measured=sensors is not None, effects=effects is not None,
                         store=_trace_store(scenario, trace_on_disk, trace_dir,
                                            compiled=loop_reason is None),
@@ -156,9 +153,18 @@ def simulate(
             progress = live.attach(buf, refs, plant, dt, progress)
         start = time.perf_counter()
         interrupted = False
+        fault = None  # a ControllerError: the controller failed in flight
         done = 0
         ref_array = None
         try:
+            reset = getattr(ctrl, "reset", None)
+            if reset is not None:
+                try:
+                    reset(0.0, state0, refs[0] if n else Reference(state0.x, state0.y, state0.z))
+                except (KeyboardInterrupt, Terminated):
+                    raise
+                except BaseException as exc:
+                    raise _InFlight(0.0, _NOTHING, exc, call="reset") from None
             reason = warning_crash(warning_stats(d))  # the set-up's mj_forward
             if reason is None and loop_reason is None:
                 ref_array = buf.reference_array(refs, n)  # the compiled loop's, then the Trace's
@@ -181,15 +187,15 @@ def simulate(
             interrupted = True
             done = buf.rows
             reason = warning_crash(warning_stats(d))  # a step that failed, then Ctrl-C
+        except _InFlight as exc:
+            fault = exc.error(name, units)
+            done, reason = buf.rows, None
         except (TypeError, ValueError, struct.error) as exc:
-            if _raised_in_loop(exc):  # unpacking or packing the command: not a Command
-                raise ControllerError(
-                    f"update() must return a Command(F, tau_phi, tau_theta, tau_psi, phi_r, "
-                    f"theta_r, psi_r, signals) of floats with {len(units)} signals "
-                    f"({', '.join(units) or 'none declared'}); {exc}",
-                    file=f"controller {name!r}",
-                ) from None
-            raise
+            if not _raised_in_loop(exc):
+                raise
+            # packing the command's row: signals that are not the declared floats
+            fault = _InFlight(buf.rows * dt, True, exc).error(name, units)
+            done, reason = buf.rows, None
         finally:
             if vision is not None:
                 vision.close()
@@ -213,6 +219,7 @@ def simulate(
         crash_time_s=crash_time,
         interrupted=interrupted,
         vision=frames,
+        controller_error=None if fault is None else str(fault),
     )
     summary = dataclasses.replace(summary, loop=loop,
                                   loop_reason=loop_reason)  # fmt: skip
@@ -223,8 +230,52 @@ def simulate(
         s = trace.state
         rates_flu = np.column_stack([s.p, -s.q, -s.r]) if done else np.zeros((0, 3))
         camera = record_camera(plant, scenario.camera, trace.t, trace.qpos, rates_flu, dt)
-    return Result(scenario=scenario, controller=name, trace=trace, summary=summary,
-                  camera=camera, vision=frames)  # fmt: skip
+    result = Result(scenario=scenario, controller=name, trace=trace, summary=summary,
+                    camera=camera, vision=frames)  # fmt: skip
+    if fault is not None:
+        fault.result = result  # the flight so far, for the caller to summarise and record
+        raise fault
+    return result
+
+
+#: What the compiled loop's NAN_WRENCH status means (the Batch executor says the same).
+NAN_WRENCH_MESSAGE = ("its wrench (F, tau_phi, tau_theta, tau_psi) was not finite (NaN), "
+                      "so the mixer cannot turn it into rotor thrusts")
+_NOTHING = object()  # what a controller's call returned before it returned
+_COMMAND_FIELDS = ("F", "tau_phi", "tau_theta", "tau_psi", "phi_r", "theta_r", "psi_r")
+
+
+class _InFlight(Exception):  # noqa: N818 - the loops' marker; simulate raises ControllerError
+    """A loop's note that the controller failed at ``t_s``: ``cause`` is what its call
+    raised (or what unpacking / packing its return value raised: ``returned`` set), None
+    when it returned a non-finite value."""
+
+    def __init__(self, t_s: float, returned, cause: BaseException | None, *,
+                 call: str = "update", message: str | None = None) -> None:  # fmt: skip
+        super().__init__(t_s)
+        self.t_s, self.returned, self.cause, self.call = t_s, returned, cause, call
+        self.message = message
+
+    def error(self, name: str, units: dict) -> ControllerError:
+        """The ``ControllerError`` of controller ``name`` (declared ``signals``: ``units``)."""
+        field = None
+        if self.message is not None:
+            message = self.message
+        elif self.returned is _NOTHING:  # its call raised
+            message = f"{self.call}() raised {type(self.cause).__name__}: {self.cause}"
+        elif self.cause is None:  # a Command with a NaN or an infinity
+            fields = zip(_COMMAND_FIELDS, self.returned[:len(_COMMAND_FIELDS)], strict=True)
+            field, value = next((f, v) for f, v in fields if v is not None and v - v != 0.0)
+            message = (f"update() returned {field} = {value!r}; expected finite floats (NaN "
+                       "and +-inf are refused, never clipped)")
+        else:
+            got = "" if self.returned is True else f"got a {type(self.returned).__name__}: "
+            message = (f"update() must return a Command(F, tau_phi, tau_theta, tau_psi, phi_r, "
+                       f"theta_r, psi_r, signals) of floats with {len(units)} signals "
+                       f"({', '.join(units) or 'none declared'}); {got}{self.cause}")
+        # the cause is the controller's own exception, not the loop's check of its value
+        return ControllerError(message, controller=name, t_s=self.t_s, field=field,
+                               cause=self.cause if self.returned is _NOTHING else None)
 
 
 def _trace_store(scenario, on_disk: bool | None, directory, *, compiled: bool = False
@@ -461,8 +512,21 @@ def _loop(plant: Plant, ctrl, refs, dist: DisturbanceSeries, buf: RowBuffer, n: 
                 if reason is not None:
                     return i, reason
             if i % decim == 0:
-                cmd = update(i * dt, state, refs[i])
-                F, tp, tt, ts, pr, qr, sr, sig = cmd
+                # The controller's call and what it returned, checked: a fault of its own is
+                # a ControllerError at this step (x - x == 0 is false for NaN and +-inf).
+                cmd = _NOTHING
+                try:
+                    cmd = update(i * dt, state, refs[i])
+                    F, tp, tt, ts, pr, qr, sr, sig = cmd
+                    ok = (F - F == 0.0 and tp - tp == 0.0 and tt - tt == 0.0 and ts - ts == 0.0
+                          and (pr is None or pr - pr == 0.0) and (qr is None or qr - qr == 0.0)
+                          and (sr is None or sr - sr == 0.0))  # fmt: skip
+                except (KeyboardInterrupt, Terminated):
+                    raise
+                except BaseException as exc:
+                    raise _InFlight(i * dt, cmd, exc) from None
+                if not ok:
+                    raise _InFlight(i * dt, cmd, None)
                 mask = mix(F, tp, tt, ts, thrusts)
                 ctrl_arr[0], ctrl_arr[1], ctrl_arr[2], ctrl_arr[3] = thrusts
                 if pr is None:  # not given: NaN in the row, None in the Trace
@@ -512,8 +576,9 @@ def _loop_compiled(fast: fast_loop.CompiledLoop, plant: Plant, buf: RowBuffer, n
                 if reason is not None:
                     return i, reason
                 skip = i  # a false alarm of the cheap screen: go on from this very step
-            elif status == fast_kernels.NAN_WRENCH:
-                raise FloatingPointError("mixer received a non-finite wrench")
+            elif status == fast_kernels.NAN_WRENCH:  # the cascade's own output: its fault
+                raise _InFlight(i * plant.model.opt.timestep, _NOTHING, None,
+                                message=NAN_WRENCH_MESSAGE)
             elif status == fast_kernels.WARNING:
                 return i, warning_crash(warning_stats(d))
             if progress is not None:
@@ -563,8 +628,19 @@ def _loop_full(plant: Plant, ctrl, refs, dist: DisturbanceSeries, buf: RowBuffer
         if see is not None:
             seen = see(i, qpos, state, seen)
         if i % decim == 0:
-            cmd = update(i * dt, seen, refs[i])
-            F, tp, tt, ts, pr, qr, sr, sig = cmd
+            cmd = _NOTHING  # checked as in _loop
+            try:
+                cmd = update(i * dt, seen, refs[i])
+                F, tp, tt, ts, pr, qr, sr, sig = cmd
+                ok = (F - F == 0.0 and tp - tp == 0.0 and tt - tt == 0.0 and ts - ts == 0.0
+                      and (pr is None or pr - pr == 0.0) and (qr is None or qr - qr == 0.0)
+                      and (sr is None or sr - sr == 0.0))  # fmt: skip
+            except (KeyboardInterrupt, Terminated):
+                raise
+            except BaseException as exc:
+                raise _InFlight(i * dt, cmd, exc) from None
+            if not ok:
+                raise _InFlight(i * dt, cmd, None)
             mask = mix(F, tp, tt, ts, thrusts)
             ctrl_arr[0], ctrl_arr[1], ctrl_arr[2], ctrl_arr[3] = thrusts
             if pr is None:
