@@ -15,10 +15,11 @@ import time
 INTERVAL_S = 5.0
 
 
-def _eta(elapsed: float, frac: float) -> str:
-    if frac <= 0:
-        return "?"
-    s = elapsed / frac - elapsed
+def _eta(rate: float, left: float) -> str:
+    """Seconds left at ``rate`` units per second ("?" until there is a rate)."""
+    if not rate > 0 or not math.isfinite(rate):
+        return "?" if left > 0 else "0.0 s"
+    s = left / rate
     return f"{s:.0f} s" if s >= 10 else f"{s:.1f} s"
 
 
@@ -43,12 +44,18 @@ class Progress:
         self.next_line = self.start + self.interval_s
         self.shown = False
         self.last = (0, 0)
+        # The ETA's rate is measured from the first report on, not from start: whatever
+        # came before it (imports, set-up, the fast loop's one-time compile) is no rate of
+        # the work counted (a 20 s compile before a 1 s flight read "ETA 278 s").
+        self.first: tuple[float, int] | None = None
 
     def __call__(self, done: int, total: int) -> None:
         if not self.enabled:
             return
         self.last = (done, total)
         now = time.perf_counter()
+        if self.first is None:
+            self.first = (now, done)
         elapsed = now - self.start
         frac = done / total if total else 1.0
         if self.tty:
@@ -56,19 +63,27 @@ class Progress:
                 return
             bar = "#" * int(30 * frac)
             self.stream.write(f"\r{self.label} [{bar:<30}] {100 * frac:5.1f}%  "
-                              f"eta {_eta(elapsed, frac):>6}")  # fmt: skip
+                              f"eta {_eta(self._rate(now, done), total - done):>6}")  # fmt: skip
             self.stream.flush()
             self.shown = True
         elif now >= self.next_line:
             self.next_line = now + self.interval_s
-            self._line(done, total, elapsed)
+            self._line(done, total, now)
 
-    def _line(self, done: int, total: int, elapsed: float) -> None:
+    def _rate(self, now: float, done: int) -> float:
+        """Units per second since the first report (NaN before there are two)."""
+        if self.first is None or now <= self.first[0] or done <= self.first[1]:
+            return math.nan
+        return (done - self.first[1]) / (now - self.first[0])
+
+    def _line(self, done: int, total: int, now: float) -> None:
         frac = done / total if total else 1.0
-        rate = done / elapsed if elapsed > 0 else math.inf
+        elapsed = now - self.start
+        rate = self._rate(now, done)
+        shown = f"{rate:.4g} {self.unit}/s" if math.isfinite(rate) else f"? {self.unit}/s"
         self.stream.write(f"{self.label}: {done}/{total} {self.unit} ({100 * frac:.1f}%), "
-                          f"{rate:.4g} {self.unit}/s, elapsed {elapsed:.1f} s, "
-                          f"ETA {_eta(elapsed, frac)}\n")  # fmt: skip
+                          f"{shown}, elapsed {elapsed:.1f} s, "
+                          f"ETA {_eta(rate, total - done)}\n")  # fmt: skip
         self.stream.flush()
         self.shown = True
 
@@ -78,5 +93,5 @@ class Progress:
         if self.tty:
             self.stream.write("\r" + " " * 79 + "\r")
         else:  # the log gets the final count
-            self._line(*self.last, time.perf_counter() - self.start)
+            self._line(*self.last, time.perf_counter())
         self.stream.flush()

@@ -86,7 +86,7 @@ class _Log(io.StringIO):
 
 
 LINE = re.compile(r"^(?P<label>.+): (?P<done>\d+)/(?P<total>\d+) steps \((?P<pct>[\d.]+)%\), "
-                  r"(?P<rate>[\d.e+]+) steps/s, elapsed [\d.]+ s, ETA (?:[\d.]+ s|\?)$")
+                  r"(?P<rate>[\d.e+]+|\?) steps/s, elapsed [\d.]+ s, ETA (?:[\d.]+ s|\?)$")
 
 
 def test_progress_without_a_terminal_prints_plain_lines():
@@ -103,6 +103,22 @@ def test_progress_without_a_terminal_prints_plain_lines():
     assert [int(m["done"]) for m in got] == [0, 250, 500, 750, 1000, 1000]
     assert {int(m["total"]) for m in got} == {1000}
     assert float(got[2]["pct"]) == 50.0
+
+
+def test_the_eta_counts_from_the_first_report_not_from_the_set_up(monkeypatch):
+    """20 s of set-up (the fast loop's cold compile) before the first report, then 500
+    steps a second: 490 steps left read 0.98 s, not the 20 s a rate from the start gives."""
+    import mambo_sim.progress as progress
+
+    clock = iter([0.0, 20.0, 21.0])  # created, first report, second report
+    monkeypatch.setattr(progress.time, "perf_counter", lambda: next(clock))
+    log = _Log()
+    p = Progress("demo", stream=log, interval_s=0.0)
+    p(10, 1000)
+    p(510, 1000)
+    first, second = log.getvalue().splitlines()
+    assert first.endswith("? steps/s, elapsed 20.0 s, ETA ?"), first
+    assert second.endswith("500 steps/s, elapsed 21.0 s, ETA 1.0 s"), second
 
 
 def test_progress_lines_are_spaced_by_the_interval():
@@ -128,7 +144,10 @@ def test_run_without_a_terminal_reports_progress_unless_quiet(short, monkeypatch
     monkeypatch.setattr(progress, "INTERVAL_S", 0.0)
     code = cli.main(["run", str(short), "--no-record", *(["--quiet"] if quiet else [])])
     assert code == 0
-    err = capsys.readouterr().err
+    from mambo_sim.fast.jit import COMPILE_NOTICE
+
+    # the fast loop's one-time compile is announced whenever the cache is cold, -q or not
+    err = capsys.readouterr().err.replace(COMPILE_NOTICE + "\n", "")
     if quiet:
         assert err == ""
     else:

@@ -267,8 +267,8 @@ _RUN = textwrap.dedent("""
     sources = {"pkg_a": ("f",), "pkg_b": ("g",)}
     root = Path(sys.argv[1])
     cache = jit.cache_dir(sources, root=root)
-    jit.announce_cold_compile(cache)
     ns = jit.compile_sources(sources, cache)
+    jit.announce_cold_compile([ns.g])
     print(ns.g(1.0))
 """)
 
@@ -281,8 +281,8 @@ def test_cache_follows_every_source_file(tmp_path):
     (tmp_path / "run.py").write_text(_RUN)
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), os.getcwd()])}
 
-    def run():
-        p = subprocess.run([sys.executable, str(tmp_path / "run.py"), str(tmp_path / "cache")],
+    def run(script: Path = tmp_path / "run.py"):
+        p = subprocess.run([sys.executable, str(script), str(tmp_path / "cache")],
                            capture_output=True, text=True, env=env, timeout=300)  # fmt: skip
         assert p.returncode == 0, p.stderr
         return float(p.stdout.split()[-1]), jit.COMPILE_NOTICE in p.stderr
@@ -292,3 +292,16 @@ def test_cache_follows_every_source_file(tmp_path):
     (tmp_path / "pkg_a.py").write_text(_KERNEL_A.format(add=2.0))
     assert run() == (6.0, True)  # f's file changed: compiled again, the new f
     assert len(list((tmp_path / "cache").iterdir())) == 2
+    assert run() == (6.0, False)
+    # The same files in another folder (a fresh install of the same version): the same
+    # cache directory (it is named by the files' contents), in which numba keeps each
+    # source folder's index apart: nothing cached for this one, compiled and announced,
+    # although the directory holds the other folder's machine code.
+    other = tmp_path / "install2"
+    other.mkdir()
+    for name in ("pkg_a.py", "pkg_b.py", "run.py"):
+        (other / name).write_bytes((tmp_path / name).read_bytes())
+    env["PYTHONPATH"] = os.pathsep.join([str(other), os.getcwd()])
+    assert run(other / "run.py") == (6.0, True)
+    assert len(list((tmp_path / "cache").iterdir())) == 2
+    assert run(other / "run.py") == (6.0, False)

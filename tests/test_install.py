@@ -89,6 +89,14 @@ def test_installed_wheel_flies_a_shipped_scenario_from_another_folder(installed,
         cwd=tmp_path, env=_env(), capture_output=True, text=True, timeout=120,
     )  # fmt: skip
     assert r.returncode == 0, r.stderr
+    # The first run of a fresh install compiles the fast loop (numba refuses the index of
+    # another install: other source paths and mtimes) and says so, whatever else the
+    # cache holds; no ETA counts the compile as flight (0.1 s of it here).
+    from mambo_sim.fast.jit import COMPILE_NOTICE
+
+    assert COMPILE_NOTICE in r.stderr, r.stderr
+    etas = [float(x.split(" s")[0]) for x in r.stderr.split("ETA ")[1:] if x[0].isdigit()]
+    assert all(e < 5.0 for e in etas), r.stderr
     assert (tmp_path / "flight.rrd").stat().st_size > 10_000
     s = json.loads((tmp_path / "s.json").read_text())
     assert s["scenario"] == "three_waypoint" and s["steps"] == 1500 and not s["crashed"]

@@ -12,7 +12,11 @@ checks only the file of the function it loads, so a cached loop would keep calli
 machine code of a function from another file after an edit; here every kernel's cache lives
 in a directory named by a hash of all those files (and of the numba, llvmlite, mujoco and
 Python versions), so any edit of any of them starts a fresh directory: a cold compile
-(about 3-10 s, announced once on stderr), never stale code.
+(5.9 s on an idle core, 22 s on this project's shared 2 cores; announced once on stderr),
+never stale code.  numba itself also keeps one index per source folder in that directory
+(a fresh install of the same files in another folder has none yet): ``is_cached`` asks
+numba's own index reader for the kernel about to run, so the notice comes whenever numba
+is about to compile, not only when the directory is empty.
 
 ``mj_step`` is called through its C address in ``libmujoco`` (shipped in the mujoco wheel)
 with a small numba intrinsic that casts an integer argument to the function pointer: the
@@ -50,7 +54,8 @@ KERNEL_SOURCES = {
     "mambo_sim.fast.kernels": ("step_chunk", "cascade_variants"),
 }  # fmt: skip
 
-COMPILE_NOTICE = "mambo-sim: compiling the fast loop, first run only (a few seconds)"
+COMPILE_NOTICE = ("mambo-sim: compiling the fast loop (nothing in numba's cache for this "
+                  "install yet: the first run after an install or an edit; 5-30 s, once)")
 
 _lock = threading.Lock()
 _announced = False
@@ -126,12 +131,35 @@ def compile_sources(sources: dict[str, tuple[str, ...]], cache: Path,
     return types.SimpleNamespace(**compiled)
 
 
-def announce_cold_compile(cache: Path) -> None:
-    """Say once a process, on stderr, that the kernels are being compiled (nothing cached)."""
+def is_cached(dispatcher) -> bool:
+    """numba will load ``dispatcher``'s machine code from its cache, not compile it: the
+    cache index numba reads for this function holds an entry for this CPU (numba's codegen
+    "magic tuple") and the function's current bytecode, and numba accepts the index (its
+    version and source stamp).  numba keeps one index per source folder inside
+    ``cache_dir``: a fresh install of the same files shares the directory (it is named by
+    the contents) but has no index of its own yet, so "any index in the directory" is no
+    answer.
+
+    It asks numba's own index reader (``numba.core.caching``, numba 0.68); any error there
+    counts as not cached (a notice too many, never one too few)."""
+    try:
+        from numba.core.registry import cpu_target
+
+        index = dispatcher._cache._cache_file._load_index()
+        magic = cpu_target.target_context.codegen().magic_tuple()
+        code = hashlib.sha256(dispatcher.py_func.__code__.co_code).hexdigest()
+        return any(key[1] == magic and key[2][0] == code for key in index)
+    except Exception:
+        return False
+
+
+def announce_cold_compile(dispatchers) -> None:
+    """Say once a process, on stderr, that the kernels are being compiled: whenever one of
+    ``dispatchers`` (the top-level kernels about to run) is not in numba's cache."""
     global _announced
     if _announced:
         return
-    if not any(cache.rglob("*.nbi")):
+    if not all(is_cached(d) for d in dispatchers):
         print(COMPILE_NOTICE, file=sys.stderr, flush=True)
     _announced = True
 

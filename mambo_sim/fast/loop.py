@@ -179,7 +179,7 @@ class CompiledLoop:
         ("Exception ignored ..." tracebacks, half-built objects) or in a cache file being
         written.  The signal is raised when the code is loaded, before the first step."""
         with SIGNALS.hold():
-            announce_cold_compile(self._k.cache_dir)
+            announce_cold_compile([self._k.step_chunk])
             self.run(0, 0)
 
     def run(self, i0: int, i1: int, skip_screen: int = -1) -> tuple[int, int]:
