@@ -23,8 +23,11 @@ from controllers.base import (
 from controllers.cascade import CascadeUDE
 from controllers.gains import PRESETS, Gains, gains_with
 
-#: The paper's three designs (``make_controller`` builds them; each has a vectorised port).
-CONTROLLER_NAMES = ("bounded_ude", "ude", "saturated_ude")
+#: The paper's three designs.
+PAPER_DESIGNS = ("bounded_ude", "ude", "saturated_ude")
+#: The UDE cascades (``make_controller`` builds them; each has a vectorised port): the
+#: paper's three and ``rate_bounded_ude`` (not the paper's: ``controllers.bounded``).
+CONTROLLER_NAMES = (*PAPER_DESIGNS, "rate_bounded_ude")
 UDE_NAMES = CONTROLLER_NAMES
 
 #: Every built-in controller name -> the ``module:factory`` it is built from, as a plug-in
@@ -34,15 +37,18 @@ BUILTIN_CONTROLLERS = {
     "bounded_ude": "controllers.cascade:bounded_ude",
     "ude": "controllers.cascade:ude",
     "saturated_ude": "controllers.cascade:saturated_ude",
+    "rate_bounded_ude": "controllers.cascade:rate_bounded_ude",
     "pid": "controllers.pid:CascadedPID",
 }
 
 #: The ``CascadeUDE`` position output of each controller name.
-POSITION_MODE_OF = {"bounded_ude": "bounded", "ude": "ude", "saturated_ude": "saturated"}
+POSITION_MODE_OF = {"bounded_ude": "bounded", "ude": "ude", "saturated_ude": "saturated",
+                    "rate_bounded_ude": "rate_bounded"}
 
 __all__ = [
     "BUILTIN_CONTROLLERS",
     "CONTROLLER_NAMES",
+    "PAPER_DESIGNS",
     "POSITION_MODE_OF",
     "PRESETS",
     "UDE_NAMES",
@@ -72,7 +78,8 @@ def make_controller(
 ) -> Controller:
     """Build one of ``CONTROLLER_NAMES``; KeyError (with a suggestion) for any other name.
 
-    ``attitude_ref_rate`` (bounded_ude only): feed d(theta_r)/dt = u_b1_dot / K_x and
+    ``rate_bounded_ude`` reads ``bounds.rate_max_radps`` and ``bounds.k_b_min`` too.
+    ``attitude_ref_rate`` (bounded_ude, rate_bounded_ude): feed d(theta_r)/dt = u_b1_dot / K_x and
     d(phi_r)/dt = -u_b2_dot / K_y (closed form, eq 38) to the attitude loop (True), or 0
     (False, the default, as a scenario's ``reference_rate: zero``).  See docs/gains.md for
     what each does to torques and actual angles.

@@ -92,10 +92,16 @@ class NominalModel(NamedTuple):
 
 
 class Bounds(NamedTuple):
-    """Roll and pitch limits of the bounded design (Sec. II-B, III-C)."""
+    """Roll and pitch limits of the bounded design (Sec. II-B, III-C).
+
+    ``rate_max_radps`` and ``k_b_min`` are the rate-bounded design's (``rate_bounded_ude``,
+    ``controllers.bounded``); the paper's designs ignore them.
+    """
 
     phi_max_rad: float
     theta_max_rad: float
+    rate_max_radps: float = float("inf")  # rad/s, bound on |d phi_r/dt|, |d theta_r/dt|
+    k_b_min: float = 0.0  # -, k_b >= k_b_min by the input clip (0: none)
 
 
 class ControllerContext(NamedTuple):

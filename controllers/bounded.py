@@ -61,6 +61,43 @@ Optional latch-up remedy ``k_b_floor`` (0.0 = the paper, off): sigma is kept in
 the ellipse so that k_b >= k_b_floor.  That caps the memory of a saturation and so the
 recovery time; it also caps |u_b| at u_max * sqrt(1 - k_b_floor^2) on the ellipse.
 
+The rate-bounded design (``rate_bounded_ude``; not the paper's).  Two options change the
+flow, both off (inf) for the paper's designs, where every operation above is unchanged:
+
+* ``rate_max`` (u_b per second; the cascade sets w_max K_x, w_max K_y, so that
+  |d theta_r/dt|, |d phi_r/dt| <= w_max): the rotation term of eqs (38)-(39) is scaled by
+  rho in (0, 1], v' = -c1 (|v|^2 - 1) v + rho omega (-k_b, a), rho the largest value with
+  |u_b'| <= rate_max.  On the ellipse the radial term is zero and u_b' = rho * (eq 38), so
+  the rate bound is |u_b'| <= rate_max exactly, and the state stays on the ellipse.  In
+  sigma: sigma' = rho c2 r (a_xi - r tanh sigma), the same fixed points, approached more
+  slowly.  Discretised: the step above is taken, and if it moved u_b by more than
+  rate_max dt the state is moved back along the ellipse to u_b0 +- rate_max dt
+  (``bounded_rate_limit``): sigma = atanh(u_b / (u_max r)).  That is the exact flow while
+  the limit is active over the whole step, a first-order one on the step where it ends.
+  So both bounds hold at every step by construction: |u_b| = u_max r |tanh sigma| <= u_max
+  and |u_b(t_n+1) - u_b(t_n)| <= rate_max dt; and what is flown is the state (u_b, k_b)
+  itself: no clip after the integrator, so nothing winds up behind a limit (the k_b of
+  eq 35 is the k_b of the reference that is flown).  ``u_b_dot`` (the closed-form
+  reference rate fed to eq 30, findings sec 6) is rho * (eq 38) at the new state: eq (38)
+  clipped to +-rate_max, the rate of the flow that is integrated.
+* ``a_sat`` = sqrt(1 - k_b_min^2) (``k_b_min`` > 0), the anti-latch remedy of the
+  rate-bounded design: the integrator follows u_xi clipped to +-a_sat u_max.  Argument
+  from the sigma form: the latch is sigma's memory, which grows like c2 r (a_xi - r) t
+  while a_xi > r.  With |a_xi| <= a_sat < 1 = r the right-hand side of sigma is negative
+  beyond sigma* = atanh(a_sat) (and positive below -sigma*), and the step never crosses a
+  fixed point, so |sigma| <= atanh(a_sat) for ever: k_b = sech(sigma) >= sqrt(1 - a_sat^2)
+  = k_b_min, the same invariant set as the ``k_b_floor`` clamp, and the same bound on the
+  recovery (sigma starts back from at most atanh(a_sat)).  Unlike the clamp, the state
+  still follows eqs (38)-(39) exactly (with the clipped input), so eq (38)'s u_b_dot is
+  the true derivative: at the clamp, u_b is held while eq (38) still reports
+  c2 k_b_floor^2 (u_xi - u_b) (12 u_max/s for u_xi = 100 u_max), which the closed-form
+  reference rate would feed to eq 30 and which breaks the rate bound's bookkeeping.  The
+  limit is approached along the flow (no corner in u_b), and |u_b| <= a_sat u_max: the
+  price is the same tilt margin as the floor's (11.985 deg for 12 deg at k_b_min = 0.05).
+  The UDE integral of eq (35) still sees k_b >= k_b_min, so it keeps integrating slowly
+  while the demand is beyond the bound (it is the paper's k_b-scaled anti-windup, weakened
+  to k_b_min).
+
 The per-step math is pure functions on float tuples (``bounded_reset``, ``bounded_advance``,
 ``bounded_rate``; state ``BOUNDED_FIELDS``, constants ``BOUNDED_PARAMS``), the one copy that
 the cascade calls, ``mambo_sim.fast`` compiles and ``BoundedIntegrator`` wraps.
@@ -77,7 +114,17 @@ SIGMA_COSH_MAX = 700.0
 #: sigma limit, and the outputs u_b, k_b, u_b_dot (eq 38 at the state).
 BOUNDED_FIELDS = ("sigma", "th", "s", "sigma_f", "u_b", "k_b", "u_b_dot")
 #: One axis's constants.
-BOUNDED_PARAMS = ("u_max", "inv_u_max", "c1", "c2", "k_b_floor")
+#: ``rate_max`` (u_b units per second; inf: off) and ``a_sat`` (inf: off) are the
+#: rate-bounded design's (``bounded_rate_limit``, ``bounded_input``).
+BOUNDED_PARAMS = ("u_max", "inv_u_max", "c1", "c2", "k_b_floor", "rate_max", "a_sat")
+
+
+def bounded_params(u_max: float, c1: float, c2: float, k_b_floor: float = 0.0,
+                   rate_max: float = math.inf, k_b_min: float = 0.0) -> tuple:
+    """One axis's constants (``BOUNDED_PARAMS``); ``k_b_min`` > 0 turns into ``a_sat``."""
+    a_sat = math.sqrt(1.0 - k_b_min * k_b_min) if k_b_min > 0.0 else math.inf
+    return (float(u_max), 1.0 / float(u_max), float(c1), float(c2), float(k_b_floor),
+            float(rate_max), a_sat)  # fmt: skip
 
 
 
@@ -94,9 +141,9 @@ def bounded_floor_limit(floor: float, r: float) -> float:
 def bounded_reset(prm: tuple, u_b0: float, k_b0: float) -> tuple:
     """The state (``BOUNDED_FIELDS``) at (u_b0, k_b0), with u_b_dot for u_xi = 0.
 
-    ``prm`` is (u_max, inv_u_max, c1, c2, k_b_floor); k_b0 > 0 (the caller checks).
+    ``prm`` is ``BOUNDED_PARAMS``; k_b0 > 0 (the caller checks).
     """
-    u_max, inv_u_max, c1, c2, floor = prm
+    u_max, inv_u_max, c1, c2, floor, _, _ = prm
     a0 = u_b0 * inv_u_max
     s0 = a0 * a0 + k_b0 * k_b0
     if s0 == 1.0 or abs(s0 - 1.0) <= 1e-15:
@@ -117,14 +164,58 @@ def bounded_reset(prm: tuple, u_b0: float, k_b0: float) -> tuple:
     return sigma, th, s0, sigma_f, u_b, k_b, u_b_dot
 
 
+def bounded_input(prm: tuple, u_xi: float) -> float:
+    """The input the integrator follows: ``u_xi``, or with ``a_sat`` finite (the
+    rate-bounded design's anti-latch remedy) ``u_xi`` clipped to +-a_sat u_max."""
+    a_sat = prm[6]
+    if a_sat < math.inf:
+        lim = a_sat * prm[0]
+        if u_xi > lim:
+            return lim
+        if u_xi < -lim:
+            return -lim
+    return u_xi
+
+
 def bounded_rate(prm: tuple, st: tuple, u_xi: float) -> float:
-    """Eq (38): d(u_b)/dt at state ``st`` for input ``u_xi``."""
+    """Eq (38): d(u_b)/dt at state ``st`` for input ``u_xi`` (of the rate-bounded flow when
+    ``rate_max`` or ``a_sat`` is finite: the input clipped, the rate clipped to +-rate_max)."""
     c1 = prm[2]
     c2 = prm[3]
+    rate_max = prm[5]
     s = st[2]
     u_b = st[4]
     k_b = st[5]
-    return -c1 * u_b * (s - 1.0) - c2 * k_b * k_b * (u_b - u_xi)
+    u_xi = bounded_input(prm, u_xi)
+    rate = -c1 * u_b * (s - 1.0) - c2 * k_b * k_b * (u_b - u_xi)
+    if rate_max < math.inf:
+        if rate > rate_max:
+            return rate_max
+        if rate < -rate_max:
+            return -rate_max
+    return rate
+
+
+def bounded_rate_limit(u_max: float, rate_max: float, dt: float, u_b0: float, r: float,
+                       sigma: float, th: float) -> tuple:
+    """(sigma, th) of a step whose u_b moved from ``u_b0`` to u_max r th, moved back along
+    the ellipse so that |u_b - u_b0| <= rate_max dt (the rate-bounded design).
+
+    The new tanh is (u_b0 +- rate_max dt) / (u_max r), between the old and the new one, so
+    inside (-1, 1): the tilt bound still holds.  If rounding puts it on +-1 (a latched
+    axis, tanh rounded to 1), the step is left as it was: it moved less than an ulp.
+    """
+    lim = rate_max * dt
+    du = u_max * r * th - u_b0
+    if du > lim:
+        th_new = (u_b0 + lim) / (u_max * r)
+    elif du < -lim:
+        th_new = (u_b0 - lim) / (u_max * r)
+    else:
+        return sigma, th
+    if -1.0 < th_new < 1.0:
+        return math.atanh(th_new), th_new
+    return sigma, th
 
 
 def midpoint_sigma(sigma0: float, th0: float, f0: float, g: float, r: float, a_xi: float
@@ -171,8 +262,10 @@ def midpoint_sigma(sigma0: float, th0: float, f0: float, g: float, r: float, a_x
 
 def bounded_advance(prm: tuple, st: tuple, u_xi: float, dt: float) -> tuple:
     """Advance one axis of eqs (38)-(39) by ``dt`` with ``u_xi`` held; the new state."""
-    u_max, inv_u_max, c1, c2, floor = prm
-    sigma, th, s, sigma_f, _, _, _ = st
+    u_max, inv_u_max, c1, c2, floor, rate_max, a_sat = prm
+    sigma, th, s, sigma_f, u_b0, _, _ = st
+    if a_sat < math.inf:
+        u_xi = bounded_input(prm, u_xi)
     a_xi = u_xi * inv_u_max
     # Sub-steps only when the sigma-coordinate stiffness c2 r^2 exceeds 1/h.
     n_sub = 1
@@ -195,10 +288,14 @@ def bounded_advance(prm: tuple, st: tuple, u_xi: float, dt: float) -> tuple:
         elif sigma < -sigma_f:
             sigma = -sigma_f
             th = math.tanh(sigma)
+        if rate_max < math.inf:
+            sigma, th = bounded_rate_limit(u_max, rate_max, dt, u_b0, 1.0, sigma, th)
         a_sig = abs(sigma)
         sech = 1.0 / math.cosh(sigma) if a_sig < SIGMA_COSH_MAX else 2.0 * math.exp(-a_sig)
         u_b = u_max * th
         u_b_dot = -c1 * u_b * 0.0 - c2 * sech * sech * (u_b - u_xi)  # eq (38)
+        if rate_max < math.inf:
+            u_b_dot = min(rate_max, max(-rate_max, u_b_dot))
         return sigma, th, s, sigma_f, u_b, sech, u_b_dot
     h = dt / n_sub
     for _ in range(n_sub):
@@ -228,11 +325,15 @@ def bounded_advance(prm: tuple, st: tuple, u_xi: float, dt: float) -> tuple:
             sigma = -sigma_f
             th = math.tanh(sigma)
     r = math.sqrt(s) if s != 1.0 else 1.0
+    if rate_max < math.inf:
+        sigma, th = bounded_rate_limit(u_max, rate_max, dt, u_b0, r, sigma, th)
     a_sig = abs(sigma)
     sech = 1.0 / math.cosh(sigma) if a_sig < SIGMA_COSH_MAX else 2.0 * math.exp(-a_sig)
     u_b = u_max * r * th
     k_b = r * sech
     u_b_dot = -c1 * u_b * (s - 1.0) - c2 * k_b * k_b * (u_b - u_xi)  # eq (38)
+    if rate_max < math.inf:
+        u_b_dot = min(rate_max, max(-rate_max, u_b_dot))
     return sigma, th, s, sigma_f, u_b, k_b, u_b_dot
 
 
@@ -253,6 +354,8 @@ class BoundedIntegrator:
         c1: float,
         c2: float,
         k_b_floor: float = 0.0,
+        rate_max: float = math.inf,
+        k_b_min: float = 0.0,
         u_b0: float = 0.0,
         k_b0: float = 1.0,
     ) -> None:
@@ -264,8 +367,12 @@ class BoundedIntegrator:
             raise ValueError(f"c2 must be > 0, got {c2}")
         if not 0.0 <= k_b_floor < 1.0:
             raise ValueError(f"k_b_floor must be in [0, 1), got {k_b_floor}")
+        if not rate_max > 0.0:
+            raise ValueError(f"rate_max must be > 0 (inf: off), got {rate_max}")
+        if not 0.0 <= k_b_min < 1.0:
+            raise ValueError(f"k_b_min must be in [0, 1), got {k_b_min}")
         self.u_max = float(u_max)
-        self._prm = (self.u_max, 1.0 / self.u_max, float(c1), float(c2), float(k_b_floor))
+        self._prm = bounded_params(self.u_max, c1, c2, k_b_floor, rate_max, k_b_min)
         self.reset(u_b0=u_b0, k_b0=k_b0)
 
     def reset(self, *, u_b0: float = 0.0, k_b0: float = 1.0) -> None:

@@ -7,7 +7,12 @@ One class, three position outputs (the ``position`` option):
   u_xi1max = theta_max K_x and u_xi2max = phi_max K_y (Sec. III-C);
 * ``"ude"``       (``ude``): the traditional design, eq (35) with k_b = 1,
   theta_r = u_xi1 / K_x, phi_r = -u_xi2 / K_y, no bound;
-* ``"saturated"`` (``saturated_ude``): the same with phi_r, theta_r clipped to the bound.
+* ``"saturated"`` (``saturated_ude``): the same with phi_r, theta_r clipped to the bound;
+* ``"rate_bounded"`` (``rate_bounded_ude``, NOT the paper's): ``"bounded"`` with the
+  integrators' rate bound rate_max = w_max K_x (x), w_max K_y (y), so that
+  |d theta_r/dt|, |d phi_r/dt| <= w_max (``Bounds.rate_max_radps``) at every step, and the
+  anti-latch input clip ``Bounds.k_b_min`` (``controllers.bounded`` derives both).  With
+  w_max = inf and k_b_min = 0 it is ``bounded_ude`` to the bit.
 
 Order of one control step at time t_n (all plain floats, no numpy):
 
@@ -86,13 +91,14 @@ from controllers.bounded import (
     BOUNDED_FIELDS,
     BOUNDED_PARAMS,
     bounded_advance,
+    bounded_params,
     bounded_rate,
     bounded_reset,
 )
 from controllers.gains import PRESETS, Gains
 from controllers.ude import attitude_axis, position_axis, ude_start
 
-POSITION_MODES = ("bounded", "ude", "saturated")
+POSITION_MODES = ("bounded", "ude", "saturated", "rate_bounded")
 YAW_MAPS = ("paper", "rotate")
 
 _TWO_PI = 2.0 * math.pi
@@ -164,22 +170,27 @@ def k_b_world(c: float, s: float, k_b1: float, k_b2: float) -> tuple[float, floa
 
 def cascade_params(position: str, gains, bounds, nominal, dt_s: float, *, literal: bool = False,
                    attitude_ref_rate: bool = False, yaw_map: str = "paper") -> tuple:  # fmt: skip
-    """``P`` (``PARAM_FIELDS``) of a cascade; ``position`` is bounded, ude or saturated,
-    ``yaw_map`` paper or rotate.
+    """``P`` (``PARAM_FIELDS``) of a cascade; ``position`` is one of ``POSITION_MODES``,
+    ``yaw_map`` paper or rotate.  Only ``rate_bounded`` reads ``bounds.rate_max_radps`` and
+    ``bounds.k_b_min``.
 
     The caller validates the records (``CascadeUDE`` does).  The UDE constant c is 1/T for
     the integral form, 1 - exp(-dt/T) (exact zero-order-hold discretisation of 1/(Ts + 1))
     for the literal one.
     """
     g = gains
-    bounded = position == "bounded"
+    bounded = position in ("bounded", "rate_bounded")
+    rate_bounded = position == "rate_bounded"
 
     def c(T: float) -> float:
         return -math.expm1(-dt_s / T) if literal else 1.0 / T
 
-    def axis(u_max: float, c1: float, c2: float) -> tuple:
-        u_max = float(u_max)
-        return u_max, 1.0 / u_max, float(c1), float(c2), float(g.k_b_floor)
+    def axis(u_max: float, c1: float, c2: float, K: float) -> tuple:
+        if not rate_bounded:
+            return bounded_params(u_max, c1, c2, g.k_b_floor)
+        rate = bounds.rate_max_radps
+        return bounded_params(u_max, c1, c2, g.k_b_floor,
+                              rate * K if rate < math.inf else math.inf, bounds.k_b_min)
 
     flag = {True: 1.0, False: 0.0}
     return (
@@ -193,8 +204,8 @@ def cascade_params(position: str, gains, bounds, nominal, dt_s: float, *, litera
         g.lambda_xi1, g.k_xi1, c(g.T_xi1),
         g.lambda_xi2, g.k_xi2, c(g.T_xi2),
         g.lambda_xi3, g.k_xi3, c(g.T_xi3),
-        *axis(bounds.theta_max_rad * g.K_x, g.c1_xi1, g.c2_xi1),
-        *axis(bounds.phi_max_rad * g.K_y, g.c1_xi2, g.c2_xi2),
+        *axis(bounds.theta_max_rad * g.K_x, g.c1_xi1, g.c2_xi1, g.K_x),
+        *axis(bounds.phi_max_rad * g.K_y, g.c1_xi2, g.c2_xi2, g.K_y),
     )  # fmt: skip
 
 
@@ -204,7 +215,7 @@ def cascade_reset(P: tuple, state: tuple, ref: tuple) -> tuple:
     (m, g, F_floor, _, K_x, K_y, phi_max, theta_max, bounded, clip, ref_rate, lit, rotate,
      lam_p, _, _, _, lam_t, _, _, _, lam_s, _, _, _,
      lam_x, k_x, _, lam_y, k_y, _, lam_z, k_z, _,
-     bx0, bx1, bx2, bx3, bx4, by0, by1, by2, by3, by4) = P  # fmt: skip
+     bx0, bx1, bx2, bx3, bx4, bx5, bx6, by0, by1, by2, by3, by4, by5, by6) = P  # fmt: skip
     x, y, z, vx, vy, vz, phi, theta, psi, phi_dot, theta_dot, psi_dot, _, _, _ = state
     x_r, y_r, z_r, vx_r, vy_r, vz_r, ax_r, ay_r, az_r, psi_r, psi_r_dot, _ = ref
     ex, ey, ez = x_r - x, y_r - y, z_r - z
@@ -219,8 +230,8 @@ def cascade_reset(P: tuple, state: tuple, ref: tuple) -> tuple:
     u_xi2 = -inv_B * (1.0 * k_y * eps_y + lam_y * evy + ay_r + 0.0)
     if rotate != 0.0:
         u_xi1, u_xi2 = body_from_world(math.cos(psi), math.sin(psi), u_xi1, u_xi2)
-    prm_x = (bx0, bx1, bx2, bx3, bx4)
-    prm_y = (by0, by1, by2, by3, by4)
+    prm_x = (bx0, bx1, bx2, bx3, bx4, bx5, bx6)
+    prm_y = (by0, by1, by2, by3, by4, by5, by6)
     stx = bounded_reset(prm_x, 0.0, 1.0)
     sty = bounded_reset(prm_y, 0.0, 1.0)
     if bounded != 0.0:
@@ -268,7 +279,7 @@ def cascade_step(P: tuple, C: tuple, state: tuple, ref: tuple) -> tuple[tuple, t
     (m, g, F_floor, dt, K_x, K_y, phi_max, theta_max, bounded, clip, ref_rate, lit, rotate,
      lam_p, k_p, c_p, I_p, lam_t, k_t, c_t, I_t, lam_s, k_s, c_s, I_s,
      lam_x, k_x, c_x, lam_y, k_y, c_y, lam_z, k_z, c_z,
-     bx0, bx1, bx2, bx3, bx4, by0, by1, by2, by3, by4) = P  # fmt: skip
+     bx0, bx1, bx2, bx3, bx4, bx5, bx6, by0, by1, by2, by3, by4, by5, by6) = P  # fmt: skip
     (a_p, b_p, a_t, b_t, a_s, b_s, a_x, b_x, a_y, b_y, a_z, b_z,
      sx0, sx1, sx2, sx3, sx4, sx5, sx6, sy0, sy1, sy2, sy3, sy4, sy5, sy6) = C  # fmt: skip
     x, y, z, vx, vy, vz, phi, theta, psi, phi_dot, theta_dot, psi_dot, _, _, _ = state
@@ -320,8 +331,8 @@ def cascade_step(P: tuple, C: tuple, state: tuple, ref: tuple) -> tuple[tuple, t
 
     # 3.-4. Position output -> attitude references.
     if bounded != 0.0:
-        stx = bounded_advance((bx0, bx1, bx2, bx3, bx4), stx, v1, dt)  # eqs (38)-(39)
-        sty = bounded_advance((by0, by1, by2, by3, by4), sty, v2, dt)
+        stx = bounded_advance((bx0, bx1, bx2, bx3, bx4, bx5, bx6), stx, v1, dt)  # (38)-(39)
+        sty = bounded_advance((by0, by1, by2, by3, by4, by5, by6), sty, v2, dt)
         u_b1 = stx[4]
         u_b2 = sty[4]
         k_b1 = stx[5]
@@ -478,8 +489,9 @@ def _design(name: str, position: str):
     return build
 
 
-#: The three designs as factories of the one construction contract
+#: The designs as factories of the one construction contract
 #: (``factory(context=ControllerContext, **params)``, ``controllers.BUILTIN_CONTROLLERS``).
 bounded_ude = _design("bounded_ude", "bounded")
+rate_bounded_ude = _design("rate_bounded_ude", "rate_bounded")
 ude = _design("ude", "ude")
 saturated_ude = _design("saturated_ude", "saturated")

@@ -73,11 +73,13 @@ def _variants_kernel(compiled: bool):
 
 
 def _fly_both(name: str, gains: list, *, ref_rate: bool, scale: float, steps: int = 300,
-              seed: int = 0, compiled: bool = True):  # fmt: skip
+              seed: int = 0, compiled: bool = True, rate_dps: float = math.inf,
+              k_b_min: float = 0.0):  # fmt: skip
     """Feed the same random state sequence to NSIM CascadeUDEs and to the batch path's loop
     over variants (``kernels.cascade_variants``); every Command field equal to the bit."""
     rng = np.random.default_rng(seed)
-    bounds = [Bounds(math.radians(8 + 2 * i), math.radians(12 - i)) for i in range(NSIM)]
+    bounds = [Bounds(math.radians(8 + 2 * i), math.radians(12 - i),
+                     math.radians(rate_dps * (1 + 0.5 * i)), k_b_min) for i in range(NSIM)]
     nominal = [NominalModel(m_kg=0.073 + 0.002 * i, I_x_kgm2=5.8e-5 * (1 + 0.1 * i))
                for i in range(NSIM)]  # fmt: skip
     scalar = [make_controller(name, gains=gains[i], bounds=bounds[i], nominal=nominal[i],
@@ -133,6 +135,13 @@ def test_batch_controller_with_k_b_floor():
     assert np.min(C[: NSIM - 1, list(_KB)]) < 0.06  # and was reached
 
 
+@pytest.mark.parametrize("ref_rate", [True, False])
+def test_batch_controller_rate_bounded(ref_rate):
+    C = _fly_both("rate_bounded_ude", _gains(), ref_rate=ref_rate, scale=50.0, rate_dps=60.0,
+                  k_b_min=0.05)  # fmt: skip
+    assert np.all(C[: NSIM - 1, list(_KB)] >= 0.05 * (1 - 1e-9))  # the input clip held k_b
+
+
 def test_batch_controller_latch_up_and_sub_steps():
     # 50 m steps latch the integrators (sigma far past 700: k_b = 2 exp(-|sigma|)).
     C = _fly_both("bounded_ude", _gains(), ref_rate=True, scale=50.0, seed=1)
@@ -157,8 +166,8 @@ def test_remainder_is_ieee_remainder(compiled):
     assert [float.hex(v) for v in got] == [float.hex(v) for v in want]
 
 
-def test_only_the_papers_cascades_batch():
-    assert set(POSITION_MODE_OF) == {"bounded_ude", "ude", "saturated_ude"}
+def test_only_the_cascades_batch():
+    assert set(POSITION_MODE_OF) == {"bounded_ude", "ude", "saturated_ude", "rate_bounded_ude"}
     sc = small_scenario()
     assert batch_ineligibility(sc, "pid") is not None
     assert batch_ineligibility(sc, "bounded_ude") is None

@@ -86,7 +86,7 @@ def test_gains_with_overrides_and_errors() -> None:
 
 # ------------------------------------------------------------------------ make_controller
 def test_make_controller_names_and_errors() -> None:
-    assert CONTROLLER_NAMES == ("bounded_ude", "ude", "saturated_ude")
+    assert CONTROLLER_NAMES == ("bounded_ude", "ude", "saturated_ude", "rate_bounded_ude")
     for name in CONTROLLER_NAMES:
         c = make_controller(name, gains=PRESETS["table1"], bounds=B12, nominal=NOM, dt_s=1e-3)
         assert c.name == name

@@ -74,6 +74,12 @@ CASES = {  # --set style overrides of tests/test_batch.py's small flight
     "floor": ("plant.gravity_mps2=100",),
     "rotate at 60 deg": ("controller.yaw_map=rotate", "initial.yaw_deg=60",
                          "reference.yaw_deg=60"),
+    "rate_bounded_ude at 60 deg/s": ("controller.type=rate_bounded_ude",
+                                     "controller.bounds.rate_dps=60"),
+    "rate_bounded_ude, closed-form rate, wind": (
+        "controller.type=rate_bounded_ude", "controller.bounds.rate_dps=120",
+        "controller.reference_rate=closed_form",
+        "disturbances=[{kind: force, vector: [0.3, 0.1, 0], shape: step, start_s: 0.3}]"),
     # plant effects (plant.aero.effects_wrench), each alone, then all with motor lag
     "gyroscopic": ("plant.gyroscopic=true",),
     "gyroscopic, motor lag": ("plant.gyroscopic=true", "plant.motor_tau_s=0.02"),

@@ -43,8 +43,9 @@ from mambo_sim.plant.mjlib import libmujoco
 #: state conversion, the plant effects' wrench, the sensors' reading and the loops themselves.
 KERNEL_SOURCES = {
     "controllers.ude": ("ude_term", "ude_start", "attitude_axis", "position_axis"),
-    "controllers.bounded": ("bounded_floor_limit", "bounded_reset", "bounded_rate",
-                            "midpoint_sigma", "bounded_advance"),
+    "controllers.bounded": ("bounded_floor_limit", "bounded_reset", "bounded_input",
+                            "bounded_rate", "bounded_rate_limit", "midpoint_sigma",
+                            "bounded_advance"),
     "controllers.cascade": ("remainder_2pi", "body_from_world", "k_b_world", "cascade_reset",
                             "cascade_step"),
     "mambo_sim.plant.frames": ("state_tuple_from_mujoco", "body_rates_from_euler_rates",

@@ -38,7 +38,7 @@ from mambo_sim.plant.sensors import pose_sample, sensor_reading
 DONE, SCREEN, NAN_WRENCH, WARNING = 0, 1, 2, 3
 
 #: Lengths of the controller records and tuples (literal constants for numba).
-N_STATE, N_REF, N_CMD, N_PARAMS, N_CSTATE = 15, 12, 25, 44, 26
+N_STATE, N_REF, N_CMD, N_PARAMS, N_CSTATE = 15, 12, 25, 48, 26
 
 
 def mj_step_raw(fn: int, m: int, d: int) -> None:

@@ -171,10 +171,12 @@ def controller_context(scenario) -> ControllerContext:
 
     _, mixer, c = nominal_model()
     cfg = scenario.controller
+    rate = cfg.bounds.rate_dps
     return ControllerContext(
         dt_s=scenario.physics.timestep_s * scenario.control_decimation,
         nominal=cfg.nominal.model(),
-        bounds=Bounds(math.radians(cfg.bounds.roll_deg), math.radians(cfg.bounds.pitch_deg)),
+        bounds=Bounds(math.radians(cfg.bounds.roll_deg), math.radians(cfg.bounds.pitch_deg),
+                      math.inf if rate is None else math.radians(rate), cfg.bounds.k_b_min),
         arm_length_m=c.arm_length,
         thrust_min_N=min(mixer.thrust_min_N),
         thrust_max_N=max(mixer.thrust_max_N),

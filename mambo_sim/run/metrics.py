@@ -26,6 +26,9 @@ EXPECTABLE_METRICS = frozenset({
     "max_position_error_after_s",
     "rotor_saturation_s",
     "min_k_b",
+    "max_ref_rate_dps",
+    "max_body_rate_dps",
+    "max_image_motion_px",
     "crashed",
     "tracking_lost_frames",
     "tracking_lost_s",
@@ -42,7 +45,7 @@ REACH_RADIUS_M = 0.05  # "within 5 cm of each waypoint" (issue 6)
 
 #: Controllers whose references have a bound (controller.bounds); the others (``ude``, any
 #: plug-in) are measured against the scenario's bounds too, but have none of their own.
-BOUNDED_DESIGNS = frozenset({"bounded_ude", "saturated_ude"})
+BOUNDED_DESIGNS = frozenset({"bounded_ude", "saturated_ude", "rate_bounded_ude"})
 
 
 @dataclass(frozen=True)
@@ -93,6 +96,11 @@ class Summary:
     leg_max_abs_pitch_ref_deg: tuple[float | None, ...]  # max |theta_r| likewise
     max_position_error_after_s: float | None  # worst error once the last waypoint had 5 s
     rotor_saturation_s: float
+    # peak |d phi_r/dt|, |d theta_r/dt| over both axes (deg/s): each change of a recorded
+    # reference divided by the control period (references are held between control steps);
+    # None when the controller gives neither reference
+    max_ref_rate_dps: float | None
+    max_body_rate_dps: float  # peak |(p, q, r)|, the body angular rate's norm (deg/s)
     min_k_b: float | None  # smallest k_b1, k_b2 signal (bounded UDE); None: no such signals
     crashed: bool
     crash_reason: str | None
@@ -109,6 +117,9 @@ class Summary:
     max_vo_error_m: float | None = None  # worst horizontal visual-odometry error
     final_vo_error_m: float | None = None  # at the last frame (the drift)
     left_textured_area_s: float | None = None  # first frame whose view leaves the floor
+    # largest image motion a frame saw (px): the longest path an image corner travels over
+    # the frame's exposure, from the true poses (vision.odometry.CameraGeometry.motion_px)
+    max_image_motion_px: float | None = None
     # The controller failed in flight (a ControllerError's one line: which controller, when,
     # why); the summary is of the flight until then.  None: it did not.
     controller_error: str | None = None
@@ -254,6 +265,10 @@ def summarize(
         leg_max_abs_pitch_ref_deg=tuple(leg_pitch),
         max_position_error_after_s=after,
         rotor_saturation_s=float(np.count_nonzero(trace.saturated.any(axis=1)) * dt) if n else 0.0,
+        max_ref_rate_dps=max_reference_rate_dps(c.phi_r, c.theta_r,
+                                                dt * scenario.control_decimation),
+        max_body_rate_dps=float(np.degrees(np.max(np.sqrt(s.p**2 + s.q**2 + s.r**2))))
+        if n else 0.0,
         min_k_b=min_k_b,
         crashed=crash_reason is not None,
         crash_reason=crash_reason,
@@ -292,7 +307,28 @@ def tracking_metrics(frames) -> dict[str, Any]:
         "max_vo_error_m": float(np.max(err)) if k else None,
         "final_vo_error_m": float(err[-1]) if k else None,
         "left_textured_area_s": float(frames.t[outside[0]]) if len(outside) else None,
+        "max_image_motion_px": float(np.max(frames.motion_px)) if k else None,
     }
+
+
+def max_reference_rate_dps(phi_r: np.ndarray | None, theta_r: np.ndarray | None,
+                           control_period_s: float) -> float | None:
+    """Peak |d phi_r/dt|, |d theta_r/dt| (deg/s) from the recorded references.
+
+    A reference changes only at a control step and is held in between (one row a physics
+    step), so every change between consecutive rows is one control step's change: divided
+    by the control period it is that step's backward-difference rate; held rows add 0.
+    Rows where the controller gave no reference (NaN) are left out."""
+    given = [a for a in (phi_r, theta_r) if a is not None and not np.isnan(a).all()]
+    if not given:
+        return None
+    peak = 0.0
+    for a in given:
+        d = np.abs(np.diff(a))
+        d = d[~np.isnan(d)]
+        if len(d):
+            peak = max(peak, float(np.max(d)))
+    return float(np.degrees(peak / control_period_s))
 
 
 def _rows(a: np.ndarray | None, start: int, stop: int) -> np.ndarray | None:

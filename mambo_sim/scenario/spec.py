@@ -113,6 +113,16 @@ class BoundsConfig:
 
     roll_deg: float = field(default=12.0, metadata=spec("phi_max", unit="deg", gt=0, le=90))
     pitch_deg: float = field(default=12.0, metadata=spec("theta_max", unit="deg", gt=0, le=90))
+    rate_dps: float | None = field(
+        default=None,
+        metadata=spec("w_max: bound on |d phi_r/dt| and |d theta_r/dt| (rate_bounded_ude "
+                      "only; the others ignore it; null: no rate bound)", unit="deg/s", gt=0),
+    )  # fmt: skip
+    k_b_min: float = field(
+        default=0.05,
+        metadata=spec("anti-latch remedy of rate_bounded_ude (only): k_b >= k_b_min, by "
+                      "clipping u_xi to u_max sqrt(1 - k_b_min^2) (0: none)", ge=0, le=0.99),
+    )  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -135,7 +145,8 @@ class ControllerConfig:
 
     type: str = field(
         default="bounded_ude",
-        metadata=spec("a built-in controller (bounded_ude, ude, saturated_ude, pid) or a "
+        metadata=spec("a built-in controller (bounded_ude, ude, saturated_ude, "
+                      "rate_bounded_ude, pid) or a "
                       "plug-in, package.module:ClassName (docs/api.md)"),
     )  # fmt: skip
     params: dict[str, Any] = field(

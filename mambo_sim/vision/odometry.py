@@ -87,6 +87,21 @@ class CameraGeometry:
         s = -p[2] / rays[:, 2]
         return p[:2] + rays[:, :2] * s[:, None]
 
+    def motion_px(self, rows) -> float:
+        """The image motion over consecutive qpos ``rows`` (an exposure): the longest path
+        (px) an image corner travels, from the floor's true homography between each pair
+        of consecutive rows (the corners move most under a rotation: a pinhole's flow grows
+        with the distance from the centre).  0 for fewer than two rows."""
+        rows = list(rows)
+        total = np.zeros(4)
+        prev = self.pose(rows[0]) if rows else None
+        for q in rows[1:]:
+            cur = self.pose(q)
+            b = self.corners @ self.homography(prev, cur).T
+            total += np.linalg.norm(b[:, :2] / b[:, 2:] - self.corners[:, :2], axis=1)
+            prev = cur
+        return float(np.max(total))
+
     def corner_error(self, H: np.ndarray, H_true: np.ndarray) -> float:
         """Largest distance (px) between where H and H_true put the image corners."""
         a = self.corners @ H.T

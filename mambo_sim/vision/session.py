@@ -48,6 +48,7 @@ class VisionFrames:
     wrong: np.ndarray  # (k,) bool, accepted but model_error_px > wrong_model_px
     rate_degps: np.ndarray  # (k,) |body angular rate| at the frame (truth)
     tilt_deg: np.ndarray  # (k,) body tilt from vertical at the frame (truth)
+    motion_px: np.ndarray  # (k,) image motion over the exposure (CameraGeometry.motion_px)
     outside: np.ndarray  # (k,) bool, part of the view lies beyond the textured floor
     vo_xy_m: np.ndarray  # (k, 2) odometry's body position estimate (z-up world), mid-exposure
     true_xy_m: np.ndarray  # (k, 2) true body position (z-up world) at mid-exposure
@@ -94,7 +95,8 @@ class VisionSession:
                 ("t", float), ("step", int), ("subframes", int), ("features", int),
                 ("matches", int), ("inliers", int), ("reproj_px", float), ("lost", bool),
                 ("reinit", bool), ("via", int), ("model_error_px", float), ("wrong", bool),
-                ("rate_degps", float), ("tilt_deg", float), ("outside", bool))
+                ("rate_degps", float), ("tilt_deg", float), ("motion_px", float),
+                ("outside", bool))
         }  # fmt: skip
         self.vo_xy = np.zeros((k, 2))
         self.true_xy = np.zeros((k, 2))
@@ -166,6 +168,7 @@ class VisionSession:
         r["wrong"][j] = err > self.cfg.wrong_model_px  # NaN compares False
         r["rate_degps"][j] = math.degrees(math.sqrt(state.p**2 + state.q**2 + state.r**2))
         r["tilt_deg"][j] = tilt_deg(qpos)
+        r["motion_px"][j] = self.geom.motion_px(self.camera.history)  # the exposure's rows
         r["outside"][j] = outside
         self.vo_xy[j] = x, y
         self.true_xy[j] = q_mid[0], q_mid[1]
