@@ -155,7 +155,7 @@ def test_command_fields_hold_what_they_say(name: str) -> None:
     assert sg.d_hat_z == pytest.approx(-u_d_z)
     thrust = NOM.m_kg * (NOM.g_mps2 - (g.k_xi3 * sg.eps_z + g.lambda_xi3 * (r.vz - s.vz) + u_d_z))
     assert pytest.approx(thrust) == cmd.F  # eq (40)
-    if name == "bounded_ude":
+    if name in ("bounded_ude", "rate_bounded_ude"):
         assert abs(cmd.theta_r) < B12.theta_max_rad and abs(cmd.phi_r) < B12.phi_max_rad
         assert cmd.theta_r == pytest.approx(sg.u_b1 / g.K_x)  # eq (36)
         assert cmd.phi_r == pytest.approx(-sg.u_b2 / g.K_y)  # eq (37)

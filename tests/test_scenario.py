@@ -196,7 +196,8 @@ def test_schema_is_json_and_describes_every_field():
     assert schema["required"] == ["name", "duration_s"]
     assert props["duration_s"]["exclusiveMinimum"] == 0
     ctrl = schema["$defs"]["ControllerConfig"]["properties"]["type"]
-    assert ctrl["anyOf"][0]["enum"] == ["bounded_ude", "ude", "saturated_ude", "pid"]
+    assert ctrl["anyOf"][0]["enum"] == ["bounded_ude", "ude", "saturated_ude", "rate_bounded_ude",
+                                         "pid"]
     assert re.match(ctrl["anyOf"][1]["pattern"], "my_pkg.ctrl:MyController")
     assert not re.match(ctrl["anyOf"][1]["pattern"], "my_pkg.ctrl")
     dist = schema["$defs"]["Disturbance"]["properties"]

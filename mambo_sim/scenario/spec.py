@@ -579,7 +579,8 @@ def _validate(s: Scenario) -> None:
                 f"expected a time before the end (duration_s = {s.duration_s}), got {t}",
             )
     if s.control_rate_hz is not None:
-        ratio = 1.0 / (s.physics.timestep_s * s.control_rate_hz)
+        prod = s.physics.timestep_s * s.control_rate_hz  # 0.0 when it underflows (5e-324)
+        ratio = 1.0 / prod if prod > 0.0 else math.inf
         if not math.isfinite(ratio) or ratio < 1.0 - 1e-9 or abs(ratio - round(ratio)) > 1e-6:
             rate = 1.0 / s.physics.timestep_s
             raise ConfigError(
