@@ -64,6 +64,9 @@ _EXPORTS = {
     "Trace": "mambo_sim.run.trace",
     "NamedArrays": "mambo_sim.run.trace",
     "Summary": "mambo_sim.run.metrics",
+    "fly_ensemble": "mambo_sim.campaigns.ensemble",
+    "Ensemble": "mambo_sim.campaigns.ensemble",
+    "parse_seeds": "mambo_sim.campaigns.ensemble",
     "controller_context": "mambo_sim.run.controllers",
     "build_controller": "mambo_sim.run.controllers",
     "write_recording": "mambo_sim.recording.writer",
@@ -90,6 +93,7 @@ __all__ = [
     "Controller",
     "ControllerContext",
     "ControllerError",
+    "Ensemble",
     "MamboSimError",
     "ModelError",
     "NamedArrays",
@@ -106,8 +110,10 @@ __all__ = [
     "Trace",
     "build_controller",
     "controller_context",
+    "fly_ensemble",
     "load_scenario",
     "parse_scenario",
+    "parse_seeds",
     "read_recording",
     "simulate",
     "write_recording",
@@ -137,6 +143,7 @@ if TYPE_CHECKING:  # for type checkers and IDEs; nothing of this runs
         Reference,
         State,
     )
+    from mambo_sim.campaigns.ensemble import Ensemble, fly_ensemble, parse_seeds
     from mambo_sim.errors import (
         ControllerError,
         MamboSimError,

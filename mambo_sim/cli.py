@@ -173,10 +173,14 @@ def format_summary(result) -> str:
         )
         if s.left_textured_area_s is not None:
             lines.append(f"  LEFT THE TEXTURED FLOOR at t = {s.left_textured_area_s:.3f} s")
+    tilt_ref = "" if s.max_tilt_ref_deg is None else f", of the references {s.max_tilt_ref_deg:.2f}"
+    lines.append(f"  camera tilt from vertical: max {s.max_tilt_deg:.2f} deg{tilt_ref} deg")
     if s.crashed:
         lines.append(f"  CRASH at t = {s.crash_time_s:.3f} s: {s.crash_reason}")
     else:
         lines.append("  crash: none")
+    if s.failed and not s.crashed:
+        lines.append(f"  FAILED: {s.failure_reason}")
     if s.interrupted:
         lines.append(f"  INTERRUPTED after {s.sim_time_s:.3f} s of simulated time")
     if s.controller_error is not None:
@@ -591,7 +595,10 @@ def format_comparison(results) -> str:
     row("final position error m", [s.final_position_error_m for s in ss], "{:.3f}")
     row("rotor saturation s", [s.rotor_saturation_s for s in ss], "{:.3f}")
     row("min k_b", [s.min_k_b for s in ss], "{:.3g}", none="no k_b")
+    row("max camera tilt deg (actual)", [s.max_tilt_deg for s in ss])
+    row("max tilt of the references deg", [s.max_tilt_ref_deg for s in ss], none=ng)
     row("crashed", [s.crashed for s in ss])
+    row("failed", [s.failed for s in ss])
     lw = max(len(label) for label, _ in table) + 2
     head = " " * (lw + 2) + "".join(f"{n:>{w}}" for n in names)
     rows = [f"{s0.scenario}: " + ", ".join(names), head]
@@ -601,6 +608,8 @@ def format_comparison(results) -> str:
             rows.append(
                 f"  {s.controller}: crashed at t = {s.crash_time_s:.3f} s: {s.crash_reason}"
             )
+        elif s.failed:
+            rows.append(f"  {s.controller}: failed: {s.failure_reason}")
         if s.controller_error is not None:
             rows.append(f"  {s.controller}: CONTROLLER FAILED: {s.controller_error}")
         for e in s.expectations:

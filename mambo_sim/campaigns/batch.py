@@ -502,6 +502,9 @@ def _fly(preps: list[_Prep], t: np.ndarray, name: str, nthread: int, copy: bool,
             continue
         k = int(rows[j])
         reason = reasons[j]
+        cut = _cut_at_divergence(p.scenario, b_state[:k, :3, j], refs[:k, :3, ref_of[j]])
+        if cut is not None and cut < k:  # as simulate(): the trace ends where it diverged
+            k, reason = cut, None
         trace = _trace(k, t, p, ref_of[j], refs, j, zeros, b_state, b_cmd, b_tc, b_th, b_sat,
                        b_qpos, wrench if disturbed[j] else None)  # fmt: skip
         summary = summarize(
@@ -514,6 +517,17 @@ def _fly(preps: list[_Prep], t: np.ndarray, name: str, nthread: int, copy: bool,
         yield p.index, Result(scenario=p.scenario, controller=name, trace=trace, summary=summary)
     if interrupted:
         yield _STOP
+
+
+def _cut_at_divergence(scenario, pos: np.ndarray, ref: np.ndarray) -> int | None:
+    """simulate's early stop at divergence (judge.stop_at_divergence): the rows to keep."""
+    from mambo_sim.run.metrics import first_divergent_row
+
+    judge = getattr(scenario, "judge", None)
+    if judge is None or not judge.stop_at_divergence or not len(pos):
+        return None
+    k = first_divergent_row(judge.divergence_m, pos, ref)
+    return None if k is None else k + 1
 
 
 def _trace(k: int, t: np.ndarray, prep: _Prep, ref_id: int, refs: np.ndarray, j: int,

@@ -30,6 +30,9 @@ EXPECTABLE_METRICS = frozenset({
     "max_body_rate_dps",
     "max_image_motion_px",
     "crashed",
+    "failed",
+    "max_tilt_deg",
+    "max_tilt_ref_deg",
     "tracking_lost_frames",
     "tracking_lost_s",
     "min_tracking_inliers",
@@ -78,6 +81,9 @@ class Summary:
     max_abs_pitch_ref_deg: float | None
     max_abs_roll_deg: float
     max_abs_pitch_deg: float
+    # The camera's tilt: the angle between body z and vertical, acos(cos phi cos theta)
+    max_tilt_deg: float
+    max_tilt_ref_deg: float | None  # the same of (phi_r, theta_r); None: no references
     # None: not measured (the run ended before the waypoint was given, or was empty)
     final_position_error_m: float | None
     waypoint_times_s: tuple[float, ...]
@@ -106,6 +112,10 @@ class Summary:
     crash_reason: str | None
     crash_time_s: float | None
     interrupted: bool
+    # Failure beyond crash (docs/scenarios.md, Failure): crashed, diverged, left the
+    # textured floor, or missed a waypoint or the final position by > judge.position_tolerance_m
+    failed: bool
+    failure_reason: str | None
     # Vision (scenario ``vision:``; None without it).  docs/vision.md defines each.
     tracking_frames: int | None = None  # camera frames processed
     tracking_lost_frames: int | None = None  # frames with no accepted model (re-inits count)
@@ -236,10 +246,24 @@ def summarize(
     max_roll = _max_abs_deg(s.phi, roll_bound)
     max_pitch = _max_abs_deg(s.theta, pitch_bound)
     # The same comparison in radians as the controller's bound: the actual angle is outside
-    # when it is strictly beyond radians(bound).
-    out_of_bound = (np.abs(s.phi) > math.radians(roll_bound)) | (
-        np.abs(s.theta) > math.radians(pitch_bound)
+    # when it is strictly beyond radians(bound + tolerance); an angle riding on the bound
+    # within rounding of the step is not "outside" (judge.bound_tolerance_deg).
+    judge = getattr(scenario, "judge", None)
+    tol_deg = judge.bound_tolerance_deg if judge is not None else 0.0
+    out_of_bound = (np.abs(s.phi) > math.radians(roll_bound + tol_deg)) | (
+        np.abs(s.theta) > math.radians(pitch_bound + tol_deg)
     )
+    vision_fields = tracking_metrics(vision)
+    no_ref = c.phi_r is None or c.theta_r is None
+    max_tilt_ref = None if no_ref else _max_tilt_deg(c.phi_r, c.theta_r)
+    failure = failure_reason(
+        crash_reason=crash_reason, crash_time_s=crash_time_s,
+        diverged=divergence(scenario, trace), errors=errors, final_error=final_err,
+        left_floor_s=vision_fields.get("left_textured_area_s"),
+        tolerance_m=judge.position_tolerance_m if judge is not None else REACH_RADIUS_M,
+    )  # fmt: skip
+    if controller_error is not None:  # the flight stopped there: nothing else is its cause
+        failure = f"controller failed: {controller_error}"
     summary = Summary(
         scenario=scenario.name,
         controller=controller,
@@ -253,6 +277,8 @@ def summarize(
         max_abs_pitch_ref_deg=_max_abs_deg(c.theta_r, pitch_bound),
         max_abs_roll_deg=max_roll,
         max_abs_pitch_deg=max_pitch,
+        max_tilt_deg=_max_tilt_deg(s.phi, s.theta),
+        max_tilt_ref_deg=max_tilt_ref,
         final_position_error_m=final_err,
         waypoint_times_s=tuple(wp_times),
         waypoint_errors_m=tuple(errors),
@@ -274,11 +300,78 @@ def summarize(
         crash_reason=crash_reason,
         crash_time_s=crash_time_s,
         interrupted=interrupted,
-        **tracking_metrics(vision),
+        failed=failure is not None,
+        failure_reason=failure,
+        **vision_fields,
         controller_error=controller_error,
     )
     checks = evaluate(summary, scenario.expect.get(controller, {}), controller)
     return Summary(**{**summary.__dict__, "expectations": checks})
+
+
+def tilt_deg(phi: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """The angle between body z and vertical, acos(cos phi cos theta), in degrees (ZYX
+    Euler angles: R_zz = cos phi cos theta; yaw does not tilt)."""
+    c = np.clip(np.cos(phi) * np.cos(theta), -1.0, 1.0)
+    return np.degrees(np.arccos(c))
+
+
+def _max_tilt_deg(phi: np.ndarray, theta: np.ndarray) -> float | None:
+    """max tilt over a run, steps with no reference (NaN) left out; 0 for an empty run,
+    None when no step has one."""
+    if not len(phi):
+        return 0.0
+    t = tilt_deg(phi, theta)
+    if np.isnan(t).all():
+        return None
+    return float(np.nanmax(t))
+
+
+def first_divergent_row(divergence_m: float, pos: np.ndarray, ref: np.ndarray) -> int | None:
+    """The divergence rule on (k, 3) positions and their (k, 3) references (one frame):
+    the first row farther than ``divergence_m`` from its reference, or None."""
+    d2 = np.sum((np.asarray(pos) - np.asarray(ref)) ** 2, axis=1)
+    over = np.flatnonzero(d2 > divergence_m**2)  # NaN compares False: a crash's business
+    return int(over[0]) if len(over) else None
+
+
+def divergence(scenario, trace, k0: int = 0) -> tuple[float, float] | None:
+    """The divergence rule: the first step (from row ``k0``) whose position is farther than
+    ``judge.divergence_m`` from the position reference of that step, as (t in s, distance
+    in m); None if there is none.  The same rule stops a flight early
+    (``judge.stop_at_divergence``; mambo_sim.run.simulate)."""
+    judge = getattr(scenario, "judge", None)
+    n = len(trace.t)
+    r = getattr(trace, "reference", None)  # a constructed trace may have none: not judged
+    if judge is None or r is None or n <= k0:
+        return None
+    s = trace.state
+    pos = np.column_stack([s.x[k0:], s.y[k0:], s.z[k0:]])
+    ref = np.column_stack([r.x[k0:], r.y[k0:], r.z[k0:]])
+    k = first_divergent_row(judge.divergence_m, pos, ref)
+    if k is None:
+        return None
+    return float(trace.t[k0 + k]), float(np.linalg.norm(pos[k] - ref[k]))
+
+
+def failure_reason(*, crash_reason: str | None, crash_time_s: float | None,
+                   diverged: tuple[float, float] | None, errors, final_error: float | None,
+                   left_floor_s: float | None, tolerance_m: float) -> str | None:  # fmt: skip
+    """Why a flight failed, the first that applies of: a crash; divergence; leaving the
+    textured floor; a waypoint missed (its error at the end of its leg above the
+    tolerance); the final position missed.  None: it did not fail."""
+    if crash_reason is not None:
+        return f"crash at t = {crash_time_s:.3f} s: {crash_reason}"
+    if diverged is not None:
+        return f"diverged at t = {diverged[0]:.3f} s ({diverged[1]:.2f} m from the reference)"
+    if left_floor_s is not None:
+        return f"left the textured floor at t = {left_floor_s:.3f} s"
+    for i, e in enumerate(errors[:-1]):
+        if e is not None and e > tolerance_m:
+            return f"missed waypoint {i + 1} by {e:.3f} m (tolerance {tolerance_m:g} m)"
+    if final_error is not None and final_error > tolerance_m:
+        return f"missed the final position by {final_error:.3f} m (tolerance {tolerance_m:g} m)"
+    return None
 
 
 def tracking_metrics(frames) -> dict[str, Any]:

@@ -48,7 +48,7 @@ from mambo_sim.run.controllers import (
     controller_context,
     scenario_params,
 )
-from mambo_sim.run.metrics import summarize
+from mambo_sim.run.metrics import first_divergent_row, summarize
 from mambo_sim.run.references import (
     HeldReferences,
     reference_steps,
@@ -151,6 +151,7 @@ def simulate(
                         by_column=loop_reason is None)  # fmt: skip
         if live is not None:  # sends the rows written so far, in chunks, from the progress hook
             progress = live.attach(buf, refs, plant, dt, progress)
+        progress = _divergence_guard(scenario, buf, refs, n, progress)
         start = time.perf_counter()
         interrupted = False
         fault = None  # a ControllerError: the controller failed in flight
@@ -190,6 +191,9 @@ def simulate(
         except _InFlight as exc:
             fault = exc.error(name, units)
             done, reason = buf.rows, None
+        except _Diverged:  # judge.stop_at_divergence: the summary says diverged
+            done = buf.rows
+            reason = warning_crash(warning_stats(d))
         except (TypeError, ValueError, struct.error) as exc:
             if not _raised_in_loop(exc):
                 raise
@@ -200,6 +204,10 @@ def simulate(
             if vision is not None:
                 vision.close()
     wall = time.perf_counter() - start
+    cut = _cut_at_divergence(scenario, buf, refs, done)
+    if cut is not None and cut < done:  # diverged first: what came after is not flown
+        done, reason = cut, None
+        buf.rows = done
     if live is not None:
         live.finish(done)
     crash_time = None
@@ -671,6 +679,55 @@ def _loop_full(plant: Plant, ctrl, refs, dist: DisturbanceSeries, buf: RowBuffer
     if progress is not None:
         progress(n, n)
     return n, warning_crash(warning_stats(d))  # the last step's
+
+
+class _Diverged(Exception):  # noqa: N818 - an event, not an error
+    """Raised from the progress hook to end a flight that diverged (caught in simulate)."""
+
+
+def _divergence_guard(scenario, buf: RowBuffer, refs, n: int, progress: ProgressFn | None
+                      ) -> ProgressFn | None:  # fmt: skip
+    """The progress hook, plus the early stop at divergence (``judge.stop_at_divergence``).
+
+    Every loop calls the hook about 200 times a run (the compiled loop after each chunk);
+    the guard tests the last row written against its reference with the divergence rule
+    (``metrics.first_divergent_row``), so a flight stops within n/200 steps (or one chunk)
+    of the first divergent row.  ``_cut_at_divergence`` then ends the trace at that row,
+    whichever loop flew it (the batch too): the same rows, the same summary."""
+    judge = getattr(scenario, "judge", None)
+    if judge is None or not judge.stop_at_divergence or n == 0:
+        return progress
+    limit2 = judge.divergence_m**2
+    col = buf.COLUMNS["state"].start  # x, y, z are the state's first three fields
+    packed = buf.packed
+
+    def guard(i: int, total: int) -> None:
+        # the last row written: the compiled loop has set buf.rows (= i); the Python loops
+        # call the hook after writing row i (_loop sets buf.rows only when it ends)
+        row = buf.rows - 1 if buf.rows else i
+        if 0 <= row < n:
+            x, y, z = packed[row, col : col + 3].tolist()
+            r = refs[row]
+            if (x - r.x) ** 2 + (y - r.y) ** 2 + (z - r.z) ** 2 > limit2:
+                raise _Diverged
+        if progress is not None:
+            progress(i, total)
+
+    return guard
+
+
+def _cut_at_divergence(scenario, buf: RowBuffer, refs, done: int) -> int | None:
+    """The row count that ends the trace at its first divergent row (None: keep all)."""
+    judge = getattr(scenario, "judge", None)
+    if judge is None or not judge.stop_at_divergence or done == 0:
+        return None
+    col = buf.COLUMNS["state"].start
+    for s in buf.store.blocks(done):
+        k = first_divergent_row(judge.divergence_m, buf.packed[s, col : col + 3],
+                                _reference_rows(refs, s)[:, :3])  # fmt: skip
+        if k is not None:
+            return s.start + k + 1
+    return None
 
 
 def crash_reason(state: State, d) -> str | None:

@@ -436,6 +436,31 @@ class Disturbance:
 
 
 @dataclass(frozen=True)
+class JudgeConfig:
+    """How a flight is judged: when it failed (``Summary.failed``), and the bound metrics'
+    tolerance.  The rules are docs/scenarios.md's (Failure)."""
+
+    position_tolerance_m: float = field(
+        default=0.05,
+        metadata=spec("failed: a waypoint (at the end of its leg) or the final position "
+                      "missed by more than this", unit="m", gt=0),
+    )  # fmt: skip
+    divergence_m: float = field(
+        default=5.0,
+        metadata=spec("diverged: farther than this from the position reference", unit="m",
+                      gt=0),
+    )  # fmt: skip
+    stop_at_divergence: bool = field(
+        default=True, metadata=spec("end the flight at divergence (a runaway costs little)")
+    )
+    bound_tolerance_deg: float = field(
+        default=0.01,
+        metadata=spec("time_outside_bound_s counts only angles beyond the bound by more "
+                      "than this", unit="deg", ge=0),
+    )  # fmt: skip
+
+
+@dataclass(frozen=True)
 class Condition:
     """A limit on one summary metric; lists (waypoint errors) must meet it element-wise."""
 
@@ -489,6 +514,9 @@ class Scenario:
     vision: VisionConfig | None = field(
         default=None,
         metadata=spec("camera, floor and visual front end in the loop (null: off; {}: defaults)"),
+    )
+    judge: JudgeConfig = field(
+        default_factory=JudgeConfig, metadata=spec("failure rule and bound tolerance")
     )
     expect: dict[str, dict[str, Condition]] = field(
         default_factory=dict, metadata=spec("per controller: metric -> condition")
