@@ -310,7 +310,7 @@ def bench_envs(scenario, repeat: int, steps: int, copies: int = 8) -> dict:
 
     kw = {"scenario": scenario, "action": "attitude"}
     single = MamboEnv(**kw)
-    a = np.array([0.0, 0.0, 0.0, single.scaling.thrust_action(0.073 * 10.0)])
+    a = np.zeros(4)  # hover: the actions are scaled about the hover thrust
     vec = gymnasium.make_vec(ENV_IDS["waypoint"], num_envs=copies, **kw)
     sync = MamboSyncVectorEnv([lambda: MamboEnv(**kw)] * copies)
     assert isinstance(vec, MamboVectorEnv), "the benchmark scenario should batch"
@@ -842,7 +842,7 @@ def markdown(fig: dict) -> str:
         f"| E | `MamboEnv.step` (attitude action, {fig['env_control_rate_hz']:g} Hz: "
         f"{fig['env_physics_per_step']} physics steps) | {fig['env_steps_per_s']:,.0f} env "
         f"steps/s ({fig['env_physics_steps_per_s']:,.0f} physics steps/s) | |",
-        f"| E | {fig['env_copies']} copies, `gymnasium.make_vec` (one mujoco.batch.Batch) | "
+        f"| E | {fig['env_copies']} copies, `gymnasium.make_vec` (one compiled call a step) | "
         f"{fig['env_vec_steps_per_s']:,.0f} env steps/s (x{fig['env_vec_over_single']:.2f} "
         "the single env) | |",
         f"| E | {fig['env_copies']} copies, SyncVectorEnv of MamboEnv | "

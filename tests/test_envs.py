@@ -32,13 +32,61 @@ def hover_thrust_action(env: envs.MamboEnv) -> float:
     return env.scaling.thrust_action(env.plant.mass_kg * env.plant.gravity_mps2)
 
 
+@pytest.mark.parametrize("task", envs.TASKS)
 @pytest.mark.parametrize("action", envs.ACTIONS)
-def test_check_env_passes(action: str) -> None:
-    env = make(action, scenario="three_waypoint")
+def test_check_env_passes_with_a_render_mode(action: str, task: str) -> None:
+    env = make(action, task=task, scenario="three_waypoint", render_mode="rgb_array",
+               render_width=64, render_height=48)  # fmt: skip
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=".*infinity.*")  # unbounded observations
-        check_env(env)
+        check_env(env)  # also renders (check_env's render check) and closes
     assert env.action_space.shape == (4,) and env.observation_space.shape == (22,)
+
+
+def test_dt_is_the_env_step_and_the_time_limit_is_the_scenario_duration() -> None:
+    for rate in (200, 100, 1000):
+        env = make(scenario="three_waypoint", control_rate_hz=rate)
+        assert env.dt == 1.0 / rate and env.physics_dt == 0.001
+        assert env.physics_per_step == round(1000 / rate)
+        assert env.metadata["render_fps"] == rate
+        assert env.max_episode_steps == 25 * rate  # duration_s: 25
+    spec = gymnasium.spec(envs.ENV_IDS["hover"])
+    assert spec.max_episode_steps == 25 * 200  # three_waypoint at the default 200 Hz
+    env = make(scenario="three_waypoint")
+    env.reset(seed=0)
+    for _ in range(3):
+        env.step(np.zeros(4))
+    assert env.time_s == pytest.approx(3 * env.dt, rel=1e-12)
+
+
+@pytest.mark.parametrize("action", envs.ACTIONS)
+def test_a_zero_action_holds_hover(action: str) -> None:
+    env = make(action, task="hover", scenario="three_waypoint")
+    env.reset(seed=0)
+    for _ in range(400):  # 2 s
+        _, _, term, _, info = env.step(np.zeros(4))
+        assert not term
+    s = env.true_state
+    # a = 0 is the plant's hover thrust on every rotor and no torque: the start is an
+    # equilibrium (three_waypoint has no disturbance)
+    assert info["distance_m"] < 1e-9 and abs(s.phi) + abs(s.theta) + abs(s.psi) < 1e-12
+
+
+def test_rgb_array_renders_the_two_cameras_and_human_needs_a_display(monkeypatch) -> None:
+    env = make(scenario="three_waypoint", render_mode="rgb_array", render_width=96,
+               render_height=64)  # fmt: skip
+    env.reset(seed=0)
+    img = env.render()
+    assert img.shape == (64, 192, 3) and img.dtype == np.uint8
+    left, right = img[:, :96].astype(float), img[:, 96:].astype(float)
+    assert left.std() > 1.0 and right.std() > 1.0 and np.abs(left - right).mean() > 1.0
+    env.close()
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    with pytest.raises(ValueError, match=r"render_mode='human': no display"):
+        make(scenario="three_waypoint", render_mode="human")
+    with pytest.raises(ValueError, match="render_mode: expected None or one of"):
+        make(scenario="three_waypoint", render_mode="ansi")
 
 
 def test_both_ids_are_registered_and_take_a_path(tmp_path) -> None:
@@ -61,6 +109,14 @@ def test_action_scaling_closed_forms() -> None:
     # yaw: two rotors at max and two at min, each reaction torque h_M/h_F f
     assert s.tau_max_Nm[2] == pytest.approx(2 * HM_OVER_HF * (F_HI - F_LO), rel=1e-9)
     assert s.thrust(s.thrust_action(0.5)) == pytest.approx(0.5, rel=1e-15)
+    # about hover: a = 0 is the weight, |a| = 1 the nearer limit (the top one for the Mambo)
+    env = make(scenario="three_waypoint")
+    weight = env.plant.mass_kg * env.plant.gravity_mps2
+    assert s.thrust(0.0) == pytest.approx(weight, rel=1e-12)
+    assert s.thrust(1.0) == pytest.approx(4 * F_HI, rel=1e-12)
+    assert s.thrust(-1.0) == pytest.approx(2 * weight - 4 * F_HI, rel=1e-12)
+    assert s.rotor_thrust(2, 0.0) == pytest.approx(weight / 4, rel=1e-12)
+    assert s.rotor_thrust(2, 1.0) == pytest.approx(F_HI, rel=1e-12)
 
 
 def test_thrust_torques_action_reaches_the_actuators_as_eqs_1_to_4() -> None:
@@ -81,15 +137,18 @@ def test_thrust_torques_action_reaches_the_actuators_as_eqs_1_to_4() -> None:
     assert got == pytest.approx(want, rel=1e-6, abs=1e-12)
 
 
-def test_rotor_thrusts_action_ends_are_the_rotor_limits() -> None:
+def test_rotor_thrusts_action_ends_are_symmetric_about_hover() -> None:
     env = make("rotor_thrusts", scenario="three_waypoint")
     env.reset(seed=0)
-    env.step(np.array([-1.0, 1.0, -1.0, 1.0]))
-    assert env.result().trace.thrust_cmd_N[0] == pytest.approx([F_LO, F_HI, F_LO, F_HI], rel=1e-12)
+    env.step(np.array([-1.0, 1.0, -0.5, 0.0]))
+    h = env.plant.mass_kg * env.plant.gravity_mps2 / 4  # F_HI - h < h - F_LO: the top decides
+    want = [2 * h - F_HI, F_HI, h - 0.5 * (F_HI - h), h]
+    assert env.result().trace.thrust_cmd_N[0] == pytest.approx(want, rel=1e-12)
 
 
 def test_observation_is_the_state_the_waypoint_error_and_the_previous_action() -> None:
-    env = make("thrust_torques", scenario="three_waypoint")  # paper frame, no sensors
+    env = make("thrust_torques", scenario="three_waypoint",
+               normalize_obs=False)  # paper frame, no sensors, physical units  # fmt: skip
     obs, _ = env.reset(seed=0)
     names = env.observation_names
     o = dict(zip(names, obs, strict=True))
@@ -103,6 +162,17 @@ def test_observation_is_the_state_the_waypoint_error_and_the_previous_action() -
     assert o["ex"] == pytest.approx(-0.1 - s.x) and o["ey"] == pytest.approx(-0.1 - s.y)
     assert [o[f"prev_{k}"] for k in env.action_labels] == a.tolist()
     assert env.time_s == pytest.approx(1.0)
+    # normalised (the default): divided by the stated scales, roll and pitch by the bound
+    norm = make("thrust_torques", scenario="three_waypoint")
+    norm.reset(seed=0)
+    for _ in range(200):
+        got, *_ = norm.step(a)
+    scale = dict(zip(names, norm.observation_scale, strict=True))
+    assert (scale["x"], scale["vz"], scale["phi"], scale["theta"], scale["psi"]) == (
+        1.0, 1.0, math.radians(12.0), math.radians(12.0), math.pi)
+    assert (scale["p"], scale["psi_dot"], scale["ex"], scale["prev_F"]) == (math.pi, math.pi,
+                                                                           0.5, 1.0)  # fmt: skip
+    np.testing.assert_array_equal(got, obs / norm.observation_scale)
 
 
 def _rollout(env: envs.MamboEnv, seed: int, actions: np.ndarray) -> np.ndarray:
@@ -132,6 +202,7 @@ def test_reset_with_a_seed_repeats_the_episode() -> None:
 def test_a_fall_terminates_with_the_crash_rule_at_the_free_fall_time() -> None:
     env = make("rotor_thrusts", scenario="three_waypoint")
     env.reset(seed=0)
+    f_lo = 2 * env.plant.mass_kg * env.plant.gravity_mps2 / 4 - F_HI  # a = -1: h - (F_HI - h)
     steps = 0
     while True:
         _, _, term, trunc, info = env.step(-np.ones(4))  # every rotor at its minimum
@@ -144,7 +215,7 @@ def test_a_fall_terminates_with_the_crash_rule_at_the_free_fall_time() -> None:
     assert info["summary"]["crashed"] is True
     # free fall from 0.8 m at g - 4 f_lo / m down to the altitude the crash rule reports
     h = float(info["crash_reason"].split("altitude ")[1].split(" m")[0])
-    a = env.plant.gravity_mps2 - 4 * F_LO / env.plant.mass_kg
+    a = env.plant.gravity_mps2 - 4 * f_lo / env.plant.mass_kg
     t_fall = math.sqrt(2 * (0.8 - h) / a)
     assert abs(info["summary"]["crash_time_s"] - t_fall) < 0.003
     with pytest.raises(RuntimeError, match="reset"):
@@ -174,7 +245,7 @@ def test_reward_is_the_sum_of_its_terms_and_tilt_measures_the_bound() -> None:
         assert r == pytest.approx(sum(terms.values()), rel=1e-12, abs=1e-15)
         tilt += terms["tilt"]
     phi = env.result().trace.state.phi
-    excess = np.maximum(np.abs(phi) - math.radians(12.0), 0.0).sum() * env.dt  # theta stays 0
+    excess = np.maximum(np.abs(phi) - math.radians(12.0), 0.0).sum() * env.physics_dt  # theta 0
     assert excess > 0.0
     assert tilt == pytest.approx(-env.reward_weights.tilt * excess, rel=1e-9)
 
@@ -192,7 +263,7 @@ def test_bounded_ude_position_loop_flies_the_attitude_action_to_the_first_waypoi
     penalty = 0.0
     for _ in range(int(4.0 * env.control_rate_hz)):  # 4 s: the first waypoint at 1 s
         c = policy.update(env.time_s, env.seen_state, env.current_reference())
-        a = np.array([c.phi_r / tilt, c.theta_r / tilt, c.psi_r / math.pi,
+        a = np.array([c.phi_r / tilt, c.theta_r / tilt, env.yaw_action(c.psi_r),
                       env.scaling.thrust_action(c.F)])  # fmt: skip
         _, _, term, _, info = env.step(a)
         assert not term
@@ -218,6 +289,15 @@ def test_bad_arguments_name_the_argument() -> None:
         env.step(np.zeros(3))
     with pytest.raises(ValueError, match="finite"):
         env.step(np.array([0.0, np.nan, 0.0, 0.0]))
+    with pytest.raises(ValueError, match=r"action: expected shape \(4,\) .*got \(2, 2\)"):
+        env.step(np.zeros((2, 2)))  # four numbers, but not the space's shape
+    with pytest.raises(ValueError, match=r"action: expected real numbers .*complex128"):
+        env.step(np.zeros(4) + 0.5j)
+    with pytest.raises(ValueError, match="action: expected real numbers"):
+        env.step(np.array(["0", "0", "0", "0"]))
+    assert env.time_s == 0.0  # nothing was flown
+    env.step([2.0, -3.0, 0.0, 0.0])  # outside [-1, 1]: clipped, as documented
+    assert env.step(np.zeros(4, dtype=np.float32))[4]["t_s"] == pytest.approx(2 * env.dt)
 
 
 def test_a_vision_scenario_renders_and_tracks_inside_the_env() -> None:

@@ -11,15 +11,8 @@ from mambo_sim.envs.vector import MamboSyncVectorEnv, MamboVectorEnv
 
 
 def hover_actions(env: envs.MamboEnv, nsim: int, rng: np.random.Generator, steps: int):
-    """Small random actions around hover, (steps, nsim, 4)."""
-    a = rng.uniform(-0.05, 0.05, size=(steps, nsim, 4))
-    F = env.plant.mass_kg * env.plant.gravity_mps2
-    if env.action_name == "rotor_thrusts":
-        a += 2.0 * (F / 4 - env.scaling.thrust_min_N[0]) / (
-            env.scaling.thrust_max_N[0] - env.scaling.thrust_min_N[0]) - 1.0  # fmt: skip
-    else:
-        a[..., 3 if env.action_name == "attitude" else 0] += env.scaling.thrust_action(F)
-    return a
+    """Small random actions around hover (a = 0), (steps, nsim, 4)."""
+    return rng.uniform(-0.05, 0.05, size=(steps, nsim, 4))
 
 
 @pytest.mark.parametrize("action", envs.ACTIONS)
@@ -68,7 +61,7 @@ def test_autoreset_next_step_restarts_the_copy_that_ended() -> None:
     vec = gymnasium.make_vec("mambo_sim/Waypoint-v0", num_envs=2, scenario="three_waypoint",
                              action="rotor_thrusts")  # fmt: skip
     obs0, _ = vec.reset(seed=0)
-    a = np.array([[-1.0] * 4, [0.0] * 4])  # copy 0 falls
+    a = np.array([[-1.0] * 4, [0.05] * 4])  # copy 0 falls, copy 1 climbs slowly
     for _ in range(200):
         obs, r, term, _, info = vec.step(a)
         if term[0]:
@@ -91,3 +84,40 @@ def test_scenarios_that_do_not_batch_fall_back_to_sync_copies() -> None:
     assert seeds == [vec.envs[0].unwrapped.scenario.seed + j for j in range(2)]
     with pytest.raises(ValueError, match="record_path"):
         gymnasium.make_vec("mambo_sim/Hover-v0", num_envs=2, record_path="x.rrd")
+
+
+def test_the_vector_env_refuses_what_its_space_does_not_contain() -> None:
+    vec = gymnasium.make_vec("mambo_sim/Hover-v0", num_envs=2, scenario="three_waypoint")
+    vec.reset(seed=0)
+    with pytest.raises(ValueError, match=r"actions: expected shape \(2, 4\)"):
+        vec.step(np.zeros(8))
+    with pytest.raises(ValueError, match="actions: expected real numbers"):
+        vec.step(np.zeros((2, 4)) + 1j)
+    with pytest.raises(ValueError, match="actions: expected finite"):
+        vec.step(np.full((2, 4), np.nan))
+    obs, *_ = vec.step(np.zeros((2, 4)))  # a zero action holds hover, here too
+    assert vec.unwrapped.dt == 1 / 200
+    np.testing.assert_array_equal(obs[:, 15:18], 0.0)
+
+
+def test_a_copy_lost_beyond_max_distance_ends_as_in_the_single_env() -> None:
+    kw = {"scenario": "three_waypoint", "action": "attitude", "max_distance_m": 0.05}
+    vec = gymnasium.make_vec("mambo_sim/Hover-v0", num_envs=2, **kw)
+    single = gymnasium.make("mambo_sim/Hover-v0", **kw).unwrapped
+    a = np.array([[0.0, 0.0, 0.0, 0.3], [0.0] * 4])  # copy 0 climbs away, copy 1 hovers
+    vec.reset(seed=0)
+    single.reset(seed=0)
+    steps, term1 = 0, False
+    while not term1 and steps < 400:
+        _, r, term, _, info = vec.step(a)
+        _, r1, term1, _, info1 = single.step(a[0])
+        steps += 1
+        assert term[0] == term1 and r[0] == pytest.approx(r1, rel=1e-12) and not term[1]
+    assert info1["crash_reason"].startswith("lost the reference") and info1["distance_m"] > 0.05
+    assert info["crash_reason"][0] == info1["crash_reason"]
+    assert info1["reward_terms"]["crash"] == -100.0 and info1["summary"]["crashed"] is True
+    assert info["summary"]["crash_time_s"][0] == info1["summary"]["crash_time_s"]
+    # a climb at (F_h + 0.3 dF) / m - g: 0.05 m after t = sqrt(2 0.05 / acc), to a step
+    e = single
+    acc = 0.3 * e.scaling.F_span_N / e.plant.mass_kg
+    assert abs(steps * e.dt - np.sqrt(2 * 0.05 / acc)) <= 2 * e.dt

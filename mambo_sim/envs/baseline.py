@@ -5,13 +5,16 @@ scenario's), a built-in name (``bounded_ude``, ``pid``, ...), a plug-in type
 ``"package.module:ClassName"``, a controller class, or a controller object; names and
 classes are built by ``mambo_sim.run.controllers`` with the scenario's params and a
 ``ControllerContext`` whose ``dt_s`` is the env's step.  It reads the seen state from the
-observation and the reference from the env (``MamboEnv.current_reference``: the
-observation holds only its position), runs the controller at the env's rate, and maps its
-``Command`` onto the env's action space, the inverse of ``mambo_sim.envs.actions``:
+observation (times ``observation_scale``) and the reference from the env
+(``MamboEnv.current_reference``: the observation holds only its position), runs the
+controller at the env's rate, and maps its ``Command`` onto the env's action space, the
+inverse of ``mambo_sim.envs.actions``:
 
-- ``rotor_thrusts``: the mixer's thrusts (eqs 1-4, clipped to the rotor range), normalised;
+- ``rotor_thrusts``: the mixer's thrusts (eqs 1-4, clipped to the rotor range), normalised
+  (the env clips |a| > 1: near the bottom of a rotor's range, below h - df);
 - ``thrust_torques``: F and the torques, normalised (the env clips |a| > 1);
-- ``attitude``: the controller's phi_r, theta_r, psi_r and F; the env's own UDE attitude
+- ``attitude``: the controller's phi_r, theta_r, F and the yaw rate that moves the env's yaw
+  reference to its psi_r in one step (clipped to max_yaw_rate); the env's own UDE attitude
   loop then flies them (the controller's torques are not used; a controller that gives no
   attitude references cannot fly this action space).
 """
@@ -20,7 +23,6 @@ from __future__ import annotations
 
 import dataclasses
 import inspect
-import math
 from typing import Any
 
 import numpy as np
@@ -62,14 +64,19 @@ class ControllerPolicy:
 
     def reset(self, obs: np.ndarray | None = None) -> None:
         u = self.env
-        state = u.seen_state if obs is None else State(*np.asarray(obs)[:_NS].tolist())
+        state = u.seen_state if obs is None else self._state(obs)
         reset = getattr(self.controller, "reset", None)  # optional (controllers.base.Controller)
         if reset is not None:
             reset(u.time_s, state, u.current_reference())
 
+    def _state(self, obs: np.ndarray) -> State:
+        """The seen state of an observation (normalised or not: ``observation_scale``)."""
+        o = np.asarray(obs, dtype=float)[:_NS] * self.env.observation_scale[:_NS]
+        return State(*o.tolist())
+
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         u = self.env
-        state = State(*np.asarray(obs, dtype=float)[:_NS].tolist())
+        state = self._state(obs)
         c = self.controller.update(u.time_s, state, u.current_reference())
         self.last_command = c
         s = u.scaling
@@ -80,7 +87,7 @@ class ControllerPolicy:
                                  "fly it with action='thrust_torques' or 'rotor_thrusts'")
             tilt = s.max_tilt_rad
             psi_r = c.psi_r if c.psi_r is not None else u.current_reference().psi
-            return np.array([c.phi_r / tilt, c.theta_r / tilt, psi_r / math.pi,
+            return np.array([c.phi_r / tilt, c.theta_r / tilt, u.yaw_action(psi_r),
                              s.thrust_action(c.F)])  # fmt: skip
         if name == "thrust_torques":
             tx, ty, tz = s.tau_max_Nm
@@ -88,5 +95,4 @@ class ControllerPolicy:
                              c.tau_psi / tz])  # fmt: skip
         thr = self._thrusts
         u.plant.mixer.mix(c.F, c.tau_phi, c.tau_theta, c.tau_psi, thr)
-        lo, hi = s.thrust_min_N, s.thrust_max_N
-        return np.array([2.0 * (thr[k] - lo[k]) / (hi[k] - lo[k]) - 1.0 for k in range(4)])
+        return np.array([s.rotor_action(k, thr[k]) for k in range(4)])

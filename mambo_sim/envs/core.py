@@ -24,8 +24,15 @@ import numpy as np
 from gymnasium import spaces
 
 from controllers.base import Reference, State
-from mambo_sim.envs.actions import ACTIONS, Scaling, make_action_map
-from mambo_sim.envs.reward import TERMS, RewardWeights, reward_terms
+from mambo_sim.envs.actions import ACTIONS, Scaling, checked_actions, make_action_map
+from mambo_sim.envs.render import (
+    DEFAULT_RENDER_SIZE,
+    RENDER_MODES,
+    EnvRenderer,
+    check_render_mode,
+    no_display,
+)
+from mambo_sim.envs.reward import DISTANCE_CAP_M, TERMS, RewardWeights, reward_terms
 from mambo_sim.envs.scenarios import resolve_scenario
 from mambo_sim.plant.aero import plant_effects
 from mambo_sim.plant.build import build_plant
@@ -47,17 +54,43 @@ from mambo_sim.run.simulate import (
 TASKS = ("waypoint", "hover")
 DEFAULT_CONTROL_RATE_HZ = 200.0  # the paper's loop (the Mambo's flight software)
 DEFAULT_MAX_TILT_DEG = 30.0
+DEFAULT_MAX_YAW_RATE_DPS = 90.0
 
 #: Observation layout: the seen ``State`` (paper frame), the reference position minus the
 #: seen position (NED, m), then the previous action (normalised).
 STATE_OBS = State._fields
 ERROR_OBS = ("ex", "ey", "ez")
 
+#: The observation's scales (``normalize_obs=True`` divides by them), by quantity: what a
+#: hovering or waypoint-flying Mambo reaches, so that the normalised values are O(1).
+#: Roll and pitch are scaled by the scenario's bound (1 at the SLAM camera's limit).
+POSITION_SCALE_M = 1.0  # the scenarios' room: waypoints within about 1 m of the start
+VELOCITY_SCALE_MPS = 1.0  # the paper's flights stay below 1 m/s
+YAW_SCALE_RAD = math.pi
+RATE_SCALE_RADPS = math.pi  # Euler-angle and body rates
+ERROR_SCALE_M = 0.5  # reference minus position: the paper's steps are 0.14-1 m
+
 #: The signals the env records with the ``attitude`` action (the attitude loops' eps and
 #: D-hat, ``controllers.cascade.UDESignals`` names); the other actions record none.
 ATTITUDE_SIGNALS = {"eps_phi": "rad/s", "eps_theta": "rad/s", "eps_psi": "rad/s",
                     "d_hat_phi": "rad/s^2", "d_hat_theta": "rad/s^2",
                     "d_hat_psi": "rad/s^2"}  # fmt: skip
+
+
+def lost_reason(d_m: float, max_m: float) -> str:
+    """The ``crash_reason`` of an episode ended by ``max_distance_m``."""
+    return f"lost the reference ({d_m:.2f} m from it, max_distance_m {max_m:g})"
+
+
+def observation_scales(names: tuple[str, ...], bound_rad: tuple[float, float]) -> np.ndarray:
+    """The scale of each observation (docs/envs.md's table): obs = physical value / scale."""
+    by_name = {"x": POSITION_SCALE_M, "y": POSITION_SCALE_M, "z": POSITION_SCALE_M,
+               "vx": VELOCITY_SCALE_MPS, "vy": VELOCITY_SCALE_MPS, "vz": VELOCITY_SCALE_MPS,
+               "phi": bound_rad[0], "theta": bound_rad[1], "psi": YAW_SCALE_RAD,
+               "ex": ERROR_SCALE_M, "ey": ERROR_SCALE_M, "ez": ERROR_SCALE_M}  # fmt: skip
+    for k in ("phi_dot", "theta_dot", "psi_dot", "p", "q", "r"):
+        by_name[k] = RATE_SCALE_RADPS
+    return np.array([by_name.get(k, 1.0) for k in names])  # prev_*: already in [-1, 1]
 
 
 def _check_rate(control_rate_hz: float, dt: float) -> int:
@@ -80,16 +113,59 @@ def _check_rate(control_rate_hz: float, dt: float) -> int:
 class MamboEnv(gymnasium.Env):
     """Fly a scenario's waypoints (``task="waypoint"``) or hold its start (``"hover"``).
 
+    The paper's 73 g Parrot Mambo (models/mambo.xml) in the scenario's world: its plant
+    changes, disturbances, sensors and ``vision:``.  Tables and the weights' reasons are in
+    docs/envs.md; all quantities are in the paper's frame (NED world, FRD body, Z-Y-X Euler).
+
+    ## Action Space
+    ``Box(-1, 1, (4,), float32)``, one of ``ACTIONS`` (``action=``): ``attitude`` (default:
+    phi_r, theta_r = a max_tilt, a yaw rate a max_yaw_rate and the collective thrust; the UDE
+    attitude loop, eq 30, makes the torques), ``thrust_torques`` (F, tau_phi, tau_theta,
+    tau_psi) or ``rotor_thrusts`` (f1..f4).  Thrusts are scaled about hover (a = 0 is the
+    plant's hover thrust, |a| = 1 the nearer rotor limit): a zero action holds hover.
+    Values outside [-1, 1] are clipped; another shape, a complex dtype or NaN is refused.
+
+    ## Observation Space
+    ``Box(-inf, inf, (22,), float64)``: the state the controller would see (measured with
+    ``sensors:``), the reference position minus the seen position, the previous action;
+    names in ``observation_names``.  With ``normalize_obs`` (default) each is divided by
+    ``observation_scale`` (positions 1 m, velocities 1 m/s, roll and pitch the scenario's
+    bound, yaw pi, rates pi rad/s, position errors 0.5 m).
+
+    ## Rewards
+    The sum of ``TERMS`` (``info["reward_terms"]``): progress to the reference (10/m), its
+    distance (-1/(m s)), the time over the roll/pitch bound (-100/(rad s)), the action's
+    change (-0.01) and a crash (-100); ``reward_weights=`` changes them.
+
+    ## Starting State
+    The scenario's initial state (three_waypoint: hovering at 0.8 m), exactly; the
+    episode's seed (``reset(seed=)``) draws sensor noise and random disturbances.
+
+    ## Episode End
+    Terminated on the testbed's crash rule (a MuJoCo warning, a non-finite state, a flip
+    past 90 deg, a floor contact), checked every physics step, or at the end of a step more
+    than ``max_distance_m`` (2 m) from the reference (lost); truncated at the scenario's
+    ``duration_s`` (``max_episode_steps`` = duration x ``control_rate_hz``).
+
+    ## Arguments
     ``scenario``: a path, a shipped scenario's name (``three_waypoint``) or a ``Scenario``;
-    ``overrides``: ``PATH=VALUE`` edits as ``mambo-sim run --set``.  ``action``: one of
-    ``ACTIONS`` (docs/envs.md).  ``control_rate_hz``: env steps per second (the physics
-    step of the scenario must divide it).  ``record_path``: write each episode to a .rrd
+    ``overrides``: ``PATH=VALUE`` edits as ``mambo-sim run --set``; ``action``: one of
+    ``ACTIONS``; ``control_rate_hz``: env steps per second, ``dt = 1 / control_rate_hz``
+    (the physics rate must be a multiple); ``max_tilt_deg``: the attitude reference at
+    |a| = 1; ``max_yaw_rate_dps``: the yaw reference's rate at |a| = 1; ``max_distance_m``:
+    end the episode this far from the reference (None: never); ``reward_weights``:
+    a dict or ``RewardWeights``; ``normalize_obs``; ``render_mode``: None, ``"rgb_array"``
+    (the down and chase cameras side by side, ``render_width`` x ``render_height`` each) or
+    ``"human"`` (a window; needs a display); ``record_path``: write each episode to a .rrd
     (``{episode}`` in the name is replaced by the episode number, else episodes after the
     first get ``-<n>`` before the suffix); an existing file is refused unless
     ``record_overwrite``.
+
+    ## Version History
+    * v0: the first version.
     """
 
-    metadata: dict[str, Any] = {"render_modes": []}  # noqa: RUF012 - gymnasium's convention
+    metadata: dict[str, Any] = {"render_modes": list(RENDER_MODES), "render_fps": 200}  # noqa: RUF012 - gymnasium's convention
 
     def __init__(
         self,
@@ -99,11 +175,16 @@ class MamboEnv(gymnasium.Env):
         action: str = "attitude",
         control_rate_hz: float = DEFAULT_CONTROL_RATE_HZ,
         max_tilt_deg: float = DEFAULT_MAX_TILT_DEG,
+        max_yaw_rate_dps: float = DEFAULT_MAX_YAW_RATE_DPS,
+        max_distance_m: float | None = DISTANCE_CAP_M,
         reward_weights: RewardWeights | dict | None = None,
         overrides: tuple[str, ...] | list[str] = (),
         record_path: str | Path | None = None,
         record_overwrite: bool = False,
+        normalize_obs: bool = True,
         render_mode: str | None = None,
+        render_width: int = DEFAULT_RENDER_SIZE[0],
+        render_height: int = DEFAULT_RENDER_SIZE[1],
     ) -> None:
         if task not in TASKS:
             raise ValueError(f"task: expected one of {', '.join(map(repr, TASKS))}, got {task!r}")
@@ -111,10 +192,19 @@ class MamboEnv(gymnasium.Env):
             raise ValueError(
                 f"action: expected one of {', '.join(map(repr, ACTIONS))}, got {action!r}"
             )
-        if render_mode is not None:
-            raise ValueError(f"render_mode: this env renders nothing (None), got {render_mode!r}")
+        check_render_mode(render_mode, render_width, render_height)
+        if max_distance_m is not None and not (isinstance(max_distance_m, (int, float))
+                                               and 0.0 < max_distance_m < math.inf):
+            raise ValueError(f"max_distance_m: expected a distance > 0 in m or None, got "
+                             f"{max_distance_m!r}")  # fmt: skip
+        self.max_distance_m = None if max_distance_m is None else float(max_distance_m)
+        if not isinstance(normalize_obs, bool):
+            raise ValueError(f"normalize_obs: expected True or False, got {normalize_obs!r}")
         if not (isinstance(max_tilt_deg, (int, float)) and 0.0 < max_tilt_deg < 90.0):
             raise ValueError(f"max_tilt_deg: expected a number in (0, 90), got {max_tilt_deg!r}")
+        if not (isinstance(max_yaw_rate_dps, (int, float)) and 0.0 < max_yaw_rate_dps < 1e4):
+            raise ValueError(f"max_yaw_rate_dps: expected a number in (0, 1e4), got "
+                             f"{max_yaw_rate_dps!r}")  # fmt: skip
         sc = resolve_scenario(scenario, overrides=overrides)
         if task == "hover":  # the same plant and disturbances, the reference held at the start
             sc = dataclasses.replace(sc, reference=dataclasses.replace(sc.reference, waypoints=()))
@@ -123,23 +213,33 @@ class MamboEnv(gymnasium.Env):
         self.scenario = sc
         self.task = task
         self.action_name = action
-        self.render_mode = None
+        self.render_mode = render_mode
         self.reward_weights = RewardWeights.of(reward_weights)
-        self.dt = sc.physics.timestep_s
-        self.physics_per_step = _check_rate(control_rate_hz, self.dt)
-        self.control_rate_hz = 1.0 / (self.dt * self.physics_per_step)
+        self.physics_dt = sc.physics.timestep_s
+        self.physics_per_step = _check_rate(control_rate_hz, self.physics_dt)
+        self.control_rate_hz = 1.0 / (self.physics_dt * self.physics_per_step)
+        self.dt = 1.0 / self.control_rate_hz  # the env step, s (Gymnasium's MuJoCo envs' dt)
+        fps = round(self.control_rate_hz)
+        self.metadata = {**self.metadata,  # "human" only where a window can be shown
+                         "render_modes": [m for m in RENDER_MODES
+                                          if m != "human" or no_display() is None],
+                         "render_fps": fps if abs(fps - self.control_rate_hz) < 1e-9
+                         else self.control_rate_hz}  # fmt: skip
         self.n = sc.n_steps  # physics steps of an episode
         self.max_episode_steps = math.ceil(self.n / self.physics_per_step)
 
         self.plant = build_plant(sc)
-        self.scaling = Scaling.of_mixer(self.plant.mixer, max_tilt_rad=math.radians(max_tilt_deg))
+        self.scaling = Scaling.of_mixer(self.plant.mixer, hover_rotor_N=self.plant.hover_ctrl_N,
+                                        max_tilt_rad=math.radians(max_tilt_deg),
+                                        max_yaw_rate_radps=math.radians(
+                                            max_yaw_rate_dps))  # fmt: skip
         cfg = sc.controller
         self._map = make_action_map(action, self.scaling, gains=cfg.gains_values(),
                                     nominal=cfg.nominal.model(),
-                                    dt_s=self.dt * self.physics_per_step)  # fmt: skip
+                                    dt_s=self.physics_dt * self.physics_per_step)  # fmt: skip
         self.action_labels = self._map.labels
         self.bound_rad = (math.radians(cfg.bounds.roll_deg), math.radians(cfg.bounds.pitch_deg))
-        t = np.arange(self.n + 1) * self.dt  # one more: the observation after the last step
+        t = np.arange(self.n + 1) * self.physics_dt  # one more: the observation after the last step
         self._t = t[: self.n]
         self._refs = reference_steps(sc, t)
         self._effects = plant_effects(self.plant, sc.plant)
@@ -153,6 +253,11 @@ class MamboEnv(gymnasium.Env):
         na = len(self.action_labels)
         prev = tuple(f"prev_{k}" for k in self.action_labels)
         self.observation_names = (*STATE_OBS, *ERROR_OBS, *prev)
+        self.normalize_obs = normalize_obs
+        #: obs = physical value / observation_scale (all 1 without ``normalize_obs``)
+        self.observation_scale = (observation_scales(self.observation_names, self.bound_rad)
+                                  if normalize_obs else np.ones(len(self.observation_names)))
+        self._inv_scale = 1.0 / self.observation_scale
         self.action_space = spaces.Box(-1.0, 1.0, shape=(na,), dtype=np.float32)
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(len(self.observation_names),),
                                             dtype=np.float64)  # fmt: skip
@@ -166,6 +271,17 @@ class MamboEnv(gymnasium.Env):
         self._i = 0
         self._done = True
         self._recorded = True
+        self._renderer = (None if render_mode is None else EnvRenderer(
+            render_mode, render_width, render_height, (cfg.bounds.roll_deg, cfg.bounds.pitch_deg),
+            f"{sc.name} / policy ({action})"))  # fmt: skip
+
+    @staticmethod
+    def episode_steps(scenario: Any = "three_waypoint", *, overrides: tuple[str, ...] = (),
+                      control_rate_hz: float = DEFAULT_CONTROL_RATE_HZ) -> int:  # fmt: skip
+        """Env steps of an episode of ``scenario`` at ``control_rate_hz`` (the env's
+        ``max_episode_steps``; for ``gymnasium.make(..., max_episode_steps=)``), no plant built."""
+        sc = resolve_scenario(scenario, overrides=overrides)
+        return math.ceil(sc.n_steps / _check_rate(control_rate_hz, sc.physics.timestep_s))
 
     # ------------------------------------------------------------------ episode
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -179,6 +295,7 @@ class MamboEnv(gymnasium.Env):
             self._finish(interrupted=True)
         if seed is None and not self._seeded:
             seed = self.scenario.seed
+            self._check_time_limit()
         super().reset(seed=seed)
         self._seeded = True
         ep_seed = int(seed) if seed is not None else int(self.np_random.integers(0, 2**31 - 1))
@@ -187,13 +304,13 @@ class MamboEnv(gymnasium.Env):
         self._episode_scenario = sc
         if self._random_dist:
             self._dist = disturbance_series(sc, self._t, plant_mass_kg=self.plant.mass_kg)
-        self._sensors = build_sensors(sc, self.n + 1, self.dt)
+        self._sensors = build_sensors(sc, self.n + 1, self.physics_dt)
         self._measure = self._sensors.measure if self._sensors is not None else None
         self._close_vision()
         if getattr(sc, "vision", None) is not None:  # renders and tracks inside the loop
             from mambo_sim.vision.session import build_vision  # OpenGL, OpenCV only then
 
-            self._vision = build_vision(self.plant, sc, self.n + 1, self.dt)
+            self._vision = build_vision(self.plant, sc, self.n + 1, self.physics_dt)
         self._see = self._vision.step if self._vision is not None else None
         self._apply = (disturbance_applier(self.plant, self._dist, self._buf.wrench)
                        if self._dist.active else None)  # fmt: skip
@@ -217,7 +334,20 @@ class MamboEnv(gymnasium.Env):
         self.episode += 1
         self.last_summary = None
         info = {"episode_seed": ep_seed, "t_s": 0.0}
+        if self.render_mode == "human":
+            self.render()
         return self._obs(), info
+
+    def _check_time_limit(self) -> None:
+        """Warn when gymnasium.make's TimeLimit (the registered ``max_episode_steps``, set for
+        three_waypoint at the default rate) differs from this scenario's episode."""
+        limit = getattr(self.spec, "max_episode_steps", None)
+        if limit is not None and limit != self.max_episode_steps:
+            gymnasium.logger.warn(
+                f"max_episode_steps={limit} (gymnasium.make's TimeLimit) but this scenario's "
+                f"episode is {self.max_episode_steps} steps ({self.scenario.duration_s:g} s at "
+                f"{self.control_rate_hz:g} Hz): pass max_episode_steps={self.max_episode_steps}"
+                " to gymnasium.make (the env truncates at the scenario's duration itself)")
 
     def _read(self, warned: list | None = None) -> None:
         """The state at physics step ``_i``: crash rule, then the sensors' measurement.
@@ -237,7 +367,7 @@ class MamboEnv(gymnasium.Env):
         self._state, self._qpos = state, qpos
         if reason is not None:
             self._crash_reason = reason
-            self._crash_time = float(self._i - 1) * self.dt if self._i else 0.0
+            self._crash_time = float(self._i - 1) * self.physics_dt if self._i else 0.0
             self._seen = state
             return
         seen = state if self._measure is None else self._measure(self._i, state)
@@ -246,7 +376,8 @@ class MamboEnv(gymnasium.Env):
     def _obs(self) -> np.ndarray:
         s = self._seen
         r = self._refs[min(self._i, self.n)]
-        return np.array((*s, r.x - s.x, r.y - s.y, r.z - s.z, *self._prev), dtype=np.float64)
+        o = np.array((*s, r.x - s.x, r.y - s.y, r.z - s.z, *self._prev), dtype=np.float64)
+        return o * self._inv_scale if self.normalize_obs else o
 
     def current_reference(self) -> Reference:
         """The reference (paper frame) of the physics step the next action starts at."""
@@ -263,22 +394,23 @@ class MamboEnv(gymnasium.Env):
         return self._state
 
     @property
+    def yaw_reference(self) -> float:
+        """``attitude``: the yaw reference (rad, NED) the next action's a_2 moves from."""
+        return self._map.yaw_reference if self._map.name == "attitude" else math.nan
+
+    def yaw_action(self, psi_r: float) -> float:
+        """``attitude``: the a_2 that moves the yaw reference towards ``psi_r`` (clipped)."""
+        return self._map.yaw_action(psi_r)
+
+    @property
     def time_s(self) -> float:
-        return self._i * self.dt
+        return self._i * self.physics_dt
 
     # -------------------------------------------------------------------- step
     def step(self, action):
         if self._done:
             raise RuntimeError("step() after the episode ended: call reset() first")
-        a = np.asarray(action, dtype=np.float64).reshape(-1)
-        if a.shape != (len(self.action_labels),):
-            raise ValueError(
-                f"action: expected shape ({len(self.action_labels)},) "
-                f"({', '.join(self.action_labels)}), got {np.shape(action)}"
-            )
-        if not np.all(np.isfinite(a)):
-            raise ValueError(f"action: expected finite values in [-1, 1], got {a.tolist()}")
-        a = np.clip(a, -1.0, 1.0).tolist()
+        a = checked_actions(action, self.action_space.shape, self.action_labels).tolist()
         start = time.perf_counter()
         p = self.plant
         d = p.data
@@ -308,16 +440,20 @@ class MamboEnv(gymnasium.Env):
         r = self._refs[min(self._i, self.n)]
         d_end = math.dist((s.x, s.y, s.z), (r.x, r.y, r.z))
         d_start = math.dist((s0.x, s0.y, s0.z), (r.x, r.y, r.z))
+        if not crashed and self.max_distance_m is not None and d_end > self.max_distance_m:
+            self._crash_reason = lost_reason(d_end, self.max_distance_m)
+            self._crash_time = (self._i - 1) * self.physics_dt
+            crashed = True
         change = sum((x - y) ** 2 for x, y in zip(a, self._prev, strict=True))
         terms = reward_terms(w, d_start=d_start, d_end=d_end,
-                             dt_env=self.physics_per_step * self.dt, tilt_excess_rad_s=tilt,
+                             dt_env=self.physics_per_step * self.physics_dt, tilt_excess_rad_s=tilt,
                              action_change_sq=change, crashed=crashed)  # fmt: skip
         self._prev = a
         terminated = crashed
         truncated = not crashed and self._i >= self.n
         info: dict[str, Any] = {
             "reward_terms": terms,
-            "t_s": self._i * self.dt,
+            "t_s": self._i * self.physics_dt,
             "distance_m": d_end,
             "tilt_over_bound_rad_s": tilt,
         }
@@ -326,7 +462,25 @@ class MamboEnv(gymnasium.Env):
             info["crash_reason"] = self._crash_reason
             info["summary"] = self._finish(interrupted=False).to_json()
         reward = float(sum(terms[k] for k in TERMS))
+        if self.render_mode == "human":
+            self.render()
         return self._obs(), reward, terminated, truncated, info
+
+    def render(self) -> np.ndarray | None:
+        """The down and chase cameras side by side at the current true pose, (render_height,
+        2 render_width, 3) uint8 (``rgb_array``); ``human`` shows it in a window (None)."""
+        if self.episode < 0:
+            raise gymnasium.error.ResetNeeded("render() before reset(): no pose to draw yet")
+        if self._renderer is None:
+            gymnasium.logger.warn("render() without a render_mode: pass render_mode='rgb_array'"
+                                  " to gymnasium.make")  # fmt: skip
+            return None
+        s = self._state
+        image = self._renderer.frame(self._qpos, self.time_s, s.phi, s.theta)
+        if self.render_mode == "human":
+            self._renderer.show(image)
+            return None
+        return image
 
     def _tail(self) -> tuple:
         """The recorded signals after (F, tau, references): ``ATTITUDE_SIGNALS`` when the env
@@ -371,7 +525,7 @@ class MamboEnv(gymnasium.Env):
             buf.rows = i + 1
             self._read(warned)
             if self._crash_reason is not None or self._i >= stop:
-                return excess * self.dt
+                return excess * self.physics_dt
 
     # ----------------------------------------------------------------- results
     def result(self, *, interrupted: bool = False) -> Result:
@@ -421,4 +575,6 @@ class MamboEnv(gymnasium.Env):
             self._finish(interrupted=True)
         self._recorded = True
         self._close_vision()
+        if self._renderer is not None:
+            self._renderer.close()
         super().close()

@@ -2,10 +2,10 @@
 
 Each term is reported on its own in ``info["reward_terms"]``; the reward is their sum.  With
 d the true distance (m) to the reference position of the step's end and the sums over the
-step's physics steps (dt each):
+step's physics steps (dt each), and D = min(d, DISTANCE_CAP_M):
 
-    progress      =  w_progress    (d_start - d_end)                   [1/m]
-    distance      = -w_distance    d_end dt_env                        [1/(m s)]
+    progress      =  w_progress    (D_start - D_end)                   [1/m]
+    distance      = -w_distance    D_end dt_env                        [1/(m s)]
     tilt          = -w_tilt        sum max(|phi| - phi_max, |theta| - theta_max, 0) dt
                                                                        [1/(rad s)]
     action_rate   = -w_action_rate sum_k (a_k - a_prev,k)^2             [-]
@@ -13,6 +13,11 @@ step's physics steps (dt each):
 
 ``tilt`` is the SLAM camera's constraint (the scenario's ``controller.bounds``, the true
 attitude): it is zero exactly when the bound holds at every physics step.
+
+The cap keeps a crash the worst outcome of an episode: without it a policy that drifts
+away pays without limit (a first PPO run flew 20-70 m off and its 25 s episodes returned
+-500 to -720, against about -120 for crashing at once, so crashing paid); with it the
+distance terms of an episode cost at most 2 m x 25 s + 10/m x 2 m = 70 < 100.
 """
 
 from __future__ import annotations
@@ -20,6 +25,10 @@ from __future__ import annotations
 from dataclasses import dataclass, fields
 
 TERMS = ("progress", "distance", "tilt", "action_rate", "crash")
+
+#: Beyond this distance (m) from the reference the distance terms stop growing: twice the
+#: paper's largest waypoint step (1 m), so that no flight that still tracks is cut.
+DISTANCE_CAP_M = 2.0
 
 
 @dataclass(frozen=True)
@@ -62,6 +71,8 @@ def reward_terms(w: RewardWeights, *, d_start: float, d_end: float, dt_env: floa
                  tilt_excess_rad_s: float, action_change_sq: float, crashed: bool
                  ) -> dict[str, float]:  # fmt: skip
     """The named terms of one env step (their sum is the reward)."""
+    cap = DISTANCE_CAP_M
+    d_start, d_end = min(d_start, cap), min(d_end, cap)
     return {
         "progress": w.progress * (d_start - d_end),
         "distance": -w.distance * d_end * dt_env,

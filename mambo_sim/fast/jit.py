@@ -52,7 +52,8 @@ KERNEL_SOURCES = {
                                "euler_rates_from_body_rates"),
     "mambo_sim.plant.aero": ("rotor_speed", "ground_extra", "effects_wrench"),
     "mambo_sim.plant.sensors": ("pose_sample", "sensor_reading"),
-    "mambo_sim.fast.kernels": ("step_chunk", "cascade_variants"),
+    "mambo_sim.fast.kernels": ("crash_screen", "mix_clip", "step_chunk", "cascade_variants"),
+    "mambo_sim.fast.envkernel": ("env_step", "_axis", "env_outcome"),
 }  # fmt: skip
 
 COMPILE_NOTICE = ("mambo-sim: compiling the fast loop (nothing in numba's cache for this "
@@ -171,13 +172,17 @@ def kernels() -> types.SimpleNamespace:
     reason = jit_unavailable()
     if reason is not None:
         raise RuntimeError(f"compiled kernels unavailable: {reason}")
+    import numba
     from numba.np.unsafe.ndarray import to_fixed_tuple
 
     cache = cache_dir()
     with _lock:
         ns = compile_sources(KERNEL_SOURCES, cache,
                              extra={"mj_step_raw": _mj_step_intrinsic(),
-                                    "to_fixed_tuple": to_fixed_tuple})  # fmt: skip
+                                    "to_fixed_tuple": to_fixed_tuple,
+                                    "f64_at": _pointer_intrinsic("float64"),
+                                    "i32_at": _pointer_intrinsic("int32"),
+                                    "carray": numba.carray})  # fmt: skip
     ns.cache_dir = cache
     return ns
 
@@ -202,6 +207,27 @@ def _mj_step_intrinsic():
         return sig, codegen
 
     return mj_step_raw
+
+
+def _pointer_intrinsic(dtype: str):
+    """``f64_at(addr)`` / ``i32_at(addr)``: an integer address as a pointer to ``dtype``, for
+    ``numba.carray`` (the vector env reads each copy's MjData fields through their
+    addresses: a typed List of arrays costs tens of us to pass, an address array nothing)."""
+    from numba import types as nt
+    from numba.extending import intrinsic
+
+    item = getattr(nt, dtype)
+
+    @intrinsic
+    def pointer_at(typingctx, addr):
+        sig = nt.CPointer(item)(nt.intp)
+
+        def codegen(context, builder, signature, args):
+            return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
+
+        return sig, codegen
+
+    return pointer_at
 
 
 @functools.cache

@@ -51,6 +51,42 @@ def to_fixed_tuple(a, n: int) -> tuple:
     return tuple(a[:n].tolist())
 
 
+def crash_screen(state, qpos, ncon) -> bool:
+    """The Python loop's cheap crash screen (``simulate``'s): a non-finite state, the body z
+    axis below the horizon, or a contact.  ``simulate.crash_reason`` names (or clears) it."""
+    finite = math.isfinite(state[0] + state[2] + state[5] + state[6] + state[12])
+    tipped = qpos[4] * qpos[4] + qpos[5] * qpos[5] > 0.5
+    return not finite or tipped or ncon != 0
+
+
+def mix_clip(inv, lo, hi, F, tp, tt, ts) -> tuple:
+    """``plant.mixer.Mixer.mix``: the rotor thrusts of (F, tau) by eqs (1)-(4) inverted
+    (``inv``), each clipped to ``lo..hi``; returns (f0, f1, f2, f3, saturation bitmask).
+    A non-finite wrench gives NaN thrusts (the caller stops, as ``Mixer.mix`` raises)."""
+    f0 = inv[0, 0] * F + inv[0, 1] * tp + inv[0, 2] * tt + inv[0, 3] * ts
+    f1 = inv[1, 0] * F + inv[1, 1] * tp + inv[1, 2] * tt + inv[1, 3] * ts
+    f2 = inv[2, 0] * F + inv[2, 1] * tp + inv[2, 2] * tt + inv[2, 3] * ts
+    f3 = inv[3, 0] * F + inv[3, 1] * tp + inv[3, 2] * tt + inv[3, 3] * ts
+    m = 0
+    if f0 < lo[0]:
+        f0, m = lo[0], m | 1
+    elif f0 > hi[0]:
+        f0, m = hi[0], m | 1
+    if f1 < lo[1]:
+        f1, m = lo[1], m | 2
+    elif f1 > hi[1]:
+        f1, m = hi[1], m | 2
+    if f2 < lo[2]:
+        f2, m = lo[2], m | 4
+    elif f2 > hi[2]:
+        f2, m = hi[2], m | 4
+    if f3 < lo[3]:
+        f3, m = lo[3], m | 8
+    elif f3 > hi[3]:
+        f3, m = hi[3], m | 8
+    return f0, f1, f2, f3, m
+
+
 def step_chunk(i0, i1, skip_screen, decim, dt, P, C_arr, hold, refs, fn, m_addr, d_addr,
                qpos, qvel, ctrl, xfrc, xmat, act_force, ncon, warn, warn0,
                inv, lo, hi, bid, dist_mode, fw, tw, fb, tb, eta, inertia, wrench,
@@ -78,12 +114,6 @@ def step_chunk(i0, i1, skip_screen, decim, dt, P, C_arr, hold, refs, fn, m_addr,
     t2 = hold[N_CMD + 2]
     t3 = hold[N_CMD + 3]
     mask = hold[N_CMD + 4]
-    a0, a1, a2, a3 = inv[0, 0], inv[0, 1], inv[0, 2], inv[0, 3]
-    b0, b1, b2, b3 = inv[1, 0], inv[1, 1], inv[1, 2], inv[1, 3]
-    c0, c1, c2, c3 = inv[2, 0], inv[2, 1], inv[2, 2], inv[2, 3]
-    d0, d1, d2, d3 = inv[3, 0], inv[3, 1], inv[3, 2], inv[3, 3]
-    l0, l1, l2, l3 = lo[0], lo[1], lo[2], lo[3]
-    h0, h1, h2, h3 = hi[0], hi[1], hi[2], hi[3]
     Ix, Iy, Iz = inertia[0], inertia[1], inertia[2]
     c_state, c_cmd, c_tc, c_th, c_qpos, c_sat = cols[0], cols[1], cols[2], cols[3], cols[4], cols[5]
     nwarn = warn.shape[0]
@@ -95,10 +125,7 @@ def step_chunk(i0, i1, skip_screen, decim, dt, P, C_arr, hold, refs, fn, m_addr,
     status = DONE
     while i < i1:
         state = state_tuple_from_mujoco(qpos, qvel)
-        # The Python loop's screen: non-finite, body z below the horizon, or a contact.
-        finite = math.isfinite(state[0] + state[2] + state[5] + state[6] + state[12])
-        tipped = qpos[4] * qpos[4] + qpos[5] * qpos[5] > 0.5
-        if i != skip_screen and (not finite or tipped or ncon[0] != 0):
+        if i != skip_screen and crash_screen(state, qpos, ncon[0]):
             status = SCREEN
             break
         seen = state
@@ -117,31 +144,10 @@ def step_chunk(i0, i1, skip_screen, decim, dt, P, C_arr, hold, refs, fn, m_addr,
         if i % decim == 0:
             ref = to_fixed_tuple(refs[i], N_REF)
             C, cmd = cascade_step(P, C, seen, ref)
-            F, tp, tt, ts = cmd[0], cmd[1], cmd[2], cmd[3]
-            f0 = a0 * F + a1 * tp + a2 * tt + a3 * ts
-            f1 = b0 * F + b1 * tp + b2 * tt + b3 * ts
-            f2 = c0 * F + c1 * tp + c2 * tt + c3 * ts
-            f3 = d0 * F + d1 * tp + d2 * tt + d3 * ts
+            f0, f1, f2, f3, m = mix_clip(inv, lo, hi, cmd[0], cmd[1], cmd[2], cmd[3])
             if not (f0 == f0 and f1 == f1 and f2 == f2 and f3 == f3):
                 status = NAN_WRENCH
                 break
-            m = 0
-            if f0 < l0:
-                f0, m = l0, m | 1
-            elif f0 > h0:
-                f0, m = h0, m | 1
-            if f1 < l1:
-                f1, m = l1, m | 2
-            elif f1 > h1:
-                f1, m = h1, m | 2
-            if f2 < l2:
-                f2, m = l2, m | 4
-            elif f2 > h2:
-                f2, m = h2, m | 4
-            if f3 < l3:
-                f3, m = l3, m | 8
-            elif f3 > h3:
-                f3, m = h3, m | 8
             t0, t1, t2, t3 = f0, f1, f2, f3
             mask = float(m)
             ctrl[0], ctrl[1], ctrl[2], ctrl[3] = t0, t1, t2, t3

@@ -91,8 +91,9 @@ def flight_of_recording(path: Path, *, run: str | None = None) -> Flight:
                   title=f"{s.get('scenario')} / {chosen.get('controller')}")  # fmt: skip
 
 
-class _Renderer:
-    """Both views into one offscreen buffer, overlay drawn on top, read back once."""
+class ViewRenderer:
+    """Both views (``VIEWS``, left to right) into one offscreen buffer and one GL context,
+    overlay drawn on top, read back once (the video's and the env's ``render()``)."""
 
     def __init__(self, model: mujoco.MjModel, width: int, height: int, backend: str = "auto"):
         from mambo_sim.plant.camera import CameraError, open_gl_context
@@ -182,6 +183,24 @@ def tilt_bars(width: int, height: int, roll: float, pitch: float, roll_b: float,
     return out
 
 
+def flight_overlay(width: int, height: int, t_s: float, roll: float, pitch: float,
+                   roll_b: float, pitch_b: float, title: str) -> tuple[dict, list]:  # fmt: skip
+    """The text and tilt bars of one frame (``ViewRenderer.frame``'s ``text`` and ``bars``):
+    time, tilt, roll and pitch (deg) against the bounds, the title and the views' names."""
+    tilt = math.degrees(math.acos(min(1.0, math.cos(math.radians(roll))
+                                      * math.cos(math.radians(pitch)))))
+    text = {
+        (mujoco.mjtGridPos.mjGRID_TOPLEFT, 0): (
+            "t\ntilt\nbound", f"{t_s:.2f} s\n{tilt:.2f} deg\n{roll_b:g} / {pitch_b:g} deg"),
+        (mujoco.mjtGridPos.mjGRID_BOTTOMLEFT, 0): (
+            "pitch\nroll", f"{pitch:+6.2f} deg\n{roll:+6.2f} deg"),
+        (mujoco.mjtGridPos.mjGRID_TOPRIGHT, 1): ("", title),
+        (mujoco.mjtGridPos.mjGRID_TOPRIGHT, 0): ("", "down camera"),
+        (mujoco.mjtGridPos.mjGRID_BOTTOMRIGHT, 1): ("", "chase camera"),
+    }
+    return text, tilt_bars(width, height, roll, pitch, roll_b, pitch_b)
+
+
 def write_video(flight: Flight, out: Path, *, fps: int = DEFAULT_FPS,
                 size: tuple[int, int] = DEFAULT_SIZE, speed: float = 1.0,
                 overwrite: bool = False, progress=None, backend: str = "auto") -> int:  # fmt: skip
@@ -205,7 +224,7 @@ def write_video(flight: Flight, out: Path, *, fps: int = DEFAULT_FPS,
     times = np.arange(0.0, end + 1e-9, speed / fps)
     rows = flight.at(times)
     tmp = out.with_name(f".{out.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp.mp4")
-    renderer = _Renderer(load_model(SCENE_XML), w, h, backend)
+    renderer = ViewRenderer(load_model(SCENE_XML), w, h, backend)
     try:
         with av.open(str(tmp), mode="w") as container:
             stream = container.add_stream("libx264", rate=fps)
@@ -214,21 +233,9 @@ def write_video(flight: Flight, out: Path, *, fps: int = DEFAULT_FPS,
             stream.options = {"crf": "20", "preset": "veryfast"}
             for k, (ts, i) in enumerate(zip(times, rows, strict=True)):
                 roll, pitch = float(flight.roll_deg[i]), float(flight.pitch_deg[i])
-                tilt = math.degrees(math.acos(min(1.0, math.cos(math.radians(roll))
-                                                  * math.cos(math.radians(pitch)))))
-                text = {
-                    (mujoco.mjtGridPos.mjGRID_TOPLEFT, 0): (
-                        "t\ntilt\nbound", f"{ts:.2f} s\n{tilt:.2f} deg\n"
-                        f"{flight.roll_bound_deg:g} / {flight.pitch_bound_deg:g} deg"),
-                    (mujoco.mjtGridPos.mjGRID_BOTTOMLEFT, 0): (
-                        "pitch\nroll", f"{pitch:+6.2f} deg\n{roll:+6.2f} deg"),
-                    (mujoco.mjtGridPos.mjGRID_TOPRIGHT, 1): ("", flight.title),
-                    (mujoco.mjtGridPos.mjGRID_TOPRIGHT, 0): ("", "down camera"),
-                    (mujoco.mjtGridPos.mjGRID_BOTTOMRIGHT, 1): ("", "chase camera"),
-                }
-                img = renderer.frame(flight.qpos[i], text,
-                                     tilt_bars(w, h, roll, pitch, flight.roll_bound_deg,
-                                               flight.pitch_bound_deg))  # fmt: skip
+                text, bars = flight_overlay(w, h, ts, roll, pitch, flight.roll_bound_deg,
+                                            flight.pitch_bound_deg, flight.title)  # fmt: skip
+                img = renderer.frame(flight.qpos[i], text, bars)
                 frame = av.VideoFrame.from_ndarray(np.ascontiguousarray(img), format="rgb24")
                 for packet in stream.encode(frame):
                     container.mux(packet)
