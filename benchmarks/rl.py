@@ -1,0 +1,280 @@
+"""A learning run people can repeat: PPO (stable-baselines3) on mambo_sim/Hover-v0 and
+Waypoint-v0 (the paper's three-waypoint path), with seeds, learning curves and an evaluation
+with mambo-sim's own metrics beside the bounded_ude and pid controllers.
+
+Needs the optional extra ``rl`` (``pip install -e .[rl]``: stable-baselines3 and CPU torch).
+
+    nice -n 10 python benchmarks/rl.py train --task hover --seed 0 --steps 1000000 --out runs/rl
+    nice -n 10 python benchmarks/rl.py train --task waypoint --seed 0 --steps 1000000 --out runs/rl
+    python benchmarks/rl.py report runs/rl  # docs/figures/rl_learning.png and the table
+
+``train`` writes, under ``--out``, ``<task>-s<seed>/``: ``curve.json`` (every finished
+training episode: env steps so far, return, length, crash, time over the tilt bound, CPU and
+wall time), ``model.zip`` and ``eval.json`` (the trained policy flown deterministically for
+one episode of the scenario, seed 0, and the baselines in the same env: the run's
+``Summary`` with waypoint errors, time outside the bound and, with ``--vision``, the tracking
+loss; and the position error over the episode from its Trace).  ``--max-minutes`` stops
+training at that wall time (the figures say where it stopped).  One torch thread.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+#: PPO's settings (stable-baselines3's defaults except where said): 8 copies of the env,
+#: 512 steps each a rollout (4096 = 20 s of flight), gamma 0.995 (a horizon of 200 steps,
+#: 1 s at 200 Hz: the time to close a waypoint step), a smaller initial action noise
+#: (log std -1: std 0.37 instead of 1, whose thrust and tilt noise crashes most first
+#: episodes) and 64x64 tanh networks (the defaults).
+PPO_KW = {"n_steps": 512, "batch_size": 256, "n_epochs": 10, "gamma": 0.995,
+          "gae_lambda": 0.95, "learning_rate": 3e-4, "clip_range": 0.2, "ent_coef": 0.0}
+POLICY_KW = {"log_std_init": -2.0, "net_arch": [64, 64]}
+N_ENVS = 8
+TASK_IDS = {"hover": "mambo_sim/Hover-v0", "waypoint": "mambo_sim/Waypoint-v0"}
+
+
+def _imports():
+    try:
+        import stable_baselines3
+        import torch
+    except ImportError as exc:
+        raise SystemExit(f"benchmarks/rl.py needs the rl extra (pip install -e .[rl]): "
+                         f"{exc}") from None
+    torch.set_num_threads(1)  # the machine is shared: one core a run
+    return stable_baselines3, torch
+
+
+def make_env(task: str, scenario: str, overrides: tuple[str, ...] = ()):
+    import gymnasium
+
+    import mambo_sim.envs  # noqa: F401 - registers the ids
+    from mambo_sim.envs import MamboEnv
+
+    # the scenario's own episode length, not the registered three_waypoint one
+    steps = MamboEnv.episode_steps(scenario, overrides=overrides)
+    return gymnasium.make(TASK_IDS[task], scenario=scenario, overrides=overrides,
+                          action="attitude", max_episode_steps=steps)  # fmt: skip
+
+
+def train(task: str, seed: int, steps: int, out: Path, scenario: str,
+          max_minutes: float | None, *, n_envs: int = N_ENVS, n_steps: int | None = None,
+          overrides: tuple[str, ...] = ()) -> Path:  # fmt: skip
+    """PPO on ``task`` for ``steps`` env steps (all copies), then ``evaluate``; the run's
+    folder.  ``n_envs`` copies, ``n_steps`` a rollout each (PPO_KW's by default)."""
+    sb3, torch = _imports()
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    run_dir = out / f"{task}-s{seed}"
+    run_dir.mkdir(parents=True, exist_ok=True)
+    vec = DummyVecEnv([lambda: make_env(task, scenario, overrides)] * n_envs)
+    vec.seed(seed)  # copy j's first episode seeded seed + j; later ones from its generator
+    dt = vec.envs[0].unwrapped.dt
+    episodes: list[dict] = []
+    start_wall, start_cpu = time.perf_counter(), time.process_time()
+
+    class Curve(BaseCallback):
+        """One row per finished training episode (return, crash, time over the tilt bound)."""
+
+        def _on_training_start(self) -> None:
+            self.ret = np.zeros(n_envs)
+            self.length = np.zeros(n_envs, dtype=int)
+            self.over = np.zeros(n_envs)
+
+        def _on_step(self) -> bool:
+            infos, dones = self.locals["infos"], self.locals["dones"]
+            self.ret += self.locals["rewards"]
+            self.length += 1
+            for j, info in enumerate(infos):
+                if info["tilt_over_bound_rad_s"] > 0.0:
+                    self.over[j] += dt
+                if dones[j]:
+                    crashed = bool(info.get("crash_reason"))
+                    episodes.append({"steps": int(self.num_timesteps), "return": float(self.ret[j]),
+                                     "length": int(self.length[j]), "crashed": crashed,
+                                     "tilt_over_bound_s": float(self.over[j]),
+                                     "wall_s": time.perf_counter() - start_wall,
+                                     "cpu_s": time.process_time() - start_cpu})  # fmt: skip
+                    self.ret[j], self.length[j], self.over[j] = 0.0, 0, 0.0
+            late = max_minutes is not None and time.perf_counter() - start_wall > 60 * max_minutes
+            return not late
+
+    kw = dict(PPO_KW)
+    if n_steps is not None:
+        kw["n_steps"] = n_steps
+        kw["batch_size"] = min(kw["batch_size"], n_steps * n_envs)
+    model = PPO("MlpPolicy", vec, seed=seed, device="cpu", verbose=0,
+                policy_kwargs=POLICY_KW, **kw)  # fmt: skip
+    model.learn(total_timesteps=steps, callback=Curve())
+    wall, cpu = time.perf_counter() - start_wall, time.process_time() - start_cpu
+    model.save(run_dir / "model.zip")
+    meta = {"task": task, "seed": seed, "scenario": scenario, "overrides": list(overrides),
+            "steps_asked": steps, "steps_done": int(model.num_timesteps), "wall_s": wall,
+            "cpu_s": cpu, "n_envs": n_envs, "ppo": kw, "policy": POLICY_KW,
+            "versions": {"stable_baselines3": sb3.__version__,
+                         "torch": torch.__version__}}  # fmt: skip
+    (run_dir / "curve.json").write_text(json.dumps({"meta": meta, "episodes": episodes}))
+    vec.close()
+    evaluate(task, run_dir, scenario, model, overrides=overrides)
+    return run_dir
+
+
+def _fly(env, act) -> dict:
+    """One episode (seed 0) with ``act(obs) -> action``; the Summary and position errors."""
+    obs, _ = env.reset(seed=0)
+    while True:
+        obs, _, term, trunc, _ = env.step(act(obs))
+        if term or trunc:
+            break
+    res = env.unwrapped.result()
+    tr = res.trace
+    err = np.sqrt((tr.state.x - tr.reference.x) ** 2 + (tr.state.y - tr.reference.y) ** 2
+                  + (tr.state.z - tr.reference.z) ** 2)  # fmt: skip
+    s = res.summary.to_json()
+    keep = ("crashed", "crash_reason", "sim_time_s", "waypoint_errors_m",
+            "waypoint_reach_times_s", "final_position_error_m", "max_position_error_after_s",
+            "time_outside_bound_s", "max_abs_roll_deg", "max_abs_pitch_deg",
+            "max_abs_roll_ref_deg", "max_abs_pitch_ref_deg", "rotor_saturation_s",
+            "tracking_frames", "tracking_lost_frames", "tracking_lost_s")  # fmt: skip
+    out = {k: s.get(k) for k in keep}
+    out["max_position_error_m"] = float(err.max())
+    out["rms_position_error_m"] = float(np.sqrt(np.mean(err**2)))
+    out["max_position_error_after_1s_m"] = float(err[tr.t >= 1.0].max())
+    return out
+
+
+def evaluate(task: str, run_dir: Path, scenario: str, model=None, vision: bool = False,
+             overrides: tuple[str, ...] = ()) -> dict:  # fmt: skip
+    """The trained policy (deterministic) and the baselines, one episode each (seed 0), in
+    the same env; ``vision``: also on three_waypoint_vision (the tracking metrics)."""
+    from mambo_sim.envs import ControllerPolicy
+
+    if model is None:
+        _imports()
+        from stable_baselines3 import PPO
+
+        model = PPO.load(run_dir / "model.zip", device="cpu")
+    scenarios = [(scenario, overrides)] + ([("three_waypoint_vision", ())] if vision else [])
+    result = {}
+    for sc, over in scenarios:
+        env = make_env(task, sc, over)
+        rows = {"ppo": _fly(env, lambda o: model.predict(o, deterministic=True)[0])}
+        for name in ("bounded_ude", "pid"):
+            policy = ControllerPolicy(env, name)
+            env.reset(seed=0)
+            policy.reset()
+            rows[name] = _fly(env, policy)
+        result[sc] = rows
+        env.close()
+    (run_dir / "eval.json").write_text(json.dumps(result, indent=1))
+    return result
+
+
+def _binned(steps: np.ndarray, values: np.ndarray, edges: np.ndarray) -> np.ndarray:
+    idx = np.digitize(steps, edges) - 1
+    return np.array([values[idx == b].mean() if np.any(idx == b) else np.nan
+                     for b in range(len(edges) - 1)])  # fmt: skip
+
+
+def report(out: Path, figure: Path) -> str:
+    """The learning-curve figure and the markdown table of every run under ``out``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    runs = sorted(p for p in out.iterdir() if (p / "curve.json").exists())
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
+    lines = ["| run | env steps | CPU / wall (min) | return (first -> last 10 %) | crash rate "
+             "(first -> last 10 %) | time over bound per episode, s (last 10 %) |",
+             "|---|---|---|---|---|---|"]
+    for run in runs:
+        data = json.loads((run / "curve.json").read_text())
+        meta, eps = data["meta"], data["episodes"]
+        if not eps:
+            continue
+        st = np.array([e["steps"] for e in eps], dtype=float)
+        ret = np.array([e["return"] for e in eps])
+        crash = np.array([e["crashed"] for e in eps], dtype=float)
+        over = np.array([e["tilt_over_bound_s"] for e in eps])
+        edges = np.linspace(0, max(st.max(), 1.0), 21)
+        mid = 0.5 * (edges[1:] + edges[:-1])
+        for ax, v in zip(axes, (ret, crash, over), strict=True):
+            ax.plot(mid, _binned(st, v, edges), marker=".", label=run.name)
+        k = max(1, len(eps) // 10)
+        lines.append(f"| {run.name} | {meta['steps_done']:,} | {meta['cpu_s'] / 60:.1f} / "
+                     f"{meta['wall_s'] / 60:.1f} | {ret[:k].mean():.1f} -> {ret[-k:].mean():.1f} "
+                     f"| {crash[:k].mean():.2f} -> {crash[-k:].mean():.2f} | "
+                     f"{over[-k:].mean():.3f} |")  # fmt: skip
+    for ax, title in zip(axes, ("episode return", "crash rate", "time over the tilt bound (s)"),
+                         strict=True):  # fmt: skip
+        ax.set_title(title)
+        ax.set_xlabel("env steps")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    fig.suptitle("PPO (stable-baselines3) on mambo_sim envs, attitude action, 200 Hz; "
+                 "means over 5 % bins of training", fontsize=10)  # fmt: skip
+    fig.tight_layout()
+    figure.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(figure, dpi=110)
+    lines += ["", "| run | controller | crashed | waypoint errors (m) | max / rms position error "
+              "(m) | max after 1 s (m) | time outside bound (s) | max roll, pitch (deg) |",
+              "|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    for run in runs:
+        path = run / "eval.json"
+        if not path.exists():
+            continue
+        for sc, rows in json.loads(path.read_text()).items():
+            for name, r in rows.items():
+                wp = ", ".join("-" if e is None else f"{e:.3f}" for e in r["waypoint_errors_m"])
+                lines.append(f"| {run.name} ({sc}) | {name} | {r['crashed']} | {wp or '-'} | "
+                             f"{r['max_position_error_m']:.3f} / {r['rms_position_error_m']:.3f} "
+                             f"| {r['max_position_error_after_1s_m']:.3f} | "
+                             f"{r['time_outside_bound_s']:.3f} | {r['max_abs_roll_deg']:.1f}, "
+                             f"{r['max_abs_pitch_deg']:.1f} |")  # fmt: skip
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    t = sub.add_parser("train", help="train PPO on one task and seed, then evaluate it")
+    t.add_argument("--task", choices=sorted(TASK_IDS), required=True)
+    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--steps", type=int, default=1_000_000, help="env steps (all copies)")
+    t.add_argument("--scenario", default="three_waypoint")
+    t.add_argument("--out", type=Path, default=Path("runs/rl"))
+    t.add_argument("--max-minutes", type=float, default=None, help="stop training after this")
+    e = sub.add_parser("eval", help="evaluate a trained run again")
+    e.add_argument("run_dir", type=Path)
+    e.add_argument("--vision", action="store_true", help="also on three_waypoint_vision")
+    r = sub.add_parser("report", help="figure and table of the runs under a folder")
+    r.add_argument("out", type=Path)
+    r.add_argument("--figure", type=Path, default=ROOT / "docs/figures/rl_learning.png")
+    a = ap.parse_args(argv)
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    if a.cmd == "train":
+        run_dir = train(a.task, a.seed, a.steps, a.out, a.scenario, a.max_minutes)
+        print(json.dumps(json.loads((run_dir / "eval.json").read_text()), indent=1))
+    elif a.cmd == "eval":
+        meta = json.loads((a.run_dir / "curve.json").read_text())["meta"]
+        res = evaluate(meta["task"], a.run_dir, meta["scenario"], vision=a.vision)
+        print(json.dumps(res, indent=1))
+    else:
+        print(report(a.out, a.figure))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
