@@ -61,7 +61,19 @@ def _receiver(port: int, out: Path) -> subprocess.Popen:
 
 def _assert_decimated_copy(got: Path, run, rate_hz: float) -> None:
     """The received rows: every 1/rate_hz s exactly, values those of the run's Trace."""
-    cols, _, _ = read_columns(got)
+    import rerun as rr
+
+    cols, static, _ = read_columns(got)
+    # the +-bound lines, over the whole flight, and the references drawn as steps, as in the
+    # recording written after the run
+    b = run.scenario.controller.bounds
+    for e, lim in (("/attitude/roll_bound", b.roll_deg), ("/attitude/pitch_bound", b.pitch_deg)):
+        bound = cols[(e, "Scalars:scalars")]
+        np.testing.assert_array_equal(bound.numpy(), [[lim, -lim], [lim, -lim]])
+        np.testing.assert_allclose(bound.t, [0.0, run.scenario.duration_s])
+    step = rr.components.InterpolationMode.StepAfter.value
+    for e in ("/attitude/roll_bound", "/attitude/roll", "/position/x_ref", "/position/y_ref"):
+        assert static[(e, "SeriesLines:interpolation_mode")] == [step], e
     stride = round(1 / (rate_hz * 0.001))
     rows = np.arange(0, len(run.trace.t), stride)
     roll = cols[("/attitude/roll", "Scalars:scalars")]

@@ -3,15 +3,29 @@
 from __future__ import annotations
 
 from mambo_sim.recording.entities import BOUNDED_SIGNALS, SIGNALS_ROOT, TIMELINE, UDE_GROUPS
+from mambo_sim.recording.legend import place_legend
 
 
-def blueprint(results, prefixes):
-    """The default blueprint of a recording of ``results`` (one prefix per run)."""
+def blueprint(results, prefixes, data=None, t_end: float = 0.0):
+    """The default blueprint of a recording of ``results`` (one prefix per run).
+
+    ``data`` (entity -> its series as (t, v) pairs, may be sampled) places each paper
+    figure's legend where it covers no curve (legend.py); without it (the live view, whose
+    data is not flown yet) the viewer's defaults apply.
+    """
     import rerun.blueprint as rrb
 
     def ts(name, *entities, shared=()):
         contents = [f"{p}{e}" for p in prefixes for e in entities] + list(shared)
-        return rrb.TimeSeriesView(name=name, origin="/", contents=contents)
+        extra = {}
+        if data is not None:
+            series = [s for e in contents for s in data.get(e, ())]
+            place = place_legend(series, len(series), t_end)
+            extra["plot_legend"] = rrb.PlotLegend(corner=getattr(
+                rrb.components.Corner2D, place.corner))  # fmt: skip
+            if place.y_range is not None:
+                extra["axis_y"] = rrb.ScalarAxis(range=place.y_range)
+        return rrb.TimeSeriesView(name=name, origin="/", contents=contents, **extra)
 
     fig5 = rrb.Vertical(
         ts("Roll phi, phi_r (Fig. 5a) deg", "/attitude/roll", shared=["/attitude/roll_bound"]),

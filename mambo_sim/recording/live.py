@@ -170,14 +170,21 @@ class LiveStream:
 
     def _send_static(self) -> None:
         """Each series' names and colours, and the scene, once (before any row)."""
-        import rerun as rr
-
-        from mambo_sim.recording.writer import write_live_scene
+        from mambo_sim.recording.writer import (
+            bound_groups,
+            send_scalar_rows,
+            series_style,
+            time_column,
+            write_live_scene,
+        )
 
         rec = self._rec
         for g in self._groups(np.zeros(0, dtype=np.int64))[0]:
-            rec.log(g.entity, rr.SeriesLines(names=list(g.names), colors=list(g.colors)),
-                    static=True)  # fmt: skip
+            rec.log(g.entity, series_style(g), static=True)  # as the recording draws them
+        # the +-bound lines over the whole flight, as the recording has them
+        for g in bound_groups(self.scenario, float(self.scenario.duration_s)):
+            rec.log(g.entity, series_style(g), static=True)
+            send_scalar_rows(rec, g.entity, g.values, time_column(g.t))
         write_live_scene(rec, self.scenario)
 
     def _groups(self, idx: np.ndarray) -> tuple[list, object, np.ndarray]:

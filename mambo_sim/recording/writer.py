@@ -125,6 +125,7 @@ class _Group:
     t: np.ndarray | None = None  # own time stamps (bounds: start and end only)
     tag: str = ""  # " <controller>" in a comparison: appended to the legend names
     scale: float = 1.0  # the series' unit from the trace's (rad -> deg)
+    step: bool = False  # drawn as steps (references, bounds, 0/1 flags): see series_style
 
     @property
     def names(self) -> list[str]:
@@ -180,7 +181,8 @@ def write_recording(path: Path, results: Sequence[Any], *, overwrite: bool = Fal
     rec = rr.RecordingStream(APP_ID, recording_id=str(uuid.uuid4()))
     try:
         try:
-            rec.save(tmp, default_blueprint=blueprint(results, prefixes))
+            rec.save(tmp, default_blueprint=blueprint(results, prefixes,
+                                                      *_view_data(results, prefixes)))
         except RuntimeError as exc:  # rerun's file sink could not create the file
             raise RecordingError(f"{path}: cannot write ({exc})") from None
         layout = _write_all(rec, results, prefixes)
@@ -208,6 +210,27 @@ def write_recording(path: Path, results: Sequence[Any], *, overwrite: bool = Fal
     return path
 
 
+#: Rows per series the blueprint's legend placement looks at (a sample of a long run).
+_VIEW_SAMPLE = 4000
+
+
+def _view_data(results, prefixes) -> tuple[dict[str, list], float]:
+    """Each scalar entity's series as (t, v) pairs, sampled, and the longest run's end (s):
+    what ``blueprint`` places the legends by."""
+    end = max(float(r.summary.sim_time_s) for r in results)
+    data: dict[str, list] = {}
+    for g in bound_groups(results[0].scenario, end):
+        data[g.entity] = [(g.t, col) for col in g.values.T]
+    for i, (r, p) in enumerate(zip(results, prefixes, strict=True)):
+        t = np.asarray(r.trace.t, dtype=float)
+        every = slice(None, None, max(1, len(t) // _VIEW_SAMPLE))
+        tag = f" {r.controller}" if len(results) > 1 else ""
+        for g in scalar_groups(r, p, RUN_COLORS[i % len(RUN_COLORS)], tag):
+            if len(g) == len(t):
+                data[g.entity] = [(t[every], col) for col in g.rows(every).T]
+    return data, end
+
+
 def _write_all(rec, results, prefixes) -> dict[str, dict[str, Any]]:
     import rerun as rr
 
@@ -217,16 +240,7 @@ def _write_all(rec, results, prefixes) -> dict[str, dict[str, Any]]:
     _write_scene(rec, results)
     layout: dict[str, dict[str, Any]] = {}
     end = max(float(r.summary.sim_time_s) for r in results)
-    roll_b = float(scenario.controller.bounds.roll_deg)
-    pitch_b = float(scenario.controller.bounds.pitch_deg)
-    shared = [
-        _Group("/attitude/roll_bound", "deg", ("+phi_max", "-phi_max"),
-               _columns([[roll_b, -roll_b], [roll_b, -roll_b]]), (_BOUND_COLOR,) * 2,
-               t=np.array([0.0, end])),
-        _Group("/attitude/pitch_bound", "deg", ("+theta_max", "-theta_max"),
-               _columns([[pitch_b, -pitch_b], [pitch_b, -pitch_b]]), (_BOUND_COLOR,) * 2,
-               t=np.array([0.0, end])),
-    ]  # fmt: skip
+    shared = bound_groups(scenario, end)
     for g in shared:
         _send_group(rec, g, g.t, layout)
     if any(has_signals(r.trace.command.signals, BOUNDED_SIGNALS) for r in results):
@@ -243,7 +257,8 @@ def _write_all(rec, results, prefixes) -> dict[str, dict[str, Any]]:
             u1, u2 = _u_max(r)
             lim = _columns([[u1, -u1, u2, -u2]] * 2)
             _send_group(rec, _Group(f"{p}/bounded/u_max", "-", ("+u_max1", "-u_max1",
-                                    "+u_max2", "-u_max2"), lim, (_BOUND_COLOR,) * 4, tag=tag),
+                                    "+u_max2", "-u_max2"), lim, (_BOUND_COLOR,) * 4, tag=tag,
+                                    step=True),
                         np.array([0.0, float(r.summary.sim_time_s)]), layout)  # fmt: skip
         _write_vehicle(rec, r, p, color)
         if bounded:
@@ -252,6 +267,40 @@ def _write_all(rec, results, prefixes) -> dict[str, dict[str, Any]]:
         write_camera(rec, r, p)
         write_slam(rec, r, p, color, tag, layout)
     return layout
+
+
+def bound_groups(scenario, end: float) -> list[_Group]:
+    """The +-phi_max, +-theta_max lines (the scenario's bounds, deg) from 0 to ``end`` s."""
+    roll_b = float(scenario.controller.bounds.roll_deg)
+    pitch_b = float(scenario.controller.bounds.pitch_deg)
+    t = np.array([0.0, end])
+    return [
+        _Group("/attitude/roll_bound", "deg", ("+phi_max", "-phi_max"),
+               _columns([[roll_b, -roll_b], [roll_b, -roll_b]]), (_BOUND_COLOR,) * 2, t=t,
+               step=True),
+        _Group("/attitude/pitch_bound", "deg", ("+theta_max", "-theta_max"),
+               _columns([[pitch_b, -pitch_b], [pitch_b, -pitch_b]]), (_BOUND_COLOR,) * 2, t=t,
+               step=True),
+    ]  # fmt: skip
+
+
+def series_style(g: _Group):
+    """The ``SeriesLines`` of ``g``: legend names, colours, and how the viewer joins points.
+
+    A reference, a bound or a 0/1 flag holds its value until its next row (``kept_rows``
+    keeps the last row before a change and the first after it, 1 ms apart): drawn
+    ``StepAfter`` with ``MinMax`` aggregation, a step stays a vertical edge when many rows
+    share one pixel column; the viewer's default (linear, ``Average``) merges the two rows
+    into their midpoint and draws a ramp across the whole leg.  An entity that holds a
+    reference with its actual value (roll: phi, phi_r) is drawn as steps too: at 1 ms a
+    row, the held value between rows is what the sampled loop did.
+    """
+    import rerun as rr
+
+    step = dict(interpolation_mode=rr.components.InterpolationMode.StepAfter,
+                aggregation_policy=rr.components.AggregationPolicy.MinMax) if g.step else {}
+    return rr.SeriesLines(names=list(g.names), colors=list(g.colors),
+                          widths=[1.5] * len(g.keys), **step)  # fmt: skip
 
 
 def time_column(t):
@@ -287,11 +336,8 @@ def _send_group(rec, g: _Group, t: np.ndarray, layout: dict, full_time=None) -> 
     More than ``SEND_ROWS`` rows go in chunks of that many; which rows are kept is decided
     with each chunk's neighbouring rows, so the chunks keep exactly the rows one call keeps.
     """
-    import rerun as rr
 
-    k = len(g.keys)
-    rec.log(g.entity, rr.SeriesLines(names=list(g.names), colors=list(g.colors),
-                                     widths=[1.5] * k), static=True)  # fmt: skip
+    rec.log(g.entity, series_style(g), static=True)
     layout[g.entity] = {"names": list(g.keys), "unit": g.unit}
     n = len(g)
     if n == 0:
@@ -339,16 +385,18 @@ def scalar_groups(r, p: str, color, tag: str) -> list[_Group]:
     tr = r.trace
     n = len(tr.t)
     s, ref, c, d = tr.state, tr.reference, tr.command, tr.disturbance
-    ref_color = _REF_COLOR if tag else (255, 127, 14)
+    # one run: the reference orange; a comparison: a light shade of the run's own colour,
+    # so that each design's reference is told apart from the others' (and its actual value)
+    ref_color = reference_color(color) if tag else (255, 127, 14)
     # one run: a colour per channel; a comparison: shades of the run's colour, so that the
     # overlaid controllers stay apart
     chan = _shades(color, 4) if tag else _CHANNEL_COLORS
     dim = tuple(tuple(int(0.55 * v) for v in col) for col in chan)
 
-    def g(entity, unit, keys, arrays, colors, scale=1.0):
+    def g(entity, unit, keys, arrays, colors, scale=1.0, step=False):
         columns = tuple(np.asarray(a) for a in arrays)  # as they are: rows() converts a slice
         return _Group(p + entity, unit, tuple(keys), columns, tuple(colors), tag=tag,
-                      scale=scale)  # fmt: skip
+                      scale=scale, step=step)  # fmt: skip
 
     w = np.asarray(tr.rotor_speed_radps, dtype=float).reshape(n, 4)
     sat = np.asarray(tr.saturated).reshape(n, 4)  # bool; 0/1 as float a slice at a time
@@ -361,17 +409,18 @@ def scalar_groups(r, p: str, color, tag: str) -> list[_Group]:
             groups.append(g(entity, "deg", (key,), (actual,), (color,), _DEG))
         else:
             groups.append(g(entity, "deg", (key, ref_key), (actual, ref_arr), (color, ref_color),
-                            _DEG))  # fmt: skip
+                            _DEG, step=True))  # fmt: skip
     groups.append(g("/attitude/yaw", "deg", ("psi",), (s.psi,), (color,), _DEG))
     if c.psi_r is not None:
-        groups.append(g("/attitude/yaw_ref", "deg", ("psi_r",), (c.psi_r,), (ref_color,), _DEG))
+        groups.append(g("/attitude/yaw_ref", "deg", ("psi_r",), (c.psi_r,), (ref_color,), _DEG,
+                        step=True))  # fmt: skip
     groups += [
         g("/position/x", "m", ("x",), (s.x,), (color,)),
-        g("/position/x_ref", "m", ("x_r",), (ref.x,), (ref_color,)),
+        g("/position/x_ref", "m", ("x_r",), (ref.x,), (ref_color,), step=True),
         g("/position/y", "m", ("y",), (s.y,), (color,)),
-        g("/position/y_ref", "m", ("y_r",), (ref.y,), (ref_color,)),
+        g("/position/y_ref", "m", ("y_r",), (ref.y,), (ref_color,), step=True),
         g("/position/z", "m", ("z",), (s.z,), (color,)),
-        g("/position/z_ref", "m", ("z_r",), (ref.z,), (ref_color,)),
+        g("/position/z_ref", "m", ("z_r",), (ref.z,), (ref_color,), step=True),
     ]
     # The controller's declared signals, one entity each, in its unit.
     sig = c.signals
@@ -383,12 +432,18 @@ def scalar_groups(r, p: str, color, tag: str) -> list[_Group]:
                         tuple(getattr(d, ch) for ch in chans), dim[:3]))
     groups += [
         g("/rotors/speed", "rad/s", ("w1", "w2", "w3", "w4"), w.T, chan),
-        g("/rotors/saturated", "0/1", ("sat1", "sat2", "sat3", "sat4"), sat.T, chan),
+        g("/rotors/saturated", "0/1", ("sat1", "sat2", "sat3", "sat4"), sat.T, chan, step=True),
         g("/wrench/thrust", "N", ("F",), (c.F,), (color,)),
         g("/wrench/torque", "N m", ("tau_phi", "tau_theta", "tau_psi"),
           (c.tau_phi, c.tau_theta, c.tau_psi), chan[:3]),
     ]  # fmt: skip
     return groups
+
+
+def reference_color(color) -> tuple[int, ...]:
+    """A design's reference colour in a comparison: its run colour, lightened halfway to
+    white (still its hue, apart from the actual value drawn in the run colour itself)."""
+    return tuple(int(v + (255 - v) * 0.5) for v in color)
 
 
 def _shades(color, k: int) -> tuple[tuple[int, ...], ...]:
@@ -692,7 +747,7 @@ def write_slam(rec, r, p: str, color, tag: str, layout: dict) -> None:
                (v.inliers.astype(float), v.matches.astype(float)),
                (_INLIER_COLOR, _shades(color, 2)[1]), tag=tag),
         _Group(f"{p}/slam/lost", "0/1", ("lost",), (v.lost.astype(float),), (_BOUND_COLOR,),
-               tag=tag),
+               tag=tag, step=True),
         _Group(f"{p}/slam/rate", "deg/s", ("body_rate",), (v.rate_degps,), (color,), tag=tag),
         _Group(f"{p}/slam/tilt", "deg", ("tilt",), (v.tilt_deg,), (color,), tag=tag),
         _Group(f"{p}/slam/vo_error", "m", ("vo_error",), (v.vo_error_m,), (color,), tag=tag),
