@@ -60,10 +60,10 @@ def _fmt_pos(v) -> str:
     return "[" + ", ".join(f"{x:+.2f}" for x in v) + "]"
 
 
-def _load(path: str, overrides: Sequence[str]):
+def _load(path: str, overrides: Sequence[str], controller: str | None = None):
     from mambo_sim.scenario.spec import load_scenario
 
-    return load_scenario(path, overrides=overrides)
+    return load_scenario(path, overrides=overrides, controller=controller)
 
 
 def _controller_arg(name: str | None, *, flag: str = "--controller") -> str | None:
@@ -106,28 +106,30 @@ def format_summary(result) -> str:
     ]
     from mambo_sim.run.metrics import BOUNDED_DESIGNS
 
-    has_bound = s.controller in BOUNDED_DESIGNS  # ude has none: no column, no flags
+    # Every design is measured against the scenario's controller.bounds, as compare and
+    # --summary-json do; a design without a bound of its own (ude, pid, a plug-in) says so.
     over = False
     for label, ref, act, bound in (
         ("roll  phi", s.max_abs_roll_ref_deg, s.max_abs_roll_deg, s.roll_bound_deg),
         ("pitch theta", s.max_abs_pitch_ref_deg, s.max_abs_pitch_deg, s.pitch_bound_deg),
     ):
-        mark_a = "!" if has_bound and act >= bound else " "
+        mark_a = "!" if act >= bound else " "
         if ref is None:  # the controller gives no attitude reference
             ref_text = f"{'not given':>17} "
         else:
-            ref_text = f"{ref:13.2f} deg" + ("!" if has_bound and ref >= bound else " ")
+            ref_text = f"{ref:13.2f} deg" + ("!" if ref >= bound else " ")
             over = over or ref >= bound
         over = over or act >= bound
-        cell = f"{bound:7.1f} deg" if has_bound else f"{'none':>11}"
-        lines.append(f"  {label:14}{ref_text}{act:10.2f} deg{mark_a}{cell}")
-    if has_bound and over:
+        lines.append(f"  {label:14}{ref_text}{act:10.2f} deg{mark_a}{bound:7.1f} deg")
+    if s.controller not in BOUNDED_DESIGNS:
+        lines.append(f"  (bound: the scenario's controller.bounds; {s.controller} has no bound "
+                     "of its own)")
+    if over:
         lines.append("  ! = at or over the bound")
-    if has_bound:
-        lines.append(
-            f"  actual angle outside the bound {s.time_outside_bound_s:.3f} s, worst "
-            f"{s.max_actual_over_bound_deg:+.2f} deg past it"
-        )
+    lines.append(
+        f"  actual angle outside the bound {s.time_outside_bound_s:.3f} s, worst "
+        f"{s.max_actual_over_bound_deg:+.2f} deg past it"
+    )
     if sc.reference.waypoints:
         lines.append(
             f"  position error at each waypoint (just before the next is given; last at the "
@@ -149,10 +151,11 @@ def format_summary(result) -> str:
                             else ", not within 5 cm at the end of the leg")  # fmt: skip
             lines.append(f"{where} {err:.3f} m ({reached})")
         if s.max_overshoot_m is not None:
-            lines.append(
-                f"  max overshoot (distance from a waypoint after first arriving within 5 cm) "
-                f"{s.max_overshoot_m:.3f} m"
-            )
+            lines.append(f"  max overshoot (past a waypoint along its leg) "
+                         f"{s.max_overshoot_m:.3f} m" + (
+                             "" if s.max_departure_m is None else
+                             f"; max departure (from a waypoint after first within 5 cm) "
+                             f"{s.max_departure_m:.3f} m"))  # fmt: skip
     lines.append(
         f"  final position error {_fmt_m(s.final_position_error_m)}; rotor saturation "
         f"{s.rotor_saturation_s:.3f} s"
@@ -209,8 +212,11 @@ def _fmt_value(v, limit=None) -> str:
 def cmd_run(args) -> int:
     from mambo_sim.run.simulate import simulate
 
-    scenario = _load(args.scenario, args.set)
-    controller = _controller_arg(args.controller) or scenario.controller.type
+    # --controller X flies X as the scenario's controller.type: controller.params (--set)
+    # are checked against X, its expectations are expect.X
+    scenario = _load(args.scenario, args.set, _controller_arg(args.controller))
+    controller = scenario.controller.type
+    _check_design_settings(args.set, [controller])
     out = None
     if not args.no_record:
         from mambo_sim import recording
@@ -284,6 +290,13 @@ def _report_faults(faults) -> bool:
 
 #: ``--traceback`` given (set once the arguments are parsed).
 _TRACEBACK = [False]
+
+
+def _check_design_settings(sets: Sequence[str], designs: Sequence[str]) -> None:
+    """Refuse a ``--set`` that none of ``designs`` reads (``check_design_settings``)."""
+    from mambo_sim.scenario.spec import check_design_settings
+
+    check_design_settings([a.split("=", 1)[0].strip() for a in sets], designs, where="--set")
 
 
 def _live_stream(args, scenario, controller: str):
@@ -382,6 +395,7 @@ def cmd_check(args) -> int:
     from mambo_sim.run.simulate import simulate
 
     scenarios = [(p, _load(p, args.set)) for p in args.scenarios]  # validate all first
+    _check_design_settings(args.set, [c for _, sc in scenarios for c in sc.expect])
     where = {p: _check_memory([sc], p, args=args) for p, sc in scenarios}
     junit = Path(args.junit) if args.junit else None
     if junit is not None:
@@ -506,6 +520,7 @@ def cmd_compare(args) -> int:
                             file="--controllers")  # fmt: skip
     for c in names:
         _controller_arg(c, flag="--controllers")
+    _check_design_settings(args.set, names)
     out = None
     if not args.no_record:
         from mambo_sim import recording
@@ -567,20 +582,17 @@ def format_comparison(results) -> str:
     ng = "not given"  # a controller without attitude references
     from mambo_sim.run.metrics import BOUNDED_DESIGNS
 
-    # A bound in the labels only when some design in the table has one (ude has none).
-    bounded = any(s.controller in BOUNDED_DESIGNS for s in ss)
-    rb = f" (bound {s0.roll_bound_deg:g})" if bounded else ""
-    pb = f" (bound {s0.pitch_bound_deg:g})" if bounded else ""
+    # Every design measured against the scenario's controller.bounds, as run does.
+    rb = f" (bound {s0.roll_bound_deg:g})"
+    pb = f" (bound {s0.pitch_bound_deg:g})"
     row(f"max |phi_r| deg{rb}", [s.max_abs_roll_ref_deg for s in ss],
         none=ng)
     row(f"max |theta_r| deg{pb}",
         [s.max_abs_pitch_ref_deg for s in ss], none=ng)  # fmt: skip
     row("max |phi| deg (actual)", [s.max_abs_roll_deg for s in ss])
     row("max |theta| deg (actual)", [s.max_abs_pitch_deg for s in ss])
-    # Measured against controller.bounds for every design (ude has no bound of its own).
-    which = "the bound" if bounded else "controller.bounds"
-    row(f"actual past {which} deg (worst)", [s.max_actual_over_bound_deg for s in ss], "{:+.2f}")
-    row(f"actual outside {which} s", [s.time_outside_bound_s for s in ss], "{:.3f}")
+    row("actual past the bound deg (worst)", [s.max_actual_over_bound_deg for s in ss], "{:+.2f}")
+    row("actual outside the bound s", [s.time_outside_bound_s for s in ss], "{:.3f}")
     for i, tw in enumerate(s0.waypoint_times_s):
         row(f"waypoint {i + 1} error m", [s.waypoint_errors_m[i] for s in ss], "{:.3f}")
         row(f"waypoint {i + 1} reach 5 cm after s (t={tw:g})",
@@ -591,7 +603,8 @@ def format_comparison(results) -> str:
             none=ng)
         row(f"waypoint {i + 1} leg max |theta_r| deg",
             [s.leg_max_abs_pitch_ref_deg[i] for s in ss], none=ng)  # fmt: skip
-    row("max overshoot after arrival m", [s.max_overshoot_m for s in ss], "{:.3f}")
+    row("max overshoot past a waypoint m", [s.max_overshoot_m for s in ss], "{:.3f}")
+    row("max departure after arrival m", [s.max_departure_m for s in ss], "{:.3f}")
     row("final position error m", [s.final_position_error_m for s in ss], "{:.3f}")
     row("rotor saturation s", [s.rotor_saturation_s for s in ss], "{:.3f}")
     row("min k_b", [s.min_k_b for s in ss], "{:.3g}", none="no k_b")
@@ -603,6 +616,11 @@ def format_comparison(results) -> str:
     head = " " * (lw + 2) + "".join(f"{n:>{w}}" for n in names)
     rows = [f"{s0.scenario}: " + ", ".join(names), head]
     rows += [f"  {label:{lw}}" + "".join(cells) for label, cells in table]
+    unbounded = [n for n in names if n not in BOUNDED_DESIGNS]
+    if unbounded:
+        rows.append(f"  (bound: the scenario's controller.bounds; {', '.join(unbounded)} "
+                    + ("has no bound of its own)" if len(unbounded) == 1
+                       else "have no bound of their own)"))  # fmt: skip
     for s in ss:
         if s.crashed:
             rows.append(

@@ -111,6 +111,12 @@ class MamboSimWarning(UserWarning):
     """Base of mambo-sim's warnings (Python ``warnings``; the CLI prints them as one line)."""
 
 
+class ExpectationWarning(MamboSimWarning):
+    """A scenario's ``expect`` block names other controllers, none the one flown: nothing
+    of it is checked for that one (expectations are keyed by controller name, a plug-in's
+    by its type string)."""
+
+
 class YawMapWarning(MamboSimWarning):
     """A scenario flies at a yaw the paper's yaw map (eqs 36-37) was measured not to tolerate."""
 

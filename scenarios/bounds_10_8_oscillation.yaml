@@ -3,7 +3,9 @@
 #
 # On the 1 m pitch leg (16 s) the bounded design latches (k_b ~ 1e-15), so u_b1 sits on its
 # bound while the vehicle arrives; theta_r then swings fully between +8 and -8 deg and the
-# vehicle leaves the 5 cm ball again, 25 cm away, before it settles. Its *first* entry into
+# vehicle leaves the 5 cm ball again, falling 25 cm back along the leg toward the previous
+# waypoint (max_departure_m 0.251; it passes the waypoint by 1.2 cm only, max_overshoot_m
+# 0.012), before it settles. Its *first* entry into
 # the 5 cm ball (1.62 s after the waypoint) is the fastest of the three designs; the time
 # until it stays inside (3.18 s) is the slowest. A stiff reference solver gives the same
 # u_b (tests/test_controllers_bounded.py): this is the design's behaviour, not a numerical one.
@@ -31,16 +33,17 @@ expect:
     max_abs_roll_ref_deg: {at_most: 10}     # latched: u_b rounds to u_max (at the bound exactly)
     max_abs_pitch_ref_deg: {at_most: 8}
     min_k_b: {below: 1.0e-12}               # the latch
-    max_overshoot_m: {above: 0.2}           # leaves the 5 cm ball by 20+ cm after arriving
+    max_departure_m: {above: 0.2}           # leaves the 5 cm ball by 20+ cm after arriving
+    max_overshoot_m: {below: 0.05}          # ... backwards: hardly past the waypoint
     waypoint_settle_times_s: {below: 3.5}   # ... and settles, later than it first arrived
     waypoint_errors_m: {below: 0.05}
     crashed: {equals: false}
   saturated_ude:                            # the plain clip: no latch, no swing
     max_abs_pitch_ref_deg: {at_most: 8}
-    max_overshoot_m: {below: 0.06}
+    max_departure_m: {below: 0.06}
     waypoint_settle_times_s: {below: 2.5}
     crashed: {equals: false}
   ude:
-    max_overshoot_m: {below: 0.06}
+    max_departure_m: {below: 0.06}
     waypoint_settle_times_s: {below: 2.6}
     crashed: {equals: false}

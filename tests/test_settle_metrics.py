@@ -86,6 +86,49 @@ def test_settle_overshoot_and_time_outside_bound_on_a_constructed_flight():
     assert js["waypoint_settle_times_s"][1] is None
 
 
+def _second_order(tau: np.ndarray, zeta: float, peak_s: float) -> np.ndarray:
+    """Unit step response of w^2 / (s^2 + 2 zeta w s + w^2), 0 before tau = 0, with w
+    chosen so that its peak (tau = pi / w_d) falls on ``peak_s``."""
+    wd = math.pi / peak_s
+    w = wd / math.sqrt(1.0 - zeta * zeta)
+    a = np.maximum(tau, 0.0)  # (no exp overflow before the step)
+    r = 1.0 - np.exp(-zeta * w * a) * (np.cos(wd * a)
+                                       + zeta / math.sqrt(1 - zeta * zeta) * np.sin(wd * a))
+    return np.where(tau >= 0.0, r, 0.0)
+
+
+def _closed_form_overshoot(zeta: float) -> float:
+    return math.exp(-zeta * math.pi / math.sqrt(1.0 - zeta * zeta))
+
+
+@pytest.mark.parametrize(("zeta_1", "zeta_2"), [(0.3, 0.7), (1.0 - 1e-9, 0.5)])
+def test_overshoot_is_the_step_responses_along_the_leg(zeta_1, zeta_2):
+    """Leg 1 (0 -> x = 1 m at 1 s) and leg 2 (-> y = 2 m at 4 s) as second-order step
+    responses: max_overshoot_m is the larger of exp(-zeta pi / sqrt(1 - zeta^2)) times each
+    leg's length.  During leg 2 x swings 0.5 m across the leg: sideways, no overshoot (the
+    distance from the waypoint after arrival, the old metric, read 0.5 there)."""
+    n = 6000
+    t = np.arange(n) * DT
+    x = _second_order(t - 1.0, zeta_1, 0.5)
+    x = np.where(t >= 4.0, 1.0 + 0.5 * np.sin(2 * math.pi * (t - 4.0)), x)
+    y = 2.0 * _second_order(t - 4.0, zeta_2, 0.5)
+    s = _summary(_trace(x, y, np.zeros(n), np.zeros(n)))
+    expected = max(_closed_form_overshoot(zeta_1), 2.0 * _closed_form_overshoot(zeta_2))
+    assert s.max_overshoot_m == pytest.approx(expected, abs=1e-9)  # the peak is a sample
+    assert s.max_overshoot_m < 0.4
+
+
+def test_overshoot_is_zero_without_passing_and_none_without_a_leg():
+    n = 6000
+    t = np.arange(n) * DT
+    x = 0.99 * np.clip(t - 1.0, 0.0, 1.0)  # creeps up to 1 cm short of waypoint 1
+    s = _summary(_trace(x, np.zeros(n), np.zeros(n), np.zeros(n)))
+    assert s.max_overshoot_m == 0.0
+    hover = SCENARIO.split("reference:")[0]  # no waypoints: no leg
+    assert _summary(_trace(x, np.zeros(n), np.zeros(n), np.zeros(n)), hover).max_overshoot_m \
+        is None
+
+
 def test_settles_at_once_and_never_reached():
     n = 6000
     x = _piecewise(n, [(0, 0.0), (1.0, 1.0)])  # on waypoint 1 the moment it is given
@@ -119,17 +162,23 @@ def _small(*overrides):
     return parse_scenario(text, overrides=overrides)
 
 
-def test_ude_has_no_bound_column_or_flags():
+def test_every_design_is_measured_against_the_scenarios_bound():
+    """run prints the bound, the flags and the outside-the-bound line for every design, as
+    compare and --summary-json measure them; ude (no bound of its own) says so."""
     sc = _small("controller.type=ude", "controller.bounds.roll_deg=1",
                 "controller.bounds.pitch_deg=1")  # fmt: skip
     res = simulate(sc)
-    assert res.summary.max_abs_roll_ref_deg > 1.0  # it would be flagged if it had the bound
+    s = res.summary
+    assert s.max_abs_roll_ref_deg > 1.0 and (s.roll_bound_deg, s.pitch_bound_deg) == (1.0, 1.0)
     text = format_summary(res)
     rows = [line for line in text.splitlines() if line.lstrip().startswith(("roll", "pitch"))]
-    assert len(rows) == 2 and all(r.rstrip().endswith("none") and "!" not in r for r in rows)
-    assert "1.0 deg" not in text and "at or over the bound" not in text
+    assert len(rows) == 2 and all(r.rstrip().endswith("1.0 deg") and "!" in r for r in rows)
+    assert "(bound: the scenario's controller.bounds; ude has no bound of its own)" in text
+    assert (f"actual angle outside the bound {s.time_outside_bound_s:.3f} s, worst "
+            f"{s.max_actual_over_bound_deg:+.2f} deg past it") in text
+    assert s.time_outside_bound_s > 0  # the same numbers --summary-json writes
     bounded = format_summary(simulate(_small("controller.bounds.roll_deg=1")))
-    assert "1.0 deg" in bounded
+    assert "1.0 deg" in bounded and "no bound of its own" not in bounded
 
 
 def test_measured_values_show_why_a_limit_fails():

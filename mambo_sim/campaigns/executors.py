@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol, TypeVar
 
-from mambo_sim.errors import MamboSimWarning, SweepError, Terminated
+from mambo_sim.errors import ExpectationWarning, MamboSimWarning, SweepError, Terminated
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -206,7 +206,9 @@ class VariantRunner:
             from mambo_sim.scenario.spec import parse_scenario
 
             scenario = parse_scenario(self.text, source=self.source, overrides=job.overrides)
-            result = simulate(scenario, controller=self.controller)
+            with warnings.catch_warnings():  # plan_sweep said it once for the campaign
+                warnings.simplefilter("ignore", ExpectationWarning)
+                result = simulate(scenario, controller=self.controller)
             if job.record is not None:
                 from mambo_sim import recording
 

@@ -332,16 +332,28 @@ def plan_sweep(scenario_path: str | Path, spec: SweepSpec, *, overrides: Sequenc
                controller: str | None = None) -> Plan:  # fmt: skip
     """Read the scenario and validate every variant; ``ScenarioError``/``SweepError``."""
     from mambo_sim.run.controllers import load_factory
-    from mambo_sim.scenario.spec import load_scenario, parse_scenario
+    from mambo_sim.run.metrics import unchecked_expectations
+    from mambo_sim.scenario.spec import (
+        check_design_settings,
+        controller_overrides,
+        load_scenario,
+        parse_scenario,
+    )
 
     if controller is not None:  # a plug-in must import here, not fail in every worker
         load_factory(controller, where="--controller")
     from mambo_sim.resources import find_scenario
 
     path = find_scenario(scenario_path)  # a path, or a shipped scenario's name
-    base = load_scenario(path, overrides=overrides)  # the file itself: ScenarioError
+    # --controller X flies X as controller.type (its params, its expectations), as run does
+    base = load_scenario(path, overrides=overrides, controller=controller)
     _check_plan_memory(spec, path)
     text = path.read_text(encoding="utf-8")
+    if controller is not None:
+        overrides = controller_overrides(text, overrides, controller)
+    check_design_settings([a.split("=", 1)[0].strip() for a in overrides],
+                          [base.controller.type], where="--set")
+    check_design_settings(spec.paths, [base.controller.type], where="--grid/--random")
     source = str(path)
     variants = spec.variants()
     for v in variants:  # every variant valid before one flies
@@ -349,8 +361,15 @@ def plan_sweep(scenario_path: str | Path, spec: SweepSpec, *, overrides: Sequenc
             parse_scenario(text, source=source, overrides=(*overrides, *v.assignments))
         except ScenarioError as exc:
             raise SweepError(f"run {v.run} ({', '.join(v.assignments)}): {exc}") from None
-    return Plan(source, text, base, controller or base.controller.type, tuple(overrides), spec,
-                tuple(variants))  # fmt: skip
+    name = controller or base.controller.type
+    unchecked = unchecked_expectations(base, name)  # once here: the workers ignore it
+    if unchecked is not None:
+        import warnings
+
+        from mambo_sim.errors import ExpectationWarning
+
+        warnings.warn(unchecked, ExpectationWarning, stacklevel=2)
+    return Plan(source, text, base, name, tuple(overrides), spec, tuple(variants))
 
 
 def _check_plan_memory(spec: SweepSpec, source: Path) -> None:

@@ -21,6 +21,7 @@ EXPECTABLE_METRICS = frozenset({
     "waypoint_reach_times_s",
     "waypoint_settle_times_s",
     "max_overshoot_m",
+    "max_departure_m",
     "max_actual_over_bound_deg",
     "time_outside_bound_s",
     "max_position_error_after_s",
@@ -92,9 +93,15 @@ class Summary:
     # s after the waypoint was given until the vehicle stays within 5 cm up to the next one
     # (the end of the run for the last); None if it is not within 5 cm then (or never given)
     waypoint_settle_times_s: tuple[float | None, ...]
-    # largest distance from a waypoint after first coming within 5 cm of it (before the
-    # next is given), over all waypoints; None when no waypoint was reached
+    # largest distance past a waypoint along its leg (the unit vector from the previous
+    # waypoint, the start for the first, to it), over each waypoint's time until the next
+    # is given: the step response's overshoot (0: never past); None when no waypoint was
+    # given (or every leg has zero length)
     max_overshoot_m: float | None
+    # largest distance from a waypoint after first coming within 5 cm of it (before the
+    # next is given), over all waypoints: 0.05 (the entry point) when the vehicle stays in
+    # the ball, more when it leaves it again (back, sideways or past); None: none reached
+    max_departure_m: float | None
     # worst actual |phi| - phi_max or |theta| - theta_max (negative: the margin inside)
     max_actual_over_bound_deg: float
     time_outside_bound_s: float  # time with |phi| > phi_max or |theta| > theta_max (actual)
@@ -199,7 +206,9 @@ def summarize(
     wp_times = [w.t_s for w in scenario.reference.waypoints]
     wp_pos = [np.array(to_paper_vec(scenario.frame, w.position_m)) for w in
               scenario.reference.waypoints]  # fmt: skip
-    errors, reach, settle, leg_roll, leg_pitch, overshoot = [], [], [], [], [], []
+    start = np.array(to_paper_vec(scenario.frame, scenario.initial.position_m))
+    errors, reach, settle, leg_roll, leg_pitch = [], [], [], [], []
+    overshoot, departure = [], []
     for i, (tw, pw) in enumerate(zip(wp_times, wp_pos, strict=True)):
         t_next = wp_times[i + 1] if i + 1 < len(wp_times) else math.inf
         # last row strictly before the next waypoint is given (or the last row of the run)
@@ -226,10 +235,17 @@ def summarize(
         else:
             settle.append(float((outside[-1] + 1) * dt) if len(outside) else 0.0)
         if len(inside):
-            overshoot.append(float(np.max(dist[inside[0]:])))
+            departure.append(float(np.max(dist[inside[0]:])))
+        # Overshoot along the leg: the signed distance past the waypoint, (p - p_i) . u.
+        # Not the distance from it after arrival: on a step that enters the 5 cm ball and
+        # stays, that is the entry point's 0.05 m for every design.
+        leg = pw - (wp_pos[i - 1] if i else start)
+        length = float(np.linalg.norm(leg))
+        if length > 0.0:
+            past = (pos[k0 : k + 1] - pw) @ (leg / length)
+            overshoot.append(max(0.0, float(np.max(past))))
     if n:
-        goal = wp_pos[-1] if wp_pos else np.array(to_paper_vec(scenario.frame,
-                                                               scenario.initial.position_m))
+        goal = wp_pos[-1] if wp_pos else start
         final_err = float(np.linalg.norm(pos[-1] - goal))
         settle_from = (wp_times[-1] if wp_times else 0.0) + 5.0
         late = t >= settle_from
@@ -285,6 +301,7 @@ def summarize(
         waypoint_reach_times_s=tuple(reach),
         waypoint_settle_times_s=tuple(settle),
         max_overshoot_m=max(overshoot) if overshoot else None,
+        max_departure_m=max(departure) if departure else None,
         max_actual_over_bound_deg=max(max_roll - roll_bound, max_pitch - pitch_bound),
         time_outside_bound_s=float(np.count_nonzero(out_of_bound) * dt),
         leg_max_abs_roll_ref_deg=tuple(leg_roll),
@@ -372,6 +389,16 @@ def failure_reason(*, crash_reason: str | None, crash_time_s: float | None,
     if final_error is not None and final_error > tolerance_m:
         return f"missed the final position by {final_error:.3f} m (tolerance {tolerance_m:g} m)"
     return None
+
+
+def unchecked_expectations(scenario, controller: str) -> str | None:
+    """The warning when ``scenario``'s expect block names controllers but not ``controller``
+    (None: it names it, or names none): its expectations are never silently skipped."""
+    if not scenario.expect or controller in scenario.expect:
+        return None
+    return (f"scenario {scenario.name!r}: its expect block names {', '.join(scenario.expect)}, "
+            f"not {controller}: no expectation is checked for {controller} (expectations are "
+            f"keyed by controller; add expect: {{{controller!r}: ...}})")
 
 
 def tracking_metrics(frames) -> dict[str, Any]:

@@ -28,7 +28,7 @@ import mujoco
 import numpy as np
 
 from controllers.base import Reference, State
-from mambo_sim.errors import ControllerError, Terminated, YawMapWarning
+from mambo_sim.errors import ControllerError, ExpectationWarning, Terminated, YawMapWarning
 from mambo_sim.fast import kernels as fast_kernels
 from mambo_sim.fast import loop as fast_loop
 from mambo_sim.plant.aero import effects_params, plant_effects
@@ -48,7 +48,7 @@ from mambo_sim.run.controllers import (
     controller_context,
     scenario_params,
 )
-from mambo_sim.run.metrics import first_divergent_row, summarize
+from mambo_sim.run.metrics import first_divergent_row, summarize, unchecked_expectations
 from mambo_sim.run.references import (
     HeldReferences,
     reference_steps,
@@ -120,6 +120,9 @@ def simulate(
     built_here = controller is None or isinstance(controller, str)
     for message in yaw_warnings(scenario, name if built_here else ""):
         warnings.warn(message, YawMapWarning, stacklevel=2)
+    unchecked = unchecked_expectations(scenario, name)
+    if unchecked is not None:
+        warnings.warn(unchecked, ExpectationWarning, stacklevel=2)
     plant = build_plant(scenario)
     m, d = plant.model, plant.data
     dt = scenario.physics.timestep_s

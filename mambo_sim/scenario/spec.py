@@ -799,6 +799,48 @@ def _line_for(lines: dict[str, int], path: str) -> int | None:
         path = path.rsplit(".", 1)[0]
 
 
+#: Scenario fields only the UDE designs read (pid and plug-ins never see them).
+UDE_ONLY_FIELDS = ("controller.gains", "controller.yaw_map", "controller.reference_rate")
+
+
+def check_design_settings(paths: Sequence[str], designs: Sequence[str], *, where: str) -> None:
+    """``ScenarioError`` for an override path that none of ``designs`` reads (it would be
+    silently ignored): the UDE designs' gains, yaw map and reference rate when only pid or
+    plug-ins fly.  A scenario *file* may hold them: it serves several designs (compare,
+    check), so only what a command line sets is refused."""
+    if any(d in UDE_NAMES for d in designs):
+        return
+    for path in paths:
+        for name in UDE_ONLY_FIELDS:
+            if path == name or path.startswith(name + "."):
+                raise ScenarioError(
+                    f"{', '.join(designs)} does not read {name} (only the UDE designs "
+                    f"{', '.join(UDE_NAMES)} do), so this would change nothing; a plug-in's "
+                    "own settings are controller.params", file=where, path=path)
+
+
+def controller_overrides(text: str, overrides: Sequence[str], controller: str
+                         ) -> tuple[str, ...]:  # fmt: skip
+    """``overrides`` that also make ``controller`` the scenario's ``controller.type`` (the
+    CLI's ``--controller``; sweep workers get the same list): unchanged when the text and
+    overrides name it already, else ``controller.type`` set last and, unless an override
+    sets ``controller.params``, the file's params (its own type's) emptied."""
+    data, _ = _parsed(text)
+    data = copy.deepcopy(data) if isinstance(data, dict) else {}
+    try:
+        touched = {_apply_override(data, a) for a in overrides}
+    except ScenarioError:
+        return tuple(overrides)  # parse_scenario reports it
+    section = data.get("controller")
+    default = ControllerConfig.__dataclass_fields__["type"].default
+    if (isinstance(section, dict) and section.get("type", default) == controller) or (
+            section is None and controller == default):  # fmt: skip
+        return tuple(overrides)
+    extra = () if any(_related(p, "controller.params") for p in touched) else (
+        "controller.params={}",)  # fmt: skip
+    return (*overrides, *extra, f"controller.type={controller}")
+
+
 def _related(a: str, b: str) -> bool:
     """One dotted path is the other or inside it."""
     return a == b or a.startswith(b + ".") or b.startswith(a + ".")
@@ -873,9 +915,16 @@ _FIELD_HINT = "name, duration_s, reference, controller, ...: mambo-sim schema --
 
 
 def parse_scenario(
-    text: str, *, source: str = "<string>", overrides: Sequence[str] = ()
+    text: str, *, source: str = "<string>", overrides: Sequence[str] = (),
+    controller: str | None = None,
 ) -> Scenario:
-    """Parse and validate scenario YAML text; ``ScenarioError`` on any problem."""
+    """Parse and validate scenario YAML text; ``ScenarioError`` on any problem.
+
+    ``controller`` (the CLI's ``--controller``): fly that one instead of ``controller.type``.
+    It becomes ``controller.type`` after the overrides, so ``controller.params`` are checked
+    against it; when it differs from the type the file and overrides give, the file's
+    ``controller.params`` (which belong to that type) are dropped, unless an override set
+    them."""
     try:
         data, lines = _parsed(text)
     except yaml.MarkedYAMLError as exc:
@@ -902,6 +951,8 @@ def parse_scenario(
     if data and not any(isinstance(k, str) and k in _SCENARIO_KEYS for k in data):
         raise ScenarioError(f"not a scenario YAML: none of its {len(data)} top-level keys is "
                             f"a scenario field ({_FIELD_HINT})", file=source)  # fmt: skip
+    if controller is not None:
+        overrides = controller_overrides(text, overrides, controller)
     data = copy.deepcopy(data)  # the kept parse stays as it was read
     overridden = {_apply_override(data, a) for a in overrides}
     try:
@@ -916,8 +967,10 @@ def parse_scenario(
     return scenario
 
 
-def load_scenario(path: Path | str, *, overrides: Sequence[str] = ()) -> Scenario:
-    """Read, parse and validate one scenario file (a path, or a shipped scenario's name)."""
+def load_scenario(path: Path | str, *, overrides: Sequence[str] = (),
+                  controller: str | None = None) -> Scenario:  # fmt: skip
+    """Read, parse and validate one scenario file (a path, or a shipped scenario's name);
+    ``controller``: as ``parse_scenario``'s."""
     path = find_scenario(path)
     try:
         text = path.read_text(encoding="utf-8")
@@ -929,7 +982,7 @@ def load_scenario(path: Path | str, *, overrides: Sequence[str] = ()) -> Scenari
         raise ScenarioError(f"not UTF-8 text ({exc.reason})", file=str(path)) from None
     except OSError as exc:
         raise ScenarioError(f"cannot read: {exc.strerror}", file=str(path)) from None
-    return parse_scenario(text, source=str(path), overrides=overrides)
+    return parse_scenario(text, source=str(path), overrides=overrides, controller=controller)
 
 
 def scenario_schema() -> dict[str, Any]:
