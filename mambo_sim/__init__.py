@@ -79,6 +79,9 @@ _EXPORTS = {
     "Command": "controllers.base",
     "NominalModel": "controllers.base",
     "Bounds": "controllers.base",
+    "Gains": "controllers.gains",
+    "PRESETS": "controllers.gains",
+    "gains_with": "controllers.gains",
     "MamboSimError": "mambo_sim.errors",
     "ScenarioError": "mambo_sim.errors",
     "ControllerError": "mambo_sim.errors",
@@ -88,12 +91,14 @@ _EXPORTS = {
 }
 
 __all__ = [
+    "PRESETS",
     "Bounds",
     "Command",
     "Controller",
     "ControllerContext",
     "ControllerError",
     "Ensemble",
+    "Gains",
     "MamboSimError",
     "ModelError",
     "NamedArrays",
@@ -111,6 +116,7 @@ __all__ = [
     "build_controller",
     "controller_context",
     "fly_ensemble",
+    "gains_with",
     "load_scenario",
     "parse_scenario",
     "parse_seeds",
@@ -143,6 +149,7 @@ if TYPE_CHECKING:  # for type checkers and IDEs; nothing of this runs
         Reference,
         State,
     )
+    from controllers.gains import PRESETS, Gains, gains_with
     from mambo_sim.campaigns.ensemble import Ensemble, fly_ensemble, parse_seeds
     from mambo_sim.errors import (
         ControllerError,

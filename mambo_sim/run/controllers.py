@@ -103,10 +103,23 @@ def check_params(factory: Callable, type_: str, params: Mapping[str, Any], *, wh
                               file=where) from None  # fmt: skip
 
 
-def build_controller(type_: str, context: ControllerContext, params: Mapping[str, Any], *,
-                     where: str):  # fmt: skip
-    """``factory(context=context, **params)`` of ``type_``, checked: a ``Controller``."""
-    return build_from(load_factory(type_, where=where), type_, context, params, where=where)
+def build_controller(type_: str, context: ControllerContext,
+                     params: Mapping[str, Any] | None = None, *,
+                     where: str = "controller"):  # fmt: skip
+    """A controller built as the testbed builds one: ``factory(context=context, **params)``.
+
+    ``type_``: a built-in name (``bounded_ude``, ``ude``, ``saturated_ude``,
+    ``rate_bounded_ude``, ``pid``) or a plug-in ``package.module:ClassName``.  ``context``:
+    a ``ControllerContext`` (``controller_context(scenario)``, or a plug-in's own).
+    ``params`` (None: none): the factory's keyword arguments; the UDE designs take ``gains``
+    (a ``Gains``: ``PRESETS[name]`` or ``gains_with(preset, {symbol: value})``; default
+    the calibrated preset), ``attitude_ref_rate`` (bool, default False) and ``yaw_map``
+    ("paper" or "rotate"), their bounds, nominal model and period coming from ``context``;
+    ``pid`` its gains (controllers/pid.py).  ``where`` names the choice in error messages.
+    Any failure is a ``ControllerError``; the result has ``update``, ``reset`` and
+    ``signals`` (a plug-in may wrap it: docs/api.md)."""
+    return build_from(load_factory(type_, where=where), type_, context, params or {},
+                      where=where)  # fmt: skip
 
 
 def build_from(factory: Callable, type_: str, context: ControllerContext,
