@@ -380,7 +380,7 @@ class MamboVectorEnv(VectorEnv):
         terminated = self._crashed & ~resetting
         truncated = ~terminated & (self._idx >= n) & ~resetting
         true = self._true
-        named = {k: terms[t].copy() for t, k in enumerate(TERMS)}
+        named = dict(zip(TERMS, terms.copy(), strict=True))  # rows of one copy
         info: dict[str, Any] = {
             "reward_terms": {**named, **{f"_{k}": true for k in TERMS}}, "_reward_terms": true,
             "t_s": self._idx * self.physics_dt, "_t_s": true,
