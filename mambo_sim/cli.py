@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 import textwrap
 from collections.abc import Sequence
@@ -240,20 +241,28 @@ def cmd_run(args) -> int:
             progress.close()
         if live is not None and live.error is not None:
             print(f"mambo-sim: warning: {live.error}; the run went on", file=sys.stderr)
-        if out is not None:
-            from mambo_sim import recording
+        # A signal now waits for the recording, the summary and --summary-json (docs/cli.md
+        # promises both); a recording that cannot be written does not cost the other two.
+        failed = None
+        with SIGNALS.hold():
+            if out is not None:
+                from mambo_sim import recording
 
-            with SIGNALS.hold():  # a signal now waits for the file
-                recording.write_recording(out, [result], overwrite=args.overwrite)
-        print(format_summary(result))
-        if out is not None:
-            print(f"recording: {out}  (open with: rerun {out})")
+                try:
+                    recording.write_recording(out, [result], overwrite=args.overwrite)
+                except RecordingError as exc:
+                    failed = exc
+            print(format_summary(result), flush=True)
+            if out is not None and failed is None:
+                print(f"recording: {out}  (open with: rerun {out})")
+            if summary_json is not None:
+                _write_json(summary_json, result.summary.to_json(), overwrite=args.overwrite)
+        if failed is not None:
+            raise failed
         if args.video:
             from mambo_sim.recording.video import flight_of_result
 
             _write_video(flight_of_result(result), Path(args.video), args)
-        if summary_json is not None:
-            _write_json(summary_json, result.summary.to_json(), overwrite=args.overwrite)
         if live is not None and live.served is not None and not result.summary.interrupted:
             _serve_until_interrupted(live)
     finally:
@@ -1001,6 +1010,10 @@ def _warnings_as_lines() -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    # rerun's own log lines (its file writer's "No space left on device", ...) are not ours
+    # to print: its failures reach the user as one RecordingError line.  RUST_LOG=warn (or
+    # any level) set by the user shows them again.
+    os.environ.setdefault("RUST_LOG", "off")
     with SIGNALS.installed():
         return _main(argv)
 

@@ -12,6 +12,7 @@ what the cameras see.
 from __future__ import annotations
 
 import contextlib
+import errno
 import math
 import os
 import uuid
@@ -244,6 +245,12 @@ def write_video(flight: Flight, out: Path, *, fps: int = DEFAULT_FPS,
             for packet in stream.encode():
                 container.mux(packet)
         _commit(tmp, out, overwrite=overwrite)
+    except OSError as exc:  # PyAV's errors (a full disk: ENOSPC) are OSErrors
+        why = exc.strerror or str(exc)
+        if getattr(exc, "errno", None) == errno.ENOSPC:
+            why = f"no space left on the device holding {out.parent}"
+        raise RecordingError(f"{out}: cannot write the video ({why}); nothing was written "
+                             f"under this name") from None  # fmt: skip
     finally:
         renderer.close()
         with contextlib.suppress(OSError):

@@ -178,13 +178,13 @@ def write_recording(path: Path, results: Sequence[Any], *, overwrite: bool = Fal
     if len(set(prefixes)) != len(prefixes):
         prefixes = [f"{p}_{i + 1}" for i, p in enumerate(prefixes)]
     tmp = temporary_beside(path)
-    rec = rr.RecordingStream(APP_ID, recording_id=str(uuid.uuid4()))
+    rec = _SafeStream(rr.RecordingStream(APP_ID, recording_id=str(uuid.uuid4())), tmp, path)
     try:
         try:
             rec.save(tmp, default_blueprint=blueprint(results, prefixes,
                                                       *_view_data(results, prefixes)))
         except RuntimeError as exc:  # rerun's file sink could not create the file
-            raise RecordingError(f"{path}: cannot write ({exc})") from None
+            raise rec.failure(str(exc)) from None
         layout = _write_all(rec, results, prefixes)
         runs = [
             {"controller": r.controller, "scenario": r.summary.scenario, "prefix": p,
@@ -200,14 +200,140 @@ def write_recording(path: Path, results: Sequence[Any], *, overwrite: bool = Fal
         rec.send_recording_name(f"{results[0].summary.scenario}: {names}")
         rec.flush()
         rec.disconnect()
+        rec.check_complete()
         commit(tmp, path, overwrite=overwrite)
     except BaseException:
-        with contextlib.suppress(Exception):
-            rec.disconnect()
+        rec.close_quietly()
         with contextlib.suppress(OSError):
             tmp.unlink()
         raise
     return path
+
+
+#: rerun's file sink, once its writer thread has died (a full disk), can block a flush or a
+#: disconnect for ever (seen with rerun-sdk 0.41: the sink's flush waits on a channel no one
+#: answers, and SIGINT is not seen while it waits).  So every flush is a wait in slices, and
+#: a file that stopped growing for STALL_S with data queued is given up.
+FLUSH_SLICE_S = 0.5
+STALL_S = 20.0
+LOW_SPACE_BYTES = 1 << 20  # "no space left" when less is free after a failed write
+
+#: Streams given up on: never dropped (a drop flushes) nor disconnected (it may block).
+_ABANDONED: list[Any] = []
+
+
+class _SafeStream:
+    """A ``RecordingStream`` writing ``tmp`` (for ``path``) whose flushes cannot hang and
+    whose failures are ``RecordingError``s naming the file and the cause."""
+
+    def __init__(self, rec, tmp: Path, path: Path) -> None:
+        self._rec, self._tmp, self._path = rec, tmp, path
+        self._broken = False
+        self._drain = None
+
+    def save(self, tmp: Path, *, default_blueprint) -> None:
+        """rerun's file sink, through a pipe to ``tmp`` where possible (recording/drain.py)."""
+        from mambo_sim.recording import drain
+
+        if not drain.available():
+            self._rec.save(tmp, default_blueprint=default_blueprint)
+            return
+        self._drain = drain.Drain(tmp)
+        self._rec.save(self._drain.sink_path, default_blueprint=default_blueprint)
+
+    def __getattr__(self, name: str):
+        return getattr(self._rec, name)
+
+    def failure(self, detail: str) -> RecordingError:
+        self._broken = True
+        _abandon(self._rec)
+        free = _free_bytes(self._path.parent)
+        if free is not None and free < LOW_SPACE_BYTES:
+            detail = (f"no space left on the device ({free // 1024} KiB free in "
+                      f"{self._path.parent})")  # fmt: skip
+        return RecordingError(f"{self._path}: cannot write the recording: {detail}; "
+                              f"nothing was written under this name")  # fmt: skip
+
+    def flush(self) -> None:
+        last, still = -1, 0.0
+        while True:
+            try:
+                self._rec.flush(timeout_sec=FLUSH_SLICE_S)
+                return
+            except RuntimeError as exc:
+                if "timed out" not in str(exc).lower():
+                    raise self.failure(str(exc)) from None
+            try:
+                size = self._tmp.stat().st_size
+            except OSError as exc:
+                raise self.failure(exc.strerror or str(exc)) from None
+            free = _free_bytes(self._path.parent)
+            still = still + FLUSH_SLICE_S if size == last else 0.0
+            last = size
+            if still >= STALL_S or (still > 0 and free is not None and free < LOW_SPACE_BYTES):
+                raise self.failure("rerun's file writer stopped writing") from None
+
+    def disconnect(self) -> None:
+        if not self._broken:
+            self._rec.disconnect()
+        if self._drain is not None:
+            why, self._drain = self._drain.finish(), None
+            if why is not None:
+                raise self.failure(why)
+
+    def check_complete(self) -> None:
+        """``RecordingError`` unless the file ends with rerun's footer (a write that failed at
+        the end leaves a file without one, which rerun only logs)."""
+        import warnings
+
+        import rerun as rr
+
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            try:
+                rr.chunk.RrdReader(self._tmp).recordings()
+            except Exception as exc:
+                raise self.failure(f"the file came out unreadable ({exc})") from None
+        if any("footer" in str(w.message) for w in caught):
+            raise self.failure("the file came out incomplete (no footer)")
+
+    def close_quietly(self) -> None:
+        if not self._broken:
+            with contextlib.suppress(Exception):
+                self._rec.disconnect()
+        if self._drain is not None:
+            self._drain.kill()
+            self._drain = None
+
+
+def _free_bytes(folder: Path) -> int | None:
+    import os
+
+    try:
+        st = os.statvfs(folder)
+    except OSError:
+        return None
+    return st.f_bavail * st.f_frsize
+
+
+def _abandon(rec) -> None:
+    """Keep a broken stream from ever being disconnected: rerun disconnects a stream when its
+    last reference goes (``RecordingStream.__del__``, also at interpreter exit) and flushes
+    every stream in its exit handler, and either waits for ever on a dead file writer.  So
+    the stream gets one reference that is never given back (it is never freed), and the exit
+    handler is unregistered (mambo-sim disconnects each stream it makes itself)."""
+    import ctypes
+
+    import rerun as rr
+
+    if any(r is rec for r in _ABANDONED):
+        return
+    _ABANDONED.append(rec)
+    ctypes.pythonapi.Py_IncRef(ctypes.py_object(rec))
+    with contextlib.suppress(Exception):
+        rr.unregister_shutdown()
+
+
 
 
 #: Rows per series the blueprint's legend placement looks at (a sample of a long run).
