@@ -249,7 +249,8 @@ def cmd_run(args) -> int:
                 from mambo_sim import recording
 
                 try:
-                    recording.write_recording(out, [result], overwrite=args.overwrite)
+                    out = recording.write_recording(out, [result], overwrite=args.overwrite,
+                                                    unique=not args.output)  # fmt: skip
                 except RecordingError as exc:
                     failed = exc
             print(format_summary(result), flush=True)
@@ -561,7 +562,8 @@ def cmd_compare(args) -> int:
         from mambo_sim import recording
 
         with SIGNALS.hold():
-            recording.write_recording(out, results, overwrite=args.overwrite)
+            out = recording.write_recording(out, results, overwrite=args.overwrite,
+                                            unique=not args.output)  # fmt: skip
         print(f"recording: {out}  (open with: rerun {out})")
     if summary_json is not None:
         _write_json(summary_json, [r.summary.to_json() for r in results],

@@ -65,6 +65,7 @@ from mambo_sim.campaigns.executors import (
     WorkerDied,  # noqa: F401 - part of the sweep's interface (the error of a lost run)
 )
 from mambo_sim.errors import ScenarioError, SweepError
+from mambo_sim.files import read_text_bounded
 
 EXIT_OK, EXIT_FAILED = 0, 1
 RUNS_CSV, SUMMARY_JSON = "runs.csv", "summary.json"
@@ -348,7 +349,7 @@ def plan_sweep(scenario_path: str | Path, spec: SweepSpec, *, overrides: Sequenc
     # --controller X flies X as controller.type (its params, its expectations), as run does
     base = load_scenario(path, overrides=overrides, controller=controller)
     _check_plan_memory(spec, path)
-    text = path.read_text(encoding="utf-8")
+    text = read_text_bounded(path, what="YAML scenario")  # load_scenario read it just now
     if controller is not None:
         overrides = controller_overrides(text, overrides, controller)
     check_design_settings([a.split("=", 1)[0].strip() for a in overrides],

@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from mambo_sim.errors import RecordingError
+from mambo_sim.files import special_file
 from mambo_sim.recording.entities import PROPERTY, TIMELINE
 from mambo_sim.run.metrics import format_measured
 
@@ -123,6 +124,9 @@ def _load_store(path: Path):
         raise RecordingError(f"{path}: no such file")
     if path.is_dir():
         raise RecordingError(f"{path}: is a directory, not a .rrd recording")
+    kind = special_file(path)
+    if kind is not None:  # a FIFO would block the open until a writer comes, for ever
+        raise RecordingError(f"{path}: is {kind}, not a .rrd recording file")
     try:
         with warnings.catch_warnings():  # a file without footer is still read (whole scan)
             warnings.simplefilter("ignore")

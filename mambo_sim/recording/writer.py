@@ -27,7 +27,7 @@ import numpy as np
 
 from mambo_sim.errors import RecordingError
 from mambo_sim.files import check_new_file as check_path
-from mambo_sim.files import commit, temporary_beside
+from mambo_sim.files import commit, commit_unique, temporary_beside
 from mambo_sim.plant.frames import quat_wxyz_to_xyzw, vec_paper_to_mujoco
 from mambo_sim.recording.blueprint import blueprint
 from mambo_sim.recording.entities import (
@@ -164,15 +164,20 @@ def _columns(values) -> tuple[np.ndarray, ...]:
     return tuple(np.asarray(values, dtype=float).T)
 
 
-def write_recording(path: Path, results: Sequence[Any], *, overwrite: bool = False) -> Path:
-    """Write ``results`` (one run, or several runs of one scenario) to ``path``; return it."""
+def write_recording(path: Path, results: Sequence[Any], *, overwrite: bool = False,
+                    unique: bool = False) -> Path:  # fmt: skip
+    """Write ``results`` (one run, or several runs of one scenario) to ``path``; return it.
+
+    ``unique``: ``path`` is a default name (``default_path``); if another process wrote it
+    meanwhile, the next free ``-2``, ``-3``, ... is taken (and returned) instead of failing.
+    """
     import rerun as rr
 
     path = Path(path)
     results = list(results)
     if not results:
         raise RecordingError(f"{path}: nothing to record (no runs)")
-    check_writable(path, overwrite=overwrite)
+    check_writable(path, overwrite=overwrite or unique)
     compare = len(results) > 1
     prefixes = [f"/{_safe(r.controller)}" if compare else "" for r in results]
     if len(set(prefixes)) != len(prefixes):
@@ -201,7 +206,10 @@ def write_recording(path: Path, results: Sequence[Any], *, overwrite: bool = Fal
         rec.flush()
         rec.disconnect()
         rec.check_complete()
-        commit(tmp, path, overwrite=overwrite)
+        if unique and not overwrite:
+            path = commit_unique(tmp, path)
+        else:
+            commit(tmp, path, overwrite=overwrite)
     except BaseException:
         rec.close_quietly()
         with contextlib.suppress(OSError):

@@ -23,6 +23,7 @@ from controllers import BUILTIN_CONTROLLERS, PRESETS, UDE_NAMES
 from controllers.base import NominalModel
 from controllers.gains import Gains
 from mambo_sim.errors import ControllerError, ScenarioError
+from mambo_sim.files import read_text_bounded
 from mambo_sim.plant.sensors import check_scenario as check_sensors
 from mambo_sim.resources import find_scenario
 from mambo_sim.run.controllers import PLUGIN_TYPE_PATTERN, check_params, check_type, load_factory
@@ -973,13 +974,15 @@ def load_scenario(path: Path | str, *, overrides: Sequence[str] = (),
     ``controller``: as ``parse_scenario``'s."""
     path = find_scenario(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        text = read_text_bounded(path, what="YAML scenario")
     except FileNotFoundError:
         raise ScenarioError("file not found", file=str(path)) from None
     except IsADirectoryError:
         raise ScenarioError("is a directory, expected a YAML file", file=str(path)) from None
     except UnicodeDecodeError as exc:
         raise ScenarioError(f"not UTF-8 text ({exc.reason})", file=str(path)) from None
+    except ValueError as exc:  # a FIFO, a device (/dev/zero), a huge file: never read on
+        raise ScenarioError(str(exc), file=str(path)) from None
     except OSError as exc:
         raise ScenarioError(f"cannot read: {exc.strerror}", file=str(path)) from None
     return parse_scenario(text, source=str(path), overrides=overrides, controller=controller)
