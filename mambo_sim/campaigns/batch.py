@@ -663,9 +663,9 @@ _WORKER_ROWS = RowBuffers()  # a worker process's rows, reused from chunk to chu
 _WORKER_PROGRESS = None  # a worker's queue to the parent: (chunk token, runs' worth flown)
 
 
-def _batch_worker_init(preload, progress_queue) -> None:
+def _batch_worker_init(preload, progress_queue, main_pid=None) -> None:
     global _WORKER_PROGRESS
-    worker_init(preload)
+    worker_init(preload, main_pid)
     _WORKER_PROGRESS = progress_queue
 
 
@@ -722,7 +722,8 @@ class BatchExecutor:
         return ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
                                    initializer=_batch_worker_init,
                                    initargs=(("mambo_sim.campaigns.batch",
-                                              "mambo_sim.campaigns.warm"), queue))  # fmt: skip
+                                              "mambo_sim.campaigns.warm"), queue,
+                                             os.getpid()))  # fmt: skip
 
     def _fallback(self, workers: int):
         return SerialExecutor() if workers == 1 else ProcessExecutor(workers)

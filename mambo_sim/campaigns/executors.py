@@ -7,8 +7,12 @@ use what is here, and neither imports the other's private names.
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
+import os
 import signal
+import sys
+import threading
 import time
 import traceback
 import warnings
@@ -57,11 +61,46 @@ class SerialExecutor:
                 yield item, exc
 
 
-def worker_init(preload: Sequence[str]) -> None:
+WATCH_S = 0.5  # how often a worker looks whether the main process is still there
+
+
+def _die_with_main(main_pid: int | None) -> None:
+    """A worker ends when the sweep's main process does, even by SIGKILL (which no handler
+    sees).  Linux: PR_SET_PDEATHSIG has the kernel kill it when its parent goes; the parent
+    of a forkserver worker is the fork server, which outlives a SIGKILLed main process (seen
+    with CPython 3.11), so a watch thread also polls ``main_pid`` and, once it is gone, kills
+    the fork server (its other workers then get their PDEATHSIG) and exits."""
+    parent = os.getppid()
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        with contextlib.suppress(OSError, AttributeError):  # PR_SET_PDEATHSIG = 1
+            ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL), 0, 0, 0)
+        if os.getppid() != parent:  # the parent went before the prctl took effect
+            os._exit(1)
+    if main_pid is None:
+        return
+
+    def watch() -> None:
+        from mambo_sim.files import pid_alive
+
+        while True:
+            time.sleep(WATCH_S)
+            if not pid_alive(main_pid) or os.getppid() not in (parent, main_pid):
+                if parent != main_pid:
+                    with contextlib.suppress(OSError):
+                        os.kill(parent, signal.SIGKILL)
+                os._exit(1)
+
+    threading.Thread(target=watch, name="mambo-sim-main-watch", daemon=True).start()
+
+
+def worker_init(preload: Sequence[str], main_pid: int | None = None) -> None:
     # Ctrl-C is the parent's business: a worker would otherwise turn it into an
     # "interrupted" run.  The parent terminates the workers.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    _die_with_main(main_pid)
     # A campaign over yaw would print a warning per variant; runs.csv has the outcome.
     warnings.simplefilter("ignore", MamboSimWarning)
     for name in preload:
@@ -103,7 +142,8 @@ class ProcessExecutor:
         if self.context == "forkserver":
             ctx.set_forkserver_preload(list(self.preload))
         return ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
-                                   initializer=worker_init, initargs=(self.preload,))  # fmt: skip
+                                   initializer=worker_init,
+                                   initargs=(self.preload, os.getpid()))  # fmt: skip
 
     def map(self, fn: Callable[[T], R], items: Sequence[T]) -> Iterator[tuple[T, Any]]:
         items = list(items)

@@ -411,12 +411,28 @@ def prepare_output(out: Path, *, overwrite: bool) -> None:
     ``run_sweep`` has new ones to put in their place (``_publish``)."""
     if out.exists() and not out.is_dir():
         raise SweepError(f"{out}: exists and is not a folder")
+    if out.is_dir():
+        _remove_stale_staging(out)
     if out.is_dir() and any(out.iterdir()) and not overwrite:
         raise SweepError(f"{out}: folder is not empty (use --overwrite to reuse it)")
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise SweepError(f"{out}: cannot create the folder ({exc.strerror})") from None
+
+
+_STAGING = re.compile(r"^\.staging-(\d+)-\d+$")
+
+
+def _remove_stale_staging(out: Path) -> None:
+    """Remove the staging folders (``run_sweep``) of sweeps whose process is gone (killed
+    with SIGKILL): they hold no result, and would make ``out`` look not empty."""
+    from mambo_sim.files import pid_alive
+
+    for p in out.iterdir():
+        m = _STAGING.match(p.name)
+        if m is not None and p.is_dir() and not p.is_symlink() and not pid_alive(int(m.group(1))):
+            shutil.rmtree(p, ignore_errors=True)
 
 
 def run_sweep(plan: Plan, out: Path, *, executor: Executor,
@@ -485,7 +501,10 @@ def _run_sweep(plan: Plan, out: Path, staging: Path, *, executor: Executor,
     ordered = [outcomes[v.run] for v in plan.variants]
     rows = [_row(v, o) for v, o in zip(plan.variants, ordered, strict=True)]
     expectations = _expectations(ordered)
-    recordings = _record_worst(plan, staging, executor, expectations)
+    recordings, failed = _record_worst(plan, staging, executor, expectations)
+    for st in expectations.values():  # said in summary.json and printed, never dropped
+        if st["worst_run"] in failed:
+            st["recording_error"] = failed[st["worst_run"]]
     summary = _summary(plan, ordered, rows, expectations, recordings, executor,
                        run_wall, time.perf_counter() - start)  # fmt: skip
     _write_csv(staging / RUNS_CSV, plan.spec.paths, rows)
@@ -588,22 +607,31 @@ def _expectations(outcomes: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
 
 
 def _record_worst(plan: Plan, out: Path, executor: Executor,
-                  expectations: dict[str, dict[str, Any]]) -> dict[int, str | None]:  # fmt: skip
-    """Re-run the worst run of each failing expectation with recording; run -> file or None."""
+                  expectations: dict[str, dict[str, Any]],
+                  ) -> tuple[dict[int, str | None], dict[int, str]]:  # fmt: skip
+    """Re-run the worst run of each failing expectation with recording: run -> file (None:
+    not written), and run -> why its recording could not be written."""
     runs = sorted({st["worst_run"] for st in expectations.values() if st["worst_run"] is not None})
     if not runs:
-        return {}
+        return {}, {}
     by_run = {v.run: v for v in plan.variants}
     jobs = [plan.job(by_run[r], record=str(out / f"run-{r:04d}.rrd")) for r in runs]
     rec_exec = executor if len(jobs) > 1 else SerialExecutor()  # one job: no pool start-up
     runner = VariantRunner(plan.text, plan.source, plan.controller)
     done: dict[int, str | None] = {}
+    failed: dict[int, str] = {}
     for job, res in rec_exec.map(runner, jobs):
         ok = isinstance(res, dict) and res["error"] is None
         if ok and res["summary"].get("interrupted"):
             raise KeyboardInterrupt(f"the recording of run {job.run} was interrupted")
-        done[job.run] = Path(job.record).name if ok and job.record else None
-    return done
+        if ok and job.record:
+            done[job.run] = Path(job.record).name
+        else:
+            why = res["error"] if isinstance(res, dict) else f"{type(res).__name__}: {res}"
+            done[job.run] = None
+            failed[job.run] = str(why)
+    return done, failed
+
 
 
 def _json_value(v: Any) -> Any:
@@ -715,6 +743,8 @@ def format_report(res: SweepResult) -> str:
             line += f"; worst run {e['worst_run']} (measured {e['worst_value']})"
             if e["recording"]:
                 line += f" -> {res.out_dir / e['recording']}"
+            elif e.get("recording_error"):
+                line += f"; its recording could not be written: {e['recording_error']}"
         lines.append(line)
     for err in s["errors"][:5]:
         lines.append(f"  run {err['run']} raised: {err['error']}")
