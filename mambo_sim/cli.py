@@ -433,9 +433,11 @@ def cmd_check(args) -> int:
             try:
                 result, fault = _fly(simulate, scenario, controller=controller,
                                      progress=step_progress, **where[path])  # fmt: skip
+            except ControllerError as exc:  # its constructor raised: nothing flew
+                result, fault = None, exc
             finally:
                 offset += scenario.n_steps
-            if result.summary.interrupted:
+            if result is not None and result.summary.interrupted:
                 break  # its expectations are not results: not one of them is reported
             interrupted = None
             done += 1
@@ -443,7 +445,7 @@ def cmd_check(args) -> int:
                 faults.append(fault)  # results; the other runs and files go on
                 print(f"ERROR {path} {controller}: {fault}")
                 errored.append((path, scenario.name, controller, str(fault),
-                                result.summary.wall_time_s))  # fmt: skip
+                                0.0 if result is None else result.summary.wall_time_s))
                 continue
             for e in result.summary.expectations:
                 status = "PASS" if e.passed else "FAIL"

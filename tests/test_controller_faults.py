@@ -40,6 +40,8 @@ class Faulty:
     ``mode`` says; ``ok`` (and any other mode) never fails."""
 
     def __init__(self, *, context, mode: str = "raise", at_s: float = AT_S) -> None:
+        if mode == "init":
+            raise RuntimeError("cannot start")
         self.mode, self.at_s, self.m = mode, at_s, context.nominal.m_kg
 
     def reset(self, t, state, reference):
@@ -179,6 +181,16 @@ def test_check_writes_junit_and_goes_on_with_the_other_files(tmp_path):
     [err] = [c for c in suite.iter("testcase") if c.find("error") is not None]
     assert err.get("classname") == f"hover.{FAULTY}" and err.get("name") == "controller failed"
     assert err.find("error").get("type") == "controller"
+    # a constructor that raises is that run's error too; the other files go on
+    init = tmp_path / "init.yaml"
+    init.write_text(bad.read_text().replace("name: hover", "name: init")
+                    + f"controller: {{type: '{FAULTY}', params: {{mode: init}}}}\n")
+    r = mambo("check", str(init), str(good), "--junit", str(tmp_path / "k.xml"), "-q")
+    assert r.returncode == 4, r.stdout + r.stderr
+    assert f"ERROR {init} {FAULTY}: " in r.stdout
+    assert "raised RuntimeError: cannot start" in r.stdout
+    assert f"PASS {good} bounded_ude: crashed equals False" in r.stdout
+    assert ET.parse(tmp_path / "k.xml").getroot().get("errors") == "1"
 
 
 @pytest.mark.parametrize("workers", ["1", "2"])  # the serial and the process executor

@@ -119,3 +119,22 @@ def test_ude_only_fields_still_apply_when_a_ude_design_flies(hover):
     r = mambo("compare", str(hover), "--controllers", f"bounded_ude,{PLUGIN}", "--set",
               "controller.gains.k_xi1=2", "--no-record", "-q")  # fmt: skip
     assert r.returncode == 0, r.stderr
+
+
+def test_a_scenarios_controller_type_runs_code_as_the_docs_say(tmp_path):
+    """The trust boundary: naming a plug-in in a scenario imports (runs) its module, from the
+    current folder, on mere loading (here the class does not even exist: exit 2, after the
+    import ran).  docs/scenarios.md, cli.md and api.md say so."""
+    (tmp_path / "sidefx.py").write_text("from pathlib import Path\n"
+                                        "Path('ran.txt').write_text('imported')\n")
+    (tmp_path / "s.yaml").write_text(HOVER.replace(
+        "controller: {bounds: {roll_deg: 12, pitch_deg: 10}}",
+        "controller: {type: 'sidefx:Nothing'}"))  # fmt: skip
+    exe = Path(sys.executable).with_name("mambo-sim")
+    r = subprocess.run([str(exe), "run", "s.yaml", "--no-record"], cwd=tmp_path,
+                       capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert r.returncode == 2 and "has no 'Nothing'" in r.stderr, r.stderr
+    assert (tmp_path / "ran.txt").read_text() == "imported"
+    for doc in ("scenarios.md", "cli.md", "api.md"):
+        text = (ROOT / "docs" / doc).read_text()
+        assert "runs code" in text.lower() or "run its code" in text, doc
