@@ -10,7 +10,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from mambo_sim import Command, simulate
+from mambo_sim import Command, ControllerError, simulate
 from mambo_sim.plant.mjlib import timer_installed, timers_off
 from tests.small_scenario import small_scenario
 
@@ -118,6 +118,7 @@ def test_simulate_flies_with_the_clock_off_and_puts_it_back():
     w = _Watcher()
     simulate(small_scenario(duration=0.1, t_waypoint=0.05), controller=w)
     assert w.seen == {False} and timer_installed()
-    with pytest.raises(RuntimeError, match="controller failed"):
+    with pytest.raises(ControllerError, match="raised RuntimeError: controller failed") as info:
         simulate(small_scenario(duration=0.1, t_waypoint=0.05), controller=_Watcher(fail_at=5))
+    assert isinstance(info.value.cause, RuntimeError)  # the user's own exception, kept
     assert timer_installed()
