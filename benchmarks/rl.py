@@ -228,9 +228,9 @@ def report(out: Path, figure: Path) -> str:
     fig.tight_layout()
     figure.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(figure, dpi=110)
-    lines += ["", "| run | controller | crashed | waypoint errors (m) | max / rms position error "
-              "(m) | max after 1 s (m) | time outside bound (s) | max roll, pitch (deg) |",
-              "|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    lines += ["", "| run (scenario) | controller | crashed | waypoint errors (m) | max / rms "
+              "position error (m) | max after 1 s (m) | time outside bound (s) | max roll, pitch "
+              "(deg) | tracking lost (s) |", "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
     for run in runs:
         path = run / "eval.json"
         if not path.exists():
@@ -238,11 +238,13 @@ def report(out: Path, figure: Path) -> str:
         for sc, rows in json.loads(path.read_text()).items():
             for name, r in rows.items():
                 wp = ", ".join("-" if e is None else f"{e:.3f}" for e in r["waypoint_errors_m"])
+                lost = "-" if r["tracking_lost_s"] is None else f"{r['tracking_lost_s']:.2f}"
                 lines.append(f"| {run.name} ({sc}) | {name} | {r['crashed']} | {wp or '-'} | "
                              f"{r['max_position_error_m']:.3f} / {r['rms_position_error_m']:.3f} "
                              f"| {r['max_position_error_after_1s_m']:.3f} | "
                              f"{r['time_outside_bound_s']:.3f} | {r['max_abs_roll_deg']:.1f}, "
-                             f"{r['max_abs_pitch_deg']:.1f} |")  # fmt: skip
+                             f"{r['max_abs_pitch_deg']:.1f} | "
+                             f"{lost} |")  # fmt: skip
     return "\n".join(lines)
 
 
