@@ -217,7 +217,8 @@ def report(out: Path, figure: Path) -> str:
                      f"{meta['wall_s'] / 60:.1f} | {ret[:k].mean():.1f} -> {ret[-k:].mean():.1f} "
                      f"| {crash[:k].mean():.2f} -> {crash[-k:].mean():.2f} | "
                      f"{over[-k:].mean():.3f} |")  # fmt: skip
-    for ax, title in zip(axes, ("episode return", "crash rate", "time over the tilt bound (s)"),
+    for ax, title in zip(axes, ("episode return", "crash rate (lost beyond 2 m included)",
+                                   "time over the tilt bound (s)"),
                          strict=True):  # fmt: skip
         ax.set_title(title)
         ax.set_xlabel("env steps")
