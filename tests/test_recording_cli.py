@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
-import time
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -67,10 +68,34 @@ def same_json(a, b) -> bool:
     return json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
 
 
+def _wait_until_flying(proc: subprocess.Popen, timeout_s: float
+                       ) -> tuple[list[str], threading.Thread]:
+    """stderr's lines up to the first progress line with steps done (the loop is flying),
+    read on a thread so that the wait has a deadline; the thread keeps reading to the end."""
+    lines: list[str] = []
+    flying = threading.Event()
+
+    def read() -> None:
+        for line in proc.stderr:
+            lines.append(line)
+            m = re.search(r"(\d+)/\d+ steps", line)
+            if m and int(m.group(1)) > 0:
+                flying.set()
+        flying.set()  # EOF: the run ended before it was seen flying
+
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
+    flying.wait(timeout_s)
+    return lines, reader
+
+
 @pytest.mark.parametrize(("sig", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)],
                          ids=["SIGINT", "SIGTERM"])
 def test_signal_mid_run_keeps_a_valid_recording(tmp_path, sig, code):
-    scenario = write_scenario(tmp_path, 600, name="long")  # ~15 s of wall time if left alone
+    # 1200 s of flight: 13-30 s of wall time if left alone; the first progress line (stderr is
+    # a pipe: a line every 5 s) says the loop is flying, whatever the load (a fixed sleep was
+    # too short on a loaded machine: the signal came before the first step).
+    scenario = write_scenario(tmp_path, 1200, name="long")
     out, js = tmp_path / "long.rrd", tmp_path / "long.json"
     proc = popen_with_default_sigint(
         [sys.executable, "-m", "mambo_sim.cli", "run", str(scenario), "-o", str(out),
@@ -78,12 +103,13 @@ def test_signal_mid_run_keeps_a_valid_recording(tmp_path, sig, code):
         env=env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
     try:
-        # imports and set-up take ~0.5-1 s, loading the compiled loop ~0.5-1.5 s on a loaded
-        # machine; then the loop runs (600 s of flight: 6-15 s)
-        time.sleep(4.0)
-        assert proc.poll() is None, proc.communicate()
+        lines, reader = _wait_until_flying(proc, timeout_s=300)
+        assert proc.poll() is None, "".join(lines)
         proc.send_signal(sig)
-        stdout, stderr = proc.communicate(timeout=60)
+        stdout = proc.stdout.read()
+        proc.wait(timeout=120)
+        reader.join(timeout=60)
+        stderr = "".join(lines)
     finally:
         if proc.poll() is None:
             proc.kill()
@@ -93,7 +119,7 @@ def test_signal_mid_run_keeps_a_valid_recording(tmp_path, sig, code):
                             text=True, timeout=60)  # fmt: skip
     assert verify.returncode == 0, verify.stdout + verify.stderr
     summary = json.loads(js.read_text())
-    assert summary["interrupted"] and 0 < summary["sim_time_s"] < 600
+    assert summary["interrupted"] and 0 < summary["sim_time_s"] < 1200
     ins = recording.inspect_recording(out)
     assert same_json(ins.summary, summary)
     span = ins.time_span()
