@@ -218,6 +218,8 @@ def cmd_run(args) -> int:
     scenario = _load(args.scenario, args.set, _controller_arg(args.controller))
     controller = scenario.controller.type
     _check_design_settings(args.set, [controller])
+    if args.seeds:
+        return _run_ensemble(args, scenario, controller)
     out = None
     if not args.no_record:
         from mambo_sim import recording
@@ -307,6 +309,52 @@ def _check_design_settings(sets: Sequence[str], designs: Sequence[str]) -> None:
     from mambo_sim.scenario.spec import check_design_settings
 
     check_design_settings([a.split("=", 1)[0].strip() for a in sets], designs, where="--set")
+
+
+def _run_ensemble(args, scenario, controller: str) -> int:
+    """``run --seeds``: one design over the seeds; its table; exit 1 if an expectation
+    failed (the ensemble block's, or a per-flight one on some seed)."""
+    from mambo_sim.campaigns import ensemble_cli
+    from mambo_sim.campaigns.ensemble import parse_seeds
+
+    seeds = parse_seeds(args.seeds)
+    ensemble_cli.check_no_recording(args)
+    if args.live or args.serve:
+        raise RecordingError("--seeds flies an ensemble in worker processes: no --live/--serve")
+    summary_json = _summary_json_path(args, None)
+    ens = ensemble_cli.fly(args.scenario, seeds, controller, args, f"{scenario.name} "
+                           f"{controller}")  # fmt: skip
+    results = ensemble_cli.expectations_of(scenario, controller, ens)
+    print(ensemble_cli.format_ensemble(ens, results))
+    if summary_json is not None:
+        data = dict(ens.to_json(), expectations=[r.to_json() for r in results])
+        _write_json(summary_json, data, overwrite=args.overwrite)
+    return ensemble_cli.exit_code([ens], results)
+
+
+def _compare_ensemble(args, scenario, names: list[str]) -> int:
+    """``compare --seeds``: every design on the same seeds, side by side, with paired tests
+    of each design against the first."""
+    from mambo_sim.campaigns import ensemble_cli
+    from mambo_sim.campaigns.ensemble import parse_seeds
+
+    seeds = parse_seeds(args.seeds)
+    ensemble_cli.check_no_recording(args)
+    summary_json = _summary_json_path(args, None)
+    ens = [ensemble_cli.fly(args.scenario, seeds, c, args, f"{scenario.name} {c}")
+           for c in names]  # fmt: skip
+    paired = {e.controller: ensemble_cli.paired_tests(ens[0], e) for e in ens[1:]}
+    results = {e.controller: ensemble_cli.expectations_of(scenario, e.controller, e)
+               for e in ens}  # fmt: skip
+    print(ensemble_cli.format_comparison(ens, paired))
+    for rs in results.values():
+        for e in rs:
+            print(f"  {'PASS' if e.passed else 'FAIL'} {e.controller}: {e.name} "
+                  f"({e.detail}{ensemble_cli.value_text(e)})")  # fmt: skip
+    if summary_json is not None:
+        _write_json(summary_json, ensemble_cli.comparison_json(ens, paired, results),
+                    overwrite=args.overwrite)  # fmt: skip
+    return ensemble_cli.exit_code(ens, [e for rs in results.values() for e in rs])
 
 
 def _live_stream(args, scenario, controller: str):
@@ -414,22 +462,40 @@ def cmd_check(args) -> int:
     cases = []
     errored: list = []  # (file, scenario name, controller, message, wall) of failed controllers
     faults: list = []
-    total_steps = sum(sc.n_steps * len(sc.expect) for _, sc in scenarios)
+    from mambo_sim.campaigns import ensemble_cli
+
+    # A scenario with an ensemble: section (or every one, with --seeds) is checked over its
+    # seeds: each controller of either expect block once per seed (docs/scenarios.md).
+    seeds = {p: _check_seeds(args, sc) for p, sc in scenarios}
+    total_steps = sum(sc.n_steps * len(sc.expect) for p, sc in scenarios if seeds[p] is None)
     progress = Progress("check", quiet=args.quiet)
     offset = 0
 
     def step_progress(done: int, total: int) -> None:
         progress(offset + done, total_steps)
 
-    todo = [(path, sc, c) for path, sc in scenarios for c in sc.expect]
+    todo = [(path, sc, c) for path, sc in scenarios for c in _check_controllers(sc, seeds[path])]
     for path, scenario in scenarios:
-        if not scenario.expect:
+        if not _check_controllers(scenario, seeds[path]):
             print(f"{path}: no expect block; nothing to check")
     done = 0
     interrupted = None  # the (path, scenario, controller) a signal stopped
     try:
         for path, scenario, controller in todo:
             interrupted = (path, scenario, controller)
+            if seeds[path] is not None:
+                ens = ensemble_cli.fly(path, seeds[path], controller, args,
+                                       f"{scenario.name} {controller}")  # fmt: skip
+                interrupted = None
+                done += 1
+                for e in ensemble_cli.expectations_of(scenario, controller, ens):
+                    failed += not e.passed
+                    print(f"{'PASS' if e.passed else 'FAIL'} {path} {controller}: {e.name} "
+                          f"({e.detail}{ensemble_cli.value_text(e)})")  # fmt: skip
+                    cases.append((path, scenario.name, controller, e, ens.wall_s))
+                print(f"     {path} {controller}: {ens.n_seeds} seeds, crashed "
+                      f"{ens.crash_rate}, failed {ens.failure_rate}")  # fmt: skip
+                continue
             try:
                 result, fault = _fly(simulate, scenario, controller=controller,
                                      progress=step_progress, **where[path])  # fmt: skip
@@ -481,6 +547,26 @@ def cmd_check(args) -> int:
     return EXIT_FAILED if failed else EXIT_OK
 
 
+def _check_seeds(args, scenario) -> tuple[int, ...] | None:
+    """The seeds ``check`` flies a scenario on: ``--seeds``, else its ``ensemble.seeds``;
+    None: one flight (no ensemble)."""
+    from mambo_sim.campaigns.ensemble import parse_seeds
+
+    if args.seeds:
+        return parse_seeds(args.seeds)
+    if scenario.ensemble is not None:
+        return parse_seeds(scenario.ensemble.seeds, option=f"{scenario.name}: ensemble.seeds")
+    return None
+
+
+def _check_controllers(scenario, seeds) -> list[str]:
+    """The controllers ``check`` flies: the expect block's, and in an ensemble its block's."""
+    names = list(scenario.expect)
+    if seeds is not None and scenario.ensemble is not None:
+        names += [c for c in scenario.ensemble.expect if c not in names]
+    return names
+
+
 def _junit_xml(cases, stopped, errored=()) -> bytes:
     """JUnit XML: one testcase per expectation; a run whose controller failed in flight is
     one ``error`` testcase (type ``controller``); a run a signal stopped is an ``error``
@@ -505,7 +591,9 @@ def _junit_xml(cases, stopped, errored=()) -> bytes:
             file=str(file), time=f"{wall:.3f}",
         )  # fmt: skip
         if not e.passed:
-            ET.SubElement(case, "failure", message=f"measured {_fmt_value(e.value, e.limit)}")
+            detail = getattr(e, "detail", None)  # an ensemble expectation says how it was decided
+            ET.SubElement(case, "failure", message=detail or
+                          f"measured {_fmt_value(e.value, e.limit)}")  # fmt: skip
     for k, (file, scenario, controller) in enumerate(stopped):
         case = ET.SubElement(suite, "testcase", classname=f"{scenario.name}.{controller}",
                              name="interrupted" if k == 0 else "not run", file=str(file),
@@ -533,6 +621,8 @@ def cmd_compare(args) -> int:
     for c in names:
         _controller_arg(c, flag="--controllers")
     _check_design_settings(args.set, names)
+    if args.seeds:
+        return _compare_ensemble(args, scenario, names)
     out = None
     if not args.no_record:
         from mambo_sim import recording
@@ -797,6 +887,21 @@ def build_parser() -> argparse.ArgumentParser:
                              "MAMBO_SIM_TRACE_DIR, default the temporary directory; done "
                              "anyway when only that fits: docs/performance.md, Memory)")
 
+    def add_seeds(sp):
+        g = sp.add_argument_group("seed ensembles (docs/cli.md, Ensembles)")
+        g.add_argument("--seeds", metavar="N|A-B",
+                       help="fly every seed of N (0..N-1) or A-B (inclusive) in parallel and "
+                            "judge the distribution: rates with 95 %% Wilson intervals, "
+                            "quantiles; no recording" + (
+                                " (default for check: the scenario's ensemble.seeds)"
+                                if sp.prog.endswith("check") else ""))  # fmt: skip
+        g.add_argument("--workers", type=int, default=None,
+                       help="flights at a time (default: the cores)")
+        g.add_argument("--executor", choices=("process", "ray"), default="process",
+                       help="process (default): worker processes here; ray: Ray tasks")
+        g.add_argument("--address", default=None, metavar="HOST:PORT",
+                       help="--executor ray: the cluster's head (default: Ray started here)")
+
     def add_record(sp):
         sp.add_argument("-o", "--output", metavar="OUT.rrd",
                         help="recording path (default: runs/<scenario>-<controller>-<UTC>.rrd)")
@@ -835,6 +940,7 @@ def build_parser() -> argparse.ArgumentParser:
     lv.add_argument("--grpc-port", type=int, default=9876, help="--serve: gRPC port (9876)")
     add_quiet(r)
     add_trace(r)
+    add_seeds(r)
     r.set_defaults(func=cmd_run)
 
     c = sub.add_parser(
@@ -851,6 +957,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_set(c)
     add_quiet(c)
     add_trace(c)
+    add_seeds(c)
     c.set_defaults(func=cmd_check)
 
     k = sub.add_parser(
@@ -868,6 +975,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_record(k)
     add_quiet(k)
     add_trace(k)
+    add_seeds(k)
     k.set_defaults(func=cmd_compare)
 
     sc = sub.add_parser(

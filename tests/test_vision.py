@@ -345,3 +345,50 @@ def test_leaving_the_textured_floor_is_an_event() -> None:
     small = vision_run(duration=0.3, vision="{floor_size_m: 0.5}")  # view is 1.2 m wide
     assert small.summary.left_textured_area_s == 0.0 and small.vision.outside.all()
     assert vision_run(duration=0.3).summary.left_textured_area_s is None
+
+
+def test_blur_sub_frames_follow_the_largest_motion_over_the_exposure() -> None:
+    """A rate that peaked early in the exposure still sets K; past the exposure it does not."""
+    from mambo_sim.vision.render import BlurCamera
+
+    p = build_plant(small_scenario("vision: {}\n"))
+    try:
+        cam = BlurCamera(p.model, CFG, dt=0.001, seed=0)
+    except cammod.CameraError as exc:
+        pytest.skip(f"no offscreen OpenGL: {exc}")
+    try:
+        f = cam.focal_px
+        row = [0.0, 0.0, 0.8, 1.0, 0.0, 0.0, 0.0]
+        peak = cam.flow_px_s((1.0, 0.0, 0.0), 0.0, 0.8)
+        assert peak == pytest.approx(f * 1.0)
+        cam.push(row, peak)  # the first row of a 20-row exposure moved at 1 rad/s ...
+        for _ in range(19):
+            cam.push(row, 0.0)  # ... the rest, and the frame's end, at rest
+        assert cam.subframes((0.0, 0.0, 0.0), 0.0, 0.8) == 1  # the end alone: no blur
+        assert cam.exposure_subframes() == math.ceil(f * 1.0 * 0.02)
+        cam.push(row, 0.0)  # one more row: the peak is out of the exposure
+        assert cam.exposure_subframes() == 1
+    finally:
+        cam.close()
+
+
+def test_a_re_initialisation_frame_is_neither_lost_nor_tracked() -> None:
+    """Frames: tracked, lost, lost, re-init (lost flag set by the front end), tracked."""
+    from types import SimpleNamespace
+
+    from mambo_sim.run.metrics import tracking_metrics
+
+    k = 6
+    frames = SimpleNamespace(
+        t=np.arange(k) / 30.0, frame_period_s=1 / 30.0,
+        lost=np.array([False, False, True, True, True, False]),
+        reinit=np.array([True, False, False, False, True, False]),
+        inliers=np.array([0, 80, 0, 0, 0, 60]),
+        outside=np.zeros(k, bool), wrong=np.zeros(k, bool), vo_error_m=np.zeros(k),
+        motion_px=np.zeros(k),
+    )  # fmt: skip
+    m = tracking_metrics(frames)
+    assert m["tracking_lost_frames"] == 2
+    assert m["max_tracking_gap_s"] == pytest.approx(2 / 30.0)
+    assert m["tracking_lost_s"] == pytest.approx(2 / 30.0)
+    assert m["min_tracking_inliers"] == 0 and m["median_tracking_inliers"] == 30.0  # 80 0 0 60

@@ -420,6 +420,90 @@ class Ensemble:
         }  # fmt: skip
 
 
+# --- ensemble expectations ----------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class EnsembleResult:
+    """One ensemble expectation, evaluated: ``value`` is the rate, or the quantile (a list
+    of the elements' quantiles for a list metric); ``detail`` says how it was decided."""
+
+    name: str
+    controller: str
+    metric: str
+    passed: bool
+    value: Any
+    detail: str
+    limit: Any = None  # in the name and the detail (the JUnit writer asks)
+
+    def to_json(self) -> dict[str, Any]:
+        return {"name": self.name, "controller": self.controller, "metric": self.metric,
+                "passed": self.passed, "value": self.value, "detail": self.detail}  # fmt: skip
+
+
+def rate_holds(rate: Rate, relation: str, limit: float) -> bool:
+    """The decision rule of a rate condition (docs/scenarios.md, Ensembles): it fails only
+    when the 95 % Wilson interval lies wholly on the wrong side of the limit, i.e. when the
+    seeds show, at 95 %, that the rate breaks it.  ``at_most: L`` fails when lo > L,
+    ``below: L`` when lo >= L, ``at_least: L`` when hi < L, ``above: L`` when hi <= L."""
+    lo, hi = rate.ci95
+    if rate.n == 0:
+        return False  # nothing flown: nothing shown
+    return {"at_most": lo <= limit, "below": lo < limit,
+            "at_least": hi >= limit, "above": hi > limit}[relation]  # fmt: skip
+
+
+def evaluate_ensemble(ens: Ensemble, conditions: dict, per_run: bool = True
+                      ) -> tuple[EnsembleResult, ...]:  # fmt: skip
+    """The scenario's ``ensemble.expect`` block of this controller against ``ens``; with
+    ``per_run``, also each expectation of its per-flight ``expect`` block, which must then
+    hold on every seed (pass rate 1; a flight that raised passed none)."""
+    from mambo_sim.run.metrics import RELATIONS, holds  # the per-flight rule
+
+    out: list[EnsembleResult] = []
+    for metric, cond in conditions.items():
+        if metric in ("crash_rate", "failure_rate"):
+            rate = ens.crash_rate if metric == "crash_rate" else ens.failure_rate
+            for rel in RELATIONS[:4]:
+                limit = getattr(cond, rel)
+                if limit is None:
+                    continue
+                out.append(EnsembleResult(
+                    f"{metric} {rel} {limit:g}", ens.controller, metric,
+                    rate_holds(rate, rel, limit), rate.rate, f"{rate} (95 % Wilson)"))  # fmt: skip
+            continue
+        names = _element_names(ens, metric)
+        for key in ("median", "p05", "p95", "min", "max"):
+            c = getattr(cond, key)
+            if c is None:
+                continue
+            qs = [getattr(quantiles(ens.metric_values(n)), key) for n in names]
+            vals = [None if not math.isfinite(q) else q for q in qs]
+            for rel in RELATIONS:
+                limit = getattr(c, rel)
+                if limit is None:
+                    continue
+                ok = bool(vals) and all(holds(v, rel, limit) for v in vals)
+                value = vals if len(names) > 1 or names[0] != metric else vals[0]
+                out.append(EnsembleResult(
+                    f"{metric} {key} {rel} {limit:g}", ens.controller, metric, ok, value,
+                    f"{key} over {ens.n_seeds} seeds"))  # fmt: skip
+    if per_run:
+        for name, rate in ens.expectation_rates().items():
+            out.append(EnsembleResult(f"every seed: {name}", ens.controller, name,
+                                      rate.k == rate.n == ens.n_seeds, rate.rate,
+                                      f"passed on {rate.k} of {ens.n_seeds} seeds"))  # fmt: skip
+    return tuple(out)
+
+
+def _element_names(ens: Ensemble, metric: str) -> list[str]:
+    """A list metric's element names (``x_1, x_2, ...``), or ``[metric]``."""
+    v = next((x for x in ens.values(metric) if x is not None), None)
+    if isinstance(v, tuple | list):
+        return [f"{metric}_{i + 1}" for i in range(len(v))]
+    return [metric]
+
+
 def _is_field(runs: Sequence[SeedRun], name: str) -> bool:
     s = next((r.summary for r in runs if r.summary is not None), None)
     return s is not None and hasattr(s, name)
@@ -489,7 +573,9 @@ def fly_ensemble(scenario: str | os.PathLike, seeds: Sequence[int], *,
     overrides = tuple(overrides)
     base = parse_scenario(text, source=source, overrides=overrides)
     if jitter is None:
-        jitter = getattr(getattr(base, "ensemble", None), "jitter", None) or Jitter()
+        cfg = getattr(getattr(base, "ensemble", None), "jitter", None)
+        jitter = Jitter() if cfg is None else Jitter(cfg.position_m, cfg.velocity_mps,
+                                                     cfg.yaw_deg)  # fmt: skip
     jobs = []
     for s in seeds:
         job_over = (f"seed={s}", *jitter.overrides(base, s))

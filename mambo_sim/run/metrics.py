@@ -125,7 +125,7 @@ class Summary:
     failure_reason: str | None
     # Vision (scenario ``vision:``; None without it).  docs/vision.md defines each.
     tracking_frames: int | None = None  # camera frames processed
-    tracking_lost_frames: int | None = None  # frames with no accepted model (re-inits count)
+    tracking_lost_frames: int | None = None  # frames with no accepted model (re-inits not)
     tracking_lost_s: float | None = None  # lost frames times the frame period
     min_tracking_inliers: int | None = None  # fewest inliers of a frame (0 if one was lost)
     median_tracking_inliers: float | None = None
@@ -406,15 +406,19 @@ def tracking_metrics(frames) -> dict[str, Any]:
     if frames is None:
         return {}
     k = len(frames.t)
-    lost = np.asarray(frames.lost, dtype=bool)
+    # Lost: the front end had a keyframe (or still looked for one) and accepted no model.
+    # The re-initialisation frame after a loss (the new keyframe, ``reinit``) has nothing
+    # to match yet: it is neither lost nor tracked, and is not counted (docs/vision.md).
+    reinit = np.asarray(frames.reinit, dtype=bool)
+    lost = np.asarray(frames.lost, dtype=bool) & ~reinit
     period = float(frames.frame_period_s)
     longest = run = 0
     for v in lost.tolist():
         run = run + 1 if v else 0
         longest = max(longest, run)
     outside = np.flatnonzero(frames.outside)
-    # the first keyframe has nothing to match yet: it is not a tracking result
-    judged = frames.inliers[~(np.asarray(frames.reinit, dtype=bool) & ~lost)]
+    # a keyframe taken (the first, or after a loss) has nothing to match: not a result
+    judged = frames.inliers[~reinit]
     err = frames.vo_error_m
     return {
         "tracking_frames": k,
@@ -465,7 +469,7 @@ def evaluate(summary: Summary, conditions: dict, controller: str) -> tuple[Expec
             limit = getattr(cond, relation)
             if limit is None:
                 continue
-            ok = bool(values) and all(_holds(v, relation, limit) for v in values)
+            ok = bool(values) and all(holds(v, relation, limit) for v in values)
             out.append(ExpectationResult(
                 name=f"{metric} {relation} {limit}",
                 controller=controller,
@@ -504,7 +508,7 @@ def format_measured(value: Any, limit: Any = None, *, digits: int = 10) -> str:
     return str(value)
 
 
-def _holds(v: Any, relation: str, limit: Any) -> bool:
+def holds(v: Any, relation: str, limit: Any) -> bool:
     if relation == "equals":
         return v == limit
     if v is None or (isinstance(v, float) and math.isnan(v)):

@@ -476,6 +476,61 @@ class Condition:
             raise ValueError("expected at least one of " + ", ".join(RELATIONS))
 
 
+#: Ensemble rates a scenario's ``ensemble.expect`` may put a condition on.
+ENSEMBLE_RATES = ("crash_rate", "failure_rate")
+#: The quantiles of a metric an ensemble condition may name (campaigns.ensemble.Quantiles).
+QUANTILE_KEYS = ("median", "p05", "p95", "min", "max")
+
+
+@dataclass(frozen=True)
+class EnsembleCondition:
+    """An ensemble expectation: on a rate (``crash_rate``, ``failure_rate``) one or more
+    relations, decided through its 95 % Wilson interval; on a metric a ``Condition`` on one
+    or more of its quantiles over the seeds (docs/scenarios.md, Ensembles)."""
+
+    below: float | None = field(default=None, metadata=spec("rate < this", ge=0, le=1))
+    at_most: float | None = field(default=None, metadata=spec("rate <= this", ge=0, le=1))
+    above: float | None = field(default=None, metadata=spec("rate > this", ge=0, le=1))
+    at_least: float | None = field(default=None, metadata=spec("rate >= this", ge=0, le=1))
+    median: Condition | None = field(default=None, metadata=spec("on the median"))
+    p05: Condition | None = field(default=None, metadata=spec("on the 5 % quantile"))
+    p95: Condition | None = field(default=None, metadata=spec("on the 95 % quantile"))
+    min: Condition | None = field(default=None, metadata=spec("on the smallest value"))
+    max: Condition | None = field(default=None, metadata=spec("on the largest value"))
+
+    def __post_init__(self) -> None:
+        if all(getattr(self, k) is None for k in (*RELATIONS[:4], *QUANTILE_KEYS)):
+            raise ValueError("expected a relation (rates) or a quantile: "
+                             + ", ".join((*RELATIONS[:4], *QUANTILE_KEYS)))  # fmt: skip
+
+
+@dataclass(frozen=True)
+class JitterConfig:
+    """Initial-state perturbations of each seed of an ensemble (standard deviations)."""
+
+    position_m: float = field(default=0.0, metadata=spec("of each position axis", unit="m",
+                                                         ge=0, le=10))  # fmt: skip
+    velocity_mps: float = field(default=0.0, metadata=spec("of each velocity axis",
+                                                           unit="m/s", ge=0, le=10))  # fmt: skip
+    yaw_deg: float = field(default=0.0, metadata=spec("of the initial yaw", unit="deg", ge=0,
+                                                      le=180))  # fmt: skip
+
+
+@dataclass(frozen=True)
+class EnsembleConfig:
+    """The seeds ``check`` flies this scenario on (``run``/``compare``/``check --seeds``
+    override them), what varies besides the seed, and what must hold over them."""
+
+    seeds: int | str = field(
+        default=10, metadata=spec("N (seeds 0..N-1) or 'A-B' (seeds A..B inclusive)")
+    )
+    jitter: JitterConfig = field(default_factory=JitterConfig,
+                                 metadata=spec("initial-state jitter, per seed"))  # fmt: skip
+    expect: dict[str, dict[str, EnsembleCondition]] = field(
+        default_factory=dict, metadata=spec("per controller: rate or metric -> condition")
+    )
+
+
 @dataclass(frozen=True)
 class Scenario:
     """A whole experiment: what flies, where, under what, and what must hold."""
@@ -519,6 +574,10 @@ class Scenario:
     judge: JudgeConfig = field(
         default_factory=JudgeConfig, metadata=spec("failure rule and bound tolerance")
     )
+    ensemble: EnsembleConfig | None = field(
+        default=None, metadata=spec("seeds, jitter and expectations over an ensemble (null: "
+                                    "one flight)"),
+    )  # fmt: skip
     expect: dict[str, dict[str, Condition]] = field(
         default_factory=dict, metadata=spec("per controller: metric -> condition")
     )
@@ -655,6 +714,42 @@ def _validate(s: Scenario) -> None:
                     f"expect.{ctrl}.{metric}",
                     "unknown metric" + did_you_mean(metric, EXPECTABLE_METRICS),
                 )
+    if s.ensemble is not None:
+        _validate_ensemble(s)
+
+
+def _validate_ensemble(s: Scenario) -> None:
+    """Seeds that parse; per controller, rates with relations only, metrics with quantiles."""
+    from mambo_sim.campaigns.ensemble import parse_seeds
+    from mambo_sim.errors import SweepError
+
+    try:
+        parse_seeds(s.ensemble.seeds, option="ensemble.seeds")
+    except SweepError as exc:
+        raise ConfigError("ensemble.seeds", str(exc).split(": ", 1)[-1]) from None
+    for ctrl, conds in s.ensemble.expect.items():
+        here = f"ensemble.expect.{ctrl}"
+        problem = check_type(ctrl)
+        if problem is not None:
+            raise ConfigError(here, problem)
+        _check_plugin(ctrl, here, s.controller.params if ctrl == s.controller.type else {})
+        for metric, cond in conds.items():
+            given = [k for k in (*RELATIONS[:4], *QUANTILE_KEYS) if getattr(cond, k) is not None]
+            if metric in ENSEMBLE_RATES:
+                wrong = [k for k in given if k in QUANTILE_KEYS]
+                if wrong:
+                    raise ConfigError(f"{here}.{metric}.{wrong[0]}",
+                                      "a rate takes below, at_most, above or at_least")
+            elif metric in EXPECTABLE_METRICS and metric not in ("crashed", "failed"):
+                wrong = [k for k in given if k not in QUANTILE_KEYS]
+                if wrong:
+                    raise ConfigError(f"{here}.{metric}.{wrong[0]}",
+                                      "a metric takes a quantile: " + ", ".join(QUANTILE_KEYS)
+                                      + " (each a condition, e.g. p95: {below: 0.05})")
+            else:
+                known = {*ENSEMBLE_RATES, *EXPECTABLE_METRICS} - {"crashed", "failed"}
+                raise ConfigError(f"{here}.{metric}", "unknown rate or metric (crashed and "
+                                  "failed: crash_rate, failure_rate)" + did_you_mean(metric, known))
 
 
 def _check_plugin(type_: str, path: str, params: dict) -> None:

@@ -9,8 +9,10 @@ over the window (K = 1: the middle row).  K adapts to the motion (reference/find
 physics row and at most ``max_subframes``.  Sub-frames spaced several pixels apart would make
 ghost copies that track better than true blur; one per pixel does not, at a fraction of the
 cost of one per row.  The motion predicted is that of the image corners from the body rates
-and the velocity at the frame (a bound on |flow| of a pinhole over a floor at the camera's
-height): f |w_xy| + |w_z| r_corner + f |v_xy| / h, times the exposure.
+and the velocity (a bound on |flow| of a pinhole over a floor at the camera's height):
+f |w_xy| + |w_z| r_corner + f |v_xy| / h, at its largest over the exposure's rows (``push``
+takes each row's), times the exposure: the motion at the end of the exposure alone
+under-samples a frame whose motion peaked earlier in it.
 
 What the front end needs only: grey levels (BT.601, as OpenCV's RGB2GRAY) at the configured
 size; one GL context for the whole run, preallocated buffers.
@@ -43,6 +45,7 @@ class BlurCamera:
         self.max_subframes = max(1, min(cap, self.exposure_steps))
         self.corner_px = 0.5 * math.hypot(self.width, self.height)
         self.history: deque = deque(maxlen=self.exposure_steps)  # qpos rows, newest last
+        self.flows: deque = deque(maxlen=self.exposure_steps)  # px/s of each row, likewise
         self._grey = np.empty((self.height, self.width), dtype=np.uint8)
         self._acc = np.zeros((self.height, self.width), dtype=np.float32)
         self._tmp = np.empty((self.height, self.width), dtype=np.float32)
@@ -50,17 +53,30 @@ class BlurCamera:
         self._out = np.empty((self.height, self.width), dtype=np.uint8)
         self.rng = np.random.default_rng(np.random.SeedSequence([seed, NOISE_STREAM]))
 
-    def push(self, qpos: list) -> None:
-        """Record one physics row's configuration (call every step, before ``frame``)."""
+    def push(self, qpos: list, flow_px_s: float = 0.0) -> None:
+        """Record one physics row's configuration and its predicted image motion
+        (``flow_px_s``; call every step, before ``frame``)."""
         self.history.append(qpos)
+        self.flows.append(flow_px_s)
+
+    def flow_px_s(self, rate_body: tuple[float, float, float], speed_xy: float,
+                  height_m: float) -> float:  # fmt: skip
+        """The predicted corner speed in px/s at one instant (module docstring)."""
+        wx, wy, wz = rate_body
+        f = self.focal_px
+        return (f * math.hypot(wx, wy) + abs(wz) * self.corner_px
+                + f * speed_xy / max(height_m, 0.05))  # fmt: skip
+
+    def exposure_subframes(self) -> int:
+        """K for the largest motion over the exposure's rows (as ``push`` recorded them)."""
+        flow = max(self.flows) if self.flows else 0.0
+        k = math.ceil(flow * self.exposure_steps * self.dt - 1e-9)
+        return max(1, min(k, self.max_subframes, len(self.history)))
 
     def subframes(self, rate_body: tuple[float, float, float], speed_xy: float,
                   height_m: float) -> int:  # fmt: skip
-        """K for the motion at this frame (module docstring)."""
-        wx, wy, wz = rate_body
-        f = self.focal_px
-        flow_px_s = f * math.hypot(wx, wy) + abs(wz) * self.corner_px
-        flow_px_s += f * speed_xy / max(height_m, 0.05)
+        """K for the motion at one instant only (``exposure_subframes`` is the loop's)."""
+        flow_px_s = self.flow_px_s(rate_body, speed_xy, height_m)
         k = math.ceil(flow_px_s * self.exposure_steps * self.dt - 1e-9)
         return max(1, min(k, self.max_subframes, len(self.history)))
 

@@ -117,7 +117,10 @@ class VisionSession:
         """One physics step: remember the pose, render and track at frame steps, and return
         what the controller sees (``seen`` with the visual x, y, vx, vy when it flies on
         vision).  ``state`` is the true state, ``qpos`` the true configuration (z-up)."""
-        self.camera.push(qpos)
+        # the image motion of every row: the frame's blur is sampled for its largest
+        self.camera.push(qpos, self.camera.flow_px_s((state.p, state.q, state.r),
+                                                     math.hypot(state.vx, state.vy),
+                                                     -state.z))  # fmt: skip
         self.seen_history.append(seen)
         if self.is_frame_list[i]:
             self._frame(i, qpos, state, seen)
@@ -138,8 +141,7 @@ class VisionSession:
             self.vo = VisualOdometry(self.geom, lost_mode=self.cfg.lost_mode,
                                      velocity_tau_s=self.cfg.velocity_tau_s,
                                      x0=q_meas[0], y0=q_meas[1])  # fmt: skip
-        speed = math.hypot(state.vx, state.vy)
-        sub = self.camera.subframes((state.p, state.q, state.r), speed, max(-state.z, 0.05))
+        sub = self.camera.exposure_subframes()
         grey, q_mid = self.camera.frame(sub)
         tr = self.front.track(grey)
         x, y = self.vo.frame(t, tr, q_meas)
