@@ -41,6 +41,8 @@ vision: {}
 # On the true position all three fly this plant (docs/plant.md). The flight on vision sits
 # on a knife's edge: which design survives changes with the seed and with estimator details
 # (docs/vision.md); the expect block states what seed 0 does, so any change shows in CI.
+ensemble:
+  seeds: 10               # each seed draws the sensor noise (the floor is the same)
 expect:
   bounded_ude:
     crashed: {equals: true}               # FAILS: loses tracking at the 7 s step and flips

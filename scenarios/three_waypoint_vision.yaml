@@ -32,6 +32,11 @@ controller:
   bounds: {roll_deg: 12, pitch_deg: 12}
 sensors: {position: visual}
 vision: {}
+ensemble:
+  seeds: 10
+  # no noise in this scenario: the seed alone changes nothing, so each seed starts
+  # 1 mm (sigma, per axis) off (an ensemble probes the chaos of the loop through the camera)
+  jitter: {position_m: 0.001}
 expect:
   bounded_ude:
     tracking_lost_frames: {at_most: 0}
