@@ -651,7 +651,7 @@ def _metric_stats(rows: list[dict[str, Any]], metrics: Iterable[str]) -> dict[st
     out: dict[str, Any] = {}
     for col in metrics:
         base = re.sub(r"_\d+$", "", col)
-        if base not in EXPECTABLE_METRICS or base == "crashed":
+        if base not in EXPECTABLE_METRICS or base in ("crashed", "failed"):  # flags, not values
             continue
         lower = base in LOWER_IS_WORSE
         vals = [(r["run"], r.get(col)) for r in rows if r.get("error") is None and col in r]
