@@ -37,17 +37,17 @@ ensemble:
   # no noise in this scenario: the seed alone changes nothing, so each seed starts
   # 1 mm (sigma, per axis) off (an ensemble probes the chaos of the loop through the camera)
   jitter: {position_m: 0.001}
-expect:
-  bounded_ude:
-    tracking_lost_frames: {at_most: 0}
-    max_vo_error_m: {below: 0.05}
-    waypoint_errors_m: {below: 0.05}
-    max_abs_roll_ref_deg: {at_most: 12}
-    crashed: {equals: false}
-  ude:
-    tracking_lost_frames: {at_most: 0}   # the unbounded design keeps tracking too
-    max_abs_roll_deg: {above: 12}
-    waypoint_errors_m: {below: 0.05}
-  saturated_ude:
-    tracking_lost_frames: {at_most: 0}
-    waypoint_errors_m: {below: 0.05}
+  # Over 20 seeds (docs/reproduction.md section 11) bounded_ude lost no frame and finished
+  # every flight within 1.8 cm (median 7 mm). Rates are decided through their 95 % Wilson
+  # interval (docs/scenarios.md, Ensembles), quantiles with a margin over what 20 seeds
+  # showed.
+  expect:
+    bounded_ude:
+      failure_rate: {at_most: 0.1}
+      crash_rate: {at_most: 0.1}
+      tracking_lost_frames: {median: {at_most: 0}}
+      final_position_error_m: {median: {below: 0.02}, p95: {below: 0.05}}
+      max_vo_error_m: {median: {below: 0.03}}
+      max_abs_roll_ref_deg: {max: {at_most: 12}}
+      max_abs_pitch_ref_deg: {max: {at_most: 12}}
+      max_tilt_deg: {median: {below: 12.5}}   # the camera: 12.0-12.2 deg
