@@ -153,10 +153,11 @@ def render(data: dict, head: str) -> str:
         e = data[f"{TIMED[0]}/{TIMED[1]}"]["ensemble"]
         t = {"n": e["n_seeds"], "wall_s": e["wall_s"], "workers": "2", "load": math.nan}
     if t:
+        load = (f"load average {t['load']:.1f} when it ended" if math.isfinite(t["load"])
+                else data.get("load_note") or "load average not recorded")  # fmt: skip
         text += (f"\n\n**Timing.** The {t['n']}-seed ensemble of `{TIMED[0]}` with "
-                 f"`{TIMED[1]}` took {t['wall_s']:.1f} s on {t['workers']} workers (load "
-                 f"average {t['load']:.1f} when it ended, on 2 cores shared with other "
-                 "work).")
+                 f"`{TIMED[1]}` took {t['wall_s']:.1f} s on {t['workers']} workers ({load}, "
+                 "on 2 cores shared with other work: not an idle figure).")
     text += "\n\n" + "\n\n".join(sections)
     nm = {k.split("/", 1)[1]: v for k, v in data.items() if k.startswith("nm/")}
     if nm:
@@ -181,14 +182,21 @@ def main(argv=None) -> int:
     ap.add_argument("--only-nm", action="store_true", help="only the 1 nm experiment")
     ap.add_argument("--update-docs", action="store_true")
     ap.add_argument("--json", metavar="FILE", help="write every ensemble's JSON here")
+    ap.add_argument("--load-note", help="--from-json: the load while a part without its "
+                    "load average flew, as measured (e.g. by uptime)")
     ap.add_argument("--from-json", nargs="+", metavar="FILE",
                     help="fly nothing: render from these --json files")
     args = ap.parse_args(argv)
     today = datetime.date.today().isoformat()
     data: dict = {}
     if args.from_json:
+        walls = []
         for f in args.from_json:
-            data.update(json.loads(Path(f).read_text()))
+            part = json.loads(Path(f).read_text())
+            walls += part.pop("wall_s_parts", [])
+            data.update(part)
+        data["wall_s_parts"] = walls
+        data["load_note"] = args.load_note
         n = sum(len(v["runs"]) for k, v in data.items() if "/" in k and not k.startswith("nm/"))
         n += sum(1 for k in data if k.startswith("nm/"))
         head = (f"Generated {today} by `python benchmarks/ensembles.py --from-json ...` from "
