@@ -275,7 +275,10 @@ def test_shipped_scenarios_load_and_match_the_schema():
     assert files, "no scenarios shipped"
     for f in files:
         s = load_scenario(f)
-        assert s.expect, f"{f.name} has no expect block"
+        assert s.expect or (s.ensemble and s.ensemble.expect), f"{f.name} has no expect block"
+        if s.vision is not None and s.sensors is not None and s.sensors.position == "visual":
+            # a flight on vision is chaotic: its expectations are over an ensemble (issue 24)
+            assert not s.expect and s.ensemble.expect, f"{f.name}: one-seed expect on vision"
         assert _validates_against_schema(yaml.safe_load(f.read_text()), schema), f.name
 
 
