@@ -45,7 +45,8 @@ ensemble:
   seeds: 10               # each seed draws the sensor noise (the floor is the same)
   # Not one seed: this flight is chaotic through the camera (docs/reproduction.md section
   # 11: over 20 seeds bounded_ude failed 20 (crashed 12), ude crashed 20, saturated_ude
-  # failed 16 (crashed 13)). Rates are decided through their 95 % Wilson interval
+  # failed 16 (crashed 13), pid failed none and lost at most 1 frame a seed). Rates are
+  # decided through their 95 % Wilson interval
   # (docs/scenarios.md, Ensembles), quantiles with a margin over what 20 seeds showed.
   expect:
     bounded_ude:
@@ -53,3 +54,8 @@ ensemble:
       tracking_lost_frames: {median: {at_least: 1}}   # 3-19 lost frames a seed
       max_abs_roll_ref_deg: {max: {at_most: 12}}      # the bound holds, crash or not
       max_abs_pitch_ref_deg: {max: {at_most: 12}}
+    pid:
+      failure_rate: {at_most: 0.1}             # 0 of 20 failed
+      tracking_lost_frames: {median: {at_most: 0}, max: {at_most: 5}}   # 0-1 a seed
+      final_position_error_m: {median: {below: 0.03}}                  # median 1.2 cm
+      max_vo_error_m: {median: {below: 0.05}}                          # median 1.7 cm
