@@ -110,44 +110,39 @@ def failure(s: dict) -> tuple[bool, str | None]:
     return False, None
 
 
-def jobs(seeds: list[int], quick: bool) -> list[dict]:
+def jobs(seeds: list[int], quick: bool, designs=tuple(DESIGNS)) -> list[dict]:
     extra = ["duration_s=3", "reference.waypoints=[{t_s: 1, position_m: [-0.1, -0.1, -0.8]}]"] \
         if quick else []  # fmt: skip
     out = [{"part": "paper", "scenario": sc, "design": d, "seed": None, "overrides": extra}
-           for sc in PAPER_FLIGHTS for d in DESIGNS]  # fmt: skip
+           for sc in PAPER_FLIGHTS for d in designs]  # fmt: skip
     # seed-major: a run stopped early has every design on the seeds it finished
     out += [{"part": "vision", "scenario": VISION, "design": d, "seed": s,
-             "overrides": [f"seed={s}", *extra]} for s in seeds for d in DESIGNS]  # fmt: skip
+             "overrides": [f"seed={s}", *extra]} for s in seeds for d in designs]  # fmt: skip
     return out
 
 
 # ----------------------------------------------------------------------------- statistics
+# The project's ensemble statistics (mambo_sim/campaigns/ensemble.py, issue 24).
 def wilson(k: int, n: int) -> tuple[float, float]:
-    from scipy.stats import binomtest
+    from mambo_sim.campaigns.ensemble import wilson_interval
 
-    ci = binomtest(k, n).proportion_ci(confidence_level=0.95, method="wilson")
-    return float(ci.low), float(ci.high)
-
-
-def mcnemar_exact(a: list[bool], b: list[bool]) -> tuple[int, int, float]:
-    """(a only, b only, two-sided exact p) on paired booleans."""
-    from scipy.stats import binomtest
-
-    only_a = sum(x and not y for x, y in zip(a, b, strict=True))
-    only_b = sum(y and not x for x, y in zip(a, b, strict=True))
-    if only_a + only_b == 0:
-        return 0, 0, 1.0
-    return only_a, only_b, float(binomtest(only_a, only_a + only_b, 0.5).pvalue)
+    return wilson_interval(k, n)
 
 
-def wilcoxon_p(x: list[float], y: list[float]) -> tuple[int, int, float | None]:
-    """(x > y count, x < y count, two-sided Wilcoxon signed-rank p; None if all equal)."""
-    from scipy.stats import wilcoxon
+def mcnemar(a: list[bool], b: list[bool]) -> tuple[int, int, float]:
+    """(failed only a, failed only b, two-sided exact p)."""
+    from mambo_sim.campaigns.ensemble import mcnemar_exact
 
-    d = np.asarray(x, float) - np.asarray(y, float)
-    if not np.any(d != 0):
-        return 0, 0, None
-    return int(np.sum(d > 0)), int(np.sum(d < 0)), float(wilcoxon(x, y).pvalue)
+    t = mcnemar_exact(a, b)
+    return t.b_better, t.a_better, t.p_value
+
+
+def wilcoxon(x: list, y: list) -> tuple[int, int, float]:
+    """(x > y pairs, x < y pairs, two-sided Wilcoxon signed-rank p; 1 when all equal)."""
+    from mambo_sim.campaigns.ensemble import wilcoxon_paired
+
+    t = wilcoxon_paired(x, y)
+    return t.b_better, t.a_better, t.p_value
 
 
 def _med(v) -> float | None:
@@ -155,17 +150,35 @@ def _med(v) -> float | None:
     return float(np.median(v)) if v else None
 
 
+def _med_time(v) -> float | None:
+    """Median of times where None (never reached) counts as infinitely late: None when
+    more than half never came."""
+    t = sorted(math.inf if x is None else x for x in v)
+    if not t:
+        return None
+    m = float(np.median(t)) if math.isfinite(t[(len(t) - 1) // 2]) and math.isfinite(
+        t[len(t) // 2]) else math.inf  # fmt: skip
+    return None if math.isinf(m) else m
+
+
 def _f(v, fmt: str = ".1f", none: str = "-") -> str:
     return none if v is None else format(v, fmt)
 
 
 # ------------------------------------------------------------------------------- tables
+def flown(rows: list[dict], part: str) -> list[str]:
+    """The designs that ``rows`` has flights of, in ``DESIGNS`` order."""
+    seen = {r["design"] for r in rows if r["part"] == part}
+    return [d for d in DESIGNS if d in seen]
+
+
 def complete_seeds(rows: list[dict]) -> list[int]:
     have: dict[int, set] = {}
     for r in rows:
         if r["part"] == "vision":
             have.setdefault(r["seed"], set()).add(r["design"])
-    return sorted(s for s, d in have.items() if d == set(DESIGNS))
+    want = set(flown(rows, "vision"))
+    return sorted(s for s, d in have.items() if d == want)
 
 
 def vision_tables(rows: list[dict]) -> tuple[str, dict]:
@@ -173,16 +186,17 @@ def vision_tables(rows: list[dict]) -> tuple[str, dict]:
     n = len(seeds)
     by = {(r["design"], r["seed"]): r for r in rows if r["part"] == "vision"}
     stats = {}
+    designs = flown(rows, "vision")
     lines = [f"Seeds {seeds[0]}-{seeds[-1]} ({n} seeds, every design on the same seeds)"
              if n else "No complete seed.", ""]  # fmt: skip
     lines += ["| design | failed (95 % CI) | crashed (95 % CI) "
               "| lost frames: all seeds (seeds with any) | fewest inliers: median (min) "
-              "| reach per leg, median (s) | settle, last leg, median (s) "
+              "| reach per leg, median (s; never: most seeds never) | settle, last leg, median (s) "
               "| peak ref rate: median (max) (deg/s) | peak body rate, median (deg/s) "
               "| image motion, median (px) | max ref angle (deg) "
               "| max actual angle: median (max) (deg) | max tilt: median (max) (deg) |",
               "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
-    for d in DESIGNS:
+    for d in designs:
         rs = [by[(d, s)] for s in seeds]
         if not rs:
             continue
@@ -193,8 +207,8 @@ def vision_tables(rows: list[dict]) -> tuple[str, dict]:
         lost = [r["tracking_lost_frames"] or 0 for r in rs]
         inl = [r["min_tracking_inliers"] for r in rs if r["min_tracking_inliers"] is not None]
         legs = len(rs[0]["waypoint_reach_times_s"])
-        reach = [_med([r["waypoint_reach_times_s"][j] for r in rs]) for j in range(legs)]
-        settle = _med([r["waypoint_settle_times_s"][-1] for r in rs])
+        reach = [_med_time([r["waypoint_reach_times_s"][j] for r in rs]) for j in range(legs)]
+        settle = _med_time([r["waypoint_settle_times_s"][-1] for r in rs])
         act = [max(r["max_abs_roll_deg"], r["max_abs_pitch_deg"]) for r in rs]
         ref = [max(r["max_abs_roll_ref_deg"] or 0.0, r["max_abs_pitch_ref_deg"] or 0.0)
                for r in rs]  # fmt: skip
@@ -212,7 +226,7 @@ def vision_tables(rows: list[dict]) -> tuple[str, dict]:
             f"| {kc}/{n} ({100 * lo_c:.0f}-{100 * hi_c:.0f} %) "
             f"| {sum(lost)} ({sum(x > 0 for x in lost)}) "
             f"| {_f(_med(inl), '.0f')} ({_f(min(inl) if inl else None, '.0f')}) "
-            f"| {', '.join(_f(x, '.2f') for x in reach)} | {_f(settle, '.2f')} "
+            f"| {', '.join(_f(x, '.2f', 'never') for x in reach)} | {_f(settle, '.2f', 'never')} "
             f"| {_f(_med([r['max_ref_rate_dps'] for r in rs]), '.0f')} "
             f"({_f(max(r['max_ref_rate_dps'] for r in rs), '.0f')}) "
             f"| {_f(_med([r['max_body_rate_dps'] for r in rs]), '.0f')} "
@@ -226,23 +240,23 @@ def vision_tables(rows: list[dict]) -> tuple[str, dict]:
               "| design | vs | failed only first / only second, p "
               "| fewest inliers more / fewer, p |",
               "|---|---|---|---|"]  # fmt: skip
-    for ref_d in ("bounded_ude", "bounded_ude + k_b floor 0.05"):
-        for d in DESIGNS:
+    for ref_d in [d for d in ("bounded_ude", "bounded_ude + k_b floor 0.05") if d in designs]:
+        for d in designs:
             if d == ref_d or n == 0:
                 continue
             a = [bool(by[(d, s)]["failed"]) for s in seeds]
             b = [bool(by[(ref_d, s)]["failed"]) for s in seeds]
-            fa, fb, p = mcnemar_exact(a, b)
-            x = [by[(d, s)]["min_tracking_inliers"] or 0 for s in seeds]
-            y = [by[(ref_d, s)]["min_tracking_inliers"] or 0 for s in seeds]
-            more, fewer, pw = wilcoxon_p(x, y)
+            fa, fb, p = mcnemar(a, b)
+            x = [by[(d, s)]["min_tracking_inliers"] for s in seeds]
+            y = [by[(ref_d, s)]["min_tracking_inliers"] for s in seeds]
+            more, fewer, pw = wilcoxon(x, y)
             stats.setdefault(d, {}).setdefault("paired", {})[ref_d] = {
                 "failed_only_this": fa, "failed_only_ref": fb, "mcnemar_p": p,
                 "inliers_more": more, "inliers_fewer": fewer, "wilcoxon_p": pw}  # fmt: skip
             lines.append(f"| {d} | {ref_d} | {fa} / {fb}, p = {p:.2g} "
-                         f"| {more} / {fewer}, p = {_f(pw, '.2g', 'all equal')} |")
+                         f"| {more} / {fewer}, p = {pw:.2g} |")
     reasons: dict[str, dict[str, int]] = {}
-    for d in DESIGNS:
+    for d in designs:
         for s in seeds:
             r = by[(d, s)]
             if r["failed"]:
@@ -368,11 +382,16 @@ def main() -> None:
     ap.add_argument("--from-jsonl", type=Path)
     ap.add_argument("--update-docs", action="store_true")
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--designs", help="comma-separated labels of DESIGNS (default: all)")
     args = ap.parse_args()
     if args.from_jsonl:
         rows = [json.loads(x) for x in args.from_jsonl.read_text().splitlines() if x.strip()]
     else:
-        todo = jobs(parse_seeds(args.seeds), args.quick)
+        chosen = tuple(args.designs.split(",")) if args.designs else tuple(DESIGNS)
+        unknown = [d for d in chosen if d not in DESIGNS]
+        if unknown:
+            raise SystemExit(f"unknown designs {unknown}; known: {list(DESIGNS)}")
+        todo = jobs(parse_seeds(args.seeds), args.quick, chosen)
         if args.jsonl.exists():
             raise SystemExit(f"{args.jsonl} exists; move it away or use --from-jsonl")
         rows = []
