@@ -311,11 +311,9 @@ def figure(stats: dict, paper: dict, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    labels = list(RATE_OF)
-    xs = [RATE_OF[k] for k in labels]
-    finite = [x for x in xs if math.isfinite(x)]
-    x_inf = max(finite) * 2.0
-    xp = [x if math.isfinite(x) else x_inf for x in xs]
+    labels = list(RATE_OF)[::-1]  # 60, 120, 240 deg/s, then none
+    xp = list(range(len(labels)))
+    names = [f"{RATE_OF[k]:.0f}" if math.isfinite(RATE_OF[k]) else "none" for k in labels]
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(9, 3.6))
     if all(k in stats for k in labels):
         rate = [stats[k]["failed"] / stats[k]["n"] for k in labels]
@@ -324,29 +322,33 @@ def figure(stats: dict, paper: dict, path: Path) -> None:
         a1.errorbar(xp, [100 * r for r in rate],
                     yerr=[[100 * v for v in lo], [100 * v for v in hi]],
                     fmt="o-", capsize=4, label="rate_bounded_ude")  # fmt: skip
-        for d, style in (("bounded_ude", "r--"), ("bounded_ude + k_b floor 0.05", "k:")):
+        for d, color, ls in (("bounded_ude", "r", "--"), ("bounded_ude + k_b floor 0.05", "k", ":"),
+                             ("pid", "g", "-.")):  # fmt: skip
             if d in stats:
-                a1.axhline(100 * stats[d]["failed"] / stats[d]["n"], color=style[0],
-                           ls=style[1:], label=d)  # fmt: skip
+                a1.axhline(100 * stats[d]["failed"] / stats[d]["n"], color=color, ls=ls,
+                           label=d)  # fmt: skip
         a1.set_title(f"realistic plant on vision, {stats[labels[0]]['n']} seeds")
-    a1.set_xscale("log")
-    a1.set_xticks(xp, [f"{x:.0f}" if math.isfinite(x) else "none" for x in xs])
+    a1.set_xticks(xp, names)
     a1.set_xlabel("rate bound rate_dps (deg/s)")
     a1.set_ylabel("failure rate (%), 95 % Wilson")
     a1.legend(fontsize=7)
     reach = [paper.get(("three_waypoint", k), {}).get("reach") for k in labels]
     if all(reach):
-        for j in range(len(reach[0])):
-            a2.plot(xp, [r[j] for r in reach], "o-", label=f"leg {j + 1}")
+        for j in range(1, len(reach[0])):
+            a2.plot(xp, [r[j] for r in reach], "o-", label=f"paper's flight, leg {j + 1}")
         ref = paper.get(("three_waypoint", "bounded_ude"))
         if ref:
-            for j, v in enumerate(ref["reach"]):
-                a2.axhline(v, color=f"C{j}", ls="--", lw=0.8)
-    a2.set_xscale("log")
-    a2.set_xticks(xp, [f"{x:.0f}" if math.isfinite(x) else "none" for x in xs])
+            a2.axhline(ref["reach"][1], color="r", ls="--", lw=0.8,
+                       label="bounded_ude, paper's flight")  # fmt: skip
+    if all(k in stats for k in labels):
+        for j in (1, 2):
+            v = [stats[k]["reach_median_s"][j] for k in labels]
+            if all(x is not None for x in v):
+                a2.plot(xp, v, "s:", label=f"vision, leg {j + 1}, median")
+    a2.set_xticks(xp, names)
     a2.set_xlabel("rate bound rate_dps (deg/s)")
-    a2.set_ylabel("time to 5 cm (s)")
-    a2.set_title("the paper's flight (dashed: bounded_ude)")
+    a2.set_ylabel("time to 5 cm after the step (s)")
+    a2.set_title("reach time")
     a2.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
