@@ -311,7 +311,7 @@ def figure(stats: dict, paper: dict, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    labels = list(RATE_OF)[::-1]  # 60, 120, 240 deg/s, then none
+    labels = [k for k in list(RATE_OF)[::-1] if k in stats]  # 60, 120, 240 deg/s, none
     xp = list(range(len(labels)))
     names = [f"{RATE_OF[k]:.0f}" if math.isfinite(RATE_OF[k]) else "none" for k in labels]
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(9, 3.6))
