@@ -38,11 +38,12 @@ class Signals:
         self._held = 0
         self._pending = False
         self._lost = False  # raised inside a C callback, swallowed there: check() re-raises
+        self._settled = False  # a run's loop is over: its outputs first (settle())
 
     def handle(self, signum: int, frame) -> None:
         if self.first is None:
             self.first = signum
-        if self._held:
+        if self._held or self._settled:
             self._pending = True
             return
         self._raise()
@@ -53,10 +54,10 @@ class Signals:
         raise KeyboardInterrupt
 
     def check(self) -> None:
-        """Raise the signal whose exception a C callback swallowed (module docstring), if
-        any; nothing otherwise (and nothing when not installed)."""
-        if self._lost and not self._held:
-            self._lost = False
+        """Raise the signal whose exception a C callback swallowed (module docstring), or one
+        a ``hold(defer=True)`` kept, if any; nothing otherwise (nor when not installed)."""
+        if (self._lost or self._pending) and not self._held:
+            self._lost = self._pending = False
             self._raise()
 
     def _unraisable(self, previous):
@@ -74,20 +75,37 @@ class Signals:
         """130 (SIGINT, or a KeyboardInterrupt without a signal) or 143 (SIGTERM)."""
         return 143 if self.first == signal.SIGTERM else 130
 
+    def settle(self) -> None:
+        """A run's loop is over: from here a signal waits until the next ``hold`` ends (the
+        caller's writing of that run's outputs) or the next run starts (``unsettle``), so
+        the run's summary and files are never lost to it."""
+        self._settled = True
+
+    def unsettle(self) -> None:
+        """A run starts: a signal kept since the last one ended is raised now."""
+        self._settled = False
+        self.check()
+
     @contextlib.contextmanager
-    def hold(self):
+    def hold(self, *, defer: bool = False):
+        """A block no signal cuts: one that lands meanwhile is raised when it ends, or, with
+        ``defer``, kept for the next ``hold`` to end or the next ``check`` (a run whose loop
+        is over: its result goes back to the caller, who writes it out first)."""
         self._held += 1
         try:
             yield
         finally:
             self._held -= 1
-        if not self._held and self._pending:
-            self._pending = False
-            self._raise()
+        if not self._held and not defer:
+            self._settled = False
+            if self._pending:
+                self._pending = False
+                self._raise()
 
     @contextlib.contextmanager
     def installed(self):
         self.first, self._held, self._pending, self._lost = None, 0, False, False
+        self._settled = False
         old = {s: signal.signal(s, self.handle) for s in (signal.SIGINT, signal.SIGTERM)}
         old_hook = sys.unraisablehook
         sys.unraisablehook = self._unraisable(old_hook)

@@ -82,3 +82,40 @@ def test_temporaries_of_a_killed_run_are_removed_by_the_next_run(tmp_path):
     r = mambo("run", "s.yaml", "-o", "runs/new.rrd", "-q", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     assert sorted(p.name for p in runs.iterdir()) == sorted([live.name, other.name, "new.rrd"])
+
+
+def test_a_signal_during_the_recording_write_keeps_summary_and_json(tmp_path):
+    """docs/cli.md: the recording, the printed summary and --summary-json are one block a
+    signal waits for.  SIGTERM goes while the
+    recording of 120 s of flight (about 1 s to write) is being written: when its hidden
+    temporary file has appeared."""
+    import json
+    import signal
+
+    from tests.test_recording_cli import popen_with_default_sigint
+
+    (tmp_path / "s.yaml").write_text(small_scenario_text(duration=120.0))
+    proc = popen_with_default_sigint(
+        [sys.executable, "-m", "mambo_sim.cli", "run", "s.yaml", "-o", "r.rrd",
+         "--summary-json", "s.json"], cwd=tmp_path, stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE, text=True)  # fmt: skip
+    try:
+        import time
+
+        deadline = time.monotonic() + 150
+        # the recording's temporary file appears: the write has begun
+        while not any(p.name.startswith(".r.rrd.") for p in tmp_path.iterdir()):
+            assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+            time.sleep(0.005)
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 143
+    assert "crash: none" in out, err  # the summary, printed
+    assert json.loads((tmp_path / "s.json").read_text())["steps"] == 120000
+    from mambo_sim.recording import inspect_recording
+
+    assert inspect_recording(tmp_path / "r.rrd").summary["steps"] == 120000
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r.rrd", "s.json", "s.yaml"]

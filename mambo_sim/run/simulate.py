@@ -161,6 +161,7 @@ def simulate(
         done = 0
         ref_array = None
         try:
+            SIGNALS.unsettle()  # a signal since the last run ended: raised here, before flying
             reset = getattr(ctrl, "reset", None)
             if reset is not None:
                 try:
@@ -206,34 +207,38 @@ def simulate(
         finally:
             if vision is not None:
                 vision.close()
-    wall = time.perf_counter() - start
-    cut = _cut_at_divergence(scenario, buf, refs, done)
-    if cut is not None and cut < done:  # diverged first: what came after is not flown
-        done, reason = cut, None
-        buf.rows = done
-    if live is not None:
-        live.finish(done)
-    crash_time = None
-    if reason is not None:
-        crash_time = float(t[done - 1]) if done else 0.0
-    trace = buf.trace(done, t, plant, dist, refs, sensors, ref_array=ref_array)
-    # the loop's rows (also held by the compiled loop) go before the summary's temporaries
-    loop = "python" if fast is None else "compiled"
-    del buf, fast, ref_array, refs
-    frames = vision.frames() if vision is not None else None
-    summary = summarize(
-        scenario=scenario,
-        controller=name,
-        trace=trace,
-        wall_time_s=wall,
-        crash_reason=reason,
-        crash_time_s=crash_time,
-        interrupted=interrupted,
-        vision=frames,
-        controller_error=None if fault is None else str(fault),
-    )
-    summary = dataclasses.replace(summary, loop=loop,
-                                  loop_reason=loop_reason)  # fmt: skip
+    # The loop is over: a signal from here waits until the caller has printed and written
+    # this run's outputs (its next SIGNALS.hold ends) or the next run starts.
+    SIGNALS.settle()
+    with SIGNALS.hold(defer=True):
+        wall = time.perf_counter() - start
+        cut = _cut_at_divergence(scenario, buf, refs, done)
+        if cut is not None and cut < done:  # diverged first: what came after is not flown
+            done, reason = cut, None
+            buf.rows = done
+        if live is not None:
+            live.finish(done)
+        crash_time = None
+        if reason is not None:
+            crash_time = float(t[done - 1]) if done else 0.0
+        trace = buf.trace(done, t, plant, dist, refs, sensors, ref_array=ref_array)
+        # the loop's rows (also held by the compiled loop) go before the summary's temporaries
+        loop = "python" if fast is None else "compiled"
+        del buf, fast, ref_array, refs
+        frames = vision.frames() if vision is not None else None
+        summary = summarize(
+            scenario=scenario,
+            controller=name,
+            trace=trace,
+            wall_time_s=wall,
+            crash_reason=reason,
+            crash_time_s=crash_time,
+            interrupted=interrupted,
+            vision=frames,
+            controller_error=None if fault is None else str(fault),
+        )
+        summary = dataclasses.replace(summary, loop=loop,
+                                      loop_reason=loop_reason)  # fmt: skip
     camera = None
     if getattr(scenario, "camera", None) is not None:
         from mambo_sim.plant.camera import record_camera  # OpenGL only when a camera is asked for
