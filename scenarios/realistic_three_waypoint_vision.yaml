@@ -32,15 +32,9 @@ sensors:
   rate_noise_degps: 0.2    # choice
   position: visual         # x, y, vx, vy from the camera (docs/vision.md)
 vision: {}
-# Measured with this file (seed 0; docs/reproduction.md section 9 has five seeds,
-# benchmarks/vision.py):
-#   bounded_ude:   loses 16 frames at the 7 s step (up to 507 deg/s) and flips at 8.34 s.
-#   ude:           loses 10 frames and flips at 7.89 s.
-#   saturated_ude: loses no frame (fewest inliers 38) and finishes within 1.2 cm.
-#   pid:           loses no frame (fewest inliers 36) and finishes 1.5 cm off (5 of 5 seeds).
-# On the true position all three fly this plant (docs/plant.md). The flight on vision sits
-# on a knife's edge: which design survives changes with the seed and with estimator details
-# (docs/vision.md); the expect block states what seed 0 does, so any change shows in CI.
+# On the true position all three UDE designs fly this plant (docs/plant.md). On vision the
+# flight is chaotic (a 1 nm change of the start flips crash and finish: docs/reproduction.md
+# section 11), so it is judged over seeds, never on one.
 ensemble:
   seeds: 10               # each seed draws the sensor noise (the floor is the same)
   # Not one seed: this flight is chaotic through the camera (docs/reproduction.md section
