@@ -36,9 +36,9 @@ vision: {}
 ensemble:
   seeds: 10               # each seed draws the sensor noise (the floor is the same)
   # Not one seed: the flight through the camera is chaotic (docs/reproduction.md section 11).
-  # benchmarks/beyond.py, seeds 0-20 (section 10): 0 of 21 failed at 60 deg/s, no frame lost,
-  # peak reference rate 60 deg/s, largest reference 11.70 deg; the paper's bounded_ude failed
-  # 21 of 21 on the same seeds. A rate fails only when its 95 % Wilson interval lies wholly
+  # benchmarks/beyond.py, seeds 0-49 (section 10): 1 of 50 failed at 60 deg/s (seed 43 missed
+  # waypoint 2 by 0.124 m), 2 frames lost in all, peak reference rate 60 deg/s, largest
+  # reference 11.72 deg; the paper's bounded_ude failed 49 of 50 on the same seeds. A rate fails only when its 95 % Wilson interval lies wholly
   # past the limit (docs/scenarios.md, Ensembles): here 2 failures of 10 fail the check.
   expect:
     rate_bounded_ude:
