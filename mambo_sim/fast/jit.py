@@ -51,8 +51,10 @@ KERNEL_SOURCES = {
     "mambo_sim.plant.frames": ("state_tuple_from_mujoco", "body_rates_from_euler_rates",
                                "euler_rates_from_body_rates"),
     "mambo_sim.plant.aero": ("rotor_speed", "ground_extra", "effects_wrench"),
+    "controllers.mixer": ("mix_thrusts", "matrix_rows", "limits4"),
     "mambo_sim.plant.sensors": ("pose_sample", "sensor_reading"),
-    "mambo_sim.fast.kernels": ("crash_screen", "mix_clip", "step_chunk", "cascade_variants"),
+    "mambo_sim.pipeline.stages": ("crash_screen",),
+    "mambo_sim.fast.kernels": ("mix_clip", "step_chunk", "cascade_variants"),
     "mambo_sim.fast.envkernel": ("env_step", "_axis", "env_outcome"),
 }  # fmt: skip
 

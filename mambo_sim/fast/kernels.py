@@ -2,8 +2,9 @@
 
 ``step_chunk`` is ``mambo_sim.run.simulate._loop`` (and ``_loop_full`` without vision)
 for the paper's cascade, step for step and operation for operation: state conversion
-(``frames.state_tuple_from_mujoco``), the crash screen, ``controllers.cascade.cascade_step``
-every ``decim`` steps, the mixer (``plant.mixer.Mixer.mix``), the disturbance wrench
+(``frames.state_tuple_from_mujoco``), the crash screen (``pipeline.stages.crash_screen``),
+``controllers.cascade.cascade_step`` every ``decim`` steps, the mixer
+(``controllers.mixer.mix_thrusts``), the disturbance wrench
 (``simulate.disturbance_applier``) plus the plant effects' (``plant.aero.effects_wrench``),
 the measured state when there are sensors (``plant.sensors.sensor_reading`` on the
 pre-drawn noise), ``mj_step`` through its C address (``mj_step_raw``), one packed row.  It
@@ -28,9 +29,9 @@ numba intrinsic and numba's own; the plain-Python stand-ins below let
 
 from __future__ import annotations
 
-import math
-
 from controllers.cascade import cascade_step
+from controllers.mixer import limits4, matrix_rows, mix_thrusts
+from mambo_sim.pipeline.stages import crash_screen
 from mambo_sim.plant.aero import LAGGED, effects_wrench
 from mambo_sim.plant.frames import body_rates_from_euler_rates, state_tuple_from_mujoco
 from mambo_sim.plant.sensors import pose_sample, sensor_reading
@@ -51,40 +52,10 @@ def to_fixed_tuple(a, n: int) -> tuple:
     return tuple(a[:n].tolist())
 
 
-def crash_screen(state, qpos, ncon) -> bool:
-    """The Python loop's cheap crash screen (``simulate``'s): a non-finite state, the body z
-    axis below the horizon, or a contact.  ``simulate.crash_reason`` names (or clears) it."""
-    finite = math.isfinite(state[0] + state[2] + state[5] + state[6] + state[12])
-    tipped = qpos[4] * qpos[4] + qpos[5] * qpos[5] > 0.5
-    return not finite or tipped or ncon != 0
-
-
 def mix_clip(inv, lo, hi, F, tp, tt, ts) -> tuple:
-    """``plant.mixer.Mixer.mix``: the rotor thrusts of (F, tau) by eqs (1)-(4) inverted
-    (``inv``), each clipped to ``lo..hi``; returns (f0, f1, f2, f3, saturation bitmask).
-    A non-finite wrench gives NaN thrusts (the caller stops, as ``Mixer.mix`` raises)."""
-    f0 = inv[0, 0] * F + inv[0, 1] * tp + inv[0, 2] * tt + inv[0, 3] * ts
-    f1 = inv[1, 0] * F + inv[1, 1] * tp + inv[1, 2] * tt + inv[1, 3] * ts
-    f2 = inv[2, 0] * F + inv[2, 1] * tp + inv[2, 2] * tt + inv[2, 3] * ts
-    f3 = inv[3, 0] * F + inv[3, 1] * tp + inv[3, 2] * tt + inv[3, 3] * ts
-    m = 0
-    if f0 < lo[0]:
-        f0, m = lo[0], m | 1
-    elif f0 > hi[0]:
-        f0, m = hi[0], m | 1
-    if f1 < lo[1]:
-        f1, m = lo[1], m | 2
-    elif f1 > hi[1]:
-        f1, m = hi[1], m | 2
-    if f2 < lo[2]:
-        f2, m = lo[2], m | 4
-    elif f2 > hi[2]:
-        f2, m = hi[2], m | 4
-    if f3 < lo[3]:
-        f3, m = lo[3], m | 8
-    elif f3 > hi[3]:
-        f3, m = hi[3], m | 8
-    return f0, f1, f2, f3, m
+    """``controllers.mixer.mix_thrusts`` for an inverse matrix and limits held as arrays
+    ((4, 4), (4,), (4,): the vector env's kernel's): the same mixer, the same bits."""
+    return mix_thrusts(matrix_rows(inv), limits4(lo), limits4(hi), F, tp, tt, ts)
 
 
 def step_chunk(i0, i1, skip_screen, decim, dt, P, C_arr, hold, refs, fn, m_addr, d_addr,
@@ -144,7 +115,7 @@ def step_chunk(i0, i1, skip_screen, decim, dt, P, C_arr, hold, refs, fn, m_addr,
         if i % decim == 0:
             ref = to_fixed_tuple(refs[i], N_REF)
             C, cmd = cascade_step(P, C, seen, ref)
-            f0, f1, f2, f3, m = mix_clip(inv, lo, hi, cmd[0], cmd[1], cmd[2], cmd[3])
+            f0, f1, f2, f3, m = mix_thrusts(inv, lo, hi, cmd[0], cmd[1], cmd[2], cmd[3])
             if not (f0 == f0 and f1 == f1 and f2 == f2 and f3 == f3):
                 status = NAN_WRENCH
                 break

@@ -114,9 +114,10 @@ class CompiledLoop:
         self._hold[N_CMD : N_CMD + 4] = hover_N
         self._refs = np.ascontiguousarray(refs, dtype=float)
         mixer = plant.mixer
-        self._inv = np.ascontiguousarray(mixer.inverse_matrix, dtype=float)
-        self._lo = np.array(mixer.thrust_min_N, dtype=float)
-        self._hi = np.array(mixer.thrust_max_N, dtype=float)
+        # controllers.mixer.mix_thrusts's matrix rows and limits, as tuples of floats
+        self._inv = mixer.rows
+        self._lo = tuple(float(v) for v in mixer.thrust_min_N)
+        self._hi = tuple(float(v) for v in mixer.thrust_max_N)
         zeros = np.zeros((n, 3))
 
         def series(a):

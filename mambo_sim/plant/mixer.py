@@ -2,8 +2,9 @@
 
 The allocation matrix is built from each actuator's site (position and orientation in the
 body frame) and gear, so a model with another rotor layout (an X frame) gets its own
-correct mixer; for models/mambo.xml it equals eqs (1)-(4) exactly.  The wrench is in the
-paper's FRD body frame about the centre of mass; F is the thrust along -z_B (up).
+correct mixer; for models/mambo.xml it equals eqs (1)-(4) exactly.  The per-step inverse is
+``controllers.mixer.mix_thrusts`` (the one mixer of every loop) on this matrix.  The wrench
+is in the paper's FRD body frame about the centre of mass; F is the thrust along -z_B (up).
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from controllers.mixer import matrix_rows, mix_thrusts
 from mambo_sim.errors import ModelError
 from mambo_sim.plant.model import actuator_ids, body_id, rotor_constants
 
@@ -51,10 +53,8 @@ class Mixer:
         hi = model.actuator_ctrlrange[list(self.actuators), 1]
         self.thrust_min_N = tuple(float(v) for v in lo)
         self.thrust_max_N = tuple(float(v) for v in hi)
-        # Plain-float copies for the per-step path.
-        self._inv = tuple(tuple(float(v) for v in row) for row in inverse)
-        self._lo = self.thrust_min_N
-        self._hi = self.thrust_max_N
+        #: ``inverse_matrix`` as four rows of four floats: ``controllers.mixer.mix_thrusts``'s
+        self.rows = matrix_rows(inverse)
 
     def forward(self, thrusts_N: Sequence[float]) -> tuple[float, float, float, float]:
         """(F, tau_phi, tau_theta, tau_psi) produced by four rotor thrusts."""
@@ -64,37 +64,14 @@ class Mixer:
     def mix(self, F: float, tau_phi: float, tau_theta: float, tau_psi: float, out: list) -> int:
         """Per-step inverse: clipped thrusts into ``out`` (len 4); returns a saturation bitmask.
 
-        Bit k-1 is set when rotor k was clipped.  Plain floats: this runs every physics step.
+        Bit k-1 is set when rotor k was clipped.  The one mixer,
+        ``controllers.mixer.mix_thrusts``, on this model's matrix and limits; a non-finite
+        wrench raises ``FloatingPointError`` (never passed on to the rotors).
         """
-        (a0, a1, a2, a3), (b0, b1, b2, b3), (c0, c1, c2, c3), (d0, d1, d2, d3) = self._inv
-        req = (
-            a0 * F + a1 * tau_phi + a2 * tau_theta + a3 * tau_psi,
-            b0 * F + b1 * tau_phi + b2 * tau_theta + b3 * tau_psi,
-            c0 * F + c1 * tau_phi + c2 * tau_theta + c3 * tau_psi,
-            d0 * F + d1 * tau_phi + d2 * tau_theta + d3 * tau_psi,
-        )
-        if not (req[0] == req[0] and req[1] == req[1] and req[2] == req[2] and req[3] == req[3]):
+        f0, f1, f2, f3, mask = mix_thrusts(self.rows, self.thrust_min_N, self.thrust_max_N,
+                                           F, tau_phi, tau_theta, tau_psi)  # fmt: skip
+        if not (f0 == f0 and f1 == f1 and f2 == f2 and f3 == f3):
             raise FloatingPointError("mixer received a non-finite wrench")  # NaN: never pass on
-        (l0, l1, l2, l3), (h0, h1, h2, h3) = self._lo, self._hi
-        f0, f1, f2, f3 = req
-        mask = 0
-        # Unrolled: a loop over the four rotors cost as much as the whole allocation.
-        if f0 < l0:
-            f0, mask = l0, mask | 1
-        elif f0 > h0:
-            f0, mask = h0, mask | 1
-        if f1 < l1:
-            f1, mask = l1, mask | 2
-        elif f1 > h1:
-            f1, mask = h1, mask | 2
-        if f2 < l2:
-            f2, mask = l2, mask | 4
-        elif f2 > h2:
-            f2, mask = h2, mask | 4
-        if f3 < l3:
-            f3, mask = l3, mask | 8
-        elif f3 > h3:
-            f3, mask = h3, mask | 8
         out[0], out[1], out[2], out[3] = f0, f1, f2, f3
         return mask
 

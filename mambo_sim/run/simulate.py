@@ -28,9 +28,11 @@ import mujoco
 import numpy as np
 
 from controllers.base import Reference, State
+from controllers.mixer import mix_thrusts
 from mambo_sim.errors import ControllerError, ExpectationWarning, Terminated, YawMapWarning
 from mambo_sim.fast import kernels as fast_kernels
 from mambo_sim.fast import loop as fast_loop
+from mambo_sim.pipeline.stages import crash_screen
 from mambo_sim.plant.aero import effects_params, plant_effects
 from mambo_sim.plant.build import Plant, build_plant
 from mambo_sim.plant.disturbances import DisturbanceSeries, disturbance_series
@@ -495,14 +497,40 @@ def _reference_rows(refs: list, s: slice) -> np.ndarray:
     return np.fromiter(itertools.chain.from_iterable(refs[s]), float, k * nf).reshape(k, nf)
 
 
+def checked_command(update, t: float, state: State, reference: Reference) -> tuple:
+    """The Python loops' control stage: ``update(t, state, reference)`` and what it returned,
+    checked, as ``(F, tau_phi, tau_theta, tau_psi, phi_r, theta_r, psi_r, signals)`` with the
+    references not given as NaN (None in the Trace).  A fault of the controller's own (it
+    raised, returned no Command, or a non-finite value: ``x - x == 0`` is false for NaN and
+    +-inf) is an ``_InFlight`` at ``t``, which ``simulate`` turns into a ControllerError."""
+    cmd = _NOTHING
+    try:
+        cmd = update(t, state, reference)
+        F, tp, tt, ts, phi_r, theta_r, psi_r, sig = cmd
+        ok = (F - F == 0.0 and tp - tp == 0.0 and tt - tt == 0.0 and ts - ts == 0.0
+              and (phi_r is None or phi_r - phi_r == 0.0)
+              and (theta_r is None or theta_r - theta_r == 0.0)
+              and (psi_r is None or psi_r - psi_r == 0.0))  # fmt: skip
+    except (KeyboardInterrupt, Terminated):
+        raise
+    except BaseException as exc:
+        raise _InFlight(t, cmd, exc) from None
+    if not ok:
+        raise _InFlight(t, cmd, None)
+    return (F, tp, tt, ts, _NAN if phi_r is None else phi_r,
+            _NAN if theta_r is None else theta_r,
+            _NAN if psi_r is None else psi_r, sig)  # fmt: skip
+
+
 def _loop(plant: Plant, ctrl, refs, dist: DisturbanceSeries, buf: RowBuffer, n: int, decim: int,
           dt: float, progress: ProgressFn | None,
           warned: list | tuple = ()) -> tuple[int, str | None]:  # fmt: skip
     m, d = plant.model, plant.data
-    mix = plant.mixer.mix
+    mix, control, screen = mix_thrusts, checked_command, crash_screen  # the stages
+    inv, lo, hi = plant.mixer.rows, plant.mixer.thrust_min_N, plant.mixer.thrust_max_N
     bid = plant.body
     step = mujoco.mj_step
-    thrusts = [plant.hover_ctrl_N] * 4
+    thrusts = (plant.hover_ctrl_N,) * 4
     pack, view, width = buf.ROW.pack_into, buf.view, buf.ROW.size
     apply = disturbance_applier(plant, dist, buf.wrench) if dist.active else None
     update = ctrl.update
@@ -511,51 +539,28 @@ def _loop(plant: Plant, ctrl, refs, dist: DisturbanceSeries, buf: RowBuffer, n: 
     xfrc = d.xfrc_applied
     act_force = d.actuator_force
     report_every = max(n // 200, 1)
-    cmd = None
     mask = 0
     done = 0
     try:
         for i in range(n):
             qpos = qpos_arr.tolist()
             state = state_from_mujoco(qpos, qvel_arr.tolist())
-            # Cheap screen first (no call): non-finite, body z below the horizon
-            # (R_zz = 1 - 2(qx^2 + qy^2) < 0), a contact, or a MuJoCo warning in the last
-            # step (``warned``: filled by caught_mujoco_warnings); crash_reason then names it.
-            if not math.isfinite(state.x + state.z + state.vz + state.phi + state.p) or (
-                qpos[4] * qpos[4] + qpos[5] * qpos[5] > 0.5 or d.ncon or warned
-            ):
+            # The cheap screen, or a MuJoCo warning in the last step (``warned``: filled by
+            # caught_mujoco_warnings); crash_reason then names it (or clears it).
+            if screen(state, qpos, d.ncon) or warned:
                 reason = crash_reason(state, d)
                 if reason is not None:
                     return i, reason
             if i % decim == 0:
-                # The controller's call and what it returned, checked: a fault of its own is
-                # a ControllerError at this step (x - x == 0 is false for NaN and +-inf).
-                cmd = _NOTHING
-                try:
-                    cmd = update(i * dt, state, refs[i])
-                    F, tp, tt, ts, pr, qr, sr, sig = cmd
-                    ok = (F - F == 0.0 and tp - tp == 0.0 and tt - tt == 0.0 and ts - ts == 0.0
-                          and (pr is None or pr - pr == 0.0) and (qr is None or qr - qr == 0.0)
-                          and (sr is None or sr - sr == 0.0))  # fmt: skip
-                except (KeyboardInterrupt, Terminated):
-                    raise
-                except BaseException as exc:
-                    raise _InFlight(i * dt, cmd, exc) from None
-                if not ok:
-                    raise _InFlight(i * dt, cmd, None)
-                mask = mix(F, tp, tt, ts, thrusts)
-                ctrl_arr[0], ctrl_arr[1], ctrl_arr[2], ctrl_arr[3] = thrusts
-                if pr is None:  # not given: NaN in the row, None in the Trace
-                    pr = _NAN
-                if qr is None:
-                    qr = _NAN
-                if sr is None:
-                    sr = _NAN
+                F, tp, tt, ts, phi_r, theta_r, psi_r, sig = control(update, i * dt, state,
+                                                                    refs[i])  # fmt: skip
+                f0, f1, f2, f3, mask = mix(inv, lo, hi, F, tp, tt, ts)  # finite: checked
+                thrusts = ctrl_arr[0], ctrl_arr[1], ctrl_arr[2], ctrl_arr[3] = f0, f1, f2, f3
             if apply is not None:
                 apply(i, d, state, xfrc, bid)
             step(m, d)
-            pack(view, i * width, *state, F, tp, tt, ts, pr, qr, sr, *sig, *thrusts,
-                 *act_force.tolist(), *qpos, mask)  # fmt: skip
+            pack(view, i * width, *state, F, tp, tt, ts, phi_r, theta_r, psi_r, *sig,
+                 *thrusts, *act_force.tolist(), *qpos, mask)  # fmt: skip
             done = i + 1
             if i % report_every == 0:
                 SIGNALS.check()  # a signal a C callback swallowed: raised here
@@ -613,10 +618,11 @@ def _loop_full(plant: Plant, ctrl, refs, dist: DisturbanceSeries, buf: RowBuffer
     disturbance; vision (mambo_sim.vision.session) renders and tracks at its frame steps and
     may replace the measured position with its visual estimate."""
     m, d = plant.model, plant.data
-    mix = plant.mixer.mix
+    mix, control, screen = mix_thrusts, checked_command, crash_screen  # the stages
+    inv, lo, hi = plant.mixer.rows, plant.mixer.thrust_min_N, plant.mixer.thrust_max_N
     bid = plant.body
     step = mujoco.mj_step
-    thrusts = [plant.hover_ctrl_N] * 4
+    thrusts = (plant.hover_ctrl_N,) * 4
     pack, view, width = buf.ROW.pack_into, buf.view, buf.ROW.size
     b_meas, b_eff = buf.measured, buf.effects
     apply = disturbance_applier(plant, dist, buf.wrench) if dist.active else None
@@ -627,16 +633,12 @@ def _loop_full(plant: Plant, ctrl, refs, dist: DisturbanceSeries, buf: RowBuffer
     xfrc = d.xfrc_applied
     act_force = d.actuator_force
     report_every = max(n // 200, 1)
-    cmd = None
     mask = 0
     for i in range(n):
         qpos = d.qpos.tolist()
         qvel = d.qvel.tolist()
         state = state_from_mujoco(qpos, qvel)
-        # The cheap screen of _loop.
-        if not math.isfinite(state.x + state.z + state.vz + state.phi + state.p) or (
-            qpos[4] * qpos[4] + qpos[5] * qpos[5] > 0.5 or d.ncon or warned
-        ):
+        if screen(state, qpos, d.ncon) or warned:  # as in _loop
             reason = crash_reason(state, d)
             if reason is not None:
                 return i, reason
@@ -644,27 +646,9 @@ def _loop_full(plant: Plant, ctrl, refs, dist: DisturbanceSeries, buf: RowBuffer
         if see is not None:
             seen = see(i, qpos, state, seen)
         if i % decim == 0:
-            cmd = _NOTHING  # checked as in _loop
-            try:
-                cmd = update(i * dt, seen, refs[i])
-                F, tp, tt, ts, pr, qr, sr, sig = cmd
-                ok = (F - F == 0.0 and tp - tp == 0.0 and tt - tt == 0.0 and ts - ts == 0.0
-                      and (pr is None or pr - pr == 0.0) and (qr is None or qr - qr == 0.0)
-                      and (sr is None or sr - sr == 0.0))  # fmt: skip
-            except (KeyboardInterrupt, Terminated):
-                raise
-            except BaseException as exc:
-                raise _InFlight(i * dt, cmd, exc) from None
-            if not ok:
-                raise _InFlight(i * dt, cmd, None)
-            mask = mix(F, tp, tt, ts, thrusts)
-            ctrl_arr[0], ctrl_arr[1], ctrl_arr[2], ctrl_arr[3] = thrusts
-            if pr is None:
-                pr = _NAN
-            if qr is None:
-                qr = _NAN
-            if sr is None:
-                sr = _NAN
+            F, tp, tt, ts, phi_r, theta_r, psi_r, sig = control(update, i * dt, seen, refs[i])
+            f0, f1, f2, f3, mask = mix(inv, lo, hi, F, tp, tt, ts)  # finite: checked
+            thrusts = ctrl_arr[0], ctrl_arr[1], ctrl_arr[2], ctrl_arr[3] = f0, f1, f2, f3
         row = apply(i, d, state, xfrc, bid) if apply is not None else None
         if effects is not None:
             e = effects(qpos, qvel, thrusts, d)
@@ -675,7 +659,7 @@ def _loop_full(plant: Plant, ctrl, refs, dist: DisturbanceSeries, buf: RowBuffer
                 xfrc[bid] = (row[0] + e[0], row[1] + e[1], row[2] + e[2], row[3] + e[3],
                              row[4] + e[4], row[5] + e[5])  # fmt: skip
         step(m, d)
-        pack(view, i * width, *state, F, tp, tt, ts, pr, qr, sr, *sig, *thrusts,
+        pack(view, i * width, *state, F, tp, tt, ts, phi_r, theta_r, psi_r, *sig, *thrusts,
              *act_force.tolist(), *qpos, mask)  # fmt: skip
         if b_meas is not None:
             b_meas[i] = seen

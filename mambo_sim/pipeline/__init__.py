@@ -1,0 +1,1 @@
+"""The step pipeline's stages, written once, and which loop composes them for a run."""
