@@ -155,9 +155,13 @@ def render(data: dict, head: str) -> str:
     if t:
         load = (f"load average {t['load']:.1f} when it ended" if math.isfinite(t["load"])
                 else data.get("load_note") or "load average not recorded")  # fmt: skip
+        if t.get("load_start") is not None:
+            load = f"load average {t['load_start']:.1f} when it started, " + load.replace(
+                "load average ", "")
         text += (f"\n\n**Timing.** The {t['n']}-seed ensemble of `{TIMED[0]}` with "
-                 f"`{TIMED[1]}` took {t['wall_s']:.1f} s on {t['workers']} workers ({load}, "
-                 "on 2 cores shared with other work: not an idle figure).")
+                 f"`{TIMED[1]}` took {t['wall_s']:.1f} s on {t['workers']} workers ({load}; "
+                 f"{t.get('cores', '?')} cores; its own workers and their render threads count "
+                 "in the load).")
     text += "\n\n" + "\n\n".join(sections)
     nm = {k.split("/", 1)[1]: v for k, v in data.items() if k.startswith("nm/")}
     if nm:
@@ -216,12 +220,13 @@ def main(argv=None) -> int:
 
         for name in () if args.only_nm else args.scenario or SCENARIOS:
             for d in args.design or DESIGNS:
-                t = time.perf_counter()
+                t, load_start = time.perf_counter(), os.getloadavg()[0]
                 ens = fly_ensemble(name, seeds, controller=d, workers=workers,
                                    on_flight=_reporter(name, d))  # fmt: skip
                 if (name, d) == TIMED:
                     data["timing"] = {"n": len(seeds), "wall_s": time.perf_counter() - t,
-                                      "workers": workers, "load": os.getloadavg()[0]}
+                                      "workers": workers, "load": os.getloadavg()[0],
+                                      "load_start": load_start, "cores": os.cpu_count()}
                 data[f"{name}/{d}"] = dict(ens.to_json(), jitter_position_m=ens.jitter.position_m)
                 save()
         if not args.no_nm:
