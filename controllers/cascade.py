@@ -87,22 +87,44 @@ import math
 from typing import NamedTuple
 
 from controllers.base import Bounds, Command, ControllerContext, NominalModel, Reference, State
-from controllers.bounded import (
-    BOUNDED_FIELDS,
-    BOUNDED_PARAMS,
-    bounded_advance,
-    bounded_params,
-    bounded_rate,
-    bounded_reset,
-)
+from controllers.bounded import BOUNDED_FIELDS, BOUNDED_PARAMS, bounded_params
 from controllers.gains import PRESETS, Gains
-from controllers.ude import attitude_axis, position_axis, ude_start
+from controllers.stages import (
+    altitude_loop,
+    altitude_start,
+    attitude_loop,
+    attitude_start,
+    body_from_world,
+    k_b_world,
+    position_loop,
+    position_start,
+    remainder_2pi,
+)
+
+# body_from_world, k_b_world and remainder_2pi moved to controllers.stages; still importable here.
+__all__ = [
+    "PARAM_FIELDS",
+    "POSITION_MODES",
+    "STATE_FIELDS",
+    "UDE_SIGNALS",
+    "YAW_MAPS",
+    "CascadeUDE",
+    "UDESignals",
+    "body_from_world",
+    "bounded_ude",
+    "cascade_params",
+    "cascade_reset",
+    "cascade_step",
+    "k_b_world",
+    "rate_bounded_ude",
+    "remainder_2pi",
+    "saturated_ude",
+    "ude",
+]
 
 POSITION_MODES = ("bounded", "ude", "saturated", "rate_bounded")
 YAW_MAPS = ("paper", "rotate")
 
-_TWO_PI = 2.0 * math.pi
-_PI = math.pi  # = _TWO_PI / 2 exactly
 _new_tuple = tuple.__new__
 
 PARAM_FIELDS = (
@@ -125,48 +147,6 @@ if State._fields != tuple(_STATE_ORDER.split()) or Reference._fields != tuple(
     _REFERENCE_ORDER.split()
 ):
     raise ImportError("controllers.base: State/Reference field order changed (cascade_step)")
-
-def remainder_2pi(x: float) -> float:
-    """``math.remainder(x, 2 pi)`` exactly (IEEE remainder, |result| <= pi).
-
-    r = fmod(x, 2 pi) is exact; for x > 0 it is ``x % 2pi`` (numba has no ``math.fmod``,
-    and ``%`` on positive operands is fmod in CPython and numba alike), for x < 0
-    -((-x) % 2pi), and x itself for zeros (and NaN).  r -+ 2 pi is exact for
-    pi < |r| < 2 pi (Sterbenz).  On an exact tie
-    (|r| == pi) the even quotient decides: x - r is q 2pi exactly in the reals, so the
-    rounded quotient is q.
-    """
-    if x > 0.0:
-        r = x % _TWO_PI
-    elif x < 0.0:
-        r = -((-x) % _TWO_PI)
-    else:
-        r = x
-    if r > _PI:
-        return r - _TWO_PI
-    if r < -_PI:
-        return r + _TWO_PI
-    if r == _PI or r == -_PI:
-        q = round((x - r) / _TWO_PI)
-        if q % 2 != 0:
-            return -r
-    return r
-
-
-def body_from_world(c: float, s: float, u1: float, u2: float) -> tuple[float, float]:
-    """(forward, right) components of the NED-horizontal vector (u1, u2) at yaw psi.
-
-    c = cos psi, s = sin psi: R(psi)^T (u1, u2).  yaw_map "rotate" (not the paper's).
-    """
-    return c * u1 + s * u2, c * u2 - s * u1
-
-
-def k_b_world(c: float, s: float, k_b1: float, k_b2: float) -> tuple[float, float, float]:
-    """(K_xx, K_xy, K_yy) of K_b = R(psi) diag(k_b1, k_b2) R(psi)^T; yaw_map "rotate"."""
-    cc = c * c
-    ss = s * s
-    return cc * k_b1 + ss * k_b2, c * s * (k_b1 - k_b2), ss * k_b1 + cc * k_b2
-
 
 def cascade_params(position: str, gains, bounds, nominal, dt_s: float, *, literal: bool = False,
                    attitude_ref_rate: bool = False, yaw_map: str = "paper") -> tuple:  # fmt: skip
@@ -211,165 +191,49 @@ def cascade_params(position: str, gains, bounds, nominal, dt_s: float, *, litera
 
 def cascade_reset(P: tuple, state: tuple, ref: tuple) -> tuple:
     """The controller state ``C`` at t0: UDE terms at zero with eps(t0) from this state (eq 29),
-    the bounded integrators on the ellipse at (u_b, k_b) = (0, 1) (findings sec 4)."""
-    (m, g, F_floor, _, K_x, K_y, phi_max, theta_max, bounded, clip, ref_rate, lit, rotate,
-     lam_p, _, _, _, lam_t, _, _, _, lam_s, _, _, _,
-     lam_x, k_x, _, lam_y, k_y, _, lam_z, k_z, _,
-     bx0, bx1, bx2, bx3, bx4, bx5, bx6, by0, by1, by2, by3, by4, by5, by6) = P  # fmt: skip
-    x, y, z, vx, vy, vz, phi, theta, psi, phi_dot, theta_dot, psi_dot, _, _, _ = state
-    x_r, y_r, z_r, vx_r, vy_r, vz_r, ax_r, ay_r, az_r, psi_r, psi_r_dot, _ = ref
-    ex, ey, ez = x_r - x, y_r - y, z_r - z
-    evx, evy, evz = vx_r - vx, vy_r - vy, vz_r - vz
-    eps_x = lam_x * ex + evx  # eq (33)
-    eps_y = lam_y * ey + evy
-    eps_z = lam_z * ez + evz
-    # The laws at t0 with u_d(t0) = 0, to get the attitude references at t0.
-    F0 = m * (g - (1.0 * k_z * eps_z + lam_z * evz + az_r + 0.0))
-    inv_B = m / (F0 if F_floor < F0 else F_floor)
-    u_xi1 = -inv_B * (1.0 * k_x * eps_x + lam_x * evx + ax_r + 0.0)
-    u_xi2 = -inv_B * (1.0 * k_y * eps_y + lam_y * evy + ay_r + 0.0)
-    if rotate != 0.0:
-        u_xi1, u_xi2 = body_from_world(math.cos(psi), math.sin(psi), u_xi1, u_xi2)
-    prm_x = (bx0, bx1, bx2, bx3, bx4, bx5, bx6)
-    prm_y = (by0, by1, by2, by3, by4, by5, by6)
-    stx = bounded_reset(prm_x, 0.0, 1.0)
-    sty = bounded_reset(prm_y, 0.0, 1.0)
-    if bounded != 0.0:
-        theta_r = stx[4] / K_x
-        phi_r = -sty[4] / K_y
-        if ref_rate != 0.0:
-            theta_r_dot = bounded_rate(prm_x, stx, u_xi1) / K_x
-            phi_r_dot = -bounded_rate(prm_y, sty, u_xi2) / K_y
-        else:
-            theta_r_dot = 0.0
-            phi_r_dot = 0.0
-    else:
-        theta_r = u_xi1 / K_x
-        phi_r = -u_xi2 / K_y
-        if clip != 0.0:
-            theta_r = min(theta_max, max(-theta_max, theta_r))
-            phi_r = min(phi_max, max(-phi_max, phi_r))
-        theta_r_dot = 0.0
-        phi_r_dot = 0.0
-    eps_p = lam_p * (phi_r - phi) + (phi_r_dot - phi_dot)  # eq (21)
-    eps_t = lam_t * (theta_r - theta) + (theta_r_dot - theta_dot)
-    eps_s = lam_s * remainder_2pi(psi_r - psi) + (psi_r_dot - psi_dot)
-    a_p, b_p = ude_start(lit, eps_p)
-    a_t, b_t = ude_start(lit, eps_t)
-    a_s, b_s = ude_start(lit, eps_s)
-    a_x, b_x = ude_start(lit, eps_x)
-    a_y, b_y = ude_start(lit, eps_y)
-    a_z, b_z = ude_start(lit, eps_z)
-    return (a_p, b_p, a_t, b_t, a_s, b_s, a_x, b_x, a_y, b_y, a_z, b_z, *stx, *sty)
+    the bounded integrators on the ellipse at (u_b, k_b) = (0, 1) (findings sec 4): the
+    stages' ``*_start`` composed (``controllers.stages``)."""
+    (a_z, b_z), F0 = altitude_start(P, state, ref)
+    Cxy, (phi_r, theta_r, phi_r_dot, theta_r_dot) = position_start(P, state, ref, F0)
+    (a_x, b_x, a_y, b_y,
+     sx0, sx1, sx2, sx3, sx4, sx5, sx6, sy0, sy1, sy2, sy3, sy4, sy5, sy6) = Cxy  # fmt: skip
+    a_p, b_p, a_t, b_t, a_s, b_s = attitude_start(P, state, ref, phi_r, theta_r, phi_r_dot,
+                                                  theta_r_dot)  # fmt: skip
+    return (a_p, b_p, a_t, b_t, a_s, b_s, a_x, b_x, a_y, b_y, a_z, b_z,
+            sx0, sx1, sx2, sx3, sx4, sx5, sx6, sy0, sy1, sy2, sy3, sy4, sy5, sy6)  # fmt: skip
 
 
 def cascade_step(P: tuple, C: tuple, state: tuple, ref: tuple) -> tuple[tuple, tuple]:
     """One control step of the cascade (every dt): returns (new ``C``, the command tuple).
 
-    Order (``controllers.cascade``'s docstring gives the reasons):
+    The three stages of ``controllers.stages``, in this order (the module docstring gives
+    the reasons):
 
-    1. altitude, eq (40): F;
-    2. x and y, eq (35), B = F/m with this step's F (floored at 0.1 m g), k_b at t_n;
-    3. bounded: the integrators advance over dt with u_xi(t_n) held;
-    4. attitude references (36)-(37) and their derivatives;
-    5. attitude, eq (30), three axes; the yaw error wrapped to [-pi, pi].
+    1. ``altitude_loop``, eq (40): F;
+    2. ``position_loop``: x and y, eq (35), B = F/m with this step's F (floored at 0.1 m g),
+       k_b at t_n; bounded, the integrators advance over dt with u_xi(t_n) held; the
+       attitude references (36)-(37) and their derivatives;
+    3. ``attitude_loop``, eq (30), three axes; the yaw error wrapped to [-pi, pi].
 
     The command tuple is ``Command``'s F, torques and references, then ``UDESignals`` (25).
     """
-    (m, g, F_floor, dt, K_x, K_y, phi_max, theta_max, bounded, clip, ref_rate, lit, rotate,
-     lam_p, k_p, c_p, I_p, lam_t, k_t, c_t, I_t, lam_s, k_s, c_s, I_s,
-     lam_x, k_x, c_x, lam_y, k_y, c_y, lam_z, k_z, c_z,
-     bx0, bx1, bx2, bx3, bx4, bx5, bx6, by0, by1, by2, by3, by4, by5, by6) = P  # fmt: skip
     (a_p, b_p, a_t, b_t, a_s, b_s, a_x, b_x, a_y, b_y, a_z, b_z,
      sx0, sx1, sx2, sx3, sx4, sx5, sx6, sy0, sy1, sy2, sy3, sy4, sy5, sy6) = C  # fmt: skip
-    x, y, z, vx, vy, vz, phi, theta, psi, phi_dot, theta_dot, psi_dot, _, _, _ = state
-    (x_r, y_r, z_r, vx_r, vy_r, vz_r, ax_r, ay_r, az_r, psi_r, psi_r_dot,
-     psi_r_ddot) = ref  # fmt: skip
-    stx = (sx0, sx1, sx2, sx3, sx4, sx5, sx6)
-    sty = (sy0, sy1, sy2, sy3, sy4, sy5, sy6)
+    (a_z, b_z), F, eps_z, u_d_z = altitude_loop(P, (a_z, b_z), state, ref)
+    Cxy, pos = position_loop(P, (a_x, b_x, a_y, b_y, sx0, sx1, sx2, sx3, sx4, sx5, sx6,
+                                 sy0, sy1, sy2, sy3, sy4, sy5, sy6), state, ref, F)  # fmt: skip
+    (a_x, b_x, a_y, b_y,
+     sx0, sx1, sx2, sx3, sx4, sx5, sx6, sy0, sy1, sy2, sy3, sy4, sy5, sy6) = Cxy  # fmt: skip
+    (phi_r, theta_r, phi_r_dot, theta_r_dot, u_xi1, u_xi2, u_b1, u_b2, k_b1, k_b2,
+     eps_x, eps_y, u_d_x, u_d_y) = pos  # fmt: skip
+    (a_p, b_p, a_t, b_t, a_s, b_s), att = attitude_loop(
+        P, (a_p, b_p, a_t, b_t, a_s, b_s), state, ref, phi_r, theta_r, phi_r_dot, theta_r_dot)
+    tau_phi, tau_theta, tau_psi, eps_p, eps_t, eps_s, u_d_p, u_d_t, u_d_s = att
 
-    # 1. Altitude, eq (40) with k_b = 1, B = 1/m, g_hat = g.
-    e_dot_z = vz_r - vz
-    eps_z = lam_z * (z_r - z) + e_dot_z  # eq (33)
-    a_z, b_z, u_d_z, F = position_axis(lit, a_z, b_z, lam_z, c_z, eps_z, k_z * eps_z, e_dot_z,
-                                       az_r, m, g, dt)  # fmt: skip
-
-    # 2. Horizontal, eq (35): B = F/m (floored), k -> k_b k, g_hat = 0.
-    inv_B = m / (F if F_floor < F else F_floor)
-    if bounded != 0.0:
-        k_b1 = sx5
-        k_b2 = sy5
-    else:
-        k_b1 = 1.0
-        k_b2 = 1.0
-    e_dot_x = vx_r - vx
-    eps_x = lam_x * (x_r - x) + e_dot_x
-    e_dot_y = vy_r - vy
-    eps_y = lam_y * (y_r - y) + e_dot_y
-    c_psi = 1.0
-    s_psi = 0.0
-    if rotate != 0.0:
-        c_psi = math.cos(psi)
-        s_psi = math.sin(psi)
-    if rotate != 0.0 and bounded != 0.0:
-        # k_b k eps with K_b = R diag(k_b1, k_b2) R^T (module docstring).
-        kxx, kxy, kyy = k_b_world(c_psi, s_psi, k_b1, k_b2)
-        t_x = kxx * k_x * eps_x + kxy * k_x * eps_y
-        t_y = kyy * k_y * eps_y + kxy * k_y * eps_x
-    else:
-        t_x = k_b1 * k_x * eps_x
-        t_y = k_b2 * k_y * eps_y
-    a_x, b_x, u_d_x, u_xi1 = position_axis(lit, a_x, b_x, lam_x, c_x, eps_x, t_x, e_dot_x,
-                                           ax_r, inv_B, 0.0, dt)  # fmt: skip
-    a_y, b_y, u_d_y, u_xi2 = position_axis(lit, a_y, b_y, lam_y, c_y, eps_y, t_y, e_dot_y,
-                                           ay_r, inv_B, 0.0, dt)  # fmt: skip
-    if rotate != 0.0:
-        v1, v2 = body_from_world(c_psi, s_psi, u_xi1, u_xi2)
-    else:
-        v1 = u_xi1
-        v2 = u_xi2
-
-    # 3.-4. Position output -> attitude references.
-    if bounded != 0.0:
-        stx = bounded_advance((bx0, bx1, bx2, bx3, bx4, bx5, bx6), stx, v1, dt)  # (38)-(39)
-        sty = bounded_advance((by0, by1, by2, by3, by4, by5, by6), sty, v2, dt)
-        u_b1 = stx[4]
-        u_b2 = sty[4]
-        k_b1 = stx[5]
-        k_b2 = sty[5]
-        theta_r = u_b1 / K_x  # eq (36)
-        phi_r = -u_b2 / K_y  # eq (37)
-        if ref_rate != 0.0:
-            theta_r_dot = stx[6] / K_x  # closed form from eq (38)
-            phi_r_dot = -sty[6] / K_y
-        else:
-            theta_r_dot = 0.0
-            phi_r_dot = 0.0
-    else:
-        u_b1 = v1
-        u_b2 = v2
-        theta_r = v1 / K_x
-        phi_r = -v2 / K_y
-        if clip != 0.0:
-            tm = theta_max
-            pm = phi_max
-            theta_r = tm if theta_r > tm else (-tm if theta_r < -tm else theta_r)
-            phi_r = pm if phi_r > pm else (-pm if phi_r < -pm else phi_r)
-        theta_r_dot = 0.0
-        phi_r_dot = 0.0
-
-    # 5. Attitude, eq (30) per axis; the second derivatives of phi_r and theta_r are 0.
-    a_p, b_p, eps_p, u_d_p, tau_phi = attitude_axis(lit, a_p, b_p, lam_p, k_p, c_p, I_p,
-                                                    phi_r - phi, phi_r_dot - phi_dot, 0.0, dt)
-    a_t, b_t, eps_t, u_d_t, tau_theta = attitude_axis(
-        lit, a_t, b_t, lam_t, k_t, c_t, I_t, theta_r - theta, theta_r_dot - theta_dot, 0.0, dt)
-    a_s, b_s, eps_s, u_d_s, tau_psi = attitude_axis(
-        lit, a_s, b_s, lam_s, k_s, c_s, I_s, remainder_2pi(psi_r - psi), psi_r_dot - psi_dot,
-        psi_r_ddot, dt)  # fmt: skip
-
-    C_new = (a_p, b_p, a_t, b_t, a_s, b_s, a_x, b_x, a_y, b_y, a_z, b_z, *stx, *sty)
+    C_new = (a_p, b_p, a_t, b_t, a_s, b_s, a_x, b_x, a_y, b_y, a_z, b_z,
+             sx0, sx1, sx2, sx3, sx4, sx5, sx6, sy0, sy1, sy2, sy3, sy4, sy5, sy6)  # fmt: skip
     cmd = (
-        F, tau_phi, tau_theta, tau_psi, phi_r, theta_r, psi_r, u_xi1, u_xi2, u_b1, u_b2,
+        F, tau_phi, tau_theta, tau_psi, phi_r, theta_r, ref[9], u_xi1, u_xi2, u_b1, u_b2,
         k_b1, k_b2, eps_p, eps_t, eps_s, eps_x, eps_y, eps_z,
         -u_d_p, -u_d_t, -u_d_s, -u_d_x, -u_d_y, -u_d_z,
     )  # fmt: skip
