@@ -10,6 +10,7 @@ step's physics steps (dt each), and D = min(d, DISTANCE_CAP_M):
                                                                        [1/(rad s)]
     action_rate   = -w_action_rate sum_k (a_k - a_prev,k)^2             [-]
     crash         = -w_crash       (1 on the step that crashes)        [-]
+    alive         =  w_alive       dt_env (0 on the step that crashes)  [1/s]
 
 ``tilt`` is the SLAM camera's constraint (the scenario's ``controller.bounds``, the true
 attitude): it is zero exactly when the bound holds at every physics step.
@@ -18,13 +19,20 @@ The cap keeps a crash the worst outcome of an episode: without it a policy that 
 away pays without limit (a first PPO run flew 20-70 m off and its 25 s episodes returned
 -500 to -720, against about -120 for crashing at once, so crashing paid); with it the
 distance terms of an episode cost at most 2 m x 25 s + 10/m x 2 m = 70 < 100.
+
+``alive`` pays for time in the air: w_alive = w_distance x DISTANCE_CAP_M (2/s), so that an
+env step within the cap never has a negative alive + distance sum and every step survived
+is worth more than the crash that ends it.  Without it (the first version) every reward
+of a flight that does not hold its reference is negative, and a longer flight only adds
+to the bill: a random policy's hover episodes returned -141 for 17 s in the air and -111
+for 3.8 s, crashing early paid, and PPO learnt nothing in 749k steps (docs/envs.md).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
 
-TERMS = ("progress", "distance", "tilt", "action_rate", "crash")
+TERMS = ("progress", "distance", "tilt", "action_rate", "crash", "alive")
 
 #: Beyond this distance (m) from the reference the distance terms stop growing: twice the
 #: paper's largest waypoint step (1 m), so that no flight that still tracks is cut.
@@ -40,6 +48,7 @@ class RewardWeights:
     tilt: float = 100.0
     action_rate: float = 0.01
     crash: float = 100.0
+    alive: float = 2.0  # = distance x DISTANCE_CAP_M (the module docstring)
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -79,4 +88,5 @@ def reward_terms(w: RewardWeights, *, d_start: float, d_end: float, dt_env: floa
         "tilt": -w.tilt * tilt_excess_rad_s,
         "action_rate": -w.action_rate * action_change_sq,
         "crash": -w.crash if crashed else 0.0,
+        "alive": 0.0 if crashed else w.alive * dt_env,
     }
