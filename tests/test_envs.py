@@ -63,13 +63,37 @@ def test_dt_is_the_env_step_and_the_time_limit_is_the_scenario_duration() -> Non
 def test_a_zero_action_holds_hover(action: str) -> None:
     env = make(action, task="hover", scenario="three_waypoint")
     env.reset(seed=0)
+    ret = 0.0
     for _ in range(400):  # 2 s
-        _, _, term, _, info = env.step(np.zeros(4))
+        _, r, term, _, info = env.step(np.zeros(4))
+        ret += r
         assert not term
     s = env.true_state
     # a = 0 is the plant's hover thrust on every rotor and no torque: the start is an
     # equilibrium (three_waypoint has no disturbance)
     assert info["distance_m"] < 1e-9 and abs(s.phi) + abs(s.theta) + abs(s.psi) < 1e-12
+    # held at the reference, the return is the alive term's alone: 2/s for 2 s
+    assert ret == pytest.approx(env.reward_weights.alive * 2.0, abs=1e-6)
+
+
+def test_a_crash_forfeits_the_alive_term_and_flying_longer_pays() -> None:
+    """The reward's ordering (reward.py): a flight that falls later returns more, and the
+    crashing step has no alive term (against the first reward, where it returned less)."""
+    env = make("thrust_torques", task="hover", scenario="three_waypoint")
+    returns = []
+    for hold in (0, 40):  # env steps at hover before the thrust is cut
+        env.reset(seed=0)
+        ret, k = 0.0, 0
+        while True:
+            a = np.zeros(4) if k < hold else np.array([-1.0, 0.0, 0.0, 0.0])
+            _, r, term, trunc, info = env.step(a)
+            ret, k = ret + r, k + 1
+            if term or trunc:
+                break
+        assert term and info["reward_terms"]["alive"] == 0.0
+        assert info["reward_terms"]["crash"] == -env.reward_weights.crash
+        returns.append(ret)
+    assert returns[1] > returns[0]
 
 
 def test_rgb_array_renders_the_two_cameras_and_human_needs_a_display(monkeypatch) -> None:

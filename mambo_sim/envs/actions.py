@@ -228,9 +228,10 @@ def checked_actions(action, shape: tuple[int, ...], labels: tuple[str, ...],
         raise ValueError(f"{name}: expected shape {shape} ({', '.join(labels)}), "
                          f"got {a.shape}")  # fmt: skip
     a = a.astype(np.float64)
-    if not np.all(np.isfinite(a)):
+    # the sum is finite when every value is (a sum that overflows is checked in full)
+    if not math.isfinite(a.sum()) and not np.all(np.isfinite(a)):
         raise ValueError(f"{name}: expected finite values in [-1, 1], got {a.tolist()}")
-    return np.clip(a, -1.0, 1.0)
+    return np.clip(a, -1.0, 1.0, out=a)
 
 
 def make_action_map(name: str, scaling: Scaling, *, gains: Gains, nominal, dt_s: float):

@@ -240,12 +240,16 @@ class MamboVectorEnv(VectorEnv):
         self._outcome = kernels().env_outcome
         w = env.reward_weights
         self._weights = np.array([w.progress, w.distance, w.tilt, w.action_rate, w.crash,
-                                  self.dt])  # fmt: skip
+                                  self.dt, w.alive])  # fmt: skip
         self._p_start = np.zeros((3, nsim))
         self._terms = np.zeros((len(TERMS), nsim))
         self._d_end = np.zeros(nsim)
         self._lost = np.zeros(nsim, dtype=bool)
         self._obs_buf = np.zeros((nsim, len(self.observation_names)))
+        self._tilt = np.zeros(nsim)
+        self._reward = np.zeros(nsim)
+        self._term = np.zeros(nsim, dtype=bool)
+        self._trunc = np.zeros(nsim, dtype=bool)
 
     # ------------------------------------------------------------------ helpers
     def _wrench_of(self, dist) -> np.ndarray | None:
@@ -327,16 +331,15 @@ class MamboVectorEnv(VectorEnv):
         np.minimum(self._idx + self.k, self.n, out=self._stop)
         run, fresh = live, self._true
         while True:
-            self._kernel(self._kind, run, fresh, a, self._idx, self._stop, self._fn,
+            if not self._kernel(self._kind, run, fresh, a, self._idx, self._stop, self._fn,
                          self._m_addr, self._d_addrs, self._addr, self._sizes, self._plant.body,
                          self._wrench,
                          self._wrench_idx, self._scale, self._M, self._inv, self._lo, self._hi,
                          self._axes, self._ude, self._fresh, self._psi_r, self._bound,
                          self._cmd, self._thr, self._sat, self._S, self._excess, self._status,
-                         self._rows)  # fmt: skip
+                         self._rows):  # fmt: skip
+                return  # every copy reached its stop
             flagged = np.flatnonzero(run & (self._status != DONE))
-            if not len(flagged):
-                return
             again = np.zeros(self.num_envs, dtype=bool)
             for j in flagged:  # the end of an episode: rare, one by one
                 d = self._datas[j]
@@ -366,30 +369,30 @@ class MamboVectorEnv(VectorEnv):
         # the counters say it all (no stdout, no log file); MuJoCo's profiling clock off
         with caught_mujoco_warnings(), timers_off():
             self._physics(a, live)
-        excess = self._excess * self.physics_dt
-        # rewards, lost copies and observations, as MamboEnv.step, in one compiled call
+        # rewards, lost copies, observations and the ends, as MamboEnv.step, in one compiled call
         maxd = self.env.max_distance_m
         terms, d_end, lost, obs = self._terms, self._d_end, self._lost, self._obs_buf
-        self._outcome(self._idx, n, self._S, self._p_start, self._refs, self._prev, a,
-                      resetting, self._crashed, excess, self._weights, DISTANCE_CAP_M,
-                      -1.0 if maxd is None else maxd, self._inv_scale, terms, d_end, lost,
-                      obs)  # fmt: skip
-        if lost.any():  # the end of an episode: rare, one by one
+        tilt, reward = self._tilt, self._reward
+        terminated, truncated = self._term, self._trunc
+        nlost, nend = self._outcome(self._idx, n, self._S, self._p_start, self._refs, self._prev,
+                                    a, resetting, self._crashed, self._excess, self.physics_dt,
+                                    self._weights, DISTANCE_CAP_M, -1.0 if maxd is None else maxd,
+                                    self._inv_scale, terms, d_end, lost, obs, tilt, reward,
+                                    terminated, truncated)  # fmt: skip
+        if nlost:  # the end of an episode: rare, one by one
             for j in np.flatnonzero(lost):
                 self._crash(int(j), lost_reason(float(d_end[j]), maxd))
-        terminated = self._crashed & ~resetting
-        truncated = ~terminated & (self._idx >= n) & ~resetting
         true = self._true
         named = dict(zip(TERMS, terms.copy(), strict=True))  # rows of one copy
         info: dict[str, Any] = {
             "reward_terms": {**named, **{f"_{k}": true for k in TERMS}}, "_reward_terms": true,
             "t_s": self._idx * self.physics_dt, "_t_s": true,
             "distance_m": d_end.copy(), "_distance_m": true,
-            "tilt_over_bound_rad_s": excess, "_tilt_over_bound_rad_s": true,
+            "tilt_over_bound_rad_s": tilt.copy(), "_tilt_over_bound_rad_s": true,
         }  # fmt: skip
-        reward = terms.sum(axis=0)
+        terminated, truncated, reward = terminated.copy(), truncated.copy(), reward.copy()
         ended = terminated | truncated
-        if ended.any():
+        if nend:
             for j in np.flatnonzero(ended):
                 extra: dict[str, Any] = {"crash_reason": self._crash_reason[j]}
                 if self._summaries:

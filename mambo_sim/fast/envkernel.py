@@ -55,7 +55,8 @@ def carray(ptr, shape):
 def env_step(kind, run, fresh_cmd, A, idx, stop, fn, m_addr, d_addrs, addr, sizes, bid,
              wrench, wrench_of, scale, M, inv, lo, hi, axes, ude, fresh_ude, psi_r, bound, cmd,
              thr, sat, S, excess, status, rows):  # fmt: skip
-    """Physics of the ``run`` copies for one env step (module docstring); returns nothing.
+    """Physics of the ``run`` copies for one env step (module docstring); returns how many
+    of them did not reach ``stop`` (``status`` not DONE: the Python side looks at those).
 
     ``addr`` (nsim, 7): each copy's MjData fields' addresses (``ADDRESSES``; ``warning``: the
     first ``mjWarningStat.number``, int32 pairs), ``sizes``: nq, nv, nu, nbody, mjNWARNING.
@@ -71,6 +72,7 @@ def env_step(kind, run, fresh_cmd, A, idx, stop, fn, m_addr, d_addrs, addr, size
     pmax, tmax = bound[0], bound[1]
     keep = rows.shape[1] != 0
     nc = cmd.shape[1]
+    flagged = 0
     for j in range(run.shape[0]):
         if not run[j]:
             continue
@@ -158,7 +160,9 @@ def env_step(kind, run, fresh_cmd, A, idx, stop, fn, m_addr, d_addrs, addr, size
         idx[j] = i
         excess[j] += ex_sum
         status[j] = st
-    return None
+        if st != DONE:
+            flagged += 1
+    return flagged
 
 
 def _axis(j, x, e, e_dot, axes, ude, cmd, dt) -> float:
@@ -172,13 +176,19 @@ def _axis(j, x, e, e_dot, axes, ude, cmd, dt) -> float:
     return tau
 
 
-def env_outcome(idx, n, S, p_start, refs, prev, A, resetting, crashed, excess, w, cap, maxd,
-                inv_scale, terms, d_end, lost, obs):  # fmt: skip
+def env_outcome(idx, n, S, p_start, refs, prev, A, resetting, crashed, excess, dt, w, cap,
+                maxd, inv_scale, terms, d_end, lost, obs, tilt, reward, term, trunc):  # fmt: skip
     """``MamboEnv.step``'s outcome for every copy, after its physics: the distance to the
     reference of the step's end ``d_end``, the copies farther than ``maxd`` (< 0: none) that
     had not crashed (``lost``, named by the caller), the reward terms (``reward.TERMS``'
-    order, rows of ``terms``; 0 for the copies ``resetting``; ``w``: the weights and dt_env),
-    the previous action (``prev`` = ``A`` but where resetting) and the observation."""
+    order, rows of ``terms``; 0 for the copies ``resetting``; ``w``: the weights of progress,
+    distance, tilt, action_rate, crash, then dt_env, then the weight of alive) and their sum
+    ``reward``, ``tilt`` = ``excess`` dt (rad s over the bound), the previous action
+    (``prev`` = ``A`` but where resetting), the observation, and Gymnasium's ``term``
+    (crashed or lost) and ``trunc`` (at the episode's last physics step) of the copies not
+    resetting.  Returns (copies lost, copies whose episode ended)."""
+    nlost = 0
+    nend = 0
     for j in range(idx.shape[0]):
         i = idx[j] if idx[j] < n else n
         rx, ry, rz = refs[i, 0], refs[i, 1], refs[i, 2]
@@ -187,20 +197,36 @@ def env_outcome(idx, n, S, p_start, refs, prev, A, resetting, crashed, excess, w
                        + (p_start[2, j] - rz) ** 2)  # fmt: skip
         d_end[j] = de
         lost[j] = maxd >= 0.0 and not crashed[j] and not resetting[j] and de > maxd
+        tilt[j] = excess[j] * dt
         if resetting[j]:
-            for t in range(5):
+            for t in range(6):
                 terms[t, j] = 0.0
+            reward[j] = 0.0
+            term[j] = False
+            trunc[j] = False
         else:
             De, Ds = min(de, cap), min(ds, cap)
             change = 0.0
             for c in range(A.shape[1]):
                 change += (A[j, c] - prev[j, c]) ** 2
                 prev[j, c] = A[j, c]
+            ended = crashed[j] or lost[j]
             terms[0, j] = w[0] * (Ds - De)
             terms[1, j] = -w[1] * De * w[5]
-            terms[2, j] = -w[2] * excess[j]
+            terms[2, j] = -w[2] * tilt[j]
             terms[3, j] = -w[3] * change
-            terms[4, j] = -w[4] if (crashed[j] or lost[j]) else 0.0
+            terms[4, j] = -w[4] if ended else 0.0
+            terms[5, j] = 0.0 if ended else w[6] * w[5]
+            total = 0.0
+            for t in range(6):
+                total += terms[t, j]
+            reward[j] = total
+            term[j] = ended
+            trunc[j] = not ended and idx[j] >= n
+            if lost[j]:
+                nlost += 1
+            if ended or idx[j] >= n:
+                nend += 1
         for c in range(15):
             obs[j, c] = S[c, j] * inv_scale[c]
         obs[j, 15] = (rx - S[0, j]) * inv_scale[15]
@@ -208,3 +234,4 @@ def env_outcome(idx, n, S, p_start, refs, prev, A, resetting, crashed, excess, w
         obs[j, 17] = (rz - S[2, j]) * inv_scale[17]
         for c in range(A.shape[1]):
             obs[j, 18 + c] = prev[j, c] * inv_scale[18 + c]
+    return nlost, nend
