@@ -32,13 +32,17 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 #: PPO's settings (stable-baselines3's defaults except where said): 8 copies of the env,
-#: 512 steps each a rollout (4096 = 20 s of flight), gamma 0.995 (a horizon of 200 steps,
-#: 1 s at 200 Hz: the time to close a waypoint step), a smaller initial action noise
-#: (log std -1: std 0.37 instead of 1, whose thrust and tilt noise crashes most first
-#: episodes) and 64x64 tanh networks (the defaults).
-PPO_KW = {"n_steps": 512, "batch_size": 256, "n_epochs": 10, "gamma": 0.995,
+#: 512 steps each a rollout (4096 = 82 s of flight at 50 Hz), gamma 0.99 (a horizon of 100
+#: steps, 2 s at 50 Hz: the time the position loop needs to close a waypoint step), a smaller
+#: initial action noise (log std -2: std 0.135 instead of 1, whose thrust and tilt noise
+#: crashes every first episode within 1.5 s) and 64x64 tanh networks (the defaults).
+PPO_KW = {"n_steps": 512, "batch_size": 256, "n_epochs": 10, "gamma": 0.99,
           "gae_lambda": 0.95, "learning_rate": 3e-4, "clip_range": 0.2, "ent_coef": 0.0}
 POLICY_KW = {"log_std_init": -2.0, "net_arch": [64, 64]}
+#: The policy's rate: 50 Hz, a quarter of the attitude loop's 200 Hz (the env runs the UDE
+#: attitude loop at its step; its roll step response at 50 Hz is that of 200 Hz within
+#: 0.3 deg), so that gamma 0.99 reaches 2 s ahead instead of 0.5 s.
+CONTROL_RATE_HZ = 50.0
 N_ENVS = 8
 TASK_IDS = {"hover": "mambo_sim/Hover-v0", "waypoint": "mambo_sim/Waypoint-v0"}
 
@@ -61,9 +65,11 @@ def make_env(task: str, scenario: str, overrides: tuple[str, ...] = ()):
     from mambo_sim.envs import MamboEnv
 
     # the scenario's own episode length, not the registered three_waypoint one
-    steps = MamboEnv.episode_steps(scenario, overrides=overrides)
+    steps = MamboEnv.episode_steps(scenario, overrides=overrides,
+                                   control_rate_hz=CONTROL_RATE_HZ)
     return gymnasium.make(TASK_IDS[task], scenario=scenario, overrides=overrides,
-                          action="attitude", max_episode_steps=steps)  # fmt: skip
+                          action="attitude", control_rate_hz=CONTROL_RATE_HZ,
+                          max_episode_steps=steps)  # fmt: skip
 
 
 def train(task: str, seed: int, steps: int, out: Path, scenario: str,
@@ -74,13 +80,16 @@ def train(task: str, seed: int, steps: int, out: Path, scenario: str,
     sb3, torch = _imports()
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
-    from stable_baselines3.common.vec_env import DummyVecEnv
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
     run_dir = out / f"{task}-s{seed}"
     run_dir.mkdir(parents=True, exist_ok=True)
     vec = DummyVecEnv([lambda: make_env(task, scenario, overrides)] * n_envs)
     vec.seed(seed)  # copy j's first episode seeded seed + j; later ones from its generator
-    dt = vec.envs[0].unwrapped.dt
+    # running mean/std of the observations and of the discounted return: the -100 end and
+    # the 2/s alive term are on scales PPO's value function otherwise chases (VecNormalize)
+    vec = VecNormalize(vec, norm_obs=True, norm_reward=True, gamma=PPO_KW["gamma"])
+    dt = vec.venv.envs[0].unwrapped.dt
     episodes: list[dict] = []
     start_wall, start_cpu = time.perf_counter(), time.process_time()
 
@@ -94,7 +103,7 @@ def train(task: str, seed: int, steps: int, out: Path, scenario: str,
 
         def _on_step(self) -> bool:
             infos, dones = self.locals["infos"], self.locals["dones"]
-            self.ret += self.locals["rewards"]
+            self.ret += vec.get_original_reward()  # the env's reward, not the normalised one
             self.length += 1
             for j, info in enumerate(infos):
                 if info["tilt_over_bound_rad_s"] > 0.0:
@@ -110,21 +119,32 @@ def train(task: str, seed: int, steps: int, out: Path, scenario: str,
             late = max_minutes is not None and time.perf_counter() - start_wall > 60 * max_minutes
             return not late
 
+        def _on_rollout_end(self) -> None:
+            self.rollouts = getattr(self, "rollouts", 0) + 1
+            if self.rollouts % 10 == 0:  # keep what is learnt so far if the run is stopped
+                save(partial=True)
+
     kw = dict(PPO_KW)
     if n_steps is not None:
         kw["n_steps"] = n_steps
         kw["batch_size"] = min(kw["batch_size"], n_steps * n_envs)
     model = PPO("MlpPolicy", vec, seed=seed, device="cpu", verbose=0,
                 policy_kwargs=POLICY_KW, **kw)  # fmt: skip
+
+    def save(*, partial: bool) -> None:
+        wall, cpu = time.perf_counter() - start_wall, time.process_time() - start_cpu
+        model.save(run_dir / "model.zip")
+        vec.save(str(run_dir / "vecnormalize.pkl"))  # the observation statistics it needs
+        meta = {"task": task, "seed": seed, "scenario": scenario, "overrides": list(overrides),
+                "steps_asked": steps, "steps_done": int(model.num_timesteps), "wall_s": wall,
+                "cpu_s": cpu, "n_envs": n_envs, "ppo": kw, "policy": POLICY_KW,
+                "control_rate_hz": CONTROL_RATE_HZ, "partial": partial,
+                "versions": {"stable_baselines3": sb3.__version__,
+                             "torch": torch.__version__}}  # fmt: skip
+        (run_dir / "curve.json").write_text(json.dumps({"meta": meta, "episodes": episodes}))
+
     model.learn(total_timesteps=steps, callback=Curve())
-    wall, cpu = time.perf_counter() - start_wall, time.process_time() - start_cpu
-    model.save(run_dir / "model.zip")
-    meta = {"task": task, "seed": seed, "scenario": scenario, "overrides": list(overrides),
-            "steps_asked": steps, "steps_done": int(model.num_timesteps), "wall_s": wall,
-            "cpu_s": cpu, "n_envs": n_envs, "ppo": kw, "policy": POLICY_KW,
-            "versions": {"stable_baselines3": sb3.__version__,
-                         "torch": torch.__version__}}  # fmt: skip
-    (run_dir / "curve.json").write_text(json.dumps({"meta": meta, "episodes": episodes}))
+    save(partial=False)
     vec.close()
     evaluate(task, run_dir, scenario, model, overrides=overrides)
     return run_dir
@@ -160,8 +180,10 @@ def evaluate(task: str, run_dir: Path, scenario: str, model=None, vision: bool =
     the same env; ``vision``: also on three_waypoint_vision (the tracking metrics)."""
     from mambo_sim.envs import ControllerPolicy
 
+    _imports()
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
     if model is None:
-        _imports()
         from stable_baselines3 import PPO
 
         model = PPO.load(run_dir / "model.zip", device="cpu")
@@ -169,7 +191,15 @@ def evaluate(task: str, run_dir: Path, scenario: str, model=None, vision: bool =
     result = {}
     for sc, over in scenarios:
         env = make_env(task, sc, over)
-        rows = {"ppo": _fly(env, lambda o: model.predict(o, deterministic=True)[0])}
+        # the training's observation statistics, frozen
+        norm = VecNormalize.load(str(run_dir / "vecnormalize.pkl"),
+                                 DummyVecEnv([lambda sc=sc, over=over: make_env(task, sc, over)]))
+        norm.training = False
+
+        def act(o, norm=norm):
+            return model.predict(norm.normalize_obs(o), deterministic=True)[0]
+
+        rows = {"ppo": _fly(env, act)}
         for name in ("bounded_ude", "pid"):
             policy = ControllerPolicy(env, name)
             env.reset(seed=0)
@@ -195,6 +225,7 @@ def report(out: Path, figure: Path) -> str:
     import matplotlib.pyplot as plt
 
     runs = sorted(p for p in out.iterdir() if (p / "curve.json").exists())
+    rates: set[str] = set()
     fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
     lines = ["| run | env steps | CPU / wall (min) | return (first -> last 10 %) | crash rate "
              "(first -> last 10 %) | time over bound per episode, s (last 10 %) |",
@@ -204,6 +235,7 @@ def report(out: Path, figure: Path) -> str:
         meta, eps = data["meta"], data["episodes"]
         if not eps:
             continue
+        rates.add(f"{meta.get('control_rate_hz', 200.0):g}")  # 200 Hz before it was recorded
         st = np.array([e["steps"] for e in eps], dtype=float)
         ret = np.array([e["return"] for e in eps])
         crash = np.array([e["crashed"] for e in eps], dtype=float)
@@ -224,8 +256,9 @@ def report(out: Path, figure: Path) -> str:
         ax.set_xlabel("env steps")
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
-    fig.suptitle("PPO (stable-baselines3) on mambo_sim envs, attitude action, 200 Hz; "
-                 "means over 5 % bins of training", fontsize=10)  # fmt: skip
+    fig.suptitle(f"PPO (stable-baselines3) on mambo_sim envs, attitude action, "
+                 f"{'/'.join(sorted(rates)) or '?'} Hz; means over 5 % bins of training",
+                 fontsize=10)  # fmt: skip
     fig.tight_layout()
     figure.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(figure, dpi=110)

@@ -28,21 +28,24 @@ def _rl():
 @pytest.mark.slow
 def test_a_short_ppo_run_writes_its_curve_and_evaluation(tmp_path) -> None:
     rl = _rl()
-    # 2 copies x 128 steps a rollout, 3 rollouts: 768 env steps of 1.5 s episodes (300 steps)
+    # 2 copies x 128 steps a rollout, 3 rollouts: 768 env steps of 1.5 s episodes (75 steps
+    # at the policy's 50 Hz)
     short = ("duration_s=1.5", "reference.waypoints=[{t_s: 0.5, position_m: [-0.1, -0.1, -0.8]}]")
     run = rl.train("waypoint", 3, 600, tmp_path, "three_waypoint", None, n_envs=2, n_steps=128,
                    overrides=short)  # fmt: skip
     data = json.loads((run / "curve.json").read_text())
     meta, eps = data["meta"], data["episodes"]
     assert meta["steps_done"] == 768 and meta["n_envs"] == 2
-    # 384 steps a copy: each finished an episode, of 300 steps unless it crashed
-    assert len(eps) >= 2 and all(e["length"] <= 300 and math.isfinite(e["return"]) for e in eps)
-    assert all(e["length"] == 300 for e in eps if not e["crashed"])
+    steps = round(1.5 * rl.CONTROL_RATE_HZ)
+    # 384 steps a copy: each finished 5 episodes at least, of 75 steps unless it crashed
+    assert len(eps) >= 10 and all(e["length"] <= steps and math.isfinite(e["return"])
+                                  for e in eps)  # fmt: skip
+    assert all(e["length"] == steps for e in eps if not e["crashed"])
     ev = json.loads((run / "eval.json").read_text())["three_waypoint"]
     assert set(ev) == {"ppo", "bounded_ude", "pid"}
     b = ev["bounded_ude"]  # the paper's controller through the same env: one short waypoint
     assert not b["crashed"] and b["sim_time_s"] == pytest.approx(1.5)
     assert b["max_abs_roll_deg"] < 12.0 and b["time_outside_bound_s"] == 0.0
-    assert (run / "model.zip").exists()
+    assert (run / "model.zip").exists() and (run / "vecnormalize.pkl").exists()
     table = rl.report(tmp_path, tmp_path / "curves.png")
     assert "waypoint-s3" in table and (tmp_path / "curves.png").stat().st_size > 10_000
