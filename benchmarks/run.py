@@ -31,6 +31,7 @@ docs/performance.md.  Not a test: nothing here fails on a slow machine.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import cProfile
 import io
 import itertools
@@ -41,6 +42,7 @@ import platform
 import pstats
 import resource
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -241,6 +243,28 @@ def bench_realistic(scenario_path: Path, repeat: int) -> dict:
             "realistic_compiled_over_python": slow.best_wall / fast.best_wall}  # fmt: skip
 
 
+def stop_group(proc: subprocess.Popen, timeout_s: float = 20.0) -> None:
+    """SIGTERM to ``proc``'s process group (it leads one: ``start_new_session``), then
+    SIGKILL to whatever is left of it after ``timeout_s``; returns once the group is gone."""
+    with contextlib.suppress(ProcessLookupError):
+        os.killpg(proc.pid, signal.SIGTERM)
+    deadline = time.monotonic() + timeout_s
+    killed = False
+    while True:
+        proc.poll()  # reaps the leader; its children are reaped by init
+        try:
+            os.killpg(proc.pid, 0)
+        except ProcessLookupError:
+            break
+        if killed and time.monotonic() > deadline + 5.0:
+            break  # only zombies left, for a parent that does not reap them
+        if not killed and time.monotonic() > deadline:
+            os.killpg(proc.pid, signal.SIGKILL)
+            killed = True
+        time.sleep(0.05)
+    proc.wait()
+
+
 def bench_live(scenario, repeat: int, tmp: Path) -> dict:
     """B against B streamed live (recording/live.py), in interleaved rounds: to a rerun
     receiver in another process (``rerun --port P --save``, as ``--live URL``) and to a
@@ -257,9 +281,13 @@ def bench_live(scenario, repeat: int, tmp: Path) -> dict:
 
     exe = shutil.which("rerun") or str(Path(sys.executable).with_name("rerun"))
     port = free_port()
+    # In a session of its own, stopped as a group: the venv's ``rerun`` is a Python wrapper
+    # (rerun_cli) whose child is the viewer binary, and a signal to the wrapper alone left
+    # that child listening, and saving, after the benchmark.
     recv = subprocess.Popen([exe, "--port", str(port), "--save", str(tmp / "live.rrd")],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            env={**os.environ, "RERUN_ANALYTICS": "0"})  # fmt: skip
+                            env={**os.environ, "RERUN_ANALYTICS": "0"},
+                            start_new_session=True)  # fmt: skip
     deadline = time.monotonic() + 30
     while time.monotonic() < deadline:  # until it listens
         with socket.socket() as s:
@@ -283,8 +311,7 @@ def bench_live(scenario, repeat: int, tmp: Path) -> dict:
             tl(lambda: streamed(connect=f"rerun+http://127.0.0.1:{port}/proxy"))
             ts(lambda: streamed(serve=True, grpc_port=free_port(), web_port=free_port()))
     finally:
-        recv.terminate()
-        recv.wait()
+        stop_group(recv)
     return {
         "live_run_wall_s": tb.best_wall, "live_wall_s": tl.best_wall,
         "serve_wall_s": ts.best_wall, "live_over_run": tl.best_wall / tb.best_wall,

@@ -38,9 +38,12 @@ def installed(tmp_path_factory) -> Path:
     but not its editable install of mambo-sim (a plain path line runs no .pth inside it)."""
     tmp = tmp_path_factory.mktemp("install")
     wheels = tmp / "wheels"
+    # pip runs without PYTHONPATH (_env): with the checkout on it, pip would see the
+    # checkout's mambo_sim.egg-info (the wheel build writes it) as mambo-sim installed
+    # already, and install nothing into the venv.
     subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps",
                     "--no-build-isolation", "-w", str(wheels), str(ROOT)],
-                   check=True, capture_output=True, cwd=tmp)  # fmt: skip
+                   check=True, capture_output=True, cwd=tmp, env=_env())  # fmt: skip
     (wheel,) = wheels.glob("mambo_sim-*.whl")
     venv = tmp / "venv"
     subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True)
@@ -49,7 +52,8 @@ def installed(tmp_path_factory) -> Path:
                          check=True, capture_output=True, text=True).stdout.strip()  # fmt: skip
     Path(out, "_test_env.pth").write_text("\n".join(site.getsitepackages()) + "\n")
     subprocess.run([sys.executable, "-m", "pip", "--python", str(py), "install", "-q",
-                    "--no-deps", "--no-index", str(wheel)], check=True, capture_output=True)
+                    "--no-deps", "--no-index", str(wheel)], check=True, capture_output=True,
+                   env=_env())  # fmt: skip
     return venv
 
 

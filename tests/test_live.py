@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
 import signal
@@ -30,14 +31,54 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+_LEADERS: set[int] = set()  # pids of the rerun clients started by _rerun (group leaders)
+
+
 def _stop(proc: subprocess.Popen, timeout: float = 20) -> None:
-    """Ctrl-C: the rerun client writes its file out and exits."""
-    proc.send_signal(signal.SIGINT)
-    try:
-        proc.wait(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait()
+    """Ctrl-C: the rerun client writes its file out and exits.
+
+    A rerun client leads a process group of its own (``_rerun``) and gets the Ctrl-C as a
+    terminal gives it, to the whole group: the venv's ``rerun`` is a Python wrapper whose
+    child is the viewer binary, which a signal to the wrapper alone would leave running.
+    Returns once the process (and its group) is gone: SIGKILL after ``timeout``."""
+    if proc.pid in _LEADERS:
+        os.killpg(proc.pid, signal.SIGINT)
+    else:
+        proc.send_signal(signal.SIGINT)
+    _kill(proc, grace=timeout)
+
+
+def _kill(proc: subprocess.Popen, grace: float = 0.0) -> None:
+    """SIGKILL to ``proc`` (to its group, if it leads one) if any of it is left after
+    ``grace`` seconds; returns once all of it is gone."""
+    group = proc.pid in _LEADERS
+    deadline = time.monotonic() + grace
+    while True:
+        if not group and proc.poll() is not None:
+            break
+        if group:
+            proc.poll()  # reaps the wrapper; init reaps its orphaned child
+            try:
+                os.killpg(proc.pid, 0)
+            except ProcessLookupError:
+                break
+        if time.monotonic() >= deadline + 10.0:
+            break  # only a zombie left, for a parent that does not reap it
+        if time.monotonic() >= deadline:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(proc.pid, signal.SIGKILL) if group else proc.kill()
+        time.sleep(0.05)
+    proc.wait()
+    _LEADERS.discard(proc.pid)
+
+
+def _rerun(*args: str, **kwargs) -> subprocess.Popen:
+    """The rerun CLI in a session of its own (see ``_stop``), with the default SIGINT."""
+    proc = subprocess.Popen([RERUN, *args], env=_env(), start_new_session=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+                            **kwargs)  # fmt: skip
+    _LEADERS.add(proc.pid)
+    return proc
 
 
 def _env() -> dict[str, str]:
@@ -46,16 +87,15 @@ def _env() -> dict[str, str]:
 
 def _receiver(port: int, out: Path) -> subprocess.Popen:
     """The rerun CLI as a gRPC server that saves what it receives (no window)."""
-    proc = subprocess.Popen([RERUN, "--port", str(port), "--save", str(out)], env=_env(),
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    proc = _rerun("--port", str(port), "--save", str(out), stdout=subprocess.PIPE,
+                  stderr=subprocess.STDOUT, text=True)
     deadline = time.monotonic() + 30
     while time.monotonic() < deadline:  # wait until it listens
         with socket.socket() as s:
             if s.connect_ex(("127.0.0.1", port)) == 0:
                 return proc
         time.sleep(0.1)
-    proc.kill()
+    _kill(proc)
     raise RuntimeError("the rerun receiver did not start")
 
 
@@ -143,9 +183,8 @@ def test_serve_prints_the_web_viewer_and_streams_to_a_connecting_client(tmp_path
         assert grpc_url == f"rerun+http://127.0.0.1:{grpc}/proxy"
         page = urllib.request.urlopen(first.split()[4], timeout=20)
         assert page.status == 200 and b"<html" in page.read().lower()
-        client = subprocess.Popen([RERUN, "--connect", grpc_url, "--save", "got.rrd", "--port",
-                                   str(_free_port())], cwd=tmp_path, env=_env(),
-                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+        client = _rerun("--connect", grpc_url, "--save", "got.rrd", "--port", str(_free_port()),
+                        cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         lines = []
         while not any("still serving" in x for x in lines):
             line = proc.stdout.readline()
@@ -157,8 +196,8 @@ def test_serve_prints_the_web_viewer_and_streams_to_a_connecting_client(tmp_path
         client.wait(timeout=20)  # the stream ended: the client saves and exits
     finally:
         for p in (proc, client):
-            if p is not None and p.poll() is None:
-                p.kill()
+            if p is not None:
+                _kill(p)
     run = simulate(parse_short(scenario))
     _assert_decimated_copy(tmp_path / "got.rrd", run, 100.0)
     assert (tmp_path / "full.rrd").exists()
