@@ -40,7 +40,7 @@ def test_docs_api_example_runs():
 
 
 def test_read_recording_gives_the_trace_back(tmp_path):
-    from tests.small_scenario import small_scenario
+    from tests.helpers import small_scenario
 
     res = ms.simulate(small_scenario(duration=1.0))
     back = ms.read_recording(ms.write_recording(tmp_path / "r.rrd", [res]))

@@ -47,20 +47,17 @@ from mambo_sim.campaigns.sweep import (
 from mambo_sim.plant.frames import state_from_mujoco, states_from_mujoco
 from mambo_sim.run.simulate import simulate
 from mambo_sim.scenario.spec import parse_scenario
-from tests.small_scenario import small_scenario, small_scenario_text
-
-SMALL = small_scenario_text()  # for variants made with --set style overrides
+from tests.helpers import (
+    assert_same_summary,
+    close,
+    small_scenario,
+    summary_metrics,
+    variant,
+)
 
 CAL = PRESETS["calibrated"]
 NSIM = 5
 DT = 0.001
-
-
-def close(a, b, rel: float = 1e-12) -> bool:
-    """|a - b| <= rel * max(1, |a|) elementwise (NaN equal to NaN)."""
-    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
-    same = (a == b) | (np.isnan(a) & np.isnan(b))
-    return bool(np.all(same | (np.abs(a - b) <= rel * np.maximum(1.0, np.abs(a)))))
 
 
 # --- the batch controller: cascade_step over variants, step for step ------------------------
@@ -210,29 +207,6 @@ VARIANTS = (
 )
 
 
-def variant(overrides) -> object:
-    return parse_scenario(SMALL, overrides=overrides)
-
-
-def _metrics(summary) -> dict:
-    out = summary.to_json()
-    for k in ("wall_time_s", "real_time_factor", "loop", "loop_reason"):
-        out.pop(k)
-    return out
-
-
-def _same_summary(a: dict, b: dict, rel: float = 1e-7) -> None:
-    assert a.keys() == b.keys()
-    for k in a:
-        x, y = a[k], b[k]
-        if k == "expectations":
-            assert [e["passed"] for e in x] == [e["passed"] for e in y]
-        elif isinstance(x, float) or (isinstance(x, list) and x and isinstance(x[0], float)):
-            assert close(x, y, rel), (k, x, y)
-        else:
-            assert x == y, (k, x, y)
-
-
 def test_simulate_batch_gives_simulate_results():
     scenarios = [variant(v) for v in VARIANTS]
     got = dict(simulate_batch(scenarios))
@@ -242,7 +216,7 @@ def test_simulate_batch_gives_simulate_results():
         want = simulate(sc)
         res = got[i]
         assert not isinstance(res, BaseException), res
-        _same_summary(_metrics(want.summary), _metrics(res.summary))
+        assert_same_summary(summary_metrics(want.summary), summary_metrics(res.summary))
         wt, gt = want.trace, res.trace
         for field in ("t", "thrust_cmd_N", "thrust_N", "rotor_speed_radps", "qpos",
                       "wrench_world"):  # fmt: skip
@@ -281,11 +255,11 @@ def test_summarize_batch_and_the_fallback():
     assert "no vectorised port" in batch_ineligibility(scenarios[0], "pid")
     got = dict(summarize_batch(scenarios))
     for i, sc in enumerate(scenarios):  # the fallbacks are simulate() itself: exactly equal
-        want = _metrics(simulate(sc).summary)
+        want = summary_metrics(simulate(sc).summary)
         if i == 0:
-            _same_summary(want, _metrics(got[i]))
+            assert_same_summary(want, summary_metrics(got[i]))
         else:
-            assert want == _metrics(got[i])
+            assert want == summary_metrics(got[i])
 
 
 def test_a_variant_that_raises_is_its_own_outcome(monkeypatch):
@@ -341,7 +315,6 @@ def _rows(path) -> list[dict]:
 def _unbatchable(plan) -> list[str]:
     """Why each of a plan's variants that cannot fly in a Batch cannot."""
     from mambo_sim.campaigns.batch import batch_ineligibility
-    from mambo_sim.scenario.spec import parse_scenario
 
     out = []
     for v in plan.variants:

@@ -18,7 +18,7 @@ import pytest
 from mambo_sim.plant import camera as cammod
 from mambo_sim.plant.build import build_plant
 from mambo_sim.run.simulate import simulate
-from tests.small_scenario import small_scenario
+from tests.helpers import small_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 CAMERA_BELOW_COM_M = 0.012  # models/mambo.xml camera "down"

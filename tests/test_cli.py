@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-import subprocess
-import sys
 import textwrap
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -15,38 +13,7 @@ import pytest
 
 from mambo_sim.run.simulate import simulate
 from mambo_sim.scenario.spec import parse_scenario
-
-SHORT = textwrap.dedent(
-    """\
-    name: short
-    duration_s: 3
-    frame: paper
-    initial: {position_m: [0, 0, -0.8]}
-    reference:
-      waypoints:
-        - {t_s: 0.5, position_m: [-0.1, -0.1, -0.8]}
-    disturbances:
-      - {kind: force, vector: [0.02, 0, 0], shape: gust, start_s: 1.5, duration_s: 1}
-    expect:
-      bounded_ude:
-        max_abs_roll_ref_deg: {below: 12}
-        crashed: {equals: false}
-    """
-)
-
-
-def mambo(*args: str, cwd: Path, timeout: float = 120) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "mambo_sim.cli", *args],
-        cwd=cwd, capture_output=True, text=True, timeout=timeout,
-    )  # fmt: skip
-
-
-@pytest.fixture
-def short(tmp_path) -> Path:
-    p = tmp_path / "short.yaml"
-    p.write_text(SHORT)
-    return p
+from tests.helpers import SHORT, mambo
 
 
 @pytest.mark.parametrize(

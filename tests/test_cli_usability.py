@@ -14,7 +14,7 @@ import pytest
 
 from mambo_sim import cli, progress
 from mambo_sim.progress import Progress
-from tests.test_cli import SHORT, mambo
+from tests.helpers import SHORT, mambo
 
 COMMANDS = ("run", "check", "compare", "schema", "inspect", "plot", "sweep")
 

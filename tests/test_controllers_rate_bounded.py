@@ -209,7 +209,7 @@ def test_on_the_papers_flight_the_recorded_references_keep_both_bounds() -> None
 def test_it_flies_in_a_batch_like_simulate() -> None:
     """The batch path (mujoco.batch) flies it with the summary simulate() gives."""
     from mambo_sim.campaigns.batch import batch_ineligibility, simulate_batch
-    from tests.test_batch import _metrics, _same_summary, variant
+    from tests.helpers import assert_same_summary, summary_metrics, variant
 
     scs = [variant(("controller.type=rate_bounded_ude", f"controller.bounds.rate_dps={w}"))
            for w in (40, 200)]  # fmt: skip
@@ -218,7 +218,7 @@ def test_it_flies_in_a_batch_like_simulate() -> None:
     for i, sc in enumerate(scs):
         want = simulate_checked(sc)
         assert got[i].summary.loop == "batch"
-        _same_summary(_metrics(want.summary), _metrics(got[i].summary))
+        assert_same_summary(summary_metrics(want.summary), summary_metrics(got[i].summary))
     assert got[0].summary.max_ref_rate_dps <= 40.0 * (1 + 1e-9)
 
 

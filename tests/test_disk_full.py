@@ -7,7 +7,6 @@ elsewhere) is.
 
 from __future__ import annotations
 
-import contextlib
 import json
 import os
 import subprocess
@@ -17,30 +16,7 @@ from pathlib import Path
 import pytest
 
 from mambo_sim.errors import RecordingError
-from tests.small_scenario import small_scenario, small_scenario_text
-
-
-@pytest.fixture
-def tiny_disk(tmp_path):
-    d = tmp_path / "tiny"
-    d.mkdir()
-    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=2m", "tmpfs", str(d)],
-                       capture_output=True, text=True)  # fmt: skip
-    if r.returncode != 0:
-        pytest.skip(f"cannot mount a tmpfs here: {r.stderr.strip()}")
-    try:
-        yield d
-    finally:
-        subprocess.run(["umount", "-l", str(d)], capture_output=True)
-
-
-def fill(disk: Path, leave: int = 0) -> None:
-    """Fill ``disk`` up to ``leave`` bytes free (tmpfs: in whole 4 KiB pages)."""
-    st = os.statvfs(disk)
-    with open(disk / "fill", "wb") as f:
-        free = st.f_bavail * st.f_frsize - leave
-        with contextlib.suppress(OSError):  # tmpfs rounds to pages: the last one may not fit
-            f.write(b"\0" * max(free, 0))
+from tests.helpers import fill, small_scenario, small_scenario_text
 
 
 def mambo(*args: str, cwd: Path) -> subprocess.CompletedProcess:

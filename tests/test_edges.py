@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.small_scenario import small_scenario_text
+from tests.helpers import small_scenario_text
 
 
 def mambo(*args: str, cwd: Path, timeout: float = 120) -> subprocess.CompletedProcess:
@@ -92,7 +92,7 @@ def test_a_signal_during_the_recording_write_keeps_summary_and_json(tmp_path):
     import json
     import signal
 
-    from tests.test_recording_cli import popen_with_default_sigint
+    from tests.helpers import popen_with_default_sigint
 
     (tmp_path / "s.yaml").write_text(small_scenario_text(duration=120.0))
     proc = popen_with_default_sigint(

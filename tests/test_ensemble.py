@@ -25,7 +25,7 @@ from mambo_sim.errors import SweepError
 from mambo_sim.run.metrics import tilt_deg
 from mambo_sim.run.simulate import simulate
 from mambo_sim.scenario.spec import load_scenario
-from tests.small_scenario import small_scenario_text
+from tests.helpers import small_scenario_text
 
 # --- seeds ---------------------------------------------------------------------------------
 

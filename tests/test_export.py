@@ -13,8 +13,7 @@ import pytest
 from mambo_sim.errors import RecordingError
 from mambo_sim.recording import tables, write_recording
 from mambo_sim.run.simulate import simulate
-from tests.small_scenario import small_scenario
-from tests.test_cli import mambo
+from tests.helpers import mambo, small_scenario
 
 DIST = """
 disturbances:

@@ -24,10 +24,16 @@ from mambo_sim.fast import jit
 from mambo_sim.fast.loop import ncon_offset
 from mambo_sim.run.simulate import simulate
 from mambo_sim.scenario.spec import parse_scenario
-from tests.small_scenario import small_scenario
-from tests.test_batch import variant
-from tests.test_faults import LONG
-from tests.test_recording_cli import env, popen_with_default_sigint
+from tests.helpers import (
+    CLI_WITH_FAST_PROGRESS,
+    LONG,
+    cpu_seconds,
+    env,
+    is_zombie,
+    popen_with_default_sigint,
+    small_scenario,
+    variant,
+)
 
 SHIPPED = Path(__file__).resolve().parent.parent / "scenarios"
 
@@ -178,22 +184,22 @@ def test_a_mujoco_warning_is_a_crash_not_an_exit():
     assert 100 <= res.summary.steps <= 102
 
 
-# The real CLI's main with a plain progress line every 0.05 s (instead of every 5 s) so that the
-# test sees the moment the loop is flying; nothing else differs from `mambo-sim run`.
-_CLI_WITH_FAST_PROGRESS = ("import sys, mambo_sim.progress as p; p.INTERVAL_S = 0.05; "
-                           "from mambo_sim.cli import main; sys.exit(main(sys.argv[1:]))")
 _PROGRESS_LINE = re.compile(r": (\d+)/(\d+) steps")
 
 
 @pytest.mark.parametrize(("sig", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)],
                          ids=["SIGINT", "SIGTERM"])  # fmt: skip
+@pytest.mark.usefixtures("warm_jit_cache")
 def test_a_signal_stops_the_compiled_loop_within_a_fraction_of_a_second(tmp_path, sig, code):
     """Ctrl-C and SIGTERM act between the kernel's chunks (CHUNK_STEPS, tens of ms): the run
-    ends at once with the signal's exit code and an interrupted partial result."""
-    simulate(small_scenario(duration=0.02, t_waypoint=0.01), compiled=True)  # warms the cache
+    ends at once with the signal's exit code and an interrupted partial result.
+
+    "At once" is counted in the CPU time the process spends after the signal (its last
+    chunk, the summary, the interpreter's exit), not in wall time: on a machine shared with
+    other jobs the wall time of the same work has no bound."""
     (tmp_path / "long.yaml").write_text(LONG)  # 600 s of flight: several seconds compiled
     proc = popen_with_default_sigint(
-        [sys.executable, "-c", _CLI_WITH_FAST_PROGRESS, "run", "long.yaml", "--no-record",
+        [sys.executable, "-c", CLI_WITH_FAST_PROGRESS, "run", "long.yaml", "--no-record",
          "--summary-json", "s.json"],
         cwd=tmp_path, env=env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
@@ -209,18 +215,21 @@ def test_a_signal_stops_the_compiled_loop_within_a_fraction_of_a_second(tmp_path
                 if m and 0 < int(m[1]) < int(m[2]):
                     flying = int(m[1])
         assert flying is not None, "no progress line of a flying loop"
-        sent = time.monotonic()
+        cpu_at_signal = cpu_seconds(proc.pid)
         proc.send_signal(sig)
         stdout = proc.stdout.read()
+        deadline = time.monotonic() + 60
+        while not is_zombie(proc.pid) and time.monotonic() < deadline:  # exited, not reaped
+            time.sleep(0.01)
+        took = cpu_seconds(proc.pid) - cpu_at_signal
         proc.wait(timeout=60)
-        took = time.monotonic() - sent
     finally:
         if proc.poll() is None:
             proc.kill()
     reader.join(timeout=5)
     err = "".join(lines.queue)
     assert proc.returncode == code, err
-    assert took < 2.0, f"exited {took:.2f} s after the signal"
+    assert took < 2.0, f"exited after {took:.2f} s of CPU time past the signal"
     assert "INTERRUPTED" in stdout and "Traceback" not in err, stdout + err
     s = json.loads((tmp_path / "s.json").read_text())
     assert s["loop"] == "compiled" and s["interrupted"] is True

@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +19,15 @@ import pytest
 from mambo_sim.campaigns.batch import simulate_batch
 from mambo_sim.fast.jit import jit_unavailable
 from mambo_sim.run.simulate import simulate, warning_crash
-from tests.small_scenario import small_scenario
+from tests.helpers import (
+    CLI_WITH_FAST_PROGRESS,
+    LONG,
+    env,
+    popen_with_default_sigint,
+    small_scenario,
+    wait_for_signal_handlers,
+    wait_until_flying,
+)
 
 # A step of 1e11 N at t = 0.5 s (valid input: within +-1e12): 1.4e12 m/s^2 on 73 g, past
 # MuJoCo's 1e10 "huge value" in qacc.
@@ -119,31 +128,31 @@ def test_check_and_compare_fail_on_the_blow_up(tmp_path):
 
 # --- signals -----------------------------------------------------------------------------------
 
-LONG = """\
-name: long
-duration_s: 600
-frame: paper
-initial: {position_m: [0, 0, -0.8]}
-expect:
-  bounded_ude:
-    crashed: {equals: false}
-"""
-
-
-def _signalled(args, sig, *, after_s: float, cwd: Path) -> subprocess.CompletedProcess:
-    """Run the CLI, send ``sig`` after ``after_s`` seconds, wait for the exit."""
-    from tests.test_recording_cli import env, popen_with_default_sigint
-
-    proc = popen_with_default_sigint([sys.executable, "-m", "mambo_sim.cli", *map(str, args)],
-                                     env=env(), cwd=cwd, stdout=subprocess.PIPE,
-                                     stderr=subprocess.PIPE, text=True)  # fmt: skip
+def _signalled(args, sig, *, cwd: Path, after_s: float = 0.0, flying: bool = False
+               ) -> subprocess.CompletedProcess:  # fmt: skip
+    """Run the CLI, send ``sig`` and wait for the exit: ``after_s`` seconds after its handlers
+    are in place (its main's first line: before it the interpreter is starting, for as long
+    as the machine's load makes it, and Python's defaults answer a signal), or, ``flying``,
+    once a progress line says the loop has flown steps."""
+    cmd = ["-c", CLI_WITH_FAST_PROGRESS] if flying else ["-m", "mambo_sim.cli"]
+    proc = popen_with_default_sigint([sys.executable, *cmd, *map(str, args)], env=env(),
+                                     cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                     text=True)  # fmt: skip
     try:
-        import time
-
-        time.sleep(after_s)
+        if flying:
+            lines, reader = wait_until_flying(proc, timeout_s=300)
+        else:
+            wait_for_signal_handlers(proc)
+            time.sleep(after_s)
         assert proc.poll() is None, proc.communicate()
         proc.send_signal(sig)
-        out, err = proc.communicate(timeout=90)
+        if flying:
+            out = proc.stdout.read()
+            proc.wait(timeout=90)
+            reader.join(timeout=60)
+            err = "".join(lines)
+        else:
+            out, err = proc.communicate(timeout=90)
     finally:
         if proc.poll() is None:
             proc.kill()
@@ -155,7 +164,7 @@ SIGNAL_CASES = pytest.mark.parametrize(("sig", "code"), [(2, 130), (15, 143)],
 
 
 @SIGNAL_CASES
-@pytest.mark.parametrize("after_s", [0.5, 1.0])  # imports, set-up (from 0.1 s: ours)
+@pytest.mark.parametrize("after_s", [0.0, 0.4, 0.9])  # its imports, its set-up
 def test_an_early_signal_gives_its_code_never_an_internal_error(tmp_path, sig, code, after_s):
     (tmp_path / "long.yaml").write_text(LONG)
     r = _signalled(["run", "long.yaml", "--no-record"], sig, after_s=after_s, cwd=tmp_path)
@@ -169,8 +178,8 @@ def test_an_interrupted_check_is_not_green(tmp_path, sig, code):
 
     (tmp_path / "long.yaml").write_text(LONG)
     (tmp_path / "second.yaml").write_text(LONG.replace("name: long", "name: second"))
-    r = _signalled(["check", "long.yaml", "second.yaml", "--junit", "j.xml"], sig, after_s=2.5,
-                   cwd=tmp_path)  # fmt: skip
+    r = _signalled(["check", "long.yaml", "second.yaml", "--junit", "j.xml"], sig,
+                   flying=True, cwd=tmp_path)  # fmt: skip
     assert r.returncode == code, r.stdout + r.stderr
     assert "PASS" not in r.stdout  # the interrupted run's expectations are not results
     assert "INTERRUPTED at long.yaml bounded_ude" in r.stdout

@@ -19,8 +19,7 @@ import pytest
 from mambo_sim.recording import inspect_recording, read_columns, write_recording
 from mambo_sim.recording.live import LiveStream
 from mambo_sim.run.simulate import simulate
-from tests.small_scenario import small_scenario
-from tests.test_cli import SHORT
+from tests.helpers import SHORT, small_scenario
 
 RERUN = shutil.which("rerun") or str(Path(sys.executable).with_name("rerun"))
 

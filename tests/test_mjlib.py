@@ -12,7 +12,7 @@ import pytest
 
 from mambo_sim import Command, ControllerError, simulate
 from mambo_sim.plant.mjlib import timer_installed, timers_off
-from tests.small_scenario import small_scenario
+from tests.helpers import small_scenario
 
 SCENE = Path(__file__).resolve().parent.parent / "models" / "scene.xml"
 

@@ -18,7 +18,7 @@ from mambo_sim.plant.frames import mujoco_from_state, state_from_mujoco
 from mambo_sim.plant.model import SCENE_XML
 from mambo_sim.run import simulate as simmod
 from mambo_sim.run.controllers import build_controller, controller_context, scenario_params
-from tests.small_scenario import small_scenario
+from tests.helpers import small_scenario
 
 H_F = 4.72e-8  # N/(rad/s)^2, mambo-parameters.md
 H_M = 1.1393e-10  # N m/(rad/s)^2

@@ -23,7 +23,7 @@ from mambo_sim import (
     recording,
     simulate,
 )
-from tests.small_scenario import small_scenario
+from tests.helpers import small_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 PLUGIN = "tests.test_plugins:HoverPD"  # this file, as the CLI imports it from the checkout

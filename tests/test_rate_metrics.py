@@ -13,7 +13,7 @@ import pytest
 from mambo_sim.plant import camera as cammod
 from mambo_sim.plant.build import build_plant
 from mambo_sim.run.simulate import simulate
-from tests.small_scenario import small_scenario
+from tests.helpers import small_scenario
 
 
 @pytest.mark.parametrize("controller", ["bounded_ude", "ude", "rate_bounded_ude", "pid"])
@@ -22,7 +22,7 @@ def test_reference_and_body_rates_from_the_trace(controller) -> None:
     the change between control steps (rows 0, 5, 10, ...) over 5 ms; the body rate's norm
     from the Euler angles and their rates (ZYX kinematics), not from the recorded p, q, r."""
     from mambo_sim.scenario.spec import parse_scenario
-    from tests.small_scenario import small_scenario_text
+    from tests.helpers import small_scenario_text
 
     sc = parse_scenario(small_scenario_text(), overrides=[
         f"controller.type={controller}", "controller.bounds.rate_dps=90"])  # fmt: skip

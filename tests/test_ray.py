@@ -22,7 +22,7 @@ from mambo_sim.campaigns.sweep import (  # noqa: E402
     run_sweep,
 )
 from mambo_sim.errors import SweepError  # noqa: E402
-from tests.small_scenario import small_scenario_text  # noqa: E402
+from tests.helpers import small_scenario_text  # noqa: E402
 
 SCENARIO = small_scenario_text("""\
     expect:

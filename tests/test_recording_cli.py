@@ -3,20 +3,17 @@
 from __future__ import annotations
 
 import json
-import os
-import re
 import signal
 import subprocess
 import sys
-import threading
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from mambo_sim import recording
+from tests.helpers import env, popen_with_default_sigint, wait_until_flying
 
-ROOT = Path(__file__).resolve().parent.parent
 RERUN = Path(sys.executable).parent / "rerun"
 
 SCENARIO = """
@@ -30,11 +27,6 @@ reference:
 """
 
 
-def env() -> dict[str, str]:
-    path = os.environ.get("PYTHONPATH", "")
-    return dict(os.environ, PYTHONPATH=f"{path}{os.pathsep}{ROOT}" if path else str(ROOT))
-
-
 def write_scenario(tmp_path: Path, duration: float, name: str = "clitest") -> Path:
     p = tmp_path / f"{name}.yaml"
     p.write_text(SCENARIO.format(name=name, duration=duration))
@@ -46,47 +38,8 @@ def cli(*args, **kwargs) -> subprocess.CompletedProcess:
                           capture_output=True, text=True, timeout=120, **kwargs)  # fmt: skip
 
 
-def popen_with_default_sigint(args, **kwargs) -> subprocess.Popen:
-    """Popen whose child gets the default SIGINT action.
-
-    A process started in the background (``&``) by a non-interactive shell ignores SIGINT,
-    and an ignored signal stays ignored across exec: then Python installs no Ctrl-C handler
-    in the child.  A Python-level handler in the parent is reset to the default by exec, so
-    one is installed just for the spawn (no ``preexec_fn``: it is unsafe with threads).
-    """
-    previous = signal.getsignal(signal.SIGINT)
-    if previous is signal.SIG_IGN:
-        signal.signal(signal.SIGINT, signal.default_int_handler)
-    try:
-        return subprocess.Popen(args, start_new_session=True, **kwargs)
-    finally:
-        if previous is signal.SIG_IGN:
-            signal.signal(signal.SIGINT, previous)
-
-
 def same_json(a, b) -> bool:
     return json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
-
-
-def _wait_until_flying(proc: subprocess.Popen, timeout_s: float
-                       ) -> tuple[list[str], threading.Thread]:
-    """stderr's lines up to the first progress line with steps done (the loop is flying),
-    read on a thread so that the wait has a deadline; the thread keeps reading to the end."""
-    lines: list[str] = []
-    flying = threading.Event()
-
-    def read() -> None:
-        for line in proc.stderr:
-            lines.append(line)
-            m = re.search(r"(\d+)/\d+ steps", line)
-            if m and int(m.group(1)) > 0:
-                flying.set()
-        flying.set()  # EOF: the run ended before it was seen flying
-
-    reader = threading.Thread(target=read, daemon=True)
-    reader.start()
-    flying.wait(timeout_s)
-    return lines, reader
 
 
 @pytest.mark.parametrize(("sig", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)],
@@ -103,7 +56,7 @@ def test_signal_mid_run_keeps_a_valid_recording(tmp_path, sig, code):
         env=env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
     try:
-        lines, reader = _wait_until_flying(proc, timeout_s=300)
+        lines, reader = wait_until_flying(proc, timeout_s=300)
         assert proc.poll() is None, "".join(lines)
         proc.send_signal(sig)
         stdout = proc.stdout.read()

@@ -18,7 +18,7 @@ from mambo_sim.recording.legend import (
     place_legend,
 )
 from mambo_sim.run.simulate import simulate
-from tests.small_scenario import small_scenario
+from tests.helpers import small_scenario
 
 STEPPED = ("/attitude/roll", "/attitude/pitch", "/attitude/yaw_ref", "/position/x_ref",
            "/position/y_ref", "/position/z_ref", "/attitude/roll_bound", "/attitude/pitch_bound",

@@ -15,7 +15,7 @@ from mambo_sim.plant.sensors import build_sensors, update_steps
 from mambo_sim.run import simulate as simmod
 from mambo_sim.run.controllers import build_controller, controller_context, scenario_params
 from mambo_sim.scenario.spec import SensorsConfig
-from tests.small_scenario import small_scenario
+from tests.helpers import small_scenario
 
 DT = 0.001
 

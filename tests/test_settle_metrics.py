@@ -18,7 +18,7 @@ from mambo_sim.run.metrics import format_measured, summarize
 from mambo_sim.run.simulate import simulate
 from mambo_sim.run.yaw import PAPER_YAW_MAP_LIMIT_DEG, YAW_STEP_LIMIT_DEG, yaw_warnings
 from mambo_sim.scenario.spec import parse_scenario
-from tests.small_scenario import small_scenario
+from tests.helpers import small_scenario
 
 DT = 0.001
 SCENARIO = """\
@@ -247,7 +247,11 @@ def test_cli_warning_is_one_stderr_line_and_compare_prints_the_bound_rows(tmp_pa
         return subprocess.run([sys.executable, "-m", "mambo_sim.cli", *args], cwd=tmp_path,
                               capture_output=True, text=True, timeout=120)  # fmt: skip
 
-    r = mambo("run", str(p), "--no-record", "--set", "reference.yaw_deg=50",
+    # stderr holds the warning's lines alone: numba's cache warm (no compile notice), and -q
+    # (no progress line, written every 5 s when stderr is a pipe: a loaded machine takes
+    # longer than that for these 4.5 s of flight)
+    simulate(small_scenario(duration=0.02, t_waypoint=0.01), compiled=True)
+    r = mambo("run", str(p), "--no-record", "-q", "--set", "reference.yaw_deg=50",
               "--set", "initial.yaw_deg=50")  # fmt: skip
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("mambo-sim: warning: s: reference.yaw_deg")

@@ -12,7 +12,7 @@ from mambo_sim.plant.frames import state_from_mujoco
 from mambo_sim.run import simulate as sim
 from mambo_sim.run.references import reference_steps
 from mambo_sim.scenario.spec import parse_scenario
-from tests.small_scenario import small_scenario
+from tests.helpers import small_scenario
 
 _SMALL_MIN_JERK = """\
 name: t

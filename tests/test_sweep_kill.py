@@ -15,8 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.small_scenario import small_scenario_text
-from tests.test_disk_full import fill, tiny_disk  # noqa: F401 (a fixture)
+from tests.helpers import fill, small_scenario_text
 
 
 def _descendants(pid: int) -> set[int]:
@@ -83,7 +82,7 @@ def test_sigkill_of_a_sweep_leaves_no_worker_and_no_stale_staging(tmp_path):
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["runs.csv", "summary.json"]
 
 
-def test_a_worst_run_recording_that_cannot_be_written_is_reported(tmp_path, tiny_disk):  # noqa: F811
+def test_a_worst_run_recording_that_cannot_be_written_is_reported(tmp_path, tiny_disk):
     # every run fails its expectation (a bound of 0.1 deg), so run 0's recording is due;
     # the disk has room for runs.csv and summary.json, not for the recording
     (tmp_path / "s.yaml").write_text(small_scenario_text(

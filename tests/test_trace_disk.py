@@ -20,7 +20,7 @@ import pytest
 from mambo_sim.fast.jit import jit_unavailable
 from mambo_sim.run import storage
 from mambo_sim.run.simulate import simulate
-from tests.small_scenario import small_scenario
+from tests.helpers import small_scenario
 
 DISTURBED = """\
 disturbances:
@@ -131,7 +131,7 @@ def test_nothing_is_left_on_disk_by_a_process_killed_in_the_middle_of_a_run(tmp_
     code = f"""
 import os, signal, sys
 from mambo_sim.run.simulate import simulate
-from tests.small_scenario import small_scenario
+from tests.helpers import small_scenario
 
 def progress(i, n):
     if i > n // 2:

@@ -9,8 +9,7 @@ av = pytest.importorskip("av")
 
 from mambo_sim.recording import video, write_recording  # noqa: E402
 from mambo_sim.run.simulate import simulate  # noqa: E402
-from tests.small_scenario import small_scenario  # noqa: E402
-from tests.test_cli import mambo  # noqa: E402
+from tests.helpers import mambo, small_scenario  # noqa: E402
 
 W, H = 320, 240
 

@@ -25,7 +25,7 @@ from mambo_sim.run.simulate import simulate
 from mambo_sim.scenario.spec import VisionConfig, parse_scenario
 from mambo_sim.vision.frontend import FrontEnd
 from mambo_sim.vision.odometry import CameraGeometry
-from tests.small_scenario import small_scenario
+from tests.helpers import small_scenario
 
 CFG = VisionConfig()
 W, H = CFG.width_px, CFG.height_px

@@ -17,7 +17,7 @@ from controllers.cascade import STATE_FIELDS, CascadeUDE, body_from_world, k_b_w
 from mambo_sim.errors import YawMapWarning
 from mambo_sim.fast import jit
 from mambo_sim.run.simulate import simulate
-from tests.small_scenario import small_scenario
+from tests.helpers import small_scenario
 
 NOM = NominalModel()
 B = Bounds(math.radians(10.0), math.radians(8.0))
