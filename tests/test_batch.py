@@ -122,6 +122,7 @@ def test_batch_controller_equals_cascade_step_for_step(name, ref_rate):
     _fly_both(name, _gains(), ref_rate=ref_rate, scale=1.0)
 
 
+@pytest.mark.nojit
 def test_batch_controller_in_plain_python_equals_cascade_step():
     _fly_both("bounded_ude", _gains(), ref_rate=True, scale=1.0, steps=60, compiled=False)
 
@@ -207,6 +208,7 @@ VARIANTS = (
 )
 
 
+@pytest.mark.nojit
 def test_simulate_batch_gives_simulate_results():
     scenarios = [variant(v) for v in VARIANTS]
     got = dict(simulate_batch(scenarios))

@@ -18,6 +18,9 @@ from scipy.optimize import brentq
 
 from controllers.bounded import BoundedIntegrator
 
+# .ci/run runs this module with NUMBA_DISABLE_JIT=1 too (-m nojit): the Python paths.
+pytestmark = pytest.mark.nojit
+
 U_MAX = math.radians(12.0)  # 12 deg bound, K_x = 1
 C1, C2 = 100.0, 50.0  # Table I
 

@@ -27,6 +27,9 @@ from controllers.cascade import STATE_FIELDS, CascadeUDE
 from mambo_sim.fast import jit
 from tests.paper_model import paper_waypoints, simulate
 
+# .ci/run runs this module with NUMBA_DISABLE_JIT=1 too (-m nojit): the Python paths.
+pytestmark = pytest.mark.nojit
+
 B12 = Bounds(math.radians(12.0), math.radians(12.0))
 NOM = NominalModel()
 HOVER = State(0.0, 0.0, -0.8, *([0.0] * 12))

@@ -19,6 +19,9 @@ from controllers.cascade import CascadeUDE
 from controllers.ude import attitude_axis, position_axis, ude_start, ude_term
 from tests.paper_model import PlantParams, rk4_step, simulate
 
+# .ci/run runs this module with NUMBA_DISABLE_JIT=1 too (-m nojit): the Python paths.
+pytestmark = pytest.mark.nojit
+
 G = PRESETS["calibrated"]
 BOUNDS = Bounds(math.radians(12.0), math.radians(12.0))
 EXACT = PlantParams(g=10.0)  # plant = controller's nominal model (m, I, g)

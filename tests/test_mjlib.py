@@ -14,6 +14,9 @@ from mambo_sim import Command, ControllerError, simulate
 from mambo_sim.plant.mjlib import timer_installed, timers_off
 from tests.helpers import small_scenario
 
+# .ci/run runs this module with NUMBA_DISABLE_JIT=1 too (-m nojit): the Python paths.
+pytestmark = pytest.mark.nojit
+
 SCENE = Path(__file__).resolve().parent.parent / "models" / "scene.xml"
 
 

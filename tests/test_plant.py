@@ -20,6 +20,9 @@ from mambo_sim.run import simulate as simmod
 from mambo_sim.run.controllers import build_controller, controller_context, scenario_params
 from tests.helpers import small_scenario
 
+# .ci/run runs this module with NUMBA_DISABLE_JIT=1 too (-m nojit): the Python paths.
+pytestmark = pytest.mark.nojit
+
 H_F = 4.72e-8  # N/(rad/s)^2, mambo-parameters.md
 H_M = 1.1393e-10  # N m/(rad/s)^2
 PROP_J = 1.0209e-7  # kg m^2

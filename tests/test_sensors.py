@@ -17,6 +17,9 @@ from mambo_sim.run.controllers import build_controller, controller_context, scen
 from mambo_sim.scenario.spec import SensorsConfig
 from tests.helpers import small_scenario
 
+# .ci/run runs this module with NUMBA_DISABLE_JIT=1 too (-m nojit): the Python paths.
+pytestmark = pytest.mark.nojit
+
 DT = 0.001
 
 

@@ -14,6 +14,9 @@ from mambo_sim.run.references import reference_steps
 from mambo_sim.scenario.spec import parse_scenario
 from tests.helpers import small_scenario
 
+# .ci/run runs this module with NUMBA_DISABLE_JIT=1 too (-m nojit): the Python paths.
+pytestmark = pytest.mark.nojit
+
 _SMALL_MIN_JERK = """\
 name: t
 duration_s: 1.0

@@ -22,6 +22,9 @@ from mambo_sim.run import storage
 from mambo_sim.run.simulate import simulate
 from tests.helpers import small_scenario
 
+# .ci/run runs this module with NUMBA_DISABLE_JIT=1 too (-m nojit): the Python paths.
+pytestmark = pytest.mark.nojit
+
 DISTURBED = """\
 disturbances:
   - {kind: force, vector: [0.02, -0.01, 0.0], shape: gust, start_s: 0.3, duration_s: 0.4}

@@ -19,6 +19,9 @@ from mambo_sim.fast import jit
 from mambo_sim.run.simulate import simulate
 from tests.helpers import small_scenario
 
+# .ci/run runs this module with NUMBA_DISABLE_JIT=1 too (-m nojit): the Python paths.
+pytestmark = pytest.mark.nojit
+
 NOM = NominalModel()
 B = Bounds(math.radians(10.0), math.radians(8.0))
 # K_x != K_y so that a swapped gain would show.
