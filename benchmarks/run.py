@@ -9,7 +9,8 @@ model, integrator and time step (the three-waypoint scenario: RK4, 1 ms, 25 s):
      clock off as in every run (mambo_sim.plant.mjlib.timers_off; Aclk: with the clock the
      mujoco bindings install, their default)
   B  simulate(): the three-waypoint run with the bounded controller, no recording (the
-     compiled loop, mambo_sim.fast, when numba is installed; Bpy: the Python loop)
+     compiled loop, mambo_sim.fast, when numba is installed; Bpy: the Python loop; Bpd:
+     the plug-in examples/compiled_pd.py, which supplies compiled stages, on the compiled loop)
   R  the same on realistic_three_waypoint.yaml's plant effects and sensors, compiled and
      Python loop in alternation (Rpy)
   C  the same plus recording.write_recording to a temporary file
@@ -87,6 +88,7 @@ controller: {type: bounded_ude, gains: {preset: calibrated}}
 
 TARGETS = {
     "B >= 80% of A (compiled loop)": ("run_over_bare", ">=", 0.8),
+    "Bpd >= 70% of A (a plug-in on the compiled loop)": ("plugin_compiled_over_bare", ">=", 0.7),
     "D under 1.5 s warm (--no-record)": ("cli_wall_s", "<", 1.5),
     "1000 variants <= 120 s on 2 cores": ("sweep_1000_s", "<=", 120.0),
     "B >= 50% of A": ("run_over_bare", ">=", 0.5),
@@ -127,6 +129,16 @@ class Timer:
     @property
     def best_cpu(self) -> float:
         return min(self.cpu)
+
+
+def compiled_pd_class():
+    """``examples/compiled_pd.py``'s ``CompiledPD`` (the examples are not a package)."""
+    examples = str(ROOT / "examples")
+    if examples not in sys.path:
+        sys.path.insert(0, examples)
+    from compiled_pd import CompiledPD
+
+    return CompiledPD
 
 
 def machine() -> dict:
@@ -171,16 +183,20 @@ def bench_abc(scenario, repeat: int, tmp: Path) -> tuple[dict, object]:
             bare_clock()
 
     ta, tb, tc, tw, tp, tk = Timer(), Timer(), Timer(), Timer(), Timer(), Timer()
+    tpd = Timer()  # Bpd: the plug-in examples/compiled_pd.py on the compiled loop
+    pd = compiled_pd_class()
     loops: list[float] = []
     loops_py: list[float] = []
     result = None
     simulate(scenario)  # the compiled loop's machine code loaded (D times the cold start)
+    pd_loop = simulate(scenario, controller=pd).summary.loop  # and the plug-in's
     for k in range(repeat):
         ta(bare)
         tk(bare_clock)
         result = tb(lambda: simulate(scenario))
         loops.append(result.summary.wall_time_s)
         loops_py.append(tp(lambda: simulate(scenario, compiled=False)).summary.wall_time_s)
+        tpd(lambda: simulate(scenario, controller=pd))
         # A new file each round, as `mambo-sim run -o NEW.rrd` writes: replacing the last
         # round's file would add the file system's cost of freeing 11 MB (~10 ms here).
         path = tmp / f"bench-{k}.rrd"
@@ -211,6 +227,9 @@ def bench_abc(scenario, repeat: int, tmp: Path) -> tuple[dict, object]:
     fig["run_python_steps_per_s"] = n / tp.best_wall
     fig["run_python_loop_steps_per_s"] = n / min(loops_py)
     fig["run_python_over_bare"] = fig["run_python_steps_per_s"] / fig["bare_steps_per_s"]
+    fig["plugin_loop"] = pd_loop
+    fig["plugin_compiled_over_bare"] = ta.best_wall / tpd.best_wall
+    fig["plugin_compiled_over_bare_cpu"] = ta.best_cpu / tpd.best_cpu
     fig["run_over_bare"] = fig["run_steps_per_s"] / fig["bare_steps_per_s"]
     fig["recorded_over_run"] = fig["recorded_steps_per_s"] / fig["run_steps_per_s"]
     fig["run_over_bare_cpu"] = fig["run_cpu_steps_per_s"] / fig["bare_cpu_steps_per_s"]
@@ -861,6 +880,8 @@ def markdown(fig: dict) -> str:
         f"{fig['import_sim_recording_cpu_s']:.2f} s |",
         f"| | B / A | {fig['run_over_bare']:.2f} | {fig['run_over_bare_cpu']:.2f} |",
         f"| | Bpy / A (the Python loop) | {fig['run_python_over_bare']:.2f} | |",
+        f"| | Bpd / A (`examples/compiled_pd.py`, a plug-in, {fig['plugin_loop']} loop) | "
+        f"{fig['plugin_compiled_over_bare']:.2f} | {fig['plugin_compiled_over_bare_cpu']:.2f} |",
         f"| | C / B | {fig['recorded_over_run']:.2f} | {fig['recorded_over_run_cpu']:.2f} |",
         f"| B0 | simulate() with a free controller (B's commands replayed; Python loop) | "
         f"{fig['free_controller_run_steps_per_s']:,.0f} steps/s | |",

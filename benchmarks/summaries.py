@@ -90,9 +90,14 @@ def fly(scenario, name: str, loop: str) -> dict:
 
 def loops_of(scenario, name: str) -> list[str]:
     """The loops that fly this scenario with this design (never a silent fallback)."""
-    from mambo_sim.campaigns.batch import batch_ineligibility
-    from mambo_sim.fast.loop import ineligibility
     from mambo_sim.run.controllers import build_controller, controller_context
+
+    try:  # the one place (issue 27), or where the commit before it had them
+        from mambo_sim.run.eligibility import batch_ineligibility
+        from mambo_sim.run.eligibility import compiled_ineligibility as ineligibility
+    except ImportError:
+        from mambo_sim.campaigns.batch import batch_ineligibility
+        from mambo_sim.fast.loop import ineligibility
 
     loops = []
     ctrl = build_controller(name, controller_context(scenario), {}, where="controller")

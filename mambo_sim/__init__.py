@@ -77,6 +77,7 @@ _EXPORTS = {
     "State": "controllers.base",
     "Reference": "controllers.base",
     "Command": "controllers.base",
+    "CompiledControl": "controllers.compiled",
     "NominalModel": "controllers.base",
     "Bounds": "controllers.base",
     "Gains": "controllers.gains",
@@ -94,6 +95,7 @@ __all__ = [
     "PRESETS",
     "Bounds",
     "Command",
+    "CompiledControl",
     "Controller",
     "ControllerContext",
     "ControllerError",
@@ -149,6 +151,7 @@ if TYPE_CHECKING:  # for type checkers and IDEs; nothing of this runs
         Reference,
         State,
     )
+    from controllers.compiled import CompiledControl
     from controllers.gains import PRESETS, Gains, gains_with
     from mambo_sim.campaigns.ensemble import Ensemble, fly_ensemble, parse_seeds
     from mambo_sim.errors import (

@@ -46,7 +46,6 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from controllers import POSITION_MODE_OF
 from controllers.base import COMMAND_FIELDS, Reference, State
 from controllers.cascade import UDE_SIGNALS
 from mambo_sim.campaigns.executors import (
@@ -64,6 +63,7 @@ from mambo_sim.plant.disturbances import disturbance_series
 from mambo_sim.plant.frames import mujoco_from_state, states_from_mujoco
 from mambo_sim.plant.mjlib import timers_off
 from mambo_sim.run.controllers import build_controller, controller_context, scenario_params
+from mambo_sim.run.eligibility import batch_ineligibility, no_vector_port  # noqa: F401 - its names
 from mambo_sim.run.metrics import Summary, summarize
 from mambo_sim.run.references import reference_steps
 
@@ -91,37 +91,7 @@ _NHEAD = len(COMMAND_FIELDS)  # the command rows: COMMAND_FIELDS, then the casca
 _NS, _NC, _NR = len(State._fields), _NHEAD + len(UDE_SIGNALS), len(Reference._fields)
 
 
-# --- eligibility -----------------------------------------------------------------------------
-
-
-def batch_ineligibility(scenario, controller: str | None = None) -> str | None:
-    """Why ``scenario`` cannot fly in a Batch (None: it can), from its fields alone."""
-    why = no_vector_port(controller or scenario.controller.type)
-    if why is not None:
-        return why
-    if getattr(scenario, "camera", None) is not None:
-        return "camera images"
-    if getattr(scenario, "vision", None) is not None:
-        return "vision (rendering and tracking in the loop)"
-    if scenario.sensors is not None:
-        return "sensors"
-    for d in scenario.disturbances:
-        if d.kind == "accel_eta" or d.frame != "world":
-            # these need the attitude of every step (sim._disturbance_applier rotates them)
-            return "body-frame or accel_eta disturbances"
-    p = scenario.plant
-    # The switches of aero.plant_effects; _run_group checks plant_effects() itself too.
-    if (p.gyroscopic or p.ground_effect or any(p.body_drag_Ns_per_m)
-            or any(p.rotor_drag_kg_per_rad)):  # fmt: skip
-        return "plant effects (gyroscopic, drag or ground effect)"
-    return None
-
-
-def no_vector_port(controller: str) -> str | None:
-    """Why ``controller`` cannot fly in a Batch (None: it has a vectorised port)."""
-    if controller in POSITION_MODE_OF:
-        return None
-    return f"controller {controller!r} has no vectorised port (only {', '.join(POSITION_MODE_OF)})"
+# --- eligibility: run.eligibility answers for every loop (these names stay importable) ----
 
 
 def _group_key(scenario, name: str) -> tuple:

@@ -107,9 +107,14 @@ def cache_dir(sources: dict[str, tuple[str, ...]] | None = None, root: Path | No
 
 
 def compile_sources(sources: dict[str, tuple[str, ...]], cache: Path,
-                    extra: dict[str, object] | None = None) -> types.SimpleNamespace:  # fmt: skip
+                    extra: dict[str, object] | None = None,
+                    overrides: dict[str, dict[str, object]] | None = None,
+                    ) -> types.SimpleNamespace:  # fmt: skip
     """numba dispatchers (``cache=True`` into ``cache``) of ``sources``' functions, each
-    seeing the others compiled; ``extra`` binds further global names (intrinsics)."""
+    seeing the others compiled (under any name a module binds them to: an alias such as
+    ``kernels.control_step`` or a re-export); ``extra`` binds further global names
+    (intrinsics) in every module, ``overrides`` names of one module (module -> name -> value,
+    bound last: a plug-in's control stage and command length)."""
     import numba
 
     funcs = {}
@@ -131,9 +136,14 @@ def compile_sources(sources: dict[str, tuple[str, ...]], cache: Path,
             compiled[name] = numba.njit(cache=True, nogil=True)(copy)
     finally:
         numba.config.CACHE_DIR = saved
-    for space in spaces.values():
+    by_id = {id(fn): compiled[name] for name, (_, fn) in funcs.items()}
+    for modname, space in spaces.items():
         space.update(compiled)
+        for key, value in list(space.items()):
+            if id(value) in by_id:
+                space[key] = by_id[id(value)]
         space.update(extra or {})
+        space.update((overrides or {}).get(modname, {}))
     return types.SimpleNamespace(**compiled)
 
 
@@ -176,17 +186,63 @@ def kernels() -> types.SimpleNamespace:
     reason = jit_unavailable()
     if reason is not None:
         raise RuntimeError(f"compiled kernels unavailable: {reason}")
+    cache = cache_dir()
+    with _lock:
+        ns = compile_sources(KERNEL_SOURCES, cache, extra=_intrinsics())
+    ns.cache_dir = cache
+    return ns
+
+
+def _intrinsics() -> dict[str, object]:
     import numba
     from numba.np.unsafe.ndarray import to_fixed_tuple
 
-    cache = cache_dir()
+    return {"mj_step_raw": _mj_step_intrinsic(), "to_fixed_tuple": to_fixed_tuple,
+            "f64_at": _pointer_intrinsic("float64"), "i32_at": _pointer_intrinsic("int32"),
+            "carray": numba.carray}  # fmt: skip
+
+
+@functools.cache
+def plugin_kernels(step, n_cmd: int, n_cstate: int) -> types.SimpleNamespace:
+    """The compiled loop with a plug-in's control stage (``controllers.compiled``):
+    ``step_chunk`` compiled afresh with ``control_step`` = ``step`` (compiled by numba unless
+    it is a numba dispatcher already) and the plug-in's command and state lengths.
+
+    Its cache is a directory of its own inside the kernels' (``cache_dir()``), named by the
+    file that defines ``step``, its name and the lengths: numba's index is keyed on a
+    function's file and name only, so the plug-in's ``step_chunk`` must never share the
+    built-in one's.  An edit of that file compiles afresh; a function it calls from another
+    file is not part of the key (numba's own limit)."""
+    import inspect
+
+    import numba
+    from numba.core.registry import CPUDispatcher
+
+    reason = jit_unavailable()
+    if reason is not None:
+        raise RuntimeError(f"compiled kernels unavailable: {reason}")
+    fn = step.py_func if isinstance(step, CPUDispatcher) else step
+    h = hashlib.sha256()
+    source = inspect.getsourcefile(fn)
+    h.update(Path(source).read_bytes() if source else fn.__code__.co_code)
+    h.update(f"{fn.__module__}:{fn.__qualname__}:{n_cmd}:{n_cstate}".encode())
+    cache = cache_dir() / f"plugin-{h.hexdigest()[:20]}"
+    sources = {k: v for k, v in KERNEL_SOURCES.items() if k != "mambo_sim.fast.envkernel"}
     with _lock:
-        ns = compile_sources(KERNEL_SOURCES, cache,
-                             extra={"mj_step_raw": _mj_step_intrinsic(),
-                                    "to_fixed_tuple": to_fixed_tuple,
-                                    "f64_at": _pointer_intrinsic("float64"),
-                                    "i32_at": _pointer_intrinsic("int32"),
-                                    "carray": numba.carray})  # fmt: skip
+        if isinstance(step, CPUDispatcher):
+            control = step
+        else:
+            saved = numba.config.CACHE_DIR
+            numba.config.CACHE_DIR = str(cache)
+            try:
+                control = numba.njit(cache=True, nogil=True)(step)
+            finally:
+                numba.config.CACHE_DIR = saved
+        ns = compile_sources(sources, cache, extra=_intrinsics(),
+                             overrides={"mambo_sim.fast.kernels": {
+                                 "control_step": control, "N_CMD": int(n_cmd),
+                                 "N_CSTATE": int(n_cstate)}})  # fmt: skip
+    ns.control_step = control
     ns.cache_dir = cache
     return ns
 

@@ -42,6 +42,12 @@ DONE, SCREEN, NAN_WRENCH, WARNING = 0, 1, 2, 3
 N_STATE, N_REF, N_CMD, N_PARAMS, N_CSTATE = 15, 12, 25, 48, 26
 
 
+#: The control stage ``step_chunk`` calls: the cascade.  A plug-in that supplies compiled
+#: stages (``controllers.compiled``) gets its own compiled copy of ``step_chunk`` in which
+#: this name, ``N_CMD`` and ``N_CSTATE`` are its own (``mambo_sim.fast.jit.plugin_kernels``).
+control_step = cascade_step
+
+
 def mj_step_raw(fn: int, m: int, d: int) -> None:
     """``mj_step(m, d)`` through its C address; only the compiled kernel can do that."""
     raise RuntimeError("mj_step_raw runs only inside the compiled loop (mambo_sim.fast.jit)")
@@ -114,7 +120,7 @@ def step_chunk(i0, i1, skip_screen, decim, dt, P, C_arr, hold, refs, fn, m_addr,
                 measured[i, k] = seen[k]
         if i % decim == 0:
             ref = to_fixed_tuple(refs[i], N_REF)
-            C, cmd = cascade_step(P, C, seen, ref)
+            C, cmd = control_step(P, C, seen, ref)
             f0, f1, f2, f3, m = mix_thrusts(inv, lo, hi, cmd[0], cmd[1], cmd[2], cmd[3])
             if not (f0 == f0 and f1 == f1 and f2 == f2 and f3 == f3):
                 status = NAN_WRENCH

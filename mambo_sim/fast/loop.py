@@ -1,7 +1,7 @@
 """The compiled step loop's Python side: what it can fly, and its arrays.
 
-``ineligibility(ctrl, vision=...)`` says why a run needs the Python loop (None: the
-compiled one can fly it).  ``CompiledLoop`` holds everything ``kernels.step_chunk`` reads
+Which runs it flies, ``mambo_sim.run.eligibility.compiled_ineligibility`` says.
+``CompiledLoop`` holds everything ``kernels.step_chunk`` reads
 and writes for one run; ``mambo_sim.run.simulate`` drives it chunk by chunk (progress,
 Ctrl-C and SIGTERM act between chunks of ``CHUNK_STEPS``, about 20-40 ms each) and turns its
 statuses into the Python loop's outcomes.
@@ -27,36 +27,16 @@ import functools
 import mujoco
 import numpy as np
 
-from mambo_sim.fast.jit import announce_cold_compile, jit_unavailable, kernels, mj_step_address
-from mambo_sim.fast.kernels import N_CMD
+from controllers.base import COMMAND_FIELDS
+from controllers.cascade import CascadeUDE
+from mambo_sim.errors import ControllerError
+from mambo_sim.fast.jit import announce_cold_compile, kernels, mj_step_address, plugin_kernels
+from mambo_sim.fast.kernels import N_CMD, N_REF, N_STATE
 from mambo_sim.plant.aero import N_EFFECTS
 from mambo_sim.signals import SIGNALS
 
 #: Steps per call of the compiled kernel: Ctrl-C and progress wait at most one chunk.
 CHUNK_STEPS = 2048
-
-
-def ineligibility(ctrl, *, vision: bool = False) -> str | None:
-    """Why this run goes through the Python loop (None: the compiled loop flies it).
-
-    Disturbances, plant effects and sensors it flies (``aero.effects_wrench``,
-    ``sensors.sensor_reading``); vision, which renders and tracks images inside the loop,
-    it does not."""
-    if vision:
-        return "vision"
-    from controllers.cascade import CascadeUDE
-
-    reason = jit_unavailable()
-    if reason is not None:
-        return reason
-    if type(ctrl) is not CascadeUDE:
-        return f"controller {getattr(ctrl, 'name', type(ctrl).__name__)!r} is not the cascade"
-    try:
-        ncon_offset()
-        mj_step_address()
-    except RuntimeError as exc:
-        return str(exc)
-    return None
 
 
 @functools.cache
@@ -104,14 +84,24 @@ class CompiledLoop:
                  hover_N: float, *, effects: tuple | None = None,
                  effect_rows: np.ndarray | None = None, sensors=None,
                  measured_rows: np.ndarray | None = None) -> None:  # fmt: skip
-        self._k = kernels()
         m, d = plant.model, plant.data
         n = len(refs)
         self._plant = plant  # keeps the MjModel/MjData (and so the addresses) alive
-        self._P = tuple(float(v) for v in ctrl.params)
-        self._C = np.array(ctrl.controller_state, dtype=float)
-        self._hold = np.zeros(N_CMD + 5)  # held command, thrusts, saturation mask
-        self._hold[N_CMD : N_CMD + 4] = hover_N
+        self._name = getattr(ctrl, "name", None) or type(ctrl).__name__
+        self._plugin = None
+        if type(ctrl) is CascadeUDE:
+            self._k = kernels()  # the built-in cascade: the kernels compiled once for all
+            params, cstate, n_cmd = ctrl.params, ctrl.controller_state, N_CMD
+        else:  # a plug-in's compiled stages (controllers.compiled), after its reset
+            self._plugin = ctrl.compiled_control()
+            params, cstate = self._plugin.params, self._plugin.state
+            n_cmd = len(COMMAND_FIELDS) + len(getattr(ctrl, "signals", None) or ())
+            self._k = plugin_kernels(self._plugin.step, n_cmd, len(cstate))
+        self._n_cmd = n_cmd
+        self._P = tuple(float(v) for v in params)
+        self._C = np.array(cstate, dtype=float)
+        self._hold = np.zeros(n_cmd + 5)  # held command, thrusts, saturation mask
+        self._hold[n_cmd : n_cmd + 4] = hover_N
         self._refs = np.ascontiguousarray(refs, dtype=float)
         mixer = plant.mixer
         # controllers.mixer.mix_thrusts's matrix rows and limits, as tuples of floats
@@ -155,8 +145,8 @@ class CompiledLoop:
         # the row layout (mambo_sim.run.trace.row_layout): the kernel writes the cascade's
         # command and its signals as one run of N_CMD columns
         if cols["signals"].start != cols["command"].stop or (
-                cols["signals"].stop - cols["command"].start != N_CMD):  # fmt: skip
-            raise ValueError(f"row layout {cols}: command and signals are not {N_CMD} columns")
+                cols["signals"].stop - cols["command"].start != n_cmd):  # fmt: skip
+            raise ValueError(f"row layout {cols}: command and signals are not {n_cmd} columns")
         self._cols = np.array([cols[k].start for k in ("state", "command", "thrust_cmd", "thrust",
                                                        "qpos", "sat")], dtype=np.int64)
         self._decim = int(decim)
@@ -181,7 +171,30 @@ class CompiledLoop:
         written.  The signal is raised when the code is loaded, before the first step."""
         with SIGNALS.hold():
             announce_cold_compile([self._k.step_chunk])
+            if self._plugin is not None:
+                self._check_plugin()
             self.run(0, 0)
+
+    def _check_plugin(self) -> None:
+        """A plug-in's step compiles and returns what the loop writes (its state and
+        command lengths), tried once on the first reference: else a ControllerError."""
+        step = self._k.control_step
+        state = (0.0,) * N_STATE
+        ref = tuple(float(v) for v in self._refs[0]) if len(self._refs) else (0.0,) * N_REF
+        where = f"{self._name}: compiled_control().step"
+        try:
+            cstate, cmd = step(self._P, tuple(self._C.tolist()), state, ref)
+        except Exception as exc:  # numba's TypingError and the like: the plug-in's fault
+            first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            raise ControllerError(f"{where} does not compile or run in numba's nopython mode: "
+                                  f"{first}", controller=self._name) from exc  # fmt: skip
+        if len(cstate) != len(self._C) or len(cmd) != self._n_cmd:
+            raise ControllerError(
+                f"{where} returned a state of {len(cstate)} floats (expected "
+                f"{len(self._C)}, as CompiledControl.state) and a command of {len(cmd)} "
+                f"(expected {self._n_cmd}: F, 3 torques, 3 references and the "
+                f"{self._n_cmd - len(COMMAND_FIELDS)} declared signals)",
+                controller=self._name)  # fmt: skip
 
     def run(self, i0: int, i1: int, skip_screen: int = -1) -> tuple[int, int]:
         """Steps ``i0 .. i1 - 1`` (fewer on a status other than DONE)."""

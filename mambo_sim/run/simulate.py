@@ -50,6 +50,7 @@ from mambo_sim.run.controllers import (
     controller_context,
     scenario_params,
 )
+from mambo_sim.run.eligibility import compiled_ineligibility
 from mambo_sim.run.metrics import first_divergent_row, summarize, unchecked_expectations
 from mambo_sim.run.references import (
     HeldReferences,
@@ -142,7 +143,7 @@ def simulate(
         vision = build_vision(plant, scenario, n, dt)
     units = dict(getattr(ctrl, "signals", None) or {})
     loop_reason = ("compiled=False" if compiled is False
-                   else fast_loop.ineligibility(ctrl, vision=vision is not None))  # fmt: skip
+                   else compiled_ineligibility(ctrl, vision=vision is not None))  # fmt: skip
     if compiled is True and loop_reason is not None:
         raise ValueError(f"compiled=True: the compiled loop cannot fly this run ({loop_reason})")
     fast = None
