@@ -1,6 +1,9 @@
 """Memory of long runs, in memory and with the trace on disk (docs/performance.md, "Memory").
 
-    python benchmarks/memory.py [--durations 60,180] [--record] [--hour] [--json FILE]
+    python benchmarks/memory.py [--durations 60,180] [--record] [--hour] [--where W] [--json FILE]
+
+Another commit's code, with this script: ``git worktree add /tmp/before COMMIT`` and
+``PYTHONPATH=/tmp/before python benchmarks/memory.py ...`` (the child runs inherit it).
 
 Each configuration is one `mambo-sim run scenarios/three_waypoint.yaml --set duration_s=D`
 process (--no-record, or a recording to a temporary file with --record; --trace-on-disk for
@@ -97,12 +100,15 @@ def main() -> None:
     ap.add_argument("--durations", default="60,180", help="two flight lengths, s (slopes)")
     ap.add_argument("--record", action="store_true", help="also with a recording")
     ap.add_argument("--hour", action="store_true", help="also the one-hour flight")
+    ap.add_argument("--where", choices=("both", "memory", "disk"), default="both",
+                    help="the trace in memory, on disk, or both (default); memory alone for "
+                         "code before --trace-on-disk (41d40cb)")  # fmt: skip
     ap.add_argument("--json", help="write every row to this file")
     opts = ap.parse_args()
     d1, d2 = (float(v) for v in opts.durations.split(","))
     rows = []
     for record in (False, True) if opts.record else (False,):
-        for disk in (False, True):
+        for disk in {"both": (False, True), "memory": (False,), "disk": (True,)}[opts.where]:
             a = measure(d1, disk=disk, record=record)
             b = measure(d2, disk=disk, record=record)
             rows += [a, b]

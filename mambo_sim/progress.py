@@ -46,7 +46,7 @@ class Progress:
         self.last = (0, 0)
         # The ETA's rate is measured from the first report on, not from start: whatever
         # came before it (imports, set-up, the fast loop's one-time compile) is no rate of
-        # the work counted (a 20 s compile before a 1 s flight read "ETA 278 s").
+        # the work counted (a long compile before a short flight read as an ETA of minutes).
         self.first: tuple[float, int] | None = None
 
     def __call__(self, done: int, total: int) -> None:

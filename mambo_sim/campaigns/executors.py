@@ -150,7 +150,7 @@ class ProcessExecutor:
         if not items:
             return
         # Small chunks: results (and the progress bar) arrive steadily and the last chunks
-        # balance the load; each costs one round trip (~1 ms) against runs of ~1 s.
+        # balance the load; each costs one round trip, far less than a run.
         cs = self.chunksize or max(1, min(4, len(items) // (4 * self.workers)))
         chunks = [items[i : i + cs] for i in range(0, len(items), cs)]
         lost: list[T] = []

@@ -285,10 +285,9 @@ def make_executor(workers: int | None, kind: str = "process", *, plan: Plan | No
         raise SweepError(f"--batch-size: expected at least 1, got {batch_size}")
     if kind == "auto":
         # It batched large campaigns while the controller ran in CPython; since one variant
-        # at a time flies the compiled loop (mambo_sim.fast) the Batch path is the slower:
-        # 64 variants of the 25 s flight on 2 workers, 9.5 s against 14.8 s batched (0.24
-        # against 0.39 CPU s a run), and 0.52 against 0.77 CPU s a run with numba's JIT off
-        # (docs/performance.md, "Sweeps").
+        # at a time flies the compiled loop (mambo_sim.fast) the Batch path is the slower,
+        # with numba's JIT off too (docs/performance.md, "Sweeps"; benchmarks/run.py
+        # --sweep measures both executors).
         kind = "process"
     if kind == "batch":
         from mambo_sim.campaigns.batch import DEFAULT_BATCH_SIZE, BatchExecutor, no_vector_port

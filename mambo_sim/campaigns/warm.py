@@ -1,6 +1,7 @@
 """Importing this module loads the compiled kernels' machine code (from the cache, or
 compiled once): what a campaign's worker pool preloads, so that every worker forked from it
-starts with the machine code in memory instead of loading it again (~0.5-1.5 s each)."""
+starts with the machine code in memory instead of loading it again (a second or so
+each: docs/performance.md, "Figures behind the code")."""
 
 from __future__ import annotations
 

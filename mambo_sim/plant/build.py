@@ -91,15 +91,16 @@ def build_plant(scenario, *, textures: bool | None = None) -> Plant:
 
     ``textures`` (the sky gradient and the floor checker, 5 MB) are for rendering; by
     default (None) they are compiled only when the scenario has a ``camera:`` or a
-    ``vision:`` (which also lays its floor, mambo_sim.plant.texture).  They are 20
-    of the 21 ms a compile takes here, and a sweep compiles one plant a variant.  Textures
+    ``vision:`` (which also lays its floor, mambo_sim.plant.texture).  They are most of
+    a compile's time, and a sweep compiles one plant a variant (docs/performance.md, "Figures
+    behind the code").  Textures
     are visual only: the physics is the same to the bit (tests/test_camera.py).
 
     Without vision the model is compiled once a process for each (physics, plant, textures)
-    and each call gets its own copy (``copy.copy`` of an MjModel is a full copy): 0.2 ms
-    instead of 1.7 ms for runs that share a plant (repeated runs; sweeps over gains, seeds,
-    disturbances or references).  A sweep over plant values compiles each variant's plant
-    as before (the last 16 are kept).
+    and each call gets its own copy (``copy.copy`` of an MjModel is a full copy, several
+    times cheaper than a compile) for runs that share a plant (repeated runs; sweeps over
+    gains, seeds, disturbances or references).  A sweep over plant values compiles each
+    variant's plant as before (the last 16 are kept).
     """
     _, mixer, nominal_constants = nominal_model()
     p = scenario.plant

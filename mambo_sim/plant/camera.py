@@ -14,7 +14,8 @@ mjr_readPixels calls as ``mujoco.Renderer``.  Order: MUJOCO_GL if it names egl o
 then EGL (libegl1 + libgl1-mesa-dri: llvmpipe on the CPU), then OSMesa (libosmesa6).  A
 fallback inside one process works only while PyOpenGL has not fixed its platform yet; when
 it has, start the process with MUJOCO_GL=osmesa.  Shadows, reflections and multisampling
-(``offsamples``) are off: 160 x 120 costs about 1.5-6 ms a frame instead of 60-75 ms.
+(``offsamples``) are off: with them a frame costs ten times more or worse on llvmpipe
+(docs/performance.md, "Figures behind the code").
 """
 
 from __future__ import annotations

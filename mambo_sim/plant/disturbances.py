@@ -48,7 +48,7 @@ def shape_values(d, t: np.ndarray, *, seed: int) -> np.ndarray:
 def band_limited_noise(n: int, dt: float, bandwidth_hz: float, *, seed: int) -> np.ndarray:
     """(n, 3) Gaussian noise, low-passed (2nd-order Butterworth, zero phase) to ``bandwidth_hz``,
     scaled to unit standard deviation per axis over the run."""
-    from scipy import signal  # scipy.signal costs 1.6 s to import: only when used
+    from scipy import signal  # only when used: scipy.signal's import costs seconds
 
     rng = np.random.default_rng(seed)
     white = rng.standard_normal((n, 3))

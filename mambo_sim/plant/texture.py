@@ -32,7 +32,8 @@ TEXTURE_STREAM = 0x7E_47_0E  # SeedSequence spawn key: the floor's draws, apart 
 @functools.lru_cache(maxsize=2)
 def floor_texture(seed: int, size_px: int, texture_size_m: float) -> np.ndarray:
     """(size_px, size_px) uint8 grey texture, the same for the same arguments (cached: a
-    sweep builds one plant per variant and the texture costs ~0.1 s at 2048 px)."""
+    sweep builds one plant per variant, and drawing a 2048 px texture costs more than
+    compiling the plant)."""
     rng = np.random.default_rng(np.random.SeedSequence([seed, TEXTURE_STREAM]))
     px_per_m = size_px / texture_size_m
     img = np.zeros((size_px, size_px), dtype=np.float32)

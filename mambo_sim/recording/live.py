@@ -6,10 +6,10 @@ the rows written since its last send, keeps one every ``1 / rate_hz`` s of simul
 and sends them with ``send_columns`` (one call per entity), under the entity paths, names
 and colours of the recording (writer.py) and with its default blueprint.  The thread is
 what keeps the stream off the run's time: the compiled loop releases the GIL while it
-steps, so on a machine with a second core the sends (about 0.5 ms an entity) overlap the
-physics; with the Python loop they take turns with it for the GIL.  Nothing is logged per
-step; the ``.rrd`` written after the run is the writer's, lossless, and does not depend on
-this.
+steps, so on a machine with a second core the sends (one ``send_columns`` an entity)
+overlap the physics; with the Python loop they take turns with it for the GIL.  Nothing
+is logged per step; the ``.rrd`` written after the run is the writer's, lossless, and does
+not depend on this.
 
 Sinks: ``connect`` (a gRPC URL of a running viewer or proxy, ``rerun+http://host:port/proxy``),
 ``spawn`` (start a native viewer: needs a display), or ``serve`` (a gRPC server in this
@@ -36,9 +36,10 @@ from mambo_sim.recording.entities import APP_ID, UDE_GROUPS
 DEFAULT_RATE_HZ = 100.0  # rows per simulated second sent to the viewer
 FLUSH_S = 0.25  # wall time between sends, from the sender thread (4 viewer updates a second)
 #: Wall time before the first send of rows.  The static parts (blueprint, series names and
-#: colours, scene: 15 ms here, the costliest send) go at once, while the loop flies; rows
-#: from the first FIRST_SEND_S go next, so that a run shorter than FLUSH_S (the 25 s flight
-#: is 0.16 s compiled) does not leave everything to the send after its last step.
+#: colours, scene: the costliest send) go at once, while the loop flies; rows from the
+#: first FIRST_SEND_S go next, so that a run shorter than FLUSH_S (the compiled 25 s flight
+#: is) does not leave everything to the send after its last step (docs/performance.md,
+#: "Live view").
 FIRST_SEND_S = 0.05
 DEFAULT_GRPC_PORT = 9876
 DEFAULT_WEB_PORT = 9090

@@ -3,10 +3,10 @@
 One run puts its entities at the root (``/world/...``, ``/attitude/...``); a comparison
 puts each run under ``/<controller>/...`` and keeps what they share (floor, waypoints,
 bounds, unit ellipse) at the root, so the same views overlay every controller.  Every time
-series goes in with one ``send_columns`` per entity (row-by-row logging costs 100-400 us a
-step); the 3D drawing of the vehicle is decimated to ``VIEW_RATE_HZ``.  The file is written
-next to the target under a temporary name and renamed, so an existing recording is never
-half overwritten.  docs/recordings.md lists every entity, its unit and frame.
+series goes in with one ``send_columns`` per entity (row-by-row logging would cost more
+than the step itself); the 3D drawing of the vehicle is decimated to ``VIEW_RATE_HZ``.
+The file is written next to the target under a temporary name and renamed, so an existing
+recording is never half overwritten.  docs/recordings.md lists every entity, its unit and frame.
 """
 
 from __future__ import annotations
@@ -504,7 +504,7 @@ def send_scalar_rows(rec, entity: str, values: np.ndarray, index) -> None:
 
     n, k = values.shape
     # n rows of k instances; the offsets given directly (rr.Scalars.columns + partition
-    # computes them from float lengths: ~0.5 ms a series)
+    # computes them from float lengths, in Python, for every series)
     flat = rr.components.ScalarBatch(np.ascontiguousarray(values, dtype=np.float64).ravel())
     offsets = np.arange(0, n * k + 1, k, dtype=np.int32)
     cols = [rr.ComponentColumn(rr.Scalars.descriptor_scalars(), flat, offsets=offsets)]
