@@ -34,6 +34,7 @@ from mambo_sim.envs.render import (
 )
 from mambo_sim.envs.reward import DISTANCE_CAP_M, TERMS, RewardWeights, reward_terms
 from mambo_sim.envs.scenarios import resolve_scenario
+from mambo_sim.pipeline.stages import crash_screen
 from mambo_sim.plant.aero import plant_effects
 from mambo_sim.plant.build import build_plant
 from mambo_sim.plant.disturbances import disturbance_series
@@ -358,12 +359,9 @@ class MamboEnv(gymnasium.Env):
         qpos = d.qpos.tolist()
         state = state_from_mujoco(qpos, d.qvel.tolist())
         reason = None
-        # simulate's cheap screen first (reading the warning counters costs more than the
-        # physics step): non-finite, body z below the horizon, a contact, a caught warning
-        if warned is None or not math.isfinite(state.x + state.z + state.vz + state.phi
-                                               + state.p) or (
-            qpos[4] * qpos[4] + qpos[5] * qpos[5] > 0.5 or d.ncon or warned
-        ):  # fmt: skip
+        # every loop's cheap screen first (reading the warning counters costs more than the
+        # physics step): non-finite, body z below the horizon, a contact; or a caught warning
+        if warned is None or crash_screen(state, qpos, d.ncon) or warned:
             reason = crash_reason(state, d)
         self._state, self._qpos = state, qpos
         if reason is not None:

@@ -6,13 +6,15 @@ after the other, on the copies' own MjData (``mj_step_raw`` through their addres
 * when ``fresh_cmd[j]``: the action map (``envs.actions``: the hover-scaled thrusts, the
   torques, or the attitude references with the paper's UDE attitude loop,
   ``controllers.ude.attitude_axis``, the yaw reference moved at its rate and wrapped by
-  ``controllers.cascade.remainder_2pi``) and the mixer (``kernels.mix_clip``), held in
+  ``controllers.stages.remainder_2pi``) and the mixer (``controllers.mixer.mix_thrusts``,
+  every loop's), held in
   ``cmd``, ``thr``, ``sat`` (a resumed copy keeps its held command);
 * physics steps from ``idx[j]`` to ``stop[j]`` with the command held: the world-frame
   disturbance wrench of the step, one raw row [qpos | qvel | actuator force | command |
   thrusts | bits] when ``rows`` has them, ``mj_step``, the tilt excess of the pre-step state
   (``MamboEnv._physics``), the state conversion (``frames.state_tuple_from_mujoco``) into
-  ``S[:, j]``, and the crash screen (``kernels.crash_screen``) and MuJoCo's warning counters
+  ``S[:, j]``, and the crash screen (``pipeline.stages.crash_screen``, every loop's) and
+  MuJoCo's warning counters
   after each step.
 
 ``status[j]``: DONE (reached ``stop[j]``), SCREEN (the screen fired on the state at
@@ -26,9 +28,11 @@ from __future__ import annotations
 
 import math
 
-from controllers.cascade import remainder_2pi
+from controllers.mixer import limits4, matrix_rows, mix_thrusts
+from controllers.stages import remainder_2pi
 from controllers.ude import attitude_axis, ude_start
-from mambo_sim.fast.kernels import DONE, SCREEN, WARNING, crash_screen, mix_clip, mj_step_raw
+from mambo_sim.fast.kernels import DONE, SCREEN, WARNING, mj_step_raw
+from mambo_sim.pipeline.stages import crash_screen
 from mambo_sim.plant.frames import state_tuple_from_mujoco
 
 ROTOR_THRUSTS, THRUST_TORQUES, ATTITUDE = 0, 1, 2  # the action kinds (envs.actions.ACTIONS)
@@ -72,6 +76,7 @@ def env_step(kind, run, fresh_cmd, A, idx, stop, fn, m_addr, d_addrs, addr, size
     pmax, tmax = bound[0], bound[1]
     keep = rows.shape[1] != 0
     nc = cmd.shape[1]
+    inv4, lo4, hi4 = matrix_rows(inv), limits4(lo), limits4(hi)  # the mixer's, as tuples
     flagged = 0
     for j in range(run.shape[0]):
         if not run[j]:
@@ -108,7 +113,7 @@ def env_step(kind, run, fresh_cmd, A, idx, stop, fn, m_addr, d_addrs, addr, size
                     ts = _axis(j, 2, e2, d2, axes, ude, cmd, dt_env)
                     cmd[j, 4], cmd[j, 5], cmd[j, 6] = phi_r, theta_r, yaw
                 cmd[j, 0], cmd[j, 1], cmd[j, 2], cmd[j, 3] = F, tp, tt, ts
-                f0, f1, f2, f3, m = mix_clip(inv, lo, hi, F, tp, tt, ts)
+                f0, f1, f2, f3, m = mix_thrusts(inv4, lo4, hi4, F, tp, tt, ts)
             thr[j, 0], thr[j, 1], thr[j, 2], thr[j, 3] = f0, f1, f2, f3
             sat[j] = m
             ctrl = carray(f64_at(addr[j, 2]), (sizes[2],))
