@@ -85,6 +85,45 @@ class _BarePhysics:
         return None, 0.0, False, False, {}
 
 
+class _BarePhysicsC:
+    """``nsim`` copies' ``physics_per_step`` steps an env step in one C call
+    (``mujoco.rollout``, one thread, hover thrust, each call resumed from the last state):
+    the physics of the vector env's copy-steps with no Python and no env work at all."""
+
+    def __init__(self, env, nsim: int) -> None:
+        import mujoco
+        from mujoco import rollout
+
+        self._rollout = rollout.rollout
+        self.m, self.k, self.nsim = env.plant.model, env.physics_per_step, nsim
+        self.d = mujoco.MjData(self.m)
+        spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+        self._spec = spec
+        self._mujoco = mujoco
+        self.ctrl = np.full((nsim, self.k, self.m.nu), env.plant.hover_ctrl_N)
+        self.out = np.zeros((nsim, self.k, mujoco.mj_stateSize(self.m, spec)))
+        self.sens = np.zeros((nsim, self.k, self.m.nsensordata))
+
+    def reset(self, seed=None):
+        mj = self._mujoco
+        mj.mj_resetData(self.m, self.d)
+        self.d.qpos[2], self.d.qpos[3] = 0.8, 1.0
+        mj.mj_forward(self.m, self.d)
+        s = np.zeros(mj.mj_stateSize(self.m, self._spec))
+        mj.mj_getState(self.m, self.d, s, self._spec)
+        self.state = np.tile(s, (self.nsim, 1))
+
+    def step(self, action):
+        from mambo_sim.plant.mjlib import timers_off
+
+        with timers_off():
+            self._rollout([self.m] * self.nsim, [self.d], self.state, self.ctrl, skip_checks=True,
+                          nstep=self.k, control_spec=int(self._mujoco.mjtState.mjSTATE_CTRL),
+                          state=self.out, sensordata=self.sens)  # fmt: skip
+        self.state = self.out[:, -1]
+        return None, 0.0, False, False, {}
+
+
 def main(argv: list[str] | None = None) -> int:
     import gymnasium
 
@@ -117,10 +156,12 @@ def main(argv: list[str] | None = None) -> int:
             "mambo_sim/Waypoint-v0", num_envs=nsim, summaries=False, **KW), nsim, ())
         envs[f"SyncVectorEnv x{nsim}"] = (gymnasium.vector.SyncVectorEnv(
             [lambda: MamboEnv(**KW)] * nsim), nsim, ())
+        envs[f"bare physics in C x{nsim}: mujoco.rollout, {single.physics_per_step} steps a "
+             "copy-step"] = (_BarePhysicsC(single, nsim), nsim, ())
         asy = gymnasium.vector.AsyncVectorEnv([lambda: MamboEnv(**KW)] * nsim)
         envs[f"AsyncVectorEnv x{nsim}"] = (asy, nsim,
                                            [p.pid for p in asy.processes])
-    assert all(isinstance(e, MamboVectorEnv) for k, (e, _, _) in envs.items() if "Mambo" in k)
+    assert all(isinstance(e, MamboVectorEnv) for k, (e, _, _) in envs.items() if "MamboV" in k)
     for _ in range(a.repeat):
         add("MamboEnv (single)", single, 0, a.steps * 4)
         add(f"bare physics: {single.physics_per_step} mj_step a copy-step (the ceiling)",
@@ -138,7 +179,8 @@ def main(argv: list[str] | None = None) -> int:
     if a.json is not None:
         a.json.write_text(json.dumps(out, indent=1))
     for env, _, _ in envs.values():
-        env.close()
+        if hasattr(env, "close"):
+            env.close()
     return 0
 
 
