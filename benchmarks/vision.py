@@ -112,8 +112,7 @@ def fly(job: dict) -> dict:
 
 
 def jobs(quick: bool, seeds: tuple[int, ...], controllers=CONTROLLERS) -> list[dict]:
-    """Every flight, the visual cells expanded over ``seeds``, in the order they are flown:
-    the bound sweep on vision first (the paper's question), the lag rows last."""
+    """Every flight, the visual cells expanded over ``seeds``, in the order they are flown."""
     extra = ["duration_s=3", "reference.waypoints=[]"] if quick else []
 
     def on(job: dict) -> list[dict]:
@@ -147,7 +146,13 @@ def jobs(quick: bool, seeds: tuple[int, ...], controllers=CONTROLLERS) -> list[d
             over = [f"vision={{velocity_tau_s: {tau}}}", "sensors.position=visual", *extra]
             lag_v.extend(on({"part": "lag", "scenario": "three_waypoint", "controller": ctrl,
                               "position": "visual", "tau_s": tau, "overrides": over}))
-    return bound_v + truth + designs_v + lag_v
+    # The order the flights are flown in, for a campaign stopped early: the bound sweep on
+    # vision (the paper's question), the flights on the true position, the 50 ms lag (the
+    # latch it reports) with its reference, the other scenarios, then the 20 ms lag.
+    lag_order = {0.05: 0, 0.0: 1}
+    lag_v.sort(key=lambda j: lag_order.get(j["tau_s"], 2))
+    first = [j for j in lag_v if j["tau_s"] in lag_order]
+    return bound_v + truth + first + designs_v + [j for j in lag_v if j not in first]
 
 
 def fly_safe(job: dict) -> dict:
