@@ -48,6 +48,7 @@ def arrays(trace) -> dict[str, np.ndarray]:
 
 
 @pytest.mark.parametrize("name", ["three_waypoint", "realistic_three_waypoint", "wind_gusts"])
+@pytest.mark.slow
 @pytest.mark.filterwarnings("ignore::mambo_sim.errors.ExpectationWarning")
 def test_compiled_pd_flies_compiled_with_the_python_loops_bits(compiled_pd, name):
     sc = ms.load_scenario(name, overrides=["duration_s=17"])
@@ -92,6 +93,7 @@ def untyped_step(P, C, s, r):
     return C, (object(),) * 10
 
 
+@pytest.mark.subprocess
 def test_the_cli_flies_the_example_on_the_compiled_loop(tmp_path):
     out = tmp_path / "s.json"
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(EXAMPLES), str(ROOT)]))

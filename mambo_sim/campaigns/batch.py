@@ -60,7 +60,7 @@ from mambo_sim.errors import ControllerError, SweepError
 from mambo_sim.plant.aero import plant_effects
 from mambo_sim.plant.build import Plant, build_plant
 from mambo_sim.plant.disturbances import disturbance_series
-from mambo_sim.plant.frames import mujoco_from_state, states_from_mujoco
+from mambo_sim.plant.frames import mujoco_from_state
 from mambo_sim.plant.mjlib import timers_off
 from mambo_sim.run.controllers import build_controller, controller_context, scenario_params
 from mambo_sim.run.eligibility import batch_ineligibility, no_vector_port  # noqa: F401 - its names
@@ -353,14 +353,12 @@ def _fly(preps: list[_Prep], t: np.ndarray, name: str, nthread: int, copy: bool,
     for j, (c, p) in enumerate(zip(ctrls, preps, strict=True)):
         c.reset(0.0, p.state0, Reference(*R0[:, j].tolist()))
     C = np.array([c.controller_state for c in ctrls], dtype=float)  # (nsim, len(STATE_FIELDS))
-    update = _cascade_variants()
+    sense, control = _stages()
 
-    # Mixer (mixer.Mixer.mix, per variant): rows of the inverse and the thrust limits.
-    inv = np.stack([p.plant.mixer.inverse_matrix for p in preps], axis=-1)  # (4, 4, nsim)
-    A0, A1, A2, A3 = (np.ascontiguousarray(inv[:, c]) for c in range(4))
-    lo = np.stack([np.array(p.plant.mixer.thrust_min_N) for p in preps], axis=-1)
-    hi = np.stack([np.array(p.plant.mixer.thrust_max_N) for p in preps], axis=-1)
-    bits = np.array([1, 2, 4, 8], dtype=np.int8)[:, None]
+    # The mixer's data per variant (controllers.mixer.mix_thrusts, as Mixer.mix)
+    inv = np.ascontiguousarray([p.plant.mixer.inverse_matrix for p in preps], dtype=float)
+    lo = np.array([p.plant.mixer.thrust_min_N for p in preps], dtype=float)  # (nsim, 4)
+    hi = np.array([p.plant.mixer.thrust_max_N for p in preps], dtype=float)
 
     # Per-step rows, (steps, fields, nsim): one contiguous write per field group a step.
     b_state, b_cmd, b_tc, b_th, b_sat, b_qpos = pool.get(n, nsim)
@@ -374,7 +372,10 @@ def _fly(preps: list[_Prep], t: np.ndarray, name: str, nthread: int, copy: bool,
     step_ids: np.ndarray | None = None  # None: step every simulation
     S = np.empty((_NS, nsim))
     cmd = np.zeros((_NC, nsim))
-    thr = mask = None
+    thr = np.zeros((4, nsim))
+    mask = np.zeros(nsim, dtype=np.int8)
+    screen = np.zeros(nsim, dtype=bool)
+    bad = np.zeros(nsim, dtype=bool)
     interrupted = False
     done = 0
 
@@ -405,12 +406,9 @@ def _fly(preps: list[_Prep], t: np.ndarray, name: str, nthread: int, copy: bool,
             for i in range(n):
                 if not active.any():
                     break
-                states_from_mujoco(qpos_b, qvel_b, out=S)
-                # sim._loop's screen, then simulate.crash_reason names it (or clears it).
-                screen = ~np.isfinite(S[0] + S[2] + S[5] + S[6] + S[12]) | (
-                    qpos_b[:, 4] * qpos_b[:, 4] + qpos_b[:, 5] * qpos_b[:, 5] > 0.5
-                ) | (ncon_b != 0)
-                screen &= active
+                # sense and screen (the loops' stages), then simulate.crash_reason names
+                # what the screen caught (or clears it)
+                sense(qpos_b, qvel_b, ncon_b, active, S, screen)
                 if screen.any():
                     for j in np.flatnonzero(screen):
                         reason = crash_reason(State(*S[:, j].tolist()), _NCon(int(ncon_b[j])))
@@ -420,11 +418,9 @@ def _fly(preps: list[_Prep], t: np.ndarray, name: str, nthread: int, copy: bool,
                     if not active.any():
                         break
                 if i % decim == 0:
-                    # each active variant's cascade_step (compiled loop over variants)
-                    update(P, C, S, np.broadcast_to(ref_at(i), (_NR, nsim)), cmd, active)
-                    F, tp, tt, ts = cmd[0], cmd[1], cmd[2], cmd[3]
-                    req = A0 * F + A1 * tp + A2 * tt + A3 * ts  # (4, nsim), mixer.mix's order
-                    bad = np.isnan(req).any(axis=0) & active
+                    # control and mix: each active variant's cascade_step and mix_thrusts
+                    control(P, C, S, np.ascontiguousarray(np.broadcast_to(ref_at(i), (_NR, nsim))),
+                            cmd, active, inv, lo, hi, thr, mask, bad)  # fmt: skip
                     if bad.any():  # mixer.mix raises on a NaN wrench: the run raises
                         for j in np.flatnonzero(bad):
                             errors[j] = ControllerError(NAN_WRENCH_MESSAGE, controller=name,
@@ -432,10 +428,6 @@ def _fly(preps: list[_Prep], t: np.ndarray, name: str, nthread: int, copy: bool,
                             finish(j, i)
                         if not active.any():
                             break
-                    low = req < lo
-                    high = req > hi
-                    thr = np.where(low, lo, np.where(high, hi, req))
-                    mask = ((low | high) * bits).sum(axis=0, dtype=np.int8)
                     ctrl_b[:] = thr.T
                 if wrench is not None:
                     xfrc_b[:, bid, :] = wrench[i].T
@@ -538,13 +530,13 @@ def _trace(k: int, t: np.ndarray, prep: _Prep, ref_id: int, refs: np.ndarray, j:
     )
 
 
-def _cascade_variants():
-    """``kernels.cascade_variants``, compiled when numba can (plain Python otherwise)."""
+def _stages():
+    """``kernels.sense_variants`` and ``control_variants``, compiled when numba can (plain
+    Python otherwise: the same functions, slower)."""
     from mambo_sim.fast import jit, kernels
 
-    if jit.jit_unavailable() is None:
-        return jit.kernels().cascade_variants
-    return kernels.cascade_variants
+    k = jit.kernels() if jit.jit_unavailable() is None else kernels
+    return k.sense_variants, k.control_variants
 
 
 # --- exact numpy in worker processes -----------------------------------------------------------

@@ -19,8 +19,9 @@ kernel saw into the Python loop's outcome:
   ``Mixer.mix`` does);
 * ``WARNING``: MuJoCo raised a warning in step ``i`` (its row is written).
 
-``cascade_variants`` is the batch path's controller: ``cascade_step`` for every active
-variant, one after the other.
+``sense_variants`` and ``control_variants`` are the Batch's stages (``campaigns.batch``):
+the same state conversion, crash screen, ``cascade_step`` and mixer for every active
+variant, one after the other, between the Batch's physics steps.
 
 The names ``mj_step_raw`` and ``to_fixed_tuple`` are bound by ``mambo_sim.fast.jit`` to a
 numba intrinsic and numba's own; the plain-Python stand-ins below let
@@ -215,3 +216,37 @@ def cascade_variants(P, C, S, R, out, active) -> None:
             C[j, k] = c_new[k]
         for k in range(N_CMD):
             out[k, j] = cmd[k]
+
+
+def sense_variants(qpos, qvel, ncon, active, S, screen) -> None:
+    """The Batch's sense and screen stages for each active variant j (``step_chunk``'s):
+    the state of ``qpos[j]``, ``qvel[j]`` (``frames.state_tuple_from_mujoco``) into
+    ``S[:, j]`` (15, nsim), and ``crash_screen`` of it into ``screen[j]`` (False for the
+    inactive ones)."""
+    for j in range(qpos.shape[0]):
+        screen[j] = False
+        if not active[j]:
+            continue
+        state = state_tuple_from_mujoco(qpos[j], qvel[j])
+        for k in range(N_STATE):
+            S[k, j] = state[k]
+        screen[j] = crash_screen(state, qpos[j], ncon[j])
+
+
+def control_variants(P, C, S, R, out, active, inv, lo, hi, thr, mask, bad) -> None:
+    """The Batch's control and mix stages for each active variant j: ``cascade_step`` as
+    ``cascade_variants``, then ``controllers.mixer.mix_thrusts`` on the variant's inverse
+    matrix ``inv[j]`` (nsim, 4, 4) and limits ``lo[j]``, ``hi[j]`` (nsim, 4): thrusts into
+    ``thr[:, j]`` (4, nsim), the saturation mask into ``mask[j]``, and ``bad[j]`` set when
+    the wrench was not finite (NaN thrusts: the run raises, as ``Mixer.mix`` does)."""
+    cascade_variants(P, C, S, R, out, active)
+    for j in range(P.shape[0]):
+        bad[j] = False
+        if not active[j]:
+            continue
+        f0, f1, f2, f3, m = mix_thrusts(matrix_rows(inv[j]), limits4(lo[j]), limits4(hi[j]),
+                                        out[0, j], out[1, j], out[2, j], out[3, j])  # fmt: skip
+        if not (f0 == f0 and f1 == f1 and f2 == f2 and f3 == f3):
+            bad[j] = True
+        thr[0, j], thr[1, j], thr[2, j], thr[3, j] = f0, f1, f2, f3
+        mask[j] = m
