@@ -4,13 +4,14 @@
 it: the same initial state, hover controls, controller reset, control decimation, mixer,
 crash rule and Trace, with the physics of all variants stepped by one ``Batch`` (C++, per
 simulation models through ``Batch.set_models``, so each variant flies its own compiled
-plant) and the controller the scalar one itself: ``controllers.cascade.cascade_step`` for
-every variant in a loop over variants (``mambo_sim.fast.kernels.cascade_variants``, compiled
-with numba when it is there, plain Python otherwise).  A Batch step is bit for bit an
-``mj_step`` and the controller is the same function, so a variant's numbers are those of
-``simulate()`` exactly when numpy's SIMD transcendental functions are off in the vectorised
-state conversion (``exact_numpy_env``, what ``BatchExecutor``'s workers do) and within a
-few ulps otherwise.
+plant) and, between the Batch's steps, the stages every loop runs, for every variant in a
+loop over variants (``mambo_sim.fast.kernels.sense_variants``: the state conversion and the
+crash screen; ``control_variants``: ``controllers.cascade.cascade_step`` and the mixer
+``controllers.mixer.mix_thrusts``; compiled with numba when it is there, plain Python
+otherwise).  A Batch step is bit for bit an ``mj_step`` and the stages are the same
+functions, so a variant's numbers are those of ``simulate()`` exactly (with numpy's SIMD
+functions on or off: the state conversion is the scalar one now; ``exact_numpy_env`` stays
+for the workers' Trace arithmetic).
 
 What batches: no plant effects (``mambo_sim.plant.aero``), no sensors, no camera, disturbances in
 the world frame only (force, torque, accel_xi: a wrench series known before the run, written
