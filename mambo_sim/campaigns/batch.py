@@ -10,8 +10,8 @@ crash screen; ``control_variants``: ``controllers.cascade.cascade_step`` and the
 ``controllers.mixer.mix_thrusts``; compiled with numba when it is there, plain Python
 otherwise).  A Batch step is bit for bit an ``mj_step`` and the stages are the same
 functions, so a variant's numbers are those of ``simulate()`` exactly (with numpy's SIMD
-functions on or off: the state conversion is the scalar one now; ``exact_numpy_env`` stays
-for the workers' Trace arithmetic).
+functions on or off, checked on two shipped flights: the state conversion is the scalar
+one now; the workers still run with ``exact_numpy_env``, as before).
 
 What batches: no plant effects (``mambo_sim.plant.aero``), no sensors, no camera, disturbances in
 the world frame only (force, torque, accel_xi: a wrench series known before the run, written
