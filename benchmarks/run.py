@@ -20,7 +20,8 @@ model, integrator and time step (the three-waypoint scenario: RK4, 1 ms, 25 s):
   V  simulate() with `vision: {}` (camera, blur and ORB front end in the loop), its
      render and front-end costs, and its ratio to B measured in alternation
   E  the Gymnasium env (mambo_sim.envs): MamboEnv.step, and 8 copies by gymnasium.make_vec
-     (one mujoco.batch.Batch) and by a SyncVectorEnv, a constant hover action
+     (one compiled call a step, fast/envkernel.py) and by a SyncVectorEnv, a constant hover
+     action (benchmarks/envs.py: per copy-step in CPU time, 8 and 32 copies, Async too)
   +  (--sweep) `mambo-sim sweep` campaigns of 16/64/256 variants on 1 and 2 workers
 
 Each figure is the best of ``--repeat`` runs (other work on a 2-core machine only ever makes
@@ -382,6 +383,9 @@ def bench_envs(scenario, repeat: int, steps: int, copies: int = 8) -> dict:
         "env_steps_per_s": steps / ts.best_wall,
         "env_vec_steps_per_s": copies * steps / tv.best_wall,
         "env_sync_steps_per_s": copies * max(steps // 4, 1) / tsy.best_wall,
+        "env_steps_per_cpu_s": steps / ts.best_cpu,  # a loaded machine's fairer figure
+        "env_vec_steps_per_cpu_s": copies * steps / tv.best_cpu,
+        "env_sync_steps_per_cpu_s": copies * max(steps // 4, 1) / tsy.best_cpu,
     }
     fig["env_physics_steps_per_s"] = fig["env_steps_per_s"] * k
     fig["env_vec_over_single"] = fig["env_vec_steps_per_s"] / fig["env_steps_per_s"]
@@ -889,12 +893,15 @@ def markdown(fig: dict) -> str:
         f"{fig['free_controller_run_steps_per_s'] / fig['bare_steps_per_s']:.2f} | |",
         f"| E | `MamboEnv.step` (attitude action, {fig['env_control_rate_hz']:g} Hz: "
         f"{fig['env_physics_per_step']} physics steps) | {fig['env_steps_per_s']:,.0f} env "
-        f"steps/s ({fig['env_physics_steps_per_s']:,.0f} physics steps/s) | |",
+        f"steps/s ({fig['env_physics_steps_per_s']:,.0f} physics steps/s) | "
+        f"{fig['env_steps_per_cpu_s']:,.0f} env steps/s |",
         f"| E | {fig['env_copies']} copies, `gymnasium.make_vec` (one compiled call a step) | "
         f"{fig['env_vec_steps_per_s']:,.0f} env steps/s (x{fig['env_vec_over_single']:.2f} "
-        "the single env) | |",
+        f"the single env) | {fig['env_vec_steps_per_cpu_s']:,.0f} env steps/s "
+        f"(x{fig['env_vec_steps_per_cpu_s'] / fig['env_steps_per_cpu_s']:.2f}) |",
         f"| E | {fig['env_copies']} copies, SyncVectorEnv of MamboEnv | "
-        f"{fig['env_sync_steps_per_s']:,.0f} env steps/s | |",
+        f"{fig['env_sync_steps_per_s']:,.0f} env steps/s | "
+        f"{fig['env_sync_steps_per_cpu_s']:,.0f} env steps/s |",
         "",
         "One step of the Python loop, us (`mambo_sim.run.simulate._loop`):",
         "",

@@ -23,6 +23,7 @@ FIGURES = (
     "controller_over_flight_step", "vision_flight_wall_s", "vision_over_plain",
     "vision_render_ms_per_subframe", "vision_frontend_ms_per_frame", "env_steps_per_s",
     "env_vec_steps_per_s", "env_sync_steps_per_s", "env_physics_steps_per_s",
+    "env_steps_per_cpu_s", "env_vec_steps_per_cpu_s", "env_sync_steps_per_cpu_s",
     "live_over_run", "serve_over_run", "live_wall_s",
     "run_python_steps_per_s", "run_python_over_bare", "cli_cold_wall_s",
     "sweep_1000_physics_limit_s", "sweep_1000_fraction_of_limit",
