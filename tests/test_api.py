@@ -15,6 +15,7 @@ import mambo_sim as ms
 ROOT = Path(__file__).resolve().parent.parent
 
 
+@pytest.mark.subprocess
 def test_import_is_cheap_and_every_public_name_resolves():
     code = ("import sys, mambo_sim, controllers.pid; "
             "print(sorted(m for m in ('mujoco', 'numpy', 'rerun', 'yaml') if m in sys.modules))")
@@ -28,6 +29,7 @@ def test_import_is_cheap_and_every_public_name_resolves():
         _ = ms.nope
 
 
+@pytest.mark.slow
 def test_docs_api_example_runs():
     """Every ```python block of docs/api.md, in order, in one namespace."""
     text = (ROOT / "docs" / "api.md").read_text()
@@ -65,6 +67,7 @@ def test_read_recording_gives_the_trace_back(tmp_path):
         ms.read_recording(tmp_path / "r.rrd", controller="pid")
 
 
+@pytest.mark.slow
 def test_pid_flies_the_papers_path_within_5_cm():
     """The fourth baseline on Sec. IV-B's three waypoints: within 5 cm of each waypoint
     before the next is given; its tilt references clipped at the 12 deg bound."""

@@ -208,6 +208,7 @@ VARIANTS = (
 )
 
 
+@pytest.mark.slow
 @pytest.mark.nojit
 def test_simulate_batch_gives_simulate_results():
     scenarios = [variant(v) for v in VARIANTS]
@@ -327,6 +328,7 @@ def _unbatchable(plan) -> list[str]:
     return out
 
 
+@pytest.mark.slow
 def test_batch_sweep_writes_the_process_pools_runs_csv(tmp_path):
     src = tmp_path / "short.yaml"
     src.write_text(SHORT)
@@ -360,6 +362,7 @@ def test_batch_sweep_writes_the_process_pools_runs_csv(tmp_path):
     assert sorted(p.name for p in outs["batch"].glob("*.rrd"))
 
 
+@pytest.mark.slow
 def test_batched_progress_moves_between_finished_chunks(tmp_path):
     """One chunk of 6 variants: the progress moves with the chunk's steps (runs' worth flown,
     fractions of a run), not only when the chunk ends, and never backwards."""
@@ -375,6 +378,8 @@ def test_batched_progress_moves_between_finished_chunks(tmp_path):
     assert seen == sorted(seen)
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_cli_executor_options(tmp_path):
     src = tmp_path / "short.yaml"
     src.write_text(SHORT)
@@ -392,6 +397,7 @@ def test_cli_executor_options(tmp_path):
     assert not (tmp_path / "c").exists()
 
 
+@pytest.mark.subprocess
 def test_make_executor_auto_is_the_process_pool_and_batch_falls_back_inside(tmp_path):
     src = tmp_path / "short.yaml"
     src.write_text(SHORT)

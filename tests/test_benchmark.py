@@ -9,6 +9,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parent.parent
 RUN = ROOT / "benchmarks" / "run.py"
 
@@ -31,6 +33,9 @@ FIGURES = (
 )  # fmt: skip
 
 
+@pytest.mark.slow
+@pytest.mark.render
+@pytest.mark.subprocess
 def test_quick_benchmark_reports_every_figure(tmp_path):
     out = tmp_path / "bench.json"
     p = subprocess.run(

@@ -56,6 +56,7 @@ def test_focal_length_from_fovy(cam) -> None:
     assert cam.focal_px == pytest.approx(60.0 / math.tan(math.radians(FOVY_DEG / 2)), rel=1e-12)
 
 
+@pytest.mark.render
 @pytest.mark.parametrize(("move", "expected"), [((1, 0), (0.0, 3.0)), ((0, 1), (3.0, 0.0))])
 def test_translation_flow_matches_pinhole_geometry(cam, move, expected) -> None:
     """Moving d at height h shifts the floor by f d / h pixels: forward (+x) moves the image
@@ -69,6 +70,7 @@ def test_translation_flow_matches_pinhole_geometry(cam, move, expected) -> None:
     assert peak > 0.3
 
 
+@pytest.mark.render
 def test_image_is_rgb_uint8_of_the_configured_size(cam) -> None:
     img = cam.render([0, 0, 0.8, 1, 0, 0, 0])
     assert img.shape == (120, 160, 3) and img.dtype == np.uint8
@@ -90,6 +92,8 @@ def runs(cam):  # the camera fixture skips these where there is no OpenGL
     )
 
 
+@pytest.mark.slow
+@pytest.mark.render
 def test_camera_frames_are_in_the_result(runs) -> None:
     res = runs[0]
     c = res.camera
@@ -101,6 +105,8 @@ def test_camera_frames_are_in_the_result(runs) -> None:
     assert np.isnan(c.image_diff[0]) and np.isnan(c.flow_px[0]).all()
 
 
+@pytest.mark.slow
+@pytest.mark.render
 def test_camera_image_changes_when_the_vehicle_moves(runs) -> None:
     c = runs[0].camera
     moving = np.hypot(runs[0].trace.state.vx, runs[0].trace.state.vy)[c.step]
@@ -109,6 +115,8 @@ def test_camera_image_changes_when_the_vehicle_moves(runs) -> None:
     assert not np.array_equal(c.images[0], c.images[5])
 
 
+@pytest.mark.slow
+@pytest.mark.render
 def test_camera_is_identical_for_identical_seeds(runs) -> None:
     a, b, other = runs
     np.testing.assert_array_equal(a.camera.images, b.camera.images)
@@ -116,6 +124,8 @@ def test_camera_is_identical_for_identical_seeds(runs) -> None:
     assert not np.array_equal(a.trace.qpos, other.trace.qpos)  # another seed, another flight
 
 
+@pytest.mark.slow
+@pytest.mark.render
 def test_camera_rate_is_the_body_rate_in_camera_axes(runs) -> None:
     res = runs[0]
     c, s = res.camera, res.trace.state
@@ -124,6 +134,8 @@ def test_camera_rate_is_the_body_rate_in_camera_axes(runs) -> None:
     np.testing.assert_allclose(c.rate_radps, expected, atol=1e-12)
 
 
+@pytest.mark.slow
+@pytest.mark.render
 def test_camera_does_not_change_the_flight(runs) -> None:
     extra = "sensors: {position_noise_m: 0.003, rate_noise_degps: 0.5, pose_rate_hz: 30}\n"
     plain = simulate(scenario(extra))
@@ -131,6 +143,8 @@ def test_camera_does_not_change_the_flight(runs) -> None:
     np.testing.assert_array_equal(plain.trace.qpos, runs[0].trace.qpos)
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_osmesa_backend_in_a_fresh_process() -> None:
     code = textwrap.dedent(
         """\

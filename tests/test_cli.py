@@ -16,6 +16,8 @@ from mambo_sim.scenario.spec import parse_scenario
 from tests.helpers import SHORT, mambo
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 @pytest.mark.parametrize(
     ("edit", "words"),
     [
@@ -41,6 +43,8 @@ def test_bad_scenario_exits_2_with_one_line_and_writes_nothing(tmp_path, edit, w
         assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.yaml"]
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_bad_arguments_exit_2(tmp_path, short):
     for args in (
         ["run", str(short), "--controller", "bounded"],
@@ -59,6 +63,8 @@ def test_bad_arguments_exit_2(tmp_path, short):
     assert "did you mean 'bounded_ude'" in r.stderr
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_help_on_every_command_has_an_example(tmp_path):
     for cmd in ([], ["run"], ["check"], ["compare"], ["schema"], ["inspect"], ["plot"],
                 ["sweep"]):  # fmt: skip
@@ -67,6 +73,8 @@ def test_help_on_every_command_has_an_example(tmp_path):
         assert "example" in r.stdout and "mambo-sim" in r.stdout
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_schema_command_prints_json(tmp_path):
     r = mambo("schema", cwd=tmp_path)
     assert r.returncode == 0
@@ -74,6 +82,8 @@ def test_schema_command_prints_json(tmp_path):
     assert "duration_s" in schema["properties"]
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_run_summary_json_has_the_documented_keys(tmp_path, short):
     r = mambo("run", str(short), "--no-record", "--summary-json", "out/s.json", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
@@ -112,6 +122,8 @@ def test_summary_metrics_against_the_trace(short):
     assert np.all(np.diff(tr.t) == pytest.approx(0.001))
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_set_override_equals_editing_the_file(tmp_path, short):
     edited = tmp_path / "edited.yaml"
     edited.write_text(SHORT.replace("vector: [0.02, 0, 0]", "vector: [0, 0.03, 0]"))
@@ -145,6 +157,8 @@ def test_random_disturbance_is_seeded(short):
     assert not np.array_equal(a.trace.wrench_world, c.trace.wrench_world)
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_flip_is_detected_reported_and_trace_kept(tmp_path):
     flip = tmp_path / "flip.yaml"
     flip.write_text(textwrap.dedent(
@@ -186,6 +200,8 @@ def test_floor_impact_is_a_crash():
     assert -r.trace.state.z[-1] < 0.05
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_check_gate_can_fail_and_writes_junit(tmp_path, short):
     impossible = tmp_path / "impossible.yaml"
     impossible.write_text(SHORT.replace("max_abs_roll_ref_deg: {below: 12}",
@@ -202,6 +218,8 @@ def test_check_gate_can_fail_and_writes_junit(tmp_path, short):
     assert [c.get("name") for c in failed] == ["max_abs_roll_ref_deg below 0.001"]
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_compare_prints_one_table(tmp_path, short):
     r = mambo("compare", str(short), "--controllers", "bounded_ude,ude", "--no-record",
               "--summary-json", "c.json", cwd=tmp_path)  # fmt: skip
@@ -223,6 +241,8 @@ def test_control_rate_holds_the_command_between_updates(short):
     assert not math.isnan(r.summary.final_position_error_m)
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_check_fails_when_the_bounded_controller_is_weakened(tmp_path):
     """The CI gate catches a bounded controller whose bound is gone (here: raised to 90 deg)."""
     scenario = Path(__file__).resolve().parent.parent / "scenarios" / "three_waypoint.yaml"

@@ -34,6 +34,7 @@ def short(tmp_path) -> Path:
     return p
 
 
+@pytest.mark.subprocess
 def test_version_is_the_installed_distribution(tmp_path):
     r = mambo("--version", cwd=tmp_path)
     assert r.returncode == 0
@@ -51,6 +52,7 @@ def test_every_command_has_a_description_an_example_and_helped_options():
             assert action.help, f"{name} {action.option_strings or action.dest} has no help"
 
 
+@pytest.mark.subprocess
 @pytest.mark.parametrize("flags", [["-o", "x.png", "--no-record"],
                                    ["-o", "x.rrd", "--no-record"],
                                    ["--overwrite", "--no-record"]])  # fmt: skip
@@ -64,6 +66,8 @@ def test_conflicting_flags_exit_2_with_one_line(tmp_path, short, command, flags)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["short.yaml"]
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_argparse_errors_are_one_line(tmp_path):
     r = mambo("run", cwd=tmp_path)
     assert r.returncode == 2
@@ -72,6 +76,8 @@ def test_argparse_errors_are_one_line(tmp_path):
         "(see mambo-sim run --help)"]
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_a_typo_in_controllers_names_that_flag(tmp_path, short):
     r = mambo("compare", str(short), "--controllers", "ude,bounded_ud", "--no-record",
               cwd=tmp_path)  # fmt: skip
@@ -164,6 +170,7 @@ def test_check_reports_progress_over_all_its_runs(short, monkeypatch, capsys, ke
     assert lines and lines[-1].startswith("check: 3000/3000 steps")
 
 
+@pytest.mark.subprocess
 def test_help_runs_in_a_subprocess(tmp_path):
     r = subprocess.run([sys.executable, "-m", "mambo_sim.cli", "sweep", "--help"],
                        capture_output=True, text=True, cwd=tmp_path)  # fmt: skip
@@ -171,6 +178,8 @@ def test_help_runs_in_a_subprocess(tmp_path):
     assert "every combination is flown" in r.stdout.replace("\n", " ").replace("  ", " ")
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_scenarios_lists_every_shipped_file_with_its_description(tmp_path):
     import yaml
 
@@ -184,6 +193,8 @@ def test_scenarios_lists_every_shipped_file_with_its_description(tmp_path):
         assert " ".join(str(data["description"]).split()) in text, f.stem
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 @pytest.mark.parametrize(("arg", "hint"), [
     ("three_waypont", "did you mean 'three_waypoint'?"),
     ("wind_gust.yaml", "did you mean 'wind_gusts'?"),
@@ -197,6 +208,8 @@ def test_a_missing_scenario_gets_did_you_mean(arg, hint):
     assert hint in lines[0]
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_a_shipped_scenario_runs_by_name_from_any_folder(tmp_path):
     r = mambo("run", "three_waypoint", "--set", "duration_s=0.3", "--set",
               "reference.waypoints=[{t_s: 0.1, position_m: [0, 0, -0.8]}]", "--no-record",

@@ -68,6 +68,7 @@ def test_compiled_pd_flies_compiled_with_the_python_loops_bits(compiled_pd, name
     assert np.max(np.abs(fast.trace.command.phi_r)) <= bound
 
 
+@pytest.mark.slow
 @pytest.mark.filterwarnings("ignore::mambo_sim.errors.ExpectationWarning")
 def test_a_step_that_breaks_the_protocol_is_a_controller_error(compiled_pd):
     class Short(compiled_pd.CompiledPD):
@@ -93,6 +94,7 @@ def untyped_step(P, C, s, r):
     return C, (object(),) * 10
 
 
+@pytest.mark.slow
 @pytest.mark.subprocess
 def test_the_cli_flies_the_example_on_the_compiled_loop(tmp_path):
     out = tmp_path / "s.json"

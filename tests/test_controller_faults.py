@@ -126,6 +126,8 @@ def hover_file(tmp_path) -> Path:
     return p
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_cli_run_keeps_the_flight_and_exits_4_with_one_line(hover_file, tmp_path):
     rrd, js = tmp_path / "f.rrd", tmp_path / "f.json"
     r = mambo("run", str(hover_file), "-o", str(rrd), "--summary-json", str(js), "-q")
@@ -147,11 +149,15 @@ def test_cli_run_keeps_the_flight_and_exits_4_with_one_line(hover_file, tmp_path
     assert after.returncode == 4 and "Traceback" in after.stderr
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_cli_setup_errors_stay_bad_input(hover_file):
     r = mambo("run", str(hover_file), "--no-record", "--set", "controller.params={mode: x, k: 1}")
     assert r.returncode == 2 and "k" in r.stderr and len(r.stderr.strip().splitlines()) == 1
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_compare_keeps_every_design_and_exits_4(hover_file, tmp_path):
     rrd = tmp_path / "c.rrd"
     r = mambo("compare", str(hover_file), "--controllers", f"pid,{FAULTY},bounded_ude",
@@ -164,6 +170,8 @@ def test_compare_keeps_every_design_and_exits_4(hover_file, tmp_path):
     assert steps == {"pid": 300, FAULTY: 100, "bounded_ude": 300}
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_check_writes_junit_and_goes_on_with_the_other_files(tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text(HOVER + f"expect:\n  '{FAULTY}': {{crashed: {{equals: false}}}}\n"
@@ -193,6 +201,8 @@ def test_check_writes_junit_and_goes_on_with_the_other_files(tmp_path):
     assert ET.parse(tmp_path / "k.xml").getroot().get("errors") == "1"
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 @pytest.mark.parametrize("workers", ["1", "2"])  # the serial and the process executor
 def test_a_system_exit_in_one_variant_is_one_failed_row(hover_file, tmp_path, workers):
     out = tmp_path / "sw"

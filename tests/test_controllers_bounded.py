@@ -128,6 +128,7 @@ _segment = st.tuples(
 )
 
 
+@pytest.mark.slow
 @settings(max_examples=2500, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     segments=st.lists(_segment, min_size=1, max_size=8),
@@ -197,6 +198,7 @@ MODERATE = [(0.3, 0.5 * U_MAX), (0.3, -0.9 * U_MAX), (0.3, 2.0 * U_MAX), (0.3, 0
 LARGE = [(0.05, 20.0 * U_MAX), (0.5, 0.5 * U_MAX), (0.3, -20.0 * U_MAX), (0.5, 0.0)]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("segs", "tol_1ms"), [(MODERATE, 1e-3), (LARGE, 5e-3)])
 def test_accuracy_against_radau(segs, tol_1ms: float) -> None:
     """Second order: errors at 1 ms below tol_1ms (u_b in units of u_max, ln k_b absolute),

@@ -288,6 +288,7 @@ def _flight_states(n: int, seed: int) -> list[tuple[State, Reference]]:
     return list(zip(rows, refs, strict=True)) + list(zip(kicked, far, strict=True))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("position", "ref_rate", "overrides"),
     [

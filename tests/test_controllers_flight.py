@@ -41,6 +41,7 @@ def _window(o, key: str, t0: float, t1: float) -> float:
     return float(np.max(np.abs(o[key][(t >= t0) & (t < t1)])))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["bounded_ude", "saturated_ude", "ude"])
 def test_calibrated_reaches_every_waypoint(calibrated, name: str) -> None:
     o = calibrated[name]
@@ -49,6 +50,7 @@ def test_calibrated_reaches_every_waypoint(calibrated, name: str) -> None:
     assert np.max(np.abs(o["z"] + 0.8)) < 0.02  # altitude held within 2 cm
 
 
+@pytest.mark.slow
 def test_calibrated_bounded_keeps_references_inside_the_bound(calibrated) -> None:
     o = calibrated["bounded_ude"]
     assert np.max(np.abs(o["phi_r"])) < BOUND
@@ -59,6 +61,7 @@ def test_calibrated_bounded_keeps_references_inside_the_bound(calibrated) -> Non
     assert np.min(o["k_b1"]) > 0.0 and np.max(o["k_b1"]) <= 1.0
 
 
+@pytest.mark.slow
 def test_zero_reference_rate_keeps_actual_angles_inside() -> None:
     """Measured (docs/gains.md): with d(eta_r)/dt = 0 the attitude error decays monotonically
     at lambda_eta, so the actual angle does not overshoot the bounded reference."""
@@ -70,6 +73,7 @@ def test_zero_reference_rate_keeps_actual_angles_inside() -> None:
         assert _error_before(o, t_next, wp) < 0.05
 
 
+@pytest.mark.slow
 def test_calibrated_traditional_violates_after_the_long_steps(calibrated) -> None:
     """Fig. 5: phi_r beyond 12 deg after the 7 s step, theta_r after the 16 s step."""
     o = calibrated["ude"]
@@ -81,12 +85,14 @@ def test_calibrated_traditional_violates_after_the_long_steps(calibrated) -> Non
     assert np.max(np.abs(o["theta"])) < math.radians(35.0)
 
 
+@pytest.mark.slow
 def test_calibrated_saturated_clips(calibrated) -> None:
     o = calibrated["saturated_ude"]
     assert np.max(np.abs(o["phi_r"])) == pytest.approx(BOUND)
     assert np.max(np.abs(o["u_xi2"])) > 2.0 * BOUND
 
 
+@pytest.mark.slow
 def test_table1_literal_barely_moves() -> None:
     """Findings sec 2: with Table I as printed the position time constant is ~1/lambda = 100 s."""
     o = _fly("bounded_ude", "table1", t_end=7.0)
@@ -105,6 +111,7 @@ def test_bounded_flight_at_coarser_rates(dt: float) -> None:
         assert _error_before(o, t_next, wp, dt) < 0.05
 
 
+@pytest.mark.slow
 def test_bounded_flight_at_10_khz_first_step() -> None:
     c = make_controller("bounded_ude", gains=PRESETS["calibrated"], bounds=B12,
                         nominal=NominalModel(), dt_s=1e-4)  # fmt: skip

@@ -180,6 +180,7 @@ def _traces_equal(a, b) -> None:
     assert np.array_equal(a.trace.qpos, b.trace.qpos)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("ref_rate", ["zero", "closed_form"])
 def test_with_its_limits_off_it_flies_bounded_ude_bit_for_bit(ref_rate) -> None:
     """The paper's three-waypoint flight (25 s), rate_dps null and k_b_min 0."""

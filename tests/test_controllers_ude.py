@@ -80,6 +80,7 @@ def _step_flight(literal: bool, dt: float) -> dict[str, np.ndarray]:
     return simulate(c, t_end=2.0, dt=dt, reference=ref)
 
 
+@pytest.mark.slow
 def test_literal_and_integral_forms_agree_in_closed_loop() -> None:
     """Closed loop on the paper model (bounded_ude, a 0.7 m diagonal step): the two forms
     differ by the O(dt/T) gain c only, so trajectories differ by O(dt) and converge."""
@@ -138,6 +139,7 @@ def test_attitude_loop_follows_designed_error_dynamics(axis: int) -> None:
     assert 5.0 < err[1e-3] / err[1e-4] < 20.0
 
 
+@pytest.mark.slow
 def test_altitude_loop_follows_designed_error_dynamics() -> None:
     """Exact model (plant g = nominal g), level attitude: eps_z(t) = eps_z(0) exp(-k t) (34)."""
     err = {}

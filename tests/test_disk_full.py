@@ -18,6 +18,8 @@ import pytest
 from mambo_sim.errors import RecordingError
 from tests.helpers import fill, small_scenario, small_scenario_text
 
+pytestmark = pytest.mark.subprocess
+
 
 def mambo(*args: str, cwd: Path) -> subprocess.CompletedProcess:
     env = {k: v for k, v in os.environ.items() if k != "RUST_LOG"}
@@ -25,6 +27,7 @@ def mambo(*args: str, cwd: Path) -> subprocess.CompletedProcess:
                           capture_output=True, text=True, timeout=180)  # fmt: skip
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("leave", [0, 160 * 1024], ids=["full", "nearly full"])
 def test_run_on_a_full_disk_prints_its_summary_and_one_clear_error(tmp_path, tiny_disk, leave):
     # 40 s of flight: a recording of ~15 MB, far more than the disk holds; with 160 KiB
@@ -68,6 +71,8 @@ def test_write_recording_and_the_gym_env_on_a_full_disk(tiny_disk):
     assert sorted(p.name for p in tiny_disk.iterdir()) == ["fill"]
 
 
+@pytest.mark.slow
+@pytest.mark.render
 def test_video_on_a_full_disk_is_a_clear_error(tmp_path, tiny_disk):
     from mambo_sim.recording import write_recording
     from mambo_sim.run.simulate import simulate

@@ -12,6 +12,8 @@ import pytest
 
 from tests.helpers import small_scenario_text
 
+pytestmark = [pytest.mark.slow, pytest.mark.subprocess]
+
 
 def mambo(*args: str, cwd: Path, timeout: float = 120) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "mambo_sim.cli", *args], cwd=cwd,

@@ -48,6 +48,8 @@ def noisy(tmp_path) -> Path:
     return p
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_run_seeds_summary_json_layout(tmp_path, noisy):
     r = mambo("run", str(noisy), "--seeds", "2-4", "--workers", "2", "--summary-json", "e.json",
               "-q", cwd=tmp_path)  # fmt: skip
@@ -69,6 +71,8 @@ def test_run_seeds_summary_json_layout(tmp_path, noisy):
     assert not (tmp_path / "runs").exists()  # an ensemble records nothing
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_check_fails_a_broken_ensemble_expectation_and_writes_junit(tmp_path):
     p = tmp_path / "e.yaml"
     p.write_text(NOISY + textwrap.dedent(
@@ -95,6 +99,8 @@ def test_check_fails_a_broken_ensemble_expectation_and_writes_junit(tmp_path):
     assert suite.get("tests") == "5" and suite.get("failures") == "2"
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_compare_seeds_pairs_the_designs(tmp_path, noisy):
     r = mambo("compare", str(noisy), "--seeds", "3", "--controllers", "bounded_ude,pid",
               "--workers", "2", "--summary-json", "c.json", "-q", cwd=tmp_path)  # fmt: skip
@@ -113,6 +119,8 @@ def test_compare_seeds_pairs_the_designs(tmp_path, noisy):
     assert w["test"] == "wilcoxon" and w["p_value"] == pytest.approx(wilcoxon(a, b).pvalue)
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 @pytest.mark.parametrize("args", [("--seeds", "0"), ("--seeds", "x"),
                                   ("--seeds", "3", "-o", "a.rrd"),
                                   ("--seeds", "3", "--workers", "0")])  # fmt: skip

@@ -32,6 +32,8 @@ def hover_thrust_action(env: envs.MamboEnv) -> float:
     return env.scaling.thrust_action(env.plant.mass_kg * env.plant.gravity_mps2)
 
 
+@pytest.mark.slow
+@pytest.mark.render
 @pytest.mark.parametrize("task", envs.TASKS)
 @pytest.mark.parametrize("action", envs.ACTIONS)
 def test_check_env_passes_with_a_render_mode(action: str, task: str) -> None:
@@ -96,6 +98,7 @@ def test_a_crash_forfeits_the_alive_term_and_flying_longer_pays() -> None:
     assert returns[1] > returns[0]
 
 
+@pytest.mark.render
 def test_rgb_array_renders_the_two_cameras_and_human_needs_a_display(monkeypatch) -> None:
     env = make(scenario="three_waypoint", render_mode="rgb_array", render_width=96,
                render_height=64)  # fmt: skip
@@ -324,6 +327,8 @@ def test_bad_arguments_name_the_argument() -> None:
     assert env.step(np.zeros(4, dtype=np.float32))[4]["t_s"] == pytest.approx(2 * env.dt)
 
 
+@pytest.mark.slow
+@pytest.mark.render
 def test_a_vision_scenario_renders_and_tracks_inside_the_env() -> None:
     env = make("thrust_torques", task="hover", scenario="three_waypoint",
                overrides=["vision={}", "duration_s=0.2", "reference.waypoints=[]"])  # fmt: skip

@@ -74,6 +74,7 @@ def test_baseline_flies_the_attitude_action_and_needs_attitude_references() -> N
     assert not info["summary"]["crashed"] and info["summary"]["waypoint_errors_m"][0] < 0.05
 
 
+@pytest.mark.slow
 def test_episodes_are_recorded_with_the_runs_blueprint(tmp_path) -> None:
     path = tmp_path / "ep.rrd"
     env = gymnasium.make("mambo_sim/Hover-v0", scenario="three_waypoint", action="attitude",

@@ -6,6 +6,10 @@ import contextlib
 import io
 from pathlib import Path
 
+import pytest
+
+pytestmark = pytest.mark.slow
+
 DOC = Path(__file__).resolve().parent.parent / "docs" / "envs.md"
 
 

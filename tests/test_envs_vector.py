@@ -15,6 +15,7 @@ def hover_actions(env: envs.MamboEnv, nsim: int, rng: np.random.Generator, steps
     return rng.uniform(-0.05, 0.05, size=(steps, nsim, 4))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("action", envs.ACTIONS)
 def test_each_copy_flies_the_single_env_episode_of_its_seed(action: str) -> None:
     # wind_gusts: gusts plus seeded turbulence, so the copies' seeds matter
@@ -75,6 +76,7 @@ def test_autoreset_next_step_restarts_the_copy_that_ended() -> None:
     assert vec.unwrapped.episode_seeds[0] != 0  # a new episode seed drawn from copy 0's generator
 
 
+@pytest.mark.slow
 def test_scenarios_that_do_not_batch_fall_back_to_sync_copies() -> None:
     vec = gymnasium.make_vec("mambo_sim/Hover-v0", num_envs=2, scenario="realistic_three_waypoint",
                              action="attitude")  # fmt: skip

@@ -66,6 +66,8 @@ def test_trace_to_arrow_has_named_columns_with_units(runs):
     assert len(set(t.column_names)) == t.num_columns
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_export_of_one_run_in_every_format(runs, tmp_path):
     r = runs[0]
     rrd = write_recording(tmp_path / "one.rrd", [r])
@@ -114,6 +116,8 @@ def test_export_of_a_comparison_gives_one_table_per_run(runs, tmp_path):
                                   runs[1].trace.state.phi * (180 / np.pi))
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_export_never_overwrites_and_names_bad_output(runs, tmp_path):
     rrd = write_recording(tmp_path / "one.rrd", [runs[0]])
     (tmp_path / "trace.csv").write_text("mine\n")

@@ -138,6 +138,7 @@ def test_compiled_loop_equals_python_loop_bit_for_bit(case):
         assert not np.array_equal(a["measured"], np.column_stack(slow.trace.state))
 
 
+@pytest.mark.slow
 def test_the_shipped_realistic_flight_is_compiled_bit_for_bit():
     """scenarios/realistic_three_waypoint.yaml: motor lag, gyroscopic torque and every sensor
     option of the Mambo's flight software at once, 25 s."""
@@ -187,6 +188,8 @@ def test_a_mujoco_warning_is_a_crash_not_an_exit():
 _PROGRESS_LINE = re.compile(r": (\d+)/(\d+) steps")
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 @pytest.mark.parametrize(("sig", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)],
                          ids=["SIGINT", "SIGTERM"])  # fmt: skip
 @pytest.mark.usefixtures("warm_jit_cache")
@@ -288,6 +291,8 @@ _RUN = textwrap.dedent("""
 """)
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_cache_follows_every_source_file(tmp_path):
     """numba's own cache would serve g's old machine code (with the old f inlined) after an
     edit of f's file; the cache keyed on every source file compiles afresh instead."""

@@ -94,6 +94,8 @@ def mambo(*args: str, cwd: Path) -> subprocess.CompletedProcess:
                           capture_output=True, text=True, timeout=120)  # fmt: skip
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_cli_run_reports_the_blow_up_as_a_crash_with_null_metrics(tmp_path):
     scen = Path(__file__).resolve().parents[1] / "scenarios" / "three_waypoint.yaml"
     r = mambo("run", str(scen), "--no-record", "--summary-json", "s.json",
@@ -112,6 +114,8 @@ def test_cli_run_reports_the_blow_up_as_a_crash_with_null_metrics(tmp_path):
     assert s["max_position_error_after_s"] is None
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_check_and_compare_fail_on_the_blow_up(tmp_path):
     p = tmp_path / "blow.yaml"
     scen = Path(__file__).resolve().parents[1] / "scenarios" / "three_waypoint.yaml"
@@ -163,6 +167,8 @@ SIGNAL_CASES = pytest.mark.parametrize(("sig", "code"), [(2, 130), (15, 143)],
                                        ids=["SIGINT", "SIGTERM"])  # fmt: skip
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 @SIGNAL_CASES
 @pytest.mark.parametrize("after_s", [0.0, 0.4, 0.9])  # its imports, its set-up
 def test_an_early_signal_gives_its_code_never_an_internal_error(tmp_path, sig, code, after_s):
@@ -172,6 +178,8 @@ def test_an_early_signal_gives_its_code_never_an_internal_error(tmp_path, sig, c
     assert "internal error" not in r.stderr and "Traceback" not in r.stderr, r.stderr
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 @SIGNAL_CASES
 def test_an_interrupted_check_is_not_green(tmp_path, sig, code):
     import xml.etree.ElementTree as ET
@@ -189,6 +197,8 @@ def test_an_interrupted_check_is_not_green(tmp_path, sig, code):
     assert names == [("long.bounded_ude", "interrupted"), ("second.bounded_ude", "not run")]
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 @SIGNAL_CASES
 def test_an_interrupted_serial_sweep_keeps_the_old_results(tmp_path, sig, code):
     (tmp_path / "long.yaml").write_text(LONG)
@@ -204,6 +214,8 @@ def test_an_interrupted_serial_sweep_keeps_the_old_results(tmp_path, sig, code):
     assert (out / "runs.csv").read_text() == "old results\n"
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_sweep_overwrite_replaces_old_results_once_it_has_new_ones(tmp_path):
     (tmp_path / "s.yaml").write_text(LONG.replace("duration_s: 600", "duration_s: 0.3"))
     out = tmp_path / "out"
@@ -239,6 +251,8 @@ def test_a_signal_while_a_file_is_written_waits_for_the_file(tmp_path):
 # --- nothing overwritten, nothing half-written ---------------------------------------------------
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_summary_json_and_junit_follow_the_recording_rules(tmp_path):
     (tmp_path / "s.yaml").write_text(LONG.replace("duration_s: 600", "duration_s: 0.2"))
     old = tmp_path / "old.rrd"
@@ -265,6 +279,7 @@ def test_summary_json_and_junit_follow_the_recording_rules(tmp_path):
 # --- memory --------------------------------------------------------------------------------------
 
 
+@pytest.mark.subprocess
 def test_a_plan_too_large_for_memory_is_refused_before_it_is_made(tmp_path):
     import time
 
@@ -279,6 +294,8 @@ def test_a_plan_too_large_for_memory_is_refused_before_it_is_made(tmp_path):
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_a_run_too_large_for_the_memory_limit_is_refused_with_estimate_and_limit(tmp_path):
     import os
 

@@ -76,6 +76,7 @@ def assert_own_error(fn):
     return None
 
 
+@pytest.mark.slow
 @FUZZ
 @given(which=st.integers(0, len(DATA) - 1), pick=st.integers(0, 10**6), value=VALUES,
        how=st.sampled_from(["replace", "delete", "add"]))  # fmt: skip
@@ -113,6 +114,7 @@ YAML_NOISE = st.sampled_from([*"&*[]{}:,-?!|>%@`'\"#\n\t\x00\x07 ", "&a ", "*a",
                               "!!python/object "])
 
 
+@pytest.mark.slow
 @FUZZ
 @given(which=st.integers(0, len(TEXTS) - 1), at=st.integers(0, 10**6),
        noise=st.lists(YAML_NOISE, min_size=1, max_size=6), cut=st.integers(0, 3))  # fmt: skip
@@ -130,6 +132,7 @@ FIELD_PATHS = sorted({".".join(map(str, p)) for d in DATA for p in _paths(d) if 
                         "disturbances"})  # fmt: skip
 
 
+@pytest.mark.slow
 @FUZZ
 @given(path=st.sampled_from(FIELD_PATHS), raw=st.one_of(
     st.text(max_size=20), NUMBERS.map(str),
@@ -166,6 +169,8 @@ def mambo(*args, cwd: Path) -> subprocess.CompletedProcess:
                           capture_output=True, timeout=120)  # fmt: skip
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 @pytest.mark.parametrize(("text", "sets", "words"), [
     (BASE + BOMB, [], "aliases are expanded"),
     (BASE + "description: &a [*a]\n", [], "refers to its own anchor"),
@@ -208,6 +213,8 @@ def test_cli_refuses_each_class_with_exit_2_and_one_line(tmp_path, text, sets, w
     assert sorted(p.name for p in tmp_path.iterdir()) == ["s.yaml"]
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_cli_refuses_a_lone_surrogate_in_argv(tmp_path):
     (tmp_path / "s.yaml").write_text(BASE)
     # bytes that are not UTF-8 reach Python as lone surrogates (surrogateescape)
@@ -218,6 +225,7 @@ def test_cli_refuses_a_lone_surrogate_in_argv(tmp_path):
     assert "name" in err and "Traceback" not in err
 
 
+@pytest.mark.subprocess
 def test_sweep_refuses_an_unbounded_distribution(tmp_path):
     (tmp_path / "s.yaml").write_text(BASE)
     r = mambo("sweep", "s.yaml", "--random", "plant.payload_kg=uniform(-1e308,1e308)", "--n", "3",
@@ -227,6 +235,8 @@ def test_sweep_refuses_an_unbounded_distribution(tmp_path):
     assert "uniform" in err and not (tmp_path / "out").exists()
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 @pytest.mark.parametrize("text", [
     "SECRET-TOKEN=abc123 do not print me\nsecond line\n",  # one scalar
     "aws_secret_access_key: AKIA-do-not-print-me\nregion: eu\n",  # a mapping, no field
@@ -241,6 +251,9 @@ def test_a_foreign_file_is_not_a_scenario_and_none_of_it_is_quoted(tmp_path, tex
     assert "print-me" not in err and "aws" not in err and "SECRET" not in err, err
 
 
+@pytest.mark.slow
+@pytest.mark.render
+@pytest.mark.subprocess
 def test_a_bogus_mujoco_gl_fails_only_the_runs_that_render(tmp_path):
     """mujoco's import refuses a MUJOCO_GL it does not know; a run without a camera must not
     care, a run with one fails with one line naming the variable (exit 3, no traceback)."""

@@ -63,6 +63,8 @@ def _env() -> dict[str, str]:
     return env
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_wheel_holds_models_and_scenarios(installed):
     (wheel,) = (installed.parent / "wheels").glob("*.whl")
     names = set(zipfile.ZipFile(wheel).namelist())
@@ -72,6 +74,8 @@ def test_wheel_holds_models_and_scenarios(installed):
         assert f"mambo_sim/scenarios/{p.name}" in names
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_installed_wheel_flies_a_shipped_scenario_from_another_folder(installed, tmp_path):
     bin_ = installed / "bin"
     where = subprocess.run(

@@ -21,6 +21,8 @@ from mambo_sim.recording.live import LiveStream
 from mambo_sim.run.simulate import simulate
 from tests.helpers import SHORT, small_scenario
 
+pytestmark = pytest.mark.subprocess
+
 RERUN = shutil.which("rerun") or str(Path(sys.executable).with_name("rerun"))
 
 
@@ -127,6 +129,7 @@ def _assert_decimated_copy(got: Path, run, rate_hz: float) -> None:
     np.testing.assert_array_equal(x[:, 0], run.trace.state.x[rows])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("compiled", "duration", "pause"), [
     (False, 1.5, 0.002),  # the Python loop reports progress ~200 times a run
     (None, 30.0, 0.02),  # the compiled loop once every 2048 steps: 15 times
@@ -164,6 +167,7 @@ def test_live_stream_sends_every_chunk_once_to_a_real_receiver(tmp_path, compile
                                   run.trace.state.phi * (180.0 / np.pi))  # fmt: skip
 
 
+@pytest.mark.slow
 def test_serve_prints_the_web_viewer_and_streams_to_a_connecting_client(tmp_path):
     scenario = tmp_path / "short.yaml"
     scenario.write_text(SHORT)
@@ -208,6 +212,7 @@ def parse_short(path: Path):
     return load_scenario(path)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("flags", "words"), [
     (["--live", "localhost:9876"], "expected a viewer URL like rerun+http://"),
     (["--live", "rerun+http://127.0.0.1:9/proxy", "--serve"], "contradict"),

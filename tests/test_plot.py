@@ -14,6 +14,8 @@ from mambo_sim.recording import plots as plotting
 from mambo_sim.run.simulate import simulate
 from mambo_sim.scenario.spec import parse_scenario
 
+pytestmark = pytest.mark.slow
+
 pytest.importorskip("matplotlib")
 
 SCENARIO = """

@@ -14,6 +14,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = [pytest.mark.slow, pytest.mark.subprocess]
+
 ROOT = Path(__file__).resolve().parent.parent
 PLUGIN = "tests.test_plugins:HoverPD"
 G_PLANT = 9.81  # models/mambo.xml; the controller's nominal model says 10

@@ -223,6 +223,8 @@ def scenario_file(tmp_path_factory) -> Path:
     return path
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_cli_run_and_compare_with_a_plugin(scenario_file, tmp_path):
     run = mambo("run", str(scenario_file), "--controller", PLUGIN, "-o", str(tmp_path / "a.rrd"),
                 "--summary-json", str(tmp_path / "a.json"))  # fmt: skip
@@ -248,6 +250,8 @@ def test_cli_run_and_compare_with_a_plugin(scenario_file, tmp_path):
     assert f"PASS {scenario_file} {PLUGIN}: max_abs_roll_deg below 0.001" in chk.stdout
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 @pytest.mark.parametrize(("args", "where", "words"), [
     (["--controller", "tests.no_such_module:X"], "--controller", "cannot import"),
     (["--controller", "tests.test_plugins:NotAController"], "--controller",
@@ -267,6 +271,8 @@ def test_cli_plugin_errors_exit_2_with_one_line(scenario_file, tmp_path, args, w
     assert where in lines[0] and words in lines[0], lines[0]
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_sweep_rebuilds_a_plugin_in_its_workers(scenario_file, tmp_path):
     """Workers import the plug-in by its type string; --executor batch says it cannot."""
     args = ["sweep", str(scenario_file), "--set", f"controller.type={PLUGIN}", "--grid",

@@ -59,6 +59,8 @@ def test_no_references_no_reference_rate() -> None:
         pytest.approx(math.degrees(1.0))  # fmt: skip
 
 
+@pytest.mark.slow
+@pytest.mark.render
 def test_image_motion_is_the_corner_path_from_mujocos_camera_poses() -> None:
     """Each frame's image motion against the floor points under the image corners, seen
     from MuJoCo's own camera poses (cam_xpos, cam_xmat: not the project's pose math), row

@@ -9,6 +9,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = [pytest.mark.slow, pytest.mark.subprocess]
+
 ray = pytest.importorskip("ray")
 
 from mambo_sim.campaigns.distributed import RayExecutor  # noqa: E402

@@ -108,6 +108,7 @@ def check_series(ins, result, p: str = "") -> None:
         np.testing.assert_array_equal(ins.resample(key, t), want, err_msg=key)
 
 
+@pytest.mark.slow
 def test_every_series_comes_back_exactly(run, written):
     _, ins = written
     assert len(run.trace.t) == 2000
@@ -119,6 +120,7 @@ def test_every_series_comes_back_exactly(run, written):
     assert len(ins.series["/attitude/roll[phi]"]) > 1000
 
 
+@pytest.mark.slow
 def test_bounds_and_u_max_span_the_run(run, written):
     _, ins = written
     b = run.scenario.controller.bounds.roll_deg
@@ -129,6 +131,7 @@ def test_bounds_and_u_max_span_the_run(run, written):
     assert ins.series["/bounded/u_max[+u_max1]"][0] == pytest.approx(math.radians(b) * g.K_x)
 
 
+@pytest.mark.slow
 def test_vehicle_pose_rotors_and_force_arrow(run, written):
     _, ins = written
     tr = run.trace
@@ -153,6 +156,7 @@ def test_vehicle_pose_rotors_and_force_arrow(run, written):
         assert e in ins.entities
 
 
+@pytest.mark.slow
 def test_summary_blueprint_and_events(run, written):
     _, ins = written
     assert same_json(ins.summary, run.summary.to_json())
@@ -171,6 +175,7 @@ def test_summary_blueprint_and_events(run, written):
     assert f"steps: {run.summary.steps}" in text
 
 
+@pytest.mark.slow
 def test_compare_overlays_each_controller(tmp_path):
     sc = scenario(duration=0.6)
     results = [simulate(sc, controller=c) for c in ("bounded_ude", "ude")]
@@ -185,6 +190,7 @@ def test_compare_overlays_each_controller(tmp_path):
     assert "/attitude/roll" not in ins.entities
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", ["n0", "n1", "crash", "interrupted"])
 def test_partial_runs(case, tmp_path, monkeypatch):
     if case == "n0":  # starts on the floor: crashes before the first step
@@ -250,6 +256,7 @@ def test_check_writable(tmp_path):
         recording.check_writable(blocker / "x.rrd", overwrite=False)
 
 
+@pytest.mark.slow
 def test_overwrite_is_refused_and_atomic(run, tmp_path, monkeypatch):
     path = tmp_path / "r.rrd"
     path.write_bytes(b"precious")
@@ -295,6 +302,7 @@ def test_kept_rows_restore_every_row():
                                       v[ok & (np.abs(t - t[5]) > 0.0015), j])  # fmt: skip
 
 
+@pytest.mark.slow
 def test_docs_list_every_entity_and_series(written):
     """docs/recordings.md names every entity and every series this file holds."""
     _, ins = written

@@ -14,6 +14,8 @@ import pytest
 from mambo_sim import recording
 from tests.helpers import env, popen_with_default_sigint, wait_until_flying
 
+pytestmark = [pytest.mark.slow, pytest.mark.subprocess]
+
 RERUN = Path(sys.executable).parent / "rerun"
 
 SCENARIO = """

@@ -12,6 +12,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.slow
+
 pytest.importorskip("stable_baselines3", reason="the rl extra (pip install -e .[rl])")
 
 ROOT = Path(__file__).resolve().parent.parent

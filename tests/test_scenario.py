@@ -303,6 +303,7 @@ values = st.recursive(
 )
 
 
+@pytest.mark.slow
 @settings(max_examples=1500, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(doc=st.dictionaries(st.sampled_from(KEYS), values, max_size=8))
 def test_random_documents_load_or_raise_scenario_error(doc):
@@ -313,6 +314,7 @@ def test_random_documents_load_or_raise_scenario_error(doc):
         assert str(e).startswith("r.yaml")
 
 
+@pytest.mark.slow
 @settings(max_examples=800, deadline=None)
 @given(
     edits=st.dictionaries(

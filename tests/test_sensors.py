@@ -75,6 +75,7 @@ def test_the_controller_is_given_the_measured_state() -> None:
     assert not np.array_equal(measured, np.column_stack(res.trace.state))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("field", "cols", "std"),
     [

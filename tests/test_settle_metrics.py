@@ -236,6 +236,8 @@ def test_simulate_warns_and_rotate_does_not():
             "reference: {yaw_deg: 60}\ncontroller: {yaw_map: rotate}\n"))  # fmt: skip
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_cli_warning_is_one_stderr_line_and_compare_prints_the_bound_rows(tmp_path):
     import subprocess
     import sys
@@ -269,6 +271,8 @@ def test_cli_warning_is_one_stderr_line_and_compare_prints_the_bound_rows(tmp_pa
     assert row.split()[-2:] == [f"{d['max_actual_over_bound_deg']:+.2f}" for d in data]
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_a_reference_latched_on_its_bound_reads_as_the_limit_in_run_and_inspect(tmp_path):
     """1 deg bounds and a 0.7 m step latch the integrators (k_b < 1e-8, so u_b rounds to
     u_max): ``below: 1`` fails by 0 deg, and both commands say so."""

@@ -178,6 +178,8 @@ def _square_or_die(x: int) -> int:
     return x * x
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_process_executor_survives_a_dying_worker_and_an_exception():
     ex = ProcessExecutor(2, chunksize=2)
     out = dict(ex.map(_square_or_die, list(range(8))))
@@ -224,6 +226,8 @@ def test_an_exception_in_a_run_is_a_crashed_row(short, tmp_path, monkeypatch):
 # --- a real campaign through the CLI ---------------------------------------------------------
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_eight_variant_sweep(short, tmp_path):
     out = tmp_path / "a"
     p = mambo("sweep", str(short), "--grid", GRID, "--random", RANDOM, "--n", "4",
@@ -277,6 +281,8 @@ def test_eight_variant_sweep(short, tmp_path):
     assert (out / "runs.csv").read_bytes() == (again / "runs.csv").read_bytes()
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 @pytest.mark.parametrize(
     "args",
     [
@@ -300,6 +306,8 @@ def test_bad_input_exits_2_and_writes_nothing(short, tmp_path, args):
     assert not out.exists()
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_all_passing_sweep_exits_0_with_no_recordings(short, tmp_path):
     out = tmp_path / "ok"
     p = mambo("sweep", str(short), "--grid", "controller.bounds.roll_deg=10,12",
@@ -312,6 +320,8 @@ def test_all_passing_sweep_exits_0_with_no_recordings(short, tmp_path):
     assert sweep.RUNS_CSV == "runs.csv"
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_sweep_takes_a_shipped_scenario_by_name(tmp_path):
     """``sweep three_waypoint`` (a name, as for run and compare; no such file here)."""
     out = tmp_path / "named"

@@ -17,6 +17,8 @@ import pytest
 
 from tests.helpers import fill, small_scenario_text
 
+pytestmark = [pytest.mark.slow, pytest.mark.subprocess]
+
 
 def _descendants(pid: int) -> set[int]:
     """Every process under ``pid`` (by /proc's parent links)."""

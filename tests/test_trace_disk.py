@@ -118,6 +118,7 @@ def test_a_trace_on_disk_is_bit_identical_to_the_trace_in_memory(tmp_path, small
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.slow
 def test_the_trace_files_are_freed_with_the_result(tmp_path):
     sc = small_scenario(DISTURBED, duration=0.5)
     result = simulate(sc, trace_on_disk=True, trace_dir=tmp_path)
@@ -130,6 +131,8 @@ def test_the_trace_files_are_freed_with_the_result(tmp_path):
     assert len(x) == 500
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_nothing_is_left_on_disk_by_a_process_killed_in_the_middle_of_a_run(tmp_path):
     code = f"""
 import os, signal, sys
@@ -249,6 +252,8 @@ reference:
 """
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_cli_puts_the_trace_on_disk_when_only_that_fits_and_says_so(tmp_path):
     (tmp_path / "s.yaml").write_text(SHORT)
     traces = tmp_path / "traces"
@@ -281,6 +286,8 @@ def test_cli_puts_the_trace_on_disk_when_only_that_fits_and_says_so(tmp_path):
     assert list(traces.iterdir()) == []
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_cli_compare_and_check_keep_their_traces_on_disk_when_asked(tmp_path):
     expect = "expect:\n  bounded_ude:\n    crashed: {equals: false}\n"
     (tmp_path / "s.yaml").write_text(SHORT + expect)
@@ -301,6 +308,8 @@ def test_cli_compare_and_check_keep_their_traces_on_disk_when_asked(tmp_path):
     assert list(traces.iterdir()) == []
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_cli_refuses_a_run_that_fits_neither_in_memory_nor_on_disk(tmp_path):
     (tmp_path / "s.yaml").write_text(SHORT)
     env = dict(os.environ, MAMBO_SIM_MEMORY_LIMIT="1M", MAMBO_SIM_TRACE_DIR=str(tmp_path))

@@ -29,6 +29,7 @@ def _hover_flight(roll_deg) -> video.Flight:
                         title="test")  # fmt: skip
 
 
+@pytest.mark.slow
 def test_frames_show_both_views_and_the_tilt_against_the_bound(tmp_path):
     out = tmp_path / "f.mp4"
     n = video.write_video(_hover_flight([5.0, 15.0]), out, fps=10, size=(W, H))
@@ -50,6 +51,9 @@ def test_frames_show_both_views_and_the_tilt_against_the_bound(tmp_path):
         assert after.max() < 90, after
 
 
+@pytest.mark.slow
+@pytest.mark.render
+@pytest.mark.subprocess
 def test_video_of_a_recording_from_the_cli(tmp_path):
     r = simulate(small_scenario(duration=0.5))
     rrd = write_recording(tmp_path / "run.rrd", [r])
@@ -77,6 +81,8 @@ def test_flight_of_a_recording_matches_the_trace(tmp_path):
                                atol=1e-12)  # fmt: skip
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_run_writes_a_video_of_the_result(tmp_path):
     p = tmp_path / "s.yaml"
     p.write_text("name: s\nduration_s: 0.3\ninitial: {position_m: [0, 0, 0.8]}\n")

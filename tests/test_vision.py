@@ -144,6 +144,8 @@ def grey(cam, qpos) -> np.ndarray:
     return cv2.cvtColor(cam.render(qpos), cv2.COLOR_RGB2GRAY)
 
 
+@pytest.mark.slow
+@pytest.mark.render
 def test_tracking_is_kept_at_hover_and_measures_the_motion(cams) -> None:
     """At hover on the textured floor every frame tracks, and H matches the true one."""
     p, cam = cams["texture"]
@@ -161,6 +163,8 @@ def test_tracking_is_kept_at_hover_and_measures_the_motion(cams) -> None:
         np.testing.assert_allclose(pos[:2], geom.pose(q)[1][:2], atol=2e-3)
 
 
+@pytest.mark.slow
+@pytest.mark.render
 def test_untextured_floor_loses_tracking(cams) -> None:
     _, cam = cams["plain"]
     fe = FrontEnd(CFG)
@@ -168,6 +172,8 @@ def test_untextured_floor_loses_tracking(cams) -> None:
     assert all(fe.track(grey(cam, q)).lost for _ in range(3))
 
 
+@pytest.mark.slow
+@pytest.mark.render
 def test_textured_floor_beats_the_checker(cams) -> None:
     n = {}
     for floor in ("texture", "checker"):
@@ -189,6 +195,8 @@ def vision_run(extra: str = "", duration: float = 1.0, vision: str = "{noise_std
         pytest.skip(f"no offscreen OpenGL: {exc}")
 
 
+@pytest.mark.slow
+@pytest.mark.render
 def test_vision_flight_is_deterministic_for_a_seed() -> None:
     a, b, c = vision_run(), vision_run(), vision_run("seed: 5\n")
     np.testing.assert_array_equal(a.vision.images, b.vision.images)
@@ -201,6 +209,8 @@ def test_vision_flight_is_deterministic_for_a_seed() -> None:
     assert a.summary.tracking_frames == 30 and a.summary.tracking_lost_frames == 0
 
 
+@pytest.mark.slow
+@pytest.mark.render
 def test_vision_with_true_position_does_not_change_the_flight() -> None:
     plain = simulate(small_scenario(duration=1.0))
     seen = vision_run()
@@ -208,6 +218,7 @@ def test_vision_with_true_position_does_not_change_the_flight() -> None:
     assert seen.summary.loop == "python" and seen.summary.loop_reason == "vision"
 
 
+@pytest.mark.render
 def test_blur_sub_frames_follow_the_image_motion() -> None:
     """K = ceil(f |w| T) for a pure rotation (module docstring of vision.render)."""
     from mambo_sim.vision.render import BlurCamera
@@ -229,6 +240,8 @@ def test_blur_sub_frames_follow_the_image_motion() -> None:
         cam.close()
 
 
+@pytest.mark.slow
+@pytest.mark.render
 def test_visual_position_flight_reaches_the_first_waypoint() -> None:
     """The bounded design flown on visual odometry reaches the paper's first waypoint."""
     text = textwrap.dedent(
@@ -261,6 +274,9 @@ def test_visual_position_needs_vision() -> None:
         small_scenario("sensors: {position: visual}\n")
 
 
+@pytest.mark.slow
+@pytest.mark.render
+@pytest.mark.subprocess
 def test_check_fails_when_tracking_is_lost(tmp_path) -> None:
     """An untextured floor loses every frame: the tracking_lost_frames expectation fails."""
     text = textwrap.dedent(
@@ -299,6 +315,8 @@ def test_check_fails_when_tracking_is_lost(tmp_path) -> None:
     assert ok.returncode == 0, ok.stdout + ok.stderr
 
 
+@pytest.mark.slow
+@pytest.mark.render
 def test_recording_has_the_slam_tab_and_series(tmp_path) -> None:
     import rerun as rr
 
@@ -341,12 +359,16 @@ def test_footprint_is_the_pinhole_view_of_the_floor(plant) -> None:
     assert geom.footprint(geom.pose([0, 0, 0.8, *cv2_quat(0, 89, 0)])) is None  # sees the sky
 
 
+@pytest.mark.slow
+@pytest.mark.render
 def test_leaving_the_textured_floor_is_an_event() -> None:
     small = vision_run(duration=0.3, vision="{floor_size_m: 0.5}")  # view is 1.2 m wide
     assert small.summary.left_textured_area_s == 0.0 and small.vision.outside.all()
     assert vision_run(duration=0.3).summary.left_textured_area_s is None
 
 
+@pytest.mark.slow
+@pytest.mark.render
 def test_blur_sub_frames_follow_the_largest_motion_over_the_exposure() -> None:
     """A rate that peaked early in the exposure still sets K; past the exposure it does not."""
     from mambo_sim.vision.render import BlurCamera

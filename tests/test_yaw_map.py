@@ -134,6 +134,7 @@ def test_bound_holds_at_any_yaw_and_differs_from_the_paper():
     assert abs(sigma) > 3.0  # it did latch
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(jit.jit_unavailable() is not None, reason="numba unavailable")
 def test_compiled_cascade_rotates_like_cpython_bit_for_bit():
     """The compiled cascade_step (the compiled loop's and the batch's) is CascadeUDE's."""
