@@ -41,6 +41,7 @@ def test_docs_api_example_runs():
     assert ns["pid"].controller == "pid"
 
 
+@pytest.mark.slow
 def test_read_recording_gives_the_trace_back(tmp_path):
     from tests.helpers import small_scenario
 

@@ -52,6 +52,7 @@ def test_every_command_has_a_description_an_example_and_helped_options():
             assert action.help, f"{name} {action.option_strings or action.dest} has no help"
 
 
+@pytest.mark.slow
 @pytest.mark.subprocess
 @pytest.mark.parametrize("flags", [["-o", "x.png", "--no-record"],
                                    ["-o", "x.rrd", "--no-record"],

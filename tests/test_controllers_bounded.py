@@ -34,6 +34,7 @@ def _bound_ok(bi: BoundedIntegrator, u_max: float) -> None:
 
 
 # ---------------------------------------------------------------- ellipse / fixed points
+@pytest.mark.slow
 @pytest.mark.parametrize("frac", [-0.95, -0.5, 0.0, 0.3, 0.8, 0.99])
 def test_inside_bound_u_b_tracks_u_xi(frac: float) -> None:
     """|u_xi| < u_max: the fixed point on the ellipse is u_b = u_xi, k_b = sqrt(1 - a_xi^2)."""

@@ -16,6 +16,8 @@ import pytest
 from controllers import PRESETS, Bounds, NominalModel, make_controller
 from tests.paper_model import paper_waypoints, simulate
 
+pytestmark = pytest.mark.slow
+
 BOUND = math.radians(12.0)
 B12 = Bounds(BOUND, BOUND)
 WAYPOINTS = ((1.0, 7.0, (-0.1, -0.1)), (7.0, 16.0, (-0.1, 0.9)), (16.0, 25.0, (-1.1, 0.9)))

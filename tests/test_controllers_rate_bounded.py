@@ -31,6 +31,7 @@ def _check_step(bi: BoundedIntegrator, u_b0: float, rate_max: float, dt: float,
     assert abs(bi.u_b_dot) <= rate_max * (1.0 + 1e-12)
 
 
+@pytest.mark.slow
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     segments=st.lists(st.tuples(st.integers(1, 400), st.floats(-1e6, 1e6)), min_size=1,
@@ -80,6 +81,7 @@ def test_property_cascade_references_bounded_under_random_states(seed, rate_dps,
         prev = (cmd.phi_r, cmd.theta_r)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("rate_dps", [30.0, 60.0, 240.0])
 def test_a_large_constant_demand_ramps_at_the_rate_then_holds_at_the_clip(rate_dps) -> None:
     """u_xi = 100 u_max from rest: u_b = n w dt exactly (u_b_dot = w) while eq (38) with the

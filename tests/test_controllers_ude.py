@@ -194,6 +194,7 @@ def test_attitude_d_hat_converges_to_injected_disturbance(axis: int) -> None:
         assert dhat[i5] == pytest.approx(d * (1.0 - math.exp(-5.0)), rel=0.02)  # within a few T
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["ude", "bounded_ude"])
 @pytest.mark.parametrize("channel", ["x", "y", "z"])
 def test_position_d_hat_follows_the_true_lumped_uncertainty(name: str, channel: str) -> None:

@@ -220,6 +220,7 @@ def _rows(ens):
              "real_time_factor")} for r in ens.runs]  # fmt: skip
 
 
+@pytest.mark.slow
 def test_deterministic_scenario_gives_identical_rows_on_the_pool(tmp_path):
     f = tmp_path / "s.yaml"
     # at 0.6 s the step is not finished: judged with a 0.2 m tolerance, the flight passes

@@ -98,6 +98,7 @@ def test_a_crash_forfeits_the_alive_term_and_flying_longer_pays() -> None:
     assert returns[1] > returns[0]
 
 
+@pytest.mark.slow
 @pytest.mark.render
 def test_rgb_array_renders_the_two_cameras_and_human_needs_a_display(monkeypatch) -> None:
     env = make(scenario="three_waypoint", render_mode="rgb_array", render_width=96,
@@ -213,6 +214,7 @@ def _rollout(env: envs.MamboEnv, seed: int, actions: np.ndarray) -> np.ndarray:
     return np.concatenate(out)
 
 
+@pytest.mark.slow
 def test_reset_with_a_seed_repeats_the_episode() -> None:
     # sensor noise, a held 30 Hz pose and motor lag: the seed decides the noise
     env = make("attitude", scenario="realistic_three_waypoint", task="hover")

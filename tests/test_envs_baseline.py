@@ -28,6 +28,7 @@ def fly(env, policy) -> dict:
             return info
 
 
+@pytest.mark.slow
 def test_bounded_ude_through_rotor_thrusts_flies_as_simulate() -> None:
     # at the physics rate the env with the controller's rotor thrusts is simulate()'s loop:
     # the same plant, steps and crash rule; only the normalisation of the thrusts rounds

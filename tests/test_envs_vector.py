@@ -58,6 +58,7 @@ def test_each_copy_flies_the_single_env_episode_of_its_seed(action: str) -> None
         assert T[:, 2].any()
 
 
+@pytest.mark.slow
 def test_autoreset_next_step_restarts_the_copy_that_ended() -> None:
     vec = gymnasium.make_vec("mambo_sim/Waypoint-v0", num_envs=2, scenario="three_waypoint",
                              action="rotor_thrusts")  # fmt: skip

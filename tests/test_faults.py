@@ -279,6 +279,7 @@ def test_summary_json_and_junit_follow_the_recording_rules(tmp_path):
 # --- memory --------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 @pytest.mark.subprocess
 def test_a_plan_too_large_for_memory_is_refused_before_it_is_made(tmp_path):
     import time

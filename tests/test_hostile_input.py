@@ -22,6 +22,8 @@ from mambo_sim.campaigns.sweep import SweepSpec
 from mambo_sim.errors import ScenarioError, SweepError
 from mambo_sim.scenario.spec import parse_scenario
 
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = sorted((ROOT / "scenarios").glob("*.yaml"))
 TEXTS = [p.read_text() for p in SHIPPED]

@@ -21,7 +21,7 @@ from mambo_sim.recording.live import LiveStream
 from mambo_sim.run.simulate import simulate
 from tests.helpers import SHORT, small_scenario
 
-pytestmark = pytest.mark.subprocess
+pytestmark = [pytest.mark.subprocess, pytest.mark.slow]
 
 RERUN = shutil.which("rerun") or str(Path(sys.executable).with_name("rerun"))
 

@@ -93,6 +93,7 @@ def test_gyro_noise_has_the_configured_std(field, cols, std) -> None:
     np.testing.assert_allclose(err.mean(axis=0), 0.0, atol=4 * sigma / math.sqrt(n))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("field", "cols", "std"),
     [("position_noise_m", (0, 1, 2), 0.01), ("velocity_noise_mps", (3, 4, 5), 0.05)],
@@ -113,6 +114,7 @@ def test_euler_rates_come_from_the_measured_attitude_and_rates() -> None:
         np.testing.assert_allclose(row[9:12], euler_rates_from_body_rates(*row[6:8], *row[12:15]))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("rate", [30.0, 5.0, 200.0, 1000.0])
 def test_held_pose_updates_exactly_at_the_configured_rate(rate) -> None:
     n = 3000
@@ -148,6 +150,7 @@ def test_loading_checks_sensor_timing_and_names_the_field() -> None:
     assert err.value.path == "sensors.pose_rate_hz"
 
 
+@pytest.mark.slow
 def test_dropouts_hold_the_last_pose_with_the_configured_probability() -> None:
     n = 100000
     s = _sensors(n, pose_rate_hz=100.0, pose_dropout=0.3, position_noise_m=0.01)

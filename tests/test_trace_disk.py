@@ -89,6 +89,7 @@ def small_blocks(monkeypatch):
     monkeypatch.setattr(storage, "BLOCK_ROWS", 300)  # a 1000-step run: 4 blocks, the last short
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("extra", "compiled", "loop"), [
     (DISTURBED, None, "compiled"),
     (DISTURBED, False, "python"),
@@ -156,6 +157,7 @@ simulate(small_scenario(duration=2.0), compiled=False, trace_on_disk=True,
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.slow
 def test_the_recording_of_a_trace_on_disk_reads_back_identical(tmp_path, small_blocks,
                                                                monkeypatch):  # fmt: skip
     from mambo_sim.recording import writer

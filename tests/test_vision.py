@@ -59,6 +59,7 @@ def test_texture_is_seeded_and_does_not_repeat() -> None:
 # --- front end on synthetic images (no rendering) --------------------------------------------
 
 
+@pytest.mark.slow
 def test_front_end_recovers_a_known_homography() -> None:
     base = patch(0, 0, (400, 300))
     # a rotation of 4 deg, a 1.03 scale, a shift and a small perspective term
@@ -218,6 +219,7 @@ def test_vision_with_true_position_does_not_change_the_flight() -> None:
     assert seen.summary.loop == "python" and seen.summary.loop_reason == "vision"
 
 
+@pytest.mark.slow
 @pytest.mark.render
 def test_blur_sub_frames_follow_the_image_motion() -> None:
     """K = ceil(f |w| T) for a pure rotation (module docstring of vision.render)."""
