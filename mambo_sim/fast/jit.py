@@ -55,7 +55,7 @@ KERNEL_SOURCES = {
     "mambo_sim.plant.aero": ("rotor_speed", "ground_extra", "effects_wrench"),
     "controllers.mixer": ("mix_thrusts", "matrix_rows", "limits4"),
     "mambo_sim.plant.sensors": ("pose_sample", "sensor_reading"),
-    "mambo_sim.pipeline.stages": ("crash_screen",),
+    "mambo_sim.pipeline.stages": ("crash_screen", "disturbance_wrench"),
     "mambo_sim.fast.kernels": ("mix_clip", "step_chunk", "cascade_variants",
                                "sense_variants", "control_variants"),
     "mambo_sim.fast.envkernel": ("env_step", "_axis", "env_outcome"),

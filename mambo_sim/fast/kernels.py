@@ -32,9 +32,9 @@ from __future__ import annotations
 
 from controllers.cascade import cascade_step
 from controllers.mixer import limits4, matrix_rows, mix_thrusts
-from mambo_sim.pipeline.stages import crash_screen
+from mambo_sim.pipeline.stages import crash_screen, disturbance_wrench
 from mambo_sim.plant.aero import LAGGED, effects_wrench
-from mambo_sim.plant.frames import body_rates_from_euler_rates, state_tuple_from_mujoco
+from mambo_sim.plant.frames import state_tuple_from_mujoco
 from mambo_sim.plant.sensors import pose_sample, sensor_reading
 
 DONE, SCREEN, NAN_WRENCH, WARNING = 0, 1, 2, 3
@@ -131,27 +131,11 @@ def step_chunk(i0, i1, skip_screen, decim, dt, P, C_arr, hold, refs, fn, m_addr,
             ctrl[0], ctrl[1], ctrl[2], ctrl[3] = t0, t1, t2, t3
         if dist_mode != 0 or eff_on:
             fx = fy = fz = tx = ty = tz = 0.0
-            if dist_mode != 0:
-                fx, fy, fz = fw[i, 0], fw[i, 1], fw[i, 2]
-                tx, ty, tz = tw[i, 0], tw[i, 1], tw[i, 2]
-            if dist_mode == 2:
-                # simulate.disturbance_applier: body terms through the body axes, d_eta
-                # through I W^-1 d_eta (FRD) turned into FLU.
-                r0, r1, r2 = xmat[bid, 0], xmat[bid, 1], xmat[bid, 2]
-                r3, r4, r5 = xmat[bid, 3], xmat[bid, 4], xmat[bid, 5]
-                r6, r7, r8 = xmat[bid, 6], xmat[bid, 7], xmat[bid, 8]
-                bx, by, bz = fb[i, 0], fb[i, 1], fb[i, 2]
-                fx += r0 * bx + r1 * by + r2 * bz
-                fy += r3 * bx + r4 * by + r5 * bz
-                fz += r6 * bx + r7 * by + r8 * bz
-                bx, by, bz = tb[i, 0], tb[i, 1], tb[i, 2]
-                if eta.shape[0] != 0:
-                    wp, wq, wr = body_rates_from_euler_rates(state[6], state[7], eta[i, 0],
-                                                             eta[i, 1], eta[i, 2])  # fmt: skip
-                    bx, by, bz = bx + Ix * wp, by - Iy * wq, bz - Iz * wr
-                tx += r0 * bx + r1 * by + r2 * bz
-                ty += r3 * bx + r4 * by + r5 * bz
-                tz += r6 * bx + r7 * by + r8 * bz
+            if dist_mode != 0:  # the one disturbance stage (pipeline.stages)
+                fx, fy, fz, tx, ty, tz = disturbance_wrench(
+                    fw[i], tw[i], fb[i], tb[i], eta[i] if eta.shape[0] != 0 else fw[i],
+                    xmat[bid], state[6], state[7], Ix, Iy, Iz, dist_mode == 2,
+                    eta.shape[0] != 0)  # fmt: skip
             if dist_mode != 0:
                 wrench[i, 0], wrench[i, 1], wrench[i, 2] = fx, fy, fz
                 wrench[i, 3], wrench[i, 4], wrench[i, 5] = tx, ty, tz

@@ -14,7 +14,9 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["crash_screen"]
+from mambo_sim.plant.frames import body_rates_from_euler_rates
+
+__all__ = ["crash_screen", "disturbance_wrench"]
 
 
 def crash_screen(state, qpos, ncon: int) -> bool:
@@ -26,3 +28,31 @@ def crash_screen(state, qpos, ncon: int) -> bool:
     finite = math.isfinite(state[0] + state[2] + state[5] + state[6] + state[12])
     tipped = qpos[4] * qpos[4] + qpos[5] * qpos[5] > 0.5
     return not finite or tipped or ncon != 0
+
+
+def disturbance_wrench(fw, tw, fb, tb, eta, r, phi: float, theta: float, Ix: float, Iy: float,
+                       Iz: float, body: bool, with_eta: bool) -> tuple:  # fmt: skip
+    """The disturbance's world wrench of one step, (fx, fy, fz, tx, ty, tz) (N, N m, MuJoCo's
+    z-up world, about the centre of mass): what goes into ``xfrc_applied``.
+
+    ``fw``, ``tw``: the world-frame force and torque of the step (3 floats each).  With
+    ``body``: the body-frame force ``fb`` and torque ``tb`` turned into the world through
+    ``r``, the body's FLU axes in the world (``xmat``, 9 floats row-major), and with
+    ``with_eta`` the Euler-acceleration disturbance ``eta`` (paper's d_eta, rad/s^2) as
+    the body torque I W^-1 d_eta (FRD, here turned into FLU: y and z change sign) at the
+    attitude ``phi``, ``theta`` (rad); inertia ``Ix``, ``Iy``, ``Iz`` (kg m^2)."""
+    fx, fy, fz = fw[0], fw[1], fw[2]
+    tx, ty, tz = tw[0], tw[1], tw[2]
+    if body:
+        bx, by, bz = fb[0], fb[1], fb[2]
+        fx += r[0] * bx + r[1] * by + r[2] * bz
+        fy += r[3] * bx + r[4] * by + r[5] * bz
+        fz += r[6] * bx + r[7] * by + r[8] * bz
+        bx, by, bz = tb[0], tb[1], tb[2]
+        if with_eta:
+            wp, wq, wr = body_rates_from_euler_rates(phi, theta, eta[0], eta[1], eta[2])
+            bx, by, bz = bx + Ix * wp, by - Iy * wq, bz - Iz * wr
+        tx += r[0] * bx + r[1] * by + r[2] * bz
+        ty += r[3] * bx + r[4] * by + r[5] * bz
+        tz += r[6] * bx + r[7] * by + r[8] * bz
+    return fx, fy, fz, tx, ty, tz

@@ -32,12 +32,11 @@ from controllers.mixer import mix_thrusts
 from mambo_sim.errors import ControllerError, ExpectationWarning, Terminated, YawMapWarning
 from mambo_sim.fast import kernels as fast_kernels
 from mambo_sim.fast import loop as fast_loop
-from mambo_sim.pipeline.stages import crash_screen
+from mambo_sim.pipeline.stages import crash_screen, disturbance_wrench
 from mambo_sim.plant.aero import effects_params, plant_effects
 from mambo_sim.plant.build import Plant, build_plant
 from mambo_sim.plant.disturbances import DisturbanceSeries, disturbance_series
 from mambo_sim.plant.frames import (
-    body_rates_from_euler_rates,
     mujoco_from_state,
     state_from_mujoco,
 )
@@ -806,25 +805,18 @@ def disturbance_applier(plant: Plant, dist: DisturbanceSeries, wrench: np.ndarra
     Ix, Iy, Iz = plant.inertia_kgm2
     zero = (0.0, 0.0, 0.0)
 
+    body = fb is not None or tb is not None or eta is not None
+    with_eta = eta is not None
+
     def apply(i: int, d, state: State, xfrc, bid: int) -> tuple:
-        fx, fy, fz = fw[i] if fw is not None else zero
-        tx, ty, tz = tw[i] if tw is not None else zero
-        if fb is not None or tb is not None or eta is not None:
-            r = d.xmat[bid].tolist()  # body FLU axes in world, row-major
-            bx, by, bz = fb[i] if fb is not None else zero
-            fx += r[0] * bx + r[1] * by + r[2] * bz
-            fy += r[3] * bx + r[4] * by + r[5] * bz
-            fz += r[6] * bx + r[7] * by + r[8] * bz
-            bx, by, bz = tb[i] if tb is not None else zero
-            if eta is not None:
-                # d_eta adds exactly to the Euler accelerations through the body torque
-                # I W^-1 d_eta (FRD), here turned into FLU (y, z change sign).
-                wp, wq, wr = body_rates_from_euler_rates(state.phi, state.theta, *eta[i])
-                bx, by, bz = bx + Ix * wp, by - Iy * wq, bz - Iz * wr
-            tx += r[0] * bx + r[1] * by + r[2] * bz
-            ty += r[3] * bx + r[4] * by + r[5] * bz
-            tz += r[6] * bx + r[7] * by + r[8] * bz
-        row = (fx, fy, fz, tx, ty, tz)
+        # the one disturbance stage (pipeline.stages), as the compiled loop runs it
+        row = disturbance_wrench(fw[i] if fw is not None else zero,
+                                 tw[i] if tw is not None else zero,
+                                 fb[i] if fb is not None else zero,
+                                 tb[i] if tb is not None else zero,
+                                 eta[i] if with_eta else zero,
+                                 d.xmat[bid].tolist() if body else zero,
+                                 state.phi, state.theta, Ix, Iy, Iz, body, with_eta)  # fmt: skip
         xfrc[bid] = row
         wrench[i] = row
         return row
