@@ -30,6 +30,10 @@ numba intrinsic and numba's own; the plain-Python stand-ins below let
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
+import numpy as np
+
 from controllers.cascade import cascade_step
 from controllers.mixer import limits4, matrix_rows, mix_thrusts
 from mambo_sim.pipeline.stages import crash_screen, disturbance_wrench
@@ -65,26 +69,90 @@ def mix_clip(inv, lo, hi, F, tp, tt, ts) -> tuple:
     return mix_thrusts(matrix_rows(inv), limits4(lo), limits4(hi), F, tp, tt, ts)
 
 
-def step_chunk(i0, i1, skip_screen, decim, dt, P, C_arr, hold, refs, fn, m_addr, d_addr,
-               qpos, qvel, ctrl, xfrc, xmat, act_force, ncon, warn, warn0,
-               inv, lo, hi, bid, dist_mode, fw, tw, fb, tb, eta, inertia, wrench,
-               E, act, effects, delay, refreshed, pose_count, pose_noise, att_noise,
-               rate_noise, pose_hold, measured, rows, cols):  # fmt: skip
+class MjArrays(NamedTuple):
+    """The MjData the compiled loop steps: ``mj_step``'s C address and the model's and
+    data's struct addresses, then live views of the fields it reads and writes."""
+
+    fn: int  # the address of mj_step (jit.mj_step_address)
+    m_addr: int  # MjModel._address
+    d_addr: int  # MjData._address
+    qpos: np.ndarray  # (7,) MuJoCo's free joint: z-up world position, wxyz quaternion
+    qvel: np.ndarray  # (6,) world linear (m/s), body angular (FLU, rad/s) velocity
+    ctrl: np.ndarray  # (4,) rotor thrusts, N
+    xfrc: np.ndarray  # (nbody, 6) xfrc_applied: world force (N), torque (N m)
+    xmat: np.ndarray  # (nbody, 9) body axes in the world, row-major
+    act_force: np.ndarray  # (4,) actuator_force: the thrusts MuJoCo applied, N
+    act: np.ndarray  # (na,) the lagged rotor thrusts (motor lag), N
+    ncon: np.ndarray  # (1,) int32 view of mjData.ncon (loop.ncon_view)
+    warn: np.ndarray  # (mjNWARNING,) the warning counters, live
+    warn0: np.ndarray  # the counters when the run started
+    bid: int  # the vehicle's body id
+
+
+class MixerArrays(NamedTuple):
+    """``controllers.mixer.mix_thrusts``'s data: the inverse matrix's rows, thrust limits (N)."""
+
+    inv: tuple
+    lo: tuple
+    hi: tuple
+
+
+class DisturbanceArrays(NamedTuple):
+    """The run's disturbance series, (n, 3) each (zeros when absent; ``eta`` (0, 3) when
+    absent), for ``pipeline.stages.disturbance_wrench``."""
+
+    mode: int  # 0 none; 1 world-frame force/torque only; 2 with body-frame or accel_eta terms
+    fw: np.ndarray  # world force, N
+    tw: np.ndarray  # world torque, N m
+    fb: np.ndarray  # body (FLU) force, N
+    tb: np.ndarray  # body torque, N m
+    eta: np.ndarray  # Euler-angle acceleration d_eta, rad/s^2
+    inertia: np.ndarray  # (3,) the plant's Ix, Iy, Iz, kg m^2
+
+
+class SensorArrays(NamedTuple):
+    """``plant.sensors.Sensors``' pre-drawn arrays (length 0 without sensors)."""
+
+    delay: int  # steps
+    refreshed: np.ndarray  # (n,) bool: a new pose sample at this step
+    pose_count: np.ndarray  # (n,) int64: pose samples so far
+    pose_noise: np.ndarray  # (samples, 6)
+    att_noise: np.ndarray  # (n, 3)
+    rate_noise: np.ndarray  # (n, 3)
+
+
+class RowArrays(NamedTuple):
+    """Where the loop writes: the packed rows and their column offsets, the disturbance's
+    and the effects' wrench rows, the measured states (length 0 when not recorded)."""
+
+    rows: np.ndarray  # (n, width) packed rows (run.trace.row_layout)
+    cols: np.ndarray  # offsets of state, command, thrust_cmd, thrust, qpos, saturation
+    wrench: np.ndarray  # (n, 6) the disturbance's world wrench
+    effects: np.ndarray  # (n, 6) or (0, 6): the plant effects' wrench
+    measured: np.ndarray  # (n, 15) or (0, 15): the controller's (measured) states
+
+
+def step_chunk(i0, i1, skip_screen, decim, dt, P, C_arr, hold, pose_hold, refs, mj, mixer,
+               dist, E, sens, out):  # fmt: skip
     """Steps ``i0 .. i1 - 1`` of the compiled loop; returns ``(i, status)``.
 
-    ``C_arr`` (the controller state) and ``hold`` (the held command, thrusts and saturation
-    mask) are read at the start and written back at the end.  ``dist_mode``: 0 no
-    disturbance; 1 world-frame force/torque only; 2 with body-frame or accel_eta terms.
-    ``E``: the plant effects' parameters (``aero.effects_params``) when ``effects`` (their
-    per-step wrench rows, (n, 6)) has rows, else unused; ``act`` is ``d.act`` (the lagged
-    rotor thrusts, read when ``E`` says so).  Sensors (``plant.sensors``), when ``measured``
-    (the measured states, (n, 15)) has rows: the controller gets
-    ``sensors.sensor_reading`` of the true state ``delay`` steps back (from ``rows``), the
+    ``P``, ``C_arr``: the control stage's constants and state (``control_step``); ``C_arr``
+    and ``hold`` (the held command, thrusts and saturation mask) are read at the start and
+    written back at the end.  ``refs`` (n, 12): the references.  ``mj`` (``MjArrays``): the
+    MjData; ``mixer`` (``MixerArrays``); ``dist`` (``DisturbanceArrays``).  ``E``: the
+    plant effects' parameters (``aero.effects_params``) when ``out.effects`` has rows, else
+    unused; ``mj.act`` holds the lagged rotor thrusts (read when ``E`` says so).  Sensors
+    (``SensorArrays``), when ``out.measured`` has rows: the controller gets
+    ``sensors.sensor_reading`` of the true state ``delay`` steps back (from the rows), the
     pose held in ``pose_hold`` (read and written back like ``hold``) and refreshed where
-    ``refreshed``, with the noise arrays of ``sensors.Sensors``.
-    ``cols`` are the column offsets of a packed row: state, command, thrust_cmd, thrust,
-    qpos, saturation.
+    ``refreshed``, with the noise arrays of ``sensors.Sensors``.  ``out`` (``RowArrays``):
+    where the rows go.
     """
+    fn, m_addr, d_addr, qpos, qvel, ctrl, xfrc, xmat, act_force, act, ncon, warn, warn0, bid = mj
+    inv, lo, hi = mixer
+    dist_mode, fw, tw, fb, tb, eta, inertia = dist
+    delay, refreshed, pose_count, pose_noise, att_noise, rate_noise = sens
+    rows, cols, wrench, effects, measured = out
     C = to_fixed_tuple(C_arr, N_CSTATE)
     cmd = to_fixed_tuple(hold, N_CMD)
     t0 = hold[N_CMD]

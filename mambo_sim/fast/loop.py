@@ -31,7 +31,16 @@ from controllers.base import COMMAND_FIELDS
 from controllers.cascade import CascadeUDE
 from mambo_sim.errors import ControllerError
 from mambo_sim.fast.jit import announce_cold_compile, kernels, mj_step_address, plugin_kernels
-from mambo_sim.fast.kernels import N_CMD, N_REF, N_STATE
+from mambo_sim.fast.kernels import (
+    N_CMD,
+    N_REF,
+    N_STATE,
+    DisturbanceArrays,
+    MixerArrays,
+    MjArrays,
+    RowArrays,
+    SensorArrays,
+)
 from mambo_sim.plant.aero import N_EFFECTS
 from mambo_sim.signals import SIGNALS
 
@@ -159,6 +168,15 @@ class CompiledLoop:
         self._warn = d.warning.number
         self._warn0 = self._warn.copy()
         self._bid = int(plant.body)
+        # the kernel's named argument groups (fast.kernels), built once: live views of d
+        self._mj = MjArrays(self._fn, self._m_addr, self._d_addr, d.qpos, d.qvel, d.ctrl,
+                            d.xfrc_applied, d.xmat, d.actuator_force, d.act, self._ncon,
+                            self._warn, self._warn0, self._bid)  # fmt: skip
+        self._mixer = MixerArrays(self._inv, self._lo, self._hi)
+        self._dist = DisturbanceArrays(self._dist_mode, *self._dist, self._inertia)
+        self._sensors = SensorArrays(*self._sensors)
+        self._out = RowArrays(self._rows, self._cols, self._wrench, self._effect_rows,
+                              self._measured)  # fmt: skip
 
     def load(self) -> None:
         """Get the machine code (run no step): loaded from the cache, or compiled once, which
@@ -198,16 +216,10 @@ class CompiledLoop:
 
     def run(self, i0: int, i1: int, skip_screen: int = -1) -> tuple[int, int]:
         """Steps ``i0 .. i1 - 1`` (fewer on a status other than DONE)."""
-        d = self._d
-        fw, tw, fb, tb, eta = self._dist
-        i, status = self._k.step_chunk(
-            i0, i1, skip_screen, self._decim, self._dt, self._P, self._C, self._hold,
-            self._refs, self._fn, self._m_addr, self._d_addr, d.qpos, d.qvel, d.ctrl,
-            d.xfrc_applied, d.xmat, d.actuator_force, self._ncon, self._warn, self._warn0,
-            self._inv, self._lo, self._hi, self._bid, self._dist_mode, fw, tw, fb, tb, eta,
-            self._inertia, self._wrench, self._E, d.act, self._effect_rows, *self._sensors,
-            self._pose, self._measured, self._rows, self._cols,
-        )  # fmt: skip
+        i, status = self._k.step_chunk(i0, i1, skip_screen, self._decim, self._dt, self._P,
+                                       self._C, self._hold, self._pose, self._refs, self._mj,
+                                       self._mixer, self._dist, self._E, self._sensors,
+                                       self._out)  # fmt: skip
         return int(i), int(status)
 
     def new_warnings(self) -> list[int]:
