@@ -112,6 +112,7 @@ def loops_of(scenario, name: str) -> list[str]:
 def write(path: Path, only: set[str] | None, vision: bool) -> None:
     out: dict[str, dict] = {}
     files = sorted((ROOT / "scenarios").glob("*.yaml"))
+    partial = path.with_name(path.name + ".partial")  # what is flown so far, after each flight
     start = time.perf_counter()
     for f in files:
         if only and f.stem not in only:
@@ -125,7 +126,9 @@ def write(path: Path, only: set[str] | None, vision: bool) -> None:
                 t0 = time.perf_counter()
                 out[key] = fly(scenario, name, loop)
                 print(f"{key}: {time.perf_counter() - t0:.1f} s", file=sys.stderr, flush=True)
+                partial.write_text(json.dumps(out, indent=1, sort_keys=True) + "\n")
     path.write_text(json.dumps(out, indent=1, sort_keys=True) + "\n")
+    partial.unlink()
     print(f"{len(out)} flights in {time.perf_counter() - start:.0f} s -> {path}", file=sys.stderr)
 
 
