@@ -7,8 +7,8 @@ block of code.
 Why: since mujoco 3.3 the Python bindings install a C clock as ``mjcb_time`` when they are
 imported, so that ``MjData.timer`` is filled (google-deepmind/mujoco#2354).  MuJoCo reads that
 clock at the start and end of every stage of every forward pass, four passes a step with RK4.
-On this project's model that is a third of ``mj_step``: the bare loop ran at 131k steps/s
-with the clock and 195k without (docs/performance.md).  ``MjData.timer`` is profiling
+On this project's model that is a large part of ``mj_step`` (docs/performance.md, "MuJoCo's
+profiling clock": A and Aclk of benchmarks/run.py).  ``MjData.timer`` is profiling
 output that nothing in MuJoCo's physics reads, so every state is the same bit for bit
 (tests/test_mjlib.py).  ``mujoco.set_mjcb_time(None)`` does not remove the bindings' clock
 (it only drops a Python callable), hence the ctypes write.
