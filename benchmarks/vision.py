@@ -155,6 +155,34 @@ def jobs(quick: bool, seeds: tuple[int, ...], controllers=CONTROLLERS) -> list[d
     return bound_v + truth + first + designs_v + [j for j in lag_v if j not in first]
 
 
+def lag_rows_from_ensembles(files, seeds: tuple[int, ...]) -> list[dict]:
+    """The lag rows at TAU 0 from section 11's ensembles: ``three_waypoint_vision`` is
+    ``three_waypoint`` with ``vision: {}`` (TAU 0) and ``sensors.position: visual``, flown on
+    the same seeds with the same 1 mm jitter, so its flights are these rows' flights."""
+    rows = []
+    for f in files:
+        data = json.loads(Path(f).read_text(encoding="utf-8"))
+        for ctrl in ("bounded_ude", "saturated_ude"):
+            ens = data.get(f"three_waypoint_vision/{ctrl}")
+            if ens is None:
+                continue
+            jit = ens.get("jitter_position_m")
+            if jit != JITTER.position_m:
+                raise SystemExit(f"{f}: three_waypoint_vision/{ctrl} has jitter {jit} m, not "
+                                 f"{JITTER.position_m} m: not the lag rows' flights")
+            for run in ens["runs"]:
+                if run["seed"] not in seeds:
+                    continue
+                row = {"part": "lag", "scenario": "three_waypoint", "controller": ctrl,
+                       "position": "visual", "tau_s": 0.0, "seed": run["seed"],
+                       "overrides": ["section 11: three_waypoint_vision"],
+                       "error": run.get("error")}
+                row.update({k: run.get(k) for k in KEYS})
+                row["wall_s"] = run.get("wall_time_s")
+                rows.append(row)
+    return rows
+
+
 def fly_safe(job: dict) -> dict:
     """``fly``, with an exception kept as the flight's outcome (a failure of unknown kind)."""
     try:
@@ -342,7 +370,9 @@ def markdown(res: dict) -> str:
               "`--set 'vision={velocity_tau_s: TAU}' --set sensors.position=visual`: the "
               "low-pass on the visual velocity. *worst waypoint error*: the largest of the "
               "three, m. *vs TAU 0*: the same design without the low-pass, McNemar, then "
-              "Wilcoxon on the worst waypoint error.", "",
+              "Wilcoxon on the worst waypoint error. The TAU 0 rows are section 11's "
+              "`three_waypoint_vision` flights when `--ensembles-json` gives them (the same "
+              "scenario, seeds and jitter).", "",
               "| TAU s | controller | failed | lost frames | min k_b | worst waypoint error m "
               "| vs TAU 0 |", "|---|---|---|---|---|---|---|"]  # fmt: skip
         for k in lv:
@@ -415,17 +445,23 @@ def main(argv=None) -> int:
     ap.add_argument("--only", choices=("designs", "bound", "lag"))
     ap.add_argument("--from-jsonl", metavar="FILE",
                     help="no flights: tables, figure and docs from an earlier --jsonl")
+    ap.add_argument("--ensembles-json", nargs="+", metavar="FILE", default=(),
+                    help="benchmarks/ensembles.py --json files: their three_waypoint_vision "
+                    "flights are the lag rows at TAU 0 (the same scenario, seeds and jitter), "
+                    "not flown again")
     ap.add_argument("--controllers", help="comma-separated (default: all built-in); designs "
                     "part only")
     args = ap.parse_args(argv)
     seeds = parse_seeds("2" if args.quick and args.seeds == "20" else args.seeds)
     ctrls = tuple(args.controllers.split(",")) if args.controllers else CONTROLLERS
     todo = [j for j in jobs(args.quick, seeds, ctrls) if args.only in (None, j["part"])]
+    reused = lag_rows_from_ensembles(args.ensembles_json, seeds)
     done: list[dict] = []
     src = args.from_jsonl or args.jsonl
     if src and Path(src).exists():
         lines = Path(src).read_text(encoding="utf-8").splitlines()
         done = [json.loads(line) for line in lines if line.strip()]
+    done += reused
     if not args.from_jsonl:
         have = {flight_key(r) for r in done}
         todo = [j for j in todo if flight_key(j) not in have]
