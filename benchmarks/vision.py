@@ -260,6 +260,29 @@ def _truth_cell(r: dict) -> str:
             f"{_f(r['peak_speed_mps'], '.1f')}, {end})")
 
 
+def _missing(res: dict) -> list[str]:
+    """A paragraph naming every cell flown on fewer seeds than asked (a stopped campaign)."""
+    want: dict[tuple, int] = {}
+    for j in jobs(res["quick"], parse_seeds(res["seeds_spec"])):
+        want[cell_of(j)] = want.get(cell_of(j), 0) + 1
+    got: dict[tuple, int] = {}
+    for r in res["flights"]:
+        got[cell_of(r)] = got.get(cell_of(r), 0) + 1
+    short = [(c, got.get(c, 0), n) for c, n in want.items() if got.get(c, 0) < n]
+    if not short:
+        return []
+
+    def name(c: tuple) -> str:
+        part, sc, ctrl, pos, bd, _exposure, tau = c
+        extra = (f" {bd} deg" if bd is not None else "") + (
+            f" TAU {tau:g} s" if tau is not None else "")
+        return f"{part} {sc} {ctrl} {pos}{extra}"
+
+    return ["", "**Not complete.** The campaign was stopped before these cells had all their "
+            "flights (`--jsonl` resumes it): " + "; ".join(f"{name(c)}: {k} of {n}"
+                                                          for c, k, n in short) + "."]
+
+
 def markdown(res: dict) -> str:
     order = {c: k for k, c in enumerate(CONTROLLERS)}
     rows = res["flights"]
@@ -269,7 +292,8 @@ def markdown(res: dict) -> str:
     n_vis = sum(len(v) for v in cells.values())
     L = [
         f"Generated {res['date']} by `python benchmarks/vision.py --seeds "
-        f"{res['seeds_spec']} --update-docs` ({len(rows)} flights: {len(truth)} on the true "
+        f"{res['seeds_spec']} --jsonl ... --ensembles-json ... --update-docs` "
+        f"({len(rows)} flights: {len(truth)} on the true "
         f"position, one each, and {n_vis} on the visual estimate, seeds {seeds[0]}-{seeds[-1]}"
         f" with a {JITTER.position_m * 1000:g} mm initial position jitter; "
         f"{sum(r.get('wall_s') or 0.0 for r in rows):.0f} s of flight time summed over the "
@@ -280,6 +304,7 @@ def markdown(res: dict) -> str:
         "paired tests on the same seeds (exact McNemar on *failed*: flights failed only by "
         "the reference / only by this row, two-sided p; then the Wilcoxon signed-rank p on "
         "the named metric).",
+        *_missing(res),
         "",
         "**Designs, true position** (one flight each: the loop does not pass through the "
         "camera). Each shipped scenario with `--set 'vision={}' --set "
