@@ -174,7 +174,7 @@ def convert(tp: Any, value: Any, path: str, meta: Mapping[str, Any] | None = Non
                 raise ConfigError(path, f"expected string keys, got {k!r}")
             out[k] = convert(vt, v, f"{path}.{k}", meta)
         return out
-    if dataclasses.is_dataclass(tp):
+    if isinstance(tp, type) and dataclasses.is_dataclass(tp):
         return from_data(tp, value, path)
     raise TypeError(f"unsupported field type {tp!r} at {path}")  # a programming error
 
@@ -253,7 +253,7 @@ def json_schema(cls: type) -> dict[str, Any]:
             }
         elif origin is dict:
             return {"type": "object", "additionalProperties": sch(get_args(tp)[1], meta)}
-        elif dataclasses.is_dataclass(tp):
+        elif isinstance(tp, type) and dataclasses.is_dataclass(tp):
             name = tp.__name__
             if name not in defs:
                 defs[name] = {}
@@ -335,11 +335,11 @@ def markdown_fields(cls: type) -> str:
 
     def nested(tp: Any) -> type | None:
         origin = get_origin(tp)
-        if dataclasses.is_dataclass(tp):
+        if isinstance(tp, type) and dataclasses.is_dataclass(tp):
             return tp
         if origin in (Union, types.UnionType) or origin is tuple:
             for a in get_args(tp):
-                if dataclasses.is_dataclass(a):
+                if isinstance(a, type) and dataclasses.is_dataclass(a):
                     return a
         return None
 
