@@ -11,12 +11,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import sys
 import textwrap
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from mambo_sim.errors import (
     ControllerError,
@@ -31,7 +31,16 @@ from mambo_sim.errors import (
 )
 from mambo_sim.files import check_new_file, write_atomic
 from mambo_sim.progress import Progress
+from mambo_sim.report import (  # format_summary, format_comparison: importable from here too
+    fmt_value,
+    format_comparison,
+    format_summary,
+    junit_xml,
+)
 from mambo_sim.signals import SIGNALS
+
+if TYPE_CHECKING:  # annotations only
+    from mambo_sim.scenario.spec import Scenario
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERNAL, EXIT_CONTROLLER = 0, 1, 2, 3, 4
 EXIT_SIGINT, EXIT_SIGTERM = 130, 143
@@ -55,10 +64,6 @@ class _Formatter(argparse.RawDescriptionHelpFormatter):
         return "\n\n".join(textwrap.fill(par, width, initial_indent=indent,
                                            subsequent_indent=indent)
                              for par in text.split("\n\n"))  # fmt: skip
-
-
-def _fmt_pos(v) -> str:
-    return "[" + ", ".join(f"{x:+.2f}" for x in v) + "]"
 
 
 def _load(path: str, overrides: Sequence[str], controller: str | None = None):
@@ -93,118 +98,6 @@ def _conflict(args) -> str | None:
         if getattr(args, a, None) and getattr(args, b, None):
             return f"{flag_a} and {flag_b} contradict each other; give one"
     return None
-
-
-def format_summary(result) -> str:
-    """The one-screen text summary of a run."""
-    s = result.summary
-    sc = result.scenario
-    lines = [
-        f"{s.scenario} with {s.controller}: {s.sim_time_s:.3f} s simulated in "
-        f"{s.wall_time_s:.2f} s ({s.real_time_factor:.0f}x real time), {s.steps} steps, "
-        f"{s.loop} loop" + (f" ({s.loop_reason})" if s.loop_reason else ""),
-        f"  {'':14}{'max |reference|':>17}{'max |actual|':>15}{'bound':>10}",
-    ]
-    from mambo_sim.run.metrics import BOUNDED_DESIGNS
-
-    # Every design is measured against the scenario's controller.bounds, as compare and
-    # --summary-json do; a design without a bound of its own (ude, pid, a plug-in) says so.
-    over = False
-    for label, ref, act, bound in (
-        ("roll  phi", s.max_abs_roll_ref_deg, s.max_abs_roll_deg, s.roll_bound_deg),
-        ("pitch theta", s.max_abs_pitch_ref_deg, s.max_abs_pitch_deg, s.pitch_bound_deg),
-    ):
-        mark_a = "!" if act >= bound else " "
-        if ref is None:  # the controller gives no attitude reference
-            ref_text = f"{'not given':>17} "
-        else:
-            ref_text = f"{ref:13.2f} deg" + ("!" if ref >= bound else " ")
-            over = over or ref >= bound
-        over = over or act >= bound
-        lines.append(f"  {label:14}{ref_text}{act:10.2f} deg{mark_a}{bound:7.1f} deg")
-    if s.controller not in BOUNDED_DESIGNS:
-        lines.append(f"  (bound: the scenario's controller.bounds; {s.controller} has no bound "
-                     "of its own)")
-    if over:
-        lines.append("  ! = at or over the bound")
-    lines.append(
-        f"  actual angle outside the bound {s.time_outside_bound_s:.3f} s, worst "
-        f"{s.max_actual_over_bound_deg:+.2f} deg past it"
-    )
-    if sc.reference.waypoints:
-        lines.append(
-            f"  position error at each waypoint (just before the next is given; last at the "
-            f"end), {sc.frame} frame:"
-        )
-        for i, w in enumerate(sc.reference.waypoints):
-            err = s.waypoint_errors_m[i]
-            reach = s.waypoint_reach_times_s[i]
-            settle = s.waypoint_settle_times_s[i]
-            where = f"    #{i + 1} t = {w.t_s:5.1f} s {_fmt_pos(w.position_m)}:"
-            if err is None:  # the run ended before the waypoint was given
-                lines.append(f"{where} not given (run ended at {s.sim_time_s:.2f} s)")
-                continue
-            reached = (
-                f"within 5 cm {reach:.2f} s after" if reach is not None else "never within 5 cm"
-            )
-            if reach is not None:
-                reached += (f", stays within from {settle:.2f} s" if settle is not None
-                            else ", not within 5 cm at the end of the leg")  # fmt: skip
-            lines.append(f"{where} {err:.3f} m ({reached})")
-        if s.max_overshoot_m is not None:
-            lines.append(f"  max overshoot (past a waypoint along its leg) "
-                         f"{s.max_overshoot_m:.3f} m" + (
-                             "" if s.max_departure_m is None else
-                             f"; max departure (from a waypoint after first within 5 cm) "
-                             f"{s.max_departure_m:.3f} m"))  # fmt: skip
-    lines.append(
-        f"  final position error {_fmt_m(s.final_position_error_m)}; rotor saturation "
-        f"{s.rotor_saturation_s:.3f} s"
-        + (f"; min k_b {s.min_k_b:.3g}" if s.min_k_b is not None else "")
-    )
-    if s.tracking_frames is not None:
-
-        def num(v, fmt: str) -> str:
-            return "-" if v is None else format(v, fmt)
-
-        lines.append(
-            f"  vision: {s.tracking_lost_frames} of {s.tracking_frames} frames lost "
-            f"({s.tracking_lost_s:.3f} s, longest gap {s.max_tracking_gap_s:.3f} s); inliers "
-            f"min {num(s.min_tracking_inliers, 'd')}, median "
-            f"{num(s.median_tracking_inliers, '.0f')}; {s.wrong_model_frames} wrong models; "
-            f"VO error max {num(s.max_vo_error_m, '.3f')} m, final "
-            f"{num(s.final_vo_error_m, '.3f')} m"
-        )
-        if s.left_textured_area_s is not None:
-            lines.append(f"  LEFT THE TEXTURED FLOOR at t = {s.left_textured_area_s:.3f} s")
-    tilt_ref = "" if s.max_tilt_ref_deg is None else f", of the references {s.max_tilt_ref_deg:.2f}"
-    lines.append(f"  camera tilt from vertical: max {s.max_tilt_deg:.2f} deg{tilt_ref} deg")
-    if s.crashed:
-        lines.append(f"  CRASH at t = {s.crash_time_s:.3f} s: {s.crash_reason}")
-    else:
-        lines.append("  crash: none")
-    if s.failed and not s.crashed:
-        lines.append(f"  FAILED: {s.failure_reason}")
-    if s.interrupted:
-        lines.append(f"  INTERRUPTED after {s.sim_time_s:.3f} s of simulated time")
-    if s.controller_error is not None:
-        lines.append(f"  CONTROLLER FAILED after {s.sim_time_s:.3f} s of simulated time: "
-                     f"{s.controller_error}")
-    for e in s.expectations:
-        lines.append(f"  {'PASS' if e.passed else 'FAIL'} {e.controller}: {e.name} "
-                     f"(measured {_fmt_value(e.value, e.limit)})")  # fmt: skip
-    return "\n".join(lines)
-
-
-def _fmt_m(v: float | None) -> str:
-    return "not measured" if v is None or not math.isfinite(v) else f"{v:.3f} m"
-
-
-def _fmt_value(v, limit=None) -> str:
-    """A measured value with the digits that show why it passed or failed its limit."""
-    from mambo_sim.run.metrics import format_measured
-
-    return format_measured(v, limit)
 
 
 # --- commands ------------------------------------------------------------------------------
@@ -274,7 +167,7 @@ def cmd_run(args) -> int:
     return _run_code([result], [fault])
 
 
-def _fly(simulate, scenario, **kw):
+def _fly(simulate, scenario: Scenario, **kw):
     """``(result, None)``, or for a controller that failed in flight ``(its flight so far,
     the ControllerError)``: the caller summarises and records it like any run, then
     reports the error (``_report_faults``)."""
@@ -311,7 +204,7 @@ def _check_design_settings(sets: Sequence[str], designs: Sequence[str]) -> None:
     check_design_settings([a.split("=", 1)[0].strip() for a in sets], designs, where="--set")
 
 
-def _run_ensemble(args, scenario, controller: str) -> int:
+def _run_ensemble(args, scenario: Scenario, controller: str) -> int:
     """``run --seeds``: one design over the seeds; its table; exit 1 if an expectation
     failed (the ensemble block's, or a per-flight one on some seed)."""
     from mambo_sim.campaigns import ensemble_cli
@@ -332,7 +225,7 @@ def _run_ensemble(args, scenario, controller: str) -> int:
     return ensemble_cli.exit_code([ens], results)
 
 
-def _compare_ensemble(args, scenario, names: list[str]) -> int:
+def _compare_ensemble(args, scenario: Scenario, names: list[str]) -> int:
     """``compare --seeds``: every design on the same seeds, side by side, with paired tests
     of each design against the first."""
     from mambo_sim.campaigns import ensemble_cli
@@ -357,7 +250,7 @@ def _compare_ensemble(args, scenario, names: list[str]) -> int:
     return ensemble_cli.exit_code(ens, [e for rs in results.values() for e in rs])
 
 
-def _live_stream(args, scenario, controller: str):
+def _live_stream(args, scenario: Scenario, controller: str):
     """The LiveStream that --live / --serve ask for, or None."""
     if not (args.live or args.serve):
         return None
@@ -367,8 +260,9 @@ def _live_stream(args, scenario, controller: str):
     if args.serve:
         stream = live.LiveStream(scenario, controller, serve=True, grpc_port=args.grpc_port,
                                  web_port=args.web_port, **opts)  # fmt: skip
-        print(f"live: web viewer at {stream.served.web_url} (gRPC {stream.served.grpc_url})",
-              flush=True)  # fmt: skip
+        served = stream.served
+        assert served is not None  # serve=True serves
+        print(f"live: web viewer at {served.web_url} (gRPC {served.grpc_url})", flush=True)
         return stream
     if args.live == _SPAWN:
         if not live.has_display():
@@ -414,8 +308,6 @@ def _run_code(results, faults=()) -> int:
     if any(r.summary.crashed or not r.summary.passed for r in results):
         return EXIT_FAILED
     return EXIT_OK
-
-
 
 
 def _check_memory(scenarios, source: str, *, record: bool = False, together: bool = False,
@@ -483,8 +375,9 @@ def cmd_check(args) -> int:
     try:
         for path, scenario, controller in todo:
             interrupted = (path, scenario, controller)
-            if seeds[path] is not None:
-                ens = ensemble_cli.fly(path, seeds[path], controller, args,
+            path_seeds = seeds[path]
+            if path_seeds is not None:
+                ens = ensemble_cli.fly(path, path_seeds, controller, args,
                                        f"{scenario.name} {controller}")  # fmt: skip
                 interrupted = None
                 done += 1
@@ -516,7 +409,7 @@ def cmd_check(args) -> int:
             for e in result.summary.expectations:
                 status = "PASS" if e.passed else "FAIL"
                 failed += not e.passed
-                measured = _fmt_value(e.value, e.limit)
+                measured = fmt_value(e.value, e.limit)
                 print(f"{status} {path} {controller}: {e.name} (measured {measured})")
                 cases.append((path, scenario.name, controller, e, result.summary.wall_time_s))
             if result.summary.crashed:
@@ -538,7 +431,8 @@ def cmd_check(args) -> int:
     if junit is not None:
         stopped = (todo[done:] or [interrupted]) if interrupted is not None else []
         with SIGNALS.hold():
-            write_atomic(junit, _junit_xml(cases, stopped, errored), overwrite=args.overwrite)
+            xml = junit_xml(cases, stopped, errored, signal_name=_signal_name())
+            write_atomic(junit, xml, overwrite=args.overwrite)
     _report_faults(faults)
     if interrupted is not None:
         return SIGNALS.code
@@ -547,7 +441,7 @@ def cmd_check(args) -> int:
     return EXIT_FAILED if failed else EXIT_OK
 
 
-def _check_seeds(args, scenario) -> tuple[int, ...] | None:
+def _check_seeds(args, scenario: Scenario) -> tuple[int, ...] | None:
     """The seeds ``check`` flies a scenario on: ``--seeds``, else its ``ensemble.seeds``;
     None: one flight (no ensemble)."""
     from mambo_sim.campaigns.ensemble import parse_seeds
@@ -559,51 +453,12 @@ def _check_seeds(args, scenario) -> tuple[int, ...] | None:
     return None
 
 
-def _check_controllers(scenario, seeds) -> list[str]:
+def _check_controllers(scenario: Scenario, seeds) -> list[str]:
     """The controllers ``check`` flies: the expect block's, and in an ensemble its block's."""
     names = list(scenario.expect)
     if seeds is not None and scenario.ensemble is not None:
         names += [c for c in scenario.ensemble.expect if c not in names]
     return names
-
-
-def _junit_xml(cases, stopped, errored=()) -> bytes:
-    """JUnit XML: one testcase per expectation; a run whose controller failed in flight is
-    one ``error`` testcase (type ``controller``); a run a signal stopped is an ``error``
-    (interrupted), each run after it ``skipped``: an interrupted check never reads green."""
-    import xml.etree.ElementTree as ET
-
-    failures = sum(not c[3].passed for c in cases)
-    suite = ET.Element(
-        "testsuite", name="mambo-sim check",
-        tests=str(len(cases) + len(stopped) + len(errored)), failures=str(failures),
-        errors=str((1 if stopped else 0) + len(errored)),
-        skipped=str(max(len(stopped) - 1, 0)),
-    )  # fmt: skip
-    for file, name, controller, message, wall in errored:
-        case = ET.SubElement(suite, "testcase", classname=f"{name}.{controller}",
-                             name="controller failed", file=str(file),
-                             time=f"{wall:.3f}")  # fmt: skip
-        ET.SubElement(case, "error", type="controller", message=one_line(message))
-    for file, name, controller, e, wall in cases:
-        case = ET.SubElement(
-            suite, "testcase", classname=f"{name}.{controller}", name=e.name,
-            file=str(file), time=f"{wall:.3f}",
-        )  # fmt: skip
-        if not e.passed:
-            detail = getattr(e, "detail", None)  # an ensemble expectation says how it was decided
-            ET.SubElement(case, "failure", message=detail or
-                          f"measured {_fmt_value(e.value, e.limit)}")  # fmt: skip
-    for k, (file, scenario, controller) in enumerate(stopped):
-        case = ET.SubElement(suite, "testcase", classname=f"{scenario.name}.{controller}",
-                             name="interrupted" if k == 0 else "not run", file=str(file),
-                             time="0.000")  # fmt: skip
-        if k == 0:
-            ET.SubElement(case, "error", type="interrupted",
-                          message=f"interrupted by {_signal_name()} during this run")
-        else:
-            ET.SubElement(case, "skipped", message="not run: the check was interrupted")
-    return ET.tostring(suite, encoding="utf-8", xml_declaration=True)
 
 
 def _signal_name() -> str:
@@ -661,82 +516,6 @@ def cmd_compare(args) -> int:
         _write_json(summary_json, [r.summary.to_json() for r in results],
                     overwrite=args.overwrite)  # fmt: skip
     return _run_code(results, faults)
-
-
-def format_comparison(results) -> str:
-    """One side-by-side table of several runs of the same scenario."""
-    names = [r.controller for r in results]
-    w = max(14, *(len(n) + 2 for n in names))
-    s0 = results[0].summary
-    table: list[tuple[str, list[str]]] = []
-
-    def row(label, values, fmt="{:.2f}", none="-"):
-        cells = []
-        for v in values:
-            if v is None or (isinstance(v, float) and math.isnan(v)):
-                cells.append(f"{none:>{w}}")
-            elif isinstance(v, bool):
-                cells.append(f"{('yes' if v else 'no'):>{w}}")
-            else:
-                cells.append(f"{fmt.format(v):>{w}}")
-        table.append((label, cells))
-
-    ss = [r.summary for r in results]
-    ng = "not given"  # a controller without attitude references
-    from mambo_sim.run.metrics import BOUNDED_DESIGNS
-
-    # Every design measured against the scenario's controller.bounds, as run does.
-    rb = f" (bound {s0.roll_bound_deg:g})"
-    pb = f" (bound {s0.pitch_bound_deg:g})"
-    row(f"max |phi_r| deg{rb}", [s.max_abs_roll_ref_deg for s in ss],
-        none=ng)
-    row(f"max |theta_r| deg{pb}",
-        [s.max_abs_pitch_ref_deg for s in ss], none=ng)  # fmt: skip
-    row("max |phi| deg (actual)", [s.max_abs_roll_deg for s in ss])
-    row("max |theta| deg (actual)", [s.max_abs_pitch_deg for s in ss])
-    row("actual past the bound deg (worst)", [s.max_actual_over_bound_deg for s in ss], "{:+.2f}")
-    row("actual outside the bound s", [s.time_outside_bound_s for s in ss], "{:.3f}")
-    for i, tw in enumerate(s0.waypoint_times_s):
-        row(f"waypoint {i + 1} error m", [s.waypoint_errors_m[i] for s in ss], "{:.3f}")
-        row(f"waypoint {i + 1} reach 5 cm after s (t={tw:g})",
-            [s.waypoint_reach_times_s[i] for s in ss])  # fmt: skip
-        row(f"waypoint {i + 1} settled (stays in 5 cm) after s",
-            [s.waypoint_settle_times_s[i] for s in ss])  # fmt: skip
-        row(f"waypoint {i + 1} leg max |phi_r| deg", [s.leg_max_abs_roll_ref_deg[i] for s in ss],
-            none=ng)
-        row(f"waypoint {i + 1} leg max |theta_r| deg",
-            [s.leg_max_abs_pitch_ref_deg[i] for s in ss], none=ng)  # fmt: skip
-    row("max overshoot past a waypoint m", [s.max_overshoot_m for s in ss], "{:.3f}")
-    row("max departure after arrival m", [s.max_departure_m for s in ss], "{:.3f}")
-    row("final position error m", [s.final_position_error_m for s in ss], "{:.3f}")
-    row("rotor saturation s", [s.rotor_saturation_s for s in ss], "{:.3f}")
-    row("min k_b", [s.min_k_b for s in ss], "{:.3g}", none="no k_b")
-    row("max camera tilt deg (actual)", [s.max_tilt_deg for s in ss])
-    row("max tilt of the references deg", [s.max_tilt_ref_deg for s in ss], none=ng)
-    row("crashed", [s.crashed for s in ss])
-    row("failed", [s.failed for s in ss])
-    lw = max(len(label) for label, _ in table) + 2
-    head = " " * (lw + 2) + "".join(f"{n:>{w}}" for n in names)
-    rows = [f"{s0.scenario}: " + ", ".join(names), head]
-    rows += [f"  {label:{lw}}" + "".join(cells) for label, cells in table]
-    unbounded = [n for n in names if n not in BOUNDED_DESIGNS]
-    if unbounded:
-        rows.append(f"  (bound: the scenario's controller.bounds; {', '.join(unbounded)} "
-                    + ("has no bound of its own)" if len(unbounded) == 1
-                       else "have no bound of their own)"))  # fmt: skip
-    for s in ss:
-        if s.crashed:
-            rows.append(
-                f"  {s.controller}: crashed at t = {s.crash_time_s:.3f} s: {s.crash_reason}"
-            )
-        elif s.failed:
-            rows.append(f"  {s.controller}: failed: {s.failure_reason}")
-        if s.controller_error is not None:
-            rows.append(f"  {s.controller}: CONTROLLER FAILED: {s.controller_error}")
-        for e in s.expectations:
-            rows.append(f"  {'PASS' if e.passed else 'FAIL'} {s.controller}: {e.name} "
-                        f"(measured {_fmt_value(e.value, e.limit)})")  # fmt: skip
-    return "\n".join(rows)
 
 
 def cmd_scenarios(args) -> int:
@@ -1167,16 +946,14 @@ def _error_code(exc: Exception) -> int:
         kind, code = "error", EXIT_INTERNAL
     else:
         kind, code = "internal error", EXIT_INTERNAL
-        exc = f"{type(exc).__name__}: {exc}"
-    print(f"mambo-sim: {kind}: {one_line(str(exc))}", file=sys.stderr)
+    text = f"{type(exc).__name__}: {exc}" if kind == "internal error" else str(exc)
+    print(f"mambo-sim: {kind}: {one_line(text)}", file=sys.stderr)
     if _TRACEBACK[0]:
         import traceback
 
         cause = getattr(original, "cause", None) or original
         print("".join(traceback.format_exception(cause)).rstrip(), file=sys.stderr)
     return code
-
-
 
 
 if __name__ == "__main__":
