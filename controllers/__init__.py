@@ -75,7 +75,7 @@ def make_controller(
     dt_s: float,
     attitude_ref_rate: bool = False,
     yaw_map: str = "paper",
-) -> Controller:
+) -> CascadeUDE:
     """Build one of ``CONTROLLER_NAMES``; KeyError (with a suggestion) for any other name.
 
     ``rate_bounded_ude`` reads ``bounds.rate_max_radps`` and ``bounds.k_b_min`` too.

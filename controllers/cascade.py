@@ -84,6 +84,7 @@ bounded axis (x, y) ``controllers.bounded.BOUNDED_FIELDS``.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from typing import NamedTuple
 
 from controllers.base import Bounds, Command, ControllerContext, NominalModel, Reference, State
@@ -282,7 +283,7 @@ class CascadeUDE:
     command tuple into a ``Command``.
     """
 
-    signals = UDE_SIGNALS
+    signals: Mapping[str, str] = UDE_SIGNALS
 
     __slots__ = ("_C", "bounds", "gains", "name", "nominal", "params", "position", "yaw_map")
 

@@ -117,7 +117,7 @@ def pid_alive(pid: int) -> bool:
 def remove_stale_temporaries(folder: Path) -> list[Path]:
     """Remove the hidden temporary files in ``folder`` whose writing process is gone (a run
     killed by SIGKILL, or a machine that lost power, left them); return what was removed."""
-    removed = []
+    removed: list[Path] = []
     try:
         entries = list(os.scandir(folder))
     except OSError:

@@ -43,13 +43,13 @@ class Progress:
         self.interval_s = INTERVAL_S if interval_s is None else interval_s
         self.next_line = self.start + self.interval_s
         self.shown = False
-        self.last = (0, 0)
+        self.last: tuple[float, int] = (0, 0)
         # The ETA's rate is measured from the first report on, not from start: whatever
         # came before it (imports, set-up, the fast loop's one-time compile) is no rate of
         # the work counted (a long compile before a short flight read as an ETA of minutes).
-        self.first: tuple[float, int] | None = None
+        self.first: tuple[float, float] | None = None  # (time, done)
 
-    def __call__(self, done: int, total: int) -> None:
+    def __call__(self, done: float, total: int) -> None:
         if not self.enabled:
             return
         self.last = (done, total)
@@ -70,13 +70,13 @@ class Progress:
             self.next_line = now + self.interval_s
             self._line(done, total, now)
 
-    def _rate(self, now: float, done: int) -> float:
+    def _rate(self, now: float, done: float) -> float:
         """Units per second since the first report (NaN before there are two)."""
         if self.first is None or now <= self.first[0] or done <= self.first[1]:
             return math.nan
         return (done - self.first[1]) / (now - self.first[0])
 
-    def _line(self, done: int, total: int, now: float) -> None:
+    def _line(self, done: float, total: int, now: float) -> None:
         frac = done / total if total else 1.0
         elapsed = now - self.start
         rate = self._rate(now, done)

@@ -27,11 +27,14 @@ import traceback
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from mambo_sim.errors import SweepError
+
+if TYPE_CHECKING:  # annotations only
+    from mambo_sim.scenario.spec import Scenario
 
 #: SeedSequence spawn key of the initial-state jitter: apart from every other stream.
 JITTER_STREAM = 0x1_17_7E4
@@ -237,7 +240,7 @@ class Jitter:
     def active(self) -> bool:
         return bool(self.position_m or self.velocity_mps or self.yaw_deg)
 
-    def overrides(self, scenario, seed: int) -> tuple[str, ...]:
+    def overrides(self, scenario: Scenario, seed: int) -> tuple[str, ...]:
         """``--set`` assignments that put seed ``seed``'s initial state into ``scenario``."""
         if not self.active:
             return ()
@@ -560,7 +563,7 @@ def fly_ensemble(scenario: str | os.PathLike, seeds: Sequence[int], *,
     if len(set(seeds)) != len(seeds):
         raise SweepError("an ensemble's seeds must differ (a repeated seed repeats a flight)")
     if text is None:
-        path = find_scenario(scenario)
+        path = find_scenario(os.fspath(scenario))
         try:
             text = Path(path).read_text(encoding="utf-8")
         except (OSError, UnicodeDecodeError) as exc:

@@ -7,8 +7,8 @@ The statistics are ``campaigns.ensemble``'s; this module only flies and prints t
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
-from typing import Any
+from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING, Any
 
 from mambo_sim.campaigns.ensemble import (
     Ensemble,
@@ -20,6 +20,9 @@ from mambo_sim.campaigns.ensemble import (
     wilcoxon_paired,
 )
 from mambo_sim.errors import RecordingError
+
+if TYPE_CHECKING:  # annotations only
+    from mambo_sim.scenario.spec import Scenario
 
 #: Metrics the ensemble table shows (those a design measured), in this order.
 TABLE_METRICS = (
@@ -99,7 +102,8 @@ def format_ensemble(ens: Ensemble, results: Sequence[EnsembleResult] = ()) -> st
                              (q.median, q.p05, q.p95, q.min, q.max)) + f"{q.n:>5}")  # fmt: skip
     failed = [r for r in ens.runs if r.failed]
     for r in failed[:8]:
-        why = r.summary.failure_reason if r.summary is not None else r.error.split("\n")[0]
+        why = (r.summary.failure_reason if r.summary is not None
+               else (r.error or "").split("\n")[0])  # fmt: skip
         lines.append(f"  seed {r.seed}: {why}")
     if len(failed) > 8:
         lines.append(f"  ... and {len(failed) - 8} more failed seeds (--summary-json has all)")
@@ -185,14 +189,15 @@ def exit_code(ensembles: Sequence[Ensemble], results: Sequence[EnsembleResult]) 
     return 1 if any(not e.passed for e in results) else 0
 
 
-def expectations_of(scenario, controller: str, ens: Ensemble) -> tuple[EnsembleResult, ...]:
+def expectations_of(scenario: Scenario, controller: str, ens: Ensemble
+                    ) -> tuple[EnsembleResult, ...]:  # fmt: skip
     """The scenario's ensemble expectations of this design, with its per-flight ones."""
     block = scenario.ensemble.expect.get(controller, {}) if scenario.ensemble else {}
     return evaluate_ensemble(ens, block)
 
 
 def comparison_json(ensembles: Sequence[Ensemble], paired: dict[str, list[PairedTest]],
-                    results: dict[str, Sequence[EnsembleResult]]) -> dict[str, Any]:
+                    results: Mapping[str, Sequence[EnsembleResult]]) -> dict[str, Any]:
     """``compare --seeds --summary-json``: each design's ensemble JSON, and the paired tests."""
     return {
         "scenario": ensembles[0].scenario,

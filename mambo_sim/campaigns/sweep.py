@@ -225,12 +225,17 @@ class SweepSpec:
         return cls(grid=g, random=r, n=n, seed=seed)
 
     @property
+    def draws_per_point(self) -> int:
+        """Runs per grid point: ``n`` random draws (``parse`` requires n with --random)."""
+        return self.n if self.random and self.n is not None else 1
+
+    @property
     def paths(self) -> tuple[str, ...]:
         return tuple(p for p, _ in self.grid) + tuple(p for p, _ in self.random)
 
     def variants(self) -> list[Variant]:
         points = list(itertools.product(*(vals for _, vals in self.grid)))
-        per = self.n if self.random else 1
+        per = self.draws_per_point
         total = len(points) * per
         rng = np.random.default_rng(self.seed)
         draws = [(p, d.draw(rng, total)) for p, d in self.random]
@@ -378,7 +383,7 @@ def _check_plan_memory(spec: SweepSpec, source: Path) -> None:
     from mambo_sim.run.memory import SWEEP_BYTES_PER_RUN, check
 
     points = math.prod(len(v) for _, v in spec.grid)
-    runs = points * (spec.n if spec.random else 1)
+    runs = points * spec.draws_per_point
     check(runs * SWEEP_BYTES_PER_RUN, f"{source}: the campaign's {runs} runs (--grid x --n)",
           hint="fewer values or a smaller --n")  # fmt: skip
 
@@ -435,7 +440,7 @@ def _remove_stale_staging(out: Path) -> None:
 
 
 def run_sweep(plan: Plan, out: Path, *, executor: Executor,
-              progress: Callable[[int, int], None] | None = None) -> SweepResult:  # fmt: skip
+              progress: Callable[[float, int], None] | None = None) -> SweepResult:  # fmt: skip
     """Run every variant, write runs.csv, summary.json and the worst runs' recordings.
 
     Everything is written into a staging folder inside ``out`` and moved into place at the
@@ -469,7 +474,7 @@ def _publish(staging: Path, out: Path) -> None:
 
 
 def _run_sweep(plan: Plan, out: Path, staging: Path, *, executor: Executor,
-               progress: Callable[[int, int], None] | None = None) -> SweepResult:  # fmt: skip
+               progress: Callable[[float, int], None] | None = None) -> SweepResult:  # fmt: skip
     start = time.perf_counter()
     runner = VariantRunner(plan.text, plan.source, plan.controller)
     outcomes: dict[int, dict[str, Any]] = {}
@@ -480,6 +485,7 @@ def _run_sweep(plan: Plan, out: Path, staging: Path, *, executor: Executor,
     shown = [0.0]  # the progress never goes back while a chunk's results come in
 
     def report(done: float) -> None:
+        assert progress is not None  # report is installed only with a progress hook
         shown[0] = max(shown[0], done)
         progress(round(shown[0], 1) if shown[0] % 1 else int(shown[0]), total)
 
@@ -509,10 +515,10 @@ def _run_sweep(plan: Plan, out: Path, staging: Path, *, executor: Executor,
     _write_csv(staging / RUNS_CSV, plan.spec.paths, rows)
     text = json.dumps(_json_value(summary), indent=2, allow_nan=False)  # NaN/inf -> null
     (staging / SUMMARY_JSON).write_text(text + "\n", encoding="utf-8")
-    failed = summary["counts"]["errors"] > 0 or any(
+    any_failed = summary["counts"]["errors"] > 0 or any(
         e["failed"] for e in summary["expectations"].values()
     )
-    return SweepResult(out, rows, summary, failed)
+    return SweepResult(out, rows, summary, any_failed)
 
 
 def _flatten(summary: dict[str, Any]) -> dict[str, Any]:

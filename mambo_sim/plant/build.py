@@ -19,6 +19,7 @@ import copy
 import functools
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import mujoco
 
@@ -34,6 +35,9 @@ from mambo_sim.plant.model import (
     load_spec,
     rotor_constants,
 )
+
+if TYPE_CHECKING:  # annotations only
+    from mambo_sim.scenario.spec import Scenario
 
 INTEGRATORS = {
     "Euler": mujoco.mjtIntegrator.mjINT_EULER,
@@ -86,7 +90,7 @@ def nominal_model() -> tuple[mujoco.MjModel, Mixer, RotorConstants]:
     return nominal, Mixer(nominal), rotor_constants(nominal)
 
 
-def build_plant(scenario, *, textures: bool | None = None) -> Plant:
+def build_plant(scenario: Scenario, *, textures: bool | None = None) -> Plant:
     """Compile the plant of a scenario (physics options and plant changes applied).
 
     ``textures`` (the sky gradient and the floor checker, 5 MB) are for rendering; by
@@ -104,8 +108,8 @@ def build_plant(scenario, *, textures: bool | None = None) -> Plant:
     """
     _, mixer, nominal_constants = nominal_model()
     p = scenario.plant
-    vision = getattr(scenario, "vision", None)
-    wants = getattr(scenario, "camera", None) is not None or vision is not None
+    vision = scenario.vision
+    wants = scenario.camera is not None or vision is not None
     keep = bool(textures if textures is not None else wants)
     thrust_gain = float(p.h_F_scale)
     if vision is None:

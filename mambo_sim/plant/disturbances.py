@@ -15,10 +15,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from mambo_sim.plant.frames import vec_mujoco_to_paper
+
+if TYPE_CHECKING:  # annotations only
+    from mambo_sim.scenario.spec import Scenario
 
 
 def shape_values(d, t: np.ndarray, *, seed: int) -> np.ndarray:
@@ -82,7 +86,8 @@ class DisturbanceSeries:
         )  # fmt: skip
 
 
-def disturbance_series(scenario, t: np.ndarray, *, plant_mass_kg: float) -> DisturbanceSeries:
+def disturbance_series(scenario: Scenario, t: np.ndarray, *, plant_mass_kg: float
+                       ) -> DisturbanceSeries:  # fmt: skip
     """Sum every disturbance of a scenario into per-step arrays."""
     n = len(t)
     parts = {k: np.zeros((n, 3)) for k in ("fw", "tw", "fb", "tb", "eta")}

@@ -28,12 +28,16 @@ import math
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from controllers.base import State
 from mambo_sim.errors import ScenarioError
 from mambo_sim.plant.frames import euler_rates_from_body_rates
+
+if TYPE_CHECKING:  # annotations only
+    from mambo_sim.scenario.spec import Scenario
 
 _new_tuple = tuple.__new__
 
@@ -70,11 +74,11 @@ class Sensors:
                            self.attitude_noise.tolist(), self.rate_noise.tolist())  # fmt: skip
 
 
-def check_scenario(scenario) -> None:
+def check_scenario(scenario: Scenario) -> None:
     """Cross-field checks of ``sensors:`` against the physics step; ``ScenarioError`` (with
-    the field path) if one fails.  Meant for ``scenario.spec._validate``; ``build_sensors``
+    the field path) if one fails.  Meant for ``scenario.validation.validate``; ``build_sensors``
     runs the same checks in any case."""
-    cfg = getattr(scenario, "sensors", None)
+    cfg = scenario.sensors
     if cfg is None:
         return
     dt = scenario.physics.timestep_s
@@ -117,7 +121,7 @@ def update_steps(rate_hz: float | None, n: int, dt: float) -> np.ndarray:
     return out
 
 
-def build_sensors(scenario, n: int, dt: float) -> Sensors | None:
+def build_sensors(scenario: Scenario, n: int, dt: float) -> Sensors | None:
     """The sensor model of a scenario, or None when the controller gets the true state."""
     cfg = scenario.sensors
     if cfg is None:

@@ -54,7 +54,7 @@ def blueprint(results, prefixes, data=None, t_end: float = 0.0):
         contents = [f"{p}{SIGNALS_ROOT}/{k}" for p in runs for k in keys] + list(shared)
         return rrb.TimeSeriesView(name=name, origin="/", contents=contents)
 
-    tabs = [paper]
+    tabs: list[rrb.Container] = [paper]
     if bounded_runs:  # the bounded design's views: only for runs with its signals
         phase = rrb.Spatial2DView(
             name="(u_b/u_max, k_b) phase portrait (Fig. 3)", origin="/",

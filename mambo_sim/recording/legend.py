@@ -44,7 +44,7 @@ def place_legend(series: list[tuple[np.ndarray, np.ndarray]], entries: int,
     if hi <= lo:
         lo, hi = lo - span / 2, hi + span / 2
     h = min(MAX_HEIGHT_FRACTION, ROW_FRACTION * entries + PAD_FRACTION)
-    best = None
+    best: tuple[float, str] | None = None
     for corner in CORNERS:
         under = (t >= 1 - WIDTH_FRACTION) if corner.startswith("Right") else (t <= WIDTH_FRACTION)
         # how far the range must grow so the data under the box stays clear of it
@@ -56,6 +56,7 @@ def place_legend(series: list[tuple[np.ndarray, np.ndarray]], entries: int,
             grow = max(0.0, lo - (hi - (hi - m) / (1 - h)))
         if best is None or grow < best[0] - 1e-12 * span:
             best = (grow, corner)
+    assert best is not None  # CORNERS is not empty
     grow, corner = best
     if grow <= 0:
         return LegendPlace(corner, None)

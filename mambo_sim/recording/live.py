@@ -26,12 +26,16 @@ import time
 import uuid
 from dataclasses import dataclass
 from types import SimpleNamespace
+from typing import TYPE_CHECKING, Any
 from urllib.parse import quote
 
 import numpy as np
 
 from mambo_sim.errors import RecordingError
 from mambo_sim.recording.entities import APP_ID, UDE_GROUPS
+
+if TYPE_CHECKING:  # annotations only
+    from mambo_sim.scenario.spec import Scenario
 
 DEFAULT_RATE_HZ = 100.0  # rows per simulated second sent to the viewer
 FLUSH_S = 0.25  # wall time between sends, from the sender thread (4 viewer updates a second)
@@ -65,7 +69,7 @@ def has_display() -> bool:
 class LiveStream:
     """A live view of one run; pass it to ``simulate(..., live=stream)``, then ``close()``."""
 
-    def __init__(self, scenario, controller: str, *, connect: str | None = None,
+    def __init__(self, scenario: Scenario, controller: str, *, connect: str | None = None,
                  spawn: bool = False, serve: bool = False, grpc_port: int = DEFAULT_GRPC_PORT,
                  web_port: int = DEFAULT_WEB_PORT, rate_hz: float = DEFAULT_RATE_HZ,
                  flush_s: float = FLUSH_S) -> None:  # fmt: skip
@@ -98,7 +102,7 @@ class LiveStream:
         except Exception as exc:  # rerun raises RuntimeError and others (port in use, ...)
             raise RecordingError(f"live viewer: {exc}") from None
         self._rec.send_recording_name(f"{scenario.name}: {controller} (live)")
-        self._attached = None
+        self._attached: SimpleNamespace | None = None
         self._next = 0  # next row to send
         self._done = 0  # rows the loop has finished (the hook's latest count)
         self._stop = threading.Event()
@@ -188,7 +192,7 @@ class LiveStream:
             send_scalar_rows(rec, g.entity, g.values, time_column(g.t))
         write_live_scene(rec, self.scenario)
 
-    def _groups(self, idx: np.ndarray) -> tuple[list, object, np.ndarray]:
+    def _groups(self, idx: np.ndarray) -> tuple[list, Any, np.ndarray]:
         """The recording's scalar groups of rows ``idx`` (those live), their time column and
         the rows' qpos."""
         from controllers.base import Reference, State
@@ -196,6 +200,7 @@ class LiveStream:
         from mambo_sim.run.trace import command_arrays
 
         a = self._attached
+        assert a is not None  # attach() came first
         cols = a.buf.COLUMNS
         rows = a.buf.packed[idx]
         part = {k: rows[:, c] for k, c in cols.items()}

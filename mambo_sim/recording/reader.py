@@ -147,7 +147,7 @@ def _load_store(path: Path):
 
 def _view_names(store) -> list[str]:
     """Display names of the views of a blueprint store."""
-    names = []
+    names: list[str] = []
     for ch in store.stream():
         if not ch.entity_path.startswith("/view/"):
             continue

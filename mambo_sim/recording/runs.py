@@ -97,9 +97,8 @@ def read_recording(path: Path | str, *, controller: str | None = None) -> Record
     sig = {k[len(root):].split("/", 1)[0]: v for k, v in cols.items() if k.startswith(root)}
     sig_units = {k[len(root):].split("/", 1)[0]: unit[k] for k in cols if k.startswith(root)}
     n = len(cols["sim_time"])
-    speeds = [cols.get(f"rotors/speed/w{k}") for k in range(1, 5)]
-    rotor = (np.column_stack(speeds) if all(s is not None for s in speeds)
-             else np.zeros((n, 0)))  # fmt: skip
+    speeds = [cols[f"rotors/speed/w{k}"] for k in range(1, 5) if f"rotors/speed/w{k}" in cols]
+    rotor = np.column_stack(speeds) if len(speeds) == 4 else np.zeros((n, 0))
     return RecordedRun(
         controller=controller, scenario=str(run.get("scenario", "")),
         summary=run.get("summary", {}), t=cols["sim_time"], state=groups["state"],

@@ -201,7 +201,8 @@ def _write_npz(tables: dict[str, Any], path: Path) -> None:
             unit_of[key] = u[col]
     arrays["units"] = np.array(json.dumps(unit_of))
     with open(path, "wb") as f:
-        np.savez(f, **arrays)
+        # mypy matches **arrays against savez's allow_pickle: bool too (a stub limitation)
+        np.savez(f, **arrays)  # type: ignore[arg-type]
 
 
 def to_pandas(table):

@@ -21,7 +21,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -39,6 +39,9 @@ from mambo_sim.recording.entities import (
     TIMELINE,
     UDE_GROUPS,
 )
+
+if TYPE_CHECKING:  # annotations only
+    from mambo_sim.scenario.spec import Scenario
 
 VIEW_RATE_HZ = 100.0  # rate of the 3D vehicle pose, rotor colours, force arrow, phase point
 FORCE_ARROW_M_PER_N = 10.0  # drawn length of the disturbance force arrow
@@ -237,7 +240,7 @@ class _SafeStream:
     def __init__(self, rec, tmp: Path, path: Path) -> None:
         self._rec, self._tmp, self._path = rec, tmp, path
         self._broken = False
-        self._drain = None
+        self._drain: Any = None  # a recording.drain.Drain while the sink is piped
 
     def save(self, tmp: Path, *, default_blueprint) -> None:
         """rerun's file sink, through a pipe to ``tmp`` where possible (recording/drain.py)."""
@@ -376,6 +379,7 @@ def _write_all(rec, results, prefixes) -> dict[str, dict[str, Any]]:
     end = max(float(r.summary.sim_time_s) for r in results)
     shared = bound_groups(scenario, end)
     for g in shared:
+        assert g.t is not None  # bound lines carry their own start and end times
         _send_group(rec, g, g.t, layout)
     if any(has_signals(r.trace.command.signals, BOUNDED_SIGNALS) for r in results):
         _write_ellipse(rec)
@@ -403,7 +407,7 @@ def _write_all(rec, results, prefixes) -> dict[str, dict[str, Any]]:
     return layout
 
 
-def bound_groups(scenario, end: float) -> list[_Group]:
+def bound_groups(scenario: Scenario, end: float) -> list[_Group]:
     """The +-phi_max, +-theta_max lines (the scenario's bounds, deg) from 0 to ``end`` s."""
     roll_b = float(scenario.controller.bounds.roll_deg)
     pitch_b = float(scenario.controller.bounds.pitch_deg)
@@ -431,13 +435,14 @@ def series_style(g: _Group):
     """
     import rerun as rr
 
-    step = dict(interpolation_mode=rr.components.InterpolationMode.StepAfter,
-                aggregation_policy=rr.components.AggregationPolicy.MinMax) if g.step else {}
+    step: dict[str, Any] = dict(
+        interpolation_mode=rr.components.InterpolationMode.StepAfter,
+        aggregation_policy=rr.components.AggregationPolicy.MinMax) if g.step else {}
     return rr.SeriesLines(names=list(g.names), colors=list(g.colors),
                           widths=[1.5] * len(g.keys), **step)  # fmt: skip
 
 
-def time_column(t):
+def time_column(t) -> Any:
     """``sim_time`` column of times in s, rounded to whole ns (rerun would truncate)."""
     import rerun as rr
 
@@ -601,12 +606,12 @@ def _dt(r) -> float:
     return float(r.scenario.physics.timestep_s)
 
 
-def _waypoints_world(scenario) -> np.ndarray:
+def _waypoints_world(scenario: Scenario) -> np.ndarray:
     """Start and waypoints in MuJoCo's z-up world (scenario files use either frame)."""
     from mambo_sim.run.references import to_paper_vec
 
     pts = [scenario.initial.position_m] + [w.position_m for w in scenario.reference.waypoints]
-    paper = [to_paper_vec(scenario.frame, tuple(v)) for v in pts]
+    paper = [to_paper_vec(scenario.frame, (v[0], v[1], v[2])) for v in pts]
     return np.array([vec_paper_to_mujoco(*v) for v in paper], dtype=float).reshape(-1, 3)
 
 
@@ -615,13 +620,13 @@ def _write_scene(rec, results) -> None:
     _write_scene_of(rec, results[0].scenario, paths)
 
 
-def write_live_scene(rec, scenario) -> None:
+def write_live_scene(rec, scenario: Scenario) -> None:
     """The static scene and vehicle of a run not flown yet (recording/live.py)."""
     _write_scene_of(rec, scenario, [])
     _write_vehicle_static(rec, "/world/vehicle", RUN_COLORS[0])
 
 
-def _write_scene_of(rec, scenario, paths: list) -> None:
+def _write_scene_of(rec, scenario: Scenario, paths: list) -> None:
     """Floor (around the waypoints and ``paths``), waypoints and the reference path."""
     import rerun as rr
 

@@ -20,11 +20,14 @@ import os
 import re
 import sys
 from collections.abc import Callable, Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from controllers import BUILTIN_CONTROLLERS, UDE_NAMES
 from controllers.base import Bounds, ControllerContext
 from mambo_sim.errors import ControllerError, MamboSimError, Terminated
+
+if TYPE_CHECKING:  # annotations only
+    from mambo_sim.scenario.spec import Scenario
 
 #: ``package.module:ClassName`` (the JSON Schema's pattern of a plug-in type).
 PLUGIN_TYPE_PATTERN = (r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*:"
@@ -163,7 +166,7 @@ def check_controller(ctrl, type_: str, *, where: str) -> None:
                                   f"(e.g. 'rad', '-'), got {unit!r}", file=where)  # fmt: skip
 
 
-def scenario_params(scenario, type_: str) -> dict[str, Any]:
+def scenario_params(scenario: Scenario, type_: str) -> dict[str, Any]:
     """The keyword arguments ``type_`` gets from ``scenario``: its ``controller.params`` when
     ``type_`` is the scenario's ``controller.type``; a built-in UDE design also gets the
     scenario's gains, reference rate and yaw map."""
@@ -176,7 +179,7 @@ def scenario_params(scenario, type_: str) -> dict[str, Any]:
     return params
 
 
-def controller_context(scenario) -> ControllerContext:
+def controller_context(scenario: Scenario) -> ControllerContext:
     """The ``ControllerContext`` of ``scenario``: its control period, ``controller.nominal``,
     ``controller.bounds``, and the unedited vehicle model's arm length, rotor limits and
     h_M / h_F (what the flight software knows: plant changes are not in it)."""

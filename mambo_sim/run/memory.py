@@ -17,9 +17,13 @@ import re
 import shutil
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from mambo_sim.errors import ResourceError
 from mambo_sim.run.storage import trace_dir
+
+if TYPE_CHECKING:  # annotations only
+    from mambo_sim.scenario.spec import Scenario
 
 #: Peak bytes a physics step of ``simulate()`` holds with its trace in memory: buffers,
 #: Trace, summary (measured 1.36-1.44 kB a step on the three-waypoint flight, slopes of
@@ -69,7 +73,7 @@ class Footprint:
     disk_bytes: int
 
 
-def footprint(scenario, *, record: bool = False, compiled: bool = False) -> Footprint:
+def footprint(scenario: Scenario, *, record: bool = False, compiled: bool = False) -> Footprint:
     """The estimated peak of one ``simulate()`` of ``scenario`` (and its recording).
 
     ``compiled``: the compiled loop flies it (one copy of the rows fewer); False, the
@@ -91,7 +95,7 @@ def footprint(scenario, *, record: bool = False, compiled: bool = False) -> Foot
         per += RECORD_BYTES_PER_STEP
         disk_per += RECORD_BYTES_PER_STEP
     fixed = RUN_BASE_BYTES
-    for cam in (getattr(scenario, "camera", None), getattr(scenario, "vision", None)):
+    for cam in (scenario.camera, scenario.vision):
         if cam is not None and hasattr(cam, "rate_hz"):
             frames = int(scenario.duration_s * cam.rate_hz) + 1
             fixed += frames * cam.width_px * cam.height_px * 3 * (2 if record else 1)
@@ -103,8 +107,8 @@ def footprint(scenario, *, record: bool = False, compiled: bool = False) -> Foot
     return Footprint(fixed + n * per, fixed + n * disk_per, n * disk)
 
 
-def _has_effects(scenario) -> bool:
-    p = getattr(scenario, "plant", None)
+def _has_effects(scenario: Scenario) -> bool:
+    p = scenario.plant
     if p is None:
         return False
     return bool(getattr(p, "gyroscopic", False) or getattr(p, "ground_effect", False)
@@ -112,7 +116,7 @@ def _has_effects(scenario) -> bool:
                 or any(getattr(p, "rotor_drag_kg_per_rad", ()) or ()))  # fmt: skip
 
 
-def run_bytes(scenario, *, record: bool = False) -> int:
+def run_bytes(scenario: Scenario, *, record: bool = False) -> int:
     """Estimated peak memory of one ``simulate()`` of ``scenario`` (and its recording), with
     its trace in memory."""
     return footprint(scenario, record=record).memory_bytes

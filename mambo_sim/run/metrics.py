@@ -3,47 +3,19 @@
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
-from typing import Any
+from dataclasses import asdict, dataclass, fields
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from mambo_sim.run.references import to_paper_vec
+from mambo_sim.scenario.expectable import EXPECTABLE_METRICS, RELATIONS
 
-#: Summary metrics a scenario's ``expect`` block may put a condition on.
-EXPECTABLE_METRICS = frozenset({
-    "max_abs_roll_ref_deg",
-    "max_abs_pitch_ref_deg",
-    "max_abs_roll_deg",
-    "max_abs_pitch_deg",
-    "final_position_error_m",
-    "waypoint_errors_m",
-    "waypoint_reach_times_s",
-    "waypoint_settle_times_s",
-    "max_overshoot_m",
-    "max_departure_m",
-    "max_actual_over_bound_deg",
-    "time_outside_bound_s",
-    "max_position_error_after_s",
-    "rotor_saturation_s",
-    "min_k_b",
-    "max_ref_rate_dps",
-    "max_body_rate_dps",
-    "max_image_motion_px",
-    "crashed",
-    "failed",
-    "max_tilt_deg",
-    "max_tilt_ref_deg",
-    "tracking_lost_frames",
-    "tracking_lost_s",
-    "min_tracking_inliers",
-    "max_tracking_gap_s",
-    "wrong_model_frames",
-    "max_vo_error_m",
-})
+if TYPE_CHECKING:  # annotations only
+    from mambo_sim.scenario.spec import Scenario
 
-#: Relations of a condition, in the order they are evaluated and printed.
-RELATIONS = ("below", "at_most", "above", "at_least", "equals")
+# Declared in scenario/ (which validates expect blocks without importing run/); the names
+# are checked against Summary's fields below.
 
 REACH_RADIUS_M = 0.05  # "within 5 cm of each waypoint" (issue 6)
 
@@ -80,10 +52,11 @@ class Summary:
     # Reference metrics: None when the controller gives no phi_r / theta_r (``Command``).
     max_abs_roll_ref_deg: float | None
     max_abs_pitch_ref_deg: float | None
-    max_abs_roll_deg: float
-    max_abs_pitch_deg: float
+    # None: no finite state (every step NaN)
+    max_abs_roll_deg: float | None
+    max_abs_pitch_deg: float | None
     # The camera's tilt: the angle between body z and vertical, acos(cos phi cos theta)
-    max_tilt_deg: float
+    max_tilt_deg: float | None
     max_tilt_ref_deg: float | None  # the same of (phi_r, theta_r); None: no references
     # None: not measured (the run ended before the waypoint was given, or was empty)
     final_position_error_m: float | None
@@ -103,7 +76,7 @@ class Summary:
     # the ball, more when it leaves it again (back, sideways or past); None: none reached
     max_departure_m: float | None
     # worst actual |phi| - phi_max or |theta| - theta_max (negative: the margin inside)
-    max_actual_over_bound_deg: float
+    max_actual_over_bound_deg: float | None  # None: no finite state
     time_outside_bound_s: float  # time with |phi| > phi_max or |theta| > theta_max (actual)
     leg_max_abs_roll_ref_deg: tuple[float | None, ...]  # max |phi_r| from each waypoint on
     leg_max_abs_pitch_ref_deg: tuple[float | None, ...]  # max |theta_r| likewise
@@ -154,6 +127,11 @@ class Summary:
         return self.controller_error is None and all(e.passed for e in self.expectations)
 
 
+_NOT_IN_SUMMARY = EXPECTABLE_METRICS - {f.name for f in fields(Summary)}
+if _NOT_IN_SUMMARY:  # scenario/expectable.py names a metric the summary does not have
+    raise ImportError(f"EXPECTABLE_METRICS not in Summary: {sorted(_NOT_IN_SUMMARY)}")
+
+
 def _json_safe(v: Any) -> Any:
     """``v`` with tuples as lists and every NaN or infinity, however nested, as None."""
     if isinstance(v, float) and not math.isfinite(v):
@@ -185,7 +163,7 @@ def _max_abs_deg(a: np.ndarray | None, bound_deg: float) -> float | None:
 
 def summarize(
     *,
-    scenario,
+    scenario: Scenario,
     controller: str,
     trace,
     wall_time_s: float,
@@ -207,8 +185,13 @@ def summarize(
     wp_pos = [np.array(to_paper_vec(scenario.frame, w.position_m)) for w in
               scenario.reference.waypoints]  # fmt: skip
     start = np.array(to_paper_vec(scenario.frame, scenario.initial.position_m))
-    errors, reach, settle, leg_roll, leg_pitch = [], [], [], [], []
-    overshoot, departure = [], []
+    errors: list[float | None] = []
+    reach: list[float | None] = []
+    settle: list[float | None] = []
+    leg_roll: list[float | None] = []
+    leg_pitch: list[float | None] = []
+    overshoot: list[float] = []
+    departure: list[float] = []
     for i, (tw, pw) in enumerate(zip(wp_times, wp_pos, strict=True)):
         t_next = wp_times[i + 1] if i + 1 < len(wp_times) else math.inf
         # last row strictly before the next waypoint is given (or the last row of the run)
@@ -251,7 +234,8 @@ def summarize(
         late = t >= settle_from
         after = float(np.max(np.linalg.norm(pos[late] - goal, axis=1))) if late.any() else None
     else:
-        final_err = after = None
+        final_err = None
+        after = None
     sig = c.signals
     if "k_b1" in sig and "k_b2" in sig:
         min_k_b = float(np.min(np.concatenate([sig["k_b1"], sig["k_b2"]]))) if n else 1.0
@@ -264,7 +248,7 @@ def summarize(
     # The same comparison in radians as the controller's bound: the actual angle is outside
     # when it is strictly beyond radians(bound + tolerance); an angle riding on the bound
     # within rounding of the step is not "outside" (judge.bound_tolerance_deg).
-    judge = getattr(scenario, "judge", None)
+    judge = scenario.judge
     tol_deg = judge.bound_tolerance_deg if judge is not None else 0.0
     out_of_bound = (np.abs(s.phi) > math.radians(roll_bound + tol_deg)) | (
         np.abs(s.theta) > math.radians(pitch_bound + tol_deg)
@@ -302,7 +286,8 @@ def summarize(
         waypoint_settle_times_s=tuple(settle),
         max_overshoot_m=max(overshoot) if overshoot else None,
         max_departure_m=max(departure) if departure else None,
-        max_actual_over_bound_deg=max(max_roll - roll_bound, max_pitch - pitch_bound),
+        max_actual_over_bound_deg=(None if max_roll is None or max_pitch is None
+                                   else max(max_roll - roll_bound, max_pitch - pitch_bound)),
         time_outside_bound_s=float(np.count_nonzero(out_of_bound) * dt),
         leg_max_abs_roll_ref_deg=tuple(leg_roll),
         leg_max_abs_pitch_ref_deg=tuple(leg_pitch),
@@ -352,12 +337,12 @@ def first_divergent_row(divergence_m: float, pos: np.ndarray, ref: np.ndarray) -
     return int(over[0]) if len(over) else None
 
 
-def divergence(scenario, trace, k0: int = 0) -> tuple[float, float] | None:
+def divergence(scenario: Scenario, trace, k0: int = 0) -> tuple[float, float] | None:
     """The divergence rule: the first step (from row ``k0``) whose position is farther than
     ``judge.divergence_m`` from the position reference of that step, as (t in s, distance
     in m); None if there is none.  The same rule stops a flight early
     (``judge.stop_at_divergence``; mambo_sim.run.simulate)."""
-    judge = getattr(scenario, "judge", None)
+    judge = scenario.judge
     n = len(trace.t)
     r = getattr(trace, "reference", None)  # a constructed trace may have none: not judged
     if judge is None or r is None or n <= k0:
@@ -391,7 +376,7 @@ def failure_reason(*, crash_reason: str | None, crash_time_s: float | None,
     return None
 
 
-def unchecked_expectations(scenario, controller: str) -> str | None:
+def unchecked_expectations(scenario: Scenario, controller: str) -> str | None:
     """The warning when ``scenario``'s expect block names controllers but not ``controller``
     (None: it names it, or names none): its expectations are never silently skipped."""
     if not scenario.expect or controller in scenario.expect:

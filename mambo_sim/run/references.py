@@ -9,11 +9,15 @@ the reference is (its velocity then jumps).
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from controllers.base import Reference
 from mambo_sim.plant.frames import vec_mujoco_to_paper
+
+if TYPE_CHECKING:  # annotations only
+    from mambo_sim.scenario.spec import Scenario
 
 
 def to_paper_vec(frame: str, v: tuple[float, float, float]) -> tuple[float, float, float]:
@@ -28,20 +32,20 @@ def to_paper_yaw(frame: str, yaw_deg: float) -> float:
 
 class HeldReferences(list):
     """A step profile's references, one a step: a list (``refs[i]`` at list speed in the
-    Python loop) that also says which objects it repeats: ``refs[i] is held[index[i]]``."""
+    Python loop) that also says which objects it repeats: ``refs[i] is held[held_index[i]]``."""
 
     def __init__(self, held: list[Reference], index: np.ndarray) -> None:
         super().__init__(map(held.__getitem__, index.tolist()))
         self.held = held
-        self.index = index
+        self.held_index = index
 
     def table(self, s: slice) -> np.ndarray:
         """References ``s`` as a (rows, 12) float array."""
         rows = np.array(self.held, dtype=float).reshape(len(self.held), len(Reference._fields))
-        return rows[self.index[s]]
+        return rows[self.held_index[s]]
 
 
-def reference_steps(scenario, times: np.ndarray) -> list[Reference]:
+def reference_steps(scenario: Scenario, times: np.ndarray) -> list[Reference]:
     """One ``Reference`` (paper frame) per time in ``times``; shared objects between changes
     (a ``HeldReferences`` for the step profile)."""
     frame = scenario.frame
@@ -70,7 +74,7 @@ def reference_steps(scenario, times: np.ndarray) -> list[Reference]:
             goal, t0 = targets[k][1], targets[k][0]
             k += 1
         p, v, a = _min_jerk(origin, goal, t0, T, t)
-        out.append(Reference(*p, *v, *a, psi=psi))
+        out.append(Reference(p[0], p[1], p[2], v[0], v[1], v[2], a[0], a[1], a[2], psi))
     return out
 
 

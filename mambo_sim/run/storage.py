@@ -120,14 +120,16 @@ class TraceStore:
         nbytes = int(np.prod(shape, dtype=np.int64)) * dtype.itemsize
         if nbytes == 0:
             return np.zeros(shape, dtype)
+        directory = self.directory
+        assert directory is not None  # the callers took the in-memory branch otherwise
         try:
-            fd, name = tempfile.mkstemp(prefix=FILE_PREFIX, suffix=".bin", dir=self.directory)
+            fd, name = tempfile.mkstemp(prefix=FILE_PREFIX, suffix=".bin", dir=directory)
         except OSError as exc:
             raise ResourceError(f"{self.directory}: cannot create the trace's files there "
                                 f"({exc.strerror}); MAMBO_SIM_TRACE_DIR names another "
                                 f"directory") from None  # fmt: skip
         try:
-            _reserve(fd, nbytes, self.directory)
+            _reserve(fd, nbytes, directory)
             mm = mmap.mmap(fd, nbytes)  # MAP_SHARED: written pages go to the file
         finally:
             os.close(fd)  # the map keeps the file open

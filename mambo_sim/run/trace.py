@@ -10,10 +10,17 @@ from __future__ import annotations
 import itertools
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
 from controllers.base import COMMAND_FIELDS, Command, Reference, State
+
+if TYPE_CHECKING:  # annotations only: these modules import this one
+    from mambo_sim.plant.camera import CameraFrames
+    from mambo_sim.run.metrics import Summary
+    from mambo_sim.scenario.spec import Scenario
+    from mambo_sim.vision.session import VisionFrames
 
 
 class NamedArrays(Mapping):
@@ -101,7 +108,7 @@ class Trace:
     @property
     def signals(self) -> NamedArrays:
         """The controller's declared signals (``command.signals``)."""
-        return self.command.signals
+        return cast(NamedArrays, self.command.signals)  # a Command of (n,) arrays
 
     def to_arrow(self):
         """Every series as a pyarrow Table, the columns ``mambo-sim export`` writes
@@ -122,12 +129,12 @@ class Trace:
 class Result:
     """A run: what was flown, by which controller, its trace and its summary."""
 
-    scenario: object  # mambo_sim.scenario.spec.Scenario
+    scenario: Scenario
     controller: str  # the controller's name: a built-in name or a ``module:Class`` type
     trace: Trace
-    summary: object  # mambo_sim.run.metrics.Summary
-    camera: object = None  # mambo_sim.plant.camera.CameraFrames when the scenario has camera:
-    vision: object = None  # mambo_sim.vision.session.VisionFrames when it has vision:
+    summary: Summary
+    camera: CameraFrames | None = None  # when the scenario has camera:
+    vision: VisionFrames | None = None  # when it has vision:
 
 
 def row_layout(nsignals: int) -> dict[str, slice]:
@@ -145,8 +152,10 @@ def command_arrays(command: Sequence[np.ndarray], signals: Sequence[np.ndarray],
     """The trace's ``Command`` from the (n,) columns of ``COMMAND_FIELDS`` and of the signals
     (in the order of ``units``): a reference column that is NaN throughout becomes None."""
     F, tp, tt, ts, *refs = command
-    refs = [None if (len(a) and np.isnan(a).all()) else a for a in refs]
-    return Command(F, tp, tt, ts, *refs, NamedArrays(dict(zip(units, signals, strict=True)), units))
+    kept = [None if (len(a) and np.isnan(a).all()) else a for a in refs]
+    # Command's fields hold (n,) arrays here, not the floats its annotations name.
+    return Command._make((F, tp, tt, ts, *kept,
+                          NamedArrays(dict(zip(units, signals, strict=True)), units)))
 
 
 def true_disturbance(state: State, wrench: np.ndarray, plant, dist, k: int) -> Channels:

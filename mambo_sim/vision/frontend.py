@@ -61,13 +61,13 @@ class FrontEnd:
         # Small images (the Mambo's 160 x 120): border and patch 15 px, 4 pyramid levels,
         # so that most of the image can hold keypoints (ORB's default 31 px border would
         # leave 98 x 58 of 160 x 120).
-        self.orb = cv2.ORB_create(nfeatures=cfg.features, scaleFactor=1.2, nlevels=4,
-                                  edgeThreshold=15, firstLevel=0, WTA_K=2,
-                                  scoreType=cv2.ORB_HARRIS_SCORE, patchSize=15,
-                                  fastThreshold=cfg.fast_threshold)  # fmt: skip
+        self.orb = cv2.ORB_create(  # type: ignore[attr-defined]  # not in cv2's stubs
+            nfeatures=cfg.features, scaleFactor=1.2, nlevels=4, edgeThreshold=15, firstLevel=0,
+            WTA_K=2, scoreType=cv2.ORB_HARRIS_SCORE, patchSize=15,
+            fastThreshold=cfg.fast_threshold)  # fmt: skip
         self.matcher = cv2.BFMatcher(cv2.NORM_HAMMING)
-        self.kf = None  # (keypoint xy (n, 2), descriptors)
-        self.prev = None  # (xy, descriptors, H keyframe -> prev)
+        self.kf: tuple | None = None  # (keypoint xy (n, 2), descriptors)
+        self.prev: tuple | None = None  # (xy, descriptors, H keyframe -> prev)
         self.started = False  # a first keyframe was taken
 
     def _model(self, ref, xy, des):
@@ -99,7 +99,8 @@ class FrontEnd:
 
     def track(self, grey: np.ndarray) -> Track:
         kps, des = self.orb.detectAndCompute(grey, None)
-        xy = cv2.KeyPoint_convert(kps).reshape(-1, 2) if kps else _EMPTY
+        convert = cv2.KeyPoint_convert  # type: ignore[attr-defined]  # not in cv2's stubs
+        xy = convert(kps).reshape(-1, 2) if kps else _EMPTY
         nf = len(kps)
         if self.kf is None:  # first frame, or re-initialisation after a loss
             if nf >= self.cfg.min_inliers:

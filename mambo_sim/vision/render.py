@@ -80,7 +80,7 @@ class BlurCamera:
         k = math.ceil(flow_px_s * self.exposure_steps * self.dt - 1e-9)
         return max(1, min(k, self.max_subframes, len(self.history)))
 
-    def frame(self, k: int) -> tuple[np.ndarray, list]:
+    def frame(self, k: int) -> tuple[np.ndarray, np.ndarray | None]:
         """The grey frame from the last rows of the history with k sub-frames, and the qpos
         row at mid-exposure (the pose the blurred image stands for).  The array is the
         camera's buffer: copy it to keep it."""

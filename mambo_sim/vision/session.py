@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -21,6 +22,9 @@ from mambo_sim.plant.sensors import delay_steps, steps_at_rate
 from mambo_sim.vision.frontend import FrontEnd
 from mambo_sim.vision.odometry import CameraGeometry, VisualOdometry, measured_qpos, tilt_deg
 from mambo_sim.vision.render import BlurCamera
+
+if TYPE_CHECKING:  # annotations only
+    from mambo_sim.scenario.spec import Scenario, VisionConfig
 
 VISION_STREAM = 0x515_1A4  # SeedSequence spawn key of the vision seed
 
@@ -70,9 +74,10 @@ class VisionFrames:
 class VisionSession:
     """Camera + front end + odometry of one run, with preallocated per-frame records."""
 
-    def __init__(self, plant, scenario, n: int, dt: float) -> None:
+    def __init__(self, plant, scenario: Scenario, n: int, dt: float) -> None:
         cfg = scenario.vision
-        self.cfg = cfg
+        assert cfg is not None  # build_vision makes a session only for a vision: block
+        self.cfg: VisionConfig = cfg
         self.dt = dt
         seed = cfg.seed if cfg.seed is not None else scenario.seed
         self.camera = BlurCamera(plant.model, cfg, dt=dt, seed=int(np.random.SeedSequence(
@@ -109,8 +114,8 @@ class VisionSession:
         # visual-inertial system does), and compensates the frame's rotation.
         self.delay_steps = delay_steps(s.delay_s, dt) if s is not None else 0
         self.seen_history: deque = deque(maxlen=self.camera.exposure_steps + self.delay_steps)
-        self.vo = None
-        self.kf_true = None
+        self.vo: VisualOdometry | None = None
+        self.kf_true: tuple[np.ndarray, np.ndarray] | None = None
         self.t_frame = None
 
     def step(self, i: int, qpos: list, state, seen):
@@ -126,6 +131,7 @@ class VisionSession:
             self._frame(i, qpos, state, seen)
         if not self.feeds_position:
             return seen
+        assert self.vo is not None  # frame 0 is a frame (is_frame_list[0]) and made it
         x, y, vx, vy = self.vo.estimate(i * self.dt)
         xn, yn, _ = vec_mujoco_to_paper(x, y, 0.0)
         vxn, vyn, _ = vec_mujoco_to_paper(vx, vy, 0.0)
@@ -143,6 +149,7 @@ class VisionSession:
                                      x0=q_meas[0], y0=q_meas[1])  # fmt: skip
         sub = self.camera.exposure_subframes()
         grey, q_mid = self.camera.frame(sub)
+        assert q_mid is not None  # a frame is taken after at least one step of history
         tr = self.front.track(grey)
         x, y = self.vo.frame(t, tr, q_meas)
         pose_true = self.geom.pose(q_mid)
@@ -150,7 +157,7 @@ class VisionSession:
         if tr.reinit or tr.lost:
             self.kf_true = pose_true if tr.reinit else None
         else:
-            if self.kf_true is not None:
+            if self.kf_true is not None and tr.H is not None:  # H is None only when lost
                 err = self.geom.corner_error(tr.H, self.geom.homography(self.kf_true, pose_true))
             if tr.new_keyframe:
                 self.kf_true = pose_true
@@ -208,8 +215,8 @@ class VisionSession:
         self.camera.close()
 
 
-def build_vision(plant, scenario, n: int, dt: float) -> VisionSession | None:
+def build_vision(plant, scenario: Scenario, n: int, dt: float) -> VisionSession | None:
     """The vision session of a scenario, or None without ``vision:``."""
-    if getattr(scenario, "vision", None) is None:
+    if scenario.vision is None:
         return None
     return VisionSession(plant, scenario, n, dt)
