@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import difflib
 from collections.abc import Iterable
+from typing import Any
 
 
 def did_you_mean(name: str, choices: Iterable[str]) -> str:
@@ -96,7 +97,7 @@ class ControllerError(MamboSimError):
     ) -> None:
         self.file, self.line, self.path, self.message = file, line, path, message
         self.controller, self.t_s, self.field, self.cause = controller, t_s, field, cause
-        self.result = None  # the flight so far (simulate sets it)
+        self.result: Any = None  # the flight so far, a run.trace.Result (simulate sets it)
         if t_s is not None:
             text = f"controller {controller!r} failed at t = {t_s:.3f} s: {message}"
         else:

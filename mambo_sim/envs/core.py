@@ -16,7 +16,7 @@ import dataclasses
 import math
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import gymnasium
 import mujoco
@@ -51,6 +51,10 @@ from mambo_sim.run.simulate import (
     disturbance_applier,
     place_at_start,
 )
+
+if TYPE_CHECKING:  # annotations only (OpenGL and OpenCV are imported with a vision: block)
+    from mambo_sim.run.metrics import Summary
+    from mambo_sim.vision.session import VisionSession
 
 TASKS = ("waypoint", "hover")
 DEFAULT_CONTROL_RATE_HZ = 200.0  # the paper's loop (the Mambo's flight software)
@@ -267,9 +271,9 @@ class MamboEnv(gymnasium.Env):
         self.record_overwrite = bool(record_overwrite)
         self.episode = -1  # number of the running episode (0 after the first reset)
         self.episode_seed: int | None = None
-        self.last_summary = None  # Summary of the last finished episode
+        self.last_summary: Summary | None = None  # of the last finished episode
         self._seeded = False
-        self._vision = None
+        self._vision: VisionSession | None = None  # with a vision: block
         self._i = 0
         self._done = True
         self._recorded = True
@@ -309,7 +313,7 @@ class MamboEnv(gymnasium.Env):
         self._sensors = build_sensors(sc, self.n + 1, self.physics_dt)
         self._measure = self._sensors.measure if self._sensors is not None else None
         self._close_vision()
-        if getattr(sc, "vision", None) is not None:  # renders and tracks inside the loop
+        if sc.vision is not None:  # renders and tracks inside the loop
             from mambo_sim.vision.session import build_vision  # OpenGL, OpenCV only then
 
             self._vision = build_vision(self.plant, sc, self.n + 1, self.physics_dt)
@@ -494,8 +498,10 @@ class MamboEnv(gymnasium.Env):
         p = self.plant
         m, d = p.model, p.data
         buf = self._buf
-        pack, view, width = buf.ROW.pack_into, buf.view, buf.ROW.size
-        b_meas, b_eff = buf.measured, buf.effects
+        pack, width = buf.ROW.pack_into, buf.ROW.size
+        view = cast(memoryview, buf.view)  # a row buffer's (None only by column)
+        # None exactly when there are no effects (effects None) or sensors (b_meas None)
+        b_meas, b_eff = buf.measured, cast(np.ndarray, buf.effects)
         apply, effects = self._apply, self._effects
         xfrc, bid = d.xfrc_applied, p.body
         act_force = d.actuator_force
@@ -517,9 +523,9 @@ class MamboEnv(gymnasium.Env):
                 b_meas[i] = self._seen
             ex = abs(state.phi) - pmax
             ey = abs(state.theta) - tmax
-            e = ex if ex > ey else ey
-            if e > 0.0:
-                excess += e
+            over = ex if ex > ey else ey
+            if over > 0.0:
+                excess += over
             self._i = i + 1
             buf.rows = i + 1
             self._read(warned)

@@ -13,8 +13,12 @@ from __future__ import annotations
 import contextlib
 import math
 import os
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:  # annotations only (OpenGL is imported when a frame is made)
+    from mambo_sim.recording.video import ViewRenderer
 
 RENDER_MODES = ("rgb_array", "human")
 DEFAULT_RENDER_SIZE = (320, 240)  # each view, px
@@ -61,7 +65,7 @@ class EnvRenderer:
         self.width, self.height = width, height
         self.bounds_deg = bounds_deg
         self.title = title
-        self._views = None
+        self._views: ViewRenderer | None = None  # made when a frame is first asked for
         self._window = f"mambo-sim: {title}"
 
     def frame(self, qpos, t_s: float, roll_rad: float, pitch_rad: float) -> np.ndarray:

@@ -280,8 +280,9 @@ class MamboVectorEnv(VectorEnv):
             self._wrench_idx[j] = -1 if w is None else j
         m, d = self._plant.model, self._datas[j]
         mujoco.mj_resetData(m, d)
-        state0 = place_at_start(SimpleNamespace(model=m, data=d,
-                                                hover_ctrl_N=self._plant.hover_ctrl_N), sc)
+        # the copy's model and data under the Plant's names (place_at_start reads these)
+        copy_plant: Any = SimpleNamespace(model=m, data=d, hover_ctrl_N=self._plant.hover_ctrl_N)
+        state0 = place_at_start(copy_plant, sc)
         mujoco.mj_forward(m, d)
         self._S[:, j] = state_from_mujoco(d.qpos.tolist(), d.qvel.tolist())
         self._idx[j] = 0

@@ -136,6 +136,8 @@ class CompiledLoop:
         self._effect_rows = effect_rows if effect_rows is not None else np.zeros((0, 6))
         if (sensors is None) != (measured_rows is None):
             raise ValueError("sensors and measured_rows go together")
+        self._sensors: tuple  # (delay steps, pose_update, pose_count, three noise arrays)
+        self._measured: np.ndarray
         if sensors is None:  # empty arrays of the same types: one compiled signature
             self._sensors = (0, np.zeros(0, dtype=bool), np.zeros(0, dtype=np.int64),
                              np.zeros((0, 6)), np.zeros((0, 3)), np.zeros((0, 3)))  # fmt: skip
@@ -147,6 +149,7 @@ class CompiledLoop:
                              *(np.ascontiguousarray(a, dtype=float) for a in (
                                  sensors.pose_noise, sensors.attitude_noise,
                                  sensors.rate_noise)))  # fmt: skip
+            assert measured_rows is not None  # the caller's rows for the measured state
             self._measured = measured_rows
         self._pose = np.zeros(6)  # the held pose estimate (sensors.Sensors.measure's)
         self._wrench = wrench

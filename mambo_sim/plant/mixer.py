@@ -118,9 +118,9 @@ def allocation_matrix(model: mujoco.MjModel, actuators: Sequence[int]) -> np.nda
         if model.actuator_biastype[aid] != mujoco.mjtBias.mjBIAS_NONE:
             raise ModelError(f"actuator {name!r}: expected biastype='none'")
         gain = float(model.actuator_gainprm[aid, 0])
-        rot = np.zeros(9)
-        mujoco.mju_quat2Mat(rot, model.site_quat[sid])
-        rot = rot.reshape(3, 3)
+        rot9 = np.zeros(9)
+        mujoco.mju_quat2Mat(rot9, model.site_quat[sid])
+        rot = rot9.reshape(3, 3)
         gear = model.actuator_gear[aid]
         force = gain * (rot @ gear[:3])
         torque = np.cross(model.site_pos[sid] - com, force) + gain * (rot @ gear[3:])

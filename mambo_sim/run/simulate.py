@@ -23,6 +23,7 @@ import struct
 import time
 import warnings
 from collections.abc import Callable, Iterator, Sequence
+from typing import cast
 
 import mujoco
 import numpy as np
@@ -397,9 +398,10 @@ class RowBuffer:
         # zeroed (1 ms for a 25 s run): every row is written before anything reads it (the
         # Trace, the live view and a sensor delay read only rows below ``rows``).
         self._by_column = self.store.empty((self.WIDTH, n)) if by_column else None
-        self.packed = self._by_column.T if by_column else self.store.zeros((n, self.WIDTH))
+        self.packed = (self._by_column.T if self._by_column is not None
+                       else self.store.zeros((n, self.WIDTH)))  # fmt: skip
         # what pack_into writes (the Python loops'; a by-column buffer has no row bytes)
-        self.view = None if by_column else memoryview(self.packed).cast("B")
+        self.view = None if by_column else self.packed.data.cast("B")
         self.wrench = self.store.zeros((n, 6))
         self.measured = self.store.zeros((n, len(State._fields))) if measured else None
         self.effects = self.store.zeros((n, 6)) if effects else None
@@ -448,12 +450,13 @@ class RowBuffer:
                     np.ascontiguousarray(part["qpos"][:, s].T), self.wrench[s].copy()]  # fmt: skip
 
         thrust_cmd, thrust, speed, saturated, qpos, wrench = store.computed(k, rows_of)
+        effects = self.effects
         if ref_array is None:
             ref_array = self.reference_array(refs, k)
         reference = Reference(*store.transposed(ref_array, k))
 
         def disturbance_of(s: slice) -> list[np.ndarray]:
-            sub = State(*(a[s] for a in state))
+            sub = State._make(np.asarray(a)[s] for a in state)  # a Trace State of arrays
             return list(vars(true_disturbance(sub, wrench[s], plant, dist, s.stop - s.start))
                         .values())  # fmt: skip
 
@@ -478,8 +481,8 @@ class RowBuffer:
             wrench_world=wrench,
             measured=measured,
             pose_updated=None if sensors is None else sensors.pose_update[:k].copy(),
-            plant_wrench_world=None if self.effects is None else store.computed(
-                k, lambda s: [self.effects[s].copy()])[0],
+            plant_wrench_world=None if effects is None else store.computed(
+                k, lambda s: [effects[s].copy()])[0],
         )  # fmt: skip
 
 
@@ -531,7 +534,8 @@ def _loop(plant: Plant, ctrl, refs, dist: DisturbanceSeries, buf: RowBuffer, n: 
     bid = plant.body
     step = mujoco.mj_step
     thrusts = (plant.hover_ctrl_N,) * 4
-    pack, view, width = buf.ROW.pack_into, buf.view, buf.ROW.size
+    pack, width = buf.ROW.pack_into, buf.ROW.size
+    view = cast(memoryview, buf.view)  # a row buffer's (None only by column)
     apply = disturbance_applier(plant, dist, buf.wrench) if dist.active else None
     update = ctrl.update
     qpos_arr, qvel_arr = d.qpos, d.qvel  # live views of d: fetched once
@@ -623,8 +627,10 @@ def _loop_full(plant: Plant, ctrl, refs, dist: DisturbanceSeries, buf: RowBuffer
     bid = plant.body
     step = mujoco.mj_step
     thrusts = (plant.hover_ctrl_N,) * 4
-    pack, view, width = buf.ROW.pack_into, buf.view, buf.ROW.size
-    b_meas, b_eff = buf.measured, buf.effects
+    pack, width = buf.ROW.pack_into, buf.ROW.size
+    view = cast(memoryview, buf.view)  # a row buffer's (None only by column)
+    # None exactly when there are no sensors (b_meas) or effects (b_eff: effects is None)
+    b_meas, b_eff = buf.measured, cast(np.ndarray, buf.effects)
     apply = disturbance_applier(plant, dist, buf.wrench) if dist.active else None
     measure = sensors.measure if sensors is not None else None
     see = vision.step if vision is not None else None

@@ -147,7 +147,8 @@ def row_layout(nsignals: int) -> dict[str, slice]:
     return {k: slice(stop - w, stop) for (k, w), stop in zip(widths.items(), stops, strict=True)}
 
 
-def command_arrays(command: Sequence[np.ndarray], signals: Sequence[np.ndarray],
+def command_arrays(command: Sequence[np.ndarray] | np.ndarray,
+                   signals: Sequence[np.ndarray] | np.ndarray,
                    units: Mapping[str, str]) -> Command:  # fmt: skip
     """The trace's ``Command`` from the (n,) columns of ``COMMAND_FIELDS`` and of the signals
     (in the order of ``units``): a reference column that is NaN throughout becomes None."""

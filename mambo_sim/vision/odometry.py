@@ -32,7 +32,7 @@ def intrinsics(width: int, height: int, focal_px: float) -> np.ndarray:
                      [0.0, 0.0, 1.0]])  # fmt: skip
 
 
-def body_rotation(qpos: np.ndarray) -> np.ndarray:
+def body_rotation(qpos: np.ndarray | list[float]) -> np.ndarray:
     """(3, 3) FLU body axes in the z-up world (columns) from a qpos row (quaternion wxyz)."""
     out = np.empty(9)
     mujoco.mju_quat2Mat(out, np.asarray(qpos[3:7], dtype=float))
@@ -52,7 +52,7 @@ class CameraGeometry:
         w1, h1 = width - 1.0, height - 1.0
         self.corners = np.array([[0.0, 0.0, 1.0], [w1, 0.0, 1.0], [w1, h1, 1.0], [0.0, h1, 1.0]])
 
-    def pose(self, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def pose(self, qpos: np.ndarray | list[float]) -> tuple[np.ndarray, np.ndarray]:
         """(R world -> camera, camera position in the world) of a body configuration."""
         R_wb = body_rotation(qpos)
         R_wc = R_wb @ self.R_bc
