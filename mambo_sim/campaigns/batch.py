@@ -411,7 +411,7 @@ def _fly(preps: list[_Prep], t: np.ndarray, name: str, nthread: int, copy: bool,
                 # what the screen caught (or clears it)
                 sense(qpos_b, qvel_b, ncon_b, active, S, screen)
                 if screen.any():
-                    for j in np.flatnonzero(screen):
+                    for j in np.flatnonzero(screen).tolist():
                         reason = crash_reason(State(*S[:, j].tolist()), _NCon(int(ncon_b[j])))
                         if reason is not None:
                             reasons[j] = reason
@@ -423,7 +423,7 @@ def _fly(preps: list[_Prep], t: np.ndarray, name: str, nthread: int, copy: bool,
                     control(P, C, S, np.ascontiguousarray(np.broadcast_to(ref_at(i), (_NR, nsim))),
                             cmd, active, inv, lo, hi, thr, mask, bad)  # fmt: skip
                     if bad.any():  # mixer.mix raises on a NaN wrench: the run raises
-                        for j in np.flatnonzero(bad):
+                        for j in np.flatnonzero(bad).tolist():
                             errors[j] = ControllerError(NAN_WRENCH_MESSAGE, controller=name,
                                                         t_s=float(t[i]))  # as simulate()
                             finish(j, i)
@@ -508,7 +508,7 @@ def _trace(k: int, t: np.ndarray, prep: _Prep, ref_id: int, refs: np.ndarray, j:
     h_F = prep.plant.constants.h_F
     z = np.zeros(k) if zeros is None else zeros[0][:k]
     zc = z.copy if zeros is None else (lambda: z)
-    state = State(*(own(st[:, f]) for f in range(_NS)))
+    state = State._make(own(st[:, f]) for f in range(_NS))
     if wrench is None:  # no disturbance: every channel is zero (trace.true_disturbance)
         wrench_k = np.zeros((k, 6)) if zeros is None else zeros[1][:k]
         channels = Channels(z, zc(), zc(), zc(), zc(), zc())
@@ -518,7 +518,7 @@ def _trace(k: int, t: np.ndarray, prep: _Prep, ref_id: int, refs: np.ndarray, j:
     return Trace(
         t=own(t[:k]),
         state=state,
-        reference=Reference(*(own(ref[:, f]) for f in range(_NR))),
+        reference=Reference._make(own(ref[:, f]) for f in range(_NR)),
         command=command_arrays([own(cm[:, f]) for f in range(_NHEAD)],
                                [own(cm[:, f]) for f in range(_NHEAD, _NC)], UDE_SIGNALS),
         thrust_cmd_N=own(b_tc[:k, :, j]),
@@ -597,7 +597,7 @@ def run_batch_jobs(text: str, source: str, controller: str | None, jobs: Sequenc
     from mambo_sim.scenario.spec import parse_scenario
 
     start, cpu = time.perf_counter(), time.process_time()
-    outcomes: dict[int, dict[str, Any] | BaseException] = {}
+    outcomes: dict[int, Summary | BaseException] = {}
     parsed: list[tuple[Any, Any]] = []
     for job in jobs:
         try:
@@ -611,13 +611,13 @@ def run_batch_jobs(text: str, source: str, controller: str | None, jobs: Sequenc
     cpu_each = (time.process_time() - cpu) / max(len(jobs), 1)
     out = []
     for job in jobs:
-        res = outcomes.get(job.run)
-        if res is None:
-            res = KeyboardInterrupt("not run: the campaign was interrupted")
-        if isinstance(res, BaseException):
-            out.append(_outcome_error(job.run, res, wall, cpu_each))
+        got = outcomes.get(job.run)
+        if got is None:
+            got = KeyboardInterrupt("not run: the campaign was interrupted")
+        if isinstance(got, BaseException):
+            out.append(_outcome_error(job.run, got, wall, cpu_each))
         else:
-            out.append({"run": job.run, "summary": res.to_json(), "error": None,
+            out.append({"run": job.run, "summary": got.to_json(), "error": None,
                         "wall_s": wall, "cpu_s": cpu_each})  # fmt: skip
     return out
 

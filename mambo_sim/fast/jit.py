@@ -36,6 +36,7 @@ import sys
 import threading
 import types
 from pathlib import Path
+from typing import Any
 
 from mambo_sim.plant.mjlib import libmujoco
 
@@ -74,7 +75,8 @@ def jit_unavailable() -> str | None:
         import numba
     except ImportError:
         return "numba is not installed"
-    if numba.config.DISABLE_JIT:
+    config: Any = numba.config  # its settings are module attributes set at import (no stubs)
+    if config.DISABLE_JIT:
         return "NUMBA_DISABLE_JIT is set"
     return None
 
@@ -83,7 +85,7 @@ def source_files(sources: dict[str, tuple[str, ...]] | None = None) -> list[Path
     """The files the kernels are compiled from (and this one, which builds them)."""
     files = [Path(__file__)]
     for name in sources or KERNEL_SOURCES:
-        files.append(Path(importlib.import_module(name).__file__))
+        files.append(Path(str(importlib.import_module(name).__file__)))
     return files
 
 
@@ -126,8 +128,9 @@ def compile_sources(sources: dict[str, tuple[str, ...]], cache: Path,
         for name in names:
             funcs[name] = (modname, getattr(mod, name))
     compiled: dict[str, object] = {}
-    saved = numba.config.CACHE_DIR
-    numba.config.CACHE_DIR = str(cache)  # read when each dispatcher picks its cache locator
+    config: Any = numba.config  # its settings are module attributes set at import (no stubs)
+    saved = config.CACHE_DIR
+    config.CACHE_DIR = str(cache)  # read when each dispatcher picks its cache locator
     try:
         for name, (modname, fn) in funcs.items():
             copy = types.FunctionType(fn.__code__, spaces[modname], fn.__name__,
@@ -136,7 +139,7 @@ def compile_sources(sources: dict[str, tuple[str, ...]], cache: Path,
             copy.__module__ = fn.__module__
             compiled[name] = numba.njit(cache=True, nogil=True)(copy)
     finally:
-        numba.config.CACHE_DIR = saved
+        config.CACHE_DIR = saved
     by_id = {id(fn): compiled[name] for name, (_, fn) in funcs.items()}
     for modname, space in spaces.items():
         space.update(compiled)
@@ -230,15 +233,17 @@ def plugin_kernels(step, n_cmd: int, n_cstate: int) -> types.SimpleNamespace:
     cache = cache_dir() / f"plugin-{h.hexdigest()[:20]}"
     sources = {k: v for k, v in KERNEL_SOURCES.items() if k != "mambo_sim.fast.envkernel"}
     with _lock:
+        control: Any
         if isinstance(step, CPUDispatcher):
             control = step
         else:
-            saved = numba.config.CACHE_DIR
-            numba.config.CACHE_DIR = str(cache)
+            config: Any = numba.config  # module attributes set at import (no stubs)
+            saved = config.CACHE_DIR
+            config.CACHE_DIR = str(cache)
             try:
                 control = numba.njit(cache=True, nogil=True)(step)
             finally:
-                numba.config.CACHE_DIR = saved
+                config.CACHE_DIR = saved
         ns = compile_sources(sources, cache, extra=_intrinsics(),
                              overrides={"mambo_sim.fast.kernels": {
                                  "control_step": control, "N_CMD": int(n_cmd),
@@ -294,4 +299,4 @@ def _pointer_intrinsic(dtype: str):
 @functools.cache
 def mj_step_address() -> int:
     """The C address of ``mj_step`` in the libmujoco that the mujoco module loaded."""
-    return int(ctypes.cast(libmujoco().mj_step, ctypes.c_void_p).value)
+    return int(ctypes.cast(libmujoco().mj_step, ctypes.c_void_p).value or 0)  # never NULL
