@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import ctypes
 import functools
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -125,9 +126,10 @@ class CompiledLoop:
         body_terms = dist.force_body is not None or dist.torque_body is not None or (
             dist.accel_eta is not None)  # fmt: skip
         self._dist_mode = 0 if not dist.active else (2 if body_terms else 1)
-        self._dist = (series(dist.force_world), series(dist.torque_world),
-                      series(dist.force_body), series(dist.torque_body),
-                      _EMPTY3 if dist.accel_eta is None else series(dist.accel_eta))  # fmt: skip
+        # the arrays, then DisturbanceArrays of them (below)
+        eta = _EMPTY3 if dist.accel_eta is None else series(dist.accel_eta)
+        self._dist: Any = (series(dist.force_world), series(dist.torque_world),
+                           series(dist.force_body), series(dist.torque_body), eta)  # fmt: skip
         self._inertia = np.array(plant.inertia_kgm2, dtype=float)
         if (effects is None) != (effect_rows is None):
             raise ValueError("effects and effect_rows go together")

@@ -820,7 +820,7 @@ def disturbance_applier(plant: Plant, dist: DisturbanceSeries, wrench: np.ndarra
                                  tw[i] if tw is not None else zero,
                                  fb[i] if fb is not None else zero,
                                  tb[i] if tb is not None else zero,
-                                 eta[i] if with_eta else zero,
+                                 eta[i] if eta is not None else zero,
                                  d.xmat[bid].tolist() if body else zero,
                                  state.phi, state.theta, Ix, Iy, Iz, body, with_eta)  # fmt: skip
         xfrc[bid] = row
