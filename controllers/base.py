@@ -5,9 +5,10 @@ forward-right-down (FRD), Z-Y-X Euler angles (roll phi, pitch theta, yaw psi).
 Controllers never see MuJoCo; ``mambo_sim.plant.frames`` converts at the boundary.
 
 The records are ``typing.NamedTuple``: immutable, typed and named like a frozen
-dataclass, but built once per control step.  Measured here (Python 3.11, 15 float
-fields): a frozen slotted dataclass costs 2.0 us to build, a NamedTuple 0.35 us,
-against a physics step of 5-14 us.  Read fields by name only; never index them.
+dataclass, but built once per control step.  A NamedTuple is several times cheaper to build
+than a frozen slotted dataclass, which would cost a noticeable part of a physics step
+(docs/performance.md, "Figures behind the code").  Read fields by name only; never index
+them.
 """
 
 from __future__ import annotations

@@ -336,7 +336,7 @@ class CascadeUDE:
     def update(self, t: float, state: State, reference: Reference) -> Command:
         """One control step (every dt_s); returns the wrench and the recorded signals."""
         self._C, cmd = cascade_step(self.params, self._C, state, reference)
-        # tuple.__new__ skips the NamedTuple's Python-level __new__ (0.3 us of 25 arguments).
+        # tuple.__new__ skips the NamedTuple's Python-level __new__ (its argument handling).
         return _new_tuple(Command, (*cmd[:7], _new_tuple(UDESignals, cmd[7:])))
 
 

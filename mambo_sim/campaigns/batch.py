@@ -82,10 +82,10 @@ from mambo_sim.run.simulate import (
 from mambo_sim.run.trace import Channels, Result, Trace, command_arrays, true_disturbance
 
 #: Variants per Batch (and per chunk of a worker).  Larger spreads numpy's per-call cost
-#: over more variants; each holds ~440 bytes a step until its chunk is summarised.  1000
-#: variants of the 25 s flight on 2 workers (plants with textures, before they were left
-#: out): 207 s at 128 (5.0 GB in all), 191 s at 256 (8.5 GB), 245 s at 500 (15.8 GB: past
-#: the caches, and page faults).  128 keeps a 2-worker campaign within a laptop's memory.
+#: over more variants; each holds ~440 bytes a step until its chunk is summarised.  Past a
+#: few hundred, memory grows faster than the time shrinks, and larger batches miss the
+#: caches (docs/performance.md, "Figures behind the code").  128 keeps a 2-worker campaign
+#: within a laptop's memory.
 DEFAULT_BATCH_SIZE = 128
 
 _NHEAD = len(COMMAND_FIELDS)  # the command rows: COMMAND_FIELDS, then the cascade's signals
@@ -140,7 +140,7 @@ def summarize_batch(
     """``simulate_batch`` for the summaries alone: what a sweep keeps.
 
     The traces are summarised from views into the chunk's rows, never copied (a copy of
-    every column costs ~20 ms a variant at 25 000 steps, as much as 2000 physics steps).
+    every column costs as much as thousands of physics steps).
     ``pool`` keeps the rows for the next call (a worker's next chunk).
     """
     for i, res in _batches(scenarios, controller, batch_size, nthread, copy=False,
@@ -180,7 +180,7 @@ class RowBuffers:
     same size: first writes into fresh memory cost ~5x more (page faults) than rewrites.
 
     ``np.empty``, not ``np.zeros``: numpy gives large empty arrays transparent huge pages;
-    calloc'ed zeros fault in 4 KB at a time (measured 330 against 25 us a step).
+    calloc'ed zeros fault in 4 KB at a time, an order of magnitude slower a step.
     """
 
     def __init__(self) -> None:
@@ -439,7 +439,7 @@ def _fly(preps: list[_Prep], t: np.ndarray, name: str, nthread: int, copy: bool,
                     for j in exc.ids:
                         errors[j] = mujoco.FatalError(b.error(int(j)))
                         finish(int(j), i)
-                if warn_n.any():  # ~1 us against a Batch step's 200-350 us: every step
+                if warn_n.any():  # cheap against a Batch step: checked every step
                     warned(i + 1)  # as sim._loop: this row is kept, the crash is at t[i]
                 b_state[i] = S
                 b_cmd[i] = cmd

@@ -12,8 +12,8 @@ checks only the file of the function it loads, so a cached loop would keep calli
 machine code of a function from another file after an edit; here every kernel's cache lives
 in a directory named by a hash of all those files (and of the numba, llvmlite, mujoco and
 Python versions), so any edit of any of them starts a fresh directory: a cold compile
-(5.9 s on an idle core, 22 s on this project's shared 2 cores; announced once on stderr),
-never stale code.  numba itself also keeps one index per source folder in that directory
+(seconds; announced once on stderr), never stale code.  numba itself also keeps one index
+per source folder in that directory
 (a fresh install of the same files in another folder has none yet): ``is_cached`` asks
 numba's own index reader for the kernel about to run, so the notice comes whenever numba
 is about to compile, not only when the directory is empty.

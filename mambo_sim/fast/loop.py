@@ -3,7 +3,7 @@
 Which runs it flies, ``mambo_sim.run.eligibility.compiled_ineligibility`` says.
 ``CompiledLoop`` holds everything ``kernels.step_chunk`` reads
 and writes for one run; ``mambo_sim.run.simulate`` drives it chunk by chunk (progress,
-Ctrl-C and SIGTERM act between chunks of ``CHUNK_STEPS``, about 20-40 ms each) and turns its
+Ctrl-C and SIGTERM act between chunks of ``CHUNK_STEPS``, a fraction of a second) and turns its
 statuses into the Python loop's outcomes.
 
 MuJoCo errors: a raw ``mj_step`` cannot raise (an ``mju_error`` inside it would end the
@@ -187,8 +187,8 @@ class CompiledLoop:
         """Get the machine code (run no step): loaded from the cache, or compiled once, which
         is announced on stderr.
 
-        A signal waits for it (``SIGNALS.hold``: 0.24 s from the cache here, a few seconds for a
-        cold compile): numba's compiler and cache cannot be interrupted cleanly.  A
+        A signal waits for it (``SIGNALS.hold``: a fraction of a second from the cache,
+        seconds for a cold compile): numba's compiler and cache cannot be interrupted cleanly.  A
         KeyboardInterrupt raised inside them lands in llvmlite's callbacks and finalizers
         ("Exception ignored ..." tracebacks, half-built objects) or in a cache file being
         written.  The signal is raised when the code is loaded, before the first step."""

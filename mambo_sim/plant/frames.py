@@ -106,7 +106,7 @@ def state_from_mujoco(qpos: Sequence[float], qvel: Sequence[float]) -> State:
     MuJoCo's free-joint qvel holds the linear velocity in the world frame and the angular
     velocity in the body frame.
     """
-    # tuple.__new__ skips the NamedTuple's Python-level __new__ (0.2 us of 15 arguments).
+    # tuple.__new__ skips the NamedTuple's Python-level __new__ (its argument handling).
     return _new_tuple(State, state_tuple_from_mujoco(qpos, qvel))
 
 

@@ -57,7 +57,7 @@ def reference_steps(scenario: Scenario, times: np.ndarray) -> list[Reference]:
     if ref.profile == "step":
         # Step k holds the last waypoint reached, t >= t_k - 1e-12, one at a time in order
         # (a waypoint is not reached before the one before it): found by bisection, not a
-        # Python loop over every step (25 000 steps: 1 ms instead of 8).
+        # Python loop over every step (several times faster).
         held = [Reference(*start, psi=psi)] + [Reference(*p, psi=psi) for _, p in targets]
         times = np.asarray(times, dtype=float)
         first = np.searchsorted(times, [tk - 1e-12 for tk, _ in targets], side="left")

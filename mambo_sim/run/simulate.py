@@ -379,8 +379,8 @@ class RowBuffer:
     """Preallocated per-step rows; ``rows`` counts the rows written.
 
     The loops write one packed row a step, laid out as ``trace.row_layout`` says (``ROW``),
-    with one ``struct.pack_into``: six numpy row assignments from Python floats cost 2.8 us
-    a step, the one pack 0.6 us.  ``units`` are the controller's declared signals.
+    with one ``struct.pack_into``: several times cheaper a step than six numpy row
+    assignments from Python floats.  ``units`` are the controller's declared signals.
     ``store`` (``mambo_sim.run.storage.TraceStore``) allocates the rows and the Trace built
     from them: in memory (default), or in files when the trace goes to disk.
     """
@@ -395,8 +395,9 @@ class RowBuffer:
         self.ROW = struct.Struct(f"<{self.WIDTH}d")
         # by_column (the compiled loop): the rows are a transposed view of a (width, n)
         # array, so that the Trace's per-field arrays are its rows, no copy of the run.  Not
-        # zeroed (1 ms for a 25 s run): every row is written before anything reads it (the
-        # Trace, the live view and a sensor delay read only rows below ``rows``).
+        # zeroed (a cost that grows with the run): every row is written before anything
+        # reads it (the Trace, the live view and a sensor delay read only rows below
+        # ``rows``).
         self._by_column = self.store.empty((self.WIDTH, n)) if by_column else None
         self.packed = (self._by_column.T if self._by_column is not None
                        else self.store.zeros((n, self.WIDTH)))  # fmt: skip
@@ -775,8 +776,8 @@ def warning_crash(stats: Sequence[Sequence[int]]) -> str | None:
 def warning_stats(d) -> list[tuple[int, int]]:
     """``d.warning`` of an MjData as ``(lastinfo, number)`` pairs.
 
-    Through the list's ``lastinfo``/``number`` arrays (~0.5 us); iterating ``d.warning``
-    itself costs ~200 us.  A stand-in without warnings (``warning = None`` or ``()``) has
+    Through the list's ``lastinfo``/``number`` arrays; iterating ``d.warning`` itself
+    costs hundreds of times more.  A stand-in without warnings (``warning = None`` or ``()``) has
     none.
     """
     w = d.warning

@@ -88,8 +88,8 @@ class TraceStore:
         one contiguous row, so that every per-field array of the Trace is contiguous."""
         out = self.empty((rows.shape[1], k), rows.dtype)
         # In blocks of TRANSPOSE_ROWS: a whole-array transposed copy walks the output with a
-        # stride of k elements and misses the cache on every element (3.0 ms for a 25 s
-        # run's rows here, 1.0 ms in blocks).
+        # stride of k elements and misses the cache on every element (about three times
+        # slower than in blocks).
         for s in self.blocks(k):
             for a in range(s.start, s.stop, TRANSPOSE_ROWS):
                 b = min(a + TRANSPOSE_ROWS, s.stop)

@@ -181,7 +181,7 @@ def convert(tp: Any, value: Any, path: str, meta: Mapping[str, Any] | None = Non
 
 @functools.cache
 def _hints(cls: type) -> dict[str, Any]:
-    # once a class: get_type_hints evaluates every annotation's string (3 ms a scenario)
+    # once a class: get_type_hints evaluates every annotation's string (costly a scenario)
     return get_type_hints(cls, include_extras=False)
 
 
