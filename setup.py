@@ -14,6 +14,9 @@ setup(
     packages=find_packages(include=["mambo_sim", "mambo_sim.*", "controllers", "controllers.*"])
     + list(DATA_PACKAGES),
     package_dir=DATA_PACKAGES,
-    package_data={"mambo_sim": ["py.typed"], "mambo_sim.models": ["*.xml", "*.md", "*.png"],
-                  "mambo_sim.scenarios": ["*.yaml"]},
+    package_data={
+        "mambo_sim": ["py.typed"],
+        "mambo_sim.models": ["*.xml", "*.md", "*.png"],
+        "mambo_sim.scenarios": ["*.yaml"],
+    },
 )

@@ -23,9 +23,20 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def sweep(out: Path, n: int, *extra: str) -> float:
-    cmd = ["mambo-sim", "sweep", str(ROOT / "scenarios" / "three_waypoint.yaml"),
-           "--random", "plant.payload_kg=uniform(0,0.01)",
-           "--n", str(n), "--seed", "3", "-o", str(out), *extra]  # fmt: skip
+    cmd = [
+        "mambo-sim",
+        "sweep",
+        str(ROOT / "scenarios" / "three_waypoint.yaml"),
+        "--random",
+        "plant.payload_kg=uniform(0,0.01)",
+        "--n",
+        str(n),
+        "--seed",
+        "3",
+        "-o",
+        str(out),
+        *extra,
+    ]
     t0 = time.perf_counter()
     p = subprocess.run(cmd, capture_output=True, text=True)
     wall = time.perf_counter() - t0
@@ -44,16 +55,19 @@ def main() -> None:
     cluster = Cluster(initialize_head=True, head_node_args={"num_cpus": 1})
     try:
         if args.scaling:
-            times["ray, 1 node"] = sweep(tmp / "one", args.variants,
-                                         "--executor", "ray", "--address", cluster.address)
+            times["ray, 1 node"] = sweep(
+                tmp / "one", args.variants, "--executor", "ray", "--address", cluster.address
+            )
         cluster.add_node(num_cpus=1)
         cluster.wait_for_nodes()
-        times["ray, 2 nodes"] = sweep(tmp / "ray", args.variants,
-                                      "--executor", "ray", "--address", cluster.address)
+        times["ray, 2 nodes"] = sweep(
+            tmp / "ray", args.variants, "--executor", "ray", "--address", cluster.address
+        )
     finally:
         cluster.shutdown()
-    times["process, 2 workers"] = sweep(tmp / "process", args.variants,
-                                        "--executor", "process", "--workers", "2")
+    times["process, 2 workers"] = sweep(
+        tmp / "process", args.variants, "--executor", "process", "--workers", "2"
+    )
     a, b = (tmp / "ray" / "runs.csv").read_bytes(), (tmp / "process" / "runs.csv").read_bytes()
     if a != b:
         sys.exit("runs.csv of the Ray cluster differs from the process pool's")

@@ -62,14 +62,36 @@ DESIGNS = {
     "saturated_ude": ("saturated_ude", ()),
     "pid": ("pid", ()),
 }
-RATE_OF = {"rate_bounded_ude, no rate bound": math.inf, "rate_bounded_ude 240 deg/s": 240.0,
-           "rate_bounded_ude 120 deg/s": 120.0, "rate_bounded_ude 60 deg/s": 60.0}
-KEYS = ("crashed", "crash_time_s", "final_position_error_m", "waypoint_errors_m",
-        "waypoint_reach_times_s", "waypoint_settle_times_s", "max_abs_roll_ref_deg",
-        "max_abs_pitch_ref_deg", "max_abs_roll_deg", "max_abs_pitch_deg", "min_k_b",
-        "max_ref_rate_dps", "max_body_rate_dps", "max_image_motion_px", "tracking_frames",
-        "tracking_lost_frames", "min_tracking_inliers", "median_tracking_inliers",
-        "left_textured_area_s", "failed", "failure_reason", "loop")  # fmt: skip
+RATE_OF = {
+    "rate_bounded_ude, no rate bound": math.inf,
+    "rate_bounded_ude 240 deg/s": 240.0,
+    "rate_bounded_ude 120 deg/s": 120.0,
+    "rate_bounded_ude 60 deg/s": 60.0,
+}
+KEYS = (
+    "crashed",
+    "crash_time_s",
+    "final_position_error_m",
+    "waypoint_errors_m",
+    "waypoint_reach_times_s",
+    "waypoint_settle_times_s",
+    "max_abs_roll_ref_deg",
+    "max_abs_pitch_ref_deg",
+    "max_abs_roll_deg",
+    "max_abs_pitch_deg",
+    "min_k_b",
+    "max_ref_rate_dps",
+    "max_body_rate_dps",
+    "max_image_motion_px",
+    "tracking_frames",
+    "tracking_lost_frames",
+    "min_tracking_inliers",
+    "median_tracking_inliers",
+    "left_textured_area_s",
+    "failed",
+    "failure_reason",
+    "loop",
+)
 
 
 def fly(job: dict) -> dict:
@@ -77,8 +99,9 @@ def fly(job: dict) -> dict:
     import mambo_sim
 
     ctrl, over = DESIGNS[job["design"]]
-    sc = mambo_sim.load_scenario(ROOT / "scenarios" / f"{job['scenario']}.yaml",
-                                 overrides=[*over, *job["overrides"]])  # fmt: skip
+    sc = mambo_sim.load_scenario(
+        ROOT / "scenarios" / f"{job['scenario']}.yaml", overrides=[*over, *job["overrides"]]
+    )
     t0 = time.perf_counter()
     r = mambo_sim.simulate(sc, controller=ctrl)
     s = r.summary.to_json()
@@ -104,20 +127,38 @@ def failure(s: dict) -> tuple[bool, str | None]:
     if s["left_textured_area_s"] is not None:
         return True, "left the textured floor"
     errs = [e for e in s["waypoint_errors_m"]]
-    if any(e is None or e > TOL_M for e in errs) or s["final_position_error_m"] is None or (
-            s["final_position_error_m"] > TOL_M):  # fmt: skip
+    if (
+        any(e is None or e > TOL_M for e in errs)
+        or s["final_position_error_m"] is None
+        or (s["final_position_error_m"] > TOL_M)
+    ):
         return True, "missed a waypoint or the final position"
     return False, None
 
 
 def jobs(seeds: list[int], quick: bool, designs=tuple(DESIGNS)) -> list[dict]:
-    extra = ["duration_s=3", "reference.waypoints=[{t_s: 1, position_m: [-0.1, -0.1, -0.8]}]"] \
-        if quick else []  # fmt: skip
-    out = [{"part": "paper", "scenario": sc, "design": d, "seed": None, "overrides": extra}
-           for sc in PAPER_FLIGHTS for d in designs]  # fmt: skip
+    extra = (
+        ["duration_s=3", "reference.waypoints=[{t_s: 1, position_m: [-0.1, -0.1, -0.8]}]"]
+        if quick
+        else []
+    )
+    out = [
+        {"part": "paper", "scenario": sc, "design": d, "seed": None, "overrides": extra}
+        for sc in PAPER_FLIGHTS
+        for d in designs
+    ]
     # seed-major: a run stopped early has every design on the seeds it finished
-    out += [{"part": "vision", "scenario": VISION, "design": d, "seed": s,
-             "overrides": [f"seed={s}", *extra]} for s in seeds for d in designs]  # fmt: skip
+    out += [
+        {
+            "part": "vision",
+            "scenario": VISION,
+            "design": d,
+            "seed": s,
+            "overrides": [f"seed={s}", *extra],
+        }
+        for s in seeds
+        for d in designs
+    ]
     return out
 
 
@@ -156,8 +197,11 @@ def _med_time(v) -> float | None:
     t = sorted(math.inf if x is None else x for x in v)
     if not t:
         return None
-    m = float(np.median(t)) if math.isfinite(t[(len(t) - 1) // 2]) and math.isfinite(
-        t[len(t) // 2]) else math.inf  # fmt: skip
+    m = (
+        float(np.median(t))
+        if math.isfinite(t[(len(t) - 1) // 2]) and math.isfinite(t[len(t) // 2])
+        else math.inf
+    )
     return None if math.isinf(m) else m
 
 
@@ -187,15 +231,21 @@ def vision_tables(rows: list[dict]) -> tuple[str, dict]:
     by = {(r["design"], r["seed"]): r for r in rows if r["part"] == "vision"}
     stats = {}
     designs = flown(rows, "vision")
-    lines = [f"Seeds {seeds[0]}-{seeds[-1]} ({n} seeds, every design on the same seeds)"
-             if n else "No complete seed.", ""]  # fmt: skip
-    lines += ["| design | failed (95 % CI) | crashed (95 % CI) "
-              "| lost frames: all seeds (seeds with any) | fewest inliers: median (min) "
-              "| reach per leg, median (s; never: most seeds never) | settle, last leg, median (s) "
-              "| peak ref rate: median (max) (deg/s) | peak body rate, median (deg/s) "
-              "| image motion, median (px) | max ref angle (deg) "
-              "| max actual angle: median (max) (deg) | max tilt: median (max) (deg) |",
-              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    lines = [
+        f"Seeds {seeds[0]}-{seeds[-1]} ({n} seeds, every design on the same seeds)"
+        if n
+        else "No complete seed.",
+        "",
+    ]
+    lines += [
+        "| design | failed (95 % CI) | crashed (95 % CI) "
+        "| lost frames: all seeds (seeds with any) | fewest inliers: median (min) "
+        "| reach per leg, median (s; never: most seeds never) | settle, last leg, median (s) "
+        "| peak ref rate: median (max) (deg/s) | peak body rate, median (deg/s) "
+        "| image motion, median (px) | max ref angle (deg) "
+        "| max actual angle: median (max) (deg) | max tilt: median (max) (deg) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for d in designs:
         rs = [by[(d, s)] for s in seeds]
         if not rs:
@@ -210,17 +260,23 @@ def vision_tables(rows: list[dict]) -> tuple[str, dict]:
         reach = [_med_time([r["waypoint_reach_times_s"][j] for r in rs]) for j in range(legs)]
         settle = _med_time([r["waypoint_settle_times_s"][-1] for r in rs])
         act = [max(r["max_abs_roll_deg"], r["max_abs_pitch_deg"]) for r in rs]
-        ref = [max(r["max_abs_roll_ref_deg"] or 0.0, r["max_abs_pitch_ref_deg"] or 0.0)
-               for r in rs]  # fmt: skip
+        ref = [max(r["max_abs_roll_ref_deg"] or 0.0, r["max_abs_pitch_ref_deg"] or 0.0) for r in rs]
         ok = [r for r in rs if not r["failed"]]
-        stats[d] = {"n": n, "failed": kf, "crashed": kc, "failure_ci": [lo_f, hi_f],
-                    "crash_ci": [lo_c, hi_c], "reach_median_s": reach,
-                    "max_ref_deg": max(ref), "max_actual_deg_median": _med(act),
-                    "max_actual_deg_max": max(act),
-                    "max_actual_deg_max_unfailed": max((max(r["max_abs_roll_deg"],
-                                                            r["max_abs_pitch_deg"]) for r in ok),
-                                                       default=None),
-                    "max_tilt_deg_median": _med([r["max_tilt_deg"] for r in rs])}  # fmt: skip
+        stats[d] = {
+            "n": n,
+            "failed": kf,
+            "crashed": kc,
+            "failure_ci": [lo_f, hi_f],
+            "crash_ci": [lo_c, hi_c],
+            "reach_median_s": reach,
+            "max_ref_deg": max(ref),
+            "max_actual_deg_median": _med(act),
+            "max_actual_deg_max": max(act),
+            "max_actual_deg_max_unfailed": max(
+                (max(r["max_abs_roll_deg"], r["max_abs_pitch_deg"]) for r in ok), default=None
+            ),
+            "max_tilt_deg_median": _med([r["max_tilt_deg"] for r in rs]),
+        }
         lines.append(
             f"| {d} | {kf}/{n} ({100 * lo_f:.0f}-{100 * hi_f:.0f} %) "
             f"| {kc}/{n} ({100 * lo_c:.0f}-{100 * hi_c:.0f} %) "
@@ -233,13 +289,17 @@ def vision_tables(rows: list[dict]) -> tuple[str, dict]:
             f"| {_f(_med([r['max_image_motion_px'] for r in rs]), '.1f')} "
             f"| {max(ref):.3f} | {_f(_med(act), '.2f')} ({max(act):.2f}) "
             f"| {_f(_med([r['max_tilt_deg'] for r in rs]), '.2f')} "
-            f"({max(r['max_tilt_deg'] for r in rs):.2f}) |")
-    lines += ["", "Paired tests on the same seeds (two-sided): failure by the exact McNemar test "
-              "(seeds where only one of the two failed), fewest inliers by the Wilcoxon "
-              "signed-rank test (seeds where the first design had more inliers / fewer).", "",
-              "| design | vs | failed only first / only second, p "
-              "| fewest inliers more / fewer, p |",
-              "|---|---|---|---|"]  # fmt: skip
+            f"({max(r['max_tilt_deg'] for r in rs):.2f}) |"
+        )
+    lines += [
+        "",
+        "Paired tests on the same seeds (two-sided): failure by the exact McNemar test "
+        "(seeds where only one of the two failed), fewest inliers by the Wilcoxon "
+        "signed-rank test (seeds where the first design had more inliers / fewer).",
+        "",
+        "| design | vs | failed only first / only second, p | fewest inliers more / fewer, p |",
+        "|---|---|---|---|",
+    ]
     for ref_d in [d for d in ("bounded_ude", "bounded_ude + k_b floor 0.05") if d in designs]:
         for d in designs:
             if d == ref_d or n == 0:
@@ -251,10 +311,16 @@ def vision_tables(rows: list[dict]) -> tuple[str, dict]:
             y = [by[(ref_d, s)]["min_tracking_inliers"] for s in seeds]
             more, fewer, pw = wilcoxon(x, y)
             stats.setdefault(d, {}).setdefault("paired", {})[ref_d] = {
-                "failed_only_this": fa, "failed_only_ref": fb, "mcnemar_p": p,
-                "inliers_more": more, "inliers_fewer": fewer, "wilcoxon_p": pw}  # fmt: skip
-            lines.append(f"| {d} | {ref_d} | {fa} / {fb}, p = {p:.2g} "
-                         f"| {more} / {fewer}, p = {pw:.2g} |")
+                "failed_only_this": fa,
+                "failed_only_ref": fb,
+                "mcnemar_p": p,
+                "inliers_more": more,
+                "inliers_fewer": fewer,
+                "wilcoxon_p": pw,
+            }
+            lines.append(
+                f"| {d} | {ref_d} | {fa} / {fb}, p = {p:.2g} | {more} / {fewer}, p = {pw:.2g} |"
+            )
     reasons: dict[str, dict[str, int]] = {}
     for d in designs:
         for s in seeds:
@@ -263,9 +329,17 @@ def vision_tables(rows: list[dict]) -> tuple[str, dict]:
                 key = (r["failure_reason"] or "?").split(" at t")[0].split(" by ")[0]
                 reasons.setdefault(d, {}).setdefault(key, 0)
                 reasons[d][key] += 1
-    lines += ["", "Why the failed flights failed: " + "; ".join(
-        f"{d}: " + ", ".join(f"{k} {v}" for k, v in sorted(rs.items()))
-        for d, rs in reasons.items()) + "." if reasons else ""]  # fmt: skip
+    lines += [
+        "",
+        "Why the failed flights failed: "
+        + "; ".join(
+            f"{d}: " + ", ".join(f"{k} {v}" for k, v in sorted(rs.items()))
+            for d, rs in reasons.items()
+        )
+        + "."
+        if reasons
+        else "",
+    ]
     wall = [r["wall_s"] for r in rows if r["part"] == "vision"]
     lines += ["", f"{len(wall)} vision flights, {_f(_med(wall), '.1f')} s of wall each (median)."]
     return "\n".join(lines), stats
@@ -279,13 +353,14 @@ def paper_tables(rows: list[dict]) -> tuple[str, dict]:
         if not any((sc, d) in by for d in DESIGNS):
             continue
         loops = sorted({by[(sc, d)]["loop"] for d in DESIGNS if (sc, d) in by})
-        lines += [f"`{sc}` (true position, one deterministic flight; loop: "
-                  f"{', '.join(loops)})",
-                  "",
-                  "| design | failed | reach per leg (s) | settle per leg (s) "
-                  "| max ref angle (deg) | max actual (deg) | max tilt (deg) "
-                  "| peak ref rate (deg/s) | peak body rate (deg/s) | min k_b | final error (mm) |",
-                  "|---|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+        lines += [
+            f"`{sc}` (true position, one deterministic flight; loop: {', '.join(loops)})",
+            "",
+            "| design | failed | reach per leg (s) | settle per leg (s) "
+            "| max ref angle (deg) | max actual (deg) | max tilt (deg) "
+            "| peak ref rate (deg/s) | peak body rate (deg/s) | min k_b | final error (mm) |",
+            "|---|---|---|---|---|---|---|---|---|---|---|",
+        ]
         for d in DESIGNS:
             r = by.get((sc, d))
             if r is None:
@@ -300,7 +375,8 @@ def paper_tables(rows: list[dict]) -> tuple[str, dict]:
                 f"| {', '.join(_f(x, '.2f', 'never') for x in r['waypoint_settle_times_s'])} "
                 f"| {ref:.3f} | {act:.2f} | {r['max_tilt_deg']:.2f} "
                 f"| {_f(r['max_ref_rate_dps'], '.0f')} | {r['max_body_rate_dps']:.0f} "
-                f"| {_f(r['min_k_b'], '.2g')} | {_f(None if fe is None else 1000 * fe, '.1f')} |")
+                f"| {_f(r['min_k_b'], '.2g')} | {_f(None if fe is None else 1000 * fe, '.1f')} |"
+            )
         lines.append("")
     return "\n".join(lines), stats
 
@@ -319,14 +395,21 @@ def figure(stats: dict, paper: dict, path: Path) -> None:
         rate = [stats[k]["failed"] / stats[k]["n"] for k in labels]
         lo = [r - stats[k]["failure_ci"][0] for r, k in zip(rate, labels, strict=True)]
         hi = [stats[k]["failure_ci"][1] - r for r, k in zip(rate, labels, strict=True)]
-        a1.errorbar(xp, [100 * r for r in rate],
-                    yerr=[[100 * v for v in lo], [100 * v for v in hi]],
-                    fmt="o-", capsize=4, label="rate_bounded_ude")  # fmt: skip
-        for d, color, ls in (("bounded_ude", "r", "--"), ("bounded_ude + k_b floor 0.05", "k", ":"),
-                             ("pid", "g", "-.")):  # fmt: skip
+        a1.errorbar(
+            xp,
+            [100 * r for r in rate],
+            yerr=[[100 * v for v in lo], [100 * v for v in hi]],
+            fmt="o-",
+            capsize=4,
+            label="rate_bounded_ude",
+        )
+        for d, color, ls in (
+            ("bounded_ude", "r", "--"),
+            ("bounded_ude + k_b floor 0.05", "k", ":"),
+            ("pid", "g", "-."),
+        ):
             if d in stats:
-                a1.axhline(100 * stats[d]["failed"] / stats[d]["n"], color=color, ls=ls,
-                           label=d)  # fmt: skip
+                a1.axhline(100 * stats[d]["failed"] / stats[d]["n"], color=color, ls=ls, label=d)
         a1.set_title(f"realistic plant on vision, {stats[labels[0]]['n']} seeds")
     a1.set_xticks(xp, names)
     a1.set_xlabel("rate bound rate_dps (deg/s)")
@@ -338,8 +421,9 @@ def figure(stats: dict, paper: dict, path: Path) -> None:
             a2.plot(xp, [r[j] for r in reach], "o-", label=f"paper's flight, leg {j + 1}")
         ref = paper.get(("three_waypoint", "bounded_ude"))
         if ref:
-            a2.axhline(ref["reach"][1], color="r", ls="--", lw=0.8,
-                       label="bounded_ude, paper's flight")  # fmt: skip
+            a2.axhline(
+                ref["reach"][1], color="r", ls="--", lw=0.8, label="bounded_ude, paper's flight"
+            )
     if all(k in stats for k in labels):
         for j in (1, 2):
             v = [stats[k]["reach_median_s"][j] for k in labels]
@@ -398,14 +482,19 @@ def main() -> None:
             raise SystemExit(f"{args.jsonl} exists; move it away or use --from-jsonl")
         rows = []
         t0 = time.perf_counter()
-        with mp.get_context("fork").Pool(args.workers, maxtasksperchild=20) as pool, \
-                args.jsonl.open("w") as out:  # fmt: skip
+        with (
+            mp.get_context("fork").Pool(args.workers, maxtasksperchild=20) as pool,
+            args.jsonl.open("w") as out,
+        ):
             for k, r in enumerate(pool.imap(fly, todo), 1):
                 rows.append(r)
                 out.write(json.dumps(r) + "\n")
                 out.flush()
-                print(f"[{k}/{len(todo)}] {time.perf_counter() - t0:.0f} s {r['scenario']} "
-                      f"{r['design']} seed {r['seed']}: failed {r['failed']}", flush=True)
+                print(
+                    f"[{k}/{len(todo)}] {time.perf_counter() - t0:.0f} s {r['scenario']} "
+                    f"{r['design']} seed {r['seed']}: failed {r['failed']}",
+                    flush=True,
+                )
     text, vstats, pstats = render(rows)
     print(text)
     if args.update_docs:

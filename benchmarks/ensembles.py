@@ -92,8 +92,13 @@ def nm_experiment(workers: int) -> dict:
     out = {}
     for design in NM_DESIGNS:
         for tag, over in (("as written", ()), ("1 nm off", (moved,))):
-            ens = fly_ensemble("realistic_three_waypoint_vision", (0,), controller=design,
-                               overrides=over, workers=workers)  # fmt: skip
+            ens = fly_ensemble(
+                "realistic_three_waypoint_vision",
+                (0,),
+                controller=design,
+                overrides=over,
+                workers=workers,
+            )
             out[f"{design}/{tag}"] = ens.to_json()["runs"][0]
     return out
 
@@ -117,35 +122,53 @@ def render(data: dict, head: str) -> str:
         first = next(iter(ens.values()))
         seeds = first["ensemble"]["seeds"]
         jit = first.get("jitter_position_m") or 0.0
-        lines = [f"**{name}** over seeds {seeds[0]}-{seeds[-1]}"
-                 + (f", initial position jitter sigma {jit:g} m per axis" if jit
-                    else " (each seed draws the sensor noise)") + ".", "",
-                 "| design | crashed | failed | final error m, median [p05, p95] | lost frames "
-                 "| max tilt deg | max VO error m |", "|---|---|---|---|---|---|---|"]  # fmt: skip
+        lines = [
+            f"**{name}** over seeds {seeds[0]}-{seeds[-1]}"
+            + (
+                f", initial position jitter sigma {jit:g} m per axis"
+                if jit
+                else " (each seed draws the sensor noise)"
+            )
+            + ".",
+            "",
+            "| design | crashed | failed | final error m, median [p05, p95] | lost frames "
+            "| max tilt deg | max VO error m |",
+            "|---|---|---|---|---|---|---|",
+        ]
         for d, e in ens.items():
-            lines.append(f"| {d} | {_rate(_crashed(e))} | {_rate(_failed(e))} | "
-                         f"{_q(e, 'final_position_error_m')} | "
-                         f"{_q(e, 'tracking_lost_frames')} | {_q(e, 'max_tilt_deg')} | "
-                         f"{_q(e, 'max_vo_error_m')} |")  # fmt: skip
+            lines.append(
+                f"| {d} | {_rate(_crashed(e))} | {_rate(_failed(e))} | "
+                f"{_q(e, 'final_position_error_m')} | "
+                f"{_q(e, 'tracking_lost_frames')} | {_q(e, 'max_tilt_deg')} | "
+                f"{_q(e, 'max_vo_error_m')} |"
+            )
         if "bounded_ude" in ens and len(ens) > 1:
-            lines += ["", "Paired with `bounded_ude` (a) on the same seeds, two-sided p: exact "
-                      "McNemar on *failed*; Wilcoxon signed-rank on the final error and the "
-                      "lost frames (a flight that crashed early had fewer frames to lose).", "",
-                      "| design (b) | failed only by a / only by b | McNemar p | final error: "
-                      "Wilcoxon p (median b - a, m) | lost frames: Wilcoxon p |",
-                      "|---|---|---|---|---|"]  # fmt: skip
+            lines += [
+                "",
+                "Paired with `bounded_ude` (a) on the same seeds, two-sided p: exact "
+                "McNemar on *failed*; Wilcoxon signed-rank on the final error and the "
+                "lost frames (a flight that crashed early had fewer frames to lose).",
+                "",
+                "| design (b) | failed only by a / only by b | McNemar p | final error: "
+                "Wilcoxon p (median b - a, m) | lost frames: Wilcoxon p |",
+                "|---|---|---|---|---|",
+            ]
             a = ens["bounded_ude"]
             for d, b in ens.items():
                 if d == "bounded_ude":
                     continue
                 m = mcnemar_exact(_failed(a), _failed(b))
-                w = wilcoxon_paired(_col(b, "final_position_error_m"),
-                                    _col(a, "final_position_error_m"))  # fmt: skip
-                lf = wilcoxon_paired(_col(b, "tracking_lost_frames"),
-                                     _col(a, "tracking_lost_frames"))  # fmt: skip
+                w = wilcoxon_paired(
+                    _col(b, "final_position_error_m"), _col(a, "final_position_error_m")
+                )
+                lf = wilcoxon_paired(
+                    _col(b, "tracking_lost_frames"), _col(a, "tracking_lost_frames")
+                )
                 med = "-" if w.median_difference is None else f"{w.median_difference:+.3f}"
-                lines.append(f"| {d} | {m.b_better} / {m.a_better} | {m.p_value:.3g} | "
-                             f"{w.p_value:.3g} ({med}) | {lf.p_value:.3g} |")  # fmt: skip
+                lines.append(
+                    f"| {d} | {m.b_better} / {m.a_better} | {m.p_value:.3g} | "
+                    f"{w.p_value:.3g} ({med}) | {lf.p_value:.3g} |"
+                )
         sections.append("\n".join(lines))
     text = head
     t = data.get("timing")
@@ -153,24 +176,34 @@ def render(data: dict, head: str) -> str:
         e = data[f"{TIMED[0]}/{TIMED[1]}"]["ensemble"]
         t = {"n": e["n_seeds"], "wall_s": e["wall_s"], "workers": "2", "load": math.nan}
     if t:
-        load = (f"load average {t['load']:.1f} when it ended" if math.isfinite(t["load"])
-                else data.get("load_note") or "load average not recorded")  # fmt: skip
+        load = (
+            f"load average {t['load']:.1f} when it ended"
+            if math.isfinite(t["load"])
+            else data.get("load_note") or "load average not recorded"
+        )
         if t.get("load_start") is not None:
             load = f"load average {t['load_start']:.1f} when it started, " + load.replace(
-                "load average ", "")
-        text += (f"\n\n**Timing.** The {t['n']}-seed ensemble of `{TIMED[0]}` with "
-                 f"`{TIMED[1]}` took {t['wall_s']:.1f} s on {t['workers']} workers ({load}; "
-                 f"{t.get('cores', '?')} cores; its own workers and their render threads count "
-                 "in the load).")
+                "load average ", ""
+            )
+        text += (
+            f"\n\n**Timing.** The {t['n']}-seed ensemble of `{TIMED[0]}` with "
+            f"`{TIMED[1]}` took {t['wall_s']:.1f} s on {t['workers']} workers ({load}; "
+            f"{t.get('cores', '?')} cores; its own workers and their render threads count "
+            "in the load)."
+        )
     text += "\n\n" + "\n\n".join(sections)
     nm = {k.split("/", 1)[1]: v for k, v in data.items() if k.startswith("nm/")}
     if nm:
-        text += ("\n\n**1 nm.** Seed 0 of `realistic_three_waypoint_vision`, as written and "
-                 "with `--set initial.position_m=[1e-9, 0, -0.8]` (x moved by 1 nm):\n\n"
-                 "| design | as written | 1 nm off |\n|---|---|---|\n")
-        text += "\n".join(f"| {d} | {_nm_cell(nm[f'{d}/as written'])} | "
-                          f"{_nm_cell(nm[f'{d}/1 nm off'])} |" for d in NM_DESIGNS
-                          if f"{d}/as written" in nm and f"{d}/1 nm off" in nm)  # fmt: skip
+        text += (
+            "\n\n**1 nm.** Seed 0 of `realistic_three_waypoint_vision`, as written and "
+            "with `--set initial.position_m=[1e-9, 0, -0.8]` (x moved by 1 nm):\n\n"
+            "| design | as written | 1 nm off |\n|---|---|---|\n"
+        )
+        text += "\n".join(
+            f"| {d} | {_nm_cell(nm[f'{d}/as written'])} | {_nm_cell(nm[f'{d}/1 nm off'])} |"
+            for d in NM_DESIGNS
+            if f"{d}/as written" in nm and f"{d}/1 nm off" in nm
+        )
     return text
 
 
@@ -178,18 +211,30 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seeds", default="20", help="N or A-B (default 20)")
     ap.add_argument("--workers", type=int, default=None, help="default: the cores")
-    ap.add_argument("--scenario", action="append", choices=SCENARIOS,
-                    help="fly only this scenario (repeatable; default both)")
-    ap.add_argument("--design", action="append", choices=DESIGNS,
-                    help="fly only this design (repeatable; default all four)")
+    ap.add_argument(
+        "--scenario",
+        action="append",
+        choices=SCENARIOS,
+        help="fly only this scenario (repeatable; default both)",
+    )
+    ap.add_argument(
+        "--design",
+        action="append",
+        choices=DESIGNS,
+        help="fly only this design (repeatable; default all four)",
+    )
     ap.add_argument("--no-nm", action="store_true", help="skip the 1 nm experiment")
     ap.add_argument("--only-nm", action="store_true", help="only the 1 nm experiment")
     ap.add_argument("--update-docs", action="store_true")
     ap.add_argument("--json", metavar="FILE", help="write every ensemble's JSON here")
-    ap.add_argument("--load-note", help="--from-json: the load while a part without its "
-                    "load average flew, as measured (e.g. by uptime)")
-    ap.add_argument("--from-json", nargs="+", metavar="FILE",
-                    help="fly nothing: render from these --json files")
+    ap.add_argument(
+        "--load-note",
+        help="--from-json: the load while a part without its "
+        "load average flew, as measured (e.g. by uptime)",
+    )
+    ap.add_argument(
+        "--from-json", nargs="+", metavar="FILE", help="fly nothing: render from these --json files"
+    )
     args = ap.parse_args(argv)
     today = datetime.date.today().isoformat()
     data: dict = {}
@@ -203,10 +248,12 @@ def main(argv=None) -> int:
         data["load_note"] = args.load_note
         n = sum(len(v["runs"]) for k, v in data.items() if "/" in k and not k.startswith("nm/"))
         n += sum(1 for k in data if k.startswith("nm/"))
-        head = (f"Generated {today} by `python benchmarks/ensembles.py --from-json ...` from "
-                f"parts flown apart with `--seeds {data.get('seeds_spec', '?')}` and "
-                f"`--scenario` / `--no-nm` ({n} flights; "
-                f"{sum(data.get('wall_s_parts', [0.0])):.0f} s of wall time in all).")
+        head = (
+            f"Generated {today} by `python benchmarks/ensembles.py --from-json ...` from "
+            f"parts flown apart with `--seeds {data.get('seeds_spec', '?')}` and "
+            f"`--scenario` / `--no-nm` ({n} flights; "
+            f"{sum(data.get('wall_s_parts', [0.0])):.0f} s of wall time in all)."
+        )
     else:
         seeds = parse_seeds(args.seeds)
         workers = args.workers or os.cpu_count() or 1
@@ -221,21 +268,29 @@ def main(argv=None) -> int:
         for name in () if args.only_nm else args.scenario or SCENARIOS:
             for d in args.design or DESIGNS:
                 t, load_start = time.perf_counter(), os.getloadavg()[0]
-                ens = fly_ensemble(name, seeds, controller=d, workers=workers,
-                                   on_flight=_reporter(name, d))  # fmt: skip
+                ens = fly_ensemble(
+                    name, seeds, controller=d, workers=workers, on_flight=_reporter(name, d)
+                )
                 if (name, d) == TIMED:
-                    data["timing"] = {"n": len(seeds), "wall_s": time.perf_counter() - t,
-                                      "workers": workers, "load": os.getloadavg()[0],
-                                      "load_start": load_start, "cores": os.cpu_count()}
+                    data["timing"] = {
+                        "n": len(seeds),
+                        "wall_s": time.perf_counter() - t,
+                        "workers": workers,
+                        "load": os.getloadavg()[0],
+                        "load_start": load_start,
+                        "cores": os.cpu_count(),
+                    }
                 data[f"{name}/{d}"] = dict(ens.to_json(), jitter_position_m=ens.jitter.position_m)
                 save()
         if not args.no_nm:
             data.update({f"nm/{k}": v for k, v in nm_experiment(workers).items()})
             save()
         n = sum(len(v["runs"]) for k, v in data.items() if "/" in k and not k.startswith("nm/"))
-        head = (f"Generated {today} by `python benchmarks/ensembles.py --seeds {args.seeds}` "
-                f"({n} flights, {time.perf_counter() - t0:.0f} s on {workers} workers; load "
-                f"average {os.getloadavg()[0]:.1f} at the end).")
+        head = (
+            f"Generated {today} by `python benchmarks/ensembles.py --seeds {args.seeds}` "
+            f"({n} flights, {time.perf_counter() - t0:.0f} s on {workers} workers; load "
+            f"average {os.getloadavg()[0]:.1f} at the end)."
+        )
     text = render(data, head)
     print(text)
     if args.update_docs:
@@ -243,7 +298,7 @@ def main(argv=None) -> int:
         old = doc.read_text()
         block = f"{BEGIN}\n{text}\n{END}"
         if BEGIN in old and END in old:
-            new = old[: old.index(BEGIN)] + block + old[old.index(END) + len(END):]
+            new = old[: old.index(BEGIN)] + block + old[old.index(END) + len(END) :]
         else:
             new = old.rstrip("\n") + "\n\n" + block + "\n"
         doc.write_text(new)

@@ -117,9 +117,17 @@ class _BarePhysicsC:
         from mambo_sim.plant.mjlib import timers_off
 
         with timers_off():
-            self._rollout([self.m] * self.nsim, [self.d], self.state, self.ctrl, skip_checks=True,
-                          nstep=self.k, control_spec=int(self._mujoco.mjtState.mjSTATE_CTRL),
-                          state=self.out, sensordata=self.sens)  # fmt: skip
+            self._rollout(
+                [self.m] * self.nsim,
+                [self.d],
+                self.state,
+                self.ctrl,
+                skip_checks=True,
+                nstep=self.k,
+                control_spec=int(self._mujoco.mjtState.mjSTATE_CTRL),
+                state=self.out,
+                sensordata=self.sens,
+            )
         self.state = self.out[:, -1]
         return None, 0.0, False, False, {}
 
@@ -150,22 +158,36 @@ def main(argv: list[str] | None = None) -> int:
     physics = _BarePhysics(single)
     envs = {}
     for nsim in a.copies:
-        envs[f"MamboVectorEnv x{nsim}"] = (gymnasium.make_vec("mambo_sim/Waypoint-v0",
-                                                              num_envs=nsim, **KW), nsim, ())
-        envs[f"MamboVectorEnv x{nsim}, summaries=False"] = (gymnasium.make_vec(
-            "mambo_sim/Waypoint-v0", num_envs=nsim, summaries=False, **KW), nsim, ())
-        envs[f"SyncVectorEnv x{nsim}"] = (gymnasium.vector.SyncVectorEnv(
-            [lambda: MamboEnv(**KW)] * nsim), nsim, ())
-        envs[f"bare physics in C x{nsim}: mujoco.rollout, {single.physics_per_step} steps a "
-             "copy-step"] = (_BarePhysicsC(single, nsim), nsim, ())
+        envs[f"MamboVectorEnv x{nsim}"] = (
+            gymnasium.make_vec("mambo_sim/Waypoint-v0", num_envs=nsim, **KW),
+            nsim,
+            (),
+        )
+        envs[f"MamboVectorEnv x{nsim}, summaries=False"] = (
+            gymnasium.make_vec("mambo_sim/Waypoint-v0", num_envs=nsim, summaries=False, **KW),
+            nsim,
+            (),
+        )
+        envs[f"SyncVectorEnv x{nsim}"] = (
+            gymnasium.vector.SyncVectorEnv([lambda: MamboEnv(**KW)] * nsim),
+            nsim,
+            (),
+        )
+        envs[
+            f"bare physics in C x{nsim}: mujoco.rollout, {single.physics_per_step} steps a "
+            "copy-step"
+        ] = (_BarePhysicsC(single, nsim), nsim, ())
         asy = gymnasium.vector.AsyncVectorEnv([lambda: MamboEnv(**KW)] * nsim)
-        envs[f"AsyncVectorEnv x{nsim}"] = (asy, nsim,
-                                           [p.pid for p in asy.processes])
+        envs[f"AsyncVectorEnv x{nsim}"] = (asy, nsim, [p.pid for p in asy.processes])
     assert all(isinstance(e, MamboVectorEnv) for k, (e, _, _) in envs.items() if "MamboV" in k)
     for _ in range(a.repeat):
         add("MamboEnv (single)", single, 0, a.steps * 4)
-        add(f"bare physics: {single.physics_per_step} mj_step a copy-step (the ceiling)",
-            physics, 0, a.steps * 4)
+        add(
+            f"bare physics: {single.physics_per_step} mj_step a copy-step (the ceiling)",
+            physics,
+            0,
+            a.steps * 4,
+        )
         for name, (env, nsim, procs) in envs.items():
             add(name, env, nsim, max(a.steps // nsim * 4, 50), procs)
     best = {k: min(v, key=lambda r: r[0] / r[2]) for k, v in rows.items()}

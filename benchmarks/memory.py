@@ -65,14 +65,23 @@ def measure(duration_s: float, *, disk: bool, record: bool) -> dict:
         traces.mkdir()
         env = dict(os.environ, MAMBO_SIM_TRACE_DIR=str(traces))
         env.pop("MAMBO_SIM_MEMORY_LIMIT", None)
-        args = [sys.executable, "-m", "mambo_sim.cli", "run", str(SCENARIO), "-q", "--set",
-                f"duration_s={duration_s:g}"]  # fmt: skip
+        args = [
+            sys.executable,
+            "-m",
+            "mambo_sim.cli",
+            "run",
+            str(SCENARIO),
+            "-q",
+            "--set",
+            f"duration_s={duration_s:g}",
+        ]
         args += ["-o", str(Path(tmp) / "run.rrd")] if record else ["--no-record"]
         if disk:
             args.append("--trace-on-disk")
         start = time.perf_counter()
-        proc = subprocess.Popen(args, env=env, cwd=tmp, stdout=subprocess.PIPE,
-                                stderr=subprocess.PIPE, text=True)  # fmt: skip
+        proc = subprocess.Popen(
+            args, env=env, cwd=tmp, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+        )
         peak = {"VmHWM": 0, "RssAnon": 0, "RssFile": 0, "RssShmem": 0, "disk_bytes": 0}
         while proc.poll() is None:
             try:
@@ -90,9 +99,16 @@ def measure(duration_s: float, *, disk: bool, record: bool) -> dict:
             raise RuntimeError(f"{args}: exit {proc.returncode}: {err.strip()}")
         rrd = (Path(tmp) / "run.rrd").stat().st_size if record else 0
     steps = round(duration_s * 1000)
-    return {"duration_s": duration_s, "steps": steps, "disk": disk, "record": record,
-            "wall_s": round(wall, 2), "rrd_bytes": rrd, **peak,
-            "stderr": [ln for ln in err.splitlines() if "trace on disk" in ln]}  # fmt: skip
+    return {
+        "duration_s": duration_s,
+        "steps": steps,
+        "disk": disk,
+        "record": record,
+        "wall_s": round(wall, 2),
+        "rrd_bytes": rrd,
+        **peak,
+        "stderr": [ln for ln in err.splitlines() if "trace on disk" in ln],
+    }
 
 
 def main() -> None:
@@ -100,9 +116,13 @@ def main() -> None:
     ap.add_argument("--durations", default="60,180", help="two flight lengths, s (slopes)")
     ap.add_argument("--record", action="store_true", help="also with a recording")
     ap.add_argument("--hour", action="store_true", help="also the one-hour flight")
-    ap.add_argument("--where", choices=("both", "memory", "disk"), default="both",
-                    help="the trace in memory, on disk, or both (default); memory alone for "
-                         "code before --trace-on-disk (41d40cb)")  # fmt: skip
+    ap.add_argument(
+        "--where",
+        choices=("both", "memory", "disk"),
+        default="both",
+        help="the trace in memory, on disk, or both (default); memory alone for "
+        "code before --trace-on-disk (41d40cb)",
+    )
     ap.add_argument("--json", help="write every row to this file")
     opts = ap.parse_args()
     d1, d2 = (float(v) for v in opts.durations.split(","))
@@ -114,21 +134,27 @@ def main() -> None:
             rows += [a, b]
             ds = b["steps"] - a["steps"]
             where = "disk" if disk else "memory"
-            print(f"trace in {where:6s} record={record!s:5s}: per step VmHWM "
-                  f"{(b['VmHWM'] - a['VmHWM']) / ds:6.0f} B, RssAnon "
-                  f"{(b['RssAnon'] - a['RssAnon']) / ds:6.0f} B, disk "
-                  f"{(b['disk_bytes'] - a['disk_bytes']) / ds:6.0f} B; at {d2:g} s: VmHWM "
-                  f"{b['VmHWM'] / 2**20:.0f} MB, RssAnon {b['RssAnon'] / 2**20:.0f} MB, "
-                  f"wall {b['wall_s']} s", flush=True)  # fmt: skip
+            print(
+                f"trace in {where:6s} record={record!s:5s}: per step VmHWM "
+                f"{(b['VmHWM'] - a['VmHWM']) / ds:6.0f} B, RssAnon "
+                f"{(b['RssAnon'] - a['RssAnon']) / ds:6.0f} B, disk "
+                f"{(b['disk_bytes'] - a['disk_bytes']) / ds:6.0f} B; at {d2:g} s: VmHWM "
+                f"{b['VmHWM'] / 2**20:.0f} MB, RssAnon {b['RssAnon'] / 2**20:.0f} MB, "
+                f"wall {b['wall_s']} s",
+                flush=True,
+            )
     if opts.hour:
         for disk, record in ((False, False), (True, False), (True, True)):
             h = measure(3600.0, disk=disk, record=record)
             rows.append(h)
-            print(f"one hour, trace in {'disk' if disk else 'memory'}, record={record}: wall "
-                  f"{h['wall_s']} s, rrd {h['rrd_bytes'] / 2**30:.2f} GB, "
-                  f"VmHWM {h['VmHWM'] / 2**30:.2f} GB, RssAnon {h['RssAnon'] / 2**30:.2f} GB, "
-                  f"RssFile {h['RssFile'] / 2**30:.2f} GB, disk {h['disk_bytes'] / 2**30:.2f} GB "
-                  f"{h['stderr']}", flush=True)  # fmt: skip
+            print(
+                f"one hour, trace in {'disk' if disk else 'memory'}, record={record}: wall "
+                f"{h['wall_s']} s, rrd {h['rrd_bytes'] / 2**30:.2f} GB, "
+                f"VmHWM {h['VmHWM'] / 2**30:.2f} GB, RssAnon {h['RssAnon'] / 2**30:.2f} GB, "
+                f"RssFile {h['RssFile'] / 2**30:.2f} GB, disk {h['disk_bytes'] / 2**30:.2f} GB "
+                f"{h['stderr']}",
+                flush=True,
+            )
     if opts.json:
         Path(opts.json).write_text(json.dumps(rows, indent=1) + "\n")
 

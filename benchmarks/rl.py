@@ -36,8 +36,16 @@ sys.path.insert(0, str(ROOT))
 #: steps, 2 s at 50 Hz: the time the position loop needs to close a waypoint step), a smaller
 #: initial action noise (log std -2: std 0.135 instead of 1, whose thrust and tilt noise
 #: crashes every first episode within 1.5 s) and 64x64 tanh networks (the defaults).
-PPO_KW = {"n_steps": 512, "batch_size": 256, "n_epochs": 10, "gamma": 0.99,
-          "gae_lambda": 0.95, "learning_rate": 3e-4, "clip_range": 0.2, "ent_coef": 0.0}
+PPO_KW = {
+    "n_steps": 512,
+    "batch_size": 256,
+    "n_epochs": 10,
+    "gamma": 0.99,
+    "gae_lambda": 0.95,
+    "learning_rate": 3e-4,
+    "clip_range": 0.2,
+    "ent_coef": 0.0,
+}
 POLICY_KW = {"log_std_init": -2.0, "net_arch": [64, 64]}
 #: The policy's rate: 50 Hz, a quarter of the attitude loop's 200 Hz (the env runs the UDE
 #: attitude loop at its step; its roll step response at 50 Hz is that of 200 Hz within
@@ -52,8 +60,9 @@ def _imports():
         import stable_baselines3
         import torch
     except ImportError as exc:
-        raise SystemExit(f"benchmarks/rl.py needs the rl extra (pip install -e .[rl]): "
-                         f"{exc}") from None
+        raise SystemExit(
+            f"benchmarks/rl.py needs the rl extra (pip install -e .[rl]): {exc}"
+        ) from None
     torch.set_num_threads(1)  # the machine is shared: one core a run
     return stable_baselines3, torch
 
@@ -65,16 +74,29 @@ def make_env(task: str, scenario: str, overrides: tuple[str, ...] = ()):
     from mambo_sim.envs import MamboEnv
 
     # the scenario's own episode length, not the registered three_waypoint one
-    steps = MamboEnv.episode_steps(scenario, overrides=overrides,
-                                   control_rate_hz=CONTROL_RATE_HZ)
-    return gymnasium.make(TASK_IDS[task], scenario=scenario, overrides=overrides,
-                          action="attitude", control_rate_hz=CONTROL_RATE_HZ,
-                          max_episode_steps=steps)  # fmt: skip
+    steps = MamboEnv.episode_steps(scenario, overrides=overrides, control_rate_hz=CONTROL_RATE_HZ)
+    return gymnasium.make(
+        TASK_IDS[task],
+        scenario=scenario,
+        overrides=overrides,
+        action="attitude",
+        control_rate_hz=CONTROL_RATE_HZ,
+        max_episode_steps=steps,
+    )
 
 
-def train(task: str, seed: int, steps: int, out: Path, scenario: str,
-          max_minutes: float | None, *, n_envs: int = N_ENVS, n_steps: int | None = None,
-          overrides: tuple[str, ...] = ()) -> Path:  # fmt: skip
+def train(
+    task: str,
+    seed: int,
+    steps: int,
+    out: Path,
+    scenario: str,
+    max_minutes: float | None,
+    *,
+    n_envs: int = N_ENVS,
+    n_steps: int | None = None,
+    overrides: tuple[str, ...] = (),
+) -> Path:
     """PPO on ``task`` for ``steps`` env steps (all copies), then ``evaluate``; the run's
     folder.  ``n_envs`` copies, ``n_steps`` a rollout each (PPO_KW's by default)."""
     sb3, torch = _imports()
@@ -110,11 +132,17 @@ def train(task: str, seed: int, steps: int, out: Path, scenario: str,
                     self.over[j] += dt
                 if dones[j]:
                     crashed = bool(info.get("crash_reason"))
-                    episodes.append({"steps": int(self.num_timesteps), "return": float(self.ret[j]),
-                                     "length": int(self.length[j]), "crashed": crashed,
-                                     "tilt_over_bound_s": float(self.over[j]),
-                                     "wall_s": time.perf_counter() - start_wall,
-                                     "cpu_s": time.process_time() - start_cpu})  # fmt: skip
+                    episodes.append(
+                        {
+                            "steps": int(self.num_timesteps),
+                            "return": float(self.ret[j]),
+                            "length": int(self.length[j]),
+                            "crashed": crashed,
+                            "tilt_over_bound_s": float(self.over[j]),
+                            "wall_s": time.perf_counter() - start_wall,
+                            "cpu_s": time.process_time() - start_cpu,
+                        }
+                    )
                     self.ret[j], self.length[j], self.over[j] = 0.0, 0, 0.0
             late = max_minutes is not None and time.perf_counter() - start_wall > 60 * max_minutes
             return not late
@@ -128,19 +156,28 @@ def train(task: str, seed: int, steps: int, out: Path, scenario: str,
     if n_steps is not None:
         kw["n_steps"] = n_steps
         kw["batch_size"] = min(kw["batch_size"], n_steps * n_envs)
-    model = PPO("MlpPolicy", vec, seed=seed, device="cpu", verbose=0,
-                policy_kwargs=POLICY_KW, **kw)  # fmt: skip
+    model = PPO("MlpPolicy", vec, seed=seed, device="cpu", verbose=0, policy_kwargs=POLICY_KW, **kw)
 
     def save(*, partial: bool) -> None:
         wall, cpu = time.perf_counter() - start_wall, time.process_time() - start_cpu
         model.save(run_dir / "model.zip")
         vec.save(str(run_dir / "vecnormalize.pkl"))  # the observation statistics it needs
-        meta = {"task": task, "seed": seed, "scenario": scenario, "overrides": list(overrides),
-                "steps_asked": steps, "steps_done": int(model.num_timesteps), "wall_s": wall,
-                "cpu_s": cpu, "n_envs": n_envs, "ppo": kw, "policy": POLICY_KW,
-                "control_rate_hz": CONTROL_RATE_HZ, "partial": partial,
-                "versions": {"stable_baselines3": sb3.__version__,
-                             "torch": torch.__version__}}  # fmt: skip
+        meta = {
+            "task": task,
+            "seed": seed,
+            "scenario": scenario,
+            "overrides": list(overrides),
+            "steps_asked": steps,
+            "steps_done": int(model.num_timesteps),
+            "wall_s": wall,
+            "cpu_s": cpu,
+            "n_envs": n_envs,
+            "ppo": kw,
+            "policy": POLICY_KW,
+            "control_rate_hz": CONTROL_RATE_HZ,
+            "partial": partial,
+            "versions": {"stable_baselines3": sb3.__version__, "torch": torch.__version__},
+        }
         (run_dir / "curve.json").write_text(json.dumps({"meta": meta, "episodes": episodes}))
 
     model.learn(total_timesteps=steps, callback=Curve())
@@ -159,14 +196,30 @@ def _fly(env, act) -> dict:
             break
     res = env.unwrapped.result()
     tr = res.trace
-    err = np.sqrt((tr.state.x - tr.reference.x) ** 2 + (tr.state.y - tr.reference.y) ** 2
-                  + (tr.state.z - tr.reference.z) ** 2)  # fmt: skip
+    err = np.sqrt(
+        (tr.state.x - tr.reference.x) ** 2
+        + (tr.state.y - tr.reference.y) ** 2
+        + (tr.state.z - tr.reference.z) ** 2
+    )
     s = res.summary.to_json()
-    keep = ("crashed", "crash_reason", "sim_time_s", "waypoint_errors_m",
-            "waypoint_reach_times_s", "final_position_error_m", "max_position_error_after_s",
-            "time_outside_bound_s", "max_abs_roll_deg", "max_abs_pitch_deg",
-            "max_abs_roll_ref_deg", "max_abs_pitch_ref_deg", "rotor_saturation_s",
-            "tracking_frames", "tracking_lost_frames", "tracking_lost_s")  # fmt: skip
+    keep = (
+        "crashed",
+        "crash_reason",
+        "sim_time_s",
+        "waypoint_errors_m",
+        "waypoint_reach_times_s",
+        "final_position_error_m",
+        "max_position_error_after_s",
+        "time_outside_bound_s",
+        "max_abs_roll_deg",
+        "max_abs_pitch_deg",
+        "max_abs_roll_ref_deg",
+        "max_abs_pitch_ref_deg",
+        "rotor_saturation_s",
+        "tracking_frames",
+        "tracking_lost_frames",
+        "tracking_lost_s",
+    )
     out = {k: s.get(k) for k in keep}
     out["max_position_error_m"] = float(err.max())
     out["rms_position_error_m"] = float(np.sqrt(np.mean(err**2)))
@@ -174,8 +227,14 @@ def _fly(env, act) -> dict:
     return out
 
 
-def evaluate(task: str, run_dir: Path, scenario: str, model=None, vision: bool = False,
-             overrides: tuple[str, ...] = ()) -> dict:  # fmt: skip
+def evaluate(
+    task: str,
+    run_dir: Path,
+    scenario: str,
+    model=None,
+    vision: bool = False,
+    overrides: tuple[str, ...] = (),
+) -> dict:
     """The trained policy (deterministic) and the baselines, one episode each (seed 0), in
     the same env; ``vision``: also on three_waypoint_vision (the tracking metrics)."""
     from mambo_sim.envs import ControllerPolicy
@@ -192,8 +251,10 @@ def evaluate(task: str, run_dir: Path, scenario: str, model=None, vision: bool =
     for sc, over in scenarios:
         env = make_env(task, sc, over)
         # the training's observation statistics, frozen
-        norm = VecNormalize.load(str(run_dir / "vecnormalize.pkl"),
-                                 DummyVecEnv([lambda sc=sc, over=over: make_env(task, sc, over)]))
+        norm = VecNormalize.load(
+            str(run_dir / "vecnormalize.pkl"),
+            DummyVecEnv([lambda sc=sc, over=over: make_env(task, sc, over)]),
+        )
         norm.training = False
 
         def act(o, norm=norm):
@@ -213,8 +274,9 @@ def evaluate(task: str, run_dir: Path, scenario: str, model=None, vision: bool =
 
 def _binned(steps: np.ndarray, values: np.ndarray, edges: np.ndarray) -> np.ndarray:
     idx = np.digitize(steps, edges) - 1
-    return np.array([values[idx == b].mean() if np.any(idx == b) else np.nan
-                     for b in range(len(edges) - 1)])  # fmt: skip
+    return np.array(
+        [values[idx == b].mean() if np.any(idx == b) else np.nan for b in range(len(edges) - 1)]
+    )
 
 
 def report(out: Path, figure: Path) -> str:
@@ -227,9 +289,11 @@ def report(out: Path, figure: Path) -> str:
     runs = sorted(p for p in out.iterdir() if (p / "curve.json").exists())
     rates: set[str] = set()
     fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
-    lines = ["| run | env steps | CPU / wall (min) | return (first -> last 10 %) | crash rate "
-             "(first -> last 10 %) | time over bound per episode, s (last 10 %) |",
-             "|---|---|---|---|---|---|"]
+    lines = [
+        "| run | env steps | CPU / wall (min) | return (first -> last 10 %) | crash rate "
+        "(first -> last 10 %) | time over bound per episode, s (last 10 %) |",
+        "|---|---|---|---|---|---|",
+    ]
     for run in runs:
         data = json.loads((run / "curve.json").read_text())
         meta, eps = data["meta"], data["episodes"]
@@ -245,26 +309,36 @@ def report(out: Path, figure: Path) -> str:
         for ax, v in zip(axes, (ret, crash, over), strict=True):
             ax.plot(mid, _binned(st, v, edges), marker=".", label=run.name)
         k = max(1, len(eps) // 10)
-        lines.append(f"| {run.name} | {meta['steps_done']:,} | {meta['cpu_s'] / 60:.1f} / "
-                     f"{meta['wall_s'] / 60:.1f} | {ret[:k].mean():.1f} -> {ret[-k:].mean():.1f} "
-                     f"| {crash[:k].mean():.2f} -> {crash[-k:].mean():.2f} | "
-                     f"{over[-k:].mean():.3f} |")  # fmt: skip
-    for ax, title in zip(axes, ("episode return", "crash rate (lost beyond 2 m included)",
-                                   "time over the tilt bound (s)"),
-                         strict=True):  # fmt: skip
+        lines.append(
+            f"| {run.name} | {meta['steps_done']:,} | {meta['cpu_s'] / 60:.1f} / "
+            f"{meta['wall_s'] / 60:.1f} | {ret[:k].mean():.1f} -> {ret[-k:].mean():.1f} "
+            f"| {crash[:k].mean():.2f} -> {crash[-k:].mean():.2f} | "
+            f"{over[-k:].mean():.3f} |"
+        )
+    for ax, title in zip(
+        axes,
+        ("episode return", "crash rate (lost beyond 2 m included)", "time over the tilt bound (s)"),
+        strict=True,
+    ):
         ax.set_title(title)
         ax.set_xlabel("env steps")
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
-    fig.suptitle(f"PPO (stable-baselines3) on mambo_sim envs, attitude action, "
-                 f"{'/'.join(sorted(rates)) or '?'} Hz; means over 5 % bins of training",
-                 fontsize=10)  # fmt: skip
+    fig.suptitle(
+        f"PPO (stable-baselines3) on mambo_sim envs, attitude action, "
+        f"{'/'.join(sorted(rates)) or '?'} Hz; means over 5 % bins of training",
+        fontsize=10,
+    )
     fig.tight_layout()
     figure.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(figure, dpi=110)
-    lines += ["", "| run (scenario) | controller | crashed | waypoint errors (m) | max / rms "
-              "position error (m) | max after 1 s (m) | time outside bound (s) | max roll, pitch "
-              "(deg) | tracking lost (s) |", "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    lines += [
+        "",
+        "| run (scenario) | controller | crashed | waypoint errors (m) | max / rms "
+        "position error (m) | max after 1 s (m) | time outside bound (s) | max roll, pitch "
+        "(deg) | tracking lost (s) |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     for run in runs:
         path = run / "eval.json"
         if not path.exists():
@@ -273,12 +347,14 @@ def report(out: Path, figure: Path) -> str:
             for name, r in rows.items():
                 wp = ", ".join("-" if e is None else f"{e:.3f}" for e in r["waypoint_errors_m"])
                 lost = "-" if r["tracking_lost_s"] is None else f"{r['tracking_lost_s']:.2f}"
-                lines.append(f"| {run.name} ({sc}) | {name} | {r['crashed']} | {wp or '-'} | "
-                             f"{r['max_position_error_m']:.3f} / {r['rms_position_error_m']:.3f} "
-                             f"| {r['max_position_error_after_1s_m']:.3f} | "
-                             f"{r['time_outside_bound_s']:.3f} | {r['max_abs_roll_deg']:.1f}, "
-                             f"{r['max_abs_pitch_deg']:.1f} | "
-                             f"{lost} |")  # fmt: skip
+                lines.append(
+                    f"| {run.name} ({sc}) | {name} | {r['crashed']} | {wp or '-'} | "
+                    f"{r['max_position_error_m']:.3f} / {r['rms_position_error_m']:.3f} "
+                    f"| {r['max_position_error_after_1s_m']:.3f} | "
+                    f"{r['time_outside_bound_s']:.3f} | {r['max_abs_roll_deg']:.1f}, "
+                    f"{r['max_abs_pitch_deg']:.1f} | "
+                    f"{lost} |"
+                )
     return "\n".join(lines)
 
 

@@ -99,7 +99,10 @@ TARGETS = {
     "D under 2 s (--no-record)": ("cli_wall_s", "<", 2.0),
     "D under 2 s (with recording)": ("cli_recorded_wall_s", "<", 2.0),
     "V: 25 s flight with camera, blur and front end in the loop under 20 s": (
-        "vision_flight_wall_s", "<", 20.0),
+        "vision_flight_wall_s",
+        "<",
+        20.0,
+    ),
     "1000 variants under 5 min (wall, as measured)": ("sweep_1000_s", "<", 300.0),
     "1000 variants under 5 min (idle machine, from CPU time)": (
         "sweep_1000_cpu_projection_s",
@@ -248,8 +251,9 @@ def bench_realistic(scenario_path: Path, repeat: int) -> dict:
     import yaml
 
     shipped = yaml.safe_load(REALISTIC_FILE.read_text(encoding="utf-8"))
-    sc = load_scenario(scenario_path, overrides=[f"{k}={json.dumps(shipped[k])}"
-                                                 for k in ("plant", "sensors")])  # fmt: skip
+    sc = load_scenario(
+        scenario_path, overrides=[f"{k}={json.dumps(shipped[k])}" for k in ("plant", "sensors")]
+    )
     simulate(sc)  # its machine code loaded
     fast, slow = Timer(), Timer()
     res = None
@@ -257,10 +261,12 @@ def bench_realistic(scenario_path: Path, repeat: int) -> dict:
         res = fast(lambda: simulate(sc))
         slow(lambda: simulate(sc, compiled=False))
     n = sc.n_steps
-    return {"realistic_loop": res.summary.loop,
-            "realistic_steps_per_s": n / fast.best_wall,
-            "realistic_python_steps_per_s": n / slow.best_wall,
-            "realistic_compiled_over_python": slow.best_wall / fast.best_wall}  # fmt: skip
+    return {
+        "realistic_loop": res.summary.loop,
+        "realistic_steps_per_s": n / fast.best_wall,
+        "realistic_python_steps_per_s": n / slow.best_wall,
+        "realistic_compiled_over_python": slow.best_wall / fast.best_wall,
+    }
 
 
 def stop_group(proc: subprocess.Popen, timeout_s: float = 20.0) -> None:
@@ -304,10 +310,13 @@ def bench_live(scenario, repeat: int, tmp: Path) -> dict:
     # In a session of its own, stopped as a group: the venv's ``rerun`` is a Python wrapper
     # (rerun_cli) whose child is the viewer binary, and a signal to the wrapper alone left
     # that child listening, and saving, after the benchmark.
-    recv = subprocess.Popen([exe, "--port", str(port), "--save", str(tmp / "live.rrd")],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            env={**os.environ, "RERUN_ANALYTICS": "0"},
-                            start_new_session=True)  # fmt: skip
+    recv = subprocess.Popen(
+        [exe, "--port", str(port), "--save", str(tmp / "live.rrd")],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        env={**os.environ, "RERUN_ANALYTICS": "0"},
+        start_new_session=True,
+    )
     deadline = time.monotonic() + 30
     while time.monotonic() < deadline:  # until it listens
         with socket.socket() as s:
@@ -333,14 +342,17 @@ def bench_live(scenario, repeat: int, tmp: Path) -> dict:
     finally:
         stop_group(recv)
     return {
-        "live_run_wall_s": tb.best_wall, "live_wall_s": tl.best_wall,
-        "serve_wall_s": ts.best_wall, "live_over_run": tl.best_wall / tb.best_wall,
+        "live_run_wall_s": tb.best_wall,
+        "live_wall_s": tl.best_wall,
+        "serve_wall_s": ts.best_wall,
+        "live_over_run": tl.best_wall / tb.best_wall,
         "serve_over_run": ts.best_wall / tb.best_wall,
         "live_over_run_cpu": tl.best_cpu / tb.best_cpu,
         "serve_over_run_cpu": ts.best_cpu / tb.best_cpu,
-        "live_rows_sent": sent.get("rows"), "live_sends": sent.get("sends"),
+        "live_rows_sent": sent.get("rows"),
+        "live_sends": sent.get("sends"),
         "live_send_s": sent.get("send_s"),
-    }  # fmt: skip
+    }
 
 
 # --- controller and loop breakdown ----------------------------------------------------------
@@ -409,10 +421,17 @@ def bench_breakdown(scenario, result, repeat: int) -> dict:
     states = rows_of(State, tr.state)
     refs = rows_of(Reference, tr.reference)
     c, sig = tr.command, tr.command.signals
-    heads = zip(*(a.tolist() for a in (c.F, c.tau_phi, c.tau_theta, c.tau_psi, c.phi_r,
-                                       c.theta_r, c.psi_r)), strict=True)  # fmt: skip
-    commands = [Command(*h, UDESignals(*s)) for h, s in
-                zip(heads, rows_of(UDESignals, [sig[k] for k in sig]), strict=True)]  # fmt: skip
+    heads = zip(
+        *(
+            a.tolist()
+            for a in (c.F, c.tau_phi, c.tau_theta, c.tau_psi, c.phi_r, c.theta_r, c.psi_r)
+        ),
+        strict=True,
+    )
+    commands = [
+        Command(*h, UDESignals(*s))
+        for h, s in zip(heads, rows_of(UDESignals, [sig[k] for k in sig]), strict=True)
+    ]
     cfg = scenario.controller
     dt = scenario.physics.timestep_s * scenario.control_decimation
     plant = build_plant(scenario)
@@ -466,8 +485,23 @@ def bench_breakdown(scenario, result, repeat: int) -> dict:
         t0 = time.perf_counter()
         for i in range(n):
             F, tp, tt, ts, pr, qr, sr, sg = commands[i]
-            pack(view, i * width, *states[i], F, tp, tt, ts, pr, qr, sr, *sg, *thrusts,
-                 *force.tolist(), *qpos_rows[i], 0)  # fmt: skip
+            pack(
+                view,
+                i * width,
+                *states[i],
+                F,
+                tp,
+                tt,
+                ts,
+                pr,
+                qr,
+                sr,
+                *sg,
+                *thrusts,
+                *force.tolist(),
+                *qpos_rows[i],
+                0,
+            )
         return time.perf_counter() - t0
 
     rows_s = min(rows() for _ in range(repeat))
@@ -554,8 +588,14 @@ def profile_run(scenario, top: int = 12) -> list[dict]:
     st = pstats.Stats(prof, stream=io.StringIO())
     rows = []
     for (file, line, fn), (_cc, nc, tt, ct, _) in st.stats.items():  # type: ignore[attr-defined]
-        rows.append({"function": f"{Path(file).name}:{line}({fn})", "calls": nc,
-                     "tottime_s": tt, "cumtime_s": ct})  # fmt: skip
+        rows.append(
+            {
+                "function": f"{Path(file).name}:{line}({fn})",
+                "calls": nc,
+                "tottime_s": tt,
+                "cumtime_s": ct,
+            }
+        )
     rows.sort(key=lambda r: -r["tottime_s"])
     return rows[:top]
 
@@ -620,8 +660,14 @@ def _child(cmd: list[str], cwd: Path, extra_env: dict | None = None) -> tuple[fl
     """Wall time and CPU time (user + system) of one child process."""
     r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                   cwd=cwd, env={**_env(), **(extra_env or {})})  # fmt: skip
+    subprocess.run(
+        cmd,
+        check=True,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        cwd=cwd,
+        env={**_env(), **(extra_env or {})},
+    )
     wall = time.perf_counter() - t0
     r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     return wall, (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
@@ -634,11 +680,12 @@ def bench_cli(scenario_path: Path, repeat: int, tmp: Path) -> dict:
         "cli_recorded": [*run, "-o", str(tmp / "cli.rrd"), "--overwrite"],
         "python_startup": [sys.executable, "-c", "pass"],
         "import_sim": [sys.executable, "-c", "import mambo_sim.cli, mambo_sim.run.simulate"],
-        "import_sim_recording": [sys.executable, "-c",
-                                 "import mambo_sim.cli, mambo_sim.run.simulate, "
-                                 "mambo_sim.recording, "
-                                 "rerun"],
-    }  # fmt: skip
+        "import_sim_recording": [
+            sys.executable,
+            "-c",
+            "import mambo_sim.cli, mambo_sim.run.simulate, mambo_sim.recording, rerun",
+        ],
+    }
     walls: dict[str, list[float]] = {k: [] for k in cases}
     cpus: dict[str, list[float]] = {k: [] for k in cases}
     for _ in range(repeat):  # interleaved, like A, B, C
@@ -682,8 +729,14 @@ def bench_batch(scenario, sizes, threads, steps: int) -> list[dict]:
                         ctrl[:] = f[:, None]
                         b.step()
                     wall = time.perf_counter() - t0
-                out.append({"integrator": integrator, "nsim": nsim, "nthread": nthread,
-                            "sim_steps_per_s": nsim * steps / wall})  # fmt: skip
+                out.append(
+                    {
+                        "integrator": integrator,
+                        "nsim": nsim,
+                        "nthread": nthread,
+                        "sim_steps_per_s": nsim * steps / wall,
+                    }
+                )
     return out
 
 
@@ -742,43 +795,75 @@ def bench_batch_cascade(scenario, sizes, threads, steps: int) -> list[dict]:
                 b.step()
             wall = time.perf_counter() - t0
         err = np.linalg.norm(qpos[:, :3] - ref, axis=1)
-        out.append({"nsim": nsim, "nthread": nthread, "sim_steps_per_s": nsim * steps / wall,
-                    "controller_us_per_batch_step": 1e6 * t_ctrl / steps,
-                    "final_error_m_mean": float(err.mean()),
-                    "crashed": int(crashed.sum())})  # fmt: skip
+        out.append(
+            {
+                "nsim": nsim,
+                "nthread": nthread,
+                "sim_steps_per_s": nsim * steps / wall,
+                "controller_us_per_batch_step": 1e6 * t_ctrl / steps,
+                "final_error_m_mean": float(err.mean()),
+                "crashed": int(crashed.sum()),
+            }
+        )
     return out
 
 
 # --- sweeps ----------------------------------------------------------------------------------
 
 
-def bench_sweeps(scenario_path: Path, sizes, workers, tmp: Path, steps_per_run: int,
-                 executors=("process", "batch")) -> list[dict]:  # fmt: skip
+def bench_sweeps(
+    scenario_path: Path,
+    sizes,
+    workers,
+    tmp: Path,
+    steps_per_run: int,
+    executors=("process", "batch"),
+) -> list[dict]:
     """`mambo-sim sweep` start to exit, payload ~ uniform(0, 10 g), for each executor."""
     out = []
     for ex, w, n in itertools.product(executors, workers, sizes):
         d = tmp / f"sweep-{ex}-{w}-{n}"
         t0 = time.perf_counter()
         proc = subprocess.run(
-            [*cli_command(), "sweep", str(scenario_path), "--random",
-             "plant.payload_kg=uniform(0,0.01)", "--n", str(n), "--workers", str(w),
-             "--executor", ex, "-o", str(d), "--overwrite"],
-            stdout=subprocess.DEVNULL, cwd=tmp, env=_env(),
-        )  # fmt: skip
+            [
+                *cli_command(),
+                "sweep",
+                str(scenario_path),
+                "--random",
+                "plant.payload_kg=uniform(0,0.01)",
+                "--n",
+                str(n),
+                "--workers",
+                str(w),
+                "--executor",
+                ex,
+                "-o",
+                str(d),
+                "--overwrite",
+            ],
+            stdout=subprocess.DEVNULL,
+            cwd=tmp,
+            env=_env(),
+        )
         wall = time.perf_counter() - t0
         if proc.returncode not in (0, 1):  # 1: an expectation failed in some run
             raise RuntimeError(f"sweep exited with {proc.returncode}")
         summary = json.loads((d / "summary.json").read_text())
-        out.append({
-            "executor": ex, "variants": n, "workers": w, "wall_s": wall,
-            "run_wall_s": summary["run_wall_time_s"],
-            "fixed_s": max(wall - summary["run_wall_time_s"], 0.0),
-            "run_cpu_s_mean": summary["run_cpu_s_mean"],
-            "run_wall_s_mean": summary["run_wall_s_mean"],
-            "runs_per_s": n / wall,
-            "sim_steps_per_s": n * steps_per_run / wall,
-            "recordings": sum(1 for _ in d.glob("run-*.rrd")),
-        })  # fmt: skip
+        out.append(
+            {
+                "executor": ex,
+                "variants": n,
+                "workers": w,
+                "wall_s": wall,
+                "run_wall_s": summary["run_wall_time_s"],
+                "fixed_s": max(wall - summary["run_wall_time_s"], 0.0),
+                "run_cpu_s_mean": summary["run_cpu_s_mean"],
+                "run_wall_s_mean": summary["run_wall_s_mean"],
+                "runs_per_s": n / wall,
+                "sim_steps_per_s": n * steps_per_run / wall,
+                "recordings": sum(1 for _ in d.glob("run-*.rrd")),
+            }
+        )
         shutil.rmtree(d)
     return out
 
@@ -795,8 +880,9 @@ def extrapolate_1000(sweeps: list[dict]) -> dict | None:
         return None
     w = max(s["workers"] for s in sweeps)
     top = max(s["variants"] for s in sweeps if s["workers"] == w)
-    big = min((s for s in sweeps if s["workers"] == w and s["variants"] == top),
-              key=lambda s: s["wall_s"])  # fmt: skip
+    big = min(
+        (s for s in sweeps if s["workers"] == w and s["variants"] == top), key=lambda s: s["wall_s"]
+    )
     return {
         "workers": w,
         "executor": big["executor"],
@@ -840,9 +926,14 @@ def markdown(fig: dict) -> str:
         "|---|---|---|---|",
         f"| A | bare physics, mj_step loop (MuJoCo's profiling clock off, as runs fly) | "
         f"{fig['bare_steps_per_s']:,.0f} steps/s | {fig['bare_cpu_steps_per_s']:,.0f} steps/s |",
-        *([f"| Aclk | the same with the clock the mujoco bindings install (their default) | "
-           f"{fig['bare_clock_steps_per_s']:,.0f} steps/s | |"]
-          if "bare_clock_steps_per_s" in fig else []),
+        *(
+            [
+                f"| Aclk | the same with the clock the mujoco bindings install (their default) | "
+                f"{fig['bare_clock_steps_per_s']:,.0f} steps/s | |"
+            ]
+            if "bare_clock_steps_per_s" in fig
+            else []
+        ),
         f"| B | simulate(), no recording ({fig['run_loop']} loop) | "
         f"{fig['run_steps_per_s']:,.0f} steps/s "
         f"({fig['run_wall_s']:.3f} s) | {fig['run_cpu_steps_per_s']:,.0f} steps/s |",
@@ -862,14 +953,20 @@ def markdown(fig: dict) -> str:
         f"{fig['record_write_s']:.3f} s (first, with `import rerun`: "
         f"{fig['record_write_first_s']:.3f} s) | |",
         f"| | C - B: what the recording adds to a run | {fig['record_overhead_s']:.3f} s | |",
-        *([f"| L | simulate() streamed live (`--live URL`: to a rerun receiver process; "
-           f"{fig['live_rows_sent']} rows in {fig['live_sends']} sends) | "
-           f"{fig['live_wall_s']:.3f} s, {fig['live_over_run']:.2f} x B "
-           f"({fig['live_run_wall_s']:.3f} s in the same rounds) | "
-           f"{fig['live_over_run_cpu']:.2f} x B |",
-           f"| L | simulate() served (`--serve`: gRPC server and web viewer in the process) | "
-           f"{fig['serve_wall_s']:.3f} s, {fig['serve_over_run']:.2f} x B | "
-           f"{fig['serve_over_run_cpu']:.2f} x B |"] if "live_wall_s" in fig else []),
+        *(
+            [
+                f"| L | simulate() streamed live (`--live URL`: to a rerun receiver process; "
+                f"{fig['live_rows_sent']} rows in {fig['live_sends']} sends) | "
+                f"{fig['live_wall_s']:.3f} s, {fig['live_over_run']:.2f} x B "
+                f"({fig['live_run_wall_s']:.3f} s in the same rounds) | "
+                f"{fig['live_over_run_cpu']:.2f} x B |",
+                f"| L | simulate() served (`--serve`: gRPC server and web viewer in the process) | "
+                f"{fig['serve_wall_s']:.3f} s, {fig['serve_over_run']:.2f} x B | "
+                f"{fig['serve_over_run_cpu']:.2f} x B |",
+            ]
+            if "live_wall_s" in fig
+            else []
+        ),
         f"| D | `mambo-sim run --no-record`, start to exit | {fig['cli_wall_s']:.2f} s | "
         f"{fig['cli_cpu_s']:.2f} s |",
         f"| D cold | the same, compile cache empty (first run after an install or edit) | "
@@ -918,12 +1015,18 @@ def markdown(fig: dict) -> str:
         f"| whole loop step (1e6 / Bpy's loop rate) | "
         f"{1e6 / fig['run_python_loop_steps_per_s']:.1f} |",
         "",
-        *(["**The pieces add up to more than the whole loop step: they were timed while the "
-           "machine was busier than during B. Run the benchmark again.**", ""]
-          if fig["loop_other_us_per_step"] < 0 else []),
+        *(
+            [
+                "**The pieces add up to more than the whole loop step: they were timed while the "
+                "machine was busier than during B. Run the benchmark again.**",
+                "",
+            ]
+            if fig["loop_other_us_per_step"] < 0
+            else []
+        ),
         f"The controller update costs {fig['controller_over_flight_step']:.2f} of a physics "
         "step in flight (`controller_over_flight_step`): the issue's gloss on B >= 50 % of A, "
-        "\"the controller stack costs no more than the physics\", read on the controller alone.",
+        '"the controller stack costs no more than the physics", read on the controller alone.',
         "",
         f"V: `vision: {{}}` (160 x 120 at 30 Hz, 20 ms exposure, ORB front end in the loop): "
         f"{fig['vision_flight_wall_s']:.2f} s wall for the flight ({fig['vision_frames']} "
@@ -936,46 +1039,76 @@ def markdown(fig: dict) -> str:
         "",
     ]
     for name, t in fig["targets"].items():
-        L.append(f"- {name}: {t['value']:.3g} (limit {t['limit']:g}) "
-                 f"**{'met' if t['met'] else 'MISSED'}**")  # fmt: skip
-    L += ["", "Top of cProfile for one simulate() (own time; profiling slows it ~2x):", "",
-          "| function | calls | own s | cum s |", "|---|---|---|---|"]  # fmt: skip
+        L.append(
+            f"- {name}: {t['value']:.3g} (limit {t['limit']:g}) "
+            f"**{'met' if t['met'] else 'MISSED'}**"
+        )
+    L += [
+        "",
+        "Top of cProfile for one simulate() (own time; profiling slows it ~2x):",
+        "",
+        "| function | calls | own s | cum s |",
+        "|---|---|---|---|",
+    ]
     for p in fig["profile_top"]:
-        L.append(f"| `{p['function']}` | {p['calls']} | {p['tottime_s']:.3f} | "
-                 f"{p['cumtime_s']:.3f} |")  # fmt: skip
-    L += ["", f"`mujoco.batch.Batch`, raw physics, hover thrust + a vectorised altitude PD, "
-          f"{fig['batch_steps']} steps:", "",
-          "| integrator | nsim | threads | sim-steps/s |", "|---|---|---|---|"]  # fmt: skip
+        L.append(
+            f"| `{p['function']}` | {p['calls']} | {p['tottime_s']:.3f} | {p['cumtime_s']:.3f} |"
+        )
+    L += [
+        "",
+        f"`mujoco.batch.Batch`, raw physics, hover thrust + a vectorised altitude PD, "
+        f"{fig['batch_steps']} steps:",
+        "",
+        "| integrator | nsim | threads | sim-steps/s |",
+        "|---|---|---|---|",
+    ]
     for b in fig["batch"]:
-        L.append(f"| {b['integrator']} | {b['nsim']} | {b['nthread']} | "
-                 f"{b['sim_steps_per_s']:,.0f} |")  # fmt: skip
-    L += ["", "`mujoco.batch.Batch` (RK4) with a vectorised stand-in of the cascade (position PD, "
-          "tanh bound, attitude PD, mixer, clip, crash flag; about 45 numpy operations a step), "
-          f"{fig['batch_cascade_steps']} steps:", "",
-          "| nsim | threads | sim-steps/s | controller us per batch step | 1000 x 25 s flights |",
-          "|---|---|---|---|---|"]  # fmt: skip
+        L.append(
+            f"| {b['integrator']} | {b['nsim']} | {b['nthread']} | {b['sim_steps_per_s']:,.0f} |"
+        )
+    L += [
+        "",
+        "`mujoco.batch.Batch` (RK4) with a vectorised stand-in of the cascade (position PD, "
+        "tanh bound, attitude PD, mixer, clip, crash flag; about 45 numpy operations a step), "
+        f"{fig['batch_cascade_steps']} steps:",
+        "",
+        "| nsim | threads | sim-steps/s | controller us per batch step | 1000 x 25 s flights |",
+        "|---|---|---|---|---|",
+    ]
     for b in fig["batch_cascade"]:
-        L.append(f"| {b['nsim']} | {b['nthread']} | {b['sim_steps_per_s']:,.0f} | "
-                 f"{b['controller_us_per_batch_step']:.0f} | "
-                 f"{1000 * 25000 / b['sim_steps_per_s']:.0f} s |")  # fmt: skip
+        L.append(
+            f"| {b['nsim']} | {b['nthread']} | {b['sim_steps_per_s']:,.0f} | "
+            f"{b['controller_us_per_batch_step']:.0f} | "
+            f"{1000 * 25000 / b['sim_steps_per_s']:.0f} s |"
+        )
     if fig.get("sweeps"):
-        L += ["", "`mambo-sim sweep` of the scenario, start to exit (payload uniform(0, 10 g)); "
-              "per run: its wall and CPU time in its worker (for `batch`, a chunk's time shared "
-              "out over its variants):",
-              "", "| executor | variants | workers | wall s | runs/s | sim-steps/s | run wall s | "
-              "run CPU s |", "|---|---|---|---|---|---|---|---|"]  # fmt: skip
+        L += [
+            "",
+            "`mambo-sim sweep` of the scenario, start to exit (payload uniform(0, 10 g)); "
+            "per run: its wall and CPU time in its worker (for `batch`, a chunk's time shared "
+            "out over its variants):",
+            "",
+            "| executor | variants | workers | wall s | runs/s | sim-steps/s | run wall s | "
+            "run CPU s |",
+            "|---|---|---|---|---|---|---|---|",
+        ]
         for s in fig["sweeps"]:
-            L.append(f"| {s.get('executor', 'process')} | {s['variants']} | {s['workers']} | "
-                     f"{s['wall_s']:.1f} | {s['runs_per_s']:.2f} | {s['sim_steps_per_s']:,.0f} | "
-                     f"{s['run_wall_s_mean']:.3f} | {s['run_cpu_s_mean']:.3f} |")  # fmt: skip
+            L.append(
+                f"| {s.get('executor', 'process')} | {s['variants']} | {s['workers']} | "
+                f"{s['wall_s']:.1f} | {s['runs_per_s']:.2f} | {s['sim_steps_per_s']:,.0f} | "
+                f"{s['run_wall_s_mean']:.3f} | {s['run_cpu_s_mean']:.3f} |"
+            )
         e = fig.get("sweep_1000")
         if e:
             how = "measured" if e["measured"] else f"scaled from {e['from_variants']} variants"
-            L += ["", f"1000 variants on {e['workers']} workers, `--executor {e['executor']}`: "
-                  f"{e['sweep_1000_s']:.0f} s ({how}); the physics limit of "
-                  f"{e['workers']} cores (1000 x {fig['steps']} steps at {e['workers']} x A) is "
-                  f"{fig['sweep_1000_physics_limit_s']:.0f} s, so the campaign runs at "
-                  f"{fig['sweep_1000_fraction_of_limit']:.2f} of it."]  # fmt: skip
+            L += [
+                "",
+                f"1000 variants on {e['workers']} workers, `--executor {e['executor']}`: "
+                f"{e['sweep_1000_s']:.0f} s ({how}); the physics limit of "
+                f"{e['workers']} cores (1000 x {fig['steps']} steps at {e['workers']} x A) is "
+                f"{fig['sweep_1000_physics_limit_s']:.0f} s, so the campaign runs at "
+                f"{fig['sweep_1000_fraction_of_limit']:.2f} of it.",
+            ]
     return "\n".join(L)
 
 
@@ -1002,8 +1135,11 @@ def main(argv=None) -> int:
     )
     ap.add_argument("--sweep-sizes", default=None, help="comma-separated variant counts")
     ap.add_argument("--sweep-workers", default="1,2", help="comma-separated worker counts")
-    ap.add_argument("--sweep-executors", default="process,batch",
-                    help="comma-separated executors (process, batch)")  # fmt: skip
+    ap.add_argument(
+        "--sweep-executors",
+        default="process,batch",
+        help="comma-separated executors (process, batch)",
+    )
     ap.add_argument(
         "--update-docs",
         action="store_true",
@@ -1021,10 +1157,16 @@ def main(argv=None) -> int:
             scenario_path, source = SCENARIO_FILE, str(SCENARIO_FILE.relative_to(ROOT))
         scenario = load_scenario(scenario_path)
         n = scenario.n_steps
-        fig: dict = {"machine": machine(), "date": time.strftime("%Y-%m-%d"),
-                     "quick": args.quick, "repeat": repeat, "scenario": scenario.name,
-                     "scenario_source": source, "steps": n,
-                     "controller": scenario.controller.type}  # fmt: skip
+        fig: dict = {
+            "machine": machine(),
+            "date": time.strftime("%Y-%m-%d"),
+            "quick": args.quick,
+            "repeat": repeat,
+            "scenario": scenario.name,
+            "scenario_source": source,
+            "steps": n,
+            "controller": scenario.controller.type,
+        }
 
         def say(msg):
             print(f"[bench] {msg}", file=sys.stderr, flush=True)
@@ -1040,21 +1182,27 @@ def main(argv=None) -> int:
         fig.update(bench_cli(scenario_path, repeat, tmp))
         say("controller and loop breakdown")
         fig.update(bench_breakdown(scenario, result, repeat))
-        parts = (fig["flight_mj_step_us"] + fig["controller_us_per_step"]
-                 + fig["state_conversion_us_per_step"] + fig["mixer_us_per_step"]
-                 + fig["row_writes_us_per_step"])  # fmt: skip
+        parts = (
+            fig["flight_mj_step_us"]
+            + fig["controller_us_per_step"]
+            + fig["state_conversion_us_per_step"]
+            + fig["mixer_us_per_step"]
+            + fig["row_writes_us_per_step"]
+        )
         fig["loop_other_us_per_step"] = 1e6 / fig["run_python_loop_steps_per_s"] - parts
         # The issue's gloss on "B >= 50% of A": the controller stack costs no more than the
         # physics. This figure is that reading; the printed target stays B / A.
-        fig["controller_over_flight_step"] = (fig["controller_us_per_step"]
-                                              / fig["flight_mj_step_us"])  # fmt: skip
+        fig["controller_over_flight_step"] = (
+            fig["controller_us_per_step"] / fig["flight_mj_step_us"]
+        )
         fig["profile_top"] = profile_run(scenario)
         say("E: the Gymnasium env, single and 8 copies")
         fig.update(bench_envs(scenario, repeat, 200 if args.quick else 2000))
         say("mujoco.batch.Batch raw physics")
         fig["batch_steps"] = 200 if args.quick else 2000
-        fig["batch"] = bench_batch(scenario, (8,) if args.quick else (64, 256), (1, 2),
-                                   fig["batch_steps"])  # fmt: skip
+        fig["batch"] = bench_batch(
+            scenario, (8,) if args.quick else (64, 256), (1, 2), fig["batch_steps"]
+        )
         fig["batch_cascade_steps"] = 200 if args.quick else 3000
         fig["batch_cascade"] = bench_batch_cascade(
             scenario, (8,) if args.quick else (64, 256, 1000), (1, 2), fig["batch_cascade_steps"]
@@ -1062,12 +1210,15 @@ def main(argv=None) -> int:
         say("V: vision in the loop")
         fig.update(bench_vision(scenario_path, repeat))
         if args.sweep:
-            sizes = [int(x) for x in (args.sweep_sizes or ("4" if args.quick else "16,64,256"))
-                     .split(",")]  # fmt: skip
+            sizes = [
+                int(x)
+                for x in (args.sweep_sizes or ("4" if args.quick else "16,64,256")).split(",")
+            ]
             workers = [int(x) for x in args.sweep_workers.split(",")]
             say(f"sweeps {sizes} x workers {workers}")
-            fig["sweeps"] = bench_sweeps(scenario_path, sizes, workers, tmp, n,
-                                         tuple(args.sweep_executors.split(",")))  # fmt: skip
+            fig["sweeps"] = bench_sweeps(
+                scenario_path, sizes, workers, tmp, n, tuple(args.sweep_executors.split(","))
+            )
             fig["sweep_1000"] = extrapolate_1000(fig["sweeps"])
             if fig["sweep_1000"] is not None:
                 fig["sweep_1000_s"] = fig["sweep_1000"]["sweep_1000_s"]

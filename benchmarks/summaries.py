@@ -48,8 +48,14 @@ TIMINGS = ("wall_time_s", "real_time_factor")
 def trace_digest(trace) -> str:
     """SHA-256 of the trace's per-step arrays, in a fixed order."""
     h = hashlib.sha256()
-    arrays = [*trace.state, *(a for a in trace.command if isinstance(a, np.ndarray)),
-              trace.thrust_cmd_N, trace.thrust_N, trace.qpos, trace.wrench_world]  # fmt: skip
+    arrays = [
+        *trace.state,
+        *(a for a in trace.command if isinstance(a, np.ndarray)),
+        trace.thrust_cmd_N,
+        trace.thrust_N,
+        trace.qpos,
+        trace.wrench_world,
+    ]
     if trace.measured is not None:
         arrays.extend(trace.measured)
     if trace.plant_wrench_world is not None:

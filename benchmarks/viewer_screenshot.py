@@ -27,10 +27,19 @@ from pathlib import Path
 from urllib.parse import quote
 
 ROOT = Path(__file__).resolve().parents[1]
-CHROMIUM_FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
-                  "--no-first-run", "--disable-background-networking",
-                  "--disable-component-update", "--disable-sync", "--use-gl=swiftshader",
-                  "--enable-unsafe-swiftshader", "--hide-scrollbars")  # fmt: skip
+CHROMIUM_FLAGS = (
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--use-gl=swiftshader",
+    "--enable-unsafe-swiftshader",
+    "--hide-scrollbars",
+)
 
 
 def _free_port() -> int:
@@ -56,24 +65,33 @@ def _capture(port: int) -> bytes:
     import struct
     import urllib.request
 
-    pages = json.loads(urllib.request.urlopen(f"http://127.0.0.1:{port}/json/list",
-                                              timeout=20).read())  # fmt: skip
+    pages = json.loads(
+        urllib.request.urlopen(f"http://127.0.0.1:{port}/json/list", timeout=20).read()
+    )
     ws_url = next(p["webSocketDebuggerUrl"] for p in pages if p.get("type") == "page")
     path = "/" + ws_url.split("/", 3)[3]
     sock = socket.create_connection(("127.0.0.1", port), timeout=60)
     key = base64.b64encode(os.urandom(16)).decode()
-    sock.sendall((f"GET {path} HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nUpgrade: websocket\r\n"
-                  f"Connection: Upgrade\r\nSec-WebSocket-Key: {key}\r\n"
-                  "Sec-WebSocket-Version: 13\r\n\r\n").encode())  # fmt: skip
+    sock.sendall(
+        (
+            f"GET {path} HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nUpgrade: websocket\r\n"
+            f"Connection: Upgrade\r\nSec-WebSocket-Key: {key}\r\n"
+            "Sec-WebSocket-Version: 13\r\n\r\n"
+        ).encode()
+    )
     buf = b""
     while b"\r\n\r\n" not in buf:
         buf += sock.recv(4096)
     buf = buf.split(b"\r\n\r\n", 1)[1]
-    msg = json.dumps({"id": 1, "method": "Page.captureScreenshot",
-                      "params": {"format": "png"}}).encode()  # fmt: skip
+    msg = json.dumps(
+        {"id": 1, "method": "Page.captureScreenshot", "params": {"format": "png"}}
+    ).encode()
     mask = os.urandom(4)
-    head = bytes([0x81]) + (bytes([0x80 | len(msg)]) if len(msg) < 126
-                            else bytes([0x80 | 126]) + struct.pack(">H", len(msg)))  # fmt: skip
+    head = bytes([0x81]) + (
+        bytes([0x80 | len(msg)])
+        if len(msg) < 126
+        else bytes([0x80 | 126]) + struct.pack(">H", len(msg))
+    )
     sock.sendall(head + mask + bytes(b ^ mask[i % 4] for i, b in enumerate(msg)))
 
     def need(n: int) -> bytes:
@@ -107,8 +125,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("-o", "--out", default=str(ROOT / "docs/figures/viewer_default.png"))
     ap.add_argument("--compare", help="comma-separated controllers: a comparison recording")
     ap.add_argument("--size", default="1800,1000", help="window width,height in px")
-    ap.add_argument("--wait", type=float, default=60.0,
-                    help="s to wait before the screenshot (the viewer loads its wasm)")
+    ap.add_argument(
+        "--wait",
+        type=float,
+        default=60.0,
+        help="s to wait before the screenshot (the viewer loads its wasm)",
+    )
     args = ap.parse_args(argv)
     chromium = shutil.which("chromium") or shutil.which("chromium-browser")
     if chromium is None:
@@ -124,23 +146,38 @@ def main(argv: list[str] | None = None) -> int:
             cmd += ["run", args.scenario]
         subprocess.run([*cmd, "-o", str(rec), "-q"], check=True, env=env, cwd=ROOT)
         web, grpc = _free_port(), _free_port()
-        server = subprocess.Popen([rerun, "--serve-web", str(rec), "--web-viewer-port", str(web),
-                                   "--port", str(grpc)], env=env, stdout=subprocess.DEVNULL,
-                                  stderr=subprocess.DEVNULL, start_new_session=True)  # fmt: skip
+        server = subprocess.Popen(
+            [rerun, "--serve-web", str(rec), "--web-viewer-port", str(web), "--port", str(grpc)],
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+            start_new_session=True,
+        )
         try:
             _wait_listening(web)
             _wait_listening(grpc)
-            url = (f"http://127.0.0.1:{web}/?renderer=webgl&url="
-                   f"{quote(f'rerun+http://127.0.0.1:{grpc}/proxy', safe='')}")
+            url = (
+                f"http://127.0.0.1:{web}/?renderer=webgl&url="
+                f"{quote(f'rerun+http://127.0.0.1:{grpc}/proxy', safe='')}"
+            )
             out = Path(args.out).resolve()
             out.parent.mkdir(parents=True, exist_ok=True)
             profile = Path(tmp) / "chromium-profile"
             cdp = _free_port()
-            browser = subprocess.Popen([chromium, *CHROMIUM_FLAGS, f"--user-data-dir={profile}",
-                                        f"--window-size={args.size}",
-                                        f"--remote-debugging-port={cdp}", url], env=env,
-                                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                                       start_new_session=True)  # fmt: skip
+            browser = subprocess.Popen(
+                [
+                    chromium,
+                    *CHROMIUM_FLAGS,
+                    f"--user-data-dir={profile}",
+                    f"--window-size={args.size}",
+                    f"--remote-debugging-port={cdp}",
+                    url,
+                ],
+                env=env,
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
+                start_new_session=True,
+            )
             try:
                 _wait_listening(cdp)
                 time.sleep(args.wait)  # the viewer loads its wasm and the recording

@@ -42,8 +42,12 @@ BUILTIN_CONTROLLERS = {
 }
 
 #: The ``CascadeUDE`` position output of each controller name.
-POSITION_MODE_OF = {"bounded_ude": "bounded", "ude": "ude", "saturated_ude": "saturated",
-                    "rate_bounded_ude": "rate_bounded"}
+POSITION_MODE_OF = {
+    "bounded_ude": "bounded",
+    "ude": "ude",
+    "saturated_ude": "saturated",
+    "rate_bounded_ude": "rate_bounded",
+}
 
 __all__ = [
     "BUILTIN_CONTROLLERS",

@@ -119,14 +119,25 @@ BOUNDED_FIELDS = ("sigma", "th", "s", "sigma_f", "u_b", "k_b", "u_b_dot")
 BOUNDED_PARAMS = ("u_max", "inv_u_max", "c1", "c2", "k_b_floor", "rate_max", "a_sat")
 
 
-def bounded_params(u_max: float, c1: float, c2: float, k_b_floor: float = 0.0,
-                   rate_max: float = math.inf, k_b_min: float = 0.0) -> tuple:
+def bounded_params(
+    u_max: float,
+    c1: float,
+    c2: float,
+    k_b_floor: float = 0.0,
+    rate_max: float = math.inf,
+    k_b_min: float = 0.0,
+) -> tuple:
     """One axis's constants (``BOUNDED_PARAMS``); ``k_b_min`` > 0 turns into ``a_sat``."""
     a_sat = math.sqrt(1.0 - k_b_min * k_b_min) if k_b_min > 0.0 else math.inf
-    return (float(u_max), 1.0 / float(u_max), float(c1), float(c2), float(k_b_floor),
-            float(rate_max), a_sat)  # fmt: skip
-
-
+    return (
+        float(u_max),
+        1.0 / float(u_max),
+        float(c1),
+        float(c2),
+        float(k_b_floor),
+        float(rate_max),
+        a_sat,
+    )
 
 
 def bounded_floor_limit(floor: float, r: float) -> float:
@@ -196,8 +207,9 @@ def bounded_rate(prm: tuple, st: tuple, u_xi: float) -> float:
     return rate
 
 
-def bounded_rate_limit(u_max: float, rate_max: float, dt: float, u_b0: float, r: float,
-                       sigma: float, th: float) -> tuple:
+def bounded_rate_limit(
+    u_max: float, rate_max: float, dt: float, u_b0: float, r: float, sigma: float, th: float
+) -> tuple:
     """(sigma, th) of a step whose u_b moved from ``u_b0`` to u_max r th, moved back along
     the ellipse so that |u_b - u_b0| <= rate_max dt (the rate-bounded design).
 
@@ -218,8 +230,7 @@ def bounded_rate_limit(u_max: float, rate_max: float, dt: float, u_b0: float, r:
     return sigma, th
 
 
-def midpoint_sigma(sigma0: float, th0: float, f0: float, g: float, r: float, a_xi: float
-                   ) -> float:  # fmt: skip
+def midpoint_sigma(sigma0: float, th0: float, f0: float, g: float, r: float, a_xi: float) -> float:
     """Implicit midpoint step of sigma' = c2 r (a_xi - r tanh sigma), f0 = a_xi - r tanh sigma0.
 
     g = h c2 r, th0 = tanh(sigma0).

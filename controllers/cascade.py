@@ -129,17 +129,48 @@ YAW_MAPS = ("paper", "rotate")
 _new_tuple = tuple.__new__
 
 PARAM_FIELDS = (
-    "m", "g", "F_floor", "dt", "K_x", "K_y", "phi_max", "theta_max",
-    "bounded", "clip", "ref_rate", "literal", "rotate",
-    "lam_phi", "k_phi", "c_phi", "I_x", "lam_theta", "k_theta", "c_theta", "I_y",
-    "lam_psi", "k_psi", "c_psi", "I_z",
-    "lam_x", "k_x", "c_x", "lam_y", "k_y", "c_y", "lam_z", "k_z", "c_z",
-    *(f"bx_{f}" for f in BOUNDED_PARAMS), *(f"by_{f}" for f in BOUNDED_PARAMS),
-)  # fmt: skip
+    "m",
+    "g",
+    "F_floor",
+    "dt",
+    "K_x",
+    "K_y",
+    "phi_max",
+    "theta_max",
+    "bounded",
+    "clip",
+    "ref_rate",
+    "literal",
+    "rotate",
+    "lam_phi",
+    "k_phi",
+    "c_phi",
+    "I_x",
+    "lam_theta",
+    "k_theta",
+    "c_theta",
+    "I_y",
+    "lam_psi",
+    "k_psi",
+    "c_psi",
+    "I_z",
+    "lam_x",
+    "k_x",
+    "c_x",
+    "lam_y",
+    "k_y",
+    "c_y",
+    "lam_z",
+    "k_z",
+    "c_z",
+    *(f"bx_{f}" for f in BOUNDED_PARAMS),
+    *(f"by_{f}" for f in BOUNDED_PARAMS),
+)
 STATE_FIELDS = (
     *(f"{a}_{ch}" for ch in ("phi", "theta", "psi", "x", "y", "z") for a in ("a", "b")),
-    *(f"bx_{f}" for f in BOUNDED_FIELDS), *(f"by_{f}" for f in BOUNDED_FIELDS),
-)  # fmt: skip
+    *(f"bx_{f}" for f in BOUNDED_FIELDS),
+    *(f"by_{f}" for f in BOUNDED_FIELDS),
+)
 
 # The pure functions take the records as plain tuples in field order.
 _STATE_ORDER = "x y z vx vy vz phi theta psi phi_dot theta_dot psi_dot p q r"
@@ -149,8 +180,18 @@ if State._fields != tuple(_STATE_ORDER.split()) or Reference._fields != tuple(
 ):
     raise ImportError("controllers.base: State/Reference field order changed (cascade_step)")
 
-def cascade_params(position: str, gains, bounds, nominal, dt_s: float, *, literal: bool = False,
-                   attitude_ref_rate: bool = False, yaw_map: str = "paper") -> tuple:  # fmt: skip
+
+def cascade_params(
+    position: str,
+    gains,
+    bounds,
+    nominal,
+    dt_s: float,
+    *,
+    literal: bool = False,
+    attitude_ref_rate: bool = False,
+    yaw_map: str = "paper",
+) -> tuple:
     """``P`` (``PARAM_FIELDS``) of a cascade; ``position`` is one of ``POSITION_MODES``,
     ``yaw_map`` paper or rotate.  Only ``rate_bounded`` reads ``bounds.rate_max_radps`` and
     ``bounds.k_b_min``.
@@ -170,24 +211,49 @@ def cascade_params(position: str, gains, bounds, nominal, dt_s: float, *, litera
         if not rate_bounded:
             return bounded_params(u_max, c1, c2, g.k_b_floor)
         rate = bounds.rate_max_radps
-        return bounded_params(u_max, c1, c2, g.k_b_floor,
-                              rate * K if rate < math.inf else math.inf, bounds.k_b_min)
+        return bounded_params(
+            u_max, c1, c2, g.k_b_floor, rate * K if rate < math.inf else math.inf, bounds.k_b_min
+        )
 
     flag = {True: 1.0, False: 0.0}
     return (
-        nominal.m_kg, nominal.g_mps2, 0.1 * nominal.m_kg * nominal.g_mps2, float(dt_s),
-        g.K_x, g.K_y, bounds.phi_max_rad, bounds.theta_max_rad,
-        flag[bounded], flag[position == "saturated"], flag[bool(attitude_ref_rate) and bounded],
-        flag[bool(literal)], flag[yaw_map == "rotate"],
-        g.lambda_eta1, g.k_eta1, c(g.T_eta1), nominal.I_x_kgm2,
-        g.lambda_eta2, g.k_eta2, c(g.T_eta2), nominal.I_y_kgm2,
-        g.lambda_eta3, g.k_eta3, c(g.T_eta3), nominal.I_z_kgm2,
-        g.lambda_xi1, g.k_xi1, c(g.T_xi1),
-        g.lambda_xi2, g.k_xi2, c(g.T_xi2),
-        g.lambda_xi3, g.k_xi3, c(g.T_xi3),
+        nominal.m_kg,
+        nominal.g_mps2,
+        0.1 * nominal.m_kg * nominal.g_mps2,
+        float(dt_s),
+        g.K_x,
+        g.K_y,
+        bounds.phi_max_rad,
+        bounds.theta_max_rad,
+        flag[bounded],
+        flag[position == "saturated"],
+        flag[bool(attitude_ref_rate) and bounded],
+        flag[bool(literal)],
+        flag[yaw_map == "rotate"],
+        g.lambda_eta1,
+        g.k_eta1,
+        c(g.T_eta1),
+        nominal.I_x_kgm2,
+        g.lambda_eta2,
+        g.k_eta2,
+        c(g.T_eta2),
+        nominal.I_y_kgm2,
+        g.lambda_eta3,
+        g.k_eta3,
+        c(g.T_eta3),
+        nominal.I_z_kgm2,
+        g.lambda_xi1,
+        g.k_xi1,
+        c(g.T_xi1),
+        g.lambda_xi2,
+        g.k_xi2,
+        c(g.T_xi2),
+        g.lambda_xi3,
+        g.k_xi3,
+        c(g.T_xi3),
         *axis(bounds.theta_max_rad * g.K_x, g.c1_xi1, g.c2_xi1, g.K_x),
         *axis(bounds.phi_max_rad * g.K_y, g.c1_xi2, g.c2_xi2, g.K_y),
-    )  # fmt: skip
+    )
 
 
 def cascade_reset(P: tuple, state: tuple, ref: tuple) -> tuple:
@@ -196,12 +262,38 @@ def cascade_reset(P: tuple, state: tuple, ref: tuple) -> tuple:
     stages' ``*_start`` composed (``controllers.stages``)."""
     (a_z, b_z), F0 = altitude_start(P, state, ref)
     Cxy, (phi_r, theta_r, phi_r_dot, theta_r_dot) = position_start(P, state, ref, F0)
-    (a_x, b_x, a_y, b_y,
-     sx0, sx1, sx2, sx3, sx4, sx5, sx6, sy0, sy1, sy2, sy3, sy4, sy5, sy6) = Cxy  # fmt: skip
-    a_p, b_p, a_t, b_t, a_s, b_s = attitude_start(P, state, ref, phi_r, theta_r, phi_r_dot,
-                                                  theta_r_dot)  # fmt: skip
-    return (a_p, b_p, a_t, b_t, a_s, b_s, a_x, b_x, a_y, b_y, a_z, b_z,
-            sx0, sx1, sx2, sx3, sx4, sx5, sx6, sy0, sy1, sy2, sy3, sy4, sy5, sy6)  # fmt: skip
+    (a_x, b_x, a_y, b_y, sx0, sx1, sx2, sx3, sx4, sx5, sx6, sy0, sy1, sy2, sy3, sy4, sy5, sy6) = Cxy
+    a_p, b_p, a_t, b_t, a_s, b_s = attitude_start(
+        P, state, ref, phi_r, theta_r, phi_r_dot, theta_r_dot
+    )
+    return (
+        a_p,
+        b_p,
+        a_t,
+        b_t,
+        a_s,
+        b_s,
+        a_x,
+        b_x,
+        a_y,
+        b_y,
+        a_z,
+        b_z,
+        sx0,
+        sx1,
+        sx2,
+        sx3,
+        sx4,
+        sx5,
+        sx6,
+        sy0,
+        sy1,
+        sy2,
+        sy3,
+        sy4,
+        sy5,
+        sy6,
+    )
 
 
 def cascade_step(P: tuple, C: tuple, state: tuple, ref: tuple) -> tuple[tuple, tuple]:
@@ -218,26 +310,119 @@ def cascade_step(P: tuple, C: tuple, state: tuple, ref: tuple) -> tuple[tuple, t
 
     The command tuple is ``Command``'s F, torques and references, then ``UDESignals`` (25).
     """
-    (a_p, b_p, a_t, b_t, a_s, b_s, a_x, b_x, a_y, b_y, a_z, b_z,
-     sx0, sx1, sx2, sx3, sx4, sx5, sx6, sy0, sy1, sy2, sy3, sy4, sy5, sy6) = C  # fmt: skip
+    (
+        a_p,
+        b_p,
+        a_t,
+        b_t,
+        a_s,
+        b_s,
+        a_x,
+        b_x,
+        a_y,
+        b_y,
+        a_z,
+        b_z,
+        sx0,
+        sx1,
+        sx2,
+        sx3,
+        sx4,
+        sx5,
+        sx6,
+        sy0,
+        sy1,
+        sy2,
+        sy3,
+        sy4,
+        sy5,
+        sy6,
+    ) = C
     (a_z, b_z), F, eps_z, u_d_z = altitude_loop(P, (a_z, b_z), state, ref)
-    Cxy, pos = position_loop(P, (a_x, b_x, a_y, b_y, sx0, sx1, sx2, sx3, sx4, sx5, sx6,
-                                 sy0, sy1, sy2, sy3, sy4, sy5, sy6), state, ref, F)  # fmt: skip
-    (a_x, b_x, a_y, b_y,
-     sx0, sx1, sx2, sx3, sx4, sx5, sx6, sy0, sy1, sy2, sy3, sy4, sy5, sy6) = Cxy  # fmt: skip
-    (phi_r, theta_r, phi_r_dot, theta_r_dot, u_xi1, u_xi2, u_b1, u_b2, k_b1, k_b2,
-     eps_x, eps_y, u_d_x, u_d_y) = pos  # fmt: skip
+    Cxy, pos = position_loop(
+        P,
+        (a_x, b_x, a_y, b_y, sx0, sx1, sx2, sx3, sx4, sx5, sx6, sy0, sy1, sy2, sy3, sy4, sy5, sy6),
+        state,
+        ref,
+        F,
+    )
+    (a_x, b_x, a_y, b_y, sx0, sx1, sx2, sx3, sx4, sx5, sx6, sy0, sy1, sy2, sy3, sy4, sy5, sy6) = Cxy
+    (
+        phi_r,
+        theta_r,
+        phi_r_dot,
+        theta_r_dot,
+        u_xi1,
+        u_xi2,
+        u_b1,
+        u_b2,
+        k_b1,
+        k_b2,
+        eps_x,
+        eps_y,
+        u_d_x,
+        u_d_y,
+    ) = pos
     (a_p, b_p, a_t, b_t, a_s, b_s), att = attitude_loop(
-        P, (a_p, b_p, a_t, b_t, a_s, b_s), state, ref, phi_r, theta_r, phi_r_dot, theta_r_dot)
+        P, (a_p, b_p, a_t, b_t, a_s, b_s), state, ref, phi_r, theta_r, phi_r_dot, theta_r_dot
+    )
     tau_phi, tau_theta, tau_psi, eps_p, eps_t, eps_s, u_d_p, u_d_t, u_d_s = att
 
-    C_new = (a_p, b_p, a_t, b_t, a_s, b_s, a_x, b_x, a_y, b_y, a_z, b_z,
-             sx0, sx1, sx2, sx3, sx4, sx5, sx6, sy0, sy1, sy2, sy3, sy4, sy5, sy6)  # fmt: skip
+    C_new = (
+        a_p,
+        b_p,
+        a_t,
+        b_t,
+        a_s,
+        b_s,
+        a_x,
+        b_x,
+        a_y,
+        b_y,
+        a_z,
+        b_z,
+        sx0,
+        sx1,
+        sx2,
+        sx3,
+        sx4,
+        sx5,
+        sx6,
+        sy0,
+        sy1,
+        sy2,
+        sy3,
+        sy4,
+        sy5,
+        sy6,
+    )
     cmd = (
-        F, tau_phi, tau_theta, tau_psi, phi_r, theta_r, ref[9], u_xi1, u_xi2, u_b1, u_b2,
-        k_b1, k_b2, eps_p, eps_t, eps_s, eps_x, eps_y, eps_z,
-        -u_d_p, -u_d_t, -u_d_s, -u_d_x, -u_d_y, -u_d_z,
-    )  # fmt: skip
+        F,
+        tau_phi,
+        tau_theta,
+        tau_psi,
+        phi_r,
+        theta_r,
+        ref[9],
+        u_xi1,
+        u_xi2,
+        u_b1,
+        u_b2,
+        k_b1,
+        k_b2,
+        eps_p,
+        eps_t,
+        eps_s,
+        eps_x,
+        eps_y,
+        eps_z,
+        -u_d_p,
+        -u_d_t,
+        -u_d_s,
+        -u_d_x,
+        -u_d_y,
+        -u_d_z,
+    )
     return C_new, cmd
 
 
@@ -270,9 +455,32 @@ class UDESignals(NamedTuple):
 
 
 #: Unit of each ``UDESignals`` field, in order: the cascade's ``signals`` declaration.
-UDE_SIGNALS = dict(zip(UDESignals._fields, (
-    "-", "-", "-", "-", "-", "-", "rad/s", "rad/s", "rad/s", "m/s", "m/s", "m/s",
-    "rad/s^2", "rad/s^2", "rad/s^2", "m/s^2", "m/s^2", "m/s^2"), strict=True))  # fmt: skip
+UDE_SIGNALS = dict(
+    zip(
+        UDESignals._fields,
+        (
+            "-",
+            "-",
+            "-",
+            "-",
+            "-",
+            "-",
+            "rad/s",
+            "rad/s",
+            "rad/s",
+            "m/s",
+            "m/s",
+            "m/s",
+            "rad/s^2",
+            "rad/s^2",
+            "rad/s^2",
+            "m/s^2",
+            "m/s^2",
+            "m/s^2",
+        ),
+        strict=True,
+    )
+)
 
 
 class CascadeUDE:
@@ -319,9 +527,16 @@ class CascadeUDE:
         self.nominal = nominal
         self.yaw_map = yaw_map
         #: The constants of ``cascade_step`` (``PARAM_FIELDS``).
-        self.params = cascade_params(position, gains, bounds, nominal, dt_s,
-                                     literal=literal_ude, attitude_ref_rate=attitude_ref_rate,
-                                     yaw_map=yaw_map)  # fmt: skip
+        self.params = cascade_params(
+            position,
+            gains,
+            bounds,
+            nominal,
+            dt_s,
+            literal=literal_ude,
+            attitude_ref_rate=attitude_ref_rate,
+            yaw_map=yaw_map,
+        )
         self._C = cascade_reset(self.params, (0.0,) * 15, (0.0,) * 12)
 
     @property
@@ -341,16 +556,29 @@ class CascadeUDE:
 
 
 def _design(name: str, position: str):
-    def build(*, context: ControllerContext, gains: Gains | None = None,
-              attitude_ref_rate: bool = False, yaw_map: str = "paper") -> CascadeUDE:
-        return CascadeUDE(name=name, position=position,
-                          gains=PRESETS["calibrated"] if gains is None else gains,
-                          bounds=context.bounds, nominal=context.nominal, dt_s=context.dt_s,
-                          attitude_ref_rate=attitude_ref_rate, yaw_map=yaw_map)  # fmt: skip
+    def build(
+        *,
+        context: ControllerContext,
+        gains: Gains | None = None,
+        attitude_ref_rate: bool = False,
+        yaw_map: str = "paper",
+    ) -> CascadeUDE:
+        return CascadeUDE(
+            name=name,
+            position=position,
+            gains=PRESETS["calibrated"] if gains is None else gains,
+            bounds=context.bounds,
+            nominal=context.nominal,
+            dt_s=context.dt_s,
+            attitude_ref_rate=attitude_ref_rate,
+            yaw_map=yaw_map,
+        )
 
     build.__name__ = build.__qualname__ = name
-    build.__doc__ = (f"``{name}`` built from a ControllerContext (its bounds, nominal model and "
-                     "period): the testbed's factory of this design.")  # fmt: skip
+    build.__doc__ = (
+        f"``{name}`` built from a ControllerContext (its bounds, nominal model and "
+        "period): the testbed's factory of this design."
+    )
     return build
 
 

@@ -17,8 +17,9 @@ from __future__ import annotations
 __all__ = ["limits4", "matrix_rows", "mix_thrusts"]
 
 
-def mix_thrusts(inv, lo, hi, F: float, tau_phi: float, tau_theta: float, tau_psi: float
-                ) -> tuple[float, float, float, float, int]:  # fmt: skip
+def mix_thrusts(
+    inv, lo, hi, F: float, tau_phi: float, tau_theta: float, tau_psi: float
+) -> tuple[float, float, float, float, int]:
     """Rotor thrusts (N) of the wrench by eqs (1)-(4) inverted, each clipped to ``lo..hi``.
 
     Returns ``(f0, f1, f2, f3, mask)``: bit k-1 of ``mask`` is set when rotor k was clipped.
@@ -55,10 +56,12 @@ def mix_thrusts(inv, lo, hi, F: float, tau_phi: float, tau_theta: float, tau_psi
 def matrix_rows(a) -> tuple:
     """A 4x4 matrix (nested sequences, or a 2-D array also inside numba) as four 4-tuples of
     floats: ``mix_thrusts``'s ``inv``."""
-    return ((float(a[0][0]), float(a[0][1]), float(a[0][2]), float(a[0][3])),
-            (float(a[1][0]), float(a[1][1]), float(a[1][2]), float(a[1][3])),
-            (float(a[2][0]), float(a[2][1]), float(a[2][2]), float(a[2][3])),
-            (float(a[3][0]), float(a[3][1]), float(a[3][2]), float(a[3][3])))  # fmt: skip
+    return (
+        (float(a[0][0]), float(a[0][1]), float(a[0][2]), float(a[0][3])),
+        (float(a[1][0]), float(a[1][1]), float(a[1][2]), float(a[1][3])),
+        (float(a[2][0]), float(a[2][1]), float(a[2][2]), float(a[2][3])),
+        (float(a[3][0]), float(a[3][1]), float(a[3][2]), float(a[3][3])),
+    )
 
 
 def limits4(a) -> tuple[float, float, float, float]:

@@ -37,10 +37,14 @@ class CascadedPID:
     #: Recorded as /controller/<name>: the velocity set point, the acceleration asked for
     #: (NED) and whether a tilt reference was clipped at this step.
     signals: ClassVar[dict[str, str]] = {
-        "vx_des": "m/s", "vy_des": "m/s", "vz_des": "m/s",
-        "ax_des": "m/s^2", "ay_des": "m/s^2", "az_des": "m/s^2",
+        "vx_des": "m/s",
+        "vy_des": "m/s",
+        "vz_des": "m/s",
+        "ax_des": "m/s^2",
+        "ay_des": "m/s^2",
+        "az_des": "m/s^2",
         "tilt_clipped": "0/1",
-    }  # fmt: skip
+    }
 
     def __init__(
         self,
@@ -61,10 +65,20 @@ class CascadedPID:
         tilt_max_deg: float | None = None,
         name: str = "pid",
     ) -> None:
-        gains = {"k_pos": k_pos, "k_vel": k_vel, "k_vel_i": k_vel_i, "k_pos_z": k_pos_z,
-                 "k_vel_z": k_vel_z, "k_vel_z_i": k_vel_z_i, "i_max_mps2": i_max_mps2,
-                 "v_max_mps": v_max_mps, "k_att": k_att, "k_att_yaw": k_att_yaw,
-                 "k_rate": k_rate, "k_rate_d": k_rate_d}  # fmt: skip
+        gains = {
+            "k_pos": k_pos,
+            "k_vel": k_vel,
+            "k_vel_i": k_vel_i,
+            "k_pos_z": k_pos_z,
+            "k_vel_z": k_vel_z,
+            "k_vel_z_i": k_vel_z_i,
+            "i_max_mps2": i_max_mps2,
+            "v_max_mps": v_max_mps,
+            "k_att": k_att,
+            "k_att_yaw": k_att_yaw,
+            "k_rate": k_rate,
+            "k_rate_d": k_rate_d,
+        }
         for key, v in gains.items():
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0.0):
                 raise ValueError(f"{key}: expected a finite number >= 0, got {v!r}")
@@ -83,9 +97,20 @@ class CascadedPID:
         self._F_max = 4.0 * context.thrust_max_N
         self._F_min = 4.0 * context.thrust_min_N
         self._tilt = tilt
-        self._k = (float(k_pos), float(k_vel), float(k_vel_i), float(k_pos_z), float(k_vel_z),
-                   float(k_vel_z_i), float(i_max_mps2), float(v_max_mps), float(k_att),
-                   float(k_att_yaw), float(k_rate), float(k_rate_d))  # fmt: skip
+        self._k = (
+            float(k_pos),
+            float(k_vel),
+            float(k_vel_i),
+            float(k_pos_z),
+            float(k_vel_z),
+            float(k_vel_z_i),
+            float(i_max_mps2),
+            float(v_max_mps),
+            float(k_att),
+            float(k_att_yaw),
+            float(k_rate),
+            float(k_rate_d),
+        )
         self._ix = self._iy = self._iz = 0.0
         self._prev_rates: tuple[float, float, float] | None = None
 
@@ -95,8 +120,20 @@ class CascadedPID:
         self._prev_rates = (state.phi_dot, state.theta_dot, state.psi_dot)
 
     def update(self, t: float, state: State, reference: Reference) -> Command:
-        (k_pos, k_vel, k_vel_i, k_pos_z, k_vel_z, k_vel_z_i, i_max, v_max, k_att, k_att_yaw,
-         k_rate, k_rate_d) = self._k  # fmt: skip
+        (
+            k_pos,
+            k_vel,
+            k_vel_i,
+            k_pos_z,
+            k_vel_z,
+            k_vel_z_i,
+            i_max,
+            v_max,
+            k_att,
+            k_att_yaw,
+            k_rate,
+            k_rate_d,
+        ) = self._k
         s, r, dt, g, m = state, reference, self._dt, self._g, self._m
 
         # 1. Position P -> velocity set point (horizontal speed limited).
@@ -137,11 +174,18 @@ class CascadedPID:
         rates = (s.phi_dot, s.theta_dot, s.psi_dot)
         prev = self._prev_rates or rates
         self._prev_rates = rates
-        want = (k_att * (phi_r - s.phi), k_att * (theta_r - s.theta),
-                k_att_yaw * e_psi + r.psi_dot)  # fmt: skip
+        want = (k_att * (phi_r - s.phi), k_att * (theta_r - s.theta), k_att_yaw * e_psi + r.psi_dot)
         i_x, i_y, i_z = self._I
         tau_phi = i_x * (k_rate * (want[0] - rates[0]) - k_rate_d * (rates[0] - prev[0]) / dt)
         tau_theta = i_y * (k_rate * (want[1] - rates[1]) - k_rate_d * (rates[1] - prev[1]) / dt)
         tau_psi = i_z * (k_rate * (want[2] - rates[2]) - k_rate_d * (rates[2] - prev[2]) / dt)
-        return Command(F, tau_phi, tau_theta, tau_psi, phi_r, theta_r, psi_r,
-                       (vx_des, vy_des, vz_des, ax, ay, az, 1.0 if clipped else 0.0))
+        return Command(
+            F,
+            tau_phi,
+            tau_theta,
+            tau_psi,
+            phi_r,
+            theta_r,
+            psi_r,
+            (vx_des, vy_des, vz_des, ax, ay, az, 1.0 if clipped else 0.0),
+        )

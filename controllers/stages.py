@@ -38,18 +38,43 @@ _PI = math.pi  # = _TWO_PI / 2 exactly
 
 #: ``Cxy``, the position loop's state: UDE (a, b) of x and y, then the bounded integrators.
 POSITION_STATE_FIELDS = (
-    "a_x", "b_x", "a_y", "b_y",
-    *(f"bx_{f}" for f in BOUNDED_FIELDS), *(f"by_{f}" for f in BOUNDED_FIELDS),
-)  # fmt: skip
+    "a_x",
+    "b_x",
+    "a_y",
+    "b_y",
+    *(f"bx_{f}" for f in BOUNDED_FIELDS),
+    *(f"by_{f}" for f in BOUNDED_FIELDS),
+)
 #: What ``position_loop`` returns after ``Cxy``: the attitude references (rad, rad/s) the
 #: attitude loop takes, then the position loop's ``UDESignals`` (d_x = -u_d_x: D_hat, eq 25).
 POSITION_OUTPUT_FIELDS = (
-    "phi_r", "theta_r", "phi_r_dot", "theta_r_dot", "u_xi1", "u_xi2", "u_b1", "u_b2",
-    "k_b1", "k_b2", "eps_x", "eps_y", "u_d_x", "u_d_y",
-)  # fmt: skip
+    "phi_r",
+    "theta_r",
+    "phi_r_dot",
+    "theta_r_dot",
+    "u_xi1",
+    "u_xi2",
+    "u_b1",
+    "u_b2",
+    "k_b1",
+    "k_b2",
+    "eps_x",
+    "eps_y",
+    "u_d_x",
+    "u_d_y",
+)
 #: What ``attitude_loop`` returns after ``Ceta``: the torques (N m, FRD), then its signals.
-ATTITUDE_OUTPUT_FIELDS = ("tau_phi", "tau_theta", "tau_psi", "eps_phi", "eps_theta",
-                          "eps_psi", "u_d_phi", "u_d_theta", "u_d_psi")  # fmt: skip
+ATTITUDE_OUTPUT_FIELDS = (
+    "tau_phi",
+    "tau_theta",
+    "tau_psi",
+    "eps_phi",
+    "eps_theta",
+    "eps_psi",
+    "u_d_phi",
+    "u_d_theta",
+    "u_d_psi",
+)
 
 
 def remainder_2pi(x: float) -> float:
@@ -97,10 +122,56 @@ def k_b_world(c: float, s: float, k_b1: float, k_b2: float) -> tuple[float, floa
 def altitude_start(P: tuple, state: tuple, ref: tuple) -> tuple[tuple[float, float], float]:
     """``(Cz, F0)`` at t0: the z channel's UDE state and the thrust (N) of eq (40) with
     u_d(t0) = 0, which the position loop's references at t0 take as B = F0/m."""
-    (m, g, _, _, _, _, _, _, _, _, _, lit, _,
-     _, _, _, _, _, _, _, _, _, _, _, _,
-     _, _, _, _, _, _, lam_z, k_z, _,
-     _, _, _, _, _, _, _, _, _, _, _, _, _, _) = P  # fmt: skip
+    (
+        m,
+        g,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        lit,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        lam_z,
+        k_z,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+    ) = P
     _, _, z, _, _, vz, _, _, _, _, _, _, _, _, _ = state
     _, _, z_r, _, _, vz_r, _, _, az_r, _, _, _ = ref
     evz = vz_r - vz
@@ -109,22 +180,70 @@ def altitude_start(P: tuple, state: tuple, ref: tuple) -> tuple[tuple[float, flo
     return ude_start(lit, eps_z), F0
 
 
-def altitude_loop(P: tuple, Cz: tuple, state: tuple, ref: tuple
-                  ) -> tuple[tuple[float, float], float, float, float]:  # fmt: skip
+def altitude_loop(
+    P: tuple, Cz: tuple, state: tuple, ref: tuple
+) -> tuple[tuple[float, float], float, float, float]:
     """Eq (40) with k_b = 1, B = 1/m, g_hat = g: returns (Cz, F, eps_z, u_d_z).
 
     F (N) is the thrust along -z_B; eps_z (m/s) is eq (33), D_hat_z = -u_d_z (m/s^2)."""
-    (m, g, _, dt, _, _, _, _, _, _, _, lit, _,
-     _, _, _, _, _, _, _, _, _, _, _, _,
-     _, _, _, _, _, _, lam_z, k_z, c_z,
-     _, _, _, _, _, _, _, _, _, _, _, _, _, _) = P  # fmt: skip
+    (
+        m,
+        g,
+        _,
+        dt,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        lit,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        lam_z,
+        k_z,
+        c_z,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+    ) = P
     a_z, b_z = Cz
     _, _, z, _, _, vz, _, _, _, _, _, _, _, _, _ = state
     _, _, z_r, _, _, vz_r, _, _, az_r, _, _, _ = ref
     e_dot_z = vz_r - vz
     eps_z = lam_z * (z_r - z) + e_dot_z  # eq (33)
-    a_z, b_z, u_d_z, F = position_axis(lit, a_z, b_z, lam_z, c_z, eps_z, k_z * eps_z, e_dot_z,
-                                       az_r, m, g, dt)  # fmt: skip
+    a_z, b_z, u_d_z, F = position_axis(
+        lit, a_z, b_z, lam_z, c_z, eps_z, k_z * eps_z, e_dot_z, az_r, m, g, dt
+    )
     return (a_z, b_z), F, eps_z, u_d_z
 
 
@@ -133,10 +252,56 @@ def position_start(P: tuple, state: tuple, ref: tuple, F0: float) -> tuple[tuple
     eps(t0) from this state (eq 29), the bounded integrators on the ellipse at
     (u_b, k_b) = (0, 1) (findings sec 4), the references of the laws at t0 with u_d = 0 and
     B = F0/m (``altitude_start``)."""
-    (m, _, F_floor, _, K_x, K_y, phi_max, theta_max, bounded, clip, ref_rate, lit, rotate,
-     _, _, _, _, _, _, _, _, _, _, _, _,
-     lam_x, k_x, _, lam_y, k_y, _, _, _, _,
-     bx0, bx1, bx2, bx3, bx4, bx5, bx6, by0, by1, by2, by3, by4, by5, by6) = P  # fmt: skip
+    (
+        m,
+        _,
+        F_floor,
+        _,
+        K_x,
+        K_y,
+        phi_max,
+        theta_max,
+        bounded,
+        clip,
+        ref_rate,
+        lit,
+        rotate,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        lam_x,
+        k_x,
+        _,
+        lam_y,
+        k_y,
+        _,
+        _,
+        _,
+        _,
+        bx0,
+        bx1,
+        bx2,
+        bx3,
+        bx4,
+        bx5,
+        bx6,
+        by0,
+        by1,
+        by2,
+        by3,
+        by4,
+        by5,
+        by6,
+    ) = P
     x, y, _, vx, vy, _, _, _, psi, _, _, _, _, _, _ = state
     x_r, y_r, _, vx_r, vy_r, _, ax_r, ay_r, _, _, _, _ = ref
     ex, ey = x_r - x, y_r - y
@@ -174,8 +339,7 @@ def position_start(P: tuple, state: tuple, ref: tuple, F0: float) -> tuple[tuple
     return (a_x, b_x, a_y, b_y, *stx, *sty), (phi_r, theta_r, phi_r_dot, theta_r_dot)
 
 
-def position_loop(P: tuple, Cxy: tuple, state: tuple, ref: tuple, F: float
-                  ) -> tuple[tuple, tuple]:  # fmt: skip
+def position_loop(P: tuple, Cxy: tuple, state: tuple, ref: tuple, F: float) -> tuple[tuple, tuple]:
     """The paper's position loop: returns (``Cxy``, ``POSITION_OUTPUT_FIELDS``).
 
     Eq (35) for x and y with B = F/m (F of this step, floored at 0.1 m g), k -> k_b k with
@@ -185,12 +349,57 @@ def position_loop(P: tuple, Cxy: tuple, state: tuple, ref: tuple, F: float
     reference rates are 0 unless ``attitude_ref_rate`` (bounded: the closed form from eq 38).
     yaw_map rotate: ``controllers.cascade``'s docstring.
     """
-    (m, _, F_floor, dt, K_x, K_y, phi_max, theta_max, bounded, clip, ref_rate, lit, rotate,
-     _, _, _, _, _, _, _, _, _, _, _, _,
-     lam_x, k_x, c_x, lam_y, k_y, c_y, _, _, _,
-     bx0, bx1, bx2, bx3, bx4, bx5, bx6, by0, by1, by2, by3, by4, by5, by6) = P  # fmt: skip
-    (a_x, b_x, a_y, b_y,
-     sx0, sx1, sx2, sx3, sx4, sx5, sx6, sy0, sy1, sy2, sy3, sy4, sy5, sy6) = Cxy  # fmt: skip
+    (
+        m,
+        _,
+        F_floor,
+        dt,
+        K_x,
+        K_y,
+        phi_max,
+        theta_max,
+        bounded,
+        clip,
+        ref_rate,
+        lit,
+        rotate,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        lam_x,
+        k_x,
+        c_x,
+        lam_y,
+        k_y,
+        c_y,
+        _,
+        _,
+        _,
+        bx0,
+        bx1,
+        bx2,
+        bx3,
+        bx4,
+        bx5,
+        bx6,
+        by0,
+        by1,
+        by2,
+        by3,
+        by4,
+        by5,
+        by6,
+    ) = P
+    (a_x, b_x, a_y, b_y, sx0, sx1, sx2, sx3, sx4, sx5, sx6, sy0, sy1, sy2, sy3, sy4, sy5, sy6) = Cxy
     x, y, _, vx, vy, _, _, _, psi, _, _, _, _, _, _ = state
     x_r, y_r, _, vx_r, vy_r, _, ax_r, ay_r, _, _, _, _ = ref
     stx = (sx0, sx1, sx2, sx3, sx4, sx5, sx6)
@@ -221,10 +430,12 @@ def position_loop(P: tuple, Cxy: tuple, state: tuple, ref: tuple, F: float
     else:
         t_x = k_b1 * k_x * eps_x
         t_y = k_b2 * k_y * eps_y
-    a_x, b_x, u_d_x, u_xi1 = position_axis(lit, a_x, b_x, lam_x, c_x, eps_x, t_x, e_dot_x,
-                                           ax_r, inv_B, 0.0, dt)  # fmt: skip
-    a_y, b_y, u_d_y, u_xi2 = position_axis(lit, a_y, b_y, lam_y, c_y, eps_y, t_y, e_dot_y,
-                                           ay_r, inv_B, 0.0, dt)  # fmt: skip
+    a_x, b_x, u_d_x, u_xi1 = position_axis(
+        lit, a_x, b_x, lam_x, c_x, eps_x, t_x, e_dot_x, ax_r, inv_B, 0.0, dt
+    )
+    a_y, b_y, u_d_y, u_xi2 = position_axis(
+        lit, a_y, b_y, lam_y, c_y, eps_y, t_y, e_dot_y, ay_r, inv_B, 0.0, dt
+    )
     if rotate != 0.0:
         v1, v2 = body_from_world(c_psi, s_psi, u_xi1, u_xi2)
     else:
@@ -260,18 +471,84 @@ def position_loop(P: tuple, Cxy: tuple, state: tuple, ref: tuple, F: float
         theta_r_dot = 0.0
         phi_r_dot = 0.0
     return (a_x, b_x, a_y, b_y, *stx, *sty), (
-        phi_r, theta_r, phi_r_dot, theta_r_dot, u_xi1, u_xi2, u_b1, u_b2, k_b1, k_b2,
-        eps_x, eps_y, u_d_x, u_d_y)  # fmt: skip
+        phi_r,
+        theta_r,
+        phi_r_dot,
+        theta_r_dot,
+        u_xi1,
+        u_xi2,
+        u_b1,
+        u_b2,
+        k_b1,
+        k_b2,
+        eps_x,
+        eps_y,
+        u_d_x,
+        u_d_y,
+    )
 
 
-def attitude_start(P: tuple, state: tuple, ref: tuple, phi_r: float, theta_r: float,
-                   phi_r_dot: float, theta_r_dot: float) -> tuple:  # fmt: skip
+def attitude_start(
+    P: tuple,
+    state: tuple,
+    ref: tuple,
+    phi_r: float,
+    theta_r: float,
+    phi_r_dot: float,
+    theta_r_dot: float,
+) -> tuple:
     """``Ceta`` at t0: the three UDE terms at zero with eps(t0) of eq (21) from this state
     and these references (rad, rad/s)."""
-    (_, _, _, _, _, _, _, _, _, _, _, lit, _,
-     lam_p, _, _, _, lam_t, _, _, _, lam_s, _, _, _,
-     _, _, _, _, _, _, _, _, _,
-     _, _, _, _, _, _, _, _, _, _, _, _, _, _) = P  # fmt: skip
+    (
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        lit,
+        _,
+        lam_p,
+        _,
+        _,
+        _,
+        lam_t,
+        _,
+        _,
+        _,
+        lam_s,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+    ) = P
     _, _, _, _, _, _, phi, theta, psi, phi_dot, theta_dot, psi_dot, _, _, _ = state
     _, _, _, _, _, _, _, _, _, psi_r, psi_r_dot, _ = ref
     eps_p = lam_p * (phi_r - phi) + (phi_r_dot - phi_dot)  # eq (21)
@@ -283,27 +560,101 @@ def attitude_start(P: tuple, state: tuple, ref: tuple, phi_r: float, theta_r: fl
     return (a_p, b_p, a_t, b_t, a_s, b_s)
 
 
-def attitude_loop(P: tuple, Ceta: tuple, state: tuple, ref: tuple, phi_r: float,
-                  theta_r: float, phi_r_dot: float, theta_r_dot: float
-                  ) -> tuple[tuple, tuple]:  # fmt: skip
+def attitude_loop(
+    P: tuple,
+    Ceta: tuple,
+    state: tuple,
+    ref: tuple,
+    phi_r: float,
+    theta_r: float,
+    phi_r_dot: float,
+    theta_r_dot: float,
+) -> tuple[tuple, tuple]:
     """Eq (30) per axis: returns (``Ceta``, ``ATTITUDE_OUTPUT_FIELDS``).
 
     Roll and pitch track phi_r, theta_r (rad) with rates phi_r_dot, theta_r_dot (rad/s) and
     second derivatives 0; yaw tracks the reference's psi, psi_dot, psi_ddot, its error
     wrapped to [-pi, pi].  Torques in N m about the FRD body axes."""
-    (_, _, _, dt, _, _, _, _, _, _, _, lit, _,
-     lam_p, k_p, c_p, I_p, lam_t, k_t, c_t, I_t, lam_s, k_s, c_s, I_s,
-     _, _, _, _, _, _, _, _, _,
-     _, _, _, _, _, _, _, _, _, _, _, _, _, _) = P  # fmt: skip
+    (
+        _,
+        _,
+        _,
+        dt,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        lit,
+        _,
+        lam_p,
+        k_p,
+        c_p,
+        I_p,
+        lam_t,
+        k_t,
+        c_t,
+        I_t,
+        lam_s,
+        k_s,
+        c_s,
+        I_s,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+        _,
+    ) = P
     a_p, b_p, a_t, b_t, a_s, b_s = Ceta
     _, _, _, _, _, _, phi, theta, psi, phi_dot, theta_dot, psi_dot, _, _, _ = state
     _, _, _, _, _, _, _, _, _, psi_r, psi_r_dot, psi_r_ddot = ref
-    a_p, b_p, eps_p, u_d_p, tau_phi = attitude_axis(lit, a_p, b_p, lam_p, k_p, c_p, I_p,
-                                                    phi_r - phi, phi_r_dot - phi_dot, 0.0, dt)
+    a_p, b_p, eps_p, u_d_p, tau_phi = attitude_axis(
+        lit, a_p, b_p, lam_p, k_p, c_p, I_p, phi_r - phi, phi_r_dot - phi_dot, 0.0, dt
+    )
     a_t, b_t, eps_t, u_d_t, tau_theta = attitude_axis(
-        lit, a_t, b_t, lam_t, k_t, c_t, I_t, theta_r - theta, theta_r_dot - theta_dot, 0.0, dt)
+        lit, a_t, b_t, lam_t, k_t, c_t, I_t, theta_r - theta, theta_r_dot - theta_dot, 0.0, dt
+    )
     a_s, b_s, eps_s, u_d_s, tau_psi = attitude_axis(
-        lit, a_s, b_s, lam_s, k_s, c_s, I_s, remainder_2pi(psi_r - psi), psi_r_dot - psi_dot,
-        psi_r_ddot, dt)  # fmt: skip
+        lit,
+        a_s,
+        b_s,
+        lam_s,
+        k_s,
+        c_s,
+        I_s,
+        remainder_2pi(psi_r - psi),
+        psi_r_dot - psi_dot,
+        psi_r_ddot,
+        dt,
+    )
     return (a_p, b_p, a_t, b_t, a_s, b_s), (
-        tau_phi, tau_theta, tau_psi, eps_p, eps_t, eps_s, u_d_p, u_d_t, u_d_s)
+        tau_phi,
+        tau_theta,
+        tau_psi,
+        eps_p,
+        eps_t,
+        eps_s,
+        u_d_p,
+        u_d_t,
+        u_d_s,
+    )

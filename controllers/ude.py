@@ -36,8 +36,9 @@ Per-step code is pure functions on plain floats (state in, new state out), compi
 from __future__ import annotations
 
 
-def ude_term(literal: float, a: float, b: float, eps: float, k_eps: float, dt: float, c: float
-             ) -> tuple[float, float, float]:  # fmt: skip
+def ude_term(
+    literal: float, a: float, b: float, eps: float, k_eps: float, dt: float, c: float
+) -> tuple[float, float, float]:
     """One sample of a UDE channel: returns the channel's new (a, b) and u_d (D_hat = -u_d).
 
     ``k_eps`` is the product k eps (k_b k eps in the position loop, eq 35, where yaw_map
@@ -62,9 +63,19 @@ def ude_start(literal: float, eps0: float) -> tuple[float, float]:
     return eps0, 0.0
 
 
-def attitude_axis(literal: float, a: float, b: float, lam: float, k: float, c: float,
-                  inertia: float, e: float, e_dot: float, eta_r_ddot: float, dt: float,
-                  ) -> tuple:  # fmt: skip
+def attitude_axis(
+    literal: float,
+    a: float,
+    b: float,
+    lam: float,
+    k: float,
+    c: float,
+    inertia: float,
+    e: float,
+    e_dot: float,
+    eta_r_ddot: float,
+    dt: float,
+) -> tuple:
     """One axis of the UDE attitude controller, eq (30): returns (a, b, eps, u_d, u_eta).
 
     e = eta_r - eta (19), e_dot = eta_r_dot - eta_dot (20); ``inertia`` is B_eta^-1 (eq 11);
@@ -75,9 +86,20 @@ def attitude_axis(literal: float, a: float, b: float, lam: float, k: float, c: f
     return a, b, eps, u_d, inertia * (k * eps + lam * e_dot + eta_r_ddot + u_d)  # eq (30)
 
 
-def position_axis(literal: float, a: float, b: float, lam: float, c: float, eps: float,
-                  k_eps: float, e_dot: float, xi_r_ddot: float, inv_B: float, g_hat: float,
-                  dt: float) -> tuple:  # fmt: skip
+def position_axis(
+    literal: float,
+    a: float,
+    b: float,
+    lam: float,
+    c: float,
+    eps: float,
+    k_eps: float,
+    e_dot: float,
+    xi_r_ddot: float,
+    inv_B: float,
+    g_hat: float,
+    dt: float,
+) -> tuple:
     """One axis of the UDE position controller, eq (35) (j = 1, 2) or eq (40) (j = 3).
 
     eps = lambda e + e_dot (33) with e = xi_r - xi (31), e_dot = xi_r_dot - xi_dot (32);

@@ -32,8 +32,26 @@ _TWO_PI = 2.0 * math.pi
 def pd_step(P, C, s, r):
     """One control step: ``(params, (integral,), state, reference) -> ((integral,), command)``,
     command ``(F, tau_phi, tau_theta, tau_psi, phi_r, theta_r, psi_r, ax, ay, az)``."""
-    (dt, m, g, Ix, Iy, Iz, kp, kd, kpz, kdz, kiz, katt, katt_d, kyaw, kyaw_d,
-     phi_max, theta_max, F_max) = P  # fmt: skip
+    (
+        dt,
+        m,
+        g,
+        Ix,
+        Iy,
+        Iz,
+        kp,
+        kd,
+        kpz,
+        kdz,
+        kiz,
+        katt,
+        katt_d,
+        kyaw,
+        kyaw_d,
+        phi_max,
+        theta_max,
+        F_max,
+    ) = P
     ez = r[2] - s[2]
     iz = C[0] + dt * ez
     ax = kp * (r[0] - s[0]) + kd * (r[3] - s[3]) + r[6]
@@ -59,17 +77,43 @@ class CompiledPD:
 
     name = "compiled_pd"
     #: Recorded as /controller/<name>: the acceleration asked for (NED).
-    signals: ClassVar[dict[str, str]] = {"ax_des": "m/s^2", "ay_des": "m/s^2",
-                                         "az_des": "m/s^2"}  # fmt: skip
+    signals: ClassVar[dict[str, str]] = {"ax_des": "m/s^2", "ay_des": "m/s^2", "az_des": "m/s^2"}
 
-    def __init__(self, *, context: ControllerContext, k_p: float = 2.0, k_d: float = 2.5,
-                 k_p_z: float = 4.0, k_d_z: float = 4.0, k_i_z: float = 2.0,
-                 k_att: float = 100.0, k_att_d: float = 20.0, k_yaw: float = 16.0,
-                 k_yaw_d: float = 8.0) -> None:  # fmt: skip
+    def __init__(
+        self,
+        *,
+        context: ControllerContext,
+        k_p: float = 2.0,
+        k_d: float = 2.5,
+        k_p_z: float = 4.0,
+        k_d_z: float = 4.0,
+        k_i_z: float = 2.0,
+        k_att: float = 100.0,
+        k_att_d: float = 20.0,
+        k_yaw: float = 16.0,
+        k_yaw_d: float = 8.0,
+    ) -> None:
         n, b = context.nominal, context.bounds
-        self.params = (context.dt_s, n.m_kg, n.g_mps2, n.I_x_kgm2, n.I_y_kgm2, n.I_z_kgm2,
-                       k_p, k_d, k_p_z, k_d_z, k_i_z, k_att, k_att_d, k_yaw, k_yaw_d,
-                       b.phi_max_rad, b.theta_max_rad, 4.0 * context.thrust_max_N)  # fmt: skip
+        self.params = (
+            context.dt_s,
+            n.m_kg,
+            n.g_mps2,
+            n.I_x_kgm2,
+            n.I_y_kgm2,
+            n.I_z_kgm2,
+            k_p,
+            k_d,
+            k_p_z,
+            k_d_z,
+            k_i_z,
+            k_att,
+            k_att_d,
+            k_yaw,
+            k_yaw_d,
+            b.phi_max_rad,
+            b.theta_max_rad,
+            4.0 * context.thrust_max_N,
+        )
         self._C = (0.0,)
 
     def reset(self, t: float, state: State, reference: Reference) -> None:

@@ -45,8 +45,21 @@ def _set_aside_invalid_mujoco_gl() -> None:
     value = os.environ.get("MUJOCO_GL")
     if value is None or "mujoco" in sys.modules:
         return
-    valid = ("disable", "disabled", "off", "false", "0", "enable", "enabled", "on", "true",
-             "1", "glfw", "", *_MUJOCO_GL_OK.get(sys.platform, ()))  # fmt: skip
+    valid = (
+        "disable",
+        "disabled",
+        "off",
+        "false",
+        "0",
+        "enable",
+        "enabled",
+        "on",
+        "true",
+        "1",
+        "glfw",
+        "",
+        *_MUJOCO_GL_OK.get(sys.platform, ()),
+    )
     if value.lower().strip() not in valid:
         os.environ[INVALID_MUJOCO_GL_VAR] = value
         del os.environ["MUJOCO_GL"]

@@ -61,9 +61,10 @@ class _Formatter(argparse.RawDescriptionHelpFormatter):
     def _fill_text(self, text, width, indent):
         if text.startswith("example"):
             return super()._fill_text(text, width, indent)
-        return "\n\n".join(textwrap.fill(par, width, initial_indent=indent,
-                                           subsequent_indent=indent)
-                             for par in text.split("\n\n"))  # fmt: skip
+        return "\n\n".join(
+            textwrap.fill(par, width, initial_indent=indent, subsequent_indent=indent)
+            for par in text.split("\n\n")
+        )
 
 
 def _load(path: str, overrides: Sequence[str], controller: str | None = None):
@@ -92,8 +93,9 @@ _CONFLICTS = (
 def _conflict(args) -> str | None:
     """The first pair of given flags that contradict each other, as a message, or None."""
     for a, flag_a, b, flag_b in _CONFLICTS:
-        if a == "overwrite" and (getattr(args, "video", None)
-                                 or getattr(args, "summary_json", None)):
+        if a == "overwrite" and (
+            getattr(args, "video", None) or getattr(args, "summary_json", None)
+        ):
             continue  # --overwrite then applies to the video or the --summary-json file
         if getattr(args, a, None) and getattr(args, b, None):
             return f"{flag_a} and {flag_b} contradict each other; give one"
@@ -117,8 +119,9 @@ def cmd_run(args) -> int:
     if not args.no_record:
         from mambo_sim import recording
 
-        out = Path(args.output) if args.output else recording.default_path(scenario.name,
-                                                                             controller)
+        out = (
+            Path(args.output) if args.output else recording.default_path(scenario.name, controller)
+        )
         recording.check_writable(out, overwrite=args.overwrite)
     if args.video:
         from mambo_sim.recording.video import check_video_path
@@ -130,8 +133,9 @@ def cmd_run(args) -> int:
     try:
         progress = Progress(f"{scenario.name} {controller}", quiet=args.quiet)
         try:
-            result, fault = _fly(simulate, scenario, controller=controller, progress=progress,
-                                 live=live, **where)  # fmt: skip
+            result, fault = _fly(
+                simulate, scenario, controller=controller, progress=progress, live=live, **where
+            )
         finally:
             progress.close()
         if live is not None and live.error is not None:
@@ -144,8 +148,9 @@ def cmd_run(args) -> int:
                 from mambo_sim import recording
 
                 try:
-                    out = recording.write_recording(out, [result], overwrite=args.overwrite,
-                                                    unique=not args.output)  # fmt: skip
+                    out = recording.write_recording(
+                        out, [result], overwrite=args.overwrite, unique=not args.output
+                    )
                 except RecordingError as exc:
                     failed = exc
             print(format_summary(result), flush=True)
@@ -215,8 +220,7 @@ def _run_ensemble(args, scenario: Scenario, controller: str) -> int:
     if args.live or args.serve:
         raise RecordingError("--seeds flies an ensemble in worker processes: no --live/--serve")
     summary_json = _summary_json_path(args, None)
-    ens = ensemble_cli.fly(args.scenario, seeds, controller, args, f"{scenario.name} "
-                           f"{controller}")  # fmt: skip
+    ens = ensemble_cli.fly(args.scenario, seeds, controller, args, f"{scenario.name} {controller}")
     results = ensemble_cli.expectations_of(scenario, controller, ens)
     print(ensemble_cli.format_ensemble(ens, results))
     if summary_json is not None:
@@ -234,19 +238,22 @@ def _compare_ensemble(args, scenario: Scenario, names: list[str]) -> int:
     seeds = parse_seeds(args.seeds)
     ensemble_cli.check_no_recording(args)
     summary_json = _summary_json_path(args, None)
-    ens = [ensemble_cli.fly(args.scenario, seeds, c, args, f"{scenario.name} {c}")
-           for c in names]  # fmt: skip
+    ens = [ensemble_cli.fly(args.scenario, seeds, c, args, f"{scenario.name} {c}") for c in names]
     paired = {e.controller: ensemble_cli.paired_tests(ens[0], e) for e in ens[1:]}
-    results = {e.controller: ensemble_cli.expectations_of(scenario, e.controller, e)
-               for e in ens}  # fmt: skip
+    results = {e.controller: ensemble_cli.expectations_of(scenario, e.controller, e) for e in ens}
     print(ensemble_cli.format_comparison(ens, paired))
     for rs in results.values():
         for e in rs:
-            print(f"  {'PASS' if e.passed else 'FAIL'} {e.controller}: {e.name} "
-                  f"({e.detail}{ensemble_cli.value_text(e)})")  # fmt: skip
+            print(
+                f"  {'PASS' if e.passed else 'FAIL'} {e.controller}: {e.name} "
+                f"({e.detail}{ensemble_cli.value_text(e)})"
+            )
     if summary_json is not None:
-        _write_json(summary_json, ensemble_cli.comparison_json(ens, paired, results),
-                    overwrite=args.overwrite)  # fmt: skip
+        _write_json(
+            summary_json,
+            ensemble_cli.comparison_json(ens, paired, results),
+            overwrite=args.overwrite,
+        )
     return ensemble_cli.exit_code(ens, [e for rs in results.values() for e in rs])
 
 
@@ -258,23 +265,33 @@ def _live_stream(args, scenario: Scenario, controller: str):
 
     opts = {"rate_hz": args.live_rate}
     if args.serve:
-        stream = live.LiveStream(scenario, controller, serve=True, grpc_port=args.grpc_port,
-                                 web_port=args.web_port, **opts)  # fmt: skip
+        stream = live.LiveStream(
+            scenario,
+            controller,
+            serve=True,
+            grpc_port=args.grpc_port,
+            web_port=args.web_port,
+            **opts,
+        )
         served = stream.served
         assert served is not None  # serve=True serves
         print(f"live: web viewer at {served.web_url} (gRPC {served.grpc_url})", flush=True)
         return stream
     if args.live == _SPAWN:
         if not live.has_display():
-            raise RecordingError("--live: no display here (DISPLAY and WAYLAND_DISPLAY are "
-                                 "unset) for a native viewer; use --serve for the web viewer, "
-                                 "or --live URL of a viewer elsewhere")  # fmt: skip
+            raise RecordingError(
+                "--live: no display here (DISPLAY and WAYLAND_DISPLAY are "
+                "unset) for a native viewer; use --serve for the web viewer, "
+                "or --live URL of a viewer elsewhere"
+            )
         stream = live.LiveStream(scenario, controller, spawn=True, **opts)
         print("live: streaming to a new rerun viewer", flush=True)
         return stream
     if not args.live.startswith(("rerun://", "rerun+http://", "rerun+https://")):
-        raise RecordingError(f"--live: expected a viewer URL like "
-                             f"rerun+http://127.0.0.1:9876/proxy, got {args.live!r}")  # fmt: skip
+        raise RecordingError(
+            f"--live: expected a viewer URL like "
+            f"rerun+http://127.0.0.1:9876/proxy, got {args.live!r}"
+        )
     stream = live.LiveStream(scenario, controller, connect=args.live, **opts)
     print(f"live: streaming to {args.live}", flush=True)
     return stream
@@ -284,8 +301,7 @@ def _serve_until_interrupted(live) -> None:
     """After the run, --serve keeps the web viewer up until Ctrl-C."""
     import time
 
-    print(f"live: the run is over; still serving at {live.served.web_url} until Ctrl-C",
-          flush=True)  # fmt: skip
+    print(f"live: the run is over; still serving at {live.served.web_url} until Ctrl-C", flush=True)
     try:
         while True:
             time.sleep(0.2)
@@ -310,15 +326,17 @@ def _run_code(results, faults=()) -> int:
     return EXIT_OK
 
 
-def _check_memory(scenarios, source: str, *, record: bool = False, together: bool = False,
-                  args=None) -> dict:  # fmt: skip
+def _check_memory(
+    scenarios, source: str, *, record: bool = False, together: bool = False, args=None
+) -> dict:
     """Refuse runs that fit neither in memory nor with their traces on disk; the keywords
     ``simulate`` takes for where the traces go (one stderr line when that is on disk)."""
     from mambo_sim.run.memory import check_runs
 
     asked = bool(getattr(args, "trace_on_disk", False))
-    placement = check_runs(scenarios, source=source, record=record, together=together,
-                           on_disk=True if asked else None)  # fmt: skip
+    placement = check_runs(
+        scenarios, source=source, record=record, together=together, on_disk=True if asked else None
+    )
     if placement.on_disk:
         print(f"mambo-sim: {placement.describe()}", file=sys.stderr, flush=True)
     return {"trace_on_disk": placement.on_disk, "trace_dir": placement.directory}
@@ -377,21 +395,27 @@ def cmd_check(args) -> int:
             interrupted = (path, scenario, controller)
             path_seeds = seeds[path]
             if path_seeds is not None:
-                ens = ensemble_cli.fly(path, path_seeds, controller, args,
-                                       f"{scenario.name} {controller}")  # fmt: skip
+                ens = ensemble_cli.fly(
+                    path, path_seeds, controller, args, f"{scenario.name} {controller}"
+                )
                 interrupted = None
                 done += 1
                 for e in ensemble_cli.expectations_of(scenario, controller, ens):
                     failed += not e.passed
-                    print(f"{'PASS' if e.passed else 'FAIL'} {path} {controller}: {e.name} "
-                          f"({e.detail}{ensemble_cli.value_text(e)})")  # fmt: skip
+                    print(
+                        f"{'PASS' if e.passed else 'FAIL'} {path} {controller}: {e.name} "
+                        f"({e.detail}{ensemble_cli.value_text(e)})"
+                    )
                     cases.append((path, scenario.name, controller, e, ens.wall_s))
-                print(f"     {path} {controller}: {ens.n_seeds} seeds, crashed "
-                      f"{ens.crash_rate}, failed {ens.failure_rate}")  # fmt: skip
+                print(
+                    f"     {path} {controller}: {ens.n_seeds} seeds, crashed "
+                    f"{ens.crash_rate}, failed {ens.failure_rate}"
+                )
                 continue
             try:
-                result, fault = _fly(simulate, scenario, controller=controller,
-                                     progress=step_progress, **where[path])  # fmt: skip
+                result, fault = _fly(
+                    simulate, scenario, controller=controller, progress=step_progress, **where[path]
+                )
             except ControllerError as exc:  # its constructor raised: nothing flew
                 result, fault = None, exc
             finally:
@@ -403,8 +427,15 @@ def cmd_check(args) -> int:
             if fault is not None:  # an error testcase; its partial flight's values are not
                 faults.append(fault)  # results; the other runs and files go on
                 print(f"ERROR {path} {controller}: {fault}")
-                errored.append((path, scenario.name, controller, str(fault),
-                                0.0 if result is None else result.summary.wall_time_s))
+                errored.append(
+                    (
+                        path,
+                        scenario.name,
+                        controller,
+                        str(fault),
+                        0.0 if result is None else result.summary.wall_time_s,
+                    )
+                )
                 continue
             for e in result.summary.expectations:
                 status = "PASS" if e.passed else "FAIL"
@@ -413,8 +444,10 @@ def cmd_check(args) -> int:
                 print(f"{status} {path} {controller}: {e.name} (measured {measured})")
                 cases.append((path, scenario.name, controller, e, result.summary.wall_time_s))
             if result.summary.crashed:
-                print(f"     {path} {controller}: crashed at t = {result.summary.crash_time_s:.3f}"
-                      f" s: {result.summary.crash_reason}")  # fmt: skip
+                print(
+                    f"     {path} {controller}: crashed at t = {result.summary.crash_time_s:.3f}"
+                    f" s: {result.summary.crash_reason}"
+                )
     except (KeyboardInterrupt, Terminated):  # outside a run's loop (set-up, printing)
         if interrupted is None:
             interrupted = todo[min(done, len(todo) - 1)]
@@ -423,8 +456,10 @@ def cmd_check(args) -> int:
     total = len(cases)
     if interrupted is not None:
         path, scenario, controller = interrupted
-        print(f"INTERRUPTED at {path} {controller}: {total - failed} passed, {failed} failed, "
-              f"{len(todo) - done} run(s) not checked")  # fmt: skip
+        print(
+            f"INTERRUPTED at {path} {controller}: {total - failed} passed, {failed} failed, "
+            f"{len(todo) - done} run(s) not checked"
+        )
     else:
         errors = f", {len(errored)} controller error(s)" if errored else ""
         print(f"{total - failed} passed, {failed} failed{errors}")
@@ -471,8 +506,9 @@ def cmd_compare(args) -> int:
     scenario = _load(args.scenario, args.set)
     names = [c.strip() for c in args.controllers.split(",") if c.strip()]
     if not names:
-        raise ScenarioError("expected a comma-separated list of controller names",
-                            file="--controllers")  # fmt: skip
+        raise ScenarioError(
+            "expected a comma-separated list of controller names", file="--controllers"
+        )
     for c in names:
         _controller_arg(c, flag="--controllers")
     _check_design_settings(args.set, names)
@@ -482,19 +518,18 @@ def cmd_compare(args) -> int:
     if not args.no_record:
         from mambo_sim import recording
 
-        out = Path(args.output) if args.output else recording.default_path(scenario.name,
-                                                                             "compare")
+        out = Path(args.output) if args.output else recording.default_path(scenario.name, "compare")
         recording.check_writable(out, overwrite=args.overwrite)
     summary_json = _summary_json_path(args, out)
-    where = _check_memory([scenario] * len(names), args.scenario, record=out is not None,
-                          together=True, args=args)  # fmt: skip
+    where = _check_memory(
+        [scenario] * len(names), args.scenario, record=out is not None, together=True, args=args
+    )
     results, faults = [], []
     try:
         for c in names:
             progress = Progress(f"{scenario.name} {c}", quiet=args.quiet)
             try:  # a controller that fails in flight: its flight so far, and the next one
-                result, fault = _fly(simulate, scenario, controller=c, progress=progress,
-                                     **where)  # fmt: skip
+                result, fault = _fly(simulate, scenario, controller=c, progress=progress, **where)
             finally:
                 progress.close()
             results.append(result)
@@ -509,12 +544,12 @@ def cmd_compare(args) -> int:
         from mambo_sim import recording
 
         with SIGNALS.hold():
-            out = recording.write_recording(out, results, overwrite=args.overwrite,
-                                            unique=not args.output)  # fmt: skip
+            out = recording.write_recording(
+                out, results, overwrite=args.overwrite, unique=not args.output
+            )
         print(f"recording: {out}  (open with: rerun {out})")
     if summary_json is not None:
-        _write_json(summary_json, [r.summary.to_json() for r in results],
-                    overwrite=args.overwrite)  # fmt: skip
+        _write_json(summary_json, [r.summary.to_json() for r in results], overwrite=args.overwrite)
     return _run_code(results, faults)
 
 
@@ -523,15 +558,18 @@ def cmd_scenarios(args) -> int:
     from mambo_sim.scenario.spec import load_scenario
 
     shipped = shipped_scenarios()
-    print(f"{len(shipped)} shipped scenarios in {scenarios_dir()} "
-          "(run one by name: mambo-sim run NAME):")  # fmt: skip
+    print(
+        f"{len(shipped)} shipped scenarios in {scenarios_dir()} "
+        "(run one by name: mambo-sim run NAME):"
+    )
     w = max((len(n) for n in shipped), default=4)
     for name, path in shipped.items():
         sc = load_scenario(path)
         desc = " ".join(sc.description.split()) or "(no description)"
         if args.full:
-            body = textwrap.fill(desc, 96, initial_indent=" " * (w + 13),
-                                 subsequent_indent=" " * (w + 13)).lstrip()  # fmt: skip
+            body = textwrap.fill(
+                desc, 96, initial_indent=" " * (w + 13), subsequent_indent=" " * (w + 13)
+            ).lstrip()
         else:
             body = desc if len(desc) <= 72 else desc[:69].rstrip() + "..."
         print(f"  {name:<{w}}  {sc.duration_s:5g} s  {body}")
@@ -558,8 +596,7 @@ def cmd_inspect(args) -> int:
 def cmd_plot(args) -> int:
     from mambo_sim.recording import plots as plotting
 
-    out = plotting.plot_recording(Path(args.recording), Path(args.output),
-                                  overwrite=args.overwrite)  # fmt: skip
+    out = plotting.plot_recording(Path(args.recording), Path(args.output), overwrite=args.overwrite)
     print(f"figure: {out}")
     return EXIT_OK
 
@@ -572,8 +609,10 @@ def cmd_export(args) -> int:
     for path in tables.write_tables(found, Path(args.output), overwrite=args.overwrite):
         print(f"wrote {path}")
     t0 = next(iter(found.values()))
-    print(f"{len(found)} run(s) ({', '.join(found)}), {t0.num_rows} rows and "
-          f"{t0.num_columns} columns each: {TIME_COLUMN_HELP}")
+    print(
+        f"{len(found)} run(s) ({', '.join(found)}), {t0.num_rows} rows and "
+        f"{t0.num_columns} columns each: {TIME_COLUMN_HELP}"
+    )
     return EXIT_OK
 
 
@@ -585,7 +624,8 @@ def _size_arg(text: str) -> tuple[int, int]:
         w, h = (int(v) for v in text.lower().split("x"))
     except ValueError:
         raise argparse.ArgumentTypeError(
-            f"expected WIDTHxHEIGHT, e.g. 480x360, got {text!r}") from None
+            f"expected WIDTHxHEIGHT, e.g. 480x360, got {text!r}"
+        ) from None
     return w, h
 
 
@@ -594,8 +634,15 @@ def _write_video(flight, out: Path, args) -> None:
 
     progress = Progress(f"video {out.name}", unit="frames", quiet=args.quiet)
     try:
-        n = video.write_video(flight, out, fps=args.fps, size=args.size, speed=args.speed,
-                              overwrite=args.overwrite, progress=progress)  # fmt: skip
+        n = video.write_video(
+            flight,
+            out,
+            fps=args.fps,
+            size=args.size,
+            speed=args.speed,
+            overwrite=args.overwrite,
+            progress=progress,
+        )
     finally:
         progress.close()
     print(f"video: {out} ({n} frames at {args.fps} fps; down and chase cameras)")
@@ -637,84 +684,150 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=fmt,
     )
     p.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
-    traceback_help = ("after an error's one line, also print its Python traceback (a "
-                      "controller that failed: the traceback of its own exception)")
+    traceback_help = (
+        "after an error's one line, also print its Python traceback (a "
+        "controller that failed: the traceback of its own exception)"
+    )
     p.add_argument("--traceback", action="store_true", help=traceback_help)
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
 
     def add_set(sp):
-        sp.add_argument("--set", action="append", default=[], metavar="PATH=VALUE",
-                        help="override a scenario field, validated like the file "
-                             "(repeatable), e.g. controller.bounds.roll_deg=8")  # fmt: skip
+        sp.add_argument(
+            "--set",
+            action="append",
+            default=[],
+            metavar="PATH=VALUE",
+            help="override a scenario field, validated like the file "
+            "(repeatable), e.g. controller.bounds.roll_deg=8",
+        )
 
     def add_quiet(sp):
-        sp.add_argument("-q", "--quiet", action="store_true",
-                        help="no progress on stderr (shown as a bar on a terminal, otherwise "
-                             "as a line every few seconds)")  # fmt: skip
+        sp.add_argument(
+            "-q",
+            "--quiet",
+            action="store_true",
+            help="no progress on stderr (shown as a bar on a terminal, otherwise "
+            "as a line every few seconds)",
+        )
 
     def add_video_options(sp):
         sp.add_argument("--fps", type=int, default=30, help="frames per second (default 30)")
-        sp.add_argument("--size", type=_size_arg, default=(480, 360), metavar="WxH",
-                        help="size of each of the two views in px (default 480x360)")
-        sp.add_argument("--speed", type=float, default=1.0,
-                        help="simulated seconds per video second (default 1: real time)")
+        sp.add_argument(
+            "--size",
+            type=_size_arg,
+            default=(480, 360),
+            metavar="WxH",
+            help="size of each of the two views in px (default 480x360)",
+        )
+        sp.add_argument(
+            "--speed",
+            type=float,
+            default=1.0,
+            help="simulated seconds per video second (default 1: real time)",
+        )
 
     def add_trace(sp):
-        sp.add_argument("--trace-on-disk", action="store_true",
-                        help="keep the run's trace in files on disk, not in memory (in "
-                             "MAMBO_SIM_TRACE_DIR, default the temporary directory; done "
-                             "anyway when only that fits: docs/performance.md, Memory)")
+        sp.add_argument(
+            "--trace-on-disk",
+            action="store_true",
+            help="keep the run's trace in files on disk, not in memory (in "
+            "MAMBO_SIM_TRACE_DIR, default the temporary directory; done "
+            "anyway when only that fits: docs/performance.md, Memory)",
+        )
 
     def add_seeds(sp):
         g = sp.add_argument_group("seed ensembles (docs/cli.md, Ensembles)")
-        g.add_argument("--seeds", metavar="N|A-B",
-                       help="fly every seed of N (0..N-1) or A-B (inclusive) in parallel and "
-                            "judge the distribution: rates with 95 %% Wilson intervals, "
-                            "quantiles; no recording" + (
-                                " (default for check: the scenario's ensemble.seeds)"
-                                if sp.prog.endswith("check") else ""))  # fmt: skip
-        g.add_argument("--workers", type=int, default=None,
-                       help="flights at a time (default: the cores)")
-        g.add_argument("--executor", choices=("process", "ray"), default="process",
-                       help="process (default): worker processes here; ray: Ray tasks")
-        g.add_argument("--address", default=None, metavar="HOST:PORT",
-                       help="--executor ray: the cluster's head (default: Ray started here)")
+        g.add_argument(
+            "--seeds",
+            metavar="N|A-B",
+            help="fly every seed of N (0..N-1) or A-B (inclusive) in parallel and "
+            "judge the distribution: rates with 95 %% Wilson intervals, "
+            "quantiles; no recording"
+            + (
+                " (default for check: the scenario's ensemble.seeds)"
+                if sp.prog.endswith("check")
+                else ""
+            ),
+        )
+        g.add_argument(
+            "--workers", type=int, default=None, help="flights at a time (default: the cores)"
+        )
+        g.add_argument(
+            "--executor",
+            choices=("process", "ray"),
+            default="process",
+            help="process (default): worker processes here; ray: Ray tasks",
+        )
+        g.add_argument(
+            "--address",
+            default=None,
+            metavar="HOST:PORT",
+            help="--executor ray: the cluster's head (default: Ray started here)",
+        )
 
     def add_record(sp):
-        sp.add_argument("-o", "--output", metavar="OUT.rrd",
-                        help="recording path (default: runs/<scenario>-<controller>-<UTC>.rrd)")
+        sp.add_argument(
+            "-o",
+            "--output",
+            metavar="OUT.rrd",
+            help="recording path (default: runs/<scenario>-<controller>-<UTC>.rrd)",
+        )
         sp.add_argument("--no-record", action="store_true", help="write no recording")
-        sp.add_argument("--overwrite", action="store_true",
-                        help="replace an existing recording (and --summary-json file)")
+        sp.add_argument(
+            "--overwrite",
+            action="store_true",
+            help="replace an existing recording (and --summary-json file)",
+        )
         sp.add_argument("--summary-json", metavar="FILE", help="write the summary as JSON")
 
     r = sub.add_parser(
-        "run", help="fly one scenario and print what happened", formatter_class=fmt,
+        "run",
+        help="fly one scenario and print what happened",
+        formatter_class=fmt,
         description="Fly one scenario with one controller; print a summary; write a recording.",
         epilog="examples:\n  mambo-sim run scenarios/three_waypoint.yaml\n"
-               "  mambo-sim run three_waypoint --serve      # watch it in a browser\n"
-               "  mambo-sim run scenarios/three_waypoint.yaml --controller ude "
-               "--set controller.bounds.roll_deg=8 -o ude.rrd",
-    )  # fmt: skip
+        "  mambo-sim run three_waypoint --serve      # watch it in a browser\n"
+        "  mambo-sim run scenarios/three_waypoint.yaml --controller ude "
+        "--set controller.bounds.roll_deg=8 -o ude.rrd",
+    )
     r.add_argument("scenario", help=SCENARIO_HELP)
-    r.add_argument("--controller", help="bounded_ude, ude, saturated_ude, pid, or a plug-in "
-                   "package.module:ClassName (default: the file's controller.type)")
+    r.add_argument(
+        "--controller",
+        help="bounded_ude, ude, saturated_ude, pid, or a plug-in "
+        "package.module:ClassName (default: the file's controller.type)",
+    )
     add_set(r)
     add_record(r)
-    r.add_argument("--video", metavar="FILE.mp4",
-                   help="also write a video of the flight (see mambo-sim video --help)")
+    r.add_argument(
+        "--video",
+        metavar="FILE.mp4",
+        help="also write a video of the flight (see mambo-sim video --help)",
+    )
     add_video_options(r)
     lv = r.add_argument_group("live view (the .rrd written after the run stays lossless)")
-    lv.add_argument("--live", nargs="?", const=_SPAWN, metavar="URL",
-                    help="stream the flight to a rerun viewer while it flies: a new native "
-                         "viewer (needs a display), or the viewer / proxy at URL, e.g. "
-                         "rerun+http://127.0.0.1:9876/proxy")  # fmt: skip
-    lv.add_argument("--serve", action="store_true",
-                    help="no display: serve rerun's web viewer, print its address, stream "
-                         "the flight to it, keep serving after the run until Ctrl-C")
-    lv.add_argument("--live-rate", type=float, default=100.0, metavar="HZ",
-                    help="rows per simulated second sent to the viewer (default 100)")
+    lv.add_argument(
+        "--live",
+        nargs="?",
+        const=_SPAWN,
+        metavar="URL",
+        help="stream the flight to a rerun viewer while it flies: a new native "
+        "viewer (needs a display), or the viewer / proxy at URL, e.g. "
+        "rerun+http://127.0.0.1:9876/proxy",
+    )
+    lv.add_argument(
+        "--serve",
+        action="store_true",
+        help="no display: serve rerun's web viewer, print its address, stream "
+        "the flight to it, keep serving after the run until Ctrl-C",
+    )
+    lv.add_argument(
+        "--live-rate",
+        type=float,
+        default=100.0,
+        metavar="HZ",
+        help="rows per simulated second sent to the viewer (default 100)",
+    )
     lv.add_argument("--web-port", type=int, default=9090, help="--serve: HTTP port (9090)")
     lv.add_argument("--grpc-port", type=int, default=9876, help="--serve: gRPC port (9876)")
     add_quiet(r)
@@ -723,14 +836,14 @@ def build_parser() -> argparse.ArgumentParser:
     r.set_defaults(func=cmd_run)
 
     c = sub.add_parser(
-        "check", help="run every expectation of scenario files; exit 1 if any fails",
+        "check",
+        help="run every expectation of scenario files; exit 1 if any fails",
         formatter_class=fmt,
         description="Run each scenario for every controller its expect block names and check "
-                    "each expectation.",
+        "each expectation.",
         epilog="example:\n  mambo-sim check scenarios/*.yaml --junit check.xml",
-    )  # fmt: skip
-    c.add_argument("scenarios", nargs="+",
-                   help="scenario YAML files or shipped scenario names")
+    )
+    c.add_argument("scenarios", nargs="+", help="scenario YAML files or shipped scenario names")
     c.add_argument("--junit", metavar="FILE", help="also write JUnit XML")
     c.add_argument("--overwrite", action="store_true", help="replace an existing --junit file")
     add_set(c)
@@ -740,16 +853,20 @@ def build_parser() -> argparse.ArgumentParser:
     c.set_defaults(func=cmd_check)
 
     k = sub.add_parser(
-        "compare", help="the same scenario under several controllers, side by side",
+        "compare",
+        help="the same scenario under several controllers, side by side",
         formatter_class=fmt,
         description="Fly one scenario under each controller; print one table; write all "
-                    "runs into one recording (/<controller>/...).",
+        "runs into one recording (/<controller>/...).",
         epilog="example:\n  mambo-sim compare scenarios/three_waypoint.yaml "
-               "--controllers bounded_ude,ude,saturated_ude",
-    )  # fmt: skip
+        "--controllers bounded_ude,ude,saturated_ude",
+    )
     k.add_argument("scenario", help=SCENARIO_HELP)
-    k.add_argument("--controllers", default="bounded_ude,ude,saturated_ude",
-                   help="comma-separated controller names (default: all three)")
+    k.add_argument(
+        "--controllers",
+        default="bounded_ude,ude,saturated_ude",
+        help="comma-separated controller names (default: all three)",
+    )
     add_set(k)
     add_record(k)
     add_quiet(k)
@@ -758,118 +875,159 @@ def build_parser() -> argparse.ArgumentParser:
     k.set_defaults(func=cmd_compare)
 
     sc = sub.add_parser(
-        "scenarios", help="list the shipped scenarios with their descriptions",
+        "scenarios",
+        help="list the shipped scenarios with their descriptions",
         formatter_class=fmt,
         description="List the scenarios installed with mambo-sim: the name that run, compare, "
-                    "check and sweep accept in place of a file, the flight's duration and its "
-                    "description.",
+        "check and sweep accept in place of a file, the flight's duration and its "
+        "description.",
         epilog="examples:\n  mambo-sim scenarios\n  mambo-sim run three_waypoint",
-    )  # fmt: skip
+    )
     sc.add_argument("--full", action="store_true", help="whole descriptions, not one line")
     sc.set_defaults(func=cmd_scenarios)
 
     s = sub.add_parser(
-        "schema", help="print the JSON Schema of scenario files", formatter_class=fmt,
+        "schema",
+        help="print the JSON Schema of scenario files",
+        formatter_class=fmt,
         description="Print the scenario format as JSON Schema (draft 2020-12), for editors "
-                    "and validators; --markdown prints the field table of docs/scenarios.md.",
+        "and validators; --markdown prints the field table of docs/scenarios.md.",
         epilog="examples:\n  mambo-sim schema > scenario.schema.json\n"
-               "  mambo-sim schema --markdown",
-    )  # fmt: skip
-    s.add_argument("--markdown", action="store_true",
-                   help="print the field reference table of docs/scenarios.md instead")
+        "  mambo-sim schema --markdown",
+    )
+    s.add_argument(
+        "--markdown",
+        action="store_true",
+        help="print the field reference table of docs/scenarios.md instead",
+    )
     s.set_defaults(func=cmd_schema)
 
     i = sub.add_parser(
-        "inspect", help="list a recording's entities, series statistics and summary",
+        "inspect",
+        help="list a recording's entities, series statistics and summary",
         formatter_class=fmt,
         description="Read a recording back and list its entities (with row counts), the "
-                    "statistics of every scalar series (unit, count, min, max, final) and the "
-                    "summary of each run it holds.",
+        "statistics of every scalar series (unit, count, min, max, final) and the "
+        "summary of each run it holds.",
         epilog="example:\n  mambo-sim inspect runs/three_waypoint.rrd",
-    )  # fmt: skip
+    )
     i.add_argument("recording", help=".rrd file")
     i.set_defaults(func=cmd_inspect)
 
     pl = sub.add_parser(
-        "plot", help="static figures like the paper's Fig. 5 and Fig. 6 from a recording",
+        "plot",
+        help="static figures like the paper's Fig. 5 and Fig. 6 from a recording",
         formatter_class=fmt,
         description="Draw roll and pitch against their bounds (Fig. 5) and x, y, z and the "
-                    "path (Fig. 6) of every run in a recording into one PNG (needs the "
-                    "plot extra: matplotlib).",
+        "path (Fig. 6) of every run in a recording into one PNG (needs the "
+        "plot extra: matplotlib).",
         epilog="example:\n  mambo-sim plot runs/three_waypoint.rrd -o fig.png",
-    )  # fmt: skip
+    )
     pl.add_argument("recording", help=".rrd file")
     pl.add_argument("-o", "--output", required=True, metavar="FIG.png", help="PNG to write")
     pl.add_argument("--overwrite", action="store_true", help="replace an existing figure")
     pl.set_defaults(func=cmd_plot)
 
     ex = sub.add_parser(
-        "export", help="a recording's time series as CSV, Parquet or NPZ tables",
+        "export",
+        help="a recording's time series as CSV, Parquet or NPZ tables",
         formatter_class=fmt,
         description="Write every scalar series of a recording as named columns, one row per "
-                    "physics step: sim_time (s), then <entity>/<series> (e.g. "
-                    "attitude/roll/phi) in the recording's units (CSV: in each header, "
-                    "'name [unit]'; Parquet: each field's metadata; NPZ: the key 'units'). "
-                    "A comparison gives one table per run: FILE-<controller>.csv / .parquet, "
-                    "or <controller>/<column> keys in one .npz.",
+        "physics step: sim_time (s), then <entity>/<series> (e.g. "
+        "attitude/roll/phi) in the recording's units (CSV: in each header, "
+        "'name [unit]'; Parquet: each field's metadata; NPZ: the key 'units'). "
+        "A comparison gives one table per run: FILE-<controller>.csv / .parquet, "
+        "or <controller>/<column> keys in one .npz.",
         epilog="examples:\n  mambo-sim export runs/three_waypoint.rrd -o trace.csv\n"
-               "  mambo-sim export compare.rrd -o trace.parquet",
-    )  # fmt: skip
+        "  mambo-sim export compare.rrd -o trace.parquet",
+    )
     ex.add_argument("recording", help=".rrd file")
-    ex.add_argument("-o", "--output", required=True, metavar="FILE",
-                    help="trace.csv, trace.parquet or trace.npz (the suffix picks the format)")
+    ex.add_argument(
+        "-o",
+        "--output",
+        required=True,
+        metavar="FILE",
+        help="trace.csv, trace.parquet or trace.npz (the suffix picks the format)",
+    )
     ex.add_argument("--overwrite", action="store_true", help="replace existing files")
     ex.set_defaults(func=cmd_export)
 
     v = sub.add_parser(
-        "video", help="an MP4 of a recorded flight: down and chase cameras side by side",
+        "video",
+        help="an MP4 of a recorded flight: down and chase cameras side by side",
         formatter_class=fmt,
         description="Render the vehicle's down camera and a chase camera side by side with "
-                    "MuJoCo offscreen (EGL or OSMesa, no display needed) from the recorded "
-                    "pose, with the time, the tilt, roll and pitch as bars against the bound, "
-                    "and encode H.264 with PyAV (extra: video). A comparison: --run picks "
-                    "the controller.",
+        "MuJoCo offscreen (EGL or OSMesa, no display needed) from the recorded "
+        "pose, with the time, the tilt, roll and pitch as bars against the bound, "
+        "and encode H.264 with PyAV (extra: video). A comparison: --run picks "
+        "the controller.",
         epilog="examples:\n  mambo-sim video runs/three_waypoint.rrd -o flight.mp4\n"
-               "  mambo-sim video compare.rrd --run ude -o ude.mp4 --speed 2",
-    )  # fmt: skip
+        "  mambo-sim video compare.rrd --run ude -o ude.mp4 --speed 2",
+    )
     v.add_argument("recording", help=".rrd file")
     v.add_argument("-o", "--output", required=True, metavar="FILE.mp4", help="video to write")
-    v.add_argument("--run", metavar="CONTROLLER",
-                   help="the run of a comparison to show (default: the first)")
+    v.add_argument(
+        "--run", metavar="CONTROLLER", help="the run of a comparison to show (default: the first)"
+    )
     add_video_options(v)
     v.add_argument("--overwrite", action="store_true", help="replace an existing video")
     add_quiet(v)
     v.set_defaults(func=cmd_video)
 
     sw = sub.add_parser(
-        "sweep", help="Monte Carlo / grid campaign over scenario fields", formatter_class=fmt,
+        "sweep",
+        help="Monte Carlo / grid campaign over scenario fields",
+        formatter_class=fmt,
         description="Fly every combination of the --grid values, each with N seeded random "
-                    "draws of the --random fields, in parallel; write runs.csv (one row a "
-                    "run), summary.json (pass rate of each expectation, worst cases) and the "
-                    "recording of the worst run of each failing expectation into DIR.",
+        "draws of the --random fields, in parallel; write runs.csv (one row a "
+        "run), summary.json (pass rate of each expectation, worst cases) and the "
+        "recording of the worst run of each failing expectation into DIR.",
         epilog="example:\n  mambo-sim sweep scenarios/three_waypoint.yaml "
-               "--random plant.payload_kg='uniform(0,0.02)' --n 100 -o sweeps/payload",
-    )  # fmt: skip
+        "--random plant.payload_kg='uniform(0,0.02)' --n 100 -o sweeps/payload",
+    )
     sw.add_argument("scenario", help=SCENARIO_HELP)
-    sw.add_argument("--grid", action="append", default=[], metavar="PATH=v1,v2,...",
-                    help="a scenario field and the values it takes, comma-separated "
-                         "(repeatable: every combination is flown), e.g. "
-                         "controller.bounds.roll_deg=8,10,12")  # fmt: skip
-    sw.add_argument("--random", action="append", default=[], metavar="PATH=normal(mu,sigma)",
-                    help="normal(mu,sigma) or uniform(lo,hi)")
+    sw.add_argument(
+        "--grid",
+        action="append",
+        default=[],
+        metavar="PATH=v1,v2,...",
+        help="a scenario field and the values it takes, comma-separated "
+        "(repeatable: every combination is flown), e.g. "
+        "controller.bounds.roll_deg=8,10,12",
+    )
+    sw.add_argument(
+        "--random",
+        action="append",
+        default=[],
+        metavar="PATH=normal(mu,sigma)",
+        help="normal(mu,sigma) or uniform(lo,hi)",
+    )
     sw.add_argument("--n", type=int, default=None, help="number of random variants")
     sw.add_argument("--workers", type=int, default=None, help="worker processes (default: cores)")
-    sw.add_argument("--executor", choices=("auto", "batch", "process", "ray"), default="auto",
-                    help="process: one variant at a time per worker, on the compiled loop "
-                         "where it can fly (the fastest); batch: many variants per worker in "
-                         "one mujoco.batch.Batch; ray: one variant per task on a Ray cluster "
-                         "(--address; the 'ray' extra); auto (default): process")
-    sw.add_argument("--address", default=None, metavar="HOST:PORT",
-                    help="--executor ray: the cluster's head (ray start --head prints it); "
-                         "default: Ray started on this machine for the campaign")
-    sw.add_argument("--batch-size", type=int, default=None, metavar="N",
-                    help="variants per Batch (default 128; each holds ~0.44 kB a physics step "
-                         "until its batch is summarised)")
+    sw.add_argument(
+        "--executor",
+        choices=("auto", "batch", "process", "ray"),
+        default="auto",
+        help="process: one variant at a time per worker, on the compiled loop "
+        "where it can fly (the fastest); batch: many variants per worker in "
+        "one mujoco.batch.Batch; ray: one variant per task on a Ray cluster "
+        "(--address; the 'ray' extra); auto (default): process",
+    )
+    sw.add_argument(
+        "--address",
+        default=None,
+        metavar="HOST:PORT",
+        help="--executor ray: the cluster's head (ray start --head prints it); "
+        "default: Ray started on this machine for the campaign",
+    )
+    sw.add_argument(
+        "--batch-size",
+        type=int,
+        default=None,
+        metavar="N",
+        help="variants per Batch (default 128; each holds ~0.44 kB a physics step "
+        "until its batch is summarised)",
+    )
     sw.add_argument("--seed", type=int, default=0, help="seed of the random draws")
     sw.add_argument("--controller", help="controller (default: the file's)")
     sw.add_argument("-o", "--output", required=True, metavar="DIR", help="output folder")
@@ -878,8 +1036,9 @@ def build_parser() -> argparse.ArgumentParser:
     add_quiet(sw)
     sw.set_defaults(func=cmd_sweep)
     for command in sub.choices.values():  # before or after the command's name
-        command.add_argument("--traceback", action="store_true", default=argparse.SUPPRESS,
-                             help=traceback_help)  # fmt: skip
+        command.add_argument(
+            "--traceback", action="store_true", default=argparse.SUPPRESS, help=traceback_help
+        )
     return p
 
 
@@ -937,8 +1096,9 @@ def _error_code(exc: Exception) -> int:
     original = exc
     if isinstance(exc, ControllerError) and exc.t_s is not None:  # in flight, nothing kept
         kind, code = "controller error", EXIT_CONTROLLER
-    elif isinstance(exc, (ScenarioError, SweepError, RecordingError, ResourceError,
-                          ControllerError)):  # fmt: skip
+    elif isinstance(
+        exc, (ScenarioError, SweepError, RecordingError, ResourceError, ControllerError)
+    ):
         kind, code = "error", EXIT_USAGE
     elif isinstance(exc, ModelError):
         kind, code = "model error", EXIT_INTERNAL

@@ -29,9 +29,16 @@ class Progress:
     ``quiet`` silences it; ``unit`` names what is counted (steps, runs, frames).
     """
 
-    def __init__(self, label: str, *, stream=None, delay_s: float = 1.5,
-                 interval_s: float | None = None, unit: str = "steps",
-                 quiet: bool = False) -> None:  # fmt: skip
+    def __init__(
+        self,
+        label: str,
+        *,
+        stream=None,
+        delay_s: float = 1.5,
+        interval_s: float | None = None,
+        unit: str = "steps",
+        quiet: bool = False,
+    ) -> None:
         self.stream = stream or sys.stderr
         isatty = getattr(self.stream, "isatty", None)
         self.tty = bool(isatty and isatty())
@@ -62,8 +69,10 @@ class Progress:
             if elapsed < self.delay_s and done < total:
                 return
             bar = "#" * int(30 * frac)
-            self.stream.write(f"\r{self.label} [{bar:<30}] {100 * frac:5.1f}%  "
-                              f"eta {_eta(self._rate(now, done), total - done):>6}")  # fmt: skip
+            self.stream.write(
+                f"\r{self.label} [{bar:<30}] {100 * frac:5.1f}%  "
+                f"eta {_eta(self._rate(now, done), total - done):>6}"
+            )
             self.stream.flush()
             self.shown = True
         elif now >= self.next_line:
@@ -81,9 +90,11 @@ class Progress:
         elapsed = now - self.start
         rate = self._rate(now, done)
         shown = f"{rate:.4g} {self.unit}/s" if math.isfinite(rate) else f"? {self.unit}/s"
-        self.stream.write(f"{self.label}: {done}/{total} {self.unit} ({100 * frac:.1f}%), "
-                          f"{shown}, elapsed {elapsed:.1f} s, "
-                          f"ETA {_eta(rate, total - done)}\n")  # fmt: skip
+        self.stream.write(
+            f"{self.label}: {done}/{total} {self.unit} ({100 * frac:.1f}%), "
+            f"{shown}, elapsed {elapsed:.1f} s, "
+            f"ETA {_eta(rate, total - done)}\n"
+        )
         self.stream.flush()
         self.shown = True
 

@@ -42,8 +42,9 @@ def format_summary(result) -> str:
         over = over or act >= bound
         lines.append(f"  {label:14}{ref_text}{act:10.2f} deg{mark_a}{bound:7.1f} deg")
     if s.controller not in BOUNDED_DESIGNS:
-        lines.append(f"  (bound: the scenario's controller.bounds; {s.controller} has no bound "
-                     "of its own)")
+        lines.append(
+            f"  (bound: the scenario's controller.bounds; {s.controller} has no bound of its own)"
+        )
     if over:
         lines.append("  ! = at or over the bound")
     lines.append(
@@ -67,15 +68,23 @@ def format_summary(result) -> str:
                 f"within 5 cm {reach:.2f} s after" if reach is not None else "never within 5 cm"
             )
             if reach is not None:
-                reached += (f", stays within from {settle:.2f} s" if settle is not None
-                            else ", not within 5 cm at the end of the leg")  # fmt: skip
+                reached += (
+                    f", stays within from {settle:.2f} s"
+                    if settle is not None
+                    else ", not within 5 cm at the end of the leg"
+                )
             lines.append(f"{where} {err:.3f} m ({reached})")
         if s.max_overshoot_m is not None:
-            lines.append(f"  max overshoot (past a waypoint along its leg) "
-                         f"{s.max_overshoot_m:.3f} m" + (
-                             "" if s.max_departure_m is None else
-                             f"; max departure (from a waypoint after first within 5 cm) "
-                             f"{s.max_departure_m:.3f} m"))  # fmt: skip
+            lines.append(
+                f"  max overshoot (past a waypoint along its leg) "
+                f"{s.max_overshoot_m:.3f} m"
+                + (
+                    ""
+                    if s.max_departure_m is None
+                    else f"; max departure (from a waypoint after first within 5 cm) "
+                    f"{s.max_departure_m:.3f} m"
+                )
+            )
     lines.append(
         f"  final position error {fmt_m(s.final_position_error_m)}; rotor saturation "
         f"{s.rotor_saturation_s:.3f} s"
@@ -107,11 +116,15 @@ def format_summary(result) -> str:
     if s.interrupted:
         lines.append(f"  INTERRUPTED after {s.sim_time_s:.3f} s of simulated time")
     if s.controller_error is not None:
-        lines.append(f"  CONTROLLER FAILED after {s.sim_time_s:.3f} s of simulated time: "
-                     f"{s.controller_error}")
+        lines.append(
+            f"  CONTROLLER FAILED after {s.sim_time_s:.3f} s of simulated time: "
+            f"{s.controller_error}"
+        )
     for e in s.expectations:
-        lines.append(f"  {'PASS' if e.passed else 'FAIL'} {e.controller}: {e.name} "
-                     f"(measured {fmt_value(e.value, e.limit)})")  # fmt: skip
+        lines.append(
+            f"  {'PASS' if e.passed else 'FAIL'} {e.controller}: {e.name} "
+            f"(measured {fmt_value(e.value, e.limit)})"
+        )
     return "\n".join(lines)
 
 
@@ -135,32 +148,53 @@ def junit_xml(cases, stopped, errored=(), *, signal_name: str = "SIGINT") -> byt
 
     failures = sum(not c[3].passed for c in cases)
     suite = ET.Element(
-        "testsuite", name="mambo-sim check",
-        tests=str(len(cases) + len(stopped) + len(errored)), failures=str(failures),
+        "testsuite",
+        name="mambo-sim check",
+        tests=str(len(cases) + len(stopped) + len(errored)),
+        failures=str(failures),
         errors=str((1 if stopped else 0) + len(errored)),
         skipped=str(max(len(stopped) - 1, 0)),
-    )  # fmt: skip
+    )
     for file, name, controller, message, wall in errored:
-        case = ET.SubElement(suite, "testcase", classname=f"{name}.{controller}",
-                             name="controller failed", file=str(file),
-                             time=f"{wall:.3f}")  # fmt: skip
+        case = ET.SubElement(
+            suite,
+            "testcase",
+            classname=f"{name}.{controller}",
+            name="controller failed",
+            file=str(file),
+            time=f"{wall:.3f}",
+        )
         ET.SubElement(case, "error", type="controller", message=one_line(message))
     for file, name, controller, e, wall in cases:
         case = ET.SubElement(
-            suite, "testcase", classname=f"{name}.{controller}", name=e.name,
-            file=str(file), time=f"{wall:.3f}",
-        )  # fmt: skip
+            suite,
+            "testcase",
+            classname=f"{name}.{controller}",
+            name=e.name,
+            file=str(file),
+            time=f"{wall:.3f}",
+        )
         if not e.passed:
             detail = getattr(e, "detail", None)  # an ensemble expectation says how it was decided
-            ET.SubElement(case, "failure", message=detail or
-                          f"measured {fmt_value(e.value, e.limit)}")  # fmt: skip
+            ET.SubElement(
+                case, "failure", message=detail or f"measured {fmt_value(e.value, e.limit)}"
+            )
     for k, (file, scenario, controller) in enumerate(stopped):
-        case = ET.SubElement(suite, "testcase", classname=f"{scenario.name}.{controller}",
-                             name="interrupted" if k == 0 else "not run", file=str(file),
-                             time="0.000")  # fmt: skip
+        case = ET.SubElement(
+            suite,
+            "testcase",
+            classname=f"{scenario.name}.{controller}",
+            name="interrupted" if k == 0 else "not run",
+            file=str(file),
+            time="0.000",
+        )
         if k == 0:
-            ET.SubElement(case, "error", type="interrupted",
-                          message=f"interrupted by {signal_name} during this run")
+            ET.SubElement(
+                case,
+                "error",
+                type="interrupted",
+                message=f"interrupted by {signal_name} during this run",
+            )
         else:
             ET.SubElement(case, "skipped", message="not run: the check was interrupted")
     return ET.tostring(suite, encoding="utf-8", xml_declaration=True)
@@ -191,24 +225,32 @@ def format_comparison(results) -> str:
     # Every design measured against the scenario's controller.bounds, as run does.
     rb = f" (bound {s0.roll_bound_deg:g})"
     pb = f" (bound {s0.pitch_bound_deg:g})"
-    row(f"max |phi_r| deg{rb}", [s.max_abs_roll_ref_deg for s in ss],
-        none=ng)
-    row(f"max |theta_r| deg{pb}",
-        [s.max_abs_pitch_ref_deg for s in ss], none=ng)  # fmt: skip
+    row(f"max |phi_r| deg{rb}", [s.max_abs_roll_ref_deg for s in ss], none=ng)
+    row(f"max |theta_r| deg{pb}", [s.max_abs_pitch_ref_deg for s in ss], none=ng)
     row("max |phi| deg (actual)", [s.max_abs_roll_deg for s in ss])
     row("max |theta| deg (actual)", [s.max_abs_pitch_deg for s in ss])
     row("actual past the bound deg (worst)", [s.max_actual_over_bound_deg for s in ss], "{:+.2f}")
     row("actual outside the bound s", [s.time_outside_bound_s for s in ss], "{:.3f}")
     for i, tw in enumerate(s0.waypoint_times_s):
         row(f"waypoint {i + 1} error m", [s.waypoint_errors_m[i] for s in ss], "{:.3f}")
-        row(f"waypoint {i + 1} reach 5 cm after s (t={tw:g})",
-            [s.waypoint_reach_times_s[i] for s in ss])  # fmt: skip
-        row(f"waypoint {i + 1} settled (stays in 5 cm) after s",
-            [s.waypoint_settle_times_s[i] for s in ss])  # fmt: skip
-        row(f"waypoint {i + 1} leg max |phi_r| deg", [s.leg_max_abs_roll_ref_deg[i] for s in ss],
-            none=ng)
-        row(f"waypoint {i + 1} leg max |theta_r| deg",
-            [s.leg_max_abs_pitch_ref_deg[i] for s in ss], none=ng)  # fmt: skip
+        row(
+            f"waypoint {i + 1} reach 5 cm after s (t={tw:g})",
+            [s.waypoint_reach_times_s[i] for s in ss],
+        )
+        row(
+            f"waypoint {i + 1} settled (stays in 5 cm) after s",
+            [s.waypoint_settle_times_s[i] for s in ss],
+        )
+        row(
+            f"waypoint {i + 1} leg max |phi_r| deg",
+            [s.leg_max_abs_roll_ref_deg[i] for s in ss],
+            none=ng,
+        )
+        row(
+            f"waypoint {i + 1} leg max |theta_r| deg",
+            [s.leg_max_abs_pitch_ref_deg[i] for s in ss],
+            none=ng,
+        )
     row("max overshoot past a waypoint m", [s.max_overshoot_m for s in ss], "{:.3f}")
     row("max departure after arrival m", [s.max_departure_m for s in ss], "{:.3f}")
     row("final position error m", [s.final_position_error_m for s in ss], "{:.3f}")
@@ -224,9 +266,10 @@ def format_comparison(results) -> str:
     rows += [f"  {label:{lw}}" + "".join(cells) for label, cells in table]
     unbounded = [n for n in names if n not in BOUNDED_DESIGNS]
     if unbounded:
-        rows.append(f"  (bound: the scenario's controller.bounds; {', '.join(unbounded)} "
-                    + ("has no bound of its own)" if len(unbounded) == 1
-                       else "have no bound of their own)"))  # fmt: skip
+        rows.append(
+            f"  (bound: the scenario's controller.bounds; {', '.join(unbounded)} "
+            + ("has no bound of its own)" if len(unbounded) == 1 else "have no bound of their own)")
+        )
     for s in ss:
         if s.crashed:
             rows.append(
@@ -237,6 +280,8 @@ def format_comparison(results) -> str:
         if s.controller_error is not None:
             rows.append(f"  {s.controller}: CONTROLLER FAILED: {s.controller_error}")
         for e in s.expectations:
-            rows.append(f"  {'PASS' if e.passed else 'FAIL'} {s.controller}: {e.name} "
-                        f"(measured {fmt_value(e.value, e.limit)})")  # fmt: skip
+            rows.append(
+                f"  {'PASS' if e.passed else 'FAIL'} {s.controller}: {e.name} "
+                f"(measured {fmt_value(e.value, e.limit)})"
+            )
     return "\n".join(rows)

@@ -69,12 +69,13 @@ def find_scenario(arg: Path | str) -> Path:
     near: list[str] = []
     parent = path.parent
     if parent.is_dir():
-        near = [str(parent / p.name) if not bare else p.name for p in parent.iterdir()
-                if p.suffix in SCENARIO_SUFFIXES]  # fmt: skip
+        near = [
+            str(parent / p.name) if not bare else p.name
+            for p in parent.iterdir()
+            if p.suffix in SCENARIO_SUFFIXES
+        ]
     hint = did_you_mean(text, near)
     if not hint:
         hint = did_you_mean(path.stem if path.suffix in SCENARIO_SUFFIXES else text, shipped)
-    what = ("no such file, nor a shipped scenario of that name" if bare
-            else "file not found")  # fmt: skip
-    raise ScenarioError(f"{what}{hint}; `mambo-sim scenarios` lists the shipped ones",
-                        file=text)  # fmt: skip
+    what = "no such file, nor a shipped scenario of that name" if bare else "file not found"
+    raise ScenarioError(f"{what}{hint}; `mambo-sim scenarios` lists the shipped ones", file=text)

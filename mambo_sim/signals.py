@@ -62,8 +62,9 @@ class Signals:
 
     def _unraisable(self, previous):
         def hook(unraisable) -> None:
-            if self.first is not None and isinstance(unraisable.exc_value,
-                                                     (KeyboardInterrupt, Terminated)):
+            if self.first is not None and isinstance(
+                unraisable.exc_value, (KeyboardInterrupt, Terminated)
+            ):
                 self._lost = True  # ours: quiet, and raised again at the next check()
                 return
             previous(unraisable)
@@ -118,4 +119,3 @@ class Signals:
 
 
 SIGNALS = Signals()
-

@@ -29,8 +29,9 @@ def small_scenario(
     extra: str = "", *, duration: float = 1.0, t_waypoint: float = 0.2, integrator: str = "RK4"
 ) -> Scenario:
     """Hover at 0.8 m (paper frame), step 0.14 m sideways at ``t_waypoint``, control at 200 Hz."""
-    return parse_scenario(small_scenario_text(extra, duration=duration, t_waypoint=t_waypoint,
-                                              integrator=integrator))  # fmt: skip
+    return parse_scenario(
+        small_scenario_text(extra, duration=duration, t_waypoint=t_waypoint, integrator=integrator)
+    )
 
 
 def small_scenario_text(
@@ -89,6 +90,7 @@ expect:
     crashed: {equals: false}
 """
 
+
 def fill(disk: Path, leave: int = 0) -> None:
     """Fill ``disk`` up to ``leave`` bytes free (tmpfs: in whole 4 KiB pages); the
     ``tiny_disk`` fixture of tests/conftest.py is such a disk."""
@@ -105,16 +107,21 @@ def fill(disk: Path, leave: int = 0) -> None:
 # The real CLI's main with a plain progress line every 0.05 s (instead of every 5 s), so that a
 # test sees the moment a loop is flying: ``[sys.executable, "-c", CLI_WITH_FAST_PROGRESS,
 # *args]``; nothing else differs from ``mambo-sim ARGS``.
-CLI_WITH_FAST_PROGRESS = ("import sys, mambo_sim.progress as p; p.INTERVAL_S = 0.05; "
-                          "from mambo_sim.cli import main; sys.exit(main(sys.argv[1:]))")
+CLI_WITH_FAST_PROGRESS = (
+    "import sys, mambo_sim.progress as p; p.INTERVAL_S = 0.05; "
+    "from mambo_sim.cli import main; sys.exit(main(sys.argv[1:]))"
+)
 
 
 def mambo(*args: str, cwd: Path, timeout: float = 120) -> subprocess.CompletedProcess:
     """``mambo-sim ARGS`` in ``cwd`` (this interpreter, this environment)."""
     return subprocess.run(
         [sys.executable, "-m", "mambo_sim.cli", *args],
-        cwd=cwd, capture_output=True, text=True, timeout=timeout,
-    )  # fmt: skip
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
 
 
 def env() -> dict[str, str]:
@@ -178,8 +185,9 @@ def is_zombie(pid: int) -> bool:
         return f.read().rsplit(")", 1)[1].split()[0] == "Z"
 
 
-def wait_until_flying(proc: subprocess.Popen, timeout_s: float
-                       ) -> tuple[list[str], threading.Thread]:
+def wait_until_flying(
+    proc: subprocess.Popen, timeout_s: float
+) -> tuple[list[str], threading.Thread]:
     """stderr's lines up to the first progress line with steps done (the loop is flying),
     read on a thread so that the wait has a deadline; the thread keeps reading to the end
     (join it after the exit: then the list holds the whole of stderr).  The CLI writes a

@@ -17,10 +17,13 @@ ROOT = Path(__file__).resolve().parent.parent
 
 @pytest.mark.subprocess
 def test_import_is_cheap_and_every_public_name_resolves():
-    code = ("import sys, mambo_sim, controllers.pid; "
-            "print(sorted(m for m in ('mujoco', 'numpy', 'rerun', 'yaml') if m in sys.modules))")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True).stdout.strip()  # fmt: skip
+    code = (
+        "import sys, mambo_sim, controllers.pid; "
+        "print(sorted(m for m in ('mujoco', 'numpy', 'rerun', 'yaml') if m in sys.modules))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True
+    ).stdout.strip()
     assert out == "[]"  # the facade (and the PID written on it) load nothing heavy
     for name in ms.__all__:
         assert getattr(ms, name) is not None, name
@@ -56,8 +59,7 @@ def test_read_recording_gives_the_trace_back(tmp_path):
         np.testing.assert_allclose(back.state[f], getattr(tr.state, f), rtol=1e-14, atol=1e-300)
     for f in ("F", "tau_phi", "tau_theta", "tau_psi"):
         np.testing.assert_array_equal(back.command[f], getattr(tr.command, f))
-    np.testing.assert_allclose(back.command["theta_r"], tr.command.theta_r, rtol=1e-14,
-                               atol=1e-300)  # fmt: skip
+    np.testing.assert_allclose(back.command["theta_r"], tr.command.theta_r, rtol=1e-14, atol=1e-300)
     assert list(back.signals) == list(tr.command.signals)
     assert back.signals.units == tr.command.signals.units
     for k in tr.command.signals:

@@ -69,19 +69,44 @@ def _variants_kernel(compiled: bool):
     return jit.kernels().cascade_variants if compiled else kernels.cascade_variants
 
 
-def _fly_both(name: str, gains: list, *, ref_rate: bool, scale: float, steps: int = 300,
-              seed: int = 0, compiled: bool = True, rate_dps: float = math.inf,
-              k_b_min: float = 0.0):  # fmt: skip
+def _fly_both(
+    name: str,
+    gains: list,
+    *,
+    ref_rate: bool,
+    scale: float,
+    steps: int = 300,
+    seed: int = 0,
+    compiled: bool = True,
+    rate_dps: float = math.inf,
+    k_b_min: float = 0.0,
+):
     """Feed the same random state sequence to NSIM CascadeUDEs and to the batch path's loop
     over variants (``kernels.cascade_variants``); every Command field equal to the bit."""
     rng = np.random.default_rng(seed)
-    bounds = [Bounds(math.radians(8 + 2 * i), math.radians(12 - i),
-                     math.radians(rate_dps * (1 + 0.5 * i)), k_b_min) for i in range(NSIM)]
-    nominal = [NominalModel(m_kg=0.073 + 0.002 * i, I_x_kgm2=5.8e-5 * (1 + 0.1 * i))
-               for i in range(NSIM)]  # fmt: skip
-    scalar = [make_controller(name, gains=gains[i], bounds=bounds[i], nominal=nominal[i],
-                              dt_s=DT, attitude_ref_rate=ref_rate)
-              for i in range(NSIM)]  # fmt: skip
+    bounds = [
+        Bounds(
+            math.radians(8 + 2 * i),
+            math.radians(12 - i),
+            math.radians(rate_dps * (1 + 0.5 * i)),
+            k_b_min,
+        )
+        for i in range(NSIM)
+    ]
+    nominal = [
+        NominalModel(m_kg=0.073 + 0.002 * i, I_x_kgm2=5.8e-5 * (1 + 0.1 * i)) for i in range(NSIM)
+    ]
+    scalar = [
+        make_controller(
+            name,
+            gains=gains[i],
+            bounds=bounds[i],
+            nominal=nominal[i],
+            dt_s=DT,
+            attitude_ref_rate=ref_rate,
+        )
+        for i in range(NSIM)
+    ]
     S = rng.normal(0.0, 0.3, (15, NSIM)) * scale
     S[2] -= 0.8
     R = np.zeros(12)
@@ -135,8 +160,9 @@ def test_batch_controller_with_k_b_floor():
 
 @pytest.mark.parametrize("ref_rate", [True, False])
 def test_batch_controller_rate_bounded(ref_rate):
-    C = _fly_both("rate_bounded_ude", _gains(), ref_rate=ref_rate, scale=50.0, rate_dps=60.0,
-                  k_b_min=0.05)  # fmt: skip
+    C = _fly_both(
+        "rate_bounded_ude", _gains(), ref_rate=ref_rate, scale=50.0, rate_dps=60.0, k_b_min=0.05
+    )
     assert np.all(C[: NSIM - 1, list(_KB)] >= 0.05 * (1 - 1e-9))  # the input clip held k_b
 
 
@@ -145,8 +171,10 @@ def test_batch_controller_latch_up_and_sub_steps():
     C = _fly_both("bounded_ude", _gains(), ref_rate=True, scale=50.0, seed=1)
     assert np.max(np.abs(C[: NSIM - 1, list(_SIGMA)])) > 700.0
     # c2 dt > 1: every step is split into ceil(c2 dt) sub-steps, different per variant.
-    sub = [dataclasses.replace(g, c2_xi1=3000.0 + 700 * i, c2_xi2=1500.0)
-           for i, g in enumerate(_gains())]  # fmt: skip
+    sub = [
+        dataclasses.replace(g, c2_xi1=3000.0 + 700 * i, c2_xi2=1500.0)
+        for i, g in enumerate(_gains())
+    ]
     assert all(g.c2_xi1 * DT > 1.0 for g in sub)
     _fly_both("bounded_ude", sub, ref_rate=True, scale=5.0, seed=2)
 
@@ -200,9 +228,11 @@ VARIANTS = (
     ("controller.type=ude",),  # a group of its own
     ("plant.motor_tau_s=0.02",),  # rotor lag: MjData has act, another layout
     # world-frame disturbances: a wrench series through xfrc_applied
-    ("disturbances=[{kind: force, vector: [0.03, 0.01, 0], shape: step, start_s: 0.3}, "
-     "{kind: torque, vector: [0.00001, 0, 0.00002], shape: sine, period_s: 0.4}, "
-     "{kind: accel_xi, vector: [0, 0, 0.5], shape: gust, start_s: 0.5, duration_s: 0.3}]",),
+    (
+        "disturbances=[{kind: force, vector: [0.03, 0.01, 0], shape: step, start_s: 0.3}, "
+        "{kind: torque, vector: [0.00001, 0, 0.00002], shape: sine, period_s: 0.4}, "
+        "{kind: accel_xi, vector: [0, 0, 0.5], shape: gust, start_s: 0.5, duration_s: 0.3}]",
+    ),
     # the yaw-rotated map at 60 deg yaw: a group of its own
     ("controller.yaw_map=rotate", "initial.yaw_deg=60", "reference.yaw_deg=60"),
 )
@@ -221,13 +251,13 @@ def test_simulate_batch_gives_simulate_results():
         assert not isinstance(res, BaseException), res
         assert_same_summary(summary_metrics(want.summary), summary_metrics(res.summary))
         wt, gt = want.trace, res.trace
-        for field in ("t", "thrust_cmd_N", "thrust_N", "rotor_speed_radps", "qpos",
-                      "wrench_world"):  # fmt: skip
+        for field in ("t", "thrust_cmd_N", "thrust_N", "rotor_speed_radps", "qpos", "wrench_world"):
             assert getattr(wt, field).shape == getattr(gt, field).shape
             assert close(getattr(wt, field), getattr(gt, field), 1e-9), (i, field)
         for group in ("state", "reference", "command"):
-            for f, a, b in zip(getattr(wt, group)._fields, getattr(wt, group),
-                               getattr(gt, group), strict=True):  # fmt: skip
+            for f, a, b in zip(
+                getattr(wt, group)._fields, getattr(wt, group), getattr(gt, group), strict=True
+            ):
                 if f == "signals":  # the controller's declared signals, by name
                     assert list(a) == list(b) and a.units == b.units
                     for k in a:
@@ -241,20 +271,23 @@ def test_simulate_batch_gives_simulate_results():
         reasons.append(res.summary.crash_reason)
     assert "floor" in reasons[3]
     assert reasons[4].startswith(("flipped", "diverged")), reasons[4]
-    assert [r is None for r in reasons] == [True, True, True, False, False, True, True, True,
-                                            True]  # fmt: skip
+    assert [r is None for r in reasons] == [True, True, True, False, False, True, True, True, True]
     assert np.any(got[7].trace.wrench_world) and np.any(got[7].trace.disturbance.x)
 
 
 def test_summarize_batch_and_the_fallback():
-    scenarios = [variant(VARIANTS[1]),
-                 small_scenario("sensors: {delay_s: 0.005}"),
-                 small_scenario("disturbances: [{kind: force, frame: body, vector: [0.01, 0, 0]}]"),
-                 small_scenario("plant: {gyroscopic: true}")]  # fmt: skip
+    scenarios = [
+        variant(VARIANTS[1]),
+        small_scenario("sensors: {delay_s: 0.005}"),
+        small_scenario("disturbances: [{kind: force, frame: body, vector: [0.01, 0, 0]}]"),
+        small_scenario("plant: {gyroscopic: true}"),
+    ]
     assert batch_ineligibility(scenarios[0]) is None
     assert [batch_ineligibility(s) for s in scenarios[1:]] == [
-        "sensors", "body-frame or accel_eta disturbances",
-        "plant effects (gyroscopic, drag or ground effect)"]
+        "sensors",
+        "body-frame or accel_eta disturbances",
+        "plant effects (gyroscopic, drag or ground effect)",
+    ]
     assert "no vectorised port" in batch_ineligibility(scenarios[0], "pid")
     got = dict(summarize_batch(scenarios))
     for i, sc in enumerate(scenarios):  # the fallbacks are simulate() itself: exactly equal
@@ -275,8 +308,12 @@ def test_a_variant_that_raises_is_its_own_outcome(monkeypatch):
 
     monkeypatch.setattr(batch_mod, "build_plant", flaky)
     text = textwrap.dedent(SHORT)
-    jobs = [Job(0, ("plant.payload_kg=0.0",)), Job(1, ("plant.payload_kg=0.002",)),
-            Job(2, ("plant.payload_kg=-1",)), Job(3, ("plant.payload_kg=0.004",))]  # fmt: skip
+    jobs = [
+        Job(0, ("plant.payload_kg=0.0",)),
+        Job(1, ("plant.payload_kg=0.002",)),
+        Job(2, ("plant.payload_kg=-1",)),
+        Job(3, ("plant.payload_kg=0.004",)),
+    ]
     out = run_batch_jobs(text, "short.yaml", None, jobs)
     assert [o["run"] for o in out] == [0, 1, 2, 3]
     assert out[1]["error"] == "RuntimeError: boom in the plant" and out[1]["summary"] is None
@@ -332,13 +369,17 @@ def _unbatchable(plan) -> list[str]:
 def test_batch_sweep_writes_the_process_pools_runs_csv(tmp_path):
     src = tmp_path / "short.yaml"
     src.write_text(SHORT)
-    spec = SweepSpec.parse(["plant.gravity_mps2=9.81,100"], ["plant.payload_kg=uniform(0,0.01)"],
-                           n=3, seed=4)  # fmt: skip
+    spec = SweepSpec.parse(
+        ["plant.gravity_mps2=9.81,100"], ["plant.payload_kg=uniform(0,0.01)"], n=3, seed=4
+    )
     plan = plan_sweep(src, spec)
     assert _unbatchable(plan) == []
     outs = {}
-    for name, ex in (("serial", SerialExecutor()), ("batch", BatchExecutor(1)),
-                     ("again", BatchExecutor(2, batch_size=2))):  # fmt: skip
+    for name, ex in (
+        ("serial", SerialExecutor()),
+        ("batch", BatchExecutor(1)),
+        ("again", BatchExecutor(2, batch_size=2)),
+    ):
         out = tmp_path / name
         prepare_output(out, overwrite=False)
         res = run_sweep(plan, out, executor=ex)
@@ -383,16 +424,32 @@ def test_batched_progress_moves_between_finished_chunks(tmp_path):
 def test_cli_executor_options(tmp_path):
     src = tmp_path / "short.yaml"
     src.write_text(SHORT)
-    args = [sys.executable, "-m", "mambo_sim.cli", "sweep", str(src), "--grid",
-            "plant.payload_kg=0,0.005", "--workers", "1"]  # fmt: skip
-    ok = subprocess.run([*args, "--executor", "batch", "--batch-size", "1", "-o",
-                         str(tmp_path / "b")],
-                        capture_output=True, text=True, timeout=120)  # fmt: skip
+    args = [
+        sys.executable,
+        "-m",
+        "mambo_sim.cli",
+        "sweep",
+        str(src),
+        "--grid",
+        "plant.payload_kg=0,0.005",
+        "--workers",
+        "1",
+    ]
+    ok = subprocess.run(
+        [*args, "--executor", "batch", "--batch-size", "1", "-o", str(tmp_path / "b")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert ok.returncode == 0, ok.stderr
     s = json.loads((tmp_path / "b" / "summary.json").read_text())
     assert (s["executor"], s["workers"], s["counts"]["runs"]) == ("BatchExecutor", 1, 2)
-    bad = subprocess.run([*args, "--batch-size", "0", "-o", str(tmp_path / "c")],
-                         capture_output=True, text=True, timeout=120)  # fmt: skip
+    bad = subprocess.run(
+        [*args, "--batch-size", "0", "-o", str(tmp_path / "c")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert bad.returncode == 2 and bad.stderr.startswith("mambo-sim: error: --batch-size")
     assert not (tmp_path / "c").exists()
 
@@ -403,8 +460,9 @@ def test_make_executor_auto_is_the_process_pool_and_batch_falls_back_inside(tmp_
     src.write_text(SHORT)
     many = plan_sweep(src, SweepSpec.parse([], ["plant.payload_kg=uniform(0,0.01)"], n=48))
     few = plan_sweep(src, SweepSpec.parse([], ["plant.payload_kg=uniform(0,0.01)"], n=4))
-    spec = SweepSpec.parse(["plant.gyroscopic=false,true"], ["plant.payload_kg=uniform(0,0.01)"],
-                           n=24)  # fmt: skip
+    spec = SweepSpec.parse(
+        ["plant.gyroscopic=false,true"], ["plant.payload_kg=uniform(0,0.01)"], n=24
+    )
     mixed = plan_sweep(src, spec)
     assert isinstance(make_executor(2, "auto", plan=many), ProcessExecutor)
     assert isinstance(make_executor(2, "batch", plan=many), BatchExecutor)

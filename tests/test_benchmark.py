@@ -15,22 +15,53 @@ ROOT = Path(__file__).resolve().parent.parent
 RUN = ROOT / "benchmarks" / "run.py"
 
 FIGURES = (
-    "bare_steps_per_s", "run_steps_per_s", "recorded_steps_per_s", "run_loop_steps_per_s",
-    "bare_cpu_steps_per_s", "run_cpu_steps_per_s", "recorded_cpu_steps_per_s",
-    "run_over_bare", "recorded_over_run", "record_write_s", "recording_bytes",
-    "cli_wall_s", "cli_recorded_wall_s", "python_startup_s", "import_sim_s",
-    "controller_us_per_step", "state_conversion_us_per_step", "mixer_us_per_step",
-    "row_writes_us_per_step", "sweep_1000_s", "sweep_1000_cpu_projection_s",
-    "flight_mj_step_us", "free_controller_run_steps_per_s",
-    "controller_over_flight_step", "vision_flight_wall_s", "vision_over_plain",
-    "vision_render_ms_per_subframe", "vision_frontend_ms_per_frame", "env_steps_per_s",
-    "env_vec_steps_per_s", "env_sync_steps_per_s", "env_physics_steps_per_s",
-    "env_steps_per_cpu_s", "env_vec_steps_per_cpu_s", "env_sync_steps_per_cpu_s",
-    "live_over_run", "serve_over_run", "live_wall_s",
-    "run_python_steps_per_s", "run_python_over_bare", "cli_cold_wall_s",
-    "sweep_1000_physics_limit_s", "sweep_1000_fraction_of_limit",
-    "realistic_steps_per_s", "realistic_python_steps_per_s", "realistic_compiled_over_python",
-)  # fmt: skip
+    "bare_steps_per_s",
+    "run_steps_per_s",
+    "recorded_steps_per_s",
+    "run_loop_steps_per_s",
+    "bare_cpu_steps_per_s",
+    "run_cpu_steps_per_s",
+    "recorded_cpu_steps_per_s",
+    "run_over_bare",
+    "recorded_over_run",
+    "record_write_s",
+    "recording_bytes",
+    "cli_wall_s",
+    "cli_recorded_wall_s",
+    "python_startup_s",
+    "import_sim_s",
+    "controller_us_per_step",
+    "state_conversion_us_per_step",
+    "mixer_us_per_step",
+    "row_writes_us_per_step",
+    "sweep_1000_s",
+    "sweep_1000_cpu_projection_s",
+    "flight_mj_step_us",
+    "free_controller_run_steps_per_s",
+    "controller_over_flight_step",
+    "vision_flight_wall_s",
+    "vision_over_plain",
+    "vision_render_ms_per_subframe",
+    "vision_frontend_ms_per_frame",
+    "env_steps_per_s",
+    "env_vec_steps_per_s",
+    "env_sync_steps_per_s",
+    "env_physics_steps_per_s",
+    "env_steps_per_cpu_s",
+    "env_vec_steps_per_cpu_s",
+    "env_sync_steps_per_cpu_s",
+    "live_over_run",
+    "serve_over_run",
+    "live_wall_s",
+    "run_python_steps_per_s",
+    "run_python_over_bare",
+    "cli_cold_wall_s",
+    "sweep_1000_physics_limit_s",
+    "sweep_1000_fraction_of_limit",
+    "realistic_steps_per_s",
+    "realistic_python_steps_per_s",
+    "realistic_compiled_over_python",
+)
 
 
 @pytest.mark.slow
@@ -39,10 +70,23 @@ FIGURES = (
 def test_quick_benchmark_reports_every_figure(tmp_path):
     out = tmp_path / "bench.json"
     p = subprocess.run(
-        [sys.executable, str(RUN), "--quick", "--sweep", "--sweep-sizes", "2",
-         "--sweep-workers", "1,2", "--json", str(out)],
-        cwd=tmp_path, capture_output=True, text=True, timeout=300,
-    )  # fmt: skip
+        [
+            sys.executable,
+            str(RUN),
+            "--quick",
+            "--sweep",
+            "--sweep-sizes",
+            "2",
+            "--sweep-workers",
+            "1,2",
+            "--json",
+            str(out),
+        ],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert p.returncode == 0, p.stderr
     fig = json.loads(out.read_text())
     for key in FIGURES:
@@ -51,16 +95,25 @@ def test_quick_benchmark_reports_every_figure(tmp_path):
     # a difference of two best times: finite, and exactly the difference, whatever its sign
     assert fig["record_overhead_s"] == fig["recorded_wall_s"] - fig["run_wall_s"]
     assert fig["controller_over_flight_step"] == (
-        fig["controller_us_per_step"] / fig["flight_mj_step_us"])  # fmt: skip
+        fig["controller_us_per_step"] / fig["flight_mj_step_us"]
+    )
     assert fig["steps"] == 2000 and fig["quick"] is True
     assert {"cpu", "cores", "python", "mujoco", "numpy"} <= set(fig["machine"])
     assert {(b["integrator"], b["nthread"]) for b in fig["batch"]} == {
-        ("RK4", 1), ("RK4", 2), ("implicitfast", 1), ("implicitfast", 2)}  # fmt: skip
+        ("RK4", 1),
+        ("RK4", 2),
+        ("implicitfast", 1),
+        ("implicitfast", 2),
+    }
     assert all(b["sim_steps_per_s"] > 0 for b in fig["batch"])
     assert [(b["nsim"], b["nthread"]) for b in fig["batch_cascade"]] == [(8, 1), (8, 2)]
     assert all(b["crashed"] == 0 for b in fig["batch_cascade"])  # the stand-in flies
     assert [(s["executor"], s["variants"], s["workers"]) for s in fig["sweeps"]] == [
-        ("process", 2, 1), ("process", 2, 2), ("batch", 2, 1), ("batch", 2, 2)]  # fmt: skip
+        ("process", 2, 1),
+        ("process", 2, 2),
+        ("batch", 2, 1),
+        ("batch", 2, 2),
+    ]
     assert fig["profile_top"] and fig["targets"]
     for line in ("| A |", "| B |", "| C |", "| D |", "controller update", "Batch", "Targets"):
         assert line in p.stdout

@@ -159,8 +159,14 @@ def test_osmesa_backend_in_a_fresh_process() -> None:
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     env.pop("MUJOCO_GL", None)
     env.pop("PYOPENGL_PLATFORM", None)  # mujoco.egl sets it in this process when imported
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
-                         timeout=120, check=False)  # fmt: skip
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=120,
+        check=False,
+    )
     if out.returncode != 0 and "no offscreen OpenGL" in out.stderr:
         pytest.skip("OSMesa is not installed (libosmesa6)")
     assert out.returncode == 0, out.stderr

@@ -32,8 +32,11 @@ def test_bad_scenario_exits_2_with_one_line_and_writes_nothing(tmp_path, edit, w
     bad = tmp_path / "bad.yaml"
     bad.write_text(SHORT.replace(*edit))
     for cmd in (["run", str(bad)], ["check", str(bad)], ["compare", str(bad)]):
-        r = mambo(*cmd, "--summary-json", "s.json", cwd=tmp_path) if cmd[0] == "run" else mambo(
-            *cmd, cwd=tmp_path)
+        r = (
+            mambo(*cmd, "--summary-json", "s.json", cwd=tmp_path)
+            if cmd[0] == "run"
+            else mambo(*cmd, cwd=tmp_path)
+        )
         assert r.returncode == 2, r.stderr
         assert "Traceback" not in r.stderr
         lines = r.stderr.strip().splitlines()
@@ -55,8 +58,11 @@ def test_bad_arguments_exit_2(tmp_path, short):
         ["frobnicate"],
         ["run", str(short.parent / "missing.yaml")],
     ):
-        r = mambo(*args, "--no-record", cwd=tmp_path) if args[0] == "run" and len(args) > 1 else \
-            mambo(*args, cwd=tmp_path)
+        r = (
+            mambo(*args, "--no-record", cwd=tmp_path)
+            if args[0] == "run" and len(args) > 1
+            else mambo(*args, cwd=tmp_path)
+        )
         assert r.returncode == 2, (args, r.stderr)
         assert "Traceback" not in r.stderr
     r = mambo("run", str(short), "--controller", "bounded", "--no-record", cwd=tmp_path)
@@ -66,8 +72,7 @@ def test_bad_arguments_exit_2(tmp_path, short):
 @pytest.mark.slow
 @pytest.mark.subprocess
 def test_help_on_every_command_has_an_example(tmp_path):
-    for cmd in ([], ["run"], ["check"], ["compare"], ["schema"], ["inspect"], ["plot"],
-                ["sweep"]):  # fmt: skip
+    for cmd in ([], ["run"], ["check"], ["compare"], ["schema"], ["inspect"], ["plot"], ["sweep"]):
         r = mambo(*cmd, "--help", cwd=tmp_path)
         assert r.returncode == 0, r.stderr
         assert "example" in r.stdout and "mambo-sim" in r.stdout
@@ -88,16 +93,30 @@ def test_run_summary_json_has_the_documented_keys(tmp_path, short):
     r = mambo("run", str(short), "--no-record", "--summary-json", "out/s.json", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     data = json.loads((tmp_path / "out" / "s.json").read_text())
-    for key in ("scenario", "controller", "steps", "sim_time_s", "wall_time_s",
-                "max_abs_roll_ref_deg", "max_abs_pitch_ref_deg", "max_abs_roll_deg",
-                "max_abs_pitch_deg", "final_position_error_m", "waypoint_errors_m",
-                "rotor_saturation_s", "crashed", "expectations"):  # fmt: skip
+    for key in (
+        "scenario",
+        "controller",
+        "steps",
+        "sim_time_s",
+        "wall_time_s",
+        "max_abs_roll_ref_deg",
+        "max_abs_pitch_ref_deg",
+        "max_abs_roll_deg",
+        "max_abs_pitch_deg",
+        "final_position_error_m",
+        "waypoint_errors_m",
+        "rotor_saturation_s",
+        "crashed",
+        "expectations",
+    ):
         assert key in data, key
     assert data["steps"] == 3000 and data["sim_time_s"] == pytest.approx(3.0)
     assert data["controller"] == "bounded_ude" and data["crashed"] is False
     assert len(data["waypoint_errors_m"]) == 1
     assert {e["name"] for e in data["expectations"]} == {
-        "max_abs_roll_ref_deg below 12.0", "crashed equals False"}
+        "max_abs_roll_ref_deg below 12.0",
+        "crashed equals False",
+    }
     for e in data["expectations"]:
         assert set(e) >= {"name", "controller", "limit", "value", "passed"}
     # The printed summary shows the same numbers.
@@ -128,8 +147,16 @@ def test_set_override_equals_editing_the_file(tmp_path, short):
     edited = tmp_path / "edited.yaml"
     edited.write_text(SHORT.replace("vector: [0.02, 0, 0]", "vector: [0, 0.03, 0]"))
     a = mambo("run", str(edited), "--no-record", "--summary-json", "a.json", cwd=tmp_path)
-    b = mambo("run", str(short), "--no-record", "--summary-json", "b.json",
-              "--set", "disturbances.0.vector=[0, 0.03, 0]", cwd=tmp_path)  # fmt: skip
+    b = mambo(
+        "run",
+        str(short),
+        "--no-record",
+        "--summary-json",
+        "b.json",
+        "--set",
+        "disturbances.0.vector=[0, 0.03, 0]",
+        cwd=tmp_path,
+    )
     assert a.returncode == b.returncode == 0
     ja, jb = (json.loads((tmp_path / f).read_text()) for f in ("a.json", "b.json"))
     for j in (ja, jb):
@@ -139,8 +166,7 @@ def test_set_override_equals_editing_the_file(tmp_path, short):
 
 
 def test_runs_are_bit_identical(short):
-    s = parse_scenario(short.read_text() + "  ude:\n    crashed: {equals: false}\n",
-                       source="s")  # fmt: skip
+    s = parse_scenario(short.read_text() + "  ude:\n    crashed: {equals: false}\n", source="s")
     a, b = simulate(s, controller="ude"), simulate(s, controller="ude")
     for name in ("x", "y", "z", "phi", "theta", "psi", "p"):
         assert np.array_equal(getattr(a.trace.state, name), getattr(b.trace.state, name))
@@ -161,8 +187,9 @@ def test_random_disturbance_is_seeded(short):
 @pytest.mark.subprocess
 def test_flip_is_detected_reported_and_trace_kept(tmp_path):
     flip = tmp_path / "flip.yaml"
-    flip.write_text(textwrap.dedent(
-        """\
+    flip.write_text(
+        textwrap.dedent(
+            """\
         name: flip
         duration_s: 5
         initial: {position_m: [0, 0, 2.0]}
@@ -172,7 +199,8 @@ def test_flip_is_detected_reported_and_trace_kept(tmp_path):
           bounded_ude:
             crashed: {equals: false}
         """
-    ))  # fmt: skip
+        )
+    )
     r = mambo("run", str(flip), "--no-record", "--summary-json", "f.json", cwd=tmp_path)
     assert r.returncode == 1  # a crash, and a failed expectation: not a good run
     assert "CRASH at t = " in r.stdout and "flipped" in r.stdout
@@ -185,15 +213,18 @@ def test_flip_is_detected_reported_and_trace_kept(tmp_path):
 
 
 def test_floor_impact_is_a_crash():
-    s = parse_scenario(textwrap.dedent(
-        """\
+    s = parse_scenario(
+        textwrap.dedent(
+            """\
         name: fall
         duration_s: 3
         initial: {position_m: [0, 0, 0.3]}
         disturbances:
           - {kind: force, vector: [0, 0, -2.0], shape: step, start_s: 0.2}
         """
-    ), source="fall")  # fmt: skip
+        ),
+        source="fall",
+    )
     r = simulate(s)
     assert r.summary.crashed and "floor" in r.summary.crash_reason
     # kept up to the impact: the last recorded altitude is near the floor, not at 0.3 m
@@ -204,8 +235,9 @@ def test_floor_impact_is_a_crash():
 @pytest.mark.subprocess
 def test_check_gate_can_fail_and_writes_junit(tmp_path, short):
     impossible = tmp_path / "impossible.yaml"
-    impossible.write_text(SHORT.replace("max_abs_roll_ref_deg: {below: 12}",
-                                        "max_abs_roll_ref_deg: {below: 0.001}"))  # fmt: skip
+    impossible.write_text(
+        SHORT.replace("max_abs_roll_ref_deg: {below: 12}", "max_abs_roll_ref_deg: {below: 0.001}")
+    )
     ok = mambo("check", str(short), "--junit", "ok.xml", cwd=tmp_path)
     assert ok.returncode == 0, ok.stdout + ok.stderr
     assert "2 passed, 0 failed" in ok.stdout
@@ -221,8 +253,16 @@ def test_check_gate_can_fail_and_writes_junit(tmp_path, short):
 @pytest.mark.slow
 @pytest.mark.subprocess
 def test_compare_prints_one_table(tmp_path, short):
-    r = mambo("compare", str(short), "--controllers", "bounded_ude,ude", "--no-record",
-              "--summary-json", "c.json", cwd=tmp_path)  # fmt: skip
+    r = mambo(
+        "compare",
+        str(short),
+        "--controllers",
+        "bounded_ude,ude",
+        "--no-record",
+        "--summary-json",
+        "c.json",
+        cwd=tmp_path,
+    )
     assert r.returncode == 0, r.stderr
     header = [ln for ln in r.stdout.splitlines() if "bounded_ude" in ln and "ude" in ln]
     assert header
@@ -248,8 +288,15 @@ def test_check_fails_when_the_bounded_controller_is_weakened(tmp_path):
     scenario = Path(__file__).resolve().parent.parent / "scenarios" / "three_waypoint.yaml"
     intact = mambo("check", str(scenario), cwd=tmp_path)
     assert intact.returncode == 0, intact.stdout
-    weakened = mambo("check", str(scenario), "--set", "controller.bounds.roll_deg=90",
-                     "--set", "controller.bounds.pitch_deg=90", cwd=tmp_path)  # fmt: skip
+    weakened = mambo(
+        "check",
+        str(scenario),
+        "--set",
+        "controller.bounds.roll_deg=90",
+        "--set",
+        "controller.bounds.pitch_deg=90",
+        cwd=tmp_path,
+    )
     assert weakened.returncode == 1, weakened.stdout
     failed = [ln for ln in weakened.stdout.splitlines() if ln.startswith("FAIL")]
     assert any("bounded_ude: max_abs_roll_ref_deg below 12" in ln for ln in failed), failed

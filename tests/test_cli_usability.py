@@ -54,9 +54,14 @@ def test_every_command_has_a_description_an_example_and_helped_options():
 
 @pytest.mark.slow
 @pytest.mark.subprocess
-@pytest.mark.parametrize("flags", [["-o", "x.png", "--no-record"],
-                                   ["-o", "x.rrd", "--no-record"],
-                                   ["--overwrite", "--no-record"]])  # fmt: skip
+@pytest.mark.parametrize(
+    "flags",
+    [
+        ["-o", "x.png", "--no-record"],
+        ["-o", "x.rrd", "--no-record"],
+        ["--overwrite", "--no-record"],
+    ],
+)
 @pytest.mark.parametrize("command", ["run", "compare"])
 def test_conflicting_flags_exit_2_with_one_line(tmp_path, short, command, flags):
     r = mambo(command, str(short), *flags, cwd=tmp_path)
@@ -74,14 +79,14 @@ def test_argparse_errors_are_one_line(tmp_path):
     assert r.returncode == 2
     assert r.stderr.strip().splitlines() == [
         "mambo-sim run: error: the following arguments are required: scenario "
-        "(see mambo-sim run --help)"]
+        "(see mambo-sim run --help)"
+    ]
 
 
 @pytest.mark.slow
 @pytest.mark.subprocess
 def test_a_typo_in_controllers_names_that_flag(tmp_path, short):
-    r = mambo("compare", str(short), "--controllers", "ude,bounded_ud", "--no-record",
-              cwd=tmp_path)  # fmt: skip
+    r = mambo("compare", str(short), "--controllers", "ude,bounded_ud", "--no-record", cwd=tmp_path)
     assert r.returncode == 2
     assert r.stderr.startswith("mambo-sim: error: --controllers: ")
     assert "did you mean 'bounded_ude'" in r.stderr
@@ -92,8 +97,10 @@ class _Log(io.StringIO):
         return False
 
 
-LINE = re.compile(r"^(?P<label>.+): (?P<done>\d+)/(?P<total>\d+) steps \((?P<pct>[\d.]+)%\), "
-                  r"(?P<rate>[\d.e+]+|\?) steps/s, elapsed [\d.]+ s, ETA (?:[\d.]+ s|\?)$")
+LINE = re.compile(
+    r"^(?P<label>.+): (?P<done>\d+)/(?P<total>\d+) steps \((?P<pct>[\d.]+)%\), "
+    r"(?P<rate>[\d.e+]+|\?) steps/s, elapsed [\d.]+ s, ETA (?:[\d.]+ s|\?)$"
+)
 
 
 def test_progress_without_a_terminal_prints_plain_lines():
@@ -146,8 +153,9 @@ def test_quiet_silences_progress():
 
 
 @pytest.mark.parametrize("quiet", [False, True])
-def test_run_without_a_terminal_reports_progress_unless_quiet(short, monkeypatch, capsys, quiet,
-                                                              keep_sigterm):
+def test_run_without_a_terminal_reports_progress_unless_quiet(
+    short, monkeypatch, capsys, quiet, keep_sigterm
+):
     monkeypatch.setattr(progress, "INTERVAL_S", 0.0)
     code = cli.main(["run", str(short), "--no-record", *(["--quiet"] if quiet else [])])
     assert code == 0
@@ -173,8 +181,12 @@ def test_check_reports_progress_over_all_its_runs(short, monkeypatch, capsys, ke
 
 @pytest.mark.subprocess
 def test_help_runs_in_a_subprocess(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "mambo_sim.cli", "sweep", "--help"],
-                       capture_output=True, text=True, cwd=tmp_path)  # fmt: skip
+    r = subprocess.run(
+        [sys.executable, "-m", "mambo_sim.cli", "sweep", "--help"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+    )
     assert r.returncode == 0 and "--grid PATH=v1,v2,..." in r.stdout
     assert "every combination is flown" in r.stdout.replace("\n", " ").replace("  ", " ")
 
@@ -196,11 +208,14 @@ def test_scenarios_lists_every_shipped_file_with_its_description(tmp_path):
 
 @pytest.mark.slow
 @pytest.mark.subprocess
-@pytest.mark.parametrize(("arg", "hint"), [
-    ("three_waypont", "did you mean 'three_waypoint'?"),
-    ("wind_gust.yaml", "did you mean 'wind_gusts'?"),
-    ("scenarios/three_waypont.yaml", "did you mean 'scenarios/three_waypoint.yaml'?"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    ("arg", "hint"),
+    [
+        ("three_waypont", "did you mean 'three_waypoint'?"),
+        ("wind_gust.yaml", "did you mean 'wind_gusts'?"),
+        ("scenarios/three_waypont.yaml", "did you mean 'scenarios/three_waypoint.yaml'?"),
+    ],
+)
 def test_a_missing_scenario_gets_did_you_mean(arg, hint):
     r = mambo("run", arg, "--no-record", cwd=Path(__file__).resolve().parents[1])
     assert r.returncode == 2
@@ -212,8 +227,15 @@ def test_a_missing_scenario_gets_did_you_mean(arg, hint):
 @pytest.mark.slow
 @pytest.mark.subprocess
 def test_a_shipped_scenario_runs_by_name_from_any_folder(tmp_path):
-    r = mambo("run", "three_waypoint", "--set", "duration_s=0.3", "--set",
-              "reference.waypoints=[{t_s: 0.1, position_m: [0, 0, -0.8]}]", "--no-record",
-              cwd=tmp_path)  # fmt: skip
+    r = mambo(
+        "run",
+        "three_waypoint",
+        "--set",
+        "duration_s=0.3",
+        "--set",
+        "reference.waypoints=[{t_s: 0.1, position_m: [0, 0, -0.8]}]",
+        "--no-record",
+        cwd=tmp_path,
+    )
     assert r.returncode == 0, r.stderr
     assert r.stdout.startswith("three_waypoint with bounded_ude: 0.300 s simulated")

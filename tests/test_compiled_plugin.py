@@ -20,8 +20,9 @@ from mambo_sim.fast import jit
 ROOT = Path(__file__).resolve().parent.parent
 EXAMPLES = ROOT / "examples"
 
-pytestmark = pytest.mark.skipif(jit.jit_unavailable() is not None,
-                                reason=f"compiled loop unavailable: {jit.jit_unavailable()}")
+pytestmark = pytest.mark.skipif(
+    jit.jit_unavailable() is not None, reason=f"compiled loop unavailable: {jit.jit_unavailable()}"
+)
 
 
 @pytest.fixture(scope="module")
@@ -37,11 +38,17 @@ def compiled_pd():
 
 def arrays(trace) -> dict[str, np.ndarray]:
     out = {f"state.{k}": v for k, v in trace.state._asdict().items()}
-    out.update({f"command.{k}": v for k, v in trace.command._asdict().items()
-                if isinstance(v, np.ndarray)})  # fmt: skip
+    out.update(
+        {f"command.{k}": v for k, v in trace.command._asdict().items() if isinstance(v, np.ndarray)}
+    )
     out.update({f"signals.{k}": v for k, v in trace.signals.items()})
-    out.update(thrust=trace.thrust_N, thrust_cmd=trace.thrust_cmd_N, qpos=trace.qpos,
-               saturated=trace.saturated, wrench=trace.wrench_world)  # fmt: skip
+    out.update(
+        thrust=trace.thrust_N,
+        thrust_cmd=trace.thrust_cmd_N,
+        qpos=trace.qpos,
+        saturated=trace.saturated,
+        wrench=trace.wrench_world,
+    )
     if trace.measured is not None:
         out.update({f"measured.{k}": v for k, v in trace.measured._asdict().items()})
     return out
@@ -99,11 +106,27 @@ def untyped_step(P, C, s, r):
 def test_the_cli_flies_the_example_on_the_compiled_loop(tmp_path):
     out = tmp_path / "s.json"
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(EXAMPLES), str(ROOT)]))
-    proc = subprocess.run([sys.executable, "-m", "mambo_sim.cli", "run", "three_waypoint",
-                           "--controller", "compiled_pd:CompiledPD", "--set", "duration_s=17",
-                           "--no-record", "--summary-json", str(out)],
-                          capture_output=True, text=True, env=env, cwd=tmp_path,
-                          timeout=600)  # fmt: skip
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "mambo_sim.cli",
+            "run",
+            "three_waypoint",
+            "--controller",
+            "compiled_pd:CompiledPD",
+            "--set",
+            "duration_s=17",
+            "--no-record",
+            "--summary-json",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=tmp_path,
+        timeout=600,
+    )
     assert proc.returncode == 0, proc.stderr
     summary = json.loads(out.read_text())
     assert summary["loop"] == "compiled" and summary["controller"] == "compiled_pd:CompiledPD"

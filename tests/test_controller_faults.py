@@ -73,20 +73,24 @@ initial: {position_m: [0, 0, -0.8]}
 
 
 def _scenario(mode: str, extra: str = ""):
-    return parse_scenario(HOVER + f"controller: {{type: '{FAULTY}', params: {{mode: {mode}}}}}\n"
-                          + extra)  # fmt: skip
+    return parse_scenario(
+        HOVER + f"controller: {{type: '{FAULTY}', params: {{mode: {mode}}}}}\n" + extra
+    )
 
 
 @pytest.mark.parametrize("loop", ["_loop", "_loop_full"])
-@pytest.mark.parametrize(("mode", "t_s", "field", "words"), [
-    ("raise", AT_S, None, "update() raised RuntimeError: boom"),
-    ("exit", AT_S, None, "update() raised SystemExit: 3"),
-    ("nan", AT_S, "F", "update() returned F = nan; expected finite floats"),
-    ("inf", AT_S, "F", "update() returned F = inf; expected finite floats"),
-    ("-inf_theta_r", AT_S, "theta_r", "update() returned theta_r = -inf"),
-    ("type", AT_S, None, "must return a Command(F, tau_phi"),
-    ("reset", 0.0, None, "reset() raised RuntimeError: reset went wrong"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    ("mode", "t_s", "field", "words"),
+    [
+        ("raise", AT_S, None, "update() raised RuntimeError: boom"),
+        ("exit", AT_S, None, "update() raised SystemExit: 3"),
+        ("nan", AT_S, "F", "update() returned F = nan; expected finite floats"),
+        ("inf", AT_S, "F", "update() returned F = inf; expected finite floats"),
+        ("-inf_theta_r", AT_S, "theta_r", "update() returned theta_r = -inf"),
+        ("type", AT_S, None, "must return a Command(F, tau_phi"),
+        ("reset", 0.0, None, "reset() raised RuntimeError: reset went wrong"),
+    ],
+)
 def test_a_fault_is_a_controller_error_with_the_flight_so_far(loop, mode, t_s, field, words):
     extra = "sensors: {delay_s: 0.002}\n" if loop == "_loop_full" else ""  # the full loop
     with pytest.raises(ControllerError) as info:
@@ -96,8 +100,7 @@ def test_a_fault_is_a_controller_error_with_the_flight_so_far(loop, mode, t_s, f
     assert (err.controller, err.t_s, err.field) == (FAULTY, t_s, field)
     assert str(err).startswith(f"controller {FAULTY!r} failed at t = {t_s:.3f} s: ")
     assert words in str(err)
-    assert isinstance(err.cause, (RuntimeError, SystemExit)) == (mode in ("raise", "exit",
-                                                                          "reset"))
+    assert isinstance(err.cause, (RuntimeError, SystemExit)) == (mode in ("raise", "exit", "reset"))
     res = err.result  # every physics step before the failing control step: rows 0..99
     steps = round(t_s / 0.001)
     assert len(res.trace.t) == steps and res.summary.steps == steps
@@ -115,8 +118,7 @@ def test_a_good_run_of_the_same_controller_has_no_error():
 
 def mambo(*args: str, cwd: Path = ROOT) -> subprocess.CompletedProcess:
     exe = Path(sys.executable).with_name("mambo-sim")
-    return subprocess.run([str(exe), *args], cwd=cwd, capture_output=True, text=True,
-                          timeout=300)  # fmt: skip
+    return subprocess.run([str(exe), *args], cwd=cwd, capture_output=True, text=True, timeout=300)
 
 
 @pytest.fixture
@@ -133,8 +135,10 @@ def test_cli_run_keeps_the_flight_and_exits_4_with_one_line(hover_file, tmp_path
     r = mambo("run", str(hover_file), "-o", str(rrd), "--summary-json", str(js), "-q")
     assert r.returncode == 4, r.stdout + r.stderr
     [line] = r.stderr.strip().splitlines()
-    assert line == (f"mambo-sim: controller error: controller {FAULTY!r} failed at t = 0.100 s: "
-                    "update() raised RuntimeError: boom (--traceback shows where)")
+    assert line == (
+        f"mambo-sim: controller error: controller {FAULTY!r} failed at t = 0.100 s: "
+        "update() raised RuntimeError: boom (--traceback shows where)"
+    )
     assert "internal error" not in r.stderr and "Traceback" not in r.stderr
     assert "CONTROLLER FAILED after 0.100 s" in r.stdout  # the summary of the flight so far
     s = json.loads(js.read_text())
@@ -160,8 +164,15 @@ def test_cli_setup_errors_stay_bad_input(hover_file):
 @pytest.mark.subprocess
 def test_compare_keeps_every_design_and_exits_4(hover_file, tmp_path):
     rrd = tmp_path / "c.rrd"
-    r = mambo("compare", str(hover_file), "--controllers", f"pid,{FAULTY},bounded_ude",
-              "-o", str(rrd), "-q")  # fmt: skip
+    r = mambo(
+        "compare",
+        str(hover_file),
+        "--controllers",
+        f"pid,{FAULTY},bounded_ude",
+        "-o",
+        str(rrd),
+        "-q",
+    )
     assert r.returncode == 4, r.stdout + r.stderr
     assert f"{FAULTY}: CONTROLLER FAILED: controller {FAULTY!r} failed at t = 0.100 s" in r.stdout
     ins = recording.inspect_recording(rrd)
@@ -174,11 +185,15 @@ def test_compare_keeps_every_design_and_exits_4(hover_file, tmp_path):
 @pytest.mark.subprocess
 def test_check_writes_junit_and_goes_on_with_the_other_files(tmp_path):
     bad = tmp_path / "bad.yaml"
-    bad.write_text(HOVER + f"expect:\n  '{FAULTY}': {{crashed: {{equals: false}}}}\n"
-                   "  bounded_ude: {crashed: {equals: false}}\n")  # fmt: skip
+    bad.write_text(
+        HOVER + f"expect:\n  '{FAULTY}': {{crashed: {{equals: false}}}}\n"
+        "  bounded_ude: {crashed: {equals: false}}\n"
+    )
     good = tmp_path / "good.yaml"
-    good.write_text(HOVER.replace("name: hover", "name: good")
-                    + "expect:\n  bounded_ude: {crashed: {equals: false}}\n")  # fmt: skip
+    good.write_text(
+        HOVER.replace("name: hover", "name: good")
+        + "expect:\n  bounded_ude: {crashed: {equals: false}}\n"
+    )
     r = mambo("check", str(bad), str(good), "--junit", str(tmp_path / "j.xml"), "-q")
     assert r.returncode == 4, r.stdout + r.stderr
     assert f"ERROR {bad} {FAULTY}: controller {FAULTY!r} failed at t = 0.100 s" in r.stdout
@@ -191,8 +206,10 @@ def test_check_writes_junit_and_goes_on_with_the_other_files(tmp_path):
     assert err.find("error").get("type") == "controller"
     # a constructor that raises is that run's error too; the other files go on
     init = tmp_path / "init.yaml"
-    init.write_text(bad.read_text().replace("name: hover", "name: init")
-                    + f"controller: {{type: '{FAULTY}', params: {{mode: init}}}}\n")
+    init.write_text(
+        bad.read_text().replace("name: hover", "name: init")
+        + f"controller: {{type: '{FAULTY}', params: {{mode: init}}}}\n"
+    )
     r = mambo("check", str(init), str(good), "--junit", str(tmp_path / "k.xml"), "-q")
     assert r.returncode == 4, r.stdout + r.stderr
     assert f"ERROR {init} {FAULTY}: " in r.stdout
@@ -206,14 +223,27 @@ def test_check_writes_junit_and_goes_on_with_the_other_files(tmp_path):
 @pytest.mark.parametrize("workers", ["1", "2"])  # the serial and the process executor
 def test_a_system_exit_in_one_variant_is_one_failed_row(hover_file, tmp_path, workers):
     out = tmp_path / "sw"
-    r = mambo("sweep", str(hover_file), "--grid", "controller.params.mode=ok,exit,never",
-              "--workers", workers, "-o", str(out), "-q")  # fmt: skip
+    r = mambo(
+        "sweep",
+        str(hover_file),
+        "--grid",
+        "controller.params.mode=ok,exit,never",
+        "--workers",
+        workers,
+        "-o",
+        str(out),
+        "-q",
+    )
     assert r.returncode == 1, r.stdout + r.stderr  # a run raised: docs/cli.md
     with (out / "runs.csv").open(newline="") as fh:
         rows = list(csv.DictReader(fh))
     assert [r["controller.params.mode"] for r in rows] == ["ok", "exit", "never"]
-    assert [r["error"] for r in rows] == ["", f"ControllerError: controller {FAULTY!r} failed "
-                                          "at t = 0.100 s: update() raised SystemExit: 3", ""]
+    assert [r["error"] for r in rows] == [
+        "",
+        f"ControllerError: controller {FAULTY!r} failed "
+        "at t = 0.100 s: update() raised SystemExit: 3",
+        "",
+    ]
     assert rows[0]["steps"] == rows[2]["steps"] == "300"
     summary = json.loads((out / "summary.json").read_text())
     assert summary["counts"]["errors"] == 1

@@ -150,9 +150,13 @@ def test_property_bound_and_ellipse_for_any_input(
         bi = BoundedIntegrator(u_max=u_max, c1=c1, c2=c2, k_b_floor=floor)
     else:
         bi = BoundedIntegrator(
-            u_max=u_max, c1=c1, c2=c2, k_b_floor=floor,
-            u_b0=u_max * r0 * math.cos(ang), k_b0=r0 * math.sin(ang),
-        )  # fmt: skip
+            u_max=u_max,
+            c1=c1,
+            c2=c2,
+            k_b_floor=floor,
+            u_b0=u_max * r0 * math.cos(ang),
+            k_b0=r0 * math.sin(ang),
+        )
     for u_xi in _sequence(segments, u_max):
         bi.advance(u_xi, dt)
         _bound_ok(bi, u_max)
@@ -175,9 +179,15 @@ def _radau_reference(segs: list[tuple[float, float]], dt: float) -> np.ndarray:
     for dur, u in segs:
         n = round(dur / dt)
         sol = solve_ivp(
-            rhs, (0.0, n * dt), y, method="Radau", rtol=1e-10, atol=1e-12, args=(u,),
+            rhs,
+            (0.0, n * dt),
+            y,
+            method="Radau",
+            rtol=1e-10,
+            atol=1e-12,
+            args=(u,),
             t_eval=np.arange(1, n + 1) * dt,
-        )  # fmt: skip
+        )
         assert sol.success
         out.append(sol.y.T)
         y = list(sol.y[:, -1])
@@ -194,8 +204,14 @@ def _integrator_run(segs: list[tuple[float, float]], dt: float) -> np.ndarray:
     return np.array(rows)
 
 
-MODERATE = [(0.3, 0.5 * U_MAX), (0.3, -0.9 * U_MAX), (0.3, 2.0 * U_MAX), (0.3, 0.3 * U_MAX),
-            (0.2, -1.5 * U_MAX), (0.3, 0.0)]  # fmt: skip
+MODERATE = [
+    (0.3, 0.5 * U_MAX),
+    (0.3, -0.9 * U_MAX),
+    (0.3, 2.0 * U_MAX),
+    (0.3, 0.3 * U_MAX),
+    (0.2, -1.5 * U_MAX),
+    (0.3, 0.0),
+]
 LARGE = [(0.05, 20.0 * U_MAX), (0.5, 0.5 * U_MAX), (0.3, -20.0 * U_MAX), (0.5, 0.0)]
 
 
@@ -322,8 +338,12 @@ def test_one_step_on_the_ellipse_equals_the_sub_stepped_loop(floor: float) -> No
     loop = BoundedIntegrator(u_max=U_MAX, c1=C1, c2=c2, k_b_floor=floor)
     direct = BoundedIntegrator(u_max=U_MAX, c1=C1, c2=c2, k_b_floor=floor)
     rng = np.random.default_rng(7)
-    inputs = [*(U_MAX * rng.uniform(-0.9, 0.9, 200)), *([20 * U_MAX] * 300),
-              *(U_MAX * rng.uniform(-3, 3, 300)), *([0.0] * 200)]  # fmt: skip
+    inputs = [
+        *(U_MAX * rng.uniform(-0.9, 0.9, 200)),
+        *([20 * U_MAX] * 300),
+        *(U_MAX * rng.uniform(-3, 3, 300)),
+        *([0.0] * 200),
+    ]
     deepest = 0.0
     for u in inputs:
         loop.advance(float(u), dt)

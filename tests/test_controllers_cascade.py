@@ -98,8 +98,9 @@ def test_make_controller_names_and_errors() -> None:
     with pytest.raises(ValueError, match="dt_s"):
         make_controller("ude", gains=PRESETS["table1"], bounds=B12, nominal=NOM, dt_s=0.0)
     with pytest.raises(ValueError, match=r"nominal\.m_kg"):
-        make_controller("ude", gains=PRESETS["table1"], bounds=B12, nominal=NominalModel(m_kg=0.0),
-                        dt_s=1e-3)  # fmt: skip
+        make_controller(
+            "ude", gains=PRESETS["table1"], bounds=B12, nominal=NominalModel(m_kg=0.0), dt_s=1e-3
+        )
 
 
 def test_controllers_package_is_pure_python() -> None:
@@ -230,12 +231,18 @@ def test_saturated_and_bounded_on_the_same_step() -> None:
         return Reference(1.0 if t >= 0.3 else 0.0, 0.0, -0.8)
 
     i = 300
-    sat = simulate(make_controller("saturated_ude", gains=g, bounds=B12, nominal=NOM, dt_s=1e-3),
-                   t_end=0.31, reference=ref)  # fmt: skip
+    sat = simulate(
+        make_controller("saturated_ude", gains=g, bounds=B12, nominal=NOM, dt_s=1e-3),
+        t_end=0.31,
+        reference=ref,
+    )
     assert sat["theta_r"][i] == -B12.theta_max_rad
     assert sat["u_xi1"][i] < -2.0 * B12.theta_max_rad  # the unclipped output is recorded
-    bnd = simulate(make_controller("bounded_ude", gains=g, bounds=B12, nominal=NOM, dt_s=1e-3),
-                   t_end=0.5, reference=ref)  # fmt: skip
+    bnd = simulate(
+        make_controller("bounded_ude", gains=g, bounds=B12, nominal=NOM, dt_s=1e-3),
+        t_end=0.5,
+        reference=ref,
+    )
     assert (abs(bnd["theta_r"]) < B12.theta_max_rad).all()
     assert bnd["theta_r"][i] < 0.0 and bnd["k_b1"][i] < 1.0
     assert bnd["theta_r"][i + 20] < -0.9 * B12.theta_max_rad  # pinned at the bound quickly
@@ -278,13 +285,16 @@ def _flight_states(n: int, seed: int) -> list[tuple[State, Reference]]:
     rows = [State(*(float(run[f][i]) for f in fields), 0.0, 0.0, 0.0) for i in range(n)]
     refs = [paper_waypoints(i * 1e-3) for i in range(n)]
     rng = np.random.default_rng(seed)
-    kicked = [
-        State(*(v + float(rng.normal(0.0, 0.3)) for v in s))
-        for s in rows[: n // 4]
-    ]  # fmt: skip
-    far = [Reference(float(rng.uniform(-20, 20)), float(rng.uniform(-20, 20)),
-                     float(rng.uniform(-20, 0)), *rng.normal(0.0, 1.0, 9).tolist())
-           for _ in kicked]  # fmt: skip
+    kicked = [State(*(v + float(rng.normal(0.0, 0.3)) for v in s)) for s in rows[: n // 4]]
+    far = [
+        Reference(
+            float(rng.uniform(-20, 20)),
+            float(rng.uniform(-20, 20)),
+            float(rng.uniform(-20, 0)),
+            *rng.normal(0.0, 1.0, 9).tolist(),
+        )
+        for _ in kicked
+    ]
     return list(zip(rows, refs, strict=True)) + list(zip(kicked, far, strict=True))
 
 
@@ -301,16 +311,25 @@ def _flight_states(n: int, seed: int) -> list[tuple[State, Reference]]:
     ],
 )
 @pytest.mark.parametrize("literal", [False, True])
-def test_compiled_cascade_equals_cpython_bit_for_bit(position, ref_rate, overrides,
-                                                     literal) -> None:  # fmt: skip
+def test_compiled_cascade_equals_cpython_bit_for_bit(
+    position, ref_rate, overrides, literal
+) -> None:
     """The one cascade_step, compiled by numba (the compiled loop's, the batch path's), returns
     exactly CascadeUDE's Command (the same function in CPython), the literal form too."""
     if jit.jit_unavailable() is not None:
         pytest.skip(jit.jit_unavailable())
     k = jit.kernels()
     gains = gains_with("calibrated", overrides)
-    kw = {"name": "c", "position": position, "gains": gains, "bounds": B12, "nominal": NOM,
-          "dt_s": 1e-3, "attitude_ref_rate": ref_rate, "literal_ude": literal}  # fmt: skip
+    kw = {
+        "name": "c",
+        "position": position,
+        "gains": gains,
+        "bounds": B12,
+        "nominal": NOM,
+        "dt_s": 1e-3,
+        "attitude_ref_rate": ref_rate,
+        "literal_ude": literal,
+    }
     py = CascadeUDE(**kw)
     samples = _flight_states(2000, seed=3)
     s0, r0 = samples[0]
@@ -334,8 +353,14 @@ def _bits(cmd: Command) -> tuple[str, ...]:
 
 
 def test_literal_ude_is_the_eq_28_filter() -> None:
-    kw = {"name": "c", "position": "bounded", "gains": PRESETS["calibrated"], "bounds": B12,
-          "nominal": NOM, "dt_s": 1e-3}  # fmt: skip
+    kw = {
+        "name": "c",
+        "position": "bounded",
+        "gains": PRESETS["calibrated"],
+        "bounds": B12,
+        "nominal": NOM,
+        "dt_s": 1e-3,
+    }
     lit, ref = CascadeUDE(**kw, literal_ude=True), CascadeUDE(**kw)
     r = Reference(0.3, -0.2, -0.8)
     for c in (lit, ref):

@@ -67,8 +67,14 @@ def test_calibrated_bounded_keeps_references_inside_the_bound(calibrated) -> Non
 def test_zero_reference_rate_keeps_actual_angles_inside() -> None:
     """Measured (docs/gains.md): with d(eta_r)/dt = 0 the attitude error decays monotonically
     at lambda_eta, so the actual angle does not overshoot the bounded reference."""
-    c = make_controller("bounded_ude", gains=PRESETS["calibrated"], bounds=B12,
-                        nominal=NominalModel(), dt_s=1e-3, attitude_ref_rate=False)  # fmt: skip
+    c = make_controller(
+        "bounded_ude",
+        gains=PRESETS["calibrated"],
+        bounds=B12,
+        nominal=NominalModel(),
+        dt_s=1e-3,
+        attitude_ref_rate=False,
+    )
     o = simulate(c, t_end=25.0)
     assert np.max(np.abs(o["phi"])) < BOUND and np.max(np.abs(o["theta"])) < BOUND
     for _, t_next, wp in WAYPOINTS:
@@ -115,8 +121,9 @@ def test_bounded_flight_at_coarser_rates(dt: float) -> None:
 
 @pytest.mark.slow
 def test_bounded_flight_at_10_khz_first_step() -> None:
-    c = make_controller("bounded_ude", gains=PRESETS["calibrated"], bounds=B12,
-                        nominal=NominalModel(), dt_s=1e-4)  # fmt: skip
+    c = make_controller(
+        "bounded_ude", gains=PRESETS["calibrated"], bounds=B12, nominal=NominalModel(), dt_s=1e-4
+    )
     o = simulate(c, t_end=3.0, dt=1e-4, reference=paper_waypoints)
     assert np.max(np.abs(o["phi_r"])) < BOUND
     assert _error_before(o, 3.0, (-0.1, -0.1), 1e-4) < 0.05

@@ -21,8 +21,9 @@ DT = 1e-3
 SHIPPED = "scenarios/three_waypoint.yaml"
 
 
-def _check_step(bi: BoundedIntegrator, u_b0: float, rate_max: float, dt: float,
-                k_b_min: float) -> None:  # fmt: skip
+def _check_step(
+    bi: BoundedIntegrator, u_b0: float, rate_max: float, dt: float, k_b_min: float
+) -> None:
     a_sat = math.sqrt(1.0 - k_b_min**2) if k_b_min > 0.0 else 1.0
     assert abs(bi.u_b) <= a_sat * U_MAX * (1.0 + 1e-12)  # tilt bound (and the clip's)
     assert abs(bi.u_b - u_b0) <= rate_max * dt * (1.0 + 1e-9) + 1e-15  # rate bound
@@ -34,8 +35,7 @@ def _check_step(bi: BoundedIntegrator, u_b0: float, rate_max: float, dt: float,
 @pytest.mark.slow
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
-    segments=st.lists(st.tuples(st.integers(1, 400), st.floats(-1e6, 1e6)), min_size=1,
-                      max_size=8),
+    segments=st.lists(st.tuples(st.integers(1, 400), st.floats(-1e6, 1e6)), min_size=1, max_size=8),
     dt=st.sampled_from([1e-4, 1e-3, 5e-3, 2e-2]),
     rate_dps=st.floats(5.0, 2000.0),
     k_b_min=st.sampled_from([0.0, 0.01, 0.05, 0.3]),
@@ -59,15 +59,22 @@ def test_property_both_bounds_hold_at_every_step(segments, dt, rate_dps, k_b_min
     scale=st.sampled_from([0.1, 1.0, 30.0]),
     ref_rate=st.booleans(),
 )
-def test_property_cascade_references_bounded_under_random_states(seed, rate_dps, scale,
-                                                                 ref_rate) -> None:  # fmt: skip
+def test_property_cascade_references_bounded_under_random_states(
+    seed, rate_dps, scale, ref_rate
+) -> None:
     """The whole cascade fed random states and waypoint jumps: |phi_r| <= phi_max,
     |theta_r| <= theta_max, |d phi_r|, |d theta_r| <= w_max dt at every control step."""
     rng = np.random.default_rng(seed)
     w = math.radians(rate_dps)
     b = Bounds(math.radians(10.0), math.radians(7.0), w, 0.05)
-    c = make_controller("rate_bounded_ude", gains=PRESETS["calibrated"], bounds=b,
-                        nominal=NominalModel(), dt_s=DT, attitude_ref_rate=ref_rate)  # fmt: skip
+    c = make_controller(
+        "rate_bounded_ude",
+        gains=PRESETS["calibrated"],
+        bounds=b,
+        nominal=NominalModel(),
+        dt_s=DT,
+        attitude_ref_rate=ref_rate,
+    )
     c.reset(0.0, State(*([0.0] * 15)), Reference(0.0, 0.0, -1.0))
     prev = (0.0, 0.0)
     for i in range(400):
@@ -138,8 +145,11 @@ def test_the_clip_caps_the_latch_memory_so_recovery_is_bounded() -> None:
     w = math.radians(60.0)
     k_b_min = 0.05
     a_sat = math.sqrt(1.0 - k_b_min**2)
-    worst = _recovery_s(BoundedIntegrator(u_max=U_MAX, c1=C1, c2=C2, rate_max=w,
-                                          k_b_min=k_b_min, u_b0=a_sat * U_MAX, k_b0=k_b_min))
+    worst = _recovery_s(
+        BoundedIntegrator(
+            u_max=U_MAX, c1=C1, c2=C2, rate_max=w, k_b_min=k_b_min, u_b0=a_sat * U_MAX, k_b0=k_b_min
+        )
+    )
     assert worst < 0.25
     times = []
     for sat_s in (0.5, 3.0, 30.0):
@@ -172,8 +182,12 @@ def _fly(*overrides: str, controller: str, compiled: bool | None = None):
 
 def _traces_equal(a, b) -> None:
     for group in ("state", "command"):
-        for f, x, y in zip(getattr(a.trace, group)._fields, getattr(a.trace, group),
-                           getattr(b.trace, group), strict=True):  # fmt: skip
+        for f, x, y in zip(
+            getattr(a.trace, group)._fields,
+            getattr(a.trace, group),
+            getattr(b.trace, group),
+            strict=True,
+        ):
             if f == "signals":
                 for k in x:
                     assert np.array_equal(x[k], y[k]), k
@@ -187,12 +201,18 @@ def _traces_equal(a, b) -> None:
 def test_with_its_limits_off_it_flies_bounded_ude_bit_for_bit(ref_rate) -> None:
     """The paper's three-waypoint flight (25 s), rate_dps null and k_b_min 0."""
     a = _fly(f"controller.reference_rate={ref_rate}", controller="bounded_ude")
-    b = _fly(f"controller.reference_rate={ref_rate}", "controller.bounds.k_b_min=0",
-             controller="rate_bounded_ude")  # fmt: skip
+    b = _fly(
+        f"controller.reference_rate={ref_rate}",
+        "controller.bounds.k_b_min=0",
+        controller="rate_bounded_ude",
+    )
     _traces_equal(a, b)
     # and the paper's design ignores the new bounds
-    c = _fly(f"controller.reference_rate={ref_rate}", "controller.bounds.rate_dps=60",
-             controller="bounded_ude")  # fmt: skip
+    c = _fly(
+        f"controller.reference_rate={ref_rate}",
+        "controller.bounds.rate_dps=60",
+        controller="bounded_ude",
+    )
     _traces_equal(a, c)
 
 
@@ -214,8 +234,10 @@ def test_it_flies_in_a_batch_like_simulate() -> None:
     from mambo_sim.campaigns.batch import batch_ineligibility, simulate_batch
     from tests.helpers import assert_same_summary, summary_metrics, variant
 
-    scs = [variant(("controller.type=rate_bounded_ude", f"controller.bounds.rate_dps={w}"))
-           for w in (40, 200)]  # fmt: skip
+    scs = [
+        variant(("controller.type=rate_bounded_ude", f"controller.bounds.rate_dps={w}"))
+        for w in (40, 200)
+    ]
     assert batch_ineligibility(scs[0]) is None
     got = dict(simulate_batch(scs))
     for i, sc in enumerate(scs):

@@ -70,9 +70,14 @@ def test_literal_filter_is_the_integral_form_times_the_discretisation_gain() -> 
 
 def _step_flight(literal: bool, dt: float) -> dict[str, np.ndarray]:
     c = CascadeUDE(
-        name="bounded_ude", position="bounded", gains=G, bounds=BOUNDS,
-        nominal=NominalModel(), dt_s=dt, literal_ude=literal,
-    )  # fmt: skip
+        name="bounded_ude",
+        position="bounded",
+        gains=G,
+        bounds=BOUNDS,
+        nominal=NominalModel(),
+        dt_s=dt,
+        literal_ude=literal,
+    )
 
     def ref(t: float) -> Reference:
         return Reference(0.0, 0.0, -0.8) if t < 0.2 else Reference(-0.5, 0.5, -0.8)
@@ -104,8 +109,11 @@ def _attitude_alone(axis: int, dt: float, *, d: float = 0.0, t_d: float = 0.0, t
 
     Only this axis moves, so the coupling terms of eqs (12)-(14) vanish: D_eta = d exactly.
     """
-    lam, k, T = [(G.lambda_eta1, G.k_eta1, G.T_eta1), (G.lambda_eta2, G.k_eta2, G.T_eta2),
-                 (G.lambda_eta3, G.k_eta3, G.T_eta3)][axis]  # fmt: skip
+    lam, k, T = [
+        (G.lambda_eta1, G.k_eta1, G.T_eta1),
+        (G.lambda_eta2, G.k_eta2, G.T_eta2),
+        (G.lambda_eta3, G.k_eta3, G.T_eta3),
+    ][axis]
     inertia = (EXACT.I_x, EXACT.I_y, EXACT.I_z)[axis]
     s = [0.0] * 12
     s[2] = -0.8
@@ -115,8 +123,9 @@ def _attitude_alone(axis: int, dt: float, *, d: float = 0.0, t_d: float = 0.0, t
     eps, dhat = [], []
     for n in range(round(t_end / dt)):
         t = n * dt
-        a, b, e, u_d, tau = attitude_axis(0.0, a, b, lam, k, 1.0 / T, inertia, -s[6 + axis],
-                                          -s[9 + axis], 0.0, dt)  # eta_r = 0  # fmt: skip
+        a, b, e, u_d, tau = attitude_axis(
+            0.0, a, b, lam, k, 1.0 / T, inertia, -s[6 + axis], -s[9 + axis], 0.0, dt
+        )  # eta_r = 0
         eps.append(e)
         dhat.append(-u_d)
         u = [EXACT.m * EXACT.g, 0.0, 0.0, 0.0]
@@ -170,8 +179,9 @@ def test_horizontal_loop_follows_designed_error_dynamics(axis: int) -> None:
         worst = 0.0
         for n in range(round(5.0 / dt)):
             eps = lam * -x + -v
-            a, b, _, u = position_axis(0.0, a, b, lam, 1.0 / T, eps, k * eps, -v, 0.0, m / F,
-                                       0.0, dt)  # fmt: skip
+            a, b, _, u = position_axis(
+                0.0, a, b, lam, 1.0 / T, eps, k * eps, -v, 0.0, m / F, 0.0, dt
+            )
             worst = max(worst, abs(eps - eps0 * math.exp(-k * n * dt)))
             acc = -(F / m) * u  # exact over the step for a held input
             x += v * dt + 0.5 * acc * dt * dt

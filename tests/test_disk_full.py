@@ -23,8 +23,14 @@ pytestmark = pytest.mark.subprocess
 
 def mambo(*args: str, cwd: Path) -> subprocess.CompletedProcess:
     env = {k: v for k, v in os.environ.items() if k != "RUST_LOG"}
-    return subprocess.run([sys.executable, "-m", "mambo_sim.cli", *args], cwd=cwd, env=env,
-                          capture_output=True, text=True, timeout=180)  # fmt: skip
+    return subprocess.run(
+        [sys.executable, "-m", "mambo_sim.cli", *args],
+        cwd=cwd,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=180,
+    )
 
 
 @pytest.mark.slow
@@ -34,8 +40,9 @@ def test_run_on_a_full_disk_prints_its_summary_and_one_clear_error(tmp_path, tin
     # free rerun's file writer dies mid-recording (where rerun 0.41 could wait for ever)
     (tmp_path / "s.yaml").write_text(small_scenario_text(duration=40.0))
     fill(tiny_disk, leave)
-    r = mambo("run", "s.yaml", "-o", str(tiny_disk / "out.rrd"), "--summary-json", "s.json",
-              cwd=tmp_path)  # fmt: skip
+    r = mambo(
+        "run", "s.yaml", "-o", str(tiny_disk / "out.rrd"), "--summary-json", "s.json", cwd=tmp_path
+    )
     assert r.returncode == 2, r.stderr
     err = [x for x in r.stderr.splitlines() if x and "steps (" not in x]  # not the progress
     assert len(err) == 1, r.stderr  # no raw rerun log lines, no traceback
@@ -58,9 +65,13 @@ def test_write_recording_and_the_gym_env_on_a_full_disk(tiny_disk):
     with pytest.raises(RecordingError, match="no space left on the device"):
         write_recording(tiny_disk / "a.rrd", [run])
     assert sorted(p.name for p in tiny_disk.iterdir()) == ["fill"]
-    env = gymnasium.make("mambo_sim/Hover-v0", scenario="three_waypoint", action="attitude",
-                         overrides=["duration_s=3", "reference.waypoints=[]"],
-                         record_path=tiny_disk / "ep.rrd").unwrapped  # fmt: skip
+    env = gymnasium.make(
+        "mambo_sim/Hover-v0",
+        scenario="three_waypoint",
+        action="attitude",
+        overrides=["duration_s=3", "reference.waypoints=[]"],
+        record_path=tiny_disk / "ep.rrd",
+    ).unwrapped
     policy = envs.ControllerPolicy(env, "bounded_ude")
     obs, _ = env.reset(seed=0)
     with pytest.raises(RecordingError, match="no space left on the device"):
@@ -79,8 +90,17 @@ def test_video_on_a_full_disk_is_a_clear_error(tmp_path, tiny_disk):
 
     rrd = write_recording(tmp_path / "run.rrd", [simulate(small_scenario(duration=2.0))])
     fill(tiny_disk)
-    r = mambo("video", str(rrd), "-o", str(tiny_disk / "f.mp4"), "--fps", "10", "--size",
-              "160x120", cwd=tmp_path)  # fmt: skip
+    r = mambo(
+        "video",
+        str(rrd),
+        "-o",
+        str(tiny_disk / "f.mp4"),
+        "--fps",
+        "10",
+        "--size",
+        "160x120",
+        cwd=tmp_path,
+    )
     assert r.returncode == 2, r.stderr
     assert "no space left on the device" in r.stderr and "internal" not in r.stderr
     assert sorted(p.name for p in tiny_disk.iterdir()) == ["fill"]

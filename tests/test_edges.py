@@ -16,8 +16,13 @@ pytestmark = [pytest.mark.slow, pytest.mark.subprocess]
 
 
 def mambo(*args: str, cwd: Path, timeout: float = 120) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "mambo_sim.cli", *args], cwd=cwd,
-                          capture_output=True, text=True, timeout=timeout)  # fmt: skip
+    return subprocess.run(
+        [sys.executable, "-m", "mambo_sim.cli", *args],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
 
 
 @pytest.mark.skipif(not os.path.exists("/dev/zero"), reason="no /dev/zero")
@@ -29,8 +34,16 @@ def test_dev_zero_and_a_fifo_as_a_scenario_are_refused_at_once(tmp_path):
     os.mkfifo(tmp_path / "s.yaml")
     r = mambo("run", "s.yaml", "--no-record", cwd=tmp_path, timeout=60)
     assert r.returncode == 2 and "is a FIFO (named pipe)" in r.stderr, r.stderr
-    r = mambo("sweep", "s.yaml", "--grid", "plant.payload_kg=0,0.01", "-o", "out",
-              cwd=tmp_path, timeout=60)  # fmt: skip
+    r = mambo(
+        "sweep",
+        "s.yaml",
+        "--grid",
+        "plant.payload_kg=0,0.01",
+        "-o",
+        "out",
+        cwd=tmp_path,
+        timeout=60,
+    )
     assert r.returncode == 2 and "is a FIFO (named pipe)" in r.stderr, r.stderr
     # a huge regular file is refused without reading all of it
     with open(tmp_path / "big.yaml", "wb") as f:
@@ -43,10 +56,12 @@ def test_a_fifo_as_a_recording_or_an_output_is_refused_never_opened(tmp_path):
     (tmp_path / "s.yaml").write_text(small_scenario_text(duration=0.3))
     os.mkfifo(tmp_path / "pipe.rrd")
     os.mkfifo(tmp_path / "pipe.json")
-    for args in (["inspect", "pipe.rrd"], ["video", "pipe.rrd", "-o", "v.mp4"],
-                 ["run", "s.yaml", "-o", "pipe.rrd", "--overwrite"],
-                 ["run", "s.yaml", "--no-record", "--summary-json", "pipe.json",
-                  "--overwrite"]):  # fmt: skip
+    for args in (
+        ["inspect", "pipe.rrd"],
+        ["video", "pipe.rrd", "-o", "v.mp4"],
+        ["run", "s.yaml", "-o", "pipe.rrd", "--overwrite"],
+        ["run", "s.yaml", "--no-record", "--summary-json", "pipe.json", "--overwrite"],
+    ):
         r = mambo(*args, cwd=tmp_path, timeout=60)
         assert r.returncode == 2, (args, r.stderr)
         assert "is a FIFO (named pipe)" in r.stderr, (args, r.stderr)
@@ -57,15 +72,26 @@ def test_three_runs_at_once_with_the_default_path_all_get_a_file(tmp_path):
     """docs/recordings.md: a default name that exists gets -2, -3, ... The three start in
     the same second, pick the same free name before flying, and race for it at the end."""
     (tmp_path / "s.yaml").write_text(small_scenario_text(duration=0.3))
-    procs = [subprocess.Popen([sys.executable, "-m", "mambo_sim.cli", "run", "s.yaml", "-q"],
-                              cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                              text=True) for _ in range(3)]  # fmt: skip
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-m", "mambo_sim.cli", "run", "s.yaml", "-q"],
+            cwd=tmp_path,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for _ in range(3)
+    ]
     outs = [p.communicate(timeout=180) for p in procs]
     assert [p.returncode for p in procs] == [0, 0, 0], [o[1] for o in outs]
     files = sorted((tmp_path / "runs").iterdir())
     assert len(files) == 3 and not any(f.name.startswith(".") for f in files), files
-    printed = sorted(line.split()[1] for o in outs for line in o[0].splitlines()
-                     if line.startswith("recording: "))  # fmt: skip
+    printed = sorted(
+        line.split()[1]
+        for o in outs
+        for line in o[0].splitlines()
+        if line.startswith("recording: ")
+    )
     assert printed == sorted(str(Path("runs") / f.name) for f in files)
 
 
@@ -73,8 +99,9 @@ def test_temporaries_of_a_killed_run_are_removed_by_the_next_run(tmp_path):
     (tmp_path / "s.yaml").write_text(small_scenario_text(duration=0.3))
     runs = tmp_path / "runs"
     runs.mkdir()
-    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
-                          capture_output=True, text=True).stdout.strip()  # a pid now free
+    dead = subprocess.run(
+        [sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True
+    ).stdout.strip()  # a pid now free
     stale = runs / f".x.rrd.{dead}.0123abcd.tmp"
     stale_video = runs / f".x.mp4.{dead}.89abcdef.tmp.mp4"
     live = runs / f".y.rrd.{os.getpid()}.0123abcd.tmp"  # its writer (this process) lives
@@ -98,9 +125,22 @@ def test_a_signal_during_the_recording_write_keeps_summary_and_json(tmp_path):
 
     (tmp_path / "s.yaml").write_text(small_scenario_text(duration=120.0))
     proc = popen_with_default_sigint(
-        [sys.executable, "-m", "mambo_sim.cli", "run", "s.yaml", "-o", "r.rrd",
-         "--summary-json", "s.json"], cwd=tmp_path, stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE, text=True)  # fmt: skip
+        [
+            sys.executable,
+            "-m",
+            "mambo_sim.cli",
+            "run",
+            "s.yaml",
+            "-o",
+            "r.rrd",
+            "--summary-json",
+            "s.json",
+        ],
+        cwd=tmp_path,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         import time
 

@@ -179,16 +179,16 @@ def test_max_tilt_metrics_from_a_trace():
     expect_ref = np.nanmax(np.degrees(np.arccos(np.cos(c.phi_r) * np.cos(c.theta_r))))
     assert r.summary.max_tilt_ref_deg == pytest.approx(expect_ref, rel=1e-12)
     # the diagonal leg: both references near the bound tilt the camera past it
-    assert r.summary.max_tilt_ref_deg > max(r.summary.max_abs_roll_ref_deg,
-                                            r.summary.max_abs_pitch_ref_deg)  # fmt: skip
+    assert r.summary.max_tilt_ref_deg > max(
+        r.summary.max_abs_roll_ref_deg, r.summary.max_abs_pitch_ref_deg
+    )
 
 
 # --- failure beyond crash ------------------------------------------------------------------
 
 
 def test_paper_design_at_yaw_90_fails_without_crashing():
-    sc = load_scenario("three_waypoint", overrides=["reference.yaw_deg=90",
-                                                    "initial.yaw_deg=90"])  # fmt: skip
+    sc = load_scenario("three_waypoint", overrides=["reference.yaw_deg=90", "initial.yaw_deg=90"])
     from mambo_sim.errors import YawMapWarning
 
     with pytest.warns(YawMapWarning):
@@ -216,8 +216,14 @@ def test_a_good_flight_does_not_fail_and_a_tight_tolerance_fails_it():
 
 
 def _rows(ens):
-    return [{k: v for k, v in r.summary.to_json().items() if k not in ("wall_time_s",
-             "real_time_factor")} for r in ens.runs]  # fmt: skip
+    return [
+        {
+            k: v
+            for k, v in r.summary.to_json().items()
+            if k not in ("wall_time_s", "real_time_factor")
+        }
+        for r in ens.runs
+    ]
 
 
 @pytest.mark.slow
@@ -226,8 +232,12 @@ def test_deterministic_scenario_gives_identical_rows_on_the_pool(tmp_path):
     # at 0.6 s the step is not finished: judged with a 0.2 m tolerance, the flight passes
     f.write_text(small_scenario_text("judge: {position_tolerance_m: 0.2}\n", duration=0.6))
     seen = []
-    ens = fly_ensemble(f, parse_seeds("3"), workers=2,
-                       on_flight=lambda run, done, total: seen.append((run.seed, done, total)))
+    ens = fly_ensemble(
+        f,
+        parse_seeds("3"),
+        workers=2,
+        on_flight=lambda run, done, total: seen.append((run.seed, done, total)),
+    )
     assert ens.seeds == (0, 1, 2) and [r.seed for r in ens.runs] == [0, 1, 2]
     assert sorted(s for s, _, _ in seen) == [0, 1, 2]
     assert [d for _, d, _ in seen] == [1, 2, 3] and {t for _, _, t in seen} == {3}

@@ -37,8 +37,13 @@ NOISY = textwrap.dedent(
 
 
 def mambo(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "mambo_sim.cli", *args], cwd=cwd,
-                          capture_output=True, text=True, timeout=300)  # fmt: skip
+    return subprocess.run(
+        [sys.executable, "-m", "mambo_sim.cli", *args],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
 
 
 @pytest.fixture
@@ -51,8 +56,18 @@ def noisy(tmp_path) -> Path:
 @pytest.mark.slow
 @pytest.mark.subprocess
 def test_run_seeds_summary_json_layout(tmp_path, noisy):
-    r = mambo("run", str(noisy), "--seeds", "2-4", "--workers", "2", "--summary-json", "e.json",
-              "-q", cwd=tmp_path)  # fmt: skip
+    r = mambo(
+        "run",
+        str(noisy),
+        "--seeds",
+        "2-4",
+        "--workers",
+        "2",
+        "--summary-json",
+        "e.json",
+        "-q",
+        cwd=tmp_path,
+    )
     assert r.returncode == 0, r.stderr
     d = json.loads((tmp_path / "e.json").read_text())
     e = d["ensemble"]
@@ -66,8 +81,7 @@ def test_run_seeds_summary_json_layout(tmp_path, noisy):
     assert [row["seed"] for row in d["runs"]] == [2, 3, 4]
     assert len(set(finals)) == 3  # the sensor noise differs seed to seed
     assert "noisy with bounded_ude: 3 seeds (2-4)" in r.stdout
-    assert "PASS bounded_ude: every seed: crashed equals False (passed on 3 of 3 seeds)" \
-        in r.stdout  # fmt: skip
+    assert "PASS bounded_ude: every seed: crashed equals False (passed on 3 of 3 seeds)" in r.stdout
     assert not (tmp_path / "runs").exists()  # an ensemble records nothing
 
 
@@ -75,8 +89,10 @@ def test_run_seeds_summary_json_layout(tmp_path, noisy):
 @pytest.mark.subprocess
 def test_check_fails_a_broken_ensemble_expectation_and_writes_junit(tmp_path):
     p = tmp_path / "e.yaml"
-    p.write_text(NOISY + textwrap.dedent(
-        """\
+    p.write_text(
+        NOISY
+        + textwrap.dedent(
+            """\
         judge: {position_tolerance_m: 1.0e-6}   # every seed misses by more: all fail
         ensemble:
           seeds: 3
@@ -85,7 +101,9 @@ def test_check_fails_a_broken_ensemble_expectation_and_writes_junit(tmp_path):
               failure_rate: {at_most: 0.1}
               crash_rate: {at_most: 0.0}
               final_position_error_m: {max: {below: 0.05}, median: {below: 1.0e-9}}
-        """))  # fmt: skip
+        """
+        )
+    )
     r = mambo("check", str(p), "--workers", "2", "--junit", "j.xml", "-q", cwd=tmp_path)
     assert r.returncode == 1, r.stdout + r.stderr
     out = r.stdout
@@ -102,8 +120,20 @@ def test_check_fails_a_broken_ensemble_expectation_and_writes_junit(tmp_path):
 @pytest.mark.slow
 @pytest.mark.subprocess
 def test_compare_seeds_pairs_the_designs(tmp_path, noisy):
-    r = mambo("compare", str(noisy), "--seeds", "3", "--controllers", "bounded_ude,pid",
-              "--workers", "2", "--summary-json", "c.json", "-q", cwd=tmp_path)  # fmt: skip
+    r = mambo(
+        "compare",
+        str(noisy),
+        "--seeds",
+        "3",
+        "--controllers",
+        "bounded_ude,pid",
+        "--workers",
+        "2",
+        "--summary-json",
+        "c.json",
+        "-q",
+        cwd=tmp_path,
+    )
     assert r.returncode == 0, r.stderr
     assert "paired tests, bounded_ude (a) vs pid (b)" in r.stdout
     assert "exact McNemar" in r.stdout and "Wilcoxon signed-rank" in r.stdout
@@ -121,9 +151,15 @@ def test_compare_seeds_pairs_the_designs(tmp_path, noisy):
 
 @pytest.mark.slow
 @pytest.mark.subprocess
-@pytest.mark.parametrize("args", [("--seeds", "0"), ("--seeds", "x"),
-                                  ("--seeds", "3", "-o", "a.rrd"),
-                                  ("--seeds", "3", "--workers", "0")])  # fmt: skip
+@pytest.mark.parametrize(
+    "args",
+    [
+        ("--seeds", "0"),
+        ("--seeds", "x"),
+        ("--seeds", "3", "-o", "a.rrd"),
+        ("--seeds", "3", "--workers", "0"),
+    ],
+)
 def test_bad_ensemble_arguments_exit_2(tmp_path, noisy, args):
     r = mambo("run", str(noisy), *args, cwd=tmp_path)
     assert r.returncode == 2, r.stdout + r.stderr
@@ -142,15 +178,22 @@ def test_rate_decision_rule_through_the_wilson_interval():
     assert not rate_holds(Rate.of([]), "at_most", 1.0)
 
 
-@pytest.mark.parametrize(("section", "words"), [
-    ("ensemble: {seeds: 5-2}", "ensemble.seeds: expected A <= B"),
-    ("ensemble: {expect: {bounded_ude: {failure_rate: {p95: {below: 1}}}}}",
-     "failure_rate.p95: a rate takes"),
-    ("ensemble: {expect: {bounded_ude: {final_position_error_m: {below: 1}}}}",
-     "final_position_error_m.below: a metric takes a quantile"),
-    ("ensemble: {expect: {bounded_ude: {crashed: {at_most: 0}}}}", "did you mean 'crash_rate'"),
-    ("ensemble: {jitter: {position_m: -1}}", "ensemble.jitter.position_m"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    ("section", "words"),
+    [
+        ("ensemble: {seeds: 5-2}", "ensemble.seeds: expected A <= B"),
+        (
+            "ensemble: {expect: {bounded_ude: {failure_rate: {p95: {below: 1}}}}}",
+            "failure_rate.p95: a rate takes",
+        ),
+        (
+            "ensemble: {expect: {bounded_ude: {final_position_error_m: {below: 1}}}}",
+            "final_position_error_m.below: a metric takes a quantile",
+        ),
+        ("ensemble: {expect: {bounded_ude: {crashed: {at_most: 0}}}}", "did you mean 'crash_rate'"),
+        ("ensemble: {jitter: {position_m: -1}}", "ensemble.jitter.position_m"),
+    ],
+)
 def test_bad_ensemble_sections_name_the_field(section, words):
     with pytest.raises(ScenarioError, match=words.replace("(", r"\(")):
         parse_scenario(NOISY + section + "\n")

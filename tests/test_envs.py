@@ -37,8 +37,14 @@ def hover_thrust_action(env: envs.MamboEnv) -> float:
 @pytest.mark.parametrize("task", envs.TASKS)
 @pytest.mark.parametrize("action", envs.ACTIONS)
 def test_check_env_passes_with_a_render_mode(action: str, task: str) -> None:
-    env = make(action, task=task, scenario="three_waypoint", render_mode="rgb_array",
-               render_width=64, render_height=48)  # fmt: skip
+    env = make(
+        action,
+        task=task,
+        scenario="three_waypoint",
+        render_mode="rgb_array",
+        render_width=64,
+        render_height=48,
+    )
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=".*infinity.*")  # unbounded observations
         check_env(env)  # also renders (check_env's render check) and closes
@@ -101,8 +107,9 @@ def test_a_crash_forfeits_the_alive_term_and_flying_longer_pays() -> None:
 @pytest.mark.slow
 @pytest.mark.render
 def test_rgb_array_renders_the_two_cameras_and_human_needs_a_display(monkeypatch) -> None:
-    env = make(scenario="three_waypoint", render_mode="rgb_array", render_width=96,
-               render_height=64)  # fmt: skip
+    env = make(
+        scenario="three_waypoint", render_mode="rgb_array", render_width=96, render_height=64
+    )
     env.reset(seed=0)
     img = env.render()
     assert img.shape == (64, 192, 3) and img.dtype == np.uint8
@@ -160,8 +167,12 @@ def test_thrust_torques_action_reaches_the_actuators_as_eqs_1_to_4() -> None:
     # 2 right, 3 back, 4 left; the model's reaction torques + - + - about z up, so - + - +
     # about z_B down)
     f1, f2, f3, f4 = tr.thrust_cmd_N[0]
-    got = (f1 + f2 + f3 + f4, ARM_M * (f4 - f2), ARM_M * (f1 - f3),
-           HM_OVER_HF * (f2 - f1 + f4 - f3))  # fmt: skip
+    got = (
+        f1 + f2 + f3 + f4,
+        ARM_M * (f4 - f2),
+        ARM_M * (f1 - f3),
+        HM_OVER_HF * (f2 - f1 + f4 - f3),
+    )
     assert got == pytest.approx(want, rel=1e-6, abs=1e-12)
 
 
@@ -175,8 +186,9 @@ def test_rotor_thrusts_action_ends_are_symmetric_about_hover() -> None:
 
 
 def test_observation_is_the_state_the_waypoint_error_and_the_previous_action() -> None:
-    env = make("thrust_torques", scenario="three_waypoint",
-               normalize_obs=False)  # paper frame, no sensors, physical units  # fmt: skip
+    env = make(
+        "thrust_torques", scenario="three_waypoint", normalize_obs=False
+    )  # paper frame, no sensors, physical units
     obs, _ = env.reset(seed=0)
     names = env.observation_names
     o = dict(zip(names, obs, strict=True))
@@ -197,9 +209,18 @@ def test_observation_is_the_state_the_waypoint_error_and_the_previous_action() -
         got, *_ = norm.step(a)
     scale = dict(zip(names, norm.observation_scale, strict=True))
     assert (scale["x"], scale["vz"], scale["phi"], scale["theta"], scale["psi"]) == (
-        1.0, 1.0, math.radians(12.0), math.radians(12.0), math.pi)
-    assert (scale["p"], scale["psi_dot"], scale["ex"], scale["prev_F"]) == (math.pi, math.pi,
-                                                                           0.5, 1.0)  # fmt: skip
+        1.0,
+        1.0,
+        math.radians(12.0),
+        math.radians(12.0),
+        math.pi,
+    )
+    assert (scale["p"], scale["psi_dot"], scale["ex"], scale["prev_F"]) == (
+        math.pi,
+        math.pi,
+        0.5,
+        1.0,
+    )
     np.testing.assert_array_equal(got, obs / norm.observation_scale)
 
 
@@ -252,8 +273,13 @@ def test_a_fall_terminates_with_the_crash_rule_at_the_free_fall_time() -> None:
 
 
 def test_truncation_at_the_scenario_duration() -> None:
-    env = make("thrust_torques", task="hover", scenario="three_waypoint", control_rate_hz=100,
-               overrides=["duration_s=0.5", "reference.waypoints=[]"])  # fmt: skip
+    env = make(
+        "thrust_torques",
+        task="hover",
+        scenario="three_waypoint",
+        control_rate_hz=100,
+        overrides=["duration_s=0.5", "reference.waypoints=[]"],
+    )
     env.reset(seed=0)
     a = np.array([hover_thrust_action(env), 0.0, 0.0, 0.0])
     for k in range(1, 51):
@@ -283,17 +309,28 @@ def test_bounded_ude_position_loop_flies_the_attitude_action_to_the_first_waypoi
     env = make("attitude", scenario="three_waypoint")  # 200 Hz, the paper's inner loop
     cfg = env.scenario.controller
     bound = math.radians(cfg.bounds.roll_deg)
-    policy = make_controller("bounded_ude", gains=cfg.gains_values(), bounds=Bounds(bound, bound),
-                             nominal=cfg.nominal.model(), dt_s=1.0 / env.control_rate_hz,
-                             attitude_ref_rate=False)  # fmt: skip
+    policy = make_controller(
+        "bounded_ude",
+        gains=cfg.gains_values(),
+        bounds=Bounds(bound, bound),
+        nominal=cfg.nominal.model(),
+        dt_s=1.0 / env.control_rate_hz,
+        attitude_ref_rate=False,
+    )
     env.reset(seed=0)
     policy.reset(0.0, env.seen_state, env.current_reference())
     tilt = env.scaling.max_tilt_rad
     penalty = 0.0
     for _ in range(int(4.0 * env.control_rate_hz)):  # 4 s: the first waypoint at 1 s
         c = policy.update(env.time_s, env.seen_state, env.current_reference())
-        a = np.array([c.phi_r / tilt, c.theta_r / tilt, env.yaw_action(c.psi_r),
-                      env.scaling.thrust_action(c.F)])  # fmt: skip
+        a = np.array(
+            [
+                c.phi_r / tilt,
+                c.theta_r / tilt,
+                env.yaw_action(c.psi_r),
+                env.scaling.thrust_action(c.F),
+            ]
+        )
         _, _, term, _, info = env.step(a)
         assert not term
         penalty += info["reward_terms"]["tilt"]
@@ -332,8 +369,12 @@ def test_bad_arguments_name_the_argument() -> None:
 @pytest.mark.slow
 @pytest.mark.render
 def test_a_vision_scenario_renders_and_tracks_inside_the_env() -> None:
-    env = make("thrust_torques", task="hover", scenario="three_waypoint",
-               overrides=["vision={}", "duration_s=0.2", "reference.waypoints=[]"])  # fmt: skip
+    env = make(
+        "thrust_torques",
+        task="hover",
+        scenario="three_waypoint",
+        overrides=["vision={}", "duration_s=0.2", "reference.waypoints=[]"],
+    )
     env.reset(seed=0)
     a = np.array([hover_thrust_action(env), 0.0, 0.0, 0.0])
     for _ in range(40):

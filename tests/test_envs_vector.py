@@ -19,8 +19,9 @@ def hover_actions(env: envs.MamboEnv, nsim: int, rng: np.random.Generator, steps
 @pytest.mark.parametrize("action", envs.ACTIONS)
 def test_each_copy_flies_the_single_env_episode_of_its_seed(action: str) -> None:
     # wind_gusts: gusts plus seeded turbulence, so the copies' seeds matter
-    vec = gymnasium.make_vec("mambo_sim/Waypoint-v0", num_envs=3, scenario="wind_gusts",
-                             action=action)  # fmt: skip
+    vec = gymnasium.make_vec(
+        "mambo_sim/Waypoint-v0", num_envs=3, scenario="wind_gusts", action=action
+    )
     assert isinstance(vec, MamboVectorEnv)
     single = gymnasium.make("mambo_sim/Waypoint-v0", scenario="wind_gusts", action=action)
     single = single.unwrapped
@@ -33,9 +34,16 @@ def test_each_copy_flies_the_single_env_episode_of_its_seed(action: str) -> None
         obs_v.append(obs), R.append(r), T.append(term)
         if term.any():
             assert info["_summary"][term].all()
-            reasons.update({j: (info["crash_reason"][j], info["summary"]["crash_time_s"][j],
-                                info["summary"]["max_abs_roll_deg"][j])
-                            for j in np.flatnonzero(term)})  # fmt: skip
+            reasons.update(
+                {
+                    j: (
+                        info["crash_reason"][j],
+                        info["summary"]["crash_time_s"][j],
+                        info["summary"]["max_abs_roll_deg"][j],
+                    )
+                    for j in np.flatnonzero(term)
+                }
+            )
     obs_v, R, T = np.array(obs_v), np.array(R), np.array(T)
     for j in range(3):
         o, _ = single.reset(seed=20 + j)
@@ -51,8 +59,9 @@ def test_each_copy_flies_the_single_env_episode_of_its_seed(action: str) -> None
         if term:
             s = info["summary"]
             assert T[k - 1, j] and info["crash_reason"] == reasons[j][0]
-            assert reasons[j][1:] == pytest.approx((s["crash_time_s"], s["max_abs_roll_deg"]),
-                                                   rel=1e-12)  # fmt: skip
+            assert reasons[j][1:] == pytest.approx(
+                (s["crash_time_s"], s["max_abs_roll_deg"]), rel=1e-12
+            )
     assert not np.allclose(obs_v[-1, 0, :6], obs_v[-1, 1, :6])  # other seeds, other turbulence
     if action == "rotor_thrusts":
         assert T[:, 2].any()
@@ -60,8 +69,9 @@ def test_each_copy_flies_the_single_env_episode_of_its_seed(action: str) -> None
 
 @pytest.mark.slow
 def test_autoreset_next_step_restarts_the_copy_that_ended() -> None:
-    vec = gymnasium.make_vec("mambo_sim/Waypoint-v0", num_envs=2, scenario="three_waypoint",
-                             action="rotor_thrusts")  # fmt: skip
+    vec = gymnasium.make_vec(
+        "mambo_sim/Waypoint-v0", num_envs=2, scenario="three_waypoint", action="rotor_thrusts"
+    )
     obs0, _ = vec.reset(seed=0)
     a = np.array([[-1.0] * 4, [0.05] * 4])  # copy 0 falls, copy 1 climbs slowly
     for _ in range(200):
@@ -79,8 +89,9 @@ def test_autoreset_next_step_restarts_the_copy_that_ended() -> None:
 
 @pytest.mark.slow
 def test_scenarios_that_do_not_batch_fall_back_to_sync_copies() -> None:
-    vec = gymnasium.make_vec("mambo_sim/Hover-v0", num_envs=2, scenario="realistic_three_waypoint",
-                             action="attitude")  # fmt: skip
+    vec = gymnasium.make_vec(
+        "mambo_sim/Hover-v0", num_envs=2, scenario="realistic_three_waypoint", action="attitude"
+    )
     assert isinstance(vec, MamboSyncVectorEnv)
     vec.reset()  # unseeded first reset: copy j gets the scenario's seed + j
     seeds = [e.unwrapped.episode_seed for e in vec.envs]

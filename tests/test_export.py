@@ -79,8 +79,10 @@ def test_export_of_one_run_in_every_format(runs, tmp_path):
         out = tmp_path / f"trace{suffix}"
         if suffix == ".csv":
             tb = pcsv.read_csv(out)
-            cols = {n.rsplit(" [", 1)[0]: (n.rsplit(" [", 1)[1][:-1], tb.column(n).to_numpy())
-                    for n in tb.column_names}  # fmt: skip
+            cols = {
+                n.rsplit(" [", 1)[0]: (n.rsplit(" [", 1)[1][:-1], tb.column(n).to_numpy())
+                for n in tb.column_names
+            }
         elif suffix == ".parquet":
             tb = pq.read_table(out)
             u = tables.units(tb)
@@ -105,15 +107,20 @@ def test_export_of_a_comparison_gives_one_table_per_run(runs, tmp_path):
         assert tb.schema.metadata[b"controller"].decode() == name == r.controller
         own = r.trace.to_arrow()
         for col in own.column_names:  # every series of the run, that run's values
-            np.testing.assert_array_equal(tb.column(col).to_numpy(),
-                                          own.column(col).to_numpy() if col != "sim_time"
-                                          else np.rint(r.trace.t * 1e9) * 1e-9, err_msg=col)
+            np.testing.assert_array_equal(
+                tb.column(col).to_numpy(),
+                own.column(col).to_numpy()
+                if col != "sim_time"
+                else np.rint(r.trace.t * 1e9) * 1e-9,
+                err_msg=col,
+            )
     written = tables.write_tables(found, tmp_path / "cmp.csv")
     assert [p.name for p in written] == ["cmp-bounded_ude.csv", "cmp-ude.csv"]
     z_path = tables.write_tables(found, tmp_path / "cmp.npz")[0]
     z = np.load(z_path)
-    np.testing.assert_array_equal(z["ude/attitude/roll/phi"],
-                                  runs[1].trace.state.phi * (180 / np.pi))
+    np.testing.assert_array_equal(
+        z["ude/attitude/roll/phi"], runs[1].trace.state.phi * (180 / np.pi)
+    )
 
 
 @pytest.mark.slow

@@ -37,13 +37,16 @@ from tests.helpers import (
 
 SHIPPED = Path(__file__).resolve().parent.parent / "scenarios"
 
-pytestmark = pytest.mark.skipif(jit.jit_unavailable() is not None,
-                                reason=f"compiled loop unavailable: {jit.jit_unavailable()}")
+pytestmark = pytest.mark.skipif(
+    jit.jit_unavailable() is not None, reason=f"compiled loop unavailable: {jit.jit_unavailable()}"
+)
 
 
 def _arrays(trace) -> dict[str, np.ndarray]:
-    out = {f: getattr(trace, f) for f in ("t", "thrust_cmd_N", "thrust_N", "saturated", "qpos",
-                                          "wrench_world")}  # fmt: skip
+    out = {
+        f: getattr(trace, f)
+        for f in ("t", "thrust_cmd_N", "thrust_N", "saturated", "qpos", "wrench_world")
+    }
     for rec in ("state", "reference", "command"):
         r = getattr(trace, rec)
         out.update({f"{rec}.{k}": getattr(r, k) for k in r._fields if k != "signals"})
@@ -72,51 +75,71 @@ CASES = {  # --set style overrides of tests/test_batch.py's small flight
     "plain": (),
     "world disturbances": (
         "disturbances=[{kind: force, vector: [0.03, 0.01, 0], shape: step, start_s: 0.3}, "
-        "{kind: torque, vector: [0.00001, 0, 0.00002], shape: sine, period_s: 0.4}]",),
+        "{kind: torque, vector: [0.00001, 0, 0.00002], shape: sine, period_s: 0.4}]",
+    ),
     "body and d_eta": (
         "disturbances=[{kind: force, frame: body, vector: [0.01, 0, 0]}, "
-        "{kind: accel_eta, vector: [2, -1, 0.5], shape: step, start_s: 0.2}]",),
+        "{kind: accel_eta, vector: [2, -1, 0.5], shape: step, start_s: 0.2}]",
+    ),
     "flip": ("controller.gains.lambda_eta1=3000", "controller.gains.k_eta1=3000"),
     "floor": ("plant.gravity_mps2=100",),
-    "rotate at 60 deg": ("controller.yaw_map=rotate", "initial.yaw_deg=60",
-                         "reference.yaw_deg=60"),
-    "rate_bounded_ude at 60 deg/s": ("controller.type=rate_bounded_ude",
-                                     "controller.bounds.rate_dps=60"),
+    "rotate at 60 deg": ("controller.yaw_map=rotate", "initial.yaw_deg=60", "reference.yaw_deg=60"),
+    "rate_bounded_ude at 60 deg/s": (
+        "controller.type=rate_bounded_ude",
+        "controller.bounds.rate_dps=60",
+    ),
     "rate_bounded_ude, closed-form rate, wind": (
-        "controller.type=rate_bounded_ude", "controller.bounds.rate_dps=120",
+        "controller.type=rate_bounded_ude",
+        "controller.bounds.rate_dps=120",
         "controller.reference_rate=closed_form",
-        "disturbances=[{kind: force, vector: [0.3, 0.1, 0], shape: step, start_s: 0.3}]"),
+        "disturbances=[{kind: force, vector: [0.3, 0.1, 0], shape: step, start_s: 0.3}]",
+    ),
     # plant effects (plant.aero.effects_wrench), each alone, then all with motor lag
     "gyroscopic": ("plant.gyroscopic=true",),
     "gyroscopic, motor lag": ("plant.gyroscopic=true", "plant.motor_tau_s=0.02"),
-    "body drag, wind": ("plant.body_drag_Ns_per_m=[0.02, 0.03, 0.05]",
-                        "disturbances=[{kind: force, vector: [0.03, 0.01, 0], shape: step, "
-                        "start_s: 0.3}]"),
+    "body drag, wind": (
+        "plant.body_drag_Ns_per_m=[0.02, 0.03, 0.05]",
+        "disturbances=[{kind: force, vector: [0.03, 0.01, 0], shape: step, start_s: 0.3}]",
+    ),
     "rotor drag": ("plant.rotor_drag_kg_per_rad=[1.0e-6, 1.0e-6, 5.0e-7]",),
-    "ground effect at 6 cm": ("plant.ground_effect=true", "initial.position_m=[0, 0, -0.06]",
-                              "reference.waypoints.0.position_m=[-0.1, 0.1, -0.05]"),
-    "ground effect clamped": ("plant.ground_effect=true", "initial.position_m=[0, 0, -0.06]",
-                              "plant.ground_effect_min_z_over_R=3"),
+    "ground effect at 6 cm": (
+        "plant.ground_effect=true",
+        "initial.position_m=[0, 0, -0.06]",
+        "reference.waypoints.0.position_m=[-0.1, 0.1, -0.05]",
+    ),
+    "ground effect clamped": (
+        "plant.ground_effect=true",
+        "initial.position_m=[0, 0, -0.06]",
+        "plant.ground_effect_min_z_over_R=3",
+    ),
     "all effects, lag, body disturbances": (
-        "plant.gyroscopic=true", "plant.motor_tau_s=0.02", "plant.ground_effect=true",
-        "plant.body_drag_Ns_per_m=[0.02, 0.03, 0.05]", "initial.position_m=[0, 0, -0.1]",
+        "plant.gyroscopic=true",
+        "plant.motor_tau_s=0.02",
+        "plant.ground_effect=true",
+        "plant.body_drag_Ns_per_m=[0.02, 0.03, 0.05]",
+        "initial.position_m=[0, 0, -0.1]",
         "plant.rotor_drag_kg_per_rad=[1.0e-6, 1.0e-6, 5.0e-7]",
         "disturbances=[{kind: force, frame: body, vector: [0.01, 0, 0]}, "
-        "{kind: accel_eta, vector: [2, -1, 0.5], shape: step, start_s: 0.2}]"),
+        "{kind: accel_eta, vector: [2, -1, 0.5], shape: step, start_s: 0.2}]",
+    ),
     # sensors (plant.sensors.sensor_reading on the pre-drawn noise)
     "sensor delay": ("sensors={delay_s: 0.005}",),
-    "sensor noise, no delay": ("sensors={position_noise_m: 0.005, attitude_noise_deg: 0.5, "
-                               "rate_noise_degps: 1, seed: 3}",),
+    "sensor noise, no delay": (
+        "sensors={position_noise_m: 0.005, attitude_noise_deg: 0.5, rate_noise_degps: 1, seed: 3}",
+    ),
     "sensors, 30 Hz pose, dropout": (
         "sensors={delay_s: 0.003, pose_rate_hz: 30, position_noise_m: 0.005, "
         "velocity_noise_mps: 0.02, attitude_noise_deg: 0.1, rate_noise_degps: 0.2, "
-        "pose_dropout: 0.3}",),
+        "pose_dropout: 0.3}",
+    ),
     "sensors, effects, lag, body disturbances": (
         "sensors={delay_s: 0.002, pose_rate_hz: 100, position_noise_m: 0.002}",
-        "plant.gyroscopic=true", "plant.motor_tau_s=0.02",
+        "plant.gyroscopic=true",
+        "plant.motor_tau_s=0.02",
         "plant.body_drag_Ns_per_m=[0.02, 0.03, 0.05]",
         "disturbances=[{kind: force, frame: body, vector: [0.01, 0, 0]}, "
-        "{kind: accel_eta, vector: [2, -1, 0.5], shape: step, start_s: 0.2}]"),
+        "{kind: accel_eta, vector: [2, -1, 0.5], shape: step, start_s: 0.2}]",
+    ),
 }
 
 
@@ -177,8 +200,9 @@ def test_progress_is_reported_by_chunks():
 def test_a_mujoco_warning_is_a_crash_not_an_exit():
     """A force past MuJoCo's limits makes it warn (bad qacc) inside the raw mj_step: the run
     ends as a crash with the warning's name, the process lives on."""
-    sc = small_scenario("disturbances: [{kind: force, vector: [1.0e+12, 0, 0], shape: step, "
-                        "start_s: 0.1}]")  # fmt: skip
+    sc = small_scenario(
+        "disturbances: [{kind: force, vector: [1.0e+12, 0, 0], shape: step, start_s: 0.1}]"
+    )
     res = simulate(sc, compiled=True)
     assert res.summary.crashed and "MuJoCo warning" in res.summary.crash_reason
     assert "QACC" in res.summary.crash_reason  # MuJoCo's own text (simulate.warning_crash)
@@ -190,8 +214,9 @@ _PROGRESS_LINE = re.compile(r": (\d+)/(\d+) steps")
 
 @pytest.mark.slow
 @pytest.mark.subprocess
-@pytest.mark.parametrize(("sig", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)],
-                         ids=["SIGINT", "SIGTERM"])  # fmt: skip
+@pytest.mark.parametrize(
+    ("sig", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)], ids=["SIGINT", "SIGTERM"]
+)
 @pytest.mark.usefixtures("warm_jit_cache")
 def test_a_signal_stops_the_compiled_loop_within_a_fraction_of_a_second(tmp_path, sig, code):
     """Ctrl-C and SIGTERM act between the kernel's chunks (CHUNK_STEPS, tens of ms): the run
@@ -202,10 +227,22 @@ def test_a_signal_stops_the_compiled_loop_within_a_fraction_of_a_second(tmp_path
     other jobs the wall time of the same work has no bound."""
     (tmp_path / "long.yaml").write_text(LONG)  # 600 s of flight: several seconds compiled
     proc = popen_with_default_sigint(
-        [sys.executable, "-c", CLI_WITH_FAST_PROGRESS, "run", "long.yaml", "--no-record",
-         "--summary-json", "s.json"],
-        cwd=tmp_path, env=env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-    )  # fmt: skip
+        [
+            sys.executable,
+            "-c",
+            CLI_WITH_FAST_PROGRESS,
+            "run",
+            "long.yaml",
+            "--no-record",
+            "--summary-json",
+            "s.json",
+        ],
+        cwd=tmp_path,
+        env=env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     lines: queue.Queue = queue.Queue()
     reader = threading.Thread(target=lambda: [lines.put(x) for x in proc.stderr], daemon=True)
     reader.start()
@@ -250,9 +287,15 @@ def test_effects_and_sensor_functions_compiled_give_the_python_bits():
     from mambo_sim.plant.build import build_plant
 
     k = jit.kernels()
-    sc = variant(("plant.gyroscopic=true", "plant.motor_tau_s=0.02", "plant.ground_effect=true",
-                  "plant.body_drag_Ns_per_m=[0.02, 0.03, 0.05]",
-                  "plant.rotor_drag_kg_per_rad=[1.0e-6, 1.0e-6, 5.0e-7]"))  # fmt: skip
+    sc = variant(
+        (
+            "plant.gyroscopic=true",
+            "plant.motor_tau_s=0.02",
+            "plant.ground_effect=true",
+            "plant.body_drag_Ns_per_m=[0.02, 0.03, 0.05]",
+            "plant.rotor_drag_kg_per_rad=[1.0e-6, 1.0e-6, 5.0e-7]",
+        )
+    )
     E = aero.effects_params(build_plant(sc), sc.plant)
     rng = np.random.default_rng(18)
     for _ in range(300):
@@ -266,7 +309,8 @@ def test_effects_and_sensor_functions_compiled_give_the_python_bits():
         pose = tuple(rng.standard_normal(6).tolist())
         noise = rng.standard_normal(6).tolist()
         assert _bits(k.sensor_reading(m, pose, *noise)) == _bits(
-            sensors.sensor_reading(m, pose, *noise))
+            sensors.sensor_reading(m, pose, *noise)
+        )
         assert _bits(k.pose_sample(m, *noise)) == _bits(sensors.pose_sample(m, *noise))
     # and the compile cache follows the files they come from
     assert {"aero.py", "sensors.py"} <= {p.name for p in jit.source_files()}
@@ -302,8 +346,13 @@ def test_cache_follows_every_source_file(tmp_path):
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), os.getcwd()])}
 
     def run(script: Path = tmp_path / "run.py"):
-        p = subprocess.run([sys.executable, str(script), str(tmp_path / "cache")],
-                           capture_output=True, text=True, env=env, timeout=300)  # fmt: skip
+        p = subprocess.run(
+            [sys.executable, str(script), str(tmp_path / "cache")],
+            capture_output=True,
+            text=True,
+            env=env,
+            timeout=300,
+        )
         assert p.returncode == 0, p.stderr
         return float(p.stdout.split()[-1]), jit.COMPILE_NOTICE in p.stderr
 

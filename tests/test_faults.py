@@ -53,10 +53,16 @@ def test_warning_rule_names_the_first_counted_warning():
     assert reason.startswith("MuJoCo warning: ") and "QACC" in reason and "DOF 2" in reason
 
 
-@pytest.mark.parametrize(("sensors", "compiled", "loop"), [
-    (False, None, "compiled"), (True, None, "compiled"),  # the compiled loop, when numba is in
-    (False, False, "python"), (True, False, "python"),  # _loop and _loop_full
-], ids=["compiled", "compiled with sensors", "python loop", "python full loop"])
+@pytest.mark.parametrize(
+    ("sensors", "compiled", "loop"),
+    [
+        (False, None, "compiled"),
+        (True, None, "compiled"),  # the compiled loop, when numba is in
+        (False, False, "python"),
+        (True, False, "python"),  # _loop and _loop_full
+    ],
+    ids=["compiled", "compiled with sensors", "python loop", "python full loop"],
+)
 def test_a_warning_mid_run_ends_the_run_at_that_step(sensors, compiled, loop):
     extra = BLOW_AT_HALF + ("sensors: {delay_s: 0.002}\n" if sensors else "")
     sc = small_scenario(extra)
@@ -84,22 +90,39 @@ def test_batch_executor_applies_the_same_rule_per_variant():
         ref = simulate(sc).summary
         s = got[i].summary
         assert (s.crashed, s.crash_reason, s.crash_time_s, s.steps) == (
-            ref.crashed, ref.crash_reason, ref.crash_time_s, ref.steps)  # fmt: skip
+            ref.crashed,
+            ref.crash_reason,
+            ref.crash_time_s,
+            ref.steps,
+        )
     assert got[1].summary.crash_reason.startswith("MuJoCo warning: ")
     assert not got[0].summary.crashed and not got[2].summary.crashed
 
 
 def mambo(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "mambo_sim.cli", *args], cwd=cwd,
-                          capture_output=True, text=True, timeout=120)  # fmt: skip
+    return subprocess.run(
+        [sys.executable, "-m", "mambo_sim.cli", *args],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
 
 
 @pytest.mark.slow
 @pytest.mark.subprocess
 def test_cli_run_reports_the_blow_up_as_a_crash_with_null_metrics(tmp_path):
     scen = Path(__file__).resolve().parents[1] / "scenarios" / "three_waypoint.yaml"
-    r = mambo("run", str(scen), "--no-record", "--summary-json", "s.json",
-              "--set", "disturbances=[{kind: force, vector: [1.0e+11,0,0]}]", cwd=tmp_path)
+    r = mambo(
+        "run",
+        str(scen),
+        "--no-record",
+        "--summary-json",
+        "s.json",
+        "--set",
+        "disturbances=[{kind: force, vector: [1.0e+11,0,0]}]",
+        cwd=tmp_path,
+    )
     assert r.returncode == 1, r.stderr  # a crash is not a good run
     assert "CRASH at t = 0.000 s: MuJoCo warning: Nan, Inf or huge value in QACC" in r.stdout
     assert "crash: none" not in r.stdout
@@ -124,24 +147,30 @@ def test_check_and_compare_fail_on_the_blow_up(tmp_path):
     r = mambo("check", str(p), cwd=tmp_path)
     assert r.returncode == 1
     assert "FAIL" in r.stdout and "MuJoCo warning" in r.stdout
-    r = mambo("compare", str(p), "--no-record", "--controllers", "bounded_ude,ude",
-              cwd=tmp_path)  # fmt: skip
+    r = mambo("compare", str(p), "--no-record", "--controllers", "bounded_ude,ude", cwd=tmp_path)
     assert r.returncode == 1
     assert r.stdout.count("crashed at t = 0.000 s: MuJoCo warning") == 2
 
 
 # --- signals -----------------------------------------------------------------------------------
 
-def _signalled(args, sig, *, cwd: Path, after_s: float = 0.0, flying: bool = False
-               ) -> subprocess.CompletedProcess:  # fmt: skip
+
+def _signalled(
+    args, sig, *, cwd: Path, after_s: float = 0.0, flying: bool = False
+) -> subprocess.CompletedProcess:
     """Run the CLI, send ``sig`` and wait for the exit: ``after_s`` seconds after its handlers
     are in place (its main's first line: before it the interpreter is starting, for as long
     as the machine's load makes it, and Python's defaults answer a signal), or, ``flying``,
     once a progress line says the loop has flown steps."""
     cmd = ["-c", CLI_WITH_FAST_PROGRESS] if flying else ["-m", "mambo_sim.cli"]
-    proc = popen_with_default_sigint([sys.executable, *cmd, *map(str, args)], env=env(),
-                                     cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                     text=True)  # fmt: skip
+    proc = popen_with_default_sigint(
+        [sys.executable, *cmd, *map(str, args)],
+        env=env(),
+        cwd=cwd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         if flying:
             lines, reader = wait_until_flying(proc, timeout_s=300)
@@ -163,8 +192,9 @@ def _signalled(args, sig, *, cwd: Path, after_s: float = 0.0, flying: bool = Fal
     return subprocess.CompletedProcess(proc.args, proc.returncode, out, err)
 
 
-SIGNAL_CASES = pytest.mark.parametrize(("sig", "code"), [(2, 130), (15, 143)],
-                                       ids=["SIGINT", "SIGTERM"])  # fmt: skip
+SIGNAL_CASES = pytest.mark.parametrize(
+    ("sig", "code"), [(2, 130), (15, 143)], ids=["SIGINT", "SIGTERM"]
+)
 
 
 @pytest.mark.slow
@@ -186,8 +216,9 @@ def test_an_interrupted_check_is_not_green(tmp_path, sig, code):
 
     (tmp_path / "long.yaml").write_text(LONG)
     (tmp_path / "second.yaml").write_text(LONG.replace("name: long", "name: second"))
-    r = _signalled(["check", "long.yaml", "second.yaml", "--junit", "j.xml"], sig,
-                   flying=True, cwd=tmp_path)  # fmt: skip
+    r = _signalled(
+        ["check", "long.yaml", "second.yaml", "--junit", "j.xml"], sig, flying=True, cwd=tmp_path
+    )
     assert r.returncode == code, r.stdout + r.stderr
     assert "PASS" not in r.stdout  # the interrupted run's expectations are not results
     assert "INTERRUPTED at long.yaml bounded_ude" in r.stdout
@@ -206,8 +237,22 @@ def test_an_interrupted_serial_sweep_keeps_the_old_results(tmp_path, sig, code):
     out.mkdir()
     (out / "runs.csv").write_text("old results\n")
     (out / "run-0007.rrd").write_text("old recording")
-    r = _signalled(["sweep", "long.yaml", "--grid", "plant.payload_kg=0,0.001", "--workers", "1",
-                    "-o", "out", "--overwrite"], sig, after_s=2.5, cwd=tmp_path)  # fmt: skip
+    r = _signalled(
+        [
+            "sweep",
+            "long.yaml",
+            "--grid",
+            "plant.payload_kg=0,0.001",
+            "--workers",
+            "1",
+            "-o",
+            "out",
+            "--overwrite",
+        ],
+        sig,
+        after_s=2.5,
+        cwd=tmp_path,
+    )
     assert r.returncode == code, r.stdout + r.stderr
     assert "PASS" not in r.stdout
     assert sorted(p.name for p in out.iterdir()) == ["run-0007.rrd", "runs.csv"]
@@ -222,8 +267,18 @@ def test_sweep_overwrite_replaces_old_results_once_it_has_new_ones(tmp_path):
     out.mkdir()
     (out / "runs.csv").write_text("old results\n")
     (out / "run-0007.rrd").write_text("old recording")
-    r = mambo("sweep", "s.yaml", "--grid", "plant.payload_kg=0,0.001", "--workers", "1",
-              "-o", "out", "--overwrite", cwd=tmp_path)  # fmt: skip
+    r = mambo(
+        "sweep",
+        "s.yaml",
+        "--grid",
+        "plant.payload_kg=0,0.001",
+        "--workers",
+        "1",
+        "-o",
+        "out",
+        "--overwrite",
+        cwd=tmp_path,
+    )
     assert r.returncode == 0, r.stdout + r.stderr
     assert sorted(p.name for p in out.iterdir()) == ["runs.csv", "summary.json"]
     assert (out / "runs.csv").read_text().startswith("run,plant.payload_kg,")
@@ -257,19 +312,22 @@ def test_summary_json_and_junit_follow_the_recording_rules(tmp_path):
     (tmp_path / "s.yaml").write_text(LONG.replace("duration_s: 600", "duration_s: 0.2"))
     old = tmp_path / "old.rrd"
     old.write_bytes(b"a recording")
-    for args in (["run", "s.yaml", "--no-record", "--summary-json", "old.rrd"],
-                 ["compare", "s.yaml", "--no-record", "--summary-json", "old.rrd"],
-                 ["check", "s.yaml", "--junit", "old.rrd"],
-                 ["run", "s.yaml", "-o", "new.rrd", "--summary-json", "new.rrd"],
-                 ["run", "s.yaml", "-o", "new.rrd", "--summary-json", "old.rrd/x.json"],
-                 ["check", "s.yaml", "--junit", "old.rrd/j.xml"]):  # fmt: skip
+    for args in (
+        ["run", "s.yaml", "--no-record", "--summary-json", "old.rrd"],
+        ["compare", "s.yaml", "--no-record", "--summary-json", "old.rrd"],
+        ["check", "s.yaml", "--junit", "old.rrd"],
+        ["run", "s.yaml", "-o", "new.rrd", "--summary-json", "new.rrd"],
+        ["run", "s.yaml", "-o", "new.rrd", "--summary-json", "old.rrd/x.json"],
+        ["check", "s.yaml", "--junit", "old.rrd/j.xml"],
+    ):
         r = mambo(*args, cwd=tmp_path)
         assert r.returncode == 2, (args, r.stdout, r.stderr)
         assert r.stdout == "" and len(r.stderr.strip().splitlines()) == 1, r.stderr
         assert sorted(p.name for p in tmp_path.iterdir()) == ["old.rrd", "s.yaml"], args
         assert old.read_bytes() == b"a recording"
-    r = mambo("run", "s.yaml", "--no-record", "--summary-json", "old.rrd", "--overwrite",
-              cwd=tmp_path)  # fmt: skip
+    r = mambo(
+        "run", "s.yaml", "--no-record", "--summary-json", "old.rrd", "--overwrite", cwd=tmp_path
+    )
     assert r.returncode == 0, r.stderr
     assert _strict_json(old.read_text())["steps"] == 200
     r = mambo("check", "s.yaml", "--junit", "old.rrd", "--overwrite", cwd=tmp_path)
@@ -286,8 +344,17 @@ def test_a_plan_too_large_for_memory_is_refused_before_it_is_made(tmp_path):
 
     (tmp_path / "s.yaml").write_text(LONG)
     start = time.perf_counter()
-    r = mambo("sweep", "s.yaml", "--random", "plant.payload_kg=uniform(0,0.01)",
-              "--n", "100000000", "-o", "out", cwd=tmp_path)  # fmt: skip
+    r = mambo(
+        "sweep",
+        "s.yaml",
+        "--random",
+        "plant.payload_kg=uniform(0,0.01)",
+        "--n",
+        "100000000",
+        "-o",
+        "out",
+        cwd=tmp_path,
+    )
     assert r.returncode == 2, r.stderr
     assert time.perf_counter() - start < 20  # 1e8 variants would take minutes and 15 GB
     line = r.stderr.strip()
@@ -302,8 +369,14 @@ def test_a_run_too_large_for_the_memory_limit_is_refused_with_estimate_and_limit
 
     (tmp_path / "s.yaml").write_text(LONG)
     env = dict(os.environ, MAMBO_SIM_MEMORY_LIMIT="200M")
-    r = subprocess.run([sys.executable, "-m", "mambo_sim.cli", "run", "s.yaml", "-o", "x.rrd"],
-                       cwd=tmp_path, env=env, capture_output=True, text=True, timeout=60)
+    r = subprocess.run(
+        [sys.executable, "-m", "mambo_sim.cli", "run", "s.yaml", "-o", "x.rrd"],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert r.returncode == 2, r.stderr
     line = r.stderr.strip()
     assert "s.yaml: duration_s: a run of 600000 steps with its recording needs about" in line
@@ -311,9 +384,26 @@ def test_a_run_too_large_for_the_memory_limit_is_refused_with_estimate_and_limit
     assert "with its trace on disk (or" in line, line
     assert "there are 200.0 MB of MAMBO_SIM_MEMORY_LIMIT" in line, line
     assert sorted(p.name for p in tmp_path.iterdir()) == ["s.yaml"]
-    r = subprocess.run([sys.executable, "-m", "mambo_sim.cli", "sweep", "s.yaml", "--grid",
-                        "seed=1,2", "--workers", "2", "-o", "out"], cwd=tmp_path, env=env,
-                       capture_output=True, text=True, timeout=60)  # fmt: skip
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "mambo_sim.cli",
+            "sweep",
+            "s.yaml",
+            "--grid",
+            "seed=1,2",
+            "--workers",
+            "2",
+            "-o",
+            "out",
+        ],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert r.returncode == 2 and "the campaign on 2 worker(s) needs about" in r.stderr, r.stderr
 
 

@@ -41,19 +41,52 @@ def installed(tmp_path_factory) -> Path:
     # pip runs without PYTHONPATH (_env): with the checkout on it, pip would see the
     # checkout's mambo_sim.egg-info (the wheel build writes it) as mambo-sim installed
     # already, and install nothing into the venv.
-    subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps",
-                    "--no-build-isolation", "-w", str(wheels), str(ROOT)],
-                   check=True, capture_output=True, cwd=tmp, env=_env())  # fmt: skip
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "wheel",
+            "-q",
+            "--no-deps",
+            "--no-build-isolation",
+            "-w",
+            str(wheels),
+            str(ROOT),
+        ],
+        check=True,
+        capture_output=True,
+        cwd=tmp,
+        env=_env(),
+    )
     (wheel,) = wheels.glob("mambo_sim-*.whl")
     venv = tmp / "venv"
     subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True)
     py = venv / "bin" / "python"
-    out = subprocess.run([str(py), "-c", "import site; print(site.getsitepackages()[0])"],
-                         check=True, capture_output=True, text=True).stdout.strip()  # fmt: skip
+    out = subprocess.run(
+        [str(py), "-c", "import site; print(site.getsitepackages()[0])"],
+        check=True,
+        capture_output=True,
+        text=True,
+    ).stdout.strip()
     Path(out, "_test_env.pth").write_text("\n".join(site.getsitepackages()) + "\n")
-    subprocess.run([sys.executable, "-m", "pip", "--python", str(py), "install", "-q",
-                    "--no-deps", "--no-index", str(wheel)], check=True, capture_output=True,
-                   env=_env())  # fmt: skip
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "--python",
+            str(py),
+            "install",
+            "-q",
+            "--no-deps",
+            "--no-index",
+            str(wheel),
+        ],
+        check=True,
+        capture_output=True,
+        env=_env(),
+    )
     return venv
 
 
@@ -79,23 +112,50 @@ def test_wheel_holds_models_and_scenarios(installed):
 def test_installed_wheel_flies_a_shipped_scenario_from_another_folder(installed, tmp_path):
     bin_ = installed / "bin"
     where = subprocess.run(
-        [str(bin_ / "python"), "-c", "import mambo_sim, controllers, mambo_sim.resources as r;"
-         "print(mambo_sim.__file__); print(controllers.__file__); print(r.models_dir())"],
-        cwd=tmp_path, env=_env(), check=True, capture_output=True, text=True,
-    ).stdout.split()  # fmt: skip
+        [
+            str(bin_ / "python"),
+            "-c",
+            "import mambo_sim, controllers, mambo_sim.resources as r;"
+            "print(mambo_sim.__file__); print(controllers.__file__); print(r.models_dir())",
+        ],
+        cwd=tmp_path,
+        env=_env(),
+        check=True,
+        capture_output=True,
+        text=True,
+    ).stdout.split()
     for w in where:  # the code and the models come from the venv, not from the checkout
         assert Path(w).resolve().is_relative_to(installed.resolve()), where
         assert not Path(w).resolve().is_relative_to(ROOT), where
-    r = subprocess.run([str(bin_ / "mambo-sim"), "scenarios"], cwd=tmp_path, env=_env(),
-                       capture_output=True, text=True)  # fmt: skip
+    r = subprocess.run(
+        [str(bin_ / "mambo-sim"), "scenarios"],
+        cwd=tmp_path,
+        env=_env(),
+        capture_output=True,
+        text=True,
+    )
     assert r.returncode == 0, r.stderr
     assert "three_waypoint " in r.stdout and "The paper's three-waypoint" in r.stdout
     r = subprocess.run(
-        [str(bin_ / "mambo-sim"), "run", "three_waypoint", "--set", "duration_s=1.5",
-         "--set", "reference.waypoints=[{t_s: 0.5, position_m: [0.1, 0, -0.8]}]",
-         "-o", "flight.rrd", "--summary-json", "s.json"],
-        cwd=tmp_path, env=_env(), capture_output=True, text=True, timeout=120,
-    )  # fmt: skip
+        [
+            str(bin_ / "mambo-sim"),
+            "run",
+            "three_waypoint",
+            "--set",
+            "duration_s=1.5",
+            "--set",
+            "reference.waypoints=[{t_s: 0.5, position_m: [0.1, 0, -0.8]}]",
+            "-o",
+            "flight.rrd",
+            "--summary-json",
+            "s.json",
+        ],
+        cwd=tmp_path,
+        env=_env(),
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert r.returncode == 0, r.stderr
     # The first run of a fresh install compiles the fast loop (numba refuses the index of
     # another install: other source paths and mtimes) and says so, whatever else the

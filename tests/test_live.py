@@ -75,9 +75,13 @@ def _kill(proc: subprocess.Popen, grace: float = 0.0) -> None:
 
 def _rerun(*args: str, **kwargs) -> subprocess.Popen:
     """The rerun CLI in a session of its own (see ``_stop``), with the default SIGINT."""
-    proc = subprocess.Popen([RERUN, *args], env=_env(), start_new_session=True,
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
-                            **kwargs)  # fmt: skip
+    proc = subprocess.Popen(
+        [RERUN, *args],
+        env=_env(),
+        start_new_session=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+        **kwargs,
+    )
     _LEADERS.add(proc.pid)
     return proc
 
@@ -88,8 +92,15 @@ def _env() -> dict[str, str]:
 
 def _receiver(port: int, out: Path) -> subprocess.Popen:
     """The rerun CLI as a gRPC server that saves what it receives (no window)."""
-    proc = _rerun("--port", str(port), "--save", str(out), stdout=subprocess.PIPE,
-                  stderr=subprocess.STDOUT, text=True)
+    proc = _rerun(
+        "--port",
+        str(port),
+        "--save",
+        str(out),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
     deadline = time.monotonic() + 30
     while time.monotonic() < deadline:  # wait until it listens
         with socket.socket() as s:
@@ -130,19 +141,27 @@ def _assert_decimated_copy(got: Path, run, rate_hz: float) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("compiled", "duration", "pause"), [
-    (False, 1.5, 0.002),  # the Python loop reports progress ~200 times a run
-    (None, 30.0, 0.02),  # the compiled loop once every 2048 steps: 15 times
-], ids=["python loop", "compiled loop"])
-def test_live_stream_sends_every_chunk_once_to_a_real_receiver(tmp_path, compiled, duration,
-                                                               pause):  # fmt: skip
+@pytest.mark.parametrize(
+    ("compiled", "duration", "pause"),
+    [
+        (False, 1.5, 0.002),  # the Python loop reports progress ~200 times a run
+        (None, 30.0, 0.02),  # the compiled loop once every 2048 steps: 15 times
+    ],
+    ids=["python loop", "compiled loop"],
+)
+def test_live_stream_sends_every_chunk_once_to_a_real_receiver(tmp_path, compiled, duration, pause):
     port = _free_port()
     got = tmp_path / "got.rrd"
     recv = _receiver(port, got)
     try:
         sc = small_scenario(duration=duration)
-        live = LiveStream(sc, "bounded_ude", connect=f"rerun+http://127.0.0.1:{port}/proxy",
-                          rate_hz=50.0, flush_s=0.0)  # fmt: skip
+        live = LiveStream(
+            sc,
+            "bounded_ude",
+            connect=f"rerun+http://127.0.0.1:{port}/proxy",
+            rate_hz=50.0,
+            flush_s=0.0,
+        )
         sent_in_flight = []
 
         def slow(done: int, total: int) -> None:  # a flight long enough to watch (~0.3 s)
@@ -163,8 +182,9 @@ def test_live_stream_sends_every_chunk_once_to_a_real_receiver(tmp_path, compile
     _assert_decimated_copy(got, run, 50.0)
     # the recording written after the run is the lossless one, untouched by streaming
     full = inspect_recording(write_recording(tmp_path / "full.rrd", [run]))
-    np.testing.assert_array_equal(full.resample("/attitude/roll[phi]", run.trace.t),
-                                  run.trace.state.phi * (180.0 / np.pi))  # fmt: skip
+    np.testing.assert_array_equal(
+        full.resample("/attitude/roll[phi]", run.trace.t), run.trace.state.phi * (180.0 / np.pi)
+    )
 
 
 @pytest.mark.slow
@@ -173,11 +193,28 @@ def test_serve_prints_the_web_viewer_and_streams_to_a_connecting_client(tmp_path
     scenario.write_text(SHORT)
     web, grpc = _free_port(), _free_port()
     proc = subprocess.Popen(
-        [sys.executable, "-m", "mambo_sim.cli", "run", str(scenario), "--serve", "-q",
-         "--web-port", str(web), "--grpc-port", str(grpc), "-o", "full.rrd"],
-        cwd=tmp_path, env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        [
+            sys.executable,
+            "-m",
+            "mambo_sim.cli",
+            "run",
+            str(scenario),
+            "--serve",
+            "-q",
+            "--web-port",
+            str(web),
+            "--grpc-port",
+            str(grpc),
+            "-o",
+            "full.rrd",
+        ],
+        cwd=tmp_path,
+        env=_env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
-    )  # fmt: skip
+    )
     client = None
     try:
         first = proc.stdout.readline()
@@ -186,8 +223,17 @@ def test_serve_prints_the_web_viewer_and_streams_to_a_connecting_client(tmp_path
         assert grpc_url == f"rerun+http://127.0.0.1:{grpc}/proxy"
         page = urllib.request.urlopen(first.split()[4], timeout=20)
         assert page.status == 200 and b"<html" in page.read().lower()
-        client = _rerun("--connect", grpc_url, "--save", "got.rrd", "--port", str(_free_port()),
-                        cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        client = _rerun(
+            "--connect",
+            grpc_url,
+            "--save",
+            "got.rrd",
+            "--port",
+            str(_free_port()),
+            cwd=tmp_path,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
         lines = []
         while not any("still serving" in x for x in lines):
             line = proc.stdout.readline()
@@ -213,19 +259,26 @@ def parse_short(path: Path):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("flags", "words"), [
-    (["--live", "localhost:9876"], "expected a viewer URL like rerun+http://"),
-    (["--live", "rerun+http://127.0.0.1:9/proxy", "--serve"], "contradict"),
-    (["--live"], "no display here"),
-    (["--live-rate", "0", "--serve", "--grpc-port", "0"], "--live-rate: expected a rate > 0"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    ("flags", "words"),
+    [
+        (["--live", "localhost:9876"], "expected a viewer URL like rerun+http://"),
+        (["--live", "rerun+http://127.0.0.1:9/proxy", "--serve"], "contradict"),
+        (["--live"], "no display here"),
+        (["--live-rate", "0", "--serve", "--grpc-port", "0"], "--live-rate: expected a rate > 0"),
+    ],
+)
 def test_bad_live_flags_exit_2(tmp_path, flags, words):
     scenario = tmp_path / "short.yaml"
     scenario.write_text(SHORT)
     env = {k: v for k, v in _env().items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
-    r = subprocess.run([sys.executable, "-m", "mambo_sim.cli", "run", str(scenario),
-                        "--no-record", *flags], capture_output=True, text=True, cwd=tmp_path,
-                       env=env)  # fmt: skip
+    r = subprocess.run(
+        [sys.executable, "-m", "mambo_sim.cli", "run", str(scenario), "--no-record", *flags],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        env=env,
+    )
     assert r.returncode == 2 and words in r.stderr and len(r.stderr.splitlines()) == 1
 
 
@@ -243,11 +296,17 @@ def test_a_failing_live_send_never_costs_the_run(tmp_path):
     recv = _receiver(port, tmp_path / "got.rrd")
     try:
         sc = small_scenario(duration=1.5)
-        live = _FailingStream(sc, "bounded_ude", connect=f"rerun+http://127.0.0.1:{port}/proxy",
-                              rate_hz=50.0, flush_s=0.0)  # fmt: skip
+        live = _FailingStream(
+            sc,
+            "bounded_ude",
+            connect=f"rerun+http://127.0.0.1:{port}/proxy",
+            rate_hz=50.0,
+            flush_s=0.0,
+        )
         try:
-            run = simulate(sc, live=live, progress=lambda done, total: time.sleep(0.002),
-                           compiled=False)  # many progress calls: many sends  # fmt: skip
+            run = simulate(
+                sc, live=live, progress=lambda done, total: time.sleep(0.002), compiled=False
+            )  # many progress calls: many sends
         finally:
             live.close()
     finally:
@@ -258,5 +317,6 @@ def test_a_failing_live_send_never_costs_the_run(tmp_path):
     timing = ("wall_time_s", "real_time_factor")
     alone = simulate(sc, compiled=False).summary.to_json()
     assert {k: v for k, v in run.summary.to_json().items() if k not in timing} == {
-        k: v for k, v in alone.items() if k not in timing}
+        k: v for k, v in alone.items() if k not in timing
+    }
     assert live.sends == 2 and live.error == "live viewer: connection reset"

@@ -210,10 +210,11 @@ def test_saturation_report_names_exactly_the_rotors(
                 np.testing.assert_allclose(
                     alloc.excess_N, [req[k] - clipped[k] for k in subset], rtol=1e-9
                 )
-                w_bound = [consts.rotor_speed_max if req[k] > hi else consts.rotor_speed_min
-                           for k in subset]  # fmt: skip
-                w_req = [math.copysign(math.sqrt(abs(req[k]) / consts.h_F), req[k])
-                         for k in subset]  # fmt: skip
+                w_bound = [
+                    consts.rotor_speed_max if req[k] > hi else consts.rotor_speed_min
+                    for k in subset
+                ]
+                w_req = [math.copysign(math.sqrt(abs(req[k]) / consts.h_F), req[k]) for k in subset]
                 np.testing.assert_allclose(
                     alloc.excess_radps, np.subtract(w_req, w_bound), rtol=1e-9, atol=1e-9
                 )

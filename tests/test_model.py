@@ -244,17 +244,34 @@ def test_shipped_names_exist(model: mujoco.MjModel) -> None:
     for o, n in names:
         _name2id(model, o, n)
     assert mm.NUMERIC_NAMES == (
-        "h_F", "h_M", "rotor_speed_min", "rotor_speed_max", "propeller_inertia", "arm_length",
-    )  # fmt: skip
+        "h_F",
+        "h_M",
+        "rotor_speed_min",
+        "rotor_speed_max",
+        "propeller_inertia",
+        "arm_length",
+    )
     assert mm.actuator_ids(model) == tuple(model.actuator(f"rotor{k}").id for k in range(1, 5))
 
 
 def test_top_level_element_order() -> None:
     # Menagerie order (with <custom> after <option>); absent elements are skipped.
     order = [
-        "compiler", "option", "size", "custom", "default", "extension", "asset", "worldbody",
-        "contact", "equality", "tendon", "actuator", "sensor", "keyframe",
-    ]  # fmt: skip
+        "compiler",
+        "option",
+        "size",
+        "custom",
+        "default",
+        "extension",
+        "asset",
+        "worldbody",
+        "contact",
+        "equality",
+        "tendon",
+        "actuator",
+        "sensor",
+        "keyframe",
+    ]
     tags = [el.tag for el in ET.parse(mm.MAMBO_XML).getroot()]
     assert len(tags) == len(set(tags)), tags
     assert all(t in order for t in tags), tags

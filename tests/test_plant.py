@@ -153,8 +153,9 @@ def test_gyroscopic_torque_matches_spinning_rotor_bodies() -> None:
     np.testing.assert_allclose(gyro_torque, (tx, ty), rtol=1e-6)
     # and the paper-frame reading: tau_phi = +J Omega q, tau_theta = -J Omega p (FRD)
     omega = speeds[1] + speeds[3] - speeds[0] - speeds[2]
-    np.testing.assert_allclose((gyro_torque[0], -gyro_torque[1]),
-                               (PROP_J * omega * q, -PROP_J * omega * p), rtol=1e-6)  # fmt: skip
+    np.testing.assert_allclose(
+        (gyro_torque[0], -gyro_torque[1]), (PROP_J * omega * q, -PROP_J * omega * p), rtol=1e-6
+    )
 
 
 def test_gyroscopic_torque_uses_lagged_rotor_speeds() -> None:
@@ -192,8 +193,9 @@ def test_rotor_drag_is_proportional_to_the_sum_of_rotor_speeds() -> None:
     v = (0.5, 0.3, -0.2)
     out = fn([0, 0, 0.8, 1, 0, 0, 0], [*v, 0, 0, 0], thrusts, plant.data)
     total = sum(speeds)
-    np.testing.assert_allclose(out[:3], (-k[0] * total * v[0], -k[1] * total * v[1], 0.0),
-                               rtol=1e-9)  # fmt: skip
+    np.testing.assert_allclose(
+        out[:3], (-k[0] * total * v[0], -k[1] * total * v[1], 0.0), rtol=1e-9
+    )
     assert out[0] == pytest.approx(-10.2506e-7 * 7650 * 0.5, rel=1e-9)
 
 
@@ -255,8 +257,9 @@ def test_arm_length_mismatch_moves_the_rotors_not_the_mixer() -> None:
     plant = build_plant(scenario("plant: {arm_length_m: 0.07}"))
     nominal = build_plant(scenario())
     for k, (x, y) in enumerate([(1, 0), (0, -1), (-1, 0), (0, 1)]):
-        np.testing.assert_allclose(plant.rotor_pos_body[k], (0.07 * x, 0.07 * y, 0.015876),
-                                   atol=1e-12)  # fmt: skip
+        np.testing.assert_allclose(
+            plant.rotor_pos_body[k], (0.07 * x, 0.07 * y, 0.015876), atol=1e-12
+        )
     assert plant.constants.arm_length == 0.07
     np.testing.assert_array_equal(plant.mixer.matrix, nominal.mixer.matrix)
     # the plant's roll torque for a roll command is l_plant / l_nominal times the nominal
@@ -331,8 +334,9 @@ def _reference_run(s):
     dt, n, decim = s.physics.timestep_s, s.n_steps, s.control_decimation
     t = np.arange(n) * dt
     refs = reference_steps(s, t)
-    ctrl = build_controller(s.controller.type, controller_context(s),
-                            scenario_params(s, s.controller.type), where="t")  # the same one
+    ctrl = build_controller(
+        s.controller.type, controller_context(s), scenario_params(s, s.controller.type), where="t"
+    )  # the same one
     state0 = simmod.initial_state(s)
     qpos0, qvel0 = mujoco_from_state(state0)
     d.qpos[:], d.qvel[:] = qpos0, qvel0

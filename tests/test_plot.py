@@ -34,8 +34,9 @@ def recordings(tmp_path_factory):
     d = tmp_path_factory.mktemp("plot")
     sc = parse_scenario(SCENARIO)
     one = recording.write_recording(d / "one.rrd", [simulate(sc)])
-    both = recording.write_recording(d / "cmp.rrd", [simulate(sc, controller=c)
-                                                     for c in ("bounded_ude", "ude")])  # fmt: skip
+    both = recording.write_recording(
+        d / "cmp.rrd", [simulate(sc, controller=c) for c in ("bounded_ude", "ude")]
+    )
     return one, both
 
 

@@ -39,8 +39,15 @@ class HoverPD:
 
     signals: ClassVar[dict[str, str]] = {"e_z": "m", "tilt": "rad"}
 
-    def __init__(self, *, context: ControllerContext, k_att: float = 400.0,
-                 d_att: float = 40.0, k_z: float = 25.0, d_z: float = 10.0) -> None:  # fmt: skip
+    def __init__(
+        self,
+        *,
+        context: ControllerContext,
+        k_att: float = 400.0,
+        d_att: float = 40.0,
+        k_z: float = 25.0,
+        d_z: float = 10.0,
+    ) -> None:
         if k_z <= 0.0:
             raise ValueError(f"k_z: expected > 0, got {k_z}")
         self.context = context
@@ -60,8 +67,9 @@ class HoverPD:
         k, d = self.k_att, self.d_att
         tau_phi = nom.I_x_kgm2 * (-k * state.phi - d * state.phi_dot)
         tau_theta = nom.I_y_kgm2 * (-k * state.theta - d * state.theta_dot)
-        tau_psi = nom.I_z_kgm2 * (-k * math.remainder(state.psi - reference.psi, 2 * math.pi)
-                                  - d * state.psi_dot)  # fmt: skip
+        tau_psi = nom.I_z_kgm2 * (
+            -k * math.remainder(state.psi - reference.psi, 2 * math.pi) - d * state.psi_dot
+        )
         tilt = math.acos(min(1.0, math.cos(state.phi) * math.cos(state.theta)))
         return Command(F, tau_phi, tau_theta, tau_psi, signals=(e_z, tilt))
 
@@ -108,8 +116,11 @@ def test_the_testbed_builds_it_from_a_class_a_type_string_or_the_yaml():
     sc = parse_scenario(HOVER_YAML)
     a = simulate(sc, controller=HoverPD, params={"k_z": 30.0})
     b = simulate(sc, controller=f"{__name__}:HoverPD", params={"k_z": 30.0})
-    c = simulate(parse_scenario(HOVER_YAML + f"controller: {{type: '{__name__}:HoverPD', "
-                                "params: {k_z: 30.0}}\n"))  # fmt: skip
+    c = simulate(
+        parse_scenario(
+            HOVER_YAML + f"controller: {{type: '{__name__}:HoverPD', params: {{k_z: 30.0}}}}\n"
+        )
+    )
     assert a.controller == b.controller == c.controller == f"{__name__}:HoverPD"
     for r in (b, c):
         assert np.array_equal(r.trace.state.z, a.trace.state.z)
@@ -117,8 +128,9 @@ def test_the_testbed_builds_it_from_a_class_a_type_string_or_the_yaml():
 
 
 def test_the_context_is_the_nominal_model():
-    sc = parse_scenario(HOVER_YAML + "controller: {nominal: {mass_kg: 0.08}, "
-                        "bounds: {roll_deg: 8}}\n")  # fmt: skip
+    sc = parse_scenario(
+        HOVER_YAML + "controller: {nominal: {mass_kg: 0.08}, bounds: {roll_deg: 8}}\n"
+    )
     ctx = controller_context(sc)
     assert ctx.dt_s == 0.005  # physics 1 ms, control 200 Hz
     assert ctx.nominal.m_kg == 0.08 and ctx.nominal.g_mps2 == 10.0
@@ -194,11 +206,14 @@ class _Bad:
         return self.out
 
 
-@pytest.mark.parametrize("out", [
-    (1.0, 0.0, 0.0),  # not a Command
-    Command(0.7, 0.0, 0.0, 0.0),  # declares one signal, gives none
-    Command(0.7, 0.0, 0.0, 0.0, signals=("x",)),  # not a float
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "out",
+    [
+        (1.0, 0.0, 0.0),  # not a Command
+        Command(0.7, 0.0, 0.0, 0.0),  # declares one signal, gives none
+        Command(0.7, 0.0, 0.0, 0.0, signals=("x",)),  # not a float
+    ],
+)
 def test_a_bad_command_is_one_clear_error(out):
     with pytest.raises(ControllerError, match=r"must return a Command.*1 signals \(a\)"):
         simulate(small_scenario(duration=0.05, t_waypoint=0.01), controller=_Bad(out))
@@ -209,33 +224,50 @@ def mambo(*args: str, cwd: Path = ROOT) -> subprocess.CompletedProcess:
     """The installed ``mambo-sim`` script (not ``python -m``: the current folder is then not
     on sys.path by itself, as for a user's plug-in file)."""
     exe = Path(sys.executable).with_name("mambo-sim")
-    return subprocess.run([str(exe), *args], cwd=cwd, capture_output=True, text=True,
-                          timeout=300)  # fmt: skip
+    return subprocess.run([str(exe), *args], cwd=cwd, capture_output=True, text=True, timeout=300)
 
 
 @pytest.fixture(scope="module")
 def scenario_file(tmp_path_factory) -> Path:
     path = tmp_path_factory.mktemp("sc") / "hover.yaml"
-    path.write_text(HOVER_YAML.replace("duration_s: 2.0", "duration_s: 1.0") + (
-        "expect:\n"
-        f"  '{PLUGIN}': {{max_abs_roll_deg: {{below: 0.001}}, crashed: {{equals: false}}}}\n"
-        "  bounded_ude: {crashed: {equals: false}}\n"))  # fmt: skip
+    path.write_text(
+        HOVER_YAML.replace("duration_s: 2.0", "duration_s: 1.0")
+        + (
+            "expect:\n"
+            f"  '{PLUGIN}': {{max_abs_roll_deg: {{below: 0.001}}, crashed: {{equals: false}}}}\n"
+            "  bounded_ude: {crashed: {equals: false}}\n"
+        )
+    )
     return path
 
 
 @pytest.mark.slow
 @pytest.mark.subprocess
 def test_cli_run_and_compare_with_a_plugin(scenario_file, tmp_path):
-    run = mambo("run", str(scenario_file), "--controller", PLUGIN, "-o", str(tmp_path / "a.rrd"),
-                "--summary-json", str(tmp_path / "a.json"))  # fmt: skip
+    run = mambo(
+        "run",
+        str(scenario_file),
+        "--controller",
+        PLUGIN,
+        "-o",
+        str(tmp_path / "a.rrd"),
+        "--summary-json",
+        str(tmp_path / "a.json"),
+    )
     assert run.returncode == 0, run.stderr
     assert "not given" in run.stdout  # no attitude reference: the bound metrics say so
     js = json.loads((tmp_path / "a.json").read_text())
     assert js["controller"] == PLUGIN and js["max_abs_roll_ref_deg"] is None
     ins = recording.inspect_recording(tmp_path / "a.rrd")
     assert ins.units["/controller/e_z[e_z]"] == "m" and len(ins.series["/controller/tilt[tilt]"])
-    cmp = mambo("compare", str(scenario_file), "--controllers", f"bounded_ude,{PLUGIN}",
-                "-o", str(tmp_path / "c.rrd"))  # fmt: skip
+    cmp = mambo(
+        "compare",
+        str(scenario_file),
+        "--controllers",
+        f"bounded_ude,{PLUGIN}",
+        "-o",
+        str(tmp_path / "c.rrd"),
+    )
     assert cmp.returncode == 0, cmp.stderr
     assert "not given" in cmp.stdout and PLUGIN in cmp.stdout
     ins = recording.inspect_recording(tmp_path / "c.rrd")
@@ -252,17 +284,35 @@ def test_cli_run_and_compare_with_a_plugin(scenario_file, tmp_path):
 
 @pytest.mark.slow
 @pytest.mark.subprocess
-@pytest.mark.parametrize(("args", "where", "words"), [
-    (["--controller", "tests.no_such_module:X"], "--controller", "cannot import"),
-    (["--controller", "tests.test_plugins:NotAController"], "--controller",
-     "not a controller"),
-    (["--controller", "tests.test_plugins:NoSuchClass"], "--controller", "has no"),
-    (["--controller", "bounded-ude"], "--controller", "did you mean 'bounded_ude'"),
-    (["--set", "controller.type=tests.test_plugins:HoverPD", "--set",
-      "controller.params={bogus: 1}"], "controller.params", "bogus"),
-    (["--set", "controller.type=tests.test_plugins:HoverPD", "--set",
-      "controller.params={k_z: -1}"], "controller.type", "k_z: expected > 0"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    ("args", "where", "words"),
+    [
+        (["--controller", "tests.no_such_module:X"], "--controller", "cannot import"),
+        (["--controller", "tests.test_plugins:NotAController"], "--controller", "not a controller"),
+        (["--controller", "tests.test_plugins:NoSuchClass"], "--controller", "has no"),
+        (["--controller", "bounded-ude"], "--controller", "did you mean 'bounded_ude'"),
+        (
+            [
+                "--set",
+                "controller.type=tests.test_plugins:HoverPD",
+                "--set",
+                "controller.params={bogus: 1}",
+            ],
+            "controller.params",
+            "bogus",
+        ),
+        (
+            [
+                "--set",
+                "controller.type=tests.test_plugins:HoverPD",
+                "--set",
+                "controller.params={k_z: -1}",
+            ],
+            "controller.type",
+            "k_z: expected > 0",
+        ),
+    ],
+)
 def test_cli_plugin_errors_exit_2_with_one_line(scenario_file, tmp_path, args, where, words):
     r = mambo("run", str(scenario_file), *args, "--no-record")
     assert r.returncode == 2, r.stdout + r.stderr
@@ -275,8 +325,18 @@ def test_cli_plugin_errors_exit_2_with_one_line(scenario_file, tmp_path, args, w
 @pytest.mark.subprocess
 def test_sweep_rebuilds_a_plugin_in_its_workers(scenario_file, tmp_path):
     """Workers import the plug-in by its type string; --executor batch says it cannot."""
-    args = ["sweep", str(scenario_file), "--set", f"controller.type={PLUGIN}", "--grid",
-            "controller.params.k_z=40,60", "--workers", "2", "--executor", "batch"]
+    args = [
+        "sweep",
+        str(scenario_file),
+        "--set",
+        f"controller.type={PLUGIN}",
+        "--grid",
+        "controller.params.k_z=40,60",
+        "--workers",
+        "2",
+        "--executor",
+        "batch",
+    ]
     r = mambo(*args, "-o", str(tmp_path / "batch"))
     assert r.returncode == 0, r.stdout + r.stderr
     assert "has no vectorised port" in r.stderr and "process executor" in r.stderr

@@ -24,8 +24,10 @@ def test_reference_and_body_rates_from_the_trace(controller) -> None:
     from mambo_sim.scenario.spec import parse_scenario
     from tests.helpers import small_scenario_text
 
-    sc = parse_scenario(small_scenario_text(), overrides=[
-        f"controller.type={controller}", "controller.bounds.rate_dps=90"])  # fmt: skip
+    sc = parse_scenario(
+        small_scenario_text(),
+        overrides=[f"controller.type={controller}", "controller.bounds.rate_dps=90"],
+    )
     r = simulate(sc)
     c, s = r.trace.command, r.trace.state
     assert sc.control_decimation == 5
@@ -33,8 +35,15 @@ def test_reference_and_body_rates_from_the_trace(controller) -> None:
         held = np.diff(ref)[np.arange(len(ref) - 1) % 5 != 4]
         assert np.all(held == 0.0)  # changes only from one control step to the next
     ctrl_rows = np.arange(0, len(c.theta_r), 5)
-    want = max(np.max(np.abs(np.diff(c.phi_r[ctrl_rows]))),
-               np.max(np.abs(np.diff(c.theta_r[ctrl_rows])))) / 0.005 * 180.0 / math.pi
+    want = (
+        max(
+            np.max(np.abs(np.diff(c.phi_r[ctrl_rows]))),
+            np.max(np.abs(np.diff(c.theta_r[ctrl_rows]))),
+        )
+        / 0.005
+        * 180.0
+        / math.pi
+    )
     assert r.summary.max_ref_rate_dps == pytest.approx(want, rel=1e-12)
     if controller == "rate_bounded_ude":
         assert r.summary.max_ref_rate_dps <= 90.0 * (1 + 1e-9)
@@ -55,8 +64,9 @@ def test_no_references_no_reference_rate() -> None:
     assert max_reference_rate_dps(None, None, 0.001) is None
     nan = np.full(4, np.nan)
     assert max_reference_rate_dps(nan, nan, 0.001) is None
-    assert max_reference_rate_dps(np.array([0.0, 0.001, 0.001]), None, 0.001) == \
-        pytest.approx(math.degrees(1.0))  # fmt: skip
+    assert max_reference_rate_dps(np.array([0.0, 0.001, 0.001]), None, 0.001) == pytest.approx(
+        math.degrees(1.0)
+    )
 
 
 @pytest.mark.slow

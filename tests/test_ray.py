@@ -63,16 +63,21 @@ class _AlwaysDies:
 def test_runs_csv_equals_the_process_pools(tmp_path, local_ray):
     path = tmp_path / "short.yaml"
     path.write_text(SCENARIO)
-    spec = SweepSpec.parse(grid=["plant.gravity_mps2=9.81,100"],
-                           random=["plant.payload_kg=uniform(0,0.01)"], n=2, seed=5)  # fmt: skip
+    spec = SweepSpec.parse(
+        grid=["plant.gravity_mps2=9.81,100"],
+        random=["plant.payload_kg=uniform(0,0.01)"],
+        n=2,
+        seed=5,
+    )
     plan = plan_sweep(path, spec)
     outs = {}
     for name, executor in (("process", ProcessExecutor(2)), ("ray", RayExecutor())):
         out = tmp_path / name
         prepare_output(out, overwrite=False)
         calls = []
-        res = run_sweep(plan, out, executor=executor,
-                        progress=lambda d, t, calls=calls: calls.append(d))
+        res = run_sweep(
+            plan, out, executor=executor, progress=lambda d, t, calls=calls: calls.append(d)
+        )
         outs[name] = (out / "runs.csv").read_bytes()
         assert calls == list(range(len(plan.variants) + 1))  # one step per finished variant
         assert res.summary["executor"] == type(executor).__name__

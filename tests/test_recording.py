@@ -72,15 +72,23 @@ def expected_series(result, p: str = "") -> dict[str, np.ndarray]:
     s, ref, c, d = tr.state, tr.reference, tr.command, tr.disturbance
     deg = np.degrees
     out = {
-        "/attitude/roll[phi]": deg(s.phi), "/attitude/roll[phi_r]": deg(c.phi_r),
-        "/attitude/pitch[theta]": deg(s.theta), "/attitude/pitch[theta_r]": deg(c.theta_r),
-        "/attitude/yaw[psi]": deg(s.psi), "/attitude/yaw_ref[psi_r]": deg(c.psi_r),
-        "/position/x[x]": s.x, "/position/x_ref[x_r]": ref.x,
-        "/position/y[y]": s.y, "/position/y_ref[y_r]": ref.y,
-        "/position/z[z]": s.z, "/position/z_ref[z_r]": ref.z,
-        "/wrench/thrust[F]": c.F, "/wrench/torque[tau_phi]": c.tau_phi,
-        "/wrench/torque[tau_theta]": c.tau_theta, "/wrench/torque[tau_psi]": c.tau_psi,
-    }  # fmt: skip
+        "/attitude/roll[phi]": deg(s.phi),
+        "/attitude/roll[phi_r]": deg(c.phi_r),
+        "/attitude/pitch[theta]": deg(s.theta),
+        "/attitude/pitch[theta_r]": deg(c.theta_r),
+        "/attitude/yaw[psi]": deg(s.psi),
+        "/attitude/yaw_ref[psi_r]": deg(c.psi_r),
+        "/position/x[x]": s.x,
+        "/position/x_ref[x_r]": ref.x,
+        "/position/y[y]": s.y,
+        "/position/y_ref[y_r]": ref.y,
+        "/position/z[z]": s.z,
+        "/position/z_ref[z_r]": ref.z,
+        "/wrench/thrust[F]": c.F,
+        "/wrench/torque[tau_phi]": c.tau_phi,
+        "/wrench/torque[tau_theta]": c.tau_theta,
+        "/wrench/torque[tau_psi]": c.tau_psi,
+    }
     for name in c.signals:  # every declared signal (the UDE's 18), one entity each
         out[f"/controller/{name}[{name}]"] = c.signals[name]
     for ch in ("phi", "theta", "psi"):
@@ -145,9 +153,12 @@ def test_vehicle_pose_rotors_and_force_arrow(run, written):
     np.testing.assert_allclose(trans, tr.qpos[rows, :3], rtol=1e-6, atol=1e-7)  # float32
     np.testing.assert_allclose(quat, quat_wxyz_to_xyzw(tr.qpos[rows, 3:]), atol=1e-7)
     arrows = ins.columns[("/world/disturbance_force", "Arrows3D:vectors")].numpy()
-    np.testing.assert_allclose(arrows.reshape(-1, 3),
-                               tr.wrench_world[rows, :3] * writer.FORCE_ARROW_M_PER_N,
-                               rtol=1e-6, atol=1e-7)  # fmt: skip
+    np.testing.assert_allclose(
+        arrows.reshape(-1, 3),
+        tr.wrench_world[rows, :3] * writer.FORCE_ARROW_M_PER_N,
+        rtol=1e-6,
+        atol=1e-7,
+    )
     colors = ins.columns[("/world/vehicle/rotors", "Cylinders3D:colors")].numpy()
     assert colors.shape == (len(rows), 4)
     path = np.array(ins.static[("/world/path", "LineStrips3D:strips")][0])
@@ -161,10 +172,15 @@ def test_summary_blueprint_and_events(run, written):
     _, ins = written
     assert same_json(ins.summary, run.summary.to_json())
     assert ins.has_blueprint
-    for view in ("Roll phi, phi_r (Fig. 5a) deg", "Pitch theta, theta_r (Fig. 5b) deg",
-                 "Yaw psi, psi_r (Fig. 5c) deg", "x, x_r (Fig. 6a) m, NED",
-                 "3D path (Fig. 6d), z-up world", "(u_b/u_max, k_b) phase portrait (Fig. 3)"):
-        assert view in ins.blueprint_views  # fmt: skip
+    for view in (
+        "Roll phi, phi_r (Fig. 5a) deg",
+        "Pitch theta, theta_r (Fig. 5b) deg",
+        "Yaw psi, psi_r (Fig. 5c) deg",
+        "x, x_r (Fig. 6a) m, NED",
+        "3D path (Fig. 6d), z-up world",
+        "(u_b/u_max, k_b) phase portrait (Fig. 3)",
+    ):
+        assert view in ins.blueprint_views
     doc = ins.static[("/summary", "TextDocument:text")][0]
     assert '"controller": "bounded_ude"' in doc
     events = ins.columns[("/events", "TextLog:text")].rows()
@@ -237,8 +253,10 @@ def test_default_path(tmp_path):
     p2 = recording.default_path("three waypoint", "bounded_ude", now=now, root=tmp_path)
     assert p2 != p and p2.suffix == ".rrd" and not p2.exists()
     local = now.astimezone(timezone(timedelta(hours=2)))
-    assert recording.default_path("s", "c", now=local, root=tmp_path).name == \
-        "s-c-20261214T223000Z.rrd"  # fmt: skip
+    assert (
+        recording.default_path("s", "c", now=local, root=tmp_path).name
+        == "s-c-20261214T223000Z.rrd"
+    )
 
 
 def test_check_writable(tmp_path):
@@ -298,8 +316,9 @@ def test_kept_rows_restore_every_row():
     for j in range(2):
         ok = ~np.isnan(v[:, j])
         back = np.interp(t, t[idx], v[idx, j])
-        np.testing.assert_array_equal(back[ok & (np.abs(t - t[5]) > 0.0015)],
-                                      v[ok & (np.abs(t - t[5]) > 0.0015), j])  # fmt: skip
+        np.testing.assert_array_equal(
+            back[ok & (np.abs(t - t[5]) > 0.0015)], v[ok & (np.abs(t - t[5]) > 0.0015), j]
+        )
 
 
 @pytest.mark.slow

@@ -36,16 +36,23 @@ def write_scenario(tmp_path: Path, duration: float, name: str = "clitest") -> Pa
 
 
 def cli(*args, **kwargs) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "mambo_sim.cli", *map(str, args)], env=env(),
-                          capture_output=True, text=True, timeout=120, **kwargs)  # fmt: skip
+    return subprocess.run(
+        [sys.executable, "-m", "mambo_sim.cli", *map(str, args)],
+        env=env(),
+        capture_output=True,
+        text=True,
+        timeout=120,
+        **kwargs,
+    )
 
 
 def same_json(a, b) -> bool:
     return json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
 
 
-@pytest.mark.parametrize(("sig", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)],
-                         ids=["SIGINT", "SIGTERM"])
+@pytest.mark.parametrize(
+    ("sig", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)], ids=["SIGINT", "SIGTERM"]
+)
 def test_signal_mid_run_keeps_a_valid_recording(tmp_path, sig, code):
     # 1200 s of flight: 13-30 s of wall time if left alone; the first progress line (stderr is
     # a pipe: a line every 5 s) says the loop is flying, whatever the load (a fixed sleep was
@@ -53,10 +60,22 @@ def test_signal_mid_run_keeps_a_valid_recording(tmp_path, sig, code):
     scenario = write_scenario(tmp_path, 1200, name="long")
     out, js = tmp_path / "long.rrd", tmp_path / "long.json"
     proc = popen_with_default_sigint(
-        [sys.executable, "-m", "mambo_sim.cli", "run", str(scenario), "-o", str(out),
-         "--summary-json", str(js)],
-        env=env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-    )  # fmt: skip
+        [
+            sys.executable,
+            "-m",
+            "mambo_sim.cli",
+            "run",
+            str(scenario),
+            "-o",
+            str(out),
+            "--summary-json",
+            str(js),
+        ],
+        env=env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         lines, reader = wait_until_flying(proc, timeout_s=300)
         assert proc.poll() is None, "".join(lines)
@@ -70,8 +89,9 @@ def test_signal_mid_run_keeps_a_valid_recording(tmp_path, sig, code):
             proc.kill()
     assert proc.returncode == code, stderr
     assert "INTERRUPTED" in stdout
-    verify = subprocess.run([str(RERUN), "rrd", "verify", str(out)], capture_output=True,
-                            text=True, timeout=60)  # fmt: skip
+    verify = subprocess.run(
+        [str(RERUN), "rrd", "verify", str(out)], capture_output=True, text=True, timeout=60
+    )
     assert verify.returncode == 0, verify.stdout + verify.stderr
     summary = json.loads(js.read_text())
     assert summary["interrupted"] and 0 < summary["sim_time_s"] < 1200
@@ -96,9 +116,11 @@ def test_inspect_agrees_with_summary_json_and_overwrite(tmp_path):
     assert same_json(ins.summary, summary)
     # the series statistics agree with the summary's own numbers
     assert np.max(np.abs(ins.series["/attitude/roll[phi_r]"])) == pytest.approx(
-        summary["max_abs_roll_ref_deg"], rel=1e-12)
+        summary["max_abs_roll_ref_deg"], rel=1e-12
+    )
     assert np.max(np.abs(ins.series["/attitude/pitch[theta]"])) == pytest.approx(
-        summary["max_abs_pitch_deg"], rel=1e-12)
+        summary["max_abs_pitch_deg"], rel=1e-12
+    )
     assert len(ins.times["/position/z[z]"]) <= summary["steps"]
     k_b = [ins.series[f"/controller/{k}[{k}]"].min() for k in ("k_b1", "k_b2")]
     assert min(k_b) == pytest.approx(summary["min_k_b"], rel=1e-12)
@@ -136,8 +158,12 @@ def test_an_unwritable_recording_path_is_refused_before_the_run(tmp_path):
     scenario = Path(__file__).resolve().parent.parent / "scenarios" / "three_waypoint.yaml"
     r = subprocess.run(
         [sys.executable, "-m", "mambo_sim.cli", "run", str(scenario), "-o", "/proc/x.rrd"],
-        cwd=tmp_path, capture_output=True, text=True, timeout=60, check=False,
-    )  # fmt: skip
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
     assert r.returncode == 2, r.stderr
     assert r.stderr.startswith("mambo-sim: error: /proc/x.rrd: cannot write into /proc")
     assert "Traceback" not in r.stderr and r.stdout == ""  # refused before simulating

@@ -20,9 +20,18 @@ from mambo_sim.recording.legend import (
 from mambo_sim.run.simulate import simulate
 from tests.helpers import small_scenario
 
-STEPPED = ("/attitude/roll", "/attitude/pitch", "/attitude/yaw_ref", "/position/x_ref",
-           "/position/y_ref", "/position/z_ref", "/attitude/roll_bound", "/attitude/pitch_bound",
-           "/bounded/u_max", "/rotors/saturated")  # fmt: skip
+STEPPED = (
+    "/attitude/roll",
+    "/attitude/pitch",
+    "/attitude/yaw_ref",
+    "/position/x_ref",
+    "/position/y_ref",
+    "/position/z_ref",
+    "/attitude/roll_bound",
+    "/attitude/pitch_bound",
+    "/bounded/u_max",
+    "/rotors/saturated",
+)
 LINES = ("/position/x", "/position/y", "/position/z", "/attitude/yaw", "/rotors/speed")
 
 
@@ -61,8 +70,11 @@ def _views(bp) -> dict[str, dict[str, list]]:
                 d[name] = rb.column(name).to_pylist()[-1]
         if len(parts) > 3 and parts[3] == "ViewContents":
             d["contents"] = rb.column("ViewContents:query").to_pylist()[-1]
-    return {d["ViewBlueprint:display_name"][0]: d for d in by_id.values()
-            if "ViewBlueprint:display_name" in d}  # fmt: skip
+    return {
+        d["ViewBlueprint:display_name"][0]: d
+        for d in by_id.values()
+        if "ViewBlueprint:display_name" in d
+    }
 
 
 @pytest.fixture(scope="module")
@@ -138,16 +150,19 @@ def test_no_curve_under_a_paper_figure_legend(tmp_path, runs):
     checked = 0
     end = max(r.summary.sim_time_s for r in results)
     for name, d in views.items():
-        if "(Fig. 5" not in name and "(Fig. 6a" not in name and "(Fig. 6b" not in name \
-                and "(Fig. 6c" not in name:
+        if (
+            "(Fig. 5" not in name
+            and "(Fig. 6a" not in name
+            and "(Fig. 6b" not in name
+            and "(Fig. 6c" not in name
+        ):
             continue
         entities = [q.removeprefix("+ ") for q in d["contents"]]
         series = [s for e in entities for s in data.get(e, [])]
         assert series, name
         corner = corners[d["PlotLegend:corner"][0] - 1]
         v_all = np.concatenate([s[1] for s in series])
-        lo, hi = d["ScalarAxis:range"][0] if "ScalarAxis:range" in d else (v_all.min(),
-                                                                             v_all.max())
+        lo, hi = d["ScalarAxis:range"][0] if "ScalarAxis:range" in d else (v_all.min(), v_all.max())
         h = ROW_FRACTION * len(series) + PAD_FRACTION
         for t, v in series:
             x = t / end

@@ -33,15 +33,15 @@ def test_a_short_ppo_run_writes_its_curve_and_evaluation(tmp_path) -> None:
     # 2 copies x 128 steps a rollout, 3 rollouts: 768 env steps of 1.5 s episodes (75 steps
     # at the policy's 50 Hz)
     short = ("duration_s=1.5", "reference.waypoints=[{t_s: 0.5, position_m: [-0.1, -0.1, -0.8]}]")
-    run = rl.train("waypoint", 3, 600, tmp_path, "three_waypoint", None, n_envs=2, n_steps=128,
-                   overrides=short)  # fmt: skip
+    run = rl.train(
+        "waypoint", 3, 600, tmp_path, "three_waypoint", None, n_envs=2, n_steps=128, overrides=short
+    )
     data = json.loads((run / "curve.json").read_text())
     meta, eps = data["meta"], data["episodes"]
     assert meta["steps_done"] == 768 and meta["n_envs"] == 2
     steps = round(1.5 * rl.CONTROL_RATE_HZ)
     # 384 steps a copy: each finished 5 episodes at least, of 75 steps unless it crashed
-    assert len(eps) >= 10 and all(e["length"] <= steps and math.isfinite(e["return"])
-                                  for e in eps)  # fmt: skip
+    assert len(eps) >= 10 and all(e["length"] <= steps and math.isfinite(e["return"]) for e in eps)
     assert all(e["length"] == steps for e in eps if not e["crashed"])
     ev = json.loads((run / "eval.json").read_text())["three_waypoint"]
     assert set(ev) == {"ppo", "bounded_ude", "pid"}

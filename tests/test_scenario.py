@@ -76,22 +76,50 @@ def test_base_loads_with_paper_values():
         (replace("{t_s: 3,", "{t_s: 0.5,"), 9, "reference.waypoints.1.t_s", "increase"),
         (replace("{t_s: 3,", "{t_s: 6,"), 9, "reference.waypoints.1.t_s", "before the end"),
         (replace("type: bounded_ude", "type: bounded"), 11, "controller.type", "bounded_ude"),
-        (replace("preset: calibrated", "preset: calbrated"), 12, "controller.gains.preset",
-         "did you mean 'calibrated'"),
-        (replace("preset: calibrated}", "preset: calibrated, k_xii: 1}"), 12,
-         "controller.gains.k_xii", "unknown key"),
-        (replace("preset: calibrated}", "preset: calibrated, T_xi1: -1}"), 12,
-         "controller.gains.T_xi1", "> 0"),
+        (
+            replace("preset: calibrated", "preset: calbrated"),
+            12,
+            "controller.gains.preset",
+            "did you mean 'calibrated'",
+        ),
+        (
+            replace("preset: calibrated}", "preset: calibrated, k_xii: 1}"),
+            12,
+            "controller.gains.k_xii",
+            "unknown key",
+        ),
+        (
+            replace("preset: calibrated}", "preset: calibrated, T_xi1: -1}"),
+            12,
+            "controller.gains.T_xi1",
+            "> 0",
+        ),
         (replace("kind: force", "kind: forse"), 15, "disturbances.0.kind", "'force'"),
         (replace("shape: gust", "shape: gusty"), 15, "disturbances.0.shape", "'gust'"),
-        (replace("position_m: [0, 0, -0.8]", "position_m: [0, 0]"), 5, "initial.position_m",
-         "3 numbers"),
-        (replace("max_abs_roll_ref_deg:", "max_abs_rol_ref_deg:"), 18,
-         "expect.bounded_ude.max_abs_rol_ref_deg", "did you mean 'max_abs_roll_ref_deg'"),
-        (replace("  bounded_ude:\n    max", "  bounded:\n    max"), 17, "expect.bounded",
-         "controller name"),
-        (replace("{below: 12}", "{}"), 18, "expect.bounded_ude.max_abs_roll_ref_deg",
-         "at least one of below, at_most"),
+        (
+            replace("position_m: [0, 0, -0.8]", "position_m: [0, 0]"),
+            5,
+            "initial.position_m",
+            "3 numbers",
+        ),
+        (
+            replace("max_abs_roll_ref_deg:", "max_abs_rol_ref_deg:"),
+            18,
+            "expect.bounded_ude.max_abs_rol_ref_deg",
+            "did you mean 'max_abs_roll_ref_deg'",
+        ),
+        (
+            replace("  bounded_ude:\n    max", "  bounded:\n    max"),
+            17,
+            "expect.bounded",
+            "controller name",
+        ),
+        (
+            replace("{below: 12}", "{}"),
+            18,
+            "expect.bounded_ude.max_abs_roll_ref_deg",
+            "at least one of below, at_most",
+        ),
         (replace("frame: paper", "frame: ned"), 3, "frame", "'paper'"),
         (BASE + "control_rate_hz: 300\n", 19, "control_rate_hz", "divides the physics rate"),
         (BASE + "control_rate_hz: 2000\n", 19, "control_rate_hz", "divides"),
@@ -196,13 +224,24 @@ def test_schema_is_json_and_describes_every_field():
     assert schema["required"] == ["name", "duration_s"]
     assert props["duration_s"]["exclusiveMinimum"] == 0
     ctrl = schema["$defs"]["ControllerConfig"]["properties"]["type"]
-    assert ctrl["anyOf"][0]["enum"] == ["bounded_ude", "ude", "saturated_ude", "rate_bounded_ude",
-                                         "pid"]
+    assert ctrl["anyOf"][0]["enum"] == [
+        "bounded_ude",
+        "ude",
+        "saturated_ude",
+        "rate_bounded_ude",
+        "pid",
+    ]
     assert re.match(ctrl["anyOf"][1]["pattern"], "my_pkg.ctrl:MyController")
     assert not re.match(ctrl["anyOf"][1]["pattern"], "my_pkg.ctrl")
     dist = schema["$defs"]["Disturbance"]["properties"]
     assert set(dist["shape"]["enum"]) == {
-        "constant", "step", "ramp", "sine", "gust", "impulse", "random"
+        "constant",
+        "step",
+        "ramp",
+        "sine",
+        "gust",
+        "impulse",
+        "random",
     }
 
 
@@ -254,8 +293,11 @@ def _validates_against_schema(data, schema) -> bool:
                 return False
             return not ("maximum" in sch and not node <= sch["maximum"])
         if t == "integer":
-            return isinstance(node, int) and not isinstance(node, bool) and (
-                "minimum" not in sch or node >= sch["minimum"])
+            return (
+                isinstance(node, int)
+                and not isinstance(node, bool)
+                and ("minimum" not in sch or node >= sch["minimum"])
+            )
         if t == "string":
             return isinstance(node, str)
         if t == "boolean":
@@ -285,14 +327,46 @@ def test_shipped_scenarios_load_and_match_the_schema():
 # --- random documents: load or ScenarioError, never anything else ---------------------------
 
 scalars = st.one_of(
-    st.none(), st.booleans(), st.integers(-10**6, 10**6),
-    st.floats(allow_nan=True, allow_infinity=True), st.text(max_size=8),
-)  # fmt: skip
-KEYS = ["name", "duration_s", "frame", "physics", "timestep_s", "integrator", "control_rate_hz",
-        "seed", "initial", "position_m", "reference", "waypoints", "t_s", "profile",
-        "controller", "type", "gains", "preset", "bounds", "roll_deg", "plant", "mass_kg",
-        "disturbances", "kind", "vector", "shape", "expect", "bounded_ude", "crashed", "below",
-        "equals", "bogus"]  # fmt: skip
+    st.none(),
+    st.booleans(),
+    st.integers(-(10**6), 10**6),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.text(max_size=8),
+)
+KEYS = [
+    "name",
+    "duration_s",
+    "frame",
+    "physics",
+    "timestep_s",
+    "integrator",
+    "control_rate_hz",
+    "seed",
+    "initial",
+    "position_m",
+    "reference",
+    "waypoints",
+    "t_s",
+    "profile",
+    "controller",
+    "type",
+    "gains",
+    "preset",
+    "bounds",
+    "roll_deg",
+    "plant",
+    "mass_kg",
+    "disturbances",
+    "kind",
+    "vector",
+    "shape",
+    "expect",
+    "bounded_ude",
+    "crashed",
+    "below",
+    "equals",
+    "bogus",
+]
 values = st.recursive(
     scalars,
     lambda inner: st.one_of(
@@ -319,10 +393,11 @@ def test_random_documents_load_or_raise_scenario_error(doc):
 @given(
     edits=st.dictionaries(
         st.sampled_from(["duration_s", "frame", "seed", "control_rate_hz", "name"]),
-        scalars, max_size=3,
+        scalars,
+        max_size=3,
     ),
     text_noise=st.text(max_size=20),
-)  # fmt: skip
+)
 def test_mutated_valid_documents_load_or_raise_scenario_error(edits, text_noise):
     data = yaml.safe_load(BASE)
     data.update(edits)
@@ -338,8 +413,9 @@ def test_a_text_parsed_again_is_read_afresh_whatever_the_overrides_before():
     # to a copy, never to what is kept
     text = (Path(__file__).resolve().parents[1] / "scenarios" / "three_waypoint.yaml").read_text()
     plain = parse_scenario(text)
-    changed = parse_scenario(text, overrides=["duration_s=19", "reference.waypoints.0.t_s=0.5",
-                                              "plant.payload_kg=0.004"])  # fmt: skip
+    changed = parse_scenario(
+        text, overrides=["duration_s=19", "reference.waypoints.0.t_s=0.5", "plant.payload_kg=0.004"]
+    )
     assert (changed.duration_s, changed.reference.waypoints[0].t_s) == (19.0, 0.5)
     again = parse_scenario(text)
     assert again == plain and again.duration_s != 19.0

@@ -67,8 +67,12 @@ def test_the_controller_is_given_the_measured_state() -> None:
             return self.inner.update(t, state, ref)
 
     s = scenario("sensors: {delay_s: 0.003, position_noise_m: 0.01, rate_noise_degps: 1}", 0.5)
-    inner = build_controller(s.controller.type, controller_context(s),
-                             scenario_params(s, s.controller.type), where="test")  # fmt: skip
+    inner = build_controller(
+        s.controller.type,
+        controller_context(s),
+        scenario_params(s, s.controller.type),
+        where="test",
+    )
     res = simmod.simulate(s, controller=Spy(inner))
     measured = np.column_stack(res.trace.measured)
     np.testing.assert_array_equal(np.array(seen), measured[::5])  # every 5th step at 200 Hz
@@ -173,8 +177,9 @@ def test_noise_is_reproducible_and_seeded() -> None:
     np.testing.assert_array_equal(a, b)
     assert not np.array_equal(a, c)
     # one channel's std does not change another channel's draws
-    d = _measure_constant(_sensors(500, seed=4, position_noise_m=0.01, attitude_noise_deg=0.9,
-                                   pose_rate_hz=30.0), 500)  # fmt: skip
+    d = _measure_constant(
+        _sensors(500, seed=4, position_noise_m=0.01, attitude_noise_deg=0.9, pose_rate_hz=30.0), 500
+    )
     np.testing.assert_array_equal(a[:, :3], d[:, :3])
 
 
@@ -183,8 +188,9 @@ def test_runs_with_sensors_are_reproducible() -> None:
     a = simmod.simulate(scenario(extra, 0.5))
     b = simmod.simulate(scenario(extra, 0.5))
     np.testing.assert_array_equal(a.trace.qpos, b.trace.qpos)
-    np.testing.assert_array_equal(np.column_stack(a.trace.measured),
-                                  np.column_stack(b.trace.measured))  # fmt: skip
+    np.testing.assert_array_equal(
+        np.column_stack(a.trace.measured), np.column_stack(b.trace.measured)
+    )
     np.testing.assert_array_equal(a.trace.pose_updated, b.trace.pose_updated)
 
 

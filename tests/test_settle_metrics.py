@@ -39,18 +39,26 @@ def _trace(x, y, phi, theta):
     n = len(x)
     z = np.full(n, -0.8)
     zero = np.zeros(n)
-    state = State(x, y, z, zero, zero, zero, phi, theta, zero, zero, zero, zero, zero, zero,
-                  zero)  # fmt: skip
-    command = Command(*([zero] * 4), phi, theta, zero,
-                      signals={"k_b1": np.ones(n), "k_b2": np.ones(n)})  # fmt: skip
-    return SimpleNamespace(t=np.arange(n) * DT, state=state, command=command,
-                           saturated=np.zeros((n, 4), dtype=bool))  # fmt: skip
+    state = State(x, y, z, zero, zero, zero, phi, theta, zero, zero, zero, zero, zero, zero, zero)
+    command = Command(
+        *([zero] * 4), phi, theta, zero, signals={"k_b1": np.ones(n), "k_b2": np.ones(n)}
+    )
+    return SimpleNamespace(
+        t=np.arange(n) * DT, state=state, command=command, saturated=np.zeros((n, 4), dtype=bool)
+    )
 
 
 def _summary(trace, scenario_text=SCENARIO, controller="bounded_ude"):
     sc = parse_scenario(scenario_text)
-    return summarize(scenario=sc, controller=controller, trace=trace, wall_time_s=1.0,
-                     crash_reason=None, crash_time_s=None, interrupted=False)  # fmt: skip
+    return summarize(
+        scenario=sc,
+        controller=controller,
+        trace=trace,
+        wall_time_s=1.0,
+        crash_reason=None,
+        crash_time_s=None,
+        interrupted=False,
+    )
 
 
 def _piecewise(n, pieces):
@@ -92,8 +100,9 @@ def _second_order(tau: np.ndarray, zeta: float, peak_s: float) -> np.ndarray:
     wd = math.pi / peak_s
     w = wd / math.sqrt(1.0 - zeta * zeta)
     a = np.maximum(tau, 0.0)  # (no exp overflow before the step)
-    r = 1.0 - np.exp(-zeta * w * a) * (np.cos(wd * a)
-                                       + zeta / math.sqrt(1 - zeta * zeta) * np.sin(wd * a))
+    r = 1.0 - np.exp(-zeta * w * a) * (
+        np.cos(wd * a) + zeta / math.sqrt(1 - zeta * zeta) * np.sin(wd * a)
+    )
     return np.where(tau >= 0.0, r, 0.0)
 
 
@@ -125,8 +134,7 @@ def test_overshoot_is_zero_without_passing_and_none_without_a_leg():
     s = _summary(_trace(x, np.zeros(n), np.zeros(n), np.zeros(n)))
     assert s.max_overshoot_m == 0.0
     hover = SCENARIO.split("reference:")[0]  # no waypoints: no leg
-    assert _summary(_trace(x, np.zeros(n), np.zeros(n), np.zeros(n)), hover).max_overshoot_m \
-        is None
+    assert _summary(_trace(x, np.zeros(n), np.zeros(n), np.zeros(n)), hover).max_overshoot_m is None
 
 
 def test_settles_at_once_and_never_reached():
@@ -165,8 +173,9 @@ def _small(*overrides):
 def test_every_design_is_measured_against_the_scenarios_bound():
     """run prints the bound, the flags and the outside-the-bound line for every design, as
     compare and --summary-json measure them; ude (no bound of its own) says so."""
-    sc = _small("controller.type=ude", "controller.bounds.roll_deg=1",
-                "controller.bounds.pitch_deg=1")  # fmt: skip
+    sc = _small(
+        "controller.type=ude", "controller.bounds.roll_deg=1", "controller.bounds.pitch_deg=1"
+    )
     res = simulate(sc)
     s = res.summary
     assert s.max_abs_roll_ref_deg > 1.0 and (s.roll_bound_deg, s.pitch_bound_deg) == (1.0, 1.0)
@@ -174,8 +183,10 @@ def test_every_design_is_measured_against_the_scenarios_bound():
     rows = [line for line in text.splitlines() if line.lstrip().startswith(("roll", "pitch"))]
     assert len(rows) == 2 and all(r.rstrip().endswith("1.0 deg") and "!" in r for r in rows)
     assert "(bound: the scenario's controller.bounds; ude has no bound of its own)" in text
-    assert (f"actual angle outside the bound {s.time_outside_bound_s:.3f} s, worst "
-            f"{s.max_actual_over_bound_deg:+.2f} deg past it") in text
+    assert (
+        f"actual angle outside the bound {s.time_outside_bound_s:.3f} s, worst "
+        f"{s.max_actual_over_bound_deg:+.2f} deg past it"
+    ) in text
     assert s.time_outside_bound_s > 0  # the same numbers --summary-json writes
     bounded = format_summary(simulate(_small("controller.bounds.roll_deg=1")))
     assert "1.0 deg" in bounded and "no bound of its own" not in bounded
@@ -231,9 +242,12 @@ def test_simulate_warns_and_rotate_does_not():
         simulate(sc)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        simulate(parse_scenario(
-            "name: w\nduration_s: 0.05\ninitial: {position_m: [0, 0, 0.8], yaw_deg: 60}\n"
-            "reference: {yaw_deg: 60}\ncontroller: {yaw_map: rotate}\n"))  # fmt: skip
+        simulate(
+            parse_scenario(
+                "name: w\nduration_s: 0.05\ninitial: {position_m: [0, 0, 0.8], yaw_deg: 60}\n"
+                "reference: {yaw_deg: 60}\ncontroller: {yaw_map: rotate}\n"
+            )
+        )
 
 
 @pytest.mark.slow
@@ -246,23 +260,52 @@ def test_cli_warning_is_one_stderr_line_and_compare_prints_the_bound_rows(tmp_pa
     p.write_text(SCENARIO.replace("duration_s: 6.0", "duration_s: 4.5"))
 
     def mambo(*args):
-        return subprocess.run([sys.executable, "-m", "mambo_sim.cli", *args], cwd=tmp_path,
-                              capture_output=True, text=True, timeout=120)  # fmt: skip
+        return subprocess.run(
+            [sys.executable, "-m", "mambo_sim.cli", *args],
+            cwd=tmp_path,
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
 
     # stderr holds the warning's lines alone: numba's cache warm (no compile notice), and -q
     # (no progress line, written every 5 s when stderr is a pipe: a loaded machine takes
     # longer than that for these 4.5 s of flight)
     simulate(small_scenario(duration=0.02, t_waypoint=0.01), compiled=True)
-    r = mambo("run", str(p), "--no-record", "-q", "--set", "reference.yaw_deg=50",
-              "--set", "initial.yaw_deg=50")  # fmt: skip
+    r = mambo(
+        "run",
+        str(p),
+        "--no-record",
+        "-q",
+        "--set",
+        "reference.yaw_deg=50",
+        "--set",
+        "initial.yaw_deg=50",
+    )
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("mambo-sim: warning: s: reference.yaw_deg")
     assert "controller.yaw_map: rotate" in lines[0]
-    r = mambo("run", str(p), "--no-record", "--set", "reference.yaw_deg=50",
-              "--set", "initial.yaw_deg=50", "--set", "controller.yaw_map=rotate")  # fmt: skip
+    r = mambo(
+        "run",
+        str(p),
+        "--no-record",
+        "--set",
+        "reference.yaw_deg=50",
+        "--set",
+        "initial.yaw_deg=50",
+        "--set",
+        "controller.yaw_map=rotate",
+    )
     assert "warning" not in r.stderr
-    r = mambo("compare", str(p), "--no-record", "--controllers", "bounded_ude,ude",
-              "--summary-json", "c.json")  # fmt: skip
+    r = mambo(
+        "compare",
+        str(p),
+        "--no-record",
+        "--controllers",
+        "bounded_ude,ude",
+        "--summary-json",
+        "c.json",
+    )
     assert r.returncode == 0, r.stderr
     data = json.loads((tmp_path / "c.json").read_text())
     row = next(ln for ln in r.stdout.splitlines() if "actual outside the bound s" in ln)
@@ -289,8 +332,13 @@ def test_a_reference_latched_on_its_bound_reads_as_the_limit_in_run_and_inspect(
     )
 
     def mambo(*args):
-        return subprocess.run([sys.executable, "-m", "mambo_sim.cli", *args], cwd=tmp_path,
-                              capture_output=True, text=True, timeout=120)  # fmt: skip
+        return subprocess.run(
+            [sys.executable, "-m", "mambo_sim.cli", *args],
+            cwd=tmp_path,
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
 
     r = mambo("run", str(p), "-o", "r.rrd")
     assert "FAIL bounded_ude: max_abs_roll_ref_deg below 1.0 (measured 1.0 = the limit)" in r.stdout

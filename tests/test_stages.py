@@ -51,8 +51,12 @@ def test_mixer_keeps_its_public_api(mixer: Mixer) -> None:
         assert (*out, mask) == mix_thrusts(mixer.rows, mixer.thrust_min_N, mixer.thrust_max_N, *w)
     with pytest.raises(FloatingPointError):
         mixer.mix(math.nan, 0.0, 0.0, 0.0, out)
-    assert all(math.isnan(v) for v in mix_thrusts(mixer.rows, mixer.thrust_min_N,
-                                                  mixer.thrust_max_N, math.nan, 0, 0, 0)[:4])
+    assert all(
+        math.isnan(v)
+        for v in mix_thrusts(mixer.rows, mixer.thrust_min_N, mixer.thrust_max_N, math.nan, 0, 0, 0)[
+            :4
+        ]
+    )
 
 
 def tilt_cos(qpos) -> float:

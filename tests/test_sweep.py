@@ -58,8 +58,13 @@ RANDOM = "plant.payload_kg=uniform(0,0.01)"
 
 
 def mambo(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "mambo_sim.cli", *args], cwd=cwd,
-                          capture_output=True, text=True, timeout=120)  # fmt: skip
+    return subprocess.run(
+        [sys.executable, "-m", "mambo_sim.cli", *args],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
 
 
 @pytest.fixture
@@ -99,11 +104,21 @@ def test_distributions_parse_numbers_only():
 def test_grid_values_are_yaml_scalars():
     assert parse_grid("plant.mass_kg=0.07, 0.08,1e-2") == ("plant.mass_kg", (0.07, 0.08, 0.01))
     assert parse_grid("controller.type=ude,bounded_ude") == (
-        "controller.type", ("ude", "bounded_ude"))  # fmt: skip
+        "controller.type",
+        ("ude", "bounded_ude"),
+    )
     assert parse_grid("seed=1,2") == ("seed", (1, 2))
     assert parse_grid("x.y=true,false") == ("x.y", (True, False))
-    for bad in ("plant.mass_kg", "plant.mass_kg=", "plant.mass_kg=1,,2", "=1,2", "a..b=1",
-                "plant.mass_kg=[1],2", "plant.mass_kg=1,1", "plant.mass_kg={a: 1}"):  # fmt: skip
+    for bad in (
+        "plant.mass_kg",
+        "plant.mass_kg=",
+        "plant.mass_kg=1,,2",
+        "=1,2",
+        "a..b=1",
+        "plant.mass_kg=[1],2",
+        "plant.mass_kg=1,1",
+        "plant.mass_kg={a: 1}",
+    ):
         with pytest.raises(SweepError):
             parse_grid(bad)
     with pytest.raises(SweepError):
@@ -120,8 +135,7 @@ def test_override_values_read_back_exactly(v):
 
 
 def test_variant_rule_grid_times_draws():
-    spec = SweepSpec.parse(["a.b=1,2", "c=x,y,z"],
-                           ["d=normal(0,1)", "e=uniform(2,3)"], n=4, seed=7)  # fmt: skip
+    spec = SweepSpec.parse(["a.b=1,2", "c=x,y,z"], ["d=normal(0,1)", "e=uniform(2,3)"], n=4, seed=7)
     vs = spec.variants()
     assert len(vs) == 2 * 3 * 4
     rng = np.random.default_rng(7)
@@ -137,9 +151,14 @@ def test_variant_rule_grid_times_draws():
 
 @pytest.mark.parametrize(
     ("grid", "random", "n"),
-    [([], [], None), (["a=1"], [], 3), ([], ["a=normal(0,1)"], None), ([], ["a=normal(0,1)"], 0),
-     (["a=1,2"], ["a=normal(0,1)"], 2)],
-)  # fmt: skip
+    [
+        ([], [], None),
+        (["a=1"], [], 3),
+        ([], ["a=normal(0,1)"], None),
+        ([], ["a=normal(0,1)"], 0),
+        (["a=1,2"], ["a=normal(0,1)"], 2),
+    ],
+)
 def test_bad_combinations(grid, random, n):
     with pytest.raises(SweepError):
         SweepSpec.parse(grid, random, n)
@@ -187,7 +206,8 @@ def test_process_executor_survives_a_dying_worker_and_an_exception():
     assert isinstance(out[3], WorkerDied)
     assert isinstance(out[5], ValueError)
     assert {k: v for k, v in out.items() if k not in (3, 5)} == {
-        k: k * k for k in range(8) if k not in (3, 5)}  # fmt: skip
+        k: k * k for k in range(8) if k not in (3, 5)
+    }
 
 
 def test_serial_executor_hands_back_exceptions():
@@ -230,8 +250,23 @@ def test_an_exception_in_a_run_is_a_crashed_row(short, tmp_path, monkeypatch):
 @pytest.mark.subprocess
 def test_eight_variant_sweep(short, tmp_path):
     out = tmp_path / "a"
-    p = mambo("sweep", str(short), "--grid", GRID, "--random", RANDOM, "--n", "4",
-              "--workers", "2", "--seed", "11", "-o", str(out), cwd=tmp_path)  # fmt: skip
+    p = mambo(
+        "sweep",
+        str(short),
+        "--grid",
+        GRID,
+        "--random",
+        RANDOM,
+        "--n",
+        "4",
+        "--workers",
+        "2",
+        "--seed",
+        "11",
+        "-o",
+        str(out),
+        cwd=tmp_path,
+    )
     assert p.returncode == 1, p.stderr  # the crashes fail "crashed equals False"
     # off a terminal no bar, only the plain progress lines (one every 5 s on a slow machine)
     assert all(x.startswith("sweep short: ") for x in p.stderr.splitlines()), p.stderr
@@ -249,8 +284,13 @@ def test_eight_variant_sweep(short, tmp_path):
     assert all(r["pass:max_abs_roll_ref_deg below 12.0"] == "True" for r in rows)
 
     s = json.loads((out / "summary.json").read_text())
-    assert s["counts"] == {"runs": 8, "crashed": 4, "vehicle_crashes": 4, "errors": 0,
-                           "all_expectations_passed": 4}  # fmt: skip
+    assert s["counts"] == {
+        "runs": 8,
+        "crashed": 4,
+        "vehicle_crashes": 4,
+        "errors": 0,
+        "all_expectations_passed": 4,
+    }
     crash = s["expectations"]["crashed equals False"]
     assert (crash["passed"], crash["failed"], crash["pass_rate"]) == (4, 4, 0.5)
     assert crash["worst_run"] == 4 and crash["recording"] == "run-0004.rrd"
@@ -270,8 +310,23 @@ def test_eight_variant_sweep(short, tmp_path):
 
     # the same seed again (in this process, serially): the same runs.csv, byte for byte
     again = tmp_path / "b"
-    q = mambo("sweep", str(short), "--grid", GRID, "--random", RANDOM, "--n", "4",
-              "--workers", "1", "--seed", "11", "-o", str(again), cwd=tmp_path)  # fmt: skip
+    q = mambo(
+        "sweep",
+        str(short),
+        "--grid",
+        GRID,
+        "--random",
+        RANDOM,
+        "--n",
+        "4",
+        "--workers",
+        "1",
+        "--seed",
+        "11",
+        "-o",
+        str(again),
+        cwd=tmp_path,
+    )
     assert q.returncode == 1, q.stderr
     assert (again / "runs.csv").read_bytes() == (out / "runs.csv").read_bytes()
 
@@ -310,8 +365,17 @@ def test_bad_input_exits_2_and_writes_nothing(short, tmp_path, args):
 @pytest.mark.subprocess
 def test_all_passing_sweep_exits_0_with_no_recordings(short, tmp_path):
     out = tmp_path / "ok"
-    p = mambo("sweep", str(short), "--grid", "controller.bounds.roll_deg=10,12",
-              "--workers", "2", "-o", str(out), cwd=tmp_path)  # fmt: skip
+    p = mambo(
+        "sweep",
+        str(short),
+        "--grid",
+        "controller.bounds.roll_deg=10,12",
+        "--workers",
+        "2",
+        "-o",
+        str(out),
+        cwd=tmp_path,
+    )
     assert p.returncode == 0, p.stderr
     rows = read_rows(out / "runs.csv")
     assert [r["controller.bounds.roll_deg"] for r in rows] == ["10", "12"]
@@ -325,9 +389,24 @@ def test_all_passing_sweep_exits_0_with_no_recordings(short, tmp_path):
 def test_sweep_takes_a_shipped_scenario_by_name(tmp_path):
     """``sweep three_waypoint`` (a name, as for run and compare; no such file here)."""
     out = tmp_path / "named"
-    p = mambo("sweep", "three_waypoint", "--grid", "controller.bounds.roll_deg=10",
-              "--set", "duration_s=0.3", "--set", "reference={waypoints: []}", "--set",
-              "expect={}", "--workers", "1", "-q", "-o", str(out), cwd=tmp_path)  # fmt: skip
+    p = mambo(
+        "sweep",
+        "three_waypoint",
+        "--grid",
+        "controller.bounds.roll_deg=10",
+        "--set",
+        "duration_s=0.3",
+        "--set",
+        "reference={waypoints: []}",
+        "--set",
+        "expect={}",
+        "--workers",
+        "1",
+        "-q",
+        "-o",
+        str(out),
+        cwd=tmp_path,
+    )
     assert p.returncode == 0, p.stdout + p.stderr
     rows = read_rows(out / "runs.csv")
     assert [(r["steps"], r["crashed"]) for r in rows] == [("300", "False")]

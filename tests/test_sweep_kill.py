@@ -50,11 +50,23 @@ def _alive(pid: int) -> bool:
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="/proc and PR_SET_PDEATHSIG")
 def test_sigkill_of_a_sweep_leaves_no_worker_and_no_stale_staging(tmp_path):
     (tmp_path / "s.yaml").write_text(small_scenario_text(duration=60.0))
-    args = [sys.executable, "-m", "mambo_sim.cli", "sweep", "s.yaml", "--grid",
-            "plant.payload_kg=0,0.002,0.004,0.006", "--executor", "process", "--workers", "2",
-            "-q", "-o", "out"]  # fmt: skip
-    proc = subprocess.Popen(args, cwd=tmp_path, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE)  # fmt: skip
+    args = [
+        sys.executable,
+        "-m",
+        "mambo_sim.cli",
+        "sweep",
+        "s.yaml",
+        "--grid",
+        "plant.payload_kg=0,0.002,0.004,0.006",
+        "--executor",
+        "process",
+        "--workers",
+        "2",
+        "-q",
+        "-o",
+        "out",
+    ]
+    proc = subprocess.Popen(args, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     try:
         deadline = time.monotonic() + 90
         workers: set[int] = set()
@@ -87,13 +99,31 @@ def test_sigkill_of_a_sweep_leaves_no_worker_and_no_stale_staging(tmp_path):
 def test_a_worst_run_recording_that_cannot_be_written_is_reported(tmp_path, tiny_disk):
     # every run fails its expectation (a bound of 0.1 deg), so run 0's recording is due;
     # the disk has room for runs.csv and summary.json, not for the recording
-    (tmp_path / "s.yaml").write_text(small_scenario_text(
-        "expect:\n  bounded_ude:\n    max_abs_roll_ref_deg: {below: 0.1}\n", duration=3.0))
+    (tmp_path / "s.yaml").write_text(
+        small_scenario_text(
+            "expect:\n  bounded_ude:\n    max_abs_roll_ref_deg: {below: 0.1}\n", duration=3.0
+        )
+    )
     fill(tiny_disk, 96 * 1024)
-    r = subprocess.run([sys.executable, "-m", "mambo_sim.cli", "sweep", "s.yaml", "--grid",
-                        "plant.payload_kg=0,0.002", "--workers", "1", "-o",
-                        str(tiny_disk / "out")], cwd=tmp_path, capture_output=True, text=True,
-                       timeout=180)  # fmt: skip
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "mambo_sim.cli",
+            "sweep",
+            "s.yaml",
+            "--grid",
+            "plant.payload_kg=0,0.002",
+            "--workers",
+            "1",
+            "-o",
+            str(tiny_disk / "out"),
+        ],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=180,
+    )
     assert r.returncode == 1, r.stderr  # an expectation failed
     s = json.loads((tiny_disk / "out" / "summary.json").read_text())
     e = s["expectations"]["max_abs_roll_ref_deg below 0.1"]

@@ -32,13 +32,19 @@ disturbances:
 """
 # the plant effects' wrench (``RowBuffer.effects``) and the measured state
 # (``RowBuffer.measured``): the compiled loop and the Python loop write both
-EFFECTS = DISTURBED + """\
+EFFECTS = (
+    DISTURBED
+    + """\
 plant: {motor_tau_s: 0.02, gyroscopic: true, body_drag_Ns_per_m: [0.01, 0.01, 0.02]}
 """
-REALISTIC = EFFECTS + """\
+)
+REALISTIC = (
+    EFFECTS
+    + """\
 sensors: {delay_s: 0.005, pose_rate_hz: 30, position_noise_m: 0.005}
 seed: 3
 """
+)
 
 
 def arrays_of(trace) -> dict[str, np.ndarray | None]:
@@ -90,16 +96,20 @@ def small_blocks(monkeypatch):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("extra", "compiled", "loop"), [
-    (DISTURBED, None, "compiled"),
-    (DISTURBED, False, "python"),
-    (EFFECTS, None, "compiled"),
-    (EFFECTS, False, "python"),
-    (REALISTIC, None, "compiled"),  # sensors and plant effects
-    (REALISTIC, False, "python"),  # the same through _loop_full
-])  # fmt: skip
-def test_a_trace_on_disk_is_bit_identical_to_the_trace_in_memory(tmp_path, small_blocks, extra,
-                                                                  compiled, loop):  # fmt: skip
+@pytest.mark.parametrize(
+    ("extra", "compiled", "loop"),
+    [
+        (DISTURBED, None, "compiled"),
+        (DISTURBED, False, "python"),
+        (EFFECTS, None, "compiled"),
+        (EFFECTS, False, "python"),
+        (REALISTIC, None, "compiled"),  # sensors and plant effects
+        (REALISTIC, False, "python"),  # the same through _loop_full
+    ],
+)
+def test_a_trace_on_disk_is_bit_identical_to_the_trace_in_memory(
+    tmp_path, small_blocks, extra, compiled, loop
+):
     sc = small_scenario(extra, duration=1.0)
     if loop == "compiled" and jit_unavailable() is not None:
         pytest.skip(f"no compiled loop here: {jit_unavailable()}")
@@ -150,16 +160,16 @@ simulate(small_scenario(duration=2.0), compiled=False, trace_on_disk=True,
          trace_dir={str(tmp_path)!r}, progress=progress)
 """
     root = Path(__file__).resolve().parents[1]
-    r = subprocess.run([sys.executable, "-c", code], cwd=root, capture_output=True, text=True,
-                       timeout=60)  # fmt: skip
+    r = subprocess.run(
+        [sys.executable, "-c", code], cwd=root, capture_output=True, text=True, timeout=60
+    )
     assert r.returncode == -9, r.stderr
     assert r.stdout.strip() == "0"  # unlinked while the run went on
     assert list(tmp_path.iterdir()) == []
 
 
 @pytest.mark.slow
-def test_the_recording_of_a_trace_on_disk_reads_back_identical(tmp_path, small_blocks,
-                                                               monkeypatch):  # fmt: skip
+def test_the_recording_of_a_trace_on_disk_reads_back_identical(tmp_path, small_blocks, monkeypatch):
     from mambo_sim.recording import writer
     from mambo_sim.recording.reader import read_columns
     from mambo_sim.recording.tables import recording_tables
@@ -194,8 +204,9 @@ def test_the_recording_of_a_trace_on_disk_reads_back_identical(tmp_path, small_b
     ta, tb = recording_tables(tmp_path / "memory.rrd"), recording_tables(tmp_path / "disk.rrd")
     (table_a,), (table_b,) = ta.values(), tb.values()
     assert table_a.equals(table_b)
-    assert np.array_equal(table_a.column("attitude/roll/phi").to_numpy(),
-                          np.degrees(a.trace.state.phi))  # fmt: skip
+    assert np.array_equal(
+        table_a.column("attitude/roll/phi").to_numpy(), np.degrees(a.trace.state.phi)
+    )
 
 
 def test_a_disk_store_reserves_fresh_files_and_names_what_is_missing(tmp_path):
@@ -239,8 +250,14 @@ def test_the_disk_estimate_covers_what_a_run_writes(tmp_path, monkeypatch):
 
 
 def mambo(*args: str, cwd: Path, env: dict) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "mambo_sim.cli", *args], cwd=cwd, env=env,
-                          capture_output=True, text=True, timeout=120)  # fmt: skip
+    return subprocess.run(
+        [sys.executable, "-m", "mambo_sim.cli", *args],
+        cwd=cwd,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
 
 
 SHORT = """\
@@ -262,20 +279,30 @@ def test_cli_puts_the_trace_on_disk_when_only_that_fits_and_says_so(tmp_path):
     traces.mkdir()
     env = dict(os.environ, MAMBO_SIM_TRACE_DIR=str(traces))
     env.pop("MAMBO_SIM_MEMORY_LIMIT", None)
-    r = mambo("run", "s.yaml", "--no-record", "--summary-json", "memory.json", cwd=tmp_path,
-              env=env)  # fmt: skip
+    r = mambo(
+        "run", "s.yaml", "--no-record", "--summary-json", "memory.json", cwd=tmp_path, env=env
+    )
     assert r.returncode == 0, r.stderr
     assert "trace on disk" not in r.stderr
     # 2000 steps: about 67 MB in memory, 64.5 MB with the trace on disk (run/memory.py)
     limit = dict(env, MAMBO_SIM_MEMORY_LIMIT="66M")
-    r = mambo("run", "s.yaml", "--no-record", "--summary-json", "disk.json", cwd=tmp_path,
-              env=limit)  # fmt: skip
+    r = mambo(
+        "run", "s.yaml", "--no-record", "--summary-json", "disk.json", cwd=tmp_path, env=limit
+    )
     assert r.returncode == 0, r.stderr
     lines = [ln for ln in r.stderr.splitlines() if "trace on disk" in ln]
     assert len(lines) == 1 and f"trace on disk: {traces}, about " in lines[0], r.stderr
     assert "more than" not in lines[0] and "of MAMBO_SIM_MEMORY_LIMIT" in lines[0]
-    r = mambo("run", "s.yaml", "--no-record", "--trace-on-disk", "--summary-json",
-              "asked.json", cwd=tmp_path, env=env)  # fmt: skip
+    r = mambo(
+        "run",
+        "s.yaml",
+        "--no-record",
+        "--trace-on-disk",
+        "--summary-json",
+        "asked.json",
+        cwd=tmp_path,
+        env=env,
+    )
     assert r.returncode == 0 and "(asked)" in r.stderr, r.stderr
 
     def summary(name):
@@ -297,14 +324,26 @@ def test_cli_compare_and_check_keep_their_traces_on_disk_when_asked(tmp_path):
     traces.mkdir()
     env = dict(os.environ, MAMBO_SIM_TRACE_DIR=str(traces))
     env.pop("MAMBO_SIM_MEMORY_LIMIT", None)
-    r = mambo("compare", "s.yaml", "--controllers", "bounded_ude,ude", "--no-record",
-              "--trace-on-disk", "--summary-json", "c.json", cwd=tmp_path, env=env)  # fmt: skip
+    r = mambo(
+        "compare",
+        "s.yaml",
+        "--controllers",
+        "bounded_ude,ude",
+        "--no-record",
+        "--trace-on-disk",
+        "--summary-json",
+        "c.json",
+        cwd=tmp_path,
+        env=env,
+    )
     assert r.returncode == 0, r.stderr
     # both runs are kept together: one line for both traces' files
     line = [ln for ln in r.stderr.splitlines() if "trace on disk" in ln]
     assert len(line) == 1 and "(asked)" in line[0], r.stderr
     assert [s["controller"] for s in json.loads((tmp_path / "c.json").read_text())] == [
-        "bounded_ude", "ude"]
+        "bounded_ude",
+        "ude",
+    ]
     r = mambo("check", "s.yaml", "--trace-on-disk", cwd=tmp_path, env=env)
     assert r.returncode == 0 and r.stderr.count("trace on disk") == 1, r.stderr
     assert list(traces.iterdir()) == []
@@ -326,5 +365,8 @@ def test_cli_refuses_a_run_that_fits_neither_in_memory_nor_on_disk(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["s.yaml"]
     env = dict(os.environ, MAMBO_SIM_TRACE_DIR=str(tmp_path / "nowhere"))
     r = mambo("run", "s.yaml", "--no-record", "--trace-on-disk", cwd=tmp_path, env=env)
-    assert r.returncode == 2 and "nowhere: the trace directory (MAMBO_SIM_TRACE_DIR) is not a " \
-        "writable directory" in r.stderr, r.stderr
+    assert (
+        r.returncode == 2
+        and "nowhere: the trace directory (MAMBO_SIM_TRACE_DIR) is not a writable directory"
+        in r.stderr
+    ), r.stderr

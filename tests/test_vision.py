@@ -295,9 +295,14 @@ def test_check_fails_when_tracking_is_lost(tmp_path) -> None:
     )
     path = tmp_path / "blind.yaml"
     path.write_text(text)
-    out = subprocess.run([sys.executable, "-m", "mambo_sim.cli", "check", str(path), "--junit",
-                          "j.xml"], cwd=tmp_path, capture_output=True, text=True, timeout=120,
-                         check=False)  # fmt: skip
+    out = subprocess.run(
+        [sys.executable, "-m", "mambo_sim.cli", "check", str(path), "--junit", "j.xml"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
     if "no offscreen OpenGL" in out.stdout + out.stderr:
         pytest.skip("no offscreen OpenGL")
     assert out.returncode == 1, out.stdout + out.stderr
@@ -335,17 +340,27 @@ def test_recording_has_the_slam_tab_and_series(tmp_path) -> None:
         rr.set_strict_mode(previous)
     ins = recording.inspect_recording(path)
     v = r.vision
-    for entity in ("/slam/image", "/slam/image/keypoints", "/slam/image/inliers",
-                   "/slam/inliers_vs_rate", "/slam/inliers_vs_tilt"):
+    for entity in (
+        "/slam/image",
+        "/slam/image/keypoints",
+        "/slam/image/inliers",
+        "/slam/inliers_vs_rate",
+        "/slam/inliers_vs_tilt",
+    ):
         assert entity in ins.entities, entity
-    for key, want in (("/slam/inliers[inliers]", v.inliers), ("/slam/lost[lost]", v.lost),
-                      ("/slam/rate[body_rate]", v.rate_degps), ("/slam/tilt[tilt]", v.tilt_deg),
-                      ("/slam/vo_error[vo_error]", v.vo_error_m)):  # fmt: skip
+    for key, want in (
+        ("/slam/inliers[inliers]", v.inliers),
+        ("/slam/lost[lost]", v.lost),
+        ("/slam/rate[body_rate]", v.rate_degps),
+        ("/slam/tilt[tilt]", v.tilt_deg),
+        ("/slam/vo_error[vo_error]", v.vo_error_m),
+    ):
         np.testing.assert_array_equal(ins.resample(key, v.t), np.asarray(want, dtype=float))
     tabs = [c.name for c in blueprint([r], [""]).root_container.contents]
     assert "SLAM" in tabs
-    assert "SLAM" not in [c.name for c in blueprint([simulate(small_scenario())], [""])
-                          .root_container.contents]  # fmt: skip
+    assert "SLAM" not in [
+        c.name for c in blueprint([simulate(small_scenario())], [""]).root_container.contents
+    ]
 
 
 def test_footprint_is_the_pinhole_view_of_the_floor(plant) -> None:
@@ -404,13 +419,16 @@ def test_a_re_initialisation_frame_is_neither_lost_nor_tracked() -> None:
 
     k = 6
     frames = SimpleNamespace(
-        t=np.arange(k) / 30.0, frame_period_s=1 / 30.0,
+        t=np.arange(k) / 30.0,
+        frame_period_s=1 / 30.0,
         lost=np.array([False, False, True, True, True, False]),
         reinit=np.array([True, False, False, False, True, False]),
         inliers=np.array([0, 80, 0, 0, 0, 60]),
-        outside=np.zeros(k, bool), wrong=np.zeros(k, bool), vo_error_m=np.zeros(k),
+        outside=np.zeros(k, bool),
+        wrong=np.zeros(k, bool),
+        vo_error_m=np.zeros(k),
         motion_px=np.zeros(k),
-    )  # fmt: skip
+    )
     m = tracking_metrics(frames)
     assert m["tracking_lost_frames"] == 2
     assert m["max_tracking_gap_s"] == pytest.approx(2 / 30.0)

@@ -38,10 +38,12 @@ def _first_command(name: str, yaw_map: str, psi: float, ref: Reference):
 def _accel_eqs_8_9(F: float, phi: float, theta: float, psi: float) -> np.ndarray:
     """Eqs (8)-(9) without disturbance: the NED horizontal acceleration of a tilt."""
     k = -F / NOM.m_kg
-    return k * np.array([
-        math.cos(psi) * math.sin(theta) * math.cos(phi) + math.sin(psi) * math.sin(phi),
-        math.sin(psi) * math.sin(theta) * math.cos(phi) - math.cos(psi) * math.sin(phi),
-    ])  # fmt: skip
+    return k * np.array(
+        [
+            math.cos(psi) * math.sin(theta) * math.cos(phi) + math.sin(psi) * math.sin(phi),
+            math.sin(psi) * math.sin(theta) * math.cos(phi) - math.cos(psi) * math.sin(phi),
+        ]
+    )
 
 
 @pytest.mark.parametrize("psi_deg", [0.0, 30.0, 45.0, 90.0, 135.0, -120.0, 180.0])
@@ -78,7 +80,8 @@ def test_north_error_at_90_deg_yaw_rolls_left_and_accelerates_north():
     paper = _first_command("ude", "paper", math.pi / 2, Reference(0.01, 0.0, -0.8))
     assert paper.phi_r == 0.0 and paper.theta_r != 0.0
     assert _accel_eqs_8_9(paper.F, paper.phi_r, paper.theta_r, math.pi / 2)[0] == pytest.approx(
-        0.0, abs=1e-12)
+        0.0, abs=1e-12
+    )
 
 
 def test_helpers_are_the_rotation_and_its_conjugate():
@@ -101,16 +104,22 @@ def _states(n: int, seed: int, *, psi: float | None):
         if psi is not None:
             v[8] = psi
         far = i > n // 2
-        ref = Reference(float(rng.uniform(-5, 5)) if far else 0.2, -0.3, -0.8,
-                        psi=float(v[8]))  # fmt: skip
+        ref = Reference(float(rng.uniform(-5, 5)) if far else 0.2, -0.3, -0.8, psi=float(v[8]))
         out.append((State(*map(float, v)), ref))
     return out
 
 
 @pytest.mark.parametrize("position", ["bounded", "ude", "saturated"])
 def test_rotate_at_zero_yaw_is_the_paper_bit_for_bit(position):
-    kw = {"name": "c", "position": position, "gains": GAINS, "bounds": B, "nominal": NOM,
-          "dt_s": 1e-3, "attitude_ref_rate": True}  # fmt: skip
+    kw = {
+        "name": "c",
+        "position": position,
+        "gains": GAINS,
+        "bounds": B,
+        "nominal": NOM,
+        "dt_s": 1e-3,
+        "attitude_ref_rate": True,
+    }
     paper, rot = CascadeUDE(**kw), CascadeUDE(**kw, yaw_map="rotate")
     samples = _states(600, seed=5, psi=0.0)
     for c in (paper, rot):
@@ -122,8 +131,15 @@ def test_rotate_at_zero_yaw_is_the_paper_bit_for_bit(position):
 def test_bound_holds_at_any_yaw_and_differs_from_the_paper():
     """Random states at random yaw, far references (latch-up): |theta_r| <= 8 deg and
     |phi_r| <= 10 deg at every step, exactly; the integrators see the rotated u_xi."""
-    kw = {"name": "c", "position": "bounded", "gains": GAINS, "bounds": B, "nominal": NOM,
-          "dt_s": 1e-3, "yaw_map": "rotate"}  # fmt: skip
+    kw = {
+        "name": "c",
+        "position": "bounded",
+        "gains": GAINS,
+        "bounds": B,
+        "nominal": NOM,
+        "dt_s": 1e-3,
+        "yaw_map": "rotate",
+    }
     c = CascadeUDE(**kw)
     samples = _states(1500, seed=2, psi=None)
     c.reset(0.0, *samples[0])
@@ -139,8 +155,14 @@ def test_bound_holds_at_any_yaw_and_differs_from_the_paper():
 def test_compiled_cascade_rotates_like_cpython_bit_for_bit():
     """The compiled cascade_step (the compiled loop's and the batch's) is CascadeUDE's."""
     k = jit.kernels()
-    base = {"name": "c", "gains": GAINS, "bounds": B, "nominal": NOM, "dt_s": 1e-3,
-            "yaw_map": "rotate"}  # fmt: skip
+    base = {
+        "name": "c",
+        "gains": GAINS,
+        "bounds": B,
+        "nominal": NOM,
+        "dt_s": 1e-3,
+        "yaw_map": "rotate",
+    }
     for position in ("bounded", "ude", "saturated"):
         c = CascadeUDE(**base, position=position)
         samples = _states(800, seed=9, psi=None)
@@ -151,7 +173,9 @@ def test_compiled_cascade_rotates_like_cpython_bit_for_bit():
             a = c.update(i * 1e-3, s, r)
             C, b = k.cascade_step(c.params, C, tuple(s), tuple(r))
             assert tuple(map(float.hex, (*a[:-1], *a.signals))) == tuple(map(float.hex, b)), (
-                position, i)
+                position,
+                i,
+            )
 
 
 def test_unknown_yaw_map_is_refused():
@@ -166,10 +190,11 @@ def test_flight_at_90_deg_yaw_reaches_the_waypoint_only_when_rotated():
     for yaw_map in ("paper", "rotate"):
         sc = small_scenario(duration=3.0)
         sc = dataclasses.replace(
-            sc, initial=dataclasses.replace(sc.initial, yaw_deg=90.0),
+            sc,
+            initial=dataclasses.replace(sc.initial, yaw_deg=90.0),
             reference=dataclasses.replace(sc.reference, yaw_deg=90.0),
             controller=dataclasses.replace(sc.controller, yaw_map=yaw_map),
-        )  # fmt: skip
+        )
         if yaw_map == "paper":
             with pytest.warns(YawMapWarning, match="yaw_map: rotate"):
                 runs[yaw_map] = simulate(sc).summary

@@ -97,15 +97,32 @@ _NS, _NC, _NR = len(State._fields), _NHEAD + len(UDE_SIGNALS), len(Reference._fi
 
 def _group_key(scenario, name: str) -> tuple:
     """Variants with equal keys step in lock step: same steps, step size, control rate."""
-    return (scenario.physics.timestep_s, scenario.physics.integrator, scenario.n_steps,
-            scenario.control_decimation, name, scenario.controller.reference_rate,
-            scenario.controller.yaw_map)  # fmt: skip
+    return (
+        scenario.physics.timestep_s,
+        scenario.physics.integrator,
+        scenario.n_steps,
+        scenario.control_decimation,
+        name,
+        scenario.controller.reference_rate,
+        scenario.controller.yaw_map,
+    )
 
 
 def _layout(model: mujoco.MjModel) -> tuple[int, ...]:
     """Sizes that decide MjData's layout (Batch.set_models needs them equal)."""
-    return (model.nq, model.nv, model.na, model.nu, model.nbody, model.njnt, model.ngeom,
-            model.nsite, model.nsensordata, model.nmocap, model.nuserdata)  # fmt: skip
+    return (
+        model.nq,
+        model.nv,
+        model.na,
+        model.nu,
+        model.nbody,
+        model.njnt,
+        model.ngeom,
+        model.nsite,
+        model.nsensordata,
+        model.nmocap,
+        model.nuserdata,
+    )
 
 
 # --- running ---------------------------------------------------------------------------------
@@ -125,8 +142,7 @@ def simulate_batch(
     ``summary.wall_time_s`` the chunk's loop time shared equally by its variants.  Ctrl-C
     (or ``Terminated``) ends the chunk that is running as ``interrupted`` and stops.
     """
-    yield from _batches(scenarios, controller, batch_size, nthread, copy=True,
-                        pool=RowBuffers())  # fmt: skip
+    yield from _batches(scenarios, controller, batch_size, nthread, copy=True, pool=RowBuffers())
 
 
 def summarize_batch(
@@ -143,13 +159,26 @@ def summarize_batch(
     every column costs as much as thousands of physics steps).
     ``pool`` keeps the rows for the next call (a worker's next chunk).
     """
-    for i, res in _batches(scenarios, controller, batch_size, nthread, copy=False,
-                           pool=pool if pool is not None else RowBuffers()):  # fmt: skip
+    for i, res in _batches(
+        scenarios,
+        controller,
+        batch_size,
+        nthread,
+        copy=False,
+        pool=pool if pool is not None else RowBuffers(),
+    ):
         yield i, res if isinstance(res, BaseException) else res.summary
 
 
-def _batches(scenarios: Sequence, controller: str | None, batch_size: int, nthread: int, *,
-             copy: bool, pool: RowBuffers) -> Iterator[tuple[int, Any]]:  # fmt: skip
+def _batches(
+    scenarios: Sequence,
+    controller: str | None,
+    batch_size: int,
+    nthread: int,
+    *,
+    copy: bool,
+    pool: RowBuffers,
+) -> Iterator[tuple[int, Any]]:
     if batch_size < 1:
         raise SweepError(f"--batch-size: expected at least 1, got {batch_size}")
     groups: dict[tuple, list[int]] = {}
@@ -166,8 +195,9 @@ def _batches(scenarios: Sequence, controller: str | None, batch_size: int, nthre
         size = math.ceil(len(idxs) / nchunk)
         for c in range(0, len(idxs), size):
             chunk = idxs[c : c + size]
-            for item in _run_group([scenarios[i] for i in chunk], chunk, key[4], nthread,
-                                   controller, copy, pool):  # fmt: skip
+            for item in _run_group(
+                [scenarios[i] for i in chunk], chunk, key[4], nthread, controller, copy, pool
+            ):
                 if item is _STOP:  # interrupted: what was flown is out, the rest is not run
                     return
                 yield item
@@ -191,9 +221,14 @@ class RowBuffers:
         """(state, command, thrust_cmd, thrust, saturation mask, qpos) rows."""
         if self._shape != (n, nsim):
             self._rows = ()  # free the old ones first
-            self._rows = (np.empty((n, _NS, nsim)), np.empty((n, _NC, nsim)),
-                          np.empty((n, 4, nsim)), np.empty((n, 4, nsim)),
-                          np.empty((n, nsim), dtype=np.int8), np.empty((n, 7, nsim)))  # fmt: skip
+            self._rows = (
+                np.empty((n, _NS, nsim)),
+                np.empty((n, _NC, nsim)),
+                np.empty((n, 4, nsim)),
+                np.empty((n, 4, nsim)),
+                np.empty((n, nsim), dtype=np.int8),
+                np.empty((n, 7, nsim)),
+            )
             self._shape = (n, nsim)
         return self._rows
 
@@ -230,8 +265,15 @@ class _Active:
     active: bool = True
 
 
-def _run_group(scenarios: list, indices: list[int], name: str, nthread: int,
-               controller: str | None, copy: bool, pool: RowBuffers) -> Iterator:  # fmt: skip
+def _run_group(
+    scenarios: list,
+    indices: list[int],
+    name: str,
+    nthread: int,
+    controller: str | None,
+    copy: bool,
+    pool: RowBuffers,
+) -> Iterator:
     """Build the plants of one chunk, fly the ones that batch, simulate() the rest."""
     n = scenarios[0].n_steps
     dt = scenarios[0].physics.timestep_s
@@ -276,7 +318,8 @@ def _run_group(scenarios: list, indices: list[int], name: str, nthread: int,
                 if dist.torque_world is not None:
                     wrench[:, 3:] = dist.torque_world
         by_layout.setdefault(_layout(plant.model), []).append(
-            _Prep(i, sc, plant, initial_state(sc), ref, wrench))
+            _Prep(i, sc, plant, initial_state(sc), ref, wrench)
+        )
     for preps in by_layout.values():
         try:
             yield from _fly(preps, t, name, nthread, copy, pool)
@@ -297,8 +340,9 @@ class _NCon:
     warning: None = None  # none here: the batch reads Batch.warning itself
 
 
-def _fly(preps: list[_Prep], t: np.ndarray, name: str, nthread: int, copy: bool,
-         pool: RowBuffers) -> Iterator:  # fmt: skip
+def _fly(
+    preps: list[_Prep], t: np.ndarray, name: str, nthread: int, copy: bool, pool: RowBuffers
+) -> Iterator:
     """One Batch of variants, step for step as sim._loop; yields (index, Result) pairs (and
     _STOP after them if interrupted).  Raises _LayoutError before flying if Batch refuses."""
     from mujoco.batch import Batch, SimulationError
@@ -308,9 +352,15 @@ def _fly(preps: list[_Prep], t: np.ndarray, name: str, nthread: int, copy: bool,
     n = len(t)
     decim = sc0.control_decimation
     # as simulate() builds it, per variant: each variant's cascade constants and state
-    ctrls = [build_controller(name, controller_context(p.scenario),
-                              scenario_params(p.scenario, name), where="controller.type")
-             for p in preps]  # fmt: skip
+    ctrls = [
+        build_controller(
+            name,
+            controller_context(p.scenario),
+            scenario_params(p.scenario, name),
+            where="controller.type",
+        )
+        for p in preps
+    ]
     P = np.array([c.params for c in ctrls], dtype=float)  # (nsim, len(PARAM_FIELDS))
     models = [p.plant.model for p in preps]
     b = Batch(models[0], nsim, nthread=nthread)
@@ -420,12 +470,25 @@ def _fly(preps: list[_Prep], t: np.ndarray, name: str, nthread: int, copy: bool,
                         break
                 if i % decim == 0:
                     # control and mix: each active variant's cascade_step and mix_thrusts
-                    control(P, C, S, np.ascontiguousarray(np.broadcast_to(ref_at(i), (_NR, nsim))),
-                            cmd, active, inv, lo, hi, thr, mask, bad)  # fmt: skip
+                    control(
+                        P,
+                        C,
+                        S,
+                        np.ascontiguousarray(np.broadcast_to(ref_at(i), (_NR, nsim))),
+                        cmd,
+                        active,
+                        inv,
+                        lo,
+                        hi,
+                        thr,
+                        mask,
+                        bad,
+                    )
                     if bad.any():  # mixer.mix raises on a NaN wrench: the run raises
                         for j in np.flatnonzero(bad).tolist():
-                            errors[j] = ControllerError(NAN_WRENCH_MESSAGE, controller=name,
-                                                        t_s=float(t[i]))  # as simulate()
+                            errors[j] = ControllerError(
+                                NAN_WRENCH_MESSAGE, controller=name, t_s=float(t[i])
+                            )  # as simulate()
                             finish(j, i)
                         if not active.any():
                             break
@@ -468,14 +531,31 @@ def _fly(preps: list[_Prep], t: np.ndarray, name: str, nthread: int, copy: bool,
         cut = _cut_at_divergence(p.scenario, b_state[:k, :3, j], refs[:k, :3, ref_of[j]])
         if cut is not None and cut < k:  # as simulate(): the trace ends where it diverged
             k, reason = cut, None
-        trace = _trace(k, t, p, ref_of[j], refs, j, zeros, b_state, b_cmd, b_tc, b_th, b_sat,
-                       b_qpos, wrench if disturbed[j] else None)  # fmt: skip
+        trace = _trace(
+            k,
+            t,
+            p,
+            ref_of[j],
+            refs,
+            j,
+            zeros,
+            b_state,
+            b_cmd,
+            b_tc,
+            b_th,
+            b_sat,
+            b_qpos,
+            wrench if disturbed[j] else None,
+        )
         summary = summarize(
-            scenario=p.scenario, controller=name, trace=trace, wall_time_s=per_wall,
+            scenario=p.scenario,
+            controller=name,
+            trace=trace,
+            wall_time_s=per_wall,
             crash_reason=reason,
             crash_time_s=(float(t[k - 1]) if k else 0.0) if reason is not None else None,
             interrupted=bool(stopped[j]),
-        )  # fmt: skip
+        )
         summary = dataclasses.replace(summary, loop="batch")
         yield p.index, Result(scenario=p.scenario, controller=name, trace=trace, summary=summary)
     if interrupted:
@@ -493,9 +573,22 @@ def _cut_at_divergence(scenario, pos: np.ndarray, ref: np.ndarray) -> int | None
     return None if k is None else k + 1
 
 
-def _trace(k: int, t: np.ndarray, prep: _Prep, ref_id: int, refs: np.ndarray, j: int,
-           zeros: tuple | None, b_state, b_cmd, b_tc, b_th, b_sat, b_qpos,
-           wrench: np.ndarray | None) -> Trace:  # fmt: skip
+def _trace(
+    k: int,
+    t: np.ndarray,
+    prep: _Prep,
+    ref_id: int,
+    refs: np.ndarray,
+    j: int,
+    zeros: tuple | None,
+    b_state,
+    b_cmd,
+    b_tc,
+    b_th,
+    b_sat,
+    b_qpos,
+    wrench: np.ndarray | None,
+) -> Trace:
     """Variant j's first k rows as the Trace sim._Buffers.trace builds.  With ``zeros``
     (shared (n,) and (n, 6) zero arrays) its arrays are views into the rows, valid until the
     rows are reused: summarise at once."""
@@ -519,8 +612,11 @@ def _trace(k: int, t: np.ndarray, prep: _Prep, ref_id: int, refs: np.ndarray, j:
         t=own(t[:k]),
         state=state,
         reference=Reference._make(own(ref[:, f]) for f in range(_NR)),
-        command=command_arrays([own(cm[:, f]) for f in range(_NHEAD)],
-                               [own(cm[:, f]) for f in range(_NHEAD, _NC)], UDE_SIGNALS),
+        command=command_arrays(
+            [own(cm[:, f]) for f in range(_NHEAD)],
+            [own(cm[:, f]) for f in range(_NHEAD, _NC)],
+            UDE_SIGNALS,
+        ),
         thrust_cmd_N=own(b_tc[:k, :, j]),
         thrust_N=thrust,
         rotor_speed_radps=np.sqrt(np.maximum(thrust, 0.0) / h_F),
@@ -581,14 +677,25 @@ def _environment(env: dict[str, str] | None):
 
 
 def _outcome_error(run: int, exc: BaseException, wall: float, cpu: float) -> dict[str, Any]:
-    return {"run": run, "summary": None, "error": f"{type(exc).__name__}: {exc}",
-            "traceback": "".join(traceback.format_exception(exc)),
-            "wall_s": wall, "cpu_s": cpu}  # fmt: skip
+    return {
+        "run": run,
+        "summary": None,
+        "error": f"{type(exc).__name__}: {exc}",
+        "traceback": "".join(traceback.format_exception(exc)),
+        "wall_s": wall,
+        "cpu_s": cpu,
+    }
 
 
-def run_batch_jobs(text: str, source: str, controller: str | None, jobs: Sequence,
-                   nthread: int = 1, batch_size: int = DEFAULT_BATCH_SIZE,
-                   pool: RowBuffers | None = None) -> list[dict]:  # fmt: skip
+def run_batch_jobs(
+    text: str,
+    source: str,
+    controller: str | None,
+    jobs: Sequence,
+    nthread: int = 1,
+    batch_size: int = DEFAULT_BATCH_SIZE,
+    pool: RowBuffers | None = None,
+) -> list[dict]:
     """Parse and fly sweep jobs (``executors.Job``) as batches; one outcome per job, in order,
     in ``executors.VariantRunner``'s format.  Never raises for a job: its failure is its outcome.
 
@@ -604,8 +711,13 @@ def run_batch_jobs(text: str, source: str, controller: str | None, jobs: Sequenc
             parsed.append((job, parse_scenario(text, source=source, overrides=job.overrides)))
         except Exception as exc:
             outcomes[job.run] = exc
-    for idx, res in summarize_batch([sc for _, sc in parsed], controller=controller,
-                                    batch_size=batch_size, nthread=nthread, pool=pool):  # fmt: skip
+    for idx, res in summarize_batch(
+        [sc for _, sc in parsed],
+        controller=controller,
+        batch_size=batch_size,
+        nthread=nthread,
+        pool=pool,
+    ):
         outcomes[parsed[idx][0].run] = res
     wall = (time.perf_counter() - start) / max(len(jobs), 1)
     cpu_each = (time.process_time() - cpu) / max(len(jobs), 1)
@@ -617,8 +729,15 @@ def run_batch_jobs(text: str, source: str, controller: str | None, jobs: Sequenc
         if isinstance(got, BaseException):
             out.append(_outcome_error(job.run, got, wall, cpu_each))
         else:
-            out.append({"run": job.run, "summary": got.to_json(), "error": None,
-                        "wall_s": wall, "cpu_s": cpu_each})  # fmt: skip
+            out.append(
+                {
+                    "run": job.run,
+                    "summary": got.to_json(),
+                    "error": None,
+                    "wall_s": wall,
+                    "cpu_s": cpu_each,
+                }
+            )
     return out
 
 
@@ -663,8 +782,14 @@ class BatchExecutor:
     variant by variant in the process pool, so one bad variant loses no others.
     """
 
-    def __init__(self, workers: int, *, threads: int = 1, batch_size: int = DEFAULT_BATCH_SIZE,
-                 exact: bool = True) -> None:  # fmt: skip
+    def __init__(
+        self,
+        workers: int,
+        *,
+        threads: int = 1,
+        batch_size: int = DEFAULT_BATCH_SIZE,
+        exact: bool = True,
+    ) -> None:
         if workers < 1:
             raise SweepError(f"--workers: expected at least 1, got {workers}")
         if threads < 1:
@@ -682,11 +807,16 @@ class BatchExecutor:
 
     def _pool(self, workers: int, queue) -> ProcessPoolExecutor:
         ctx = multiprocessing.get_context("spawn")  # a fresh numpy import, with exact_env
-        return ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
-                                   initializer=_batch_worker_init,
-                                   initargs=(("mambo_sim.campaigns.batch",
-                                              "mambo_sim.campaigns.warm"), queue,
-                                             os.getpid()))  # fmt: skip
+        return ProcessPoolExecutor(
+            max_workers=workers,
+            mp_context=ctx,
+            initializer=_batch_worker_init,
+            initargs=(
+                ("mambo_sim.campaigns.batch", "mambo_sim.campaigns.warm"),
+                queue,
+                os.getpid(),
+            ),
+        )
 
     def _fallback(self, workers: int):
         return SerialExecutor() if workers == 1 else ProcessExecutor(workers)
@@ -722,20 +852,36 @@ class BatchExecutor:
                 if flown[token] >= 0.0:
                     flown[token] += runs
             if self.partial is not None:
-                self.partial(sum(min(f, len(c)) for f, c in zip(flown, chunks, strict=True)
-                                 if f > 0.0))  # fmt: skip
+                self.partial(
+                    sum(min(f, len(c)) for f, c in zip(flown, chunks, strict=True) if f > 0.0)
+                )
 
         try:
             with _environment(exact_numpy_env() if self.exact else None):
                 # spawn starts every worker at the first submit, with this environment
                 for k, c in enumerate(chunks):
-                    futures.append(pool.submit(_batch_worker, fn.text, fn.source, fn.controller,
-                                               c, self.threads, self.batch_size, k))  # fmt: skip
+                    futures.append(
+                        pool.submit(
+                            _batch_worker,
+                            fn.text,
+                            fn.source,
+                            fn.controller,
+                            c,
+                            self.threads,
+                            self.batch_size,
+                            k,
+                        )
+                    )
                 pending = dict(zip(futures, chunks, strict=True))
             # a chunk that failed as a whole: each of its jobs raised that error
-            for item, res in drain(pending, lost, on_error=lambda chunk, exc: [
-                    _outcome_error(j.run, exc, math.nan, 0.0) for j in chunk],
-                    poll=poll):  # fmt: skip
+            for item, res in drain(
+                pending,
+                lost,
+                on_error=lambda chunk, exc: [
+                    _outcome_error(j.run, exc, math.nan, 0.0) for j in chunk
+                ],
+                poll=poll,
+            ):
                 flown[chunk_of[id(item)]] = -1.0  # its results are out: counted as runs
                 yield item, res
         finally:

@@ -51,8 +51,13 @@ class RayExecutor:
     number of CPUs the campaign may use (None: the whole cluster).
     """
 
-    def __init__(self, address: str | None = None, *, workers: int | None = None,
-                 max_retries: int = DEFAULT_MAX_RETRIES) -> None:  # fmt: skip
+    def __init__(
+        self,
+        address: str | None = None,
+        *,
+        workers: int | None = None,
+        max_retries: int = DEFAULT_MAX_RETRIES,
+    ) -> None:
         if workers is not None and workers < 1:
             raise SweepError(f"--workers: expected at least 1, got {workers}")
         if max_retries < 0:
@@ -69,8 +74,11 @@ class RayExecutor:
         """Connect (or start Ray here); True when this call started it."""
         if ray.is_initialized():
             return False
-        kw: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False,
-                              "configure_logging": False}  # fmt: skip
+        kw: dict[str, Any] = {
+            "include_dashboard": False,
+            "log_to_driver": False,
+            "configure_logging": False,
+        }
         if self.address is None:
             kw["num_cpus"] = self._requested or os.cpu_count() or 1
         else:
@@ -116,8 +124,13 @@ class RayExecutor:
                     try:
                         yield item, ray.get(ref)
                     except ray.exceptions.WorkerCrashedError:
-                        yield item, WorkerDied(f"the Ray worker died {self.max_retries + 1} "
-                                               "times while running this item")  # fmt: skip
+                        yield (
+                            item,
+                            WorkerDied(
+                                f"the Ray worker died {self.max_retries + 1} "
+                                "times while running this item"
+                            ),
+                        )
                     except ray.exceptions.RayTaskError as exc:
                         yield item, exc.as_instanceof_cause()
                     except ray.exceptions.RayError as exc:  # node lost, object lost, ...

@@ -54,8 +54,9 @@ def parse_seeds(text: str | int, *, option: str = "--seeds") -> tuple[int, ...]:
     (naming ``option``) for anything else, an empty range, or more than ``MAX_SEEDS``."""
     m = _SEEDS_RE.match(str(text))
     if m is None:
-        raise SweepError(f"{option}: expected N (seeds 0..N-1) or A-B (seeds A..B inclusive), "
-                         f"got {text!r}")  # fmt: skip
+        raise SweepError(
+            f"{option}: expected N (seeds 0..N-1) or A-B (seeds A..B inclusive), got {text!r}"
+        )
     a, b = int(m.group(1)), m.group(2)
     if b is None:
         lo, hi = 0, a - 1
@@ -111,8 +112,12 @@ class Rate:
         return cls(k=k, n=n, rate=k / n if n else math.nan, ci95=wilson_interval(k, n))
 
     def to_json(self) -> dict[str, Any]:
-        return {"rate": self.rate if self.n else None, "ci95": list(self.ci95),
-                "k": self.k, "n": self.n}  # fmt: skip
+        return {
+            "rate": self.rate if self.n else None,
+            "ci95": list(self.ci95),
+            "k": self.k,
+            "n": self.n,
+        }
 
     def __str__(self) -> str:
         return f"{self.k}/{self.n} = {self.rate:.2f} [{self.ci95[0]:.2f}, {self.ci95[1]:.2f}]"
@@ -138,8 +143,14 @@ class Quantiles:
         def num(v: float) -> float | None:
             return v if math.isfinite(v) else None
 
-        return {"median": num(self.median), "p05": num(self.p05), "p95": num(self.p95),
-                "min": num(self.min), "max": num(self.max), "n": self.n}  # fmt: skip
+        return {
+            "median": num(self.median),
+            "p05": num(self.p05),
+            "p95": num(self.p95),
+            "min": num(self.min),
+            "max": num(self.max),
+            "n": self.n,
+        }
 
 
 def quantiles(values: Iterable[float | None]) -> Quantiles:
@@ -149,8 +160,14 @@ def quantiles(values: Iterable[float | None]) -> Quantiles:
         nan = math.nan
         return Quantiles(nan, nan, nan, nan, nan, 0)
     q = np.quantile(x, [0.5, 0.05, 0.95])  # method="linear", numpy's default
-    return Quantiles(median=float(q[0]), p05=float(q[1]), p95=float(q[2]),
-                     min=float(x.min()), max=float(x.max()), n=len(x))  # fmt: skip
+    return Quantiles(
+        median=float(q[0]),
+        p05=float(q[1]),
+        p95=float(q[2]),
+        min=float(x.min()),
+        max=float(x.max()),
+        n=len(x),
+    )
 
 
 # --- paired tests --------------------------------------------------------------------------
@@ -173,14 +190,21 @@ class PairedTest:
     median_difference: float | None = None
 
     def to_json(self) -> dict[str, Any]:
-        return {"test": self.test, "metric": self.metric, "n": self.n,
-                "statistic": self.statistic if math.isfinite(self.statistic) else None,
-                "p_value": self.p_value, "a_better": self.a_better, "b_better": self.b_better,
-                "median_difference": self.median_difference}  # fmt: skip
+        return {
+            "test": self.test,
+            "metric": self.metric,
+            "n": self.n,
+            "statistic": self.statistic if math.isfinite(self.statistic) else None,
+            "p_value": self.p_value,
+            "a_better": self.a_better,
+            "b_better": self.b_better,
+            "median_difference": self.median_difference,
+        }
 
 
-def mcnemar_exact(a_failed: Sequence[bool], b_failed: Sequence[bool], *,
-                  metric: str = "failed") -> PairedTest:  # fmt: skip
+def mcnemar_exact(
+    a_failed: Sequence[bool], b_failed: Sequence[bool], *, metric: str = "failed"
+) -> PairedTest:
     """Exact McNemar test (the sign test on the discordant pairs): under "both designs fail
     equally often", a seed where only one fails is equally likely to be either; the p-value
     is the two-sided binomial test of ``n_a_only`` in ``n_a_only + n_b_only`` at 1/2
@@ -193,12 +217,14 @@ def mcnemar_exact(a_failed: Sequence[bool], b_failed: Sequence[bool], *,
     b_only = sum(1 for x, y in zip(a_failed, b_failed, strict=True) if y and not x)
     n = a_only + b_only
     p = 1.0 if n == 0 else float(binomtest(a_only, n, 0.5).pvalue)
-    return PairedTest("mcnemar_exact", metric, n, float(a_only), p, a_better=b_only,
-                      b_better=a_only)  # fmt: skip
+    return PairedTest(
+        "mcnemar_exact", metric, n, float(a_only), p, a_better=b_only, b_better=a_only
+    )
 
 
-def wilcoxon_paired(a: Sequence[float | None], b: Sequence[float | None], *,
-                    metric: str = "") -> PairedTest:  # fmt: skip
+def wilcoxon_paired(
+    a: Sequence[float | None], b: Sequence[float | None], *, metric: str = ""
+) -> PairedTest:
     """Wilcoxon signed-rank test of a - b over the pairs both measured
     (``scipy.stats.wilcoxon``, its defaults: zero differences dropped, the exact distribution
     for small samples without ties).  Every difference zero, or none measured: p = 1 (no
@@ -207,16 +233,20 @@ def wilcoxon_paired(a: Sequence[float | None], b: Sequence[float | None], *,
 
     if len(a) != len(b):
         raise ValueError(f"expected pairs, got {len(a)} and {len(b)} values")
-    pairs = [(float(x), float(y)) for x, y in zip(a, b, strict=True)
-             if x is not None and y is not None and math.isfinite(x) and math.isfinite(y)]
+    pairs = [
+        (float(x), float(y))
+        for x, y in zip(a, b, strict=True)
+        if x is not None and y is not None and math.isfinite(x) and math.isfinite(y)
+    ]
     d = np.array([x - y for x, y in pairs])
     lower, higher = int(np.count_nonzero(d < 0)), int(np.count_nonzero(d > 0))
     med = float(np.median(d)) if len(d) else None
     if lower + higher == 0:
         return PairedTest("wilcoxon", metric, len(d), math.nan, 1.0, lower, higher, med)
     res = wilcoxon([x for x, _ in pairs], [y for _, y in pairs])
-    return PairedTest("wilcoxon", metric, len(d), float(res.statistic), float(res.pvalue),
-                      lower, higher, med)  # fmt: skip
+    return PairedTest(
+        "wilcoxon", metric, len(d), float(res.statistic), float(res.pvalue), lower, higher, med
+    )
 
 
 # --- initial-state jitter ------------------------------------------------------------------
@@ -254,8 +284,9 @@ class Jitter:
             pos = [float(p + self.position_m * e) for p, e in zip(ini.position_m, dp, strict=True)]
             out.append("initial.position_m=[" + ", ".join(map(yaml_value, pos)) + "]")
         if self.velocity_mps:
-            vel = [float(v + self.velocity_mps * e)
-                   for v, e in zip(ini.velocity_mps, dv, strict=True)]  # fmt: skip
+            vel = [
+                float(v + self.velocity_mps * e) for v, e in zip(ini.velocity_mps, dv, strict=True)
+            ]
             out.append("initial.velocity_mps=[" + ", ".join(map(yaml_value, vel)) + "]")
         if self.yaw_deg:
             out.append(f"initial.yaw_deg={yaml_value(float(ini.yaw_deg + self.yaw_deg * dy))}")
@@ -310,21 +341,41 @@ class SeedRunner:
             from mambo_sim.run.simulate import simulate
             from mambo_sim.scenario.spec import parse_scenario
 
-            sc = parse_scenario(self.text, source=self.source,
-                                overrides=self.overrides + job.overrides)  # fmt: skip
+            sc = parse_scenario(
+                self.text, source=self.source, overrides=self.overrides + job.overrides
+            )
             summary = simulate(sc, controller=self.controller).summary
             return SeedRun(job.seed, summary, None, time.perf_counter() - start, job.overrides)
         except Exception as exc:
             tb = traceback.format_exc(limit=-3)
-            return SeedRun(job.seed, None, f"{type(exc).__name__}: {exc}\n{tb}",
-                           time.perf_counter() - start, job.overrides)  # fmt: skip
+            return SeedRun(
+                job.seed,
+                None,
+                f"{type(exc).__name__}: {exc}\n{tb}",
+                time.perf_counter() - start,
+                job.overrides,
+            )
 
 
 #: Summary fields that are not flight outcomes: no quantiles of them.
-NOT_OUTCOMES = frozenset({"scenario", "controller", "wall_time_s", "real_time_factor",
-                          "expectations", "interrupted", "loop", "loop_reason", "steps",
-                          "roll_bound_deg", "pitch_bound_deg", "waypoint_times_s",
-                          "crash_reason", "failure_reason"})  # fmt: skip
+NOT_OUTCOMES = frozenset(
+    {
+        "scenario",
+        "controller",
+        "wall_time_s",
+        "real_time_factor",
+        "expectations",
+        "interrupted",
+        "loop",
+        "loop_reason",
+        "steps",
+        "roll_bound_deg",
+        "pitch_bound_deg",
+        "waypoint_times_s",
+        "crash_reason",
+        "failure_reason",
+    }
+)
 #: Boolean outcomes: rates, not quantiles.
 RATE_FIELDS = ("crashed", "failed")
 
@@ -392,8 +443,11 @@ class Ensemble:
                     names.append(e.name)
         out = {}
         for name in names:
-            out[name] = Rate.of(r.summary is not None and any(
-                e.name == name and e.passed for e in r.summary.expectations) for r in self.runs)
+            out[name] = Rate.of(
+                r.summary is not None
+                and any(e.name == name and e.passed for e in r.summary.expectations)
+                for r in self.runs
+            )
         return out
 
     def to_json(self) -> dict[str, Any]:
@@ -413,14 +467,15 @@ class Ensemble:
                 "seeds": list(self.seeds),
                 "crash_rate": self.crash_rate.to_json(),
                 "failure_rate": self.failure_rate.to_json(),
-                "expectation_pass_rates": {k: v.to_json()
-                                           for k, v in self.expectation_rates().items()},
+                "expectation_pass_rates": {
+                    k: v.to_json() for k, v in self.expectation_rates().items()
+                },
                 "errors": sum(r.error is not None for r in self.runs),
                 "wall_s": self.wall_s,
             },
             "metrics": {k: q.to_json() for k, q in self.metrics().items()},
             "runs": runs,
-        }  # fmt: skip
+        }
 
 
 # --- ensemble expectations ----------------------------------------------------------------
@@ -440,8 +495,14 @@ class EnsembleResult:
     limit: Any = None  # in the name and the detail (the JUnit writer asks)
 
     def to_json(self) -> dict[str, Any]:
-        return {"name": self.name, "controller": self.controller, "metric": self.metric,
-                "passed": self.passed, "value": self.value, "detail": self.detail}  # fmt: skip
+        return {
+            "name": self.name,
+            "controller": self.controller,
+            "metric": self.metric,
+            "passed": self.passed,
+            "value": self.value,
+            "detail": self.detail,
+        }
 
 
 def rate_holds(rate: Rate, relation: str, limit: float) -> bool:
@@ -452,12 +513,17 @@ def rate_holds(rate: Rate, relation: str, limit: float) -> bool:
     lo, hi = rate.ci95
     if rate.n == 0:
         return False  # nothing flown: nothing shown
-    return {"at_most": lo <= limit, "below": lo < limit,
-            "at_least": hi >= limit, "above": hi > limit}[relation]  # fmt: skip
+    return {
+        "at_most": lo <= limit,
+        "below": lo < limit,
+        "at_least": hi >= limit,
+        "above": hi > limit,
+    }[relation]
 
 
-def evaluate_ensemble(ens: Ensemble, conditions: dict, per_run: bool = True
-                      ) -> tuple[EnsembleResult, ...]:  # fmt: skip
+def evaluate_ensemble(
+    ens: Ensemble, conditions: dict, per_run: bool = True
+) -> tuple[EnsembleResult, ...]:
     """The scenario's ``ensemble.expect`` block of this controller against ``ens``; with
     ``per_run``, also each expectation of its per-flight ``expect`` block, which must then
     hold on every seed (pass rate 1; a flight that raised passed none)."""
@@ -471,9 +537,16 @@ def evaluate_ensemble(ens: Ensemble, conditions: dict, per_run: bool = True
                 limit = getattr(cond, rel)
                 if limit is None:
                     continue
-                out.append(EnsembleResult(
-                    f"{metric} {rel} {limit:g}", ens.controller, metric,
-                    rate_holds(rate, rel, limit), rate.rate, f"{rate} (95 % Wilson)"))  # fmt: skip
+                out.append(
+                    EnsembleResult(
+                        f"{metric} {rel} {limit:g}",
+                        ens.controller,
+                        metric,
+                        rate_holds(rate, rel, limit),
+                        rate.rate,
+                        f"{rate} (95 % Wilson)",
+                    )
+                )
             continue
         names = _element_names(ens, metric)
         for key in ("median", "p05", "p95", "min", "max"):
@@ -488,14 +561,28 @@ def evaluate_ensemble(ens: Ensemble, conditions: dict, per_run: bool = True
                     continue
                 ok = bool(vals) and all(holds(v, rel, limit) for v in vals)
                 value = vals if len(names) > 1 or names[0] != metric else vals[0]
-                out.append(EnsembleResult(
-                    f"{metric} {key} {rel} {limit:g}", ens.controller, metric, ok, value,
-                    f"{key} over {ens.n_seeds} seeds"))  # fmt: skip
+                out.append(
+                    EnsembleResult(
+                        f"{metric} {key} {rel} {limit:g}",
+                        ens.controller,
+                        metric,
+                        ok,
+                        value,
+                        f"{key} over {ens.n_seeds} seeds",
+                    )
+                )
     if per_run:
         for name, rate in ens.expectation_rates().items():
-            out.append(EnsembleResult(f"every seed: {name}", ens.controller, name,
-                                      rate.k == rate.n == ens.n_seeds, rate.rate,
-                                      f"passed on {rate.k} of {ens.n_seeds} seeds"))  # fmt: skip
+            out.append(
+                EnsembleResult(
+                    f"every seed: {name}",
+                    ens.controller,
+                    name,
+                    rate.k == rate.n == ens.n_seeds,
+                    rate.rate,
+                    f"passed on {rate.k} of {ens.n_seeds} seeds",
+                )
+            )
     return tuple(out)
 
 
@@ -515,8 +602,9 @@ def _is_field(runs: Sequence[SeedRun], name: str) -> bool:
 OnFlight = Callable[[SeedRun, int, int], None]
 
 
-def make_executor(executor: str = "process", *, workers: int | None = None, n: int = 1,
-                  address: str | None = None):  # fmt: skip
+def make_executor(
+    executor: str = "process", *, workers: int | None = None, n: int = 1, address: str | None = None
+):
     """The executor of an ensemble of ``n`` flights: ``process`` (a pool of ``workers``,
     default the cores; serial for one worker or one flight), ``serial``, or ``ray``."""
     from mambo_sim.campaigns.executors import ProcessExecutor, SerialExecutor
@@ -535,12 +623,19 @@ def make_executor(executor: str = "process", *, workers: int | None = None, n: i
     return ProcessExecutor(w, chunksize=1)  # a flight is seconds: progress per flight
 
 
-def fly_ensemble(scenario: str | os.PathLike, seeds: Sequence[int], *,
-                 controller: str | None = None, overrides: Sequence[str] = (),
-                 jitter: Jitter | None = None, text: str | None = None,
-                 executor: str | Any = "process", workers: int | None = None,
-                 address: str | None = None,
-                 on_flight: OnFlight | None = None) -> Ensemble:  # fmt: skip
+def fly_ensemble(
+    scenario: str | os.PathLike,
+    seeds: Sequence[int],
+    *,
+    controller: str | None = None,
+    overrides: Sequence[str] = (),
+    jitter: Jitter | None = None,
+    text: str | None = None,
+    executor: str | Any = "process",
+    workers: int | None = None,
+    address: str | None = None,
+    on_flight: OnFlight | None = None,
+) -> Ensemble:
     """Fly ``scenario`` (a path or a shipped scenario's name; or ``text`` with ``scenario``
     as its source name) once per seed and return the ``Ensemble``.
 
@@ -577,8 +672,7 @@ def fly_ensemble(scenario: str | os.PathLike, seeds: Sequence[int], *,
     base = parse_scenario(text, source=source, overrides=overrides)
     if jitter is None:
         cfg = getattr(getattr(base, "ensemble", None), "jitter", None)
-        jitter = Jitter() if cfg is None else Jitter(cfg.position_m, cfg.velocity_mps,
-                                                     cfg.yaw_deg)  # fmt: skip
+        jitter = Jitter() if cfg is None else Jitter(cfg.position_m, cfg.velocity_mps, cfg.yaw_deg)
     jobs = []
     for s in seeds:
         job_over = (f"seed={s}", *jitter.overrides(base, s))
@@ -586,8 +680,11 @@ def fly_ensemble(scenario: str | os.PathLike, seeds: Sequence[int], *,
         jobs.append(SeedJob(s, job_over))
     name = controller or base.controller.type
     runner = SeedRunner(text, source, controller, overrides)
-    ex = (make_executor(executor, workers=workers, n=len(jobs), address=address)
-          if isinstance(executor, str) else executor)  # fmt: skip
+    ex = (
+        make_executor(executor, workers=workers, n=len(jobs), address=address)
+        if isinstance(executor, str)
+        else executor
+    )
     start = time.perf_counter()
     got: dict[int, SeedRun] = {}
     for job, res in ex.map(runner, jobs):
@@ -598,5 +695,11 @@ def fly_ensemble(scenario: str | os.PathLike, seeds: Sequence[int], *,
             on_flight(res, len(got), len(jobs))
     runs = tuple(got[s] for s in seeds)
     controller_name = next((r.summary.controller for r in runs if r.summary is not None), name)
-    return Ensemble(scenario=base.name, controller=controller_name, seeds=seeds, runs=runs,
-                    wall_s=time.perf_counter() - start, jitter=jitter)  # fmt: skip
+    return Ensemble(
+        scenario=base.name,
+        controller=controller_name,
+        seeds=seeds,
+        runs=runs,
+        wall_s=time.perf_counter() - start,
+        jitter=jitter,
+    )

@@ -126,9 +126,14 @@ class ProcessExecutor:
     retried alone in a fresh process; if that dies too, its result is ``WorkerDied``.
     """
 
-    def __init__(self, workers: int, *, context: str | None = None, chunksize: int | None = None,
-                 preload: Sequence[str] = ("mambo_sim.run.simulate", "mambo_sim.campaigns.warm"),
-                 ) -> None:  # fmt: skip
+    def __init__(
+        self,
+        workers: int,
+        *,
+        context: str | None = None,
+        chunksize: int | None = None,
+        preload: Sequence[str] = ("mambo_sim.run.simulate", "mambo_sim.campaigns.warm"),
+    ) -> None:
         if workers < 1:
             raise SweepError(f"--workers: expected at least 1, got {workers}")
         methods = multiprocessing.get_all_start_methods()
@@ -141,9 +146,12 @@ class ProcessExecutor:
         ctx = multiprocessing.get_context(self.context)
         if self.context == "forkserver":
             ctx.set_forkserver_preload(list(self.preload))
-        return ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
-                                   initializer=worker_init,
-                                   initargs=(self.preload, os.getpid()))  # fmt: skip
+        return ProcessPoolExecutor(
+            max_workers=workers,
+            mp_context=ctx,
+            initializer=worker_init,
+            initargs=(self.preload, os.getpid()),
+        )
 
     def map(self, fn: Callable[[T], R], items: Sequence[T]) -> Iterator[tuple[T, Any]]:
         items = list(items)
@@ -176,8 +184,12 @@ class ProcessExecutor:
 POLL_S = 0.25
 
 
-def drain(pending: dict, lost: list, on_error: Callable[[Any, Exception], list] | None = None,
-          poll: Callable[[], None] | None = None) -> Iterator[tuple[Any, Any]]:  # fmt: skip
+def drain(
+    pending: dict,
+    lost: list,
+    on_error: Callable[[Any, Exception], list] | None = None,
+    poll: Callable[[], None] | None = None,
+) -> Iterator[tuple[Any, Any]]:
     """Yield ``(item, result)`` of each chunk's future as it finishes, removing it from ``pending``.
 
     The items of a chunk whose worker process died go to ``lost`` (for a re-run alone); a
@@ -253,13 +265,21 @@ class VariantRunner:
                 from mambo_sim import recording
 
                 recording.write_recording(Path(job.record), [result], overwrite=False)
-            return {"run": job.run, "summary": result.summary.to_json(), "error": None,
-                    "wall_s": time.perf_counter() - start,
-                    "cpu_s": time.process_time() - cpu}  # fmt: skip
+            return {
+                "run": job.run,
+                "summary": result.summary.to_json(),
+                "error": None,
+                "wall_s": time.perf_counter() - start,
+                "cpu_s": time.process_time() - cpu,
+            }
         except (KeyboardInterrupt, Terminated):
             raise
         except BaseException as exc:  # SystemExit too: one failed row, as on Ray
-            return {"run": job.run, "summary": None, "error": f"{type(exc).__name__}: {exc}",
-                    "traceback": traceback.format_exc(),
-                    "wall_s": time.perf_counter() - start,
-                    "cpu_s": time.process_time() - cpu}  # fmt: skip
+            return {
+                "run": job.run,
+                "summary": None,
+                "error": f"{type(exc).__name__}: {exc}",
+                "traceback": traceback.format_exc(),
+                "wall_s": time.perf_counter() - start,
+                "cpu_s": time.process_time() - cpu,
+            }

@@ -72,9 +72,19 @@ RUNS_CSV, SUMMARY_JSON = "runs.csv", "summary.json"
 RECORDING_GLOB = "run-*.rrd"
 
 #: Summary fields that are not run outcomes (wall time would break determinism).
-_NOT_IN_CSV = frozenset({"scenario", "controller", "wall_time_s", "real_time_factor",
-                         "expectations", "interrupted", "loop", "loop_reason",
-                         "controller_error"})  # fmt: skip
+_NOT_IN_CSV = frozenset(
+    {
+        "scenario",
+        "controller",
+        "wall_time_s",
+        "real_time_factor",
+        "expectations",
+        "interrupted",
+        "loop",
+        "loop_reason",
+        "controller_error",
+    }
+)
 #: Metrics whose smallest value is the worst case; for every other metric it is the largest.
 LOWER_IS_WORSE = frozenset({"min_k_b", "min_tracking_inliers"})
 
@@ -110,14 +120,16 @@ def parse_distribution(text: str, *, option: str = "--random") -> Distribution:
     """``normal(mu,sigma)`` / ``uniform(lo,hi)`` with numeric literals only (never eval'd)."""
     m = _DIST_RE.match(text)
     if m is None:
-        raise SweepError(f"{option}: expected normal(mu,sigma) or uniform(lo,hi) with numbers, "
-                         f"got {text!r}")  # fmt: skip
+        raise SweepError(
+            f"{option}: expected normal(mu,sigma) or uniform(lo,hi) with numbers, got {text!r}"
+        )
     kind, a, b = m.group(1), float(m.group(2)), float(m.group(3))
     from mambo_sim.scenario.config import MAX_ABS_NUMBER
 
     if not (abs(a) <= MAX_ABS_NUMBER and abs(b) <= MAX_ABS_NUMBER):  # also inf, NaN
-        raise SweepError(f"{option}: expected finite numbers within +-{MAX_ABS_NUMBER:g}, "
-                         f"got {text!r}")  # fmt: skip
+        raise SweepError(
+            f"{option}: expected finite numbers within +-{MAX_ABS_NUMBER:g}, got {text!r}"
+        )
     if kind == "normal" and b < 0:
         raise SweepError(f"{option}: normal(mu,sigma) needs sigma >= 0, got {text!r}")
     if kind == "uniform" and not a < b:
@@ -204,8 +216,13 @@ class SweepSpec:
     seed: int = 0
 
     @classmethod
-    def parse(cls, grid: Sequence[str] = (), random: Sequence[str] = (), n: int | None = None,
-              seed: int = 0) -> SweepSpec:  # fmt: skip
+    def parse(
+        cls,
+        grid: Sequence[str] = (),
+        random: Sequence[str] = (),
+        n: int | None = None,
+        seed: int = 0,
+    ) -> SweepSpec:
         g = tuple(parse_grid(s) for s in grid)
         r = tuple(parse_random(s) for s in random)
         paths = [p for p, _ in g] + [p for p, _ in r]
@@ -254,17 +271,22 @@ class SweepSpec:
             "n": self.n,
             "seed": self.seed,
             "rule": "product of --grid values (last fastest); N draws per grid point; "
-                    "run i = g*N + j; draws from numpy.random.default_rng(seed), one "
-                    "array of G*N per --random option in order",
-        }  # fmt: skip
+            "run i = g*N + j; draws from numpy.random.default_rng(seed), one "
+            "array of G*N per --random option in order",
+        }
 
 
 EXECUTORS = ("auto", "batch", "process", "ray")
 
 
-def make_executor(workers: int | None, kind: str = "process", *, plan: Plan | None = None,
-                  batch_size: int | None = None, address: str | None = None,
-                  ) -> Executor:  # fmt: skip
+def make_executor(
+    workers: int | None,
+    kind: str = "process",
+    *,
+    plan: Plan | None = None,
+    batch_size: int | None = None,
+    address: str | None = None,
+) -> Executor:
     """The executor of ``--executor KIND`` with ``--workers`` processes (default: all cores).
 
     ``process``: ``SerialExecutor`` for one worker, else a ``ProcessExecutor``; ``batch``:
@@ -333,8 +355,13 @@ class Plan:
         return Job(v.run, self.base_overrides + v.assignments, record)
 
 
-def plan_sweep(scenario_path: str | Path, spec: SweepSpec, *, overrides: Sequence[str] = (),
-               controller: str | None = None) -> Plan:  # fmt: skip
+def plan_sweep(
+    scenario_path: str | Path,
+    spec: SweepSpec,
+    *,
+    overrides: Sequence[str] = (),
+    controller: str | None = None,
+) -> Plan:
     """Read the scenario and validate every variant; ``ScenarioError``/``SweepError``."""
     from mambo_sim.run.controllers import load_factory
     from mambo_sim.run.metrics import unchecked_expectations
@@ -356,8 +383,9 @@ def plan_sweep(scenario_path: str | Path, spec: SweepSpec, *, overrides: Sequenc
     text = read_text_bounded(path, what="YAML scenario")  # load_scenario read it just now
     if controller is not None:
         overrides = controller_overrides(text, overrides, controller)
-    check_design_settings([a.split("=", 1)[0].strip() for a in overrides],
-                          [base.controller.type], where="--set")
+    check_design_settings(
+        [a.split("=", 1)[0].strip() for a in overrides], [base.controller.type], where="--set"
+    )
     check_design_settings(spec.paths, [base.controller.type], where="--grid/--random")
     source = str(path)
     variants = spec.variants()
@@ -384,8 +412,11 @@ def _check_plan_memory(spec: SweepSpec, source: Path) -> None:
 
     points = math.prod(len(v) for _, v in spec.grid)
     runs = points * spec.draws_per_point
-    check(runs * SWEEP_BYTES_PER_RUN, f"{source}: the campaign's {runs} runs (--grid x --n)",
-          hint="fewer values or a smaller --n")  # fmt: skip
+    check(
+        runs * SWEEP_BYTES_PER_RUN,
+        f"{source}: the campaign's {runs} runs (--grid x --n)",
+        hint="fewer values or a smaller --n",
+    )
 
 
 def check_campaign_memory(plan: Plan, executor: Executor) -> None:
@@ -402,12 +433,17 @@ def check_campaign_memory(plan: Plan, executor: Executor) -> None:
     per_worker = run_bytes(plan.scenario)
     size = getattr(executor, "batch_size", None)
     if size is not None:
-        per_worker = max(per_worker, RUN_BASE_BYTES
-                         + min(size, len(plan.variants)) * plan.scenario.n_steps
-                         * BATCH_BYTES_PER_STEP)  # fmt: skip
+        per_worker = max(
+            per_worker,
+            RUN_BASE_BYTES
+            + min(size, len(plan.variants)) * plan.scenario.n_steps * BATCH_BYTES_PER_STEP,
+        )
     needed = executor.workers * per_worker + len(plan.variants) * SWEEP_BYTES_PER_RUN
-    check(needed, f"{plan.source}: the campaign on {executor.workers} worker(s)",
-          hint="fewer --workers, a smaller --batch-size or a shorter duration_s")
+    check(
+        needed,
+        f"{plan.source}: the campaign on {executor.workers} worker(s)",
+        hint="fewer --workers, a smaller --batch-size or a shorter duration_s",
+    )
 
 
 def prepare_output(out: Path, *, overwrite: bool) -> None:
@@ -439,8 +475,13 @@ def _remove_stale_staging(out: Path) -> None:
             shutil.rmtree(p, ignore_errors=True)
 
 
-def run_sweep(plan: Plan, out: Path, *, executor: Executor,
-              progress: Callable[[float, int], None] | None = None) -> SweepResult:  # fmt: skip
+def run_sweep(
+    plan: Plan,
+    out: Path,
+    *,
+    executor: Executor,
+    progress: Callable[[float, int], None] | None = None,
+) -> SweepResult:
     """Run every variant, write runs.csv, summary.json and the worst runs' recordings.
 
     Everything is written into a staging folder inside ``out`` and moved into place at the
@@ -473,8 +514,14 @@ def _publish(staging: Path, out: Path) -> None:
             os.replace(staging / name, out / name)
 
 
-def _run_sweep(plan: Plan, out: Path, staging: Path, *, executor: Executor,
-               progress: Callable[[float, int], None] | None = None) -> SweepResult:  # fmt: skip
+def _run_sweep(
+    plan: Plan,
+    out: Path,
+    staging: Path,
+    *,
+    executor: Executor,
+    progress: Callable[[float, int], None] | None = None,
+) -> SweepResult:
     start = time.perf_counter()
     runner = VariantRunner(plan.text, plan.source, plan.controller)
     outcomes: dict[int, dict[str, Any]] = {}
@@ -494,8 +541,12 @@ def _run_sweep(plan: Plan, out: Path, staging: Path, *, executor: Executor,
         executor.partial = lambda flown: report(len(outcomes) + flown)
     for job, res in executor.map(runner, jobs):
         if isinstance(res, BaseException):  # the executor lost the item (its process died)
-            res = {"run": job.run, "summary": None, "error": f"{type(res).__name__}: {res}",
-                   "wall_s": math.nan}  # fmt: skip
+            res = {
+                "run": job.run,
+                "summary": None,
+                "error": f"{type(res).__name__}: {res}",
+                "wall_s": math.nan,
+            }
         if res.get("summary") is not None and res["summary"].get("interrupted"):
             # the run's own loop caught the signal (SerialExecutor): the campaign stops
             raise KeyboardInterrupt(f"run {job.run} was interrupted")
@@ -510,8 +561,16 @@ def _run_sweep(plan: Plan, out: Path, staging: Path, *, executor: Executor,
     for st in expectations.values():  # said in summary.json and printed, never dropped
         if st["worst_run"] in failed:
             st["recording_error"] = failed[st["worst_run"]]
-    summary = _summary(plan, ordered, rows, expectations, recordings, executor,
-                       run_wall, time.perf_counter() - start)  # fmt: skip
+    summary = _summary(
+        plan,
+        ordered,
+        rows,
+        expectations,
+        recordings,
+        executor,
+        run_wall,
+        time.perf_counter() - start,
+    )
     _write_csv(staging / RUNS_CSV, plan.spec.paths, rows)
     text = json.dumps(_json_value(summary), indent=2, allow_nan=False)  # NaN/inf -> null
     (staging / SUMMARY_JSON).write_text(text + "\n", encoding="utf-8")
@@ -581,8 +640,10 @@ def _severity(value: Any, relation: str) -> float:
     vals = value if isinstance(value, list) else [value]
     if relation == "equals":
         return 0.0
-    nums = [math.inf if (x is None or (isinstance(x, float) and math.isnan(x))) else float(x)
-            for x in vals] or [math.inf]  # fmt: skip
+    nums = [
+        math.inf if (x is None or (isinstance(x, float) and math.isnan(x))) else float(x)
+        for x in vals
+    ] or [math.inf]
     return max(nums) if relation == "below" else -min(nums)
 
 
@@ -594,9 +655,17 @@ def _expectations(outcomes: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
         if o["summary"] is None:
             continue
         for e in o["summary"]["expectations"]:
-            st = out.setdefault(e["name"], {"metric": e["metric"], "relation": e["relation"],
-                                            "limit": e["limit"], "passed": 0, "failed": 0,
-                                            "_worst": None})  # fmt: skip
+            st = out.setdefault(
+                e["name"],
+                {
+                    "metric": e["metric"],
+                    "relation": e["relation"],
+                    "limit": e["limit"],
+                    "passed": 0,
+                    "failed": 0,
+                    "_worst": None,
+                },
+            )
             st["passed" if e["passed"] else "failed"] += 1
             if not e["passed"]:
                 sev = _severity(e["value"], e["relation"])
@@ -611,9 +680,12 @@ def _expectations(outcomes: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
     return out
 
 
-def _record_worst(plan: Plan, out: Path, executor: Executor,
-                  expectations: dict[str, dict[str, Any]],
-                  ) -> tuple[dict[int, str | None], dict[int, str]]:  # fmt: skip
+def _record_worst(
+    plan: Plan,
+    out: Path,
+    executor: Executor,
+    expectations: dict[str, dict[str, Any]],
+) -> tuple[dict[int, str | None], dict[int, str]]:
     """Re-run the worst run of each failing expectation with recording: run -> file (None:
     not written), and run -> why its recording could not be written."""
     runs = sorted({st["worst_run"] for st in expectations.values() if st["worst_run"] is not None})
@@ -636,7 +708,6 @@ def _record_worst(plan: Plan, out: Path, executor: Executor,
             done[job.run] = None
             failed[job.run] = str(why)
     return done, failed
-
 
 
 def _json_value(v: Any) -> Any:
@@ -683,14 +754,21 @@ def _metric_stats(rows: list[dict[str, Any]], metrics: Iterable[str]) -> dict[st
     return out
 
 
-def _summary(plan: Plan, outcomes, rows, expectations, recordings, executor, run_wall: float,
-             wall: float) -> dict[str, Any]:  # fmt: skip
+def _summary(
+    plan: Plan, outcomes, rows, expectations, recordings, executor, run_wall: float, wall: float
+) -> dict[str, Any]:
     n = len(rows)
-    errors = [{"run": o["run"], "error": o["error"], "traceback": o.get("traceback")}
-              for o in outcomes if o["summary"] is None]  # fmt: skip
+    errors = [
+        {"run": o["run"], "error": o["error"], "traceback": o.get("traceback")}
+        for o in outcomes
+        if o["summary"] is None
+    ]
     vehicle = sum(1 for o in outcomes if o["summary"] is not None and o["summary"]["crashed"])
-    all_pass = sum(1 for o in outcomes if o["summary"] is not None
-                   and all(e["passed"] for e in o["summary"]["expectations"]))  # fmt: skip
+    all_pass = sum(
+        1
+        for o in outcomes
+        if o["summary"] is not None and all(e["passed"] for e in o["summary"]["expectations"])
+    )
     for st in expectations.values():
         st["recording"] = recordings.get(st["worst_run"]) if st["worst_run"] is not None else None
     columns: list[str] = []
@@ -766,21 +844,31 @@ def main(args) -> int:
     spec = SweepSpec.parse(args.grid, args.random, args.n, args.seed)
     plan = plan_sweep(args.scenario, spec, overrides=args.set, controller=args.controller)
     kind = getattr(args, "executor", "auto")
-    executor = make_executor(args.workers, kind, plan=plan,
-                             batch_size=getattr(args, "batch_size", None),
-                             address=getattr(args, "address", None))  # fmt: skip
+    executor = make_executor(
+        args.workers,
+        kind,
+        plan=plan,
+        batch_size=getattr(args, "batch_size", None),
+        address=getattr(args, "address", None),
+    )
     if kind == "batch":
         from mambo_sim.campaigns.batch import no_vector_port
 
         why = no_vector_port(plan.controller)
         if why is not None:
-            print(f"mambo-sim: --executor batch: {why}; the variants run on the process "
-                  "executor", file=sys.stderr)  # fmt: skip
+            print(
+                f"mambo-sim: --executor batch: {why}; the variants run on the process executor",
+                file=sys.stderr,
+            )
     check_campaign_memory(plan, executor)
     out = Path(args.output)
     prepare_output(out, overwrite=args.overwrite)
-    progress = Progress(f"sweep {plan.scenario.name}", stream=sys.stderr, unit="runs",
-                        quiet=getattr(args, "quiet", False))
+    progress = Progress(
+        f"sweep {plan.scenario.name}",
+        stream=sys.stderr,
+        unit="runs",
+        quiet=getattr(args, "quiet", False),
+    )
     try:
         res = run_sweep(plan, out, executor=executor, progress=progress)
     finally:

@@ -33,11 +33,21 @@ def warm_up() -> None:
     from mambo_sim.scenario.spec import parse_scenario
 
     simulate(parse_scenario(_TINY, source="<warm-up>"))
-    c = make_controller("bounded_ude", gains=PRESETS["calibrated"], bounds=Bounds(0.2, 0.2),
-                        nominal=NominalModel(), dt_s=0.005)  # fmt: skip
-    kernels().cascade_variants(np.array([c.params]), np.array([c.controller_state]),
-                               np.zeros((15, 1)), np.zeros((12, 1)), np.zeros((25, 1)),
-                               np.zeros(1, dtype=bool))  # fmt: skip
+    c = make_controller(
+        "bounded_ude",
+        gains=PRESETS["calibrated"],
+        bounds=Bounds(0.2, 0.2),
+        nominal=NominalModel(),
+        dt_s=0.005,
+    )
+    kernels().cascade_variants(
+        np.array([c.params]),
+        np.array([c.controller_state]),
+        np.zeros((15, 1)),
+        np.zeros((12, 1)),
+        np.zeros((25, 1)),
+        np.zeros(1, dtype=bool),
+    )
 
 
 warm_up()

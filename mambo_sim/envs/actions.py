@@ -63,16 +63,20 @@ class Scaling:
     F_span_N: float  # dF: collective thrust change at |a| = 1
 
     @classmethod
-    def of_mixer(cls, mixer, *, hover_rotor_N: float, max_tilt_rad: float,
-                 max_yaw_rate_radps: float) -> Scaling:  # fmt: skip
+    def of_mixer(
+        cls, mixer, *, hover_rotor_N: float, max_tilt_rad: float, max_yaw_rate_radps: float
+    ) -> Scaling:
         lo, hi = mixer.thrust_min_N, mixer.thrust_max_N
         M = mixer.matrix
         h = float(hover_rotor_N)
         if not all(lo[k] < h < hi[k] for k in range(4)):
-            raise ValueError(f"hover thrust {h:g} N a rotor is outside the rotors' range "
-                             f"{min(lo):g}..{max(hi):g} N: the plant cannot hover")  # fmt: skip
-        tau = tuple(float(sum(abs(M[i, k]) * (hi[k] - lo[k]) for k in range(4)) / 2.0)
-                    for i in (1, 2, 3))  # fmt: skip
+            raise ValueError(
+                f"hover thrust {h:g} N a rotor is outside the rotors' range "
+                f"{min(lo):g}..{max(hi):g} N: the plant cannot hover"
+            )
+        tau = tuple(
+            float(sum(abs(M[i, k]) * (hi[k] - lo[k]) for k in range(4)) / 2.0) for i in (1, 2, 3)
+        )
         F_min = float(sum(M[0, k] * lo[k] for k in range(4)))
         F_max = float(sum(M[0, k] * hi[k] for k in range(4)))
         F_h = float(sum(M[0, k] * h for k in range(4)))
@@ -176,8 +180,11 @@ class Attitude:
     def references(self, a: list[float]) -> tuple[float, float, float]:
         """(phi_r, theta_r, psi_r) of an action (psi_r from ``yaw_reference``; nothing kept)."""
         tilt = self.scaling.max_tilt_rad
-        return a[0] * tilt, a[1] * tilt, math.remainder(self.yaw_reference + a[2] * self._yaw_step,
-                                                        _TWO_PI)  # fmt: skip
+        return (
+            a[0] * tilt,
+            a[1] * tilt,
+            math.remainder(self.yaw_reference + a[2] * self._yaw_step, _TWO_PI),
+        )
 
     def yaw_action(self, psi_r: float) -> float:
         """The a_2 that moves the yaw reference towards ``psi_r`` (rad), clipped to [-1, 1]."""
@@ -193,17 +200,24 @@ class Attitude:
     def command(self, a: list[float], seen: State) -> tuple[float, ...]:
         phi_r, theta_r, psi_r = self.references(a)
         self.yaw_reference = psi_r
-        errors = ((phi_r - seen.phi, -seen.phi_dot), (theta_r - seen.theta, -seen.theta_dot),
-                  (math.remainder(psi_r - seen.psi, _TWO_PI), -seen.psi_dot))  # (19), (20)
+        errors = (
+            (phi_r - seen.phi, -seen.phi_dot),
+            (theta_r - seen.theta, -seen.theta_dot),
+            (math.remainder(psi_r - seen.psi, _TWO_PI), -seen.psi_dot),
+        )  # (19), (20)
         if self._fresh:
             self._fresh = False
-            self._ude = [ude_start(0.0, lam * e + e_dot)  # eps(t0), eq (21)
-                         for (lam, _, _, _), (e, e_dot) in zip(self._axes, errors, strict=True)]
+            self._ude = [
+                ude_start(0.0, lam * e + e_dot)  # eps(t0), eq (21)
+                for (lam, _, _, _), (e, e_dot) in zip(self._axes, errors, strict=True)
+            ]
         tau, eps, d_hat = [], [], []
-        for j, ((lam, k, c, inertia), (e, e_dot)) in enumerate(zip(self._axes, errors,
-                                                                   strict=True)):  # fmt: skip
-            a_j, b_j, eps_j, u_d, t_j = attitude_axis(0.0, *self._ude[j], lam, k, c, inertia, e,
-                                                      e_dot, 0.0, self._dt)  # eq (30)  # fmt: skip
+        for j, ((lam, k, c, inertia), (e, e_dot)) in enumerate(
+            zip(self._axes, errors, strict=True)
+        ):
+            a_j, b_j, eps_j, u_d, t_j = attitude_axis(
+                0.0, *self._ude[j], lam, k, c, inertia, e, e_dot, 0.0, self._dt
+            )  # eq (30)
             self._ude[j] = (a_j, b_j)
             tau.append(t_j)
             eps.append(eps_j)
@@ -212,8 +226,7 @@ class Attitude:
         return (self.scaling.thrust(a[3]), *tau, phi_r, theta_r, psi_r)
 
 
-def checked_actions(action, shape: tuple[int, ...], labels: tuple[str, ...],
-                    name: str = "action"):
+def checked_actions(action, shape: tuple[int, ...], labels: tuple[str, ...], name: str = "action"):
     """``action`` as a float64 array of exactly ``shape``, clipped to [-1, 1].
 
     ValueError naming the argument for what the action space does not contain and clipping
@@ -222,11 +235,11 @@ def checked_actions(action, shape: tuple[int, ...], labels: tuple[str, ...],
     nearest point of the space), as stable-baselines3 and Gymnasium's ClipAction do."""
     a = np.asarray(action)
     if a.dtype.kind not in "fiub":
-        raise ValueError(f"{name}: expected real numbers ({', '.join(labels)}), got dtype "
-                         f"{a.dtype}")  # fmt: skip
+        raise ValueError(
+            f"{name}: expected real numbers ({', '.join(labels)}), got dtype {a.dtype}"
+        )
     if a.shape != shape:
-        raise ValueError(f"{name}: expected shape {shape} ({', '.join(labels)}), "
-                         f"got {a.shape}")  # fmt: skip
+        raise ValueError(f"{name}: expected shape {shape} ({', '.join(labels)}), got {a.shape}")
     a = a.astype(np.float64)
     # the sum is finite when every value is (a sum that overflows is checked in full)
     if not math.isfinite(a.sum()) and not np.all(np.isfinite(a)):

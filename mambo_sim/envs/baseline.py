@@ -51,8 +51,9 @@ class ControllerPolicy:
         context = controller_context(dataclasses.replace(sc, control_rate_hz=u.control_rate_hz))
         if controller is None or isinstance(controller, str):
             type_ = controller or cfg.type
-            controller = build_controller(type_, context, scenario_params(sc, type_),
-                                          where="controller")  # fmt: skip
+            controller = build_controller(
+                type_, context, scenario_params(sc, type_), where="controller"
+            )
         elif inspect.isclass(controller):
             name = f"{controller.__module__}:{controller.__qualname__}"
             controller = build_from(controller, name, context, {}, where="controller")
@@ -83,16 +84,20 @@ class ControllerPolicy:
         name = u.action_name
         if name == "attitude":
             if c.phi_r is None or c.theta_r is None:
-                raise ValueError("controller: gives no attitude references (phi_r, theta_r); "
-                                 "fly it with action='thrust_torques' or 'rotor_thrusts'")
+                raise ValueError(
+                    "controller: gives no attitude references (phi_r, theta_r); "
+                    "fly it with action='thrust_torques' or 'rotor_thrusts'"
+                )
             tilt = s.max_tilt_rad
             psi_r = c.psi_r if c.psi_r is not None else u.current_reference().psi
-            return np.array([c.phi_r / tilt, c.theta_r / tilt, u.yaw_action(psi_r),
-                             s.thrust_action(c.F)])  # fmt: skip
+            return np.array(
+                [c.phi_r / tilt, c.theta_r / tilt, u.yaw_action(psi_r), s.thrust_action(c.F)]
+            )
         if name == "thrust_torques":
             tx, ty, tz = s.tau_max_Nm
-            return np.array([s.thrust_action(c.F), c.tau_phi / tx, c.tau_theta / ty,
-                             c.tau_psi / tz])  # fmt: skip
+            return np.array(
+                [s.thrust_action(c.F), c.tau_phi / tx, c.tau_theta / ty, c.tau_psi / tz]
+            )
         thr = self._thrusts
         u.plant.mixer.mix(c.F, c.tau_phi, c.tau_theta, c.tau_psi, thr)
         return np.array([s.rotor_action(k, thr[k]) for k in range(4)])

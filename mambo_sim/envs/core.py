@@ -77,9 +77,14 @@ ERROR_SCALE_M = 0.5  # reference minus position: the paper's steps are 0.14-1 m
 
 #: The signals the env records with the ``attitude`` action (the attitude loops' eps and
 #: D-hat, ``controllers.cascade.UDESignals`` names); the other actions record none.
-ATTITUDE_SIGNALS = {"eps_phi": "rad/s", "eps_theta": "rad/s", "eps_psi": "rad/s",
-                    "d_hat_phi": "rad/s^2", "d_hat_theta": "rad/s^2",
-                    "d_hat_psi": "rad/s^2"}  # fmt: skip
+ATTITUDE_SIGNALS = {
+    "eps_phi": "rad/s",
+    "eps_theta": "rad/s",
+    "eps_psi": "rad/s",
+    "d_hat_phi": "rad/s^2",
+    "d_hat_theta": "rad/s^2",
+    "d_hat_psi": "rad/s^2",
+}
 
 
 def lost_reason(d_m: float, max_m: float) -> str:
@@ -89,10 +94,20 @@ def lost_reason(d_m: float, max_m: float) -> str:
 
 def observation_scales(names: tuple[str, ...], bound_rad: tuple[float, float]) -> np.ndarray:
     """The scale of each observation (docs/envs.md's table): obs = physical value / scale."""
-    by_name = {"x": POSITION_SCALE_M, "y": POSITION_SCALE_M, "z": POSITION_SCALE_M,
-               "vx": VELOCITY_SCALE_MPS, "vy": VELOCITY_SCALE_MPS, "vz": VELOCITY_SCALE_MPS,
-               "phi": bound_rad[0], "theta": bound_rad[1], "psi": YAW_SCALE_RAD,
-               "ex": ERROR_SCALE_M, "ey": ERROR_SCALE_M, "ez": ERROR_SCALE_M}  # fmt: skip
+    by_name = {
+        "x": POSITION_SCALE_M,
+        "y": POSITION_SCALE_M,
+        "z": POSITION_SCALE_M,
+        "vx": VELOCITY_SCALE_MPS,
+        "vy": VELOCITY_SCALE_MPS,
+        "vz": VELOCITY_SCALE_MPS,
+        "phi": bound_rad[0],
+        "theta": bound_rad[1],
+        "psi": YAW_SCALE_RAD,
+        "ex": ERROR_SCALE_M,
+        "ey": ERROR_SCALE_M,
+        "ez": ERROR_SCALE_M,
+    }
     for k in ("phi_dot", "theta_dot", "psi_dot", "p", "q", "r"):
         by_name[k] = RATE_SCALE_RADPS
     return np.array([by_name.get(k, 1.0) for k in names])  # prev_*: already in [-1, 1]
@@ -199,18 +214,21 @@ class MamboEnv(gymnasium.Env):
                 f"action: expected one of {', '.join(map(repr, ACTIONS))}, got {action!r}"
             )
         check_render_mode(render_mode, render_width, render_height)
-        if max_distance_m is not None and not (isinstance(max_distance_m, (int, float))
-                                               and 0.0 < max_distance_m < math.inf):
-            raise ValueError(f"max_distance_m: expected a distance > 0 in m or None, got "
-                             f"{max_distance_m!r}")  # fmt: skip
+        if max_distance_m is not None and not (
+            isinstance(max_distance_m, (int, float)) and 0.0 < max_distance_m < math.inf
+        ):
+            raise ValueError(
+                f"max_distance_m: expected a distance > 0 in m or None, got {max_distance_m!r}"
+            )
         self.max_distance_m = None if max_distance_m is None else float(max_distance_m)
         if not isinstance(normalize_obs, bool):
             raise ValueError(f"normalize_obs: expected True or False, got {normalize_obs!r}")
         if not (isinstance(max_tilt_deg, (int, float)) and 0.0 < max_tilt_deg < 90.0):
             raise ValueError(f"max_tilt_deg: expected a number in (0, 90), got {max_tilt_deg!r}")
         if not (isinstance(max_yaw_rate_dps, (int, float)) and 0.0 < max_yaw_rate_dps < 1e4):
-            raise ValueError(f"max_yaw_rate_dps: expected a number in (0, 1e4), got "
-                             f"{max_yaw_rate_dps!r}")  # fmt: skip
+            raise ValueError(
+                f"max_yaw_rate_dps: expected a number in (0, 1e4), got {max_yaw_rate_dps!r}"
+            )
         sc = resolve_scenario(scenario, overrides=overrides)
         if task == "hover":  # the same plant and disturbances, the reference held at the start
             sc = dataclasses.replace(sc, reference=dataclasses.replace(sc.reference, waypoints=()))
@@ -226,23 +244,29 @@ class MamboEnv(gymnasium.Env):
         self.control_rate_hz = 1.0 / (self.physics_dt * self.physics_per_step)
         self.dt = 1.0 / self.control_rate_hz  # the env step, s (Gymnasium's MuJoCo envs' dt)
         fps = round(self.control_rate_hz)
-        self.metadata = {**self.metadata,  # "human" only where a window can be shown
-                         "render_modes": [m for m in RENDER_MODES
-                                          if m != "human" or no_display() is None],
-                         "render_fps": fps if abs(fps - self.control_rate_hz) < 1e-9
-                         else self.control_rate_hz}  # fmt: skip
+        self.metadata = {
+            **self.metadata,  # "human" only where a window can be shown
+            "render_modes": [m for m in RENDER_MODES if m != "human" or no_display() is None],
+            "render_fps": fps if abs(fps - self.control_rate_hz) < 1e-9 else self.control_rate_hz,
+        }
         self.n = sc.n_steps  # physics steps of an episode
         self.max_episode_steps = math.ceil(self.n / self.physics_per_step)
 
         self.plant = build_plant(sc)
-        self.scaling = Scaling.of_mixer(self.plant.mixer, hover_rotor_N=self.plant.hover_ctrl_N,
-                                        max_tilt_rad=math.radians(max_tilt_deg),
-                                        max_yaw_rate_radps=math.radians(
-                                            max_yaw_rate_dps))  # fmt: skip
+        self.scaling = Scaling.of_mixer(
+            self.plant.mixer,
+            hover_rotor_N=self.plant.hover_ctrl_N,
+            max_tilt_rad=math.radians(max_tilt_deg),
+            max_yaw_rate_radps=math.radians(max_yaw_rate_dps),
+        )
         cfg = sc.controller
-        self._map = make_action_map(action, self.scaling, gains=cfg.gains_values(),
-                                    nominal=cfg.nominal.model(),
-                                    dt_s=self.physics_dt * self.physics_per_step)  # fmt: skip
+        self._map = make_action_map(
+            action,
+            self.scaling,
+            gains=cfg.gains_values(),
+            nominal=cfg.nominal.model(),
+            dt_s=self.physics_dt * self.physics_per_step,
+        )
         self.action_labels = self._map.labels
         self.bound_rad = (math.radians(cfg.bounds.roll_deg), math.radians(cfg.bounds.pitch_deg))
         t = np.arange(self.n + 1) * self.physics_dt  # one more: the observation after the last step
@@ -253,20 +277,28 @@ class MamboEnv(gymnasium.Env):
         self._dist = disturbance_series(sc, self._t, plant_mass_kg=self.plant.mass_kg)
         #: the signals recorded after the command (name -> unit)
         self.signal_units = ATTITUDE_SIGNALS if self._map.name == "attitude" else {}
-        self._buf = RowBuffer(self.n, self.signal_units, measured=sc.sensors is not None,
-                              effects=self._effects is not None)  # fmt: skip
+        self._buf = RowBuffer(
+            self.n,
+            self.signal_units,
+            measured=sc.sensors is not None,
+            effects=self._effects is not None,
+        )
 
         na = len(self.action_labels)
         prev = tuple(f"prev_{k}" for k in self.action_labels)
         self.observation_names = (*STATE_OBS, *ERROR_OBS, *prev)
         self.normalize_obs = normalize_obs
         #: obs = physical value / observation_scale (all 1 without ``normalize_obs``)
-        self.observation_scale = (observation_scales(self.observation_names, self.bound_rad)
-                                  if normalize_obs else np.ones(len(self.observation_names)))
+        self.observation_scale = (
+            observation_scales(self.observation_names, self.bound_rad)
+            if normalize_obs
+            else np.ones(len(self.observation_names))
+        )
         self._inv_scale = 1.0 / self.observation_scale
         self.action_space = spaces.Box(-1.0, 1.0, shape=(na,), dtype=np.float32)
-        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(len(self.observation_names),),
-                                            dtype=np.float64)  # fmt: skip
+        self.observation_space = spaces.Box(
+            -np.inf, np.inf, shape=(len(self.observation_names),), dtype=np.float64
+        )
         self.record_path = None if record_path is None else Path(record_path)
         self.record_overwrite = bool(record_overwrite)
         self.episode = -1  # number of the running episode (0 after the first reset)
@@ -277,13 +309,25 @@ class MamboEnv(gymnasium.Env):
         self._i = 0
         self._done = True
         self._recorded = True
-        self._renderer = (None if render_mode is None else EnvRenderer(
-            render_mode, render_width, render_height, (cfg.bounds.roll_deg, cfg.bounds.pitch_deg),
-            f"{sc.name} / policy ({action})"))  # fmt: skip
+        self._renderer = (
+            None
+            if render_mode is None
+            else EnvRenderer(
+                render_mode,
+                render_width,
+                render_height,
+                (cfg.bounds.roll_deg, cfg.bounds.pitch_deg),
+                f"{sc.name} / policy ({action})",
+            )
+        )
 
     @staticmethod
-    def episode_steps(scenario: Any = "three_waypoint", *, overrides: tuple[str, ...] = (),
-                      control_rate_hz: float = DEFAULT_CONTROL_RATE_HZ) -> int:  # fmt: skip
+    def episode_steps(
+        scenario: Any = "three_waypoint",
+        *,
+        overrides: tuple[str, ...] = (),
+        control_rate_hz: float = DEFAULT_CONTROL_RATE_HZ,
+    ) -> int:
         """Env steps of an episode of ``scenario`` at ``control_rate_hz`` (the env's
         ``max_episode_steps``; for ``gymnasium.make(..., max_episode_steps=)``), no plant built."""
         sc = resolve_scenario(scenario, overrides=overrides)
@@ -318,8 +362,11 @@ class MamboEnv(gymnasium.Env):
 
             self._vision = build_vision(self.plant, sc, self.n + 1, self.physics_dt)
         self._see = self._vision.step if self._vision is not None else None
-        self._apply = (disturbance_applier(self.plant, self._dist, self._buf.wrench)
-                       if self._dist.active else None)  # fmt: skip
+        self._apply = (
+            disturbance_applier(self.plant, self._dist, self._buf.wrench)
+            if self._dist.active
+            else None
+        )
 
         p = self.plant
         m, d = p.model, p.data
@@ -353,7 +400,8 @@ class MamboEnv(gymnasium.Env):
                 f"max_episode_steps={limit} (gymnasium.make's TimeLimit) but this scenario's "
                 f"episode is {self.max_episode_steps} steps ({self.scenario.duration_s:g} s at "
                 f"{self.control_rate_hz:g} Hz): pass max_episode_steps={self.max_episode_steps}"
-                " to gymnasium.make (the env truncates at the scenario's duration itself)")
+                " to gymnasium.make (the env truncates at the scenario's duration itself)"
+            )
 
     def _read(self, warned: list | None = None) -> None:
         """The state at physics step ``_i``: crash rule, then the sensors' measurement.
@@ -448,9 +496,15 @@ class MamboEnv(gymnasium.Env):
             self._crash_time = (self._i - 1) * self.physics_dt
             crashed = True
         change = sum((x - y) ** 2 for x, y in zip(a, self._prev, strict=True))
-        terms = reward_terms(w, d_start=d_start, d_end=d_end,
-                             dt_env=self.physics_per_step * self.physics_dt, tilt_excess_rad_s=tilt,
-                             action_change_sq=change, crashed=crashed)  # fmt: skip
+        terms = reward_terms(
+            w,
+            d_start=d_start,
+            d_end=d_end,
+            dt_env=self.physics_per_step * self.physics_dt,
+            tilt_excess_rad_s=tilt,
+            action_change_sq=change,
+            crashed=crashed,
+        )
         self._prev = a
         terminated = crashed
         truncated = not crashed and self._i >= self.n
@@ -475,8 +529,9 @@ class MamboEnv(gymnasium.Env):
         if self.episode < 0:
             raise gymnasium.error.ResetNeeded("render() before reset(): no pose to draw yet")
         if self._renderer is None:
-            gymnasium.logger.warn("render() without a render_mode: pass render_mode='rgb_array'"
-                                  " to gymnasium.make")  # fmt: skip
+            gymnasium.logger.warn(
+                "render() without a render_mode: pass render_mode='rgb_array' to gymnasium.make"
+            )
             return None
         s = self._state
         image = self._renderer.frame(self._qpos, self.time_s, s.phi, s.theta)
@@ -540,11 +595,17 @@ class MamboEnv(gymnasium.Env):
         trace = self._buf.trace(k, self._t, self.plant, self._dist, self._refs, self._sensors)
         name = f"policy ({self.action_name})"
         frames = self._vision.frames() if self._vision is not None else None
-        summary = summarize(scenario=sc, controller=name, trace=trace, wall_time_s=self._wall,
-                            crash_reason=self._crash_reason, crash_time_s=self._crash_time,
-                            interrupted=interrupted, vision=frames)  # fmt: skip
-        return Result(scenario=sc, controller=name, trace=trace, summary=summary,
-                      vision=frames)  # fmt: skip
+        summary = summarize(
+            scenario=sc,
+            controller=name,
+            trace=trace,
+            wall_time_s=self._wall,
+            crash_reason=self._crash_reason,
+            crash_time_s=self._crash_time,
+            interrupted=interrupted,
+            vision=frames,
+        )
+        return Result(scenario=sc, controller=name, trace=trace, summary=summary, vision=frames)
 
     def _close_vision(self) -> None:
         if self._vision is not None:
@@ -558,8 +619,7 @@ class MamboEnv(gymnasium.Env):
         if self.record_path is not None:
             from mambo_sim.recording.writer import write_recording  # rerun only when recording
 
-            write_recording(self.episode_path(self.episode), [res],
-                            overwrite=self.record_overwrite)  # fmt: skip
+            write_recording(self.episode_path(self.episode), [res], overwrite=self.record_overwrite)
         return res.summary
 
     def episode_path(self, episode: int) -> Path:

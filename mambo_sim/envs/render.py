@@ -29,16 +29,20 @@ def check_render_mode(render_mode: str | None, width: int, height: int) -> None:
     if render_mode is None:
         return
     if render_mode not in RENDER_MODES:
-        raise ValueError(f"render_mode: expected None or one of "
-                         f"{', '.join(map(repr, RENDER_MODES))}, got {render_mode!r}")  # fmt: skip
+        raise ValueError(
+            f"render_mode: expected None or one of "
+            f"{', '.join(map(repr, RENDER_MODES))}, got {render_mode!r}"
+        )
     for name, v in (("render_width", width), ("render_height", height)):
         if not (isinstance(v, int) and 32 <= v <= 4096):
             raise ValueError(f"{name}: expected an integer number of px in 32..4096, got {v!r}")
     if render_mode == "human":
         why = no_display()
         if why is not None:
-            raise ValueError(f"render_mode='human': {why}; use render_mode='rgb_array' "
-                             "(frames as arrays) or record_path= (mambo-sim video)")  # fmt: skip
+            raise ValueError(
+                f"render_mode='human': {why}; use render_mode='rgb_array' "
+                "(frames as arrays) or record_path= (mambo-sim video)"
+            )
 
 
 def no_display() -> str | None:
@@ -59,8 +63,9 @@ def no_display() -> str | None:
 class EnvRenderer:
     """Frames of one env; the GL context is made at the first frame, freed by ``close``."""
 
-    def __init__(self, mode: str, width: int, height: int, bounds_deg: tuple[float, float],
-                 title: str) -> None:  # fmt: skip
+    def __init__(
+        self, mode: str, width: int, height: int, bounds_deg: tuple[float, float], title: str
+    ) -> None:
         self.mode = mode
         self.width, self.height = width, height
         self.bounds_deg = bounds_deg
@@ -76,8 +81,16 @@ class EnvRenderer:
 
             self._views = ViewRenderer(load_model(SCENE_XML), self.width, self.height)
         rb, pb = self.bounds_deg
-        text, bars = flight_overlay(self.width, self.height, t_s, math.degrees(roll_rad),
-                                    math.degrees(pitch_rad), rb, pb, self.title)  # fmt: skip
+        text, bars = flight_overlay(
+            self.width,
+            self.height,
+            t_s,
+            math.degrees(roll_rad),
+            math.degrees(pitch_rad),
+            rb,
+            pb,
+            self.title,
+        )
         return np.ascontiguousarray(self._views.frame(qpos, text, bars))
 
     def show(self, image: np.ndarray) -> None:

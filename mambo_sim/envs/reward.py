@@ -76,9 +76,16 @@ class RewardWeights:
         raise ValueError(f"reward_weights: expected a dict or RewardWeights, got {value!r}")
 
 
-def reward_terms(w: RewardWeights, *, d_start: float, d_end: float, dt_env: float,
-                 tilt_excess_rad_s: float, action_change_sq: float, crashed: bool
-                 ) -> dict[str, float]:  # fmt: skip
+def reward_terms(
+    w: RewardWeights,
+    *,
+    d_start: float,
+    d_end: float,
+    dt_env: float,
+    tilt_excess_rad_s: float,
+    action_change_sq: float,
+    crashed: bool,
+) -> dict[str, float]:
     """The named terms of one env step (their sum is the reward)."""
     cap = DISTANCE_CAP_M
     d_start, d_end = min(d_start, cap), min(d_end, cap)

@@ -19,8 +19,9 @@ def resolve_scenario(scenario: Any, *, overrides: Sequence[str] = ()) -> Scenari
     """
     if isinstance(scenario, Scenario):
         if overrides:
-            raise ScenarioError("overrides apply to a scenario file or name, not to a Scenario",
-                                file="scenario=")  # fmt: skip
+            raise ScenarioError(
+                "overrides apply to a scenario file or name, not to a Scenario", file="scenario="
+            )
         return scenario
     if not isinstance(scenario, (str, Path)):
         raise ScenarioError(

@@ -57,8 +57,14 @@ def _raw_columns(ncommand: int) -> dict[str, slice]:
     """Columns of the rows kept per physics step: the raw MuJoCo state (states are converted
     at the episode's end), then the command with the signals (``ncommand`` columns)."""
     out, at = {}, 0
-    for name, w in (("qpos", 7), ("qvel", 6), ("thrust", 4), ("command", ncommand),
-                    ("thrust_cmd", 4), ("sat", 1)):  # fmt: skip
+    for name, w in (
+        ("qpos", 7),
+        ("qvel", 6),
+        ("thrust", 4),
+        ("command", ncommand),
+        ("thrust_cmd", 4),
+        ("sat", 1),
+    ):
         out[name] = slice(at, at + w)
         at += w
     return out
@@ -138,8 +144,14 @@ class MamboVectorEnv(VectorEnv):
 
     metadata: dict[str, Any] = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}  # noqa: RUF012
 
-    def __init__(self, num_envs: int, *, summaries: bool = True, _probe: MamboEnv | None = None,
-                 **kwargs: Any) -> None:  # fmt: skip
+    def __init__(
+        self,
+        num_envs: int,
+        *,
+        summaries: bool = True,
+        _probe: MamboEnv | None = None,
+        **kwargs: Any,
+    ) -> None:
         from mambo_sim.fast.jit import kernels, mj_step_address
 
         if not (isinstance(num_envs, int) and num_envs >= 1):
@@ -147,8 +159,10 @@ class MamboVectorEnv(VectorEnv):
         env = _probe if _probe is not None else MamboEnv(**kwargs)
         why = vector_ineligibility(env.scenario)
         if why is not None:
-            raise ValueError(f"scenario {env.scenario.name!r} does not batch ({why}); "
-                             "gymnasium.make_vec falls back to SyncVectorEnv")  # fmt: skip
+            raise ValueError(
+                f"scenario {env.scenario.name!r} does not batch ({why}); "
+                "gymnasium.make_vec falls back to SyncVectorEnv"
+            )
         if env.record_path is not None:
             raise ValueError("record_path: recording is for single envs (MamboEnv)")
         self.env = env  # the template: scenario, plant, spaces, scaling
@@ -177,8 +191,9 @@ class MamboVectorEnv(VectorEnv):
         self._datas = [mujoco.MjData(m) for _ in range(nsim)]
         self._d_addrs = np.array([d._address for d in self._datas], dtype=np.int64)
         self._addr = np.array([_addresses(d) for d in self._datas], dtype=np.int64)
-        self._sizes = np.array([m.nq, m.nv, m.nu, m.nbody, len(self._datas[0].warning)],
-                               dtype=np.int64)  # fmt: skip
+        self._sizes = np.array(
+            [m.nq, m.nv, m.nu, m.nbody, len(self._datas[0].warning)], dtype=np.int64
+        )
         self._fn, self._m_addr = mj_step_address(), m._address
         self._refs = np.array(env._refs, dtype=float)  # (n + 1, 12)
         self._t = env._t
@@ -194,9 +209,19 @@ class MamboVectorEnv(VectorEnv):
         s = env.scaling
         self._kind = ACTIONS.index(env.action_name)
         dt_env = env.physics_dt * env.physics_per_step  # as the single env's action map
-        self._scale = np.array([s.hover_rotor_N, *s.rotor_span_N, s.F_hover_N, s.F_span_N,
-                                *s.tau_max_Nm, s.max_tilt_rad, s.max_yaw_rate_radps * dt_env,
-                                dt_env, env.physics_dt])  # fmt: skip
+        self._scale = np.array(
+            [
+                s.hover_rotor_N,
+                *s.rotor_span_N,
+                s.F_hover_N,
+                s.F_span_N,
+                *s.tau_max_Nm,
+                s.max_tilt_rad,
+                s.max_yaw_rate_radps * dt_env,
+                dt_env,
+                env.physics_dt,
+            ]
+        )
         mixer = plant.mixer
         self._M = np.ascontiguousarray(mixer.matrix, dtype=float)
         self._inv = np.ascontiguousarray(mixer.inverse_matrix, dtype=float)
@@ -204,9 +229,13 @@ class MamboVectorEnv(VectorEnv):
         self._hi = np.array(mixer.thrust_max_N, dtype=float)
         g = sc.controller.gains_values()
         nom = sc.controller.nominal.model()
-        self._axes = np.array([[g.lambda_eta1, g.k_eta1, 1.0 / g.T_eta1, nom.I_x_kgm2],
-                               [g.lambda_eta2, g.k_eta2, 1.0 / g.T_eta2, nom.I_y_kgm2],
-                               [g.lambda_eta3, g.k_eta3, 1.0 / g.T_eta3, nom.I_z_kgm2]])
+        self._axes = np.array(
+            [
+                [g.lambda_eta1, g.k_eta1, 1.0 / g.T_eta1, nom.I_x_kgm2],
+                [g.lambda_eta2, g.k_eta2, 1.0 / g.T_eta2, nom.I_y_kgm2],
+                [g.lambda_eta3, g.k_eta3, 1.0 / g.T_eta3, nom.I_z_kgm2],
+            ]
+        )
         self._ude = np.zeros((nsim, 3, 2))
         self._fresh = np.ones(nsim, dtype=bool)
         self._psi_r = np.zeros(nsim)  # the yaw references (actions.Attitude.yaw_reference)
@@ -218,8 +247,9 @@ class MamboVectorEnv(VectorEnv):
         self._raw = _raw_columns(ncmd)
         width = self._raw["sat"].stop
         self._rows = np.zeros((nsim, self.n, width)) if summaries else np.zeros((nsim, 0, width))
-        self._rngs: list[np.random.Generator] = [np.random.default_rng(sc.seed + j)
-                                                 for j in range(nsim)]  # fmt: skip
+        self._rngs: list[np.random.Generator] = [
+            np.random.default_rng(sc.seed + j) for j in range(nsim)
+        ]
         self._seeded = False
         self.episode_seeds = np.zeros(nsim, dtype=np.int64)
         self._idx = np.zeros(nsim, dtype=np.int64)  # physics step of each copy
@@ -239,8 +269,9 @@ class MamboVectorEnv(VectorEnv):
         self._ar = np.arange(nsim)
         self._outcome = kernels().env_outcome
         w = env.reward_weights
-        self._weights = np.array([w.progress, w.distance, w.tilt, w.action_rate, w.crash,
-                                  self.dt, w.alive])  # fmt: skip
+        self._weights = np.array(
+            [w.progress, w.distance, w.tilt, w.action_rate, w.crash, self.dt, w.alive]
+        )
         self._p_start = np.zeros((3, nsim))
         self._terms = np.zeros((len(TERMS), nsim))
         self._d_end = np.zeros(nsim)
@@ -321,8 +352,10 @@ class MamboVectorEnv(VectorEnv):
         for j, s in enumerate(seeds):
             self._reset_copy(j, s)
         self._autoreset[:] = False
-        info = {"episode_seed": self.episode_seeds.copy(),
-                "_episode_seed": np.ones(self.num_envs, dtype=bool)}  # fmt: skip
+        info = {
+            "episode_seed": self.episode_seeds.copy(),
+            "_episode_seed": np.ones(self.num_envs, dtype=bool),
+        }
         return self._obs(), info
 
     # --------------------------------------------------------------------- step
@@ -332,13 +365,39 @@ class MamboVectorEnv(VectorEnv):
         np.minimum(self._idx + self.k, self.n, out=self._stop)
         run, fresh = live, self._true
         while True:
-            if not self._kernel(self._kind, run, fresh, a, self._idx, self._stop, self._fn,
-                         self._m_addr, self._d_addrs, self._addr, self._sizes, self._plant.body,
-                         self._wrench,
-                         self._wrench_idx, self._scale, self._M, self._inv, self._lo, self._hi,
-                         self._axes, self._ude, self._fresh, self._psi_r, self._bound,
-                         self._cmd, self._thr, self._sat, self._S, self._excess, self._status,
-                         self._rows):  # fmt: skip
+            if not self._kernel(
+                self._kind,
+                run,
+                fresh,
+                a,
+                self._idx,
+                self._stop,
+                self._fn,
+                self._m_addr,
+                self._d_addrs,
+                self._addr,
+                self._sizes,
+                self._plant.body,
+                self._wrench,
+                self._wrench_idx,
+                self._scale,
+                self._M,
+                self._inv,
+                self._lo,
+                self._hi,
+                self._axes,
+                self._ude,
+                self._fresh,
+                self._psi_r,
+                self._bound,
+                self._cmd,
+                self._thr,
+                self._sat,
+                self._S,
+                self._excess,
+                self._status,
+                self._rows,
+            ):
                 return  # every copy reached its stop
             flagged = np.flatnonzero(run & (self._status != DONE))
             again = np.zeros(self.num_envs, dtype=bool)
@@ -357,8 +416,9 @@ class MamboVectorEnv(VectorEnv):
             run, fresh = again, self._never
 
     def step(self, actions):
-        a = checked_actions(actions, (self.num_envs, len(self.action_labels)), self.action_labels,
-                            "actions")  # fmt: skip
+        a = checked_actions(
+            actions, (self.num_envs, len(self.action_labels)), self.action_labels, "actions"
+        )
         n = self.n
         resetting = self._autoreset
         if resetting.any():
@@ -375,22 +435,46 @@ class MamboVectorEnv(VectorEnv):
         terms, d_end, lost, obs = self._terms, self._d_end, self._lost, self._obs_buf
         tilt, reward = self._tilt, self._reward
         terminated, truncated = self._term, self._trunc
-        nlost, nend = self._outcome(self._idx, n, self._S, self._p_start, self._refs, self._prev,
-                                    a, resetting, self._crashed, self._excess, self.physics_dt,
-                                    self._weights, DISTANCE_CAP_M, -1.0 if maxd is None else maxd,
-                                    self._inv_scale, terms, d_end, lost, obs, tilt, reward,
-                                    terminated, truncated)  # fmt: skip
+        nlost, nend = self._outcome(
+            self._idx,
+            n,
+            self._S,
+            self._p_start,
+            self._refs,
+            self._prev,
+            a,
+            resetting,
+            self._crashed,
+            self._excess,
+            self.physics_dt,
+            self._weights,
+            DISTANCE_CAP_M,
+            -1.0 if maxd is None else maxd,
+            self._inv_scale,
+            terms,
+            d_end,
+            lost,
+            obs,
+            tilt,
+            reward,
+            terminated,
+            truncated,
+        )
         if nlost:  # the end of an episode: rare, one by one
             for j in np.flatnonzero(lost):
                 self._crash(int(j), lost_reason(float(d_end[j]), maxd))
         true = self._true
         named = dict(zip(TERMS, terms.copy(), strict=True))  # rows of one copy
         info: dict[str, Any] = {
-            "reward_terms": {**named, **{f"_{k}": true for k in TERMS}}, "_reward_terms": true,
-            "t_s": self._idx * self.physics_dt, "_t_s": true,
-            "distance_m": d_end.copy(), "_distance_m": true,
-            "tilt_over_bound_rad_s": tilt.copy(), "_tilt_over_bound_rad_s": true,
-        }  # fmt: skip
+            "reward_terms": {**named, **{f"_{k}": true for k in TERMS}},
+            "_reward_terms": true,
+            "t_s": self._idx * self.physics_dt,
+            "_t_s": true,
+            "distance_m": d_end.copy(),
+            "_distance_m": true,
+            "tilt_over_bound_rad_s": tilt.copy(),
+            "_tilt_over_bound_rad_s": true,
+        }
         terminated, truncated, reward = terminated.copy(), truncated.copy(), reward.copy()
         ended = terminated | truncated
         if nend:
@@ -423,11 +507,17 @@ class MamboVectorEnv(VectorEnv):
         trace = buf.trace(k, self._t, self._plant, self._dists[j], refs)
         reason = self._crash_reason[j]
         name = f"policy ({self.env.action_name})"
-        summary = summarize(scenario=sc, controller=name, trace=trace, wall_time_s=0.0,
-                            crash_reason=reason,
-                            crash_time_s=(((k - 1) * self.physics_dt if k else 0.0)
-                                          if reason is not None else None),
-                            interrupted=False)  # fmt: skip
+        summary = summarize(
+            scenario=sc,
+            controller=name,
+            trace=trace,
+            wall_time_s=0.0,
+            crash_reason=reason,
+            crash_time_s=(
+                ((k - 1) * self.physics_dt if k else 0.0) if reason is not None else None
+            ),
+            interrupted=False,
+        )
         return Result(scenario=sc, controller=name, trace=trace, summary=summary)
 
     def close_extras(self, **kwargs: Any) -> None:

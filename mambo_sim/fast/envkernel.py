@@ -56,9 +56,39 @@ def carray(ptr, shape):
     raise RuntimeError("carray runs only inside the compiled kernels (mambo_sim.fast.jit)")
 
 
-def env_step(kind, run, fresh_cmd, A, idx, stop, fn, m_addr, d_addrs, addr, sizes, bid,
-             wrench, wrench_of, scale, M, inv, lo, hi, axes, ude, fresh_ude, psi_r, bound, cmd,
-             thr, sat, S, excess, status, rows):  # fmt: skip
+def env_step(
+    kind,
+    run,
+    fresh_cmd,
+    A,
+    idx,
+    stop,
+    fn,
+    m_addr,
+    d_addrs,
+    addr,
+    sizes,
+    bid,
+    wrench,
+    wrench_of,
+    scale,
+    M,
+    inv,
+    lo,
+    hi,
+    axes,
+    ude,
+    fresh_ude,
+    psi_r,
+    bound,
+    cmd,
+    thr,
+    sat,
+    S,
+    excess,
+    status,
+    rows,
+):
     """Physics of the ``run`` copies for one env step (module docstring); returns how many
     of them did not reach ``stop`` (``status`` not DONE: the Python side looks at those).
 
@@ -86,8 +116,12 @@ def env_step(kind, run, fresh_cmd, A, idx, stop, fn, m_addr, d_addrs, addr, size
         if fresh_cmd[j]:
             a0, a1, a2, a3 = A[j, 0], A[j, 1], A[j, 2], A[j, 3]
             if kind == ROTOR_THRUSTS:
-                f0, f1, f2, f3 = h + a0 * scale[1], h + a1 * scale[2], h + a2 * scale[3], (
-                    h + a3 * scale[4])  # fmt: skip
+                f0, f1, f2, f3 = (
+                    h + a0 * scale[1],
+                    h + a1 * scale[2],
+                    h + a2 * scale[3],
+                    (h + a3 * scale[4]),
+                )
                 for r in range(4):  # Mixer.forward: (F, tau) of the thrusts sent
                     cmd[j, r] = M[r, 0] * f0 + M[r, 1] * f1 + M[r, 2] * f2 + M[r, 3] * f3
                 m = 0
@@ -126,8 +160,23 @@ def env_step(kind, run, fresh_cmd, A, idx, stop, fn, m_addr, d_addrs, addr, size
         i = idx[j]
         st = DONE
         ex_sum = 0.0
-        state = (S[0, j], S[1, j], S[2, j], S[3, j], S[4, j], S[5, j], S[6, j], S[7, j],
-                 S[8, j], S[9, j], S[10, j], S[11, j], S[12, j], S[13, j], S[14, j])
+        state = (
+            S[0, j],
+            S[1, j],
+            S[2, j],
+            S[3, j],
+            S[4, j],
+            S[5, j],
+            S[6, j],
+            S[7, j],
+            S[8, j],
+            S[9, j],
+            S[10, j],
+            S[11, j],
+            S[12, j],
+            S[13, j],
+            S[14, j],
+        )
         while i < stop[j]:
             if w >= 0:
                 for c in range(6):
@@ -173,16 +222,50 @@ def env_step(kind, run, fresh_cmd, A, idx, stop, fn, m_addr, d_addrs, addr, size
 def _axis(j, x, e, e_dot, axes, ude, cmd, dt) -> float:
     """Axis x of copy j's UDE attitude loop (``attitude_axis``, eq 30): its torque; eps and
     D-hat into the signals' columns of ``cmd``."""
-    a, b, eps, u_d, tau = attitude_axis(0.0, ude[j, x, 0], ude[j, x, 1], axes[x, 0], axes[x, 1],
-                                        axes[x, 2], axes[x, 3], e, e_dot, 0.0, dt)  # fmt: skip
+    a, b, eps, u_d, tau = attitude_axis(
+        0.0,
+        ude[j, x, 0],
+        ude[j, x, 1],
+        axes[x, 0],
+        axes[x, 1],
+        axes[x, 2],
+        axes[x, 3],
+        e,
+        e_dot,
+        0.0,
+        dt,
+    )
     ude[j, x, 0], ude[j, x, 1] = a, b
     cmd[j, 7 + x] = eps  # the signals, in core.ATTITUDE_SIGNALS' order
     cmd[j, 10 + x] = -u_d
     return tau
 
 
-def env_outcome(idx, n, S, p_start, refs, prev, A, resetting, crashed, excess, dt, w, cap,
-                maxd, inv_scale, terms, d_end, lost, obs, tilt, reward, term, trunc):  # fmt: skip
+def env_outcome(
+    idx,
+    n,
+    S,
+    p_start,
+    refs,
+    prev,
+    A,
+    resetting,
+    crashed,
+    excess,
+    dt,
+    w,
+    cap,
+    maxd,
+    inv_scale,
+    terms,
+    d_end,
+    lost,
+    obs,
+    tilt,
+    reward,
+    term,
+    trunc,
+):
     """``MamboEnv.step``'s outcome for every copy, after its physics: the distance to the
     reference of the step's end ``d_end``, the copies farther than ``maxd`` (< 0: none) that
     had not crashed (``lost``, named by the caller), the reward terms (``reward.TERMS``'
@@ -198,8 +281,9 @@ def env_outcome(idx, n, S, p_start, refs, prev, A, resetting, crashed, excess, d
         i = idx[j] if idx[j] < n else n
         rx, ry, rz = refs[i, 0], refs[i, 1], refs[i, 2]
         de = math.sqrt((S[0, j] - rx) ** 2 + (S[1, j] - ry) ** 2 + (S[2, j] - rz) ** 2)
-        ds = math.sqrt((p_start[0, j] - rx) ** 2 + (p_start[1, j] - ry) ** 2
-                       + (p_start[2, j] - rz) ** 2)  # fmt: skip
+        ds = math.sqrt(
+            (p_start[0, j] - rx) ** 2 + (p_start[1, j] - ry) ** 2 + (p_start[2, j] - rz) ** 2
+        )
         d_end[j] = de
         lost[j] = maxd >= 0.0 and not crashed[j] and not resetting[j] and de > maxd
         tilt[j] = excess[j] * dt

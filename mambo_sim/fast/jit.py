@@ -44,26 +44,50 @@ from mambo_sim.plant.mjlib import libmujoco
 #: state conversion, the plant effects' wrench, the sensors' reading and the loops themselves.
 KERNEL_SOURCES = {
     "controllers.ude": ("ude_term", "ude_start", "attitude_axis", "position_axis"),
-    "controllers.bounded": ("bounded_floor_limit", "bounded_reset", "bounded_input",
-                            "bounded_rate", "bounded_rate_limit", "midpoint_sigma",
-                            "bounded_advance"),
-    "controllers.stages": ("remainder_2pi", "body_from_world", "k_b_world", "altitude_start",
-                           "altitude_loop", "position_start", "position_loop",
-                           "attitude_start", "attitude_loop"),
+    "controllers.bounded": (
+        "bounded_floor_limit",
+        "bounded_reset",
+        "bounded_input",
+        "bounded_rate",
+        "bounded_rate_limit",
+        "midpoint_sigma",
+        "bounded_advance",
+    ),
+    "controllers.stages": (
+        "remainder_2pi",
+        "body_from_world",
+        "k_b_world",
+        "altitude_start",
+        "altitude_loop",
+        "position_start",
+        "position_loop",
+        "attitude_start",
+        "attitude_loop",
+    ),
     "controllers.cascade": ("cascade_reset", "cascade_step"),
-    "mambo_sim.plant.frames": ("state_tuple_from_mujoco", "body_rates_from_euler_rates",
-                               "euler_rates_from_body_rates"),
+    "mambo_sim.plant.frames": (
+        "state_tuple_from_mujoco",
+        "body_rates_from_euler_rates",
+        "euler_rates_from_body_rates",
+    ),
     "mambo_sim.plant.aero": ("rotor_speed", "ground_extra", "effects_wrench"),
     "controllers.mixer": ("mix_thrusts", "matrix_rows", "limits4"),
     "mambo_sim.plant.sensors": ("pose_sample", "sensor_reading"),
     "mambo_sim.pipeline.stages": ("crash_screen", "disturbance_wrench"),
-    "mambo_sim.fast.kernels": ("mix_clip", "step_chunk", "cascade_variants",
-                               "sense_variants", "control_variants"),
+    "mambo_sim.fast.kernels": (
+        "mix_clip",
+        "step_chunk",
+        "cascade_variants",
+        "sense_variants",
+        "control_variants",
+    ),
     "mambo_sim.fast.envkernel": ("env_step", "_axis", "env_outcome"),
-}  # fmt: skip
+}
 
-COMPILE_NOTICE = ("mambo-sim: compiling the fast loop (nothing in numba's cache for this "
-                  "install yet: the first run after an install or an edit; 5-30 s, once)")
+COMPILE_NOTICE = (
+    "mambo-sim: compiling the fast loop (nothing in numba's cache for this "
+    "install yet: the first run after an install or an edit; 5-30 s, once)"
+)
 
 _lock = threading.Lock()
 _announced = False
@@ -89,8 +113,7 @@ def source_files(sources: dict[str, tuple[str, ...]] | None = None) -> list[Path
     return files
 
 
-def cache_dir(sources: dict[str, tuple[str, ...]] | None = None, root: Path | None = None
-              ) -> Path:  # fmt: skip
+def cache_dir(sources: dict[str, tuple[str, ...]] | None = None, root: Path | None = None) -> Path:
     """The cache directory of these sources: ``root`` (default ``$MAMBO_SIM_CACHE_DIR`` or
     ``~/.cache/mambo-sim``) / ``numba-<hash of every source file and the versions>``."""
     import llvmlite
@@ -109,10 +132,12 @@ def cache_dir(sources: dict[str, tuple[str, ...]] | None = None, root: Path | No
     return root / f"numba-{h.hexdigest()[:20]}"
 
 
-def compile_sources(sources: dict[str, tuple[str, ...]], cache: Path,
-                    extra: dict[str, object] | None = None,
-                    overrides: dict[str, dict[str, object]] | None = None,
-                    ) -> types.SimpleNamespace:  # fmt: skip
+def compile_sources(
+    sources: dict[str, tuple[str, ...]],
+    cache: Path,
+    extra: dict[str, object] | None = None,
+    overrides: dict[str, dict[str, object]] | None = None,
+) -> types.SimpleNamespace:
     """numba dispatchers (``cache=True`` into ``cache``) of ``sources``' functions, each
     seeing the others compiled (under any name a module binds them to: an alias such as
     ``kernels.control_step`` or a re-export); ``extra`` binds further global names
@@ -133,8 +158,9 @@ def compile_sources(sources: dict[str, tuple[str, ...]], cache: Path,
     config.CACHE_DIR = str(cache)  # read when each dispatcher picks its cache locator
     try:
         for name, (modname, fn) in funcs.items():
-            copy = types.FunctionType(fn.__code__, spaces[modname], fn.__name__,
-                                      fn.__defaults__, fn.__closure__)  # fmt: skip
+            copy = types.FunctionType(
+                fn.__code__, spaces[modname], fn.__name__, fn.__defaults__, fn.__closure__
+            )
             copy.__qualname__ = fn.__qualname__
             copy.__module__ = fn.__module__
             compiled[name] = numba.njit(cache=True, nogil=True)(copy)
@@ -201,9 +227,13 @@ def _intrinsics() -> dict[str, object]:
     import numba
     from numba.np.unsafe.ndarray import to_fixed_tuple
 
-    return {"mj_step_raw": _mj_step_intrinsic(), "to_fixed_tuple": to_fixed_tuple,
-            "f64_at": _pointer_intrinsic("float64"), "i32_at": _pointer_intrinsic("int32"),
-            "carray": numba.carray}  # fmt: skip
+    return {
+        "mj_step_raw": _mj_step_intrinsic(),
+        "to_fixed_tuple": to_fixed_tuple,
+        "f64_at": _pointer_intrinsic("float64"),
+        "i32_at": _pointer_intrinsic("int32"),
+        "carray": numba.carray,
+    }
 
 
 @functools.cache
@@ -244,10 +274,18 @@ def plugin_kernels(step, n_cmd: int, n_cstate: int) -> types.SimpleNamespace:
                 control = numba.njit(cache=True, nogil=True)(step)
             finally:
                 config.CACHE_DIR = saved
-        ns = compile_sources(sources, cache, extra=_intrinsics(),
-                             overrides={"mambo_sim.fast.kernels": {
-                                 "control_step": control, "N_CMD": int(n_cmd),
-                                 "N_CSTATE": int(n_cstate)}})  # fmt: skip
+        ns = compile_sources(
+            sources,
+            cache,
+            extra=_intrinsics(),
+            overrides={
+                "mambo_sim.fast.kernels": {
+                    "control_step": control,
+                    "N_CMD": int(n_cmd),
+                    "N_CSTATE": int(n_cstate),
+                }
+            },
+        )
     ns.control_step = control
     ns.cache_dir = cache
     return ns

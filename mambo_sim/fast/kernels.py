@@ -132,8 +132,9 @@ class RowArrays(NamedTuple):
     measured: np.ndarray  # (n, 15) or (0, 15): the controller's (measured) states
 
 
-def step_chunk(i0, i1, skip_screen, decim, dt, P, C_arr, hold, pose_hold, refs, mj, mixer,
-               dist, E, sens, out):  # fmt: skip
+def step_chunk(
+    i0, i1, skip_screen, decim, dt, P, C_arr, hold, pose_hold, refs, mj, mixer, dist, E, sens, out
+):
     """Steps ``i0 .. i1 - 1`` of the compiled loop; returns ``(i, status)``.
 
     ``P``, ``C_arr``: the control stage's constants and state (``control_step``); ``C_arr``
@@ -178,13 +179,22 @@ def step_chunk(i0, i1, skip_screen, decim, dt, P, C_arr, hold, pose_hold, refs, 
         if sens_on:
             # sensors.Sensors.measure: the sample of step j = max(i - delay, 0), true state
             j = i - delay if i >= delay else 0
-            sample = state if j == i else to_fixed_tuple(
-                rows[j, c_state : c_state + N_STATE], N_STATE)  # fmt: skip
+            sample = (
+                state if j == i else to_fixed_tuple(rows[j, c_state : c_state + N_STATE], N_STATE)
+            )
             if refreshed[i]:
                 en = pose_noise[pose_count[i] - 1]
                 pose = pose_sample(sample, en[0], en[1], en[2], en[3], en[4], en[5])
-            seen = sensor_reading(sample, pose, att_noise[j, 0], att_noise[j, 1], att_noise[j, 2],
-                                  rate_noise[j, 0], rate_noise[j, 1], rate_noise[j, 2])
+            seen = sensor_reading(
+                sample,
+                pose,
+                att_noise[j, 0],
+                att_noise[j, 1],
+                att_noise[j, 2],
+                rate_noise[j, 0],
+                rate_noise[j, 1],
+                rate_noise[j, 2],
+            )
             for k in range(N_STATE):
                 measured[i, k] = seen[k]
         if i % decim == 0:
@@ -201,9 +211,20 @@ def step_chunk(i0, i1, skip_screen, decim, dt, P, C_arr, hold, pose_hold, refs, 
             fx = fy = fz = tx = ty = tz = 0.0
             if dist_mode != 0:  # the one disturbance stage (pipeline.stages)
                 fx, fy, fz, tx, ty, tz = disturbance_wrench(
-                    fw[i], tw[i], fb[i], tb[i], eta[i] if eta.shape[0] != 0 else fw[i],
-                    xmat[bid], state[6], state[7], Ix, Iy, Iz, dist_mode == 2,
-                    eta.shape[0] != 0)  # fmt: skip
+                    fw[i],
+                    tw[i],
+                    fb[i],
+                    tb[i],
+                    eta[i] if eta.shape[0] != 0 else fw[i],
+                    xmat[bid],
+                    state[6],
+                    state[7],
+                    Ix,
+                    Iy,
+                    Iz,
+                    dist_mode == 2,
+                    eta.shape[0] != 0,
+                )
             if dist_mode != 0:
                 wrench[i, 0], wrench[i, 1], wrench[i, 2] = fx, fy, fz
                 wrench[i, 3], wrench[i, 4], wrench[i, 5] = tx, ty, tz
@@ -262,8 +283,9 @@ def cascade_variants(P, C, S, R, out, active) -> None:
             continue
         state = to_fixed_tuple(S[:, j].copy(), N_STATE)
         ref = to_fixed_tuple(R[:, j].copy(), N_REF)
-        c_new, cmd = cascade_step(to_fixed_tuple(P[j], N_PARAMS), to_fixed_tuple(C[j], N_CSTATE),
-                                  state, ref)  # fmt: skip
+        c_new, cmd = cascade_step(
+            to_fixed_tuple(P[j], N_PARAMS), to_fixed_tuple(C[j], N_CSTATE), state, ref
+        )
         for k in range(N_CSTATE):
             C[j, k] = c_new[k]
         for k in range(N_CMD):
@@ -296,8 +318,15 @@ def control_variants(P, C, S, R, out, active, inv, lo, hi, thr, mask, bad) -> No
         bad[j] = False
         if not active[j]:
             continue
-        f0, f1, f2, f3, m = mix_thrusts(matrix_rows(inv[j]), limits4(lo[j]), limits4(hi[j]),
-                                        out[0, j], out[1, j], out[2, j], out[3, j])  # fmt: skip
+        f0, f1, f2, f3, m = mix_thrusts(
+            matrix_rows(inv[j]),
+            limits4(lo[j]),
+            limits4(hi[j]),
+            out[0, j],
+            out[1, j],
+            out[2, j],
+            out[3, j],
+        )
         if not (f0 == f0 and f1 == f1 and f2 == f2 and f3 == f3):
             bad[j] = True
         thr[0, j], thr[1, j], thr[2, j], thr[3, j] = f0, f1, f2, f3

@@ -64,8 +64,10 @@ def ncon_offset() -> int:
         off = timer.ctypes.data - d._address + len(d.timer) * timer.strides[0]
         got = ctypes.c_int.from_address(d._address + off).value
         if got != d.ncon or d.ncon != want:
-            raise RuntimeError(f"mjData.ncon is not after mjData.timer here (read {got}, "
-                               f"ncon {d.ncon}): unknown MuJoCo layout")  # fmt: skip
+            raise RuntimeError(
+                f"mjData.ncon is not after mjData.timer here (read {got}, "
+                f"ncon {d.ncon}): unknown MuJoCo layout"
+            )
         offsets.add(off)
     if len(offsets) != 1:
         raise RuntimeError("mjData.ncon offset differs between models")
@@ -89,11 +91,24 @@ class CompiledLoop:
     ``measured_rows`` ((n, 15), ``RowBuffer.measured``).
     """
 
-    def __init__(self, plant, ctrl, refs: np.ndarray, dist, wrench: np.ndarray,
-                 rows: np.ndarray, cols: dict[str, slice], decim: int, dt: float,
-                 hover_N: float, *, effects: tuple | None = None,
-                 effect_rows: np.ndarray | None = None, sensors=None,
-                 measured_rows: np.ndarray | None = None) -> None:  # fmt: skip
+    def __init__(
+        self,
+        plant,
+        ctrl,
+        refs: np.ndarray,
+        dist,
+        wrench: np.ndarray,
+        rows: np.ndarray,
+        cols: dict[str, slice],
+        decim: int,
+        dt: float,
+        hover_N: float,
+        *,
+        effects: tuple | None = None,
+        effect_rows: np.ndarray | None = None,
+        sensors=None,
+        measured_rows: np.ndarray | None = None,
+    ) -> None:
         m, d = plant.model, plant.data
         n = len(refs)
         self._plant = plant  # keeps the MjModel/MjData (and so the addresses) alive
@@ -123,13 +138,21 @@ class CompiledLoop:
         def series(a):
             return zeros if a is None else np.ascontiguousarray(a, dtype=float)
 
-        body_terms = dist.force_body is not None or dist.torque_body is not None or (
-            dist.accel_eta is not None)  # fmt: skip
+        body_terms = (
+            dist.force_body is not None
+            or dist.torque_body is not None
+            or (dist.accel_eta is not None)
+        )
         self._dist_mode = 0 if not dist.active else (2 if body_terms else 1)
         # the arrays, then DisturbanceArrays of them (below)
         eta = _EMPTY3 if dist.accel_eta is None else series(dist.accel_eta)
-        self._dist: Any = (series(dist.force_world), series(dist.torque_world),
-                           series(dist.force_body), series(dist.torque_body), eta)  # fmt: skip
+        self._dist: Any = (
+            series(dist.force_world),
+            series(dist.torque_world),
+            series(dist.force_body),
+            series(dist.torque_body),
+            eta,
+        )
         self._inertia = np.array(plant.inertia_kgm2, dtype=float)
         if (effects is None) != (effect_rows is None):
             raise ValueError("effects and effect_rows go together")
@@ -141,16 +164,25 @@ class CompiledLoop:
         self._sensors: tuple  # (delay steps, pose_update, pose_count, three noise arrays)
         self._measured: np.ndarray
         if sensors is None:  # empty arrays of the same types: one compiled signature
-            self._sensors = (0, np.zeros(0, dtype=bool), np.zeros(0, dtype=np.int64),
-                             np.zeros((0, 6)), np.zeros((0, 3)), np.zeros((0, 3)))  # fmt: skip
+            self._sensors = (
+                0,
+                np.zeros(0, dtype=bool),
+                np.zeros(0, dtype=np.int64),
+                np.zeros((0, 6)),
+                np.zeros((0, 3)),
+                np.zeros((0, 3)),
+            )
             self._measured = np.zeros((0, 15))
         else:
-            self._sensors = (int(sensors.delay_steps),
-                             np.ascontiguousarray(sensors.pose_update, dtype=bool),
-                             np.ascontiguousarray(sensors.pose_count, dtype=np.int64),
-                             *(np.ascontiguousarray(a, dtype=float) for a in (
-                                 sensors.pose_noise, sensors.attitude_noise,
-                                 sensors.rate_noise)))  # fmt: skip
+            self._sensors = (
+                int(sensors.delay_steps),
+                np.ascontiguousarray(sensors.pose_update, dtype=bool),
+                np.ascontiguousarray(sensors.pose_count, dtype=np.int64),
+                *(
+                    np.ascontiguousarray(a, dtype=float)
+                    for a in (sensors.pose_noise, sensors.attitude_noise, sensors.rate_noise)
+                ),
+            )
             assert measured_rows is not None  # the caller's rows for the measured state
             self._measured = measured_rows
         self._pose = np.zeros(6)  # the held pose estimate (sensors.Sensors.measure's)
@@ -159,10 +191,13 @@ class CompiledLoop:
         # the row layout (mambo_sim.run.trace.row_layout): the kernel writes the cascade's
         # command and its signals as one run of N_CMD columns
         if cols["signals"].start != cols["command"].stop or (
-                cols["signals"].stop - cols["command"].start != n_cmd):  # fmt: skip
+            cols["signals"].stop - cols["command"].start != n_cmd
+        ):
             raise ValueError(f"row layout {cols}: command and signals are not {n_cmd} columns")
-        self._cols = np.array([cols[k].start for k in ("state", "command", "thrust_cmd", "thrust",
-                                                       "qpos", "sat")], dtype=np.int64)
+        self._cols = np.array(
+            [cols[k].start for k in ("state", "command", "thrust_cmd", "thrust", "qpos", "sat")],
+            dtype=np.int64,
+        )
         self._decim = int(decim)
         self._dt = float(dt)
         self._fn = mj_step_address()
@@ -174,14 +209,28 @@ class CompiledLoop:
         self._warn0 = self._warn.copy()
         self._bid = int(plant.body)
         # the kernel's named argument groups (fast.kernels), built once: live views of d
-        self._mj = MjArrays(self._fn, self._m_addr, self._d_addr, d.qpos, d.qvel, d.ctrl,
-                            d.xfrc_applied, d.xmat, d.actuator_force, d.act, self._ncon,
-                            self._warn, self._warn0, self._bid)  # fmt: skip
+        self._mj = MjArrays(
+            self._fn,
+            self._m_addr,
+            self._d_addr,
+            d.qpos,
+            d.qvel,
+            d.ctrl,
+            d.xfrc_applied,
+            d.xmat,
+            d.actuator_force,
+            d.act,
+            self._ncon,
+            self._warn,
+            self._warn0,
+            self._bid,
+        )
         self._mixer = MixerArrays(self._inv, self._lo, self._hi)
         self._dist = DisturbanceArrays(self._dist_mode, *self._dist, self._inertia)
         self._sensors = SensorArrays(*self._sensors)
-        self._out = RowArrays(self._rows, self._cols, self._wrench, self._effect_rows,
-                              self._measured)  # fmt: skip
+        self._out = RowArrays(
+            self._rows, self._cols, self._wrench, self._effect_rows, self._measured
+        )
 
     def load(self) -> None:
         """Get the machine code (run no step): loaded from the cache, or compiled once, which
@@ -209,22 +258,39 @@ class CompiledLoop:
             cstate, cmd = step(self._P, tuple(self._C.tolist()), state, ref)
         except Exception as exc:  # numba's TypingError and the like: the plug-in's fault
             first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-            raise ControllerError(f"{where} does not compile or run in numba's nopython mode: "
-                                  f"{first}", controller=self._name) from exc  # fmt: skip
+            raise ControllerError(
+                f"{where} does not compile or run in numba's nopython mode: {first}",
+                controller=self._name,
+            ) from exc
         if len(cstate) != len(self._C) or len(cmd) != self._n_cmd:
             raise ControllerError(
                 f"{where} returned a state of {len(cstate)} floats (expected "
                 f"{len(self._C)}, as CompiledControl.state) and a command of {len(cmd)} "
                 f"(expected {self._n_cmd}: F, 3 torques, 3 references and the "
                 f"{self._n_cmd - len(COMMAND_FIELDS)} declared signals)",
-                controller=self._name)  # fmt: skip
+                controller=self._name,
+            )
 
     def run(self, i0: int, i1: int, skip_screen: int = -1) -> tuple[int, int]:
         """Steps ``i0 .. i1 - 1`` (fewer on a status other than DONE)."""
-        i, status = self._k.step_chunk(i0, i1, skip_screen, self._decim, self._dt, self._P,
-                                       self._C, self._hold, self._pose, self._refs, self._mj,
-                                       self._mixer, self._dist, self._E, self._sensors,
-                                       self._out)  # fmt: skip
+        i, status = self._k.step_chunk(
+            i0,
+            i1,
+            skip_screen,
+            self._decim,
+            self._dt,
+            self._P,
+            self._C,
+            self._hold,
+            self._pose,
+            self._refs,
+            self._mj,
+            self._mixer,
+            self._dist,
+            self._E,
+            self._sensors,
+            self._out,
+        )
         return int(i), int(status)
 
     def new_warnings(self) -> list[int]:

@@ -30,8 +30,21 @@ def crash_screen(state, qpos, ncon: int) -> bool:
     return not finite or tipped or ncon != 0
 
 
-def disturbance_wrench(fw, tw, fb, tb, eta, r, phi: float, theta: float, Ix: float, Iy: float,
-                       Iz: float, body: bool, with_eta: bool) -> tuple:  # fmt: skip
+def disturbance_wrench(
+    fw,
+    tw,
+    fb,
+    tb,
+    eta,
+    r,
+    phi: float,
+    theta: float,
+    Ix: float,
+    Iy: float,
+    Iz: float,
+    body: bool,
+    with_eta: bool,
+) -> tuple:
     """The disturbance's world wrench of one step, (fx, fy, fz, tx, ty, tz) (N, N m, MuJoCo's
     z-up world, about the centre of mass): what goes into ``xfrc_applied``.
 

@@ -60,12 +60,26 @@ def rotor_drag_force_body(
 #: k per body axis, the rotors' (x, y) from the centre of mass and their (x, y, z) from the
 #: body origin (FLU, m).
 EFFECTS_FIELDS = (
-    "gyroscopic", "body_drag", "rotor_drag", "ground_effect", "lagged",
-    "inv_h_F", "J", "thrust_gain", "R", "z_min", "floor",
-    "D_x", "D_y", "D_z", "k_x", "k_y", "k_z",
+    "gyroscopic",
+    "body_drag",
+    "rotor_drag",
+    "ground_effect",
+    "lagged",
+    "inv_h_F",
+    "J",
+    "thrust_gain",
+    "R",
+    "z_min",
+    "floor",
+    "D_x",
+    "D_y",
+    "D_z",
+    "k_x",
+    "k_y",
+    "k_z",
     *(f"rotor{k}_{a}" for k in range(1, 5) for a in ("px", "py")),
     *(f"rotor{k}_{a}" for k in range(1, 5) for a in ("ox", "oy", "oz")),
-)  # fmt: skip
+)
 N_EFFECTS = len(EFFECTS_FIELDS)
 LAGGED = EFFECTS_FIELDS.index("lagged")
 
@@ -88,13 +102,21 @@ def effects_params(plant, cfg) -> tuple | None:
     return (
         *(1.0 if f else 0.0 for f in flags),
         1.0 / nominal.h_F,  # commanded thrust -> rotor speed^2 (the ESC's map)
-        float(plant.constants.propeller_inertia), float(plant.thrust_gain), R,
-        float(cfg.ground_effect_min_z_over_R) * R, float(plant.floor_height_m),
-        Dx, Dy, Dz, kx, ky, kz,
+        float(plant.constants.propeller_inertia),
+        float(plant.thrust_gain),
+        R,
+        float(cfg.ground_effect_min_z_over_R) * R,
+        float(plant.floor_height_m),
+        Dx,
+        Dy,
+        Dz,
+        kx,
+        ky,
+        kz,
         *(float(v) for x, y, _ in rotors for v in (x, y)),
         # from the body origin (qpos[0:3]), for the rotors' heights
         *(float(v) for x, y, z in rotors for v in (x + com[0], y + com[1], z + com[2])),
-    )  # fmt: skip
+    )
 
 
 def rotor_speed(f: float, inv_hF: float) -> float:
@@ -102,8 +124,19 @@ def rotor_speed(f: float, inv_hF: float) -> float:
     return math.sqrt(f * inv_hF) if f > 0.0 else 0.0
 
 
-def ground_extra(z0: float, r20: float, r21: float, r22: float, ox: float, oy: float,
-                 oz: float, zmin: float, R: float, gain: float, f: float) -> float:  # fmt: skip
+def ground_extra(
+    z0: float,
+    r20: float,
+    r21: float,
+    r22: float,
+    ox: float,
+    oy: float,
+    oz: float,
+    zmin: float,
+    R: float,
+    gain: float,
+    f: float,
+) -> float:
     """The thrust (N, along body +z) that ground effect adds to a rotor at (ox, oy, oz) from
     the body origin (FLU) making f: (T_IGE / T_OGE - 1) gain f, ``ground_effect_ratio`` with
     the rotor's height above the floor (z0: the origin's; r2*: the body axes' world z)."""
@@ -123,9 +156,45 @@ def effects_wrench(E: tuple, qpos, qvel, f0: float, f1: float, f2: float, f3: fl
     loops call it through ``plant_effects``, ``mambo_sim.fast`` compiles it (no fastmath:
     every operation the IEEE one, in the order written, so the same bits).
     """
-    (gyro, body_drag, rotor_drag, ground, _, inv_hF, J, gain, R, zmin, floor,
-     Dx, Dy, Dz, kx, ky, kz, p1x, p1y, p2x, p2y, p3x, p3y, p4x, p4y,
-     o1x, o1y, o1z, o2x, o2y, o2z, o3x, o3y, o3z, o4x, o4y, o4z) = E  # fmt: skip
+    (
+        gyro,
+        body_drag,
+        rotor_drag,
+        ground,
+        _,
+        inv_hF,
+        J,
+        gain,
+        R,
+        zmin,
+        floor,
+        Dx,
+        Dy,
+        Dz,
+        kx,
+        ky,
+        kz,
+        p1x,
+        p1y,
+        p2x,
+        p2y,
+        p3x,
+        p3y,
+        p4x,
+        p4y,
+        o1x,
+        o1y,
+        o1z,
+        o2x,
+        o2y,
+        o2z,
+        o3x,
+        o3y,
+        o3z,
+        o4x,
+        o4y,
+        o4z,
+    ) = E
     w, a, b, c = qpos[3], qpos[4], qpos[5], qpos[6]
     # R: body FLU -> world z-up, from the unit quaternion (w, a, b, c)
     r00, r01, r02 = 1.0 - 2.0 * (b * b + c * c), 2.0 * (a * b - w * c), 2.0 * (a * c + w * b)
@@ -134,8 +203,12 @@ def effects_wrench(E: tuple, qpos, qvel, f0: float, f1: float, f2: float, f3: fl
     fbx = fby = fbz = tbx = tby = 0.0
     s1 = s2 = s3 = s4 = 0.0
     if gyro != 0.0 or rotor_drag != 0.0:
-        s1, s2, s3, s4 = (rotor_speed(f0, inv_hF), rotor_speed(f1, inv_hF),
-                          rotor_speed(f2, inv_hF), rotor_speed(f3, inv_hF))  # fmt: skip
+        s1, s2, s3, s4 = (
+            rotor_speed(f0, inv_hF),
+            rotor_speed(f1, inv_hF),
+            rotor_speed(f2, inv_hF),
+            rotor_speed(f3, inv_hF),
+        )
         if gyro != 0.0:
             # gyroscopic_torque_frd in FLU: -w x h, h = J Omega z, Omega = w2 + w4 - w1 - w3
             jo = J * (s2 + s4 - s1 - s3)

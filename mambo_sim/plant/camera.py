@@ -72,8 +72,10 @@ def open_gl_context(width: int, height: int, backend: str = "auto"):
 
     bad = os.environ.get(INVALID_MUJOCO_GL_VAR)
     if bad is not None:  # set aside when mambo_sim was imported (mambo_sim/__init__.py)
-        raise CameraError(f"MUJOCO_GL={bad!r} is not an OpenGL backend: expected egl or "
-                          "osmesa (or unset: EGL, then OSMesa) for offscreen rendering")
+        raise CameraError(
+            f"MUJOCO_GL={bad!r} is not an OpenGL backend: expected egl or "
+            "osmesa (or unset: EGL, then OSMesa) for offscreen rendering"
+        )
     if backend == "auto":
         env = os.environ.get("MUJOCO_GL", "").strip().lower()
         order = [env] if env in BACKENDS else []
@@ -115,8 +117,9 @@ def free_gl(gl, ctx) -> None:
 class OffscreenCamera:
     """Renders one model camera into (H, W, 3) uint8 images; ``close`` frees the context."""
 
-    def __init__(self, model: mujoco.MjModel, name: str, width: int, height: int,
-                 backend: str = "auto") -> None:  # fmt: skip
+    def __init__(
+        self, model: mujoco.MjModel, name: str, width: int, height: int, backend: str = "auto"
+    ) -> None:
         cid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, name)
         if cid < 0:
             raise CameraError(f"the model has no camera named {name!r}")
@@ -156,8 +159,9 @@ class OffscreenCamera:
         mujoco.mj_kinematics(m, d)
         mujoco.mj_camlight(m, d)
         self._gl.make_current()
-        mujoco.mjv_updateScene(m, d, self._option, None, self._cam,
-                               mujoco.mjtCatBit.mjCAT_ALL, self._scene)  # fmt: skip
+        mujoco.mjv_updateScene(
+            m, d, self._option, None, self._cam, mujoco.mjtCatBit.mjCAT_ALL, self._scene
+        )
         flags = self._scene.flags
         flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
         flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
@@ -240,8 +244,9 @@ def image_motion(images: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray
     return diff, flow, peak
 
 
-def record_camera(plant, cfg, t: np.ndarray, qpos: np.ndarray, qvel_ang_flu: np.ndarray,
-                  dt: float) -> CameraFrames:  # fmt: skip
+def record_camera(
+    plant, cfg, t: np.ndarray, qpos: np.ndarray, qvel_ang_flu: np.ndarray, dt: float
+) -> CameraFrames:
     """Render the frames of a finished run (Trace rows ``t``, ``qpos``, body rates FLU)."""
     n = len(t)
     steps = steps_at_rate(cfg.rate_hz, n, dt)

@@ -44,8 +44,12 @@ def shape_values(d, t: np.ndarray, *, seed: int) -> np.ndarray:
         inside = on & (tau < d.duration_s)
         return np.where(inside, 1.0 / d.duration_s, 0.0)
     if d.shape == "random":
-        return band_limited_noise(len(t), float(t[1] - t[0]) if len(t) > 1 else 1.0,
-                                  d.bandwidth_hz, seed=seed) * on[:, None]  # fmt: skip
+        return (
+            band_limited_noise(
+                len(t), float(t[1] - t[0]) if len(t) > 1 else 1.0, d.bandwidth_hz, seed=seed
+            )
+            * on[:, None]
+        )
     raise ValueError(f"unknown disturbance shape {d.shape!r}")
 
 
@@ -81,13 +85,19 @@ class DisturbanceSeries:
     def active(self) -> bool:
         return any(
             v is not None
-            for v in (self.force_world, self.torque_world, self.force_body, self.torque_body,
-                      self.accel_eta)
-        )  # fmt: skip
+            for v in (
+                self.force_world,
+                self.torque_world,
+                self.force_body,
+                self.torque_body,
+                self.accel_eta,
+            )
+        )
 
 
-def disturbance_series(scenario: Scenario, t: np.ndarray, *, plant_mass_kg: float
-                       ) -> DisturbanceSeries:  # fmt: skip
+def disturbance_series(
+    scenario: Scenario, t: np.ndarray, *, plant_mass_kg: float
+) -> DisturbanceSeries:
     """Sum every disturbance of a scenario into per-step arrays."""
     n = len(t)
     parts = {k: np.zeros((n, 3)) for k in ("fw", "tw", "fb", "tb", "eta")}

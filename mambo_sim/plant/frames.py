@@ -127,16 +127,27 @@ def state_tuple_from_mujoco(qpos, qvel) -> tuple:
     a = sphi * q + cphi * r
     phi_dot, theta_dot, psi_dot = p + a * ttheta, cphi * q - sphi * r, a / ctheta
     return (
-        qpos[0], -qpos[1], -qpos[2],
-        qvel[0], -qvel[1], -qvel[2],
-        phi, theta, psi,
-        phi_dot, theta_dot, psi_dot,
-        p, q, r,
-    )  # fmt: skip
+        qpos[0],
+        -qpos[1],
+        -qpos[2],
+        qvel[0],
+        -qvel[1],
+        -qvel[2],
+        phi,
+        theta,
+        psi,
+        phi_dot,
+        theta_dot,
+        psi_dot,
+        p,
+        q,
+        r,
+    )
 
 
-def states_from_mujoco(qpos: np.ndarray, qvel: np.ndarray, out: np.ndarray | None = None
-                       ) -> np.ndarray:  # fmt: skip
+def states_from_mujoco(
+    qpos: np.ndarray, qvel: np.ndarray, out: np.ndarray | None = None
+) -> np.ndarray:
     """The paper-frame states (15, n) of n free bodies from qpos (n, 7) and qvel (n, 6).
 
     ``state_from_mujoco`` operation for operation on arrays (the vector env's recorded rows):

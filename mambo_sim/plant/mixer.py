@@ -68,8 +68,9 @@ class Mixer:
         ``controllers.mixer.mix_thrusts``, on this model's matrix and limits; a non-finite
         wrench raises ``FloatingPointError`` (never passed on to the rotors).
         """
-        f0, f1, f2, f3, mask = mix_thrusts(self.rows, self.thrust_min_N, self.thrust_max_N,
-                                           F, tau_phi, tau_theta, tau_psi)  # fmt: skip
+        f0, f1, f2, f3, mask = mix_thrusts(
+            self.rows, self.thrust_min_N, self.thrust_max_N, F, tau_phi, tau_theta, tau_psi
+        )
         if not (f0 == f0 and f1 == f1 and f2 == f2 and f3 == f3):
             raise FloatingPointError("mixer received a non-finite wrench")  # NaN: never pass on
         out[0], out[1], out[2], out[3] = f0, f1, f2, f3

@@ -35,8 +35,10 @@ def libmujoco() -> ctypes.CDLL:
     import mujoco
 
     here = Path(mujoco.__file__).parent
-    libs = [*sorted(glob.glob(str(here / "libmujoco*"))),
-            *sorted(glob.glob(str(here / "mujoco*.dll")))]  # fmt: skip
+    libs = [
+        *sorted(glob.glob(str(here / "libmujoco*"))),
+        *sorted(glob.glob(str(here / "mujoco*.dll"))),
+    ]
     if not libs:
         raise RuntimeError(f"no libmujoco next to {mujoco.__file__}")
     return ctypes.CDLL(libs[0])  # already loaded by mujoco: the same library, the same symbols

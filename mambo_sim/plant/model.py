@@ -20,8 +20,13 @@ SCENE_XML = MODELS_DIR / "scene.xml"
 BODY_NAME = "mambo"
 ROTOR_ACTUATORS = ("rotor1", "rotor2", "rotor3", "rotor4")
 NUMERIC_NAMES = (
-    "h_F", "h_M", "rotor_speed_min", "rotor_speed_max", "propeller_inertia", "arm_length",
-)  # fmt: skip
+    "h_F",
+    "h_M",
+    "rotor_speed_min",
+    "rotor_speed_max",
+    "propeller_inertia",
+    "arm_length",
+)
 
 
 @dataclass(frozen=True)

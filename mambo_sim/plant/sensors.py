@@ -69,9 +69,14 @@ class Sensors:
         """(step index, true state) -> measured state, for the Python loops: one function
         with its own memory of past states (built on first use, with the arrays as lists of
         floats, which the compiled loop does not need)."""
-        return _measure_fn(self.delay_steps, self.pose_update.tolist(),
-                           self.pose_count.tolist(), self.pose_noise.tolist(),
-                           self.attitude_noise.tolist(), self.rate_noise.tolist())  # fmt: skip
+        return _measure_fn(
+            self.delay_steps,
+            self.pose_update.tolist(),
+            self.pose_count.tolist(),
+            self.pose_noise.tolist(),
+            self.attitude_noise.tolist(),
+            self.rate_noise.tolist(),
+        )
 
 
 def check_scenario(scenario: Scenario) -> None:
@@ -143,20 +148,29 @@ def build_sensors(scenario: Scenario, n: int, dt: float) -> Sensors | None:
     refreshed[np.flatnonzero(upd)[lost]] = False
     count = np.cumsum(upd, dtype=np.int64)
     pose_noise = np.ascontiguousarray(np.hstack([pos, vel]))
-    return Sensors(delay_steps=N, pose_update=refreshed, seed=seed, pose_count=count,
-                   pose_noise=pose_noise, attitude_noise=att, rate_noise=rate)  # fmt: skip
+    return Sensors(
+        delay_steps=N,
+        pose_update=refreshed,
+        seed=seed,
+        pose_count=count,
+        pose_noise=pose_noise,
+        attitude_noise=att,
+        rate_noise=rate,
+    )
 
 
-def pose_sample(m: tuple, e0: float, e1: float, e2: float, e3: float, e4: float,
-                e5: float) -> tuple:  # fmt: skip
+def pose_sample(
+    m: tuple, e0: float, e1: float, e2: float, e3: float, e4: float, e5: float
+) -> tuple:
     """The pose estimate from the true state ``m`` (a ``State`` tuple) plus its noise:
     (x, y, z, vx, vy, vz)."""
     x, y, z, vx, vy, vz, _, _, _, _, _, _, _, _, _ = m
     return (x + e0, y + e1, z + e2, vx + e3, vy + e4, vz + e5)
 
 
-def sensor_reading(m: tuple, pose: tuple, a0: float, a1: float, a2: float, w0: float,
-                   w1: float, w2: float) -> tuple:  # fmt: skip
+def sensor_reading(
+    m: tuple, pose: tuple, a0: float, a1: float, a2: float, w0: float, w1: float, w2: float
+) -> tuple:
     """The measured state (a ``State`` tuple): the held ``pose``, the attitude and body rates
     of the (delayed) true state ``m`` plus noise a and w, the Euler rates from those
     (``frames.euler_rates_from_body_rates``, as the flight software would).  The one source:
@@ -169,8 +183,9 @@ def sensor_reading(m: tuple, pose: tuple, a0: float, a1: float, a2: float, w0: f
     return (x, y, z, vx, vy, vz, phi, theta, psi, phi_dot, theta_dot, psi_dot, p, q, r)
 
 
-def _measure_fn(N: int, refreshed: list, count: list, pose_noise: list, att: list,
-                rate: list) -> MeasureFn:  # fmt: skip
+def _measure_fn(
+    N: int, refreshed: list, count: list, pose_noise: list, att: list, rate: list
+) -> MeasureFn:
     past: deque = deque(maxlen=N + 1)  # true states of steps max(i - N, 0) .. i
     pose = (0.0,) * 6
 

@@ -41,8 +41,11 @@ def floor_texture(seed: int, size_px: int, texture_size_m: float) -> np.ndarray:
     while size_px / cells >= 2.0:
         grid = rng.random((cells + 1, cells + 1), dtype=np.float32) - 0.5
         # Upsample so that grid points sit size_px / cells pixels apart.
-        big = cv2.resize(grid, (size_px + size_px // cells, size_px + size_px // cells),
-                         interpolation=cv2.INTER_CUBIC)  # fmt: skip
+        big = cv2.resize(
+            grid,
+            (size_px + size_px // cells, size_px + size_px // cells),
+            interpolation=cv2.INTER_CUBIC,
+        )
         img += big[:size_px, :size_px]
         cells *= 2
         # equal amplitude per octave: fine detail stays as strong as the coarse shading,
@@ -63,8 +66,13 @@ def floor_texture(seed: int, size_px: int, texture_size_m: float) -> np.ndarray:
             cv2.circle(img, (int(x), int(y)), max(int(s / 2), 1), float(lv), -1)
         else:
             dx, dy = 0.5 * s * math.cos(a), 0.5 * s * math.sin(a)
-            cv2.line(img, (int(x - dx), int(y - dy)), (int(x + dx), int(y + dy)), float(lv),
-                     max(int(s / 6), 1))  # fmt: skip
+            cv2.line(
+                img,
+                (int(x - dx), int(y - dy)),
+                (int(x + dx), int(y + dy)),
+                float(lv),
+                max(int(s / 6), 1),
+            )
     out = np.clip(img, 0, 255).astype(np.uint8)
     out.setflags(write=False)
     return out
@@ -102,8 +110,13 @@ def apply_floor(spec: mujoco.MjSpec, cfg) -> None:
         mat.rgba = [0.5, 0.5, 0.5, 1.0]
         return
     grey = floor_texture(cfg.floor_seed, cfg.texture_px, cfg.texture_size_m)
-    tex = spec.add_texture(name=TEXTURE_NAME, type=mujoco.mjtTexture.mjTEXTURE_2D,
-                           width=cfg.texture_px, height=cfg.texture_px, nchannel=3)  # fmt: skip
+    tex = spec.add_texture(
+        name=TEXTURE_NAME,
+        type=mujoco.mjtTexture.mjTEXTURE_2D,
+        width=cfg.texture_px,
+        height=cfg.texture_px,
+        nchannel=3,
+    )
     tex.data = np.repeat(grey[:, :, None], 3, axis=2).tobytes()
     textures = ["" for _ in mat.textures]
     textures[int(mujoco.mjtTextureRole.mjTEXROLE_RGB)] = TEXTURE_NAME

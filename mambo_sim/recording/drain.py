@@ -52,10 +52,12 @@ class Drain:
         r, w = os.pipe()
         try:
             self._proc = subprocess.Popen(
-                [sys.executable, "-I", "-S", "-c", _CHILD, str(target)], stdin=r,
-                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                [sys.executable, "-I", "-S", "-c", _CHILD, str(target)],
+                stdin=r,
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
                 start_new_session=True,  # a Ctrl-C on the terminal is the parent's to handle
-            )  # fmt: skip
+            )
         except BaseException:
             os.close(w)
             raise

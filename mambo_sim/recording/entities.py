@@ -15,5 +15,7 @@ BOUNDED_SIGNALS = ("u_xi1", "u_xi2", "u_b1", "u_b2", "k_b1", "k_b2")
 
 #: The UDE estimate plots: loop, channels, unit of D-hat (signal d_hat_<channel>) and of the
 #: injected d (entity /disturbance/<loop>).
-UDE_GROUPS = (("attitude", ("phi", "theta", "psi"), "rad/s^2"),
-              ("position", ("x", "y", "z"), "m/s^2"))  # fmt: skip
+UDE_GROUPS = (
+    ("attitude", ("phi", "theta", "psi"), "rad/s^2"),
+    ("position", ("x", "y", "z"), "m/s^2"),
+)

@@ -28,8 +28,9 @@ class LegendPlace:
     y_range: tuple[float, float] | None  # None: the viewer's own fit (nothing to make room for)
 
 
-def place_legend(series: list[tuple[np.ndarray, np.ndarray]], entries: int,
-                 t_end: float) -> LegendPlace:  # fmt: skip
+def place_legend(
+    series: list[tuple[np.ndarray, np.ndarray]], entries: int, t_end: float
+) -> LegendPlace:
     """The corner and y range for a legend of ``entries`` rows over ``series`` ((t, v) pairs,
     t in s from 0 to ``t_end``)."""
     parts = [(np.asarray(t, float), np.asarray(v, float)) for t, v in series]

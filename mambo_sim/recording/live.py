@@ -69,10 +69,19 @@ def has_display() -> bool:
 class LiveStream:
     """A live view of one run; pass it to ``simulate(..., live=stream)``, then ``close()``."""
 
-    def __init__(self, scenario: Scenario, controller: str, *, connect: str | None = None,
-                 spawn: bool = False, serve: bool = False, grpc_port: int = DEFAULT_GRPC_PORT,
-                 web_port: int = DEFAULT_WEB_PORT, rate_hz: float = DEFAULT_RATE_HZ,
-                 flush_s: float = FLUSH_S) -> None:  # fmt: skip
+    def __init__(
+        self,
+        scenario: Scenario,
+        controller: str,
+        *,
+        connect: str | None = None,
+        spawn: bool = False,
+        serve: bool = False,
+        grpc_port: int = DEFAULT_GRPC_PORT,
+        web_port: int = DEFAULT_WEB_PORT,
+        rate_hz: float = DEFAULT_RATE_HZ,
+        flush_s: float = FLUSH_S,
+    ) -> None:
         import rerun as rr
 
         if sum((connect is not None, spawn, serve)) != 1:
@@ -120,16 +129,22 @@ class LiveStream:
         from mambo_sim.recording.blueprint import blueprint
         from mambo_sim.run.trace import NamedArrays
 
-        self._attached = SimpleNamespace(buf=buf, refs=refs, h_F=plant.constants.h_F, dt=dt,
-                                         stride=max(1, round(1.0 / (self.rate_hz * dt))))
+        self._attached = SimpleNamespace(
+            buf=buf,
+            refs=refs,
+            h_F=plant.constants.h_F,
+            dt=dt,
+            stride=max(1, round(1.0 / (self.rate_hz * dt))),
+        )
         # The recording's blueprint for a run whose controller declares these signals.
         sig = NamedArrays({k: np.zeros(0) for k in buf.units}, buf.units)
         run = SimpleNamespace(trace=SimpleNamespace(command=SimpleNamespace(signals=sig)))
         layout = blueprint([run], [""])
         self._done = 0
         self._stop.clear()
-        self._thread = threading.Thread(target=self._sender, args=(layout,),
-                                        name="mambo-sim-live", daemon=True)  # fmt: skip
+        self._thread = threading.Thread(
+            target=self._sender, args=(layout,), name="mambo-sim-live", daemon=True
+        )
         self._thread.start()
 
         def hook(done: int, total: int) -> None:
@@ -207,17 +222,23 @@ class LiveStream:
         thrust = part["thrust"]
         sat = part["sat"][:, 0].astype(np.int64)
         ref = np.array([a.refs[i] for i in idx], dtype=float).reshape(
-            len(idx), len(Reference._fields))
+            len(idx), len(Reference._fields)
+        )
         zero = np.zeros(len(idx))
         trace = SimpleNamespace(
-            t=idx * a.dt, state=State(*part["state"].T),
+            t=idx * a.dt,
+            state=State(*part["state"].T),
             command=command_arrays(part["command"].T, part["signals"].T, a.buf.units),
-            reference=Reference(*ref.T), rotor_speed_radps=np.sqrt(np.maximum(thrust, 0) / a.h_F),
+            reference=Reference(*ref.T),
+            rotor_speed_radps=np.sqrt(np.maximum(thrust, 0) / a.h_F),
             saturated=((sat[:, None] >> np.arange(4)) & 1).astype(bool),
             disturbance=SimpleNamespace(phi=zero, theta=zero, psi=zero, x=zero, y=zero, z=zero),
-        )  # fmt: skip
-        groups = [g for g in scalar_groups(SimpleNamespace(trace=trace), "", RUN_COLORS[0], "")
-                  if g.entity not in NOT_LIVE]  # fmt: skip
+        )
+        groups = [
+            g
+            for g in scalar_groups(SimpleNamespace(trace=trace), "", RUN_COLORS[0], "")
+            if g.entity not in NOT_LIVE
+        ]
         return groups, time_column(trace.t), part["qpos"]
 
     def _send_rows(self, idx: np.ndarray) -> None:
@@ -230,8 +251,13 @@ class LiveStream:
         rec = self._rec
         for g in groups:
             send_scalar_rows(rec, g.entity, g.values, time_col)
-        rec.send_columns("/world/vehicle", indexes=[time_col], columns=rr.Transform3D.columns(
-            translation=q[:, :3], quaternion=quat_wxyz_to_xyzw(q[:, 3:7])))  # fmt: skip
+        rec.send_columns(
+            "/world/vehicle",
+            indexes=[time_col],
+            columns=rr.Transform3D.columns(
+                translation=q[:, :3], quaternion=quat_wxyz_to_xyzw(q[:, 3:7])
+            ),
+        )
         self.rows_sent += len(idx)
         self.sends += 1
 

@@ -79,31 +79,58 @@ def _series(ins, key: str) -> tuple[np.ndarray, np.ndarray]:
 def _figure(plt, ins):
     w, h = FIG_SIZE_PX
     fig = plt.figure(figsize=(w / DPI, h / DPI), dpi=DPI)
-    gs = fig.add_gridspec(3, 3, width_ratios=[1, 1, 1.45], hspace=0.35, wspace=0.25,
-                          left=0.05, right=0.99, top=0.92, bottom=0.06)
+    gs = fig.add_gridspec(
+        3,
+        3,
+        width_ratios=[1, 1, 1.45],
+        hspace=0.35,
+        wspace=0.25,
+        left=0.05,
+        right=0.99,
+        top=0.92,
+        bottom=0.06,
+    )
     runs = ins.runs
     compare = len(runs) > 1
     first = runs[0]["summary"]
     titles = ("(a) roll", "(b) pitch", "(c) yaw")
-    att = (("roll", "phi", "phi_r", "roll_bound"), ("pitch", "theta", "theta_r", "pitch_bound"),
-           ("yaw", "psi", "psi_r", None))  # fmt: skip
+    att = (
+        ("roll", "phi", "phi_r", "roll_bound"),
+        ("pitch", "theta", "theta_r", "pitch_bound"),
+        ("yaw", "psi", "psi_r", None),
+    )
     for row, (entity, act, ref, bound) in enumerate(att):
         ax = fig.add_subplot(gs[row, 0])
         for i, run in enumerate(runs):
             p, c = run.get("prefix", ""), _COLORS[i % len(_COLORS)]
             label = f" {run['controller']}" if compare else ""
             ref_entity = entity if entity != "yaw" else "yaw_ref"
-            ax.plot(*_series(ins, f"{p}/attitude/{entity}[{act}]"), color=c, lw=1.4,
-                    label=f"{_greek(act)}{label}")
+            ax.plot(
+                *_series(ins, f"{p}/attitude/{entity}[{act}]"),
+                color=c,
+                lw=1.4,
+                label=f"{_greek(act)}{label}",
+            )
             ref_key = f"{p}/attitude/{ref_entity}[{ref}]"
             if ref_key in ins.series:  # a controller may give no attitude reference
-                ax.plot(*_series(ins, ref_key), color=c if compare else _REF, lw=1.0, ls="--",
-                        alpha=0.9, label=f"{_greek(ref)}{label}")  # fmt: skip
+                ax.plot(
+                    *_series(ins, ref_key),
+                    color=c if compare else _REF,
+                    lw=1.0,
+                    ls="--",
+                    alpha=0.9,
+                    label=f"{_greek(ref)}{label}",
+                )
         if bound is not None:
             b = first["roll_bound_deg"] if entity == "roll" else first["pitch_bound_deg"]
             for sgn in (1, -1):
-                ax.axhline(sgn * b, color=_BOUND, ls=":", lw=1.2,
-                           label=f"±{b:g} deg bound" if sgn > 0 else None)  # fmt: skip
+                ax.axhline(
+                    sgn * b,
+                    color=_BOUND,
+                    ls=":",
+                    lw=1.2,
+                    label=f"±{b:g} deg bound" if sgn > 0 else None,
+                )
         ax.set_title(f"Fig. 5{titles[row]}")
         ax.set_ylabel(f"{entity} (deg)")
         ax.grid(alpha=0.3)
@@ -115,12 +142,20 @@ def _figure(plt, ins):
         for i, run in enumerate(runs):
             p, c = run.get("prefix", ""), _COLORS[i % len(_COLORS)]
             label = f" {run['controller']}" if compare else ""
-            ax.plot(*_series(ins, f"{p}/position/{axis}[{axis}]"), color=c, lw=1.4,
-                    label=f"{axis}{label}")
+            ax.plot(
+                *_series(ins, f"{p}/position/{axis}[{axis}]"),
+                color=c,
+                lw=1.4,
+                label=f"{axis}{label}",
+            )
             if i == 0 or not compare:
-                ax.plot(*_series(ins, f"{p}/position/{axis}_ref[{axis}_r]"),
-                        color="#555555" if compare else _REF, lw=1.0, ls="--",
-                        label=f"{axis}_r")  # fmt: skip
+                ax.plot(
+                    *_series(ins, f"{p}/position/{axis}_ref[{axis}_r]"),
+                    color="#555555" if compare else _REF,
+                    lw=1.0,
+                    ls="--",
+                    label=f"{axis}_r",
+                )
         ax.set_title(f"Fig. 6({'abc'[row]}) {axis}")
         ax.set_ylabel(f"{axis} (m, NED{', down' if axis == 'z' else ''})")
         ax.grid(alpha=0.3)
@@ -137,14 +172,27 @@ def _figure(plt, ins):
             ax3.plot(x, y, z, color=c, lw=1.5, label=run["controller"])
             s = run["summary"]
             if s.get("crashed"):
-                ax3.scatter([x[-1]], [y[-1]], [z[-1]], color=_BOUND, marker="x", s=80,
-                            label=f"crash ({run['controller']})")  # fmt: skip
+                ax3.scatter(
+                    [x[-1]],
+                    [y[-1]],
+                    [z[-1]],
+                    color=_BOUND,
+                    marker="x",
+                    s=80,
+                    label=f"crash ({run['controller']})",
+                )
     wp = _waypoints(ins)
     if len(wp):
-        ax3.plot(wp[:, 0], wp[:, 1], wp[:, 2], color="#555555", ls="--", lw=1.0,
-                 label="reference")
-        ax3.scatter(wp[:, 0], wp[:, 1], wp[:, 2], color="k", s=25, depthshade=False,
-                    label="start and waypoints")  # fmt: skip
+        ax3.plot(wp[:, 0], wp[:, 1], wp[:, 2], color="#555555", ls="--", lw=1.0, label="reference")
+        ax3.scatter(
+            wp[:, 0],
+            wp[:, 1],
+            wp[:, 2],
+            color="k",
+            s=25,
+            depthshade=False,
+            label="start and waypoints",
+        )
     if len(wp):
         allp.append(wp)
     _limits_3d(ax3, allp)
@@ -163,8 +211,9 @@ def _figure(plt, ins):
         if s.get("interrupted"):
             status.append(f"{run['controller']} interrupted at {s.get('sim_time_s', 0):.2f} s")
     names = ", ".join(r["controller"] for r in runs)
-    fig.suptitle(f"{first.get('scenario', '')}: {names}" + (f"  [{'; '.join(status)}]"
-                                                              if status else ""))  # fmt: skip
+    fig.suptitle(
+        f"{first.get('scenario', '')}: {names}" + (f"  [{'; '.join(status)}]" if status else "")
+    )
     return fig
 
 

@@ -79,28 +79,35 @@ class Inspection:
         for e in sorted(self.entities):
             kinds = sorted({c.split(":")[0] for c in self.entities[e]})
             rows = self.rows.get(e, 0)
-            out.append(f"  {e:<{w}}  {', '.join(kinds)}"
-                       + (f"  ({rows} rows)" if rows else "  (static)"))  # fmt: skip
-        out.append(f"scalar series ({len(self.series)}; count = stored points: rows inside a "
-                   "constant run are not stored):")  # fmt: skip
+            out.append(
+                f"  {e:<{w}}  {', '.join(kinds)}" + (f"  ({rows} rows)" if rows else "  (static)")
+            )
+        out.append(
+            f"scalar series ({len(self.series)}; count = stored points: rows inside a "
+            "constant run are not stored):"
+        )
         w = max((len(k) for k in self.series), default=10)
-        out.append(f"  {'series':<{w}}  {'unit':>7} {'count':>7} {'min':>11} {'max':>11} "
-                   f"{'final':>11}")  # fmt: skip
+        out.append(
+            f"  {'series':<{w}}  {'unit':>7} {'count':>7} {'min':>11} {'max':>11} {'final':>11}"
+        )
         for k in self.series:
             v = self.series[k]
             fin = v[np.isfinite(v)]
             lo, hi = (f"{fin.min():11.5g}", f"{fin.max():11.5g}") if len(fin) else ("-", "-")
             last = f"{v[-1]:11.5g}" if len(v) else "-"
-            out.append(f"  {k:<{w}}  {self.units.get(k, ''):>7} {len(v):7d} {lo:>11} {hi:>11} "
-                       f"{last:>11}")  # fmt: skip
+            out.append(
+                f"  {k:<{w}}  {self.units.get(k, ''):>7} {len(v):7d} {lo:>11} {hi:>11} {last:>11}"
+            )
         for run in self.runs:
             out.append(f"summary of {run.get('controller')} ({run.get('prefix') or '/'}):")
             for key, val in run["summary"].items():
                 if key == "expectations":
                     for e in val:
                         measured = format_measured(e.get("value"), e.get("limit"))
-                        out.append(f"  {'PASS' if e.get('passed') else 'FAIL'}: {e.get('name')} "
-                                   f"(measured {measured})")  # fmt: skip
+                        out.append(
+                            f"  {'PASS' if e.get('passed') else 'FAIL'}: {e.get('name')} "
+                            f"(measured {measured})"
+                        )
                     continue
                 out.append(f"  {key}: {_fmt(val)}")
         if not self.runs:
@@ -203,8 +210,16 @@ class Column:
             return np.zeros((0, 0))
         k = max(m.shape[1] for m in mats)
         width = max(m.shape[2] for m in mats)
-        full = np.concatenate([np.pad(m, ((0, 0), (0, k - m.shape[1]), (0, width - m.shape[2])),
-                                      constant_values=np.nan) for m in mats])[self.order]
+        full = np.concatenate(
+            [
+                np.pad(
+                    m,
+                    ((0, 0), (0, k - m.shape[1]), (0, width - m.shape[2])),
+                    constant_values=np.nan,
+                )
+                for m in mats
+            ]
+        )[self.order]
         return full[..., 0] if width == 1 else full
 
 

@@ -24,20 +24,29 @@ _RAD = math.pi / 180.0
 
 # Trace group -> (field, recorded column, unit in the Trace, factor from the file's unit)
 _GROUPS = {
-    "state": (("x", "position/x/x", "m", 1.0), ("y", "position/y/y", "m", 1.0),
-              ("z", "position/z/z", "m", 1.0), ("phi", "attitude/roll/phi", "rad", _RAD),
-              ("theta", "attitude/pitch/theta", "rad", _RAD),
-              ("psi", "attitude/yaw/psi", "rad", _RAD)),
-    "reference": (("x", "position/x_ref/x_r", "m", 1.0), ("y", "position/y_ref/y_r", "m", 1.0),
-                  ("z", "position/z_ref/z_r", "m", 1.0)),
-    "command": (("F", "wrench/thrust/F", "N", 1.0),
-                ("tau_phi", "wrench/torque/tau_phi", "N m", 1.0),
-                ("tau_theta", "wrench/torque/tau_theta", "N m", 1.0),
-                ("tau_psi", "wrench/torque/tau_psi", "N m", 1.0),
-                ("phi_r", "attitude/roll/phi_r", "rad", _RAD),
-                ("theta_r", "attitude/pitch/theta_r", "rad", _RAD),
-                ("psi_r", "attitude/yaw_ref/psi_r", "rad", _RAD)),
-}  # fmt: skip
+    "state": (
+        ("x", "position/x/x", "m", 1.0),
+        ("y", "position/y/y", "m", 1.0),
+        ("z", "position/z/z", "m", 1.0),
+        ("phi", "attitude/roll/phi", "rad", _RAD),
+        ("theta", "attitude/pitch/theta", "rad", _RAD),
+        ("psi", "attitude/yaw/psi", "rad", _RAD),
+    ),
+    "reference": (
+        ("x", "position/x_ref/x_r", "m", 1.0),
+        ("y", "position/y_ref/y_r", "m", 1.0),
+        ("z", "position/z_ref/z_r", "m", 1.0),
+    ),
+    "command": (
+        ("F", "wrench/thrust/F", "N", 1.0),
+        ("tau_phi", "wrench/torque/tau_phi", "N m", 1.0),
+        ("tau_theta", "wrench/torque/tau_theta", "N m", 1.0),
+        ("tau_psi", "wrench/torque/tau_psi", "N m", 1.0),
+        ("phi_r", "attitude/roll/phi_r", "rad", _RAD),
+        ("theta_r", "attitude/pitch/theta_r", "rad", _RAD),
+        ("psi_r", "attitude/yaw_ref/psi_r", "rad", _RAD),
+    ),
+}
 
 
 @dataclass(frozen=True)
@@ -72,12 +81,15 @@ def read_recording(path: Path | str, *, controller: str | None = None) -> Record
     tables = recording_tables(path)
     if controller is None:
         if len(tables) > 1:
-            raise RecordingError(f"{path}: holds {len(tables)} runs ({', '.join(tables)}); "
-                                 "expected controller=<one of them>")  # fmt: skip
+            raise RecordingError(
+                f"{path}: holds {len(tables)} runs ({', '.join(tables)}); "
+                "expected controller=<one of them>"
+            )
         controller = next(iter(tables))
     if controller not in tables:
-        raise RecordingError(f"{path}: no run of controller {controller!r} (it holds "
-                             f"{', '.join(tables)})")  # fmt: skip
+        raise RecordingError(
+            f"{path}: no run of controller {controller!r} (it holds {', '.join(tables)})"
+        )
     table = tables[controller]
     unit = units(table)
     cols = {name: table.column(name).to_numpy() for name in table.column_names}
@@ -94,15 +106,20 @@ def read_recording(path: Path | str, *, controller: str | None = None) -> Record
                 gunits[field] = u
         groups[group] = NamedArrays(arrays, gunits)
     root = SIGNALS_ROOT.strip("/") + "/"
-    sig = {k[len(root):].split("/", 1)[0]: v for k, v in cols.items() if k.startswith(root)}
-    sig_units = {k[len(root):].split("/", 1)[0]: unit[k] for k in cols if k.startswith(root)}
+    sig = {k[len(root) :].split("/", 1)[0]: v for k, v in cols.items() if k.startswith(root)}
+    sig_units = {k[len(root) :].split("/", 1)[0]: unit[k] for k in cols if k.startswith(root)}
     n = len(cols["sim_time"])
     speeds = [cols[f"rotors/speed/w{k}"] for k in range(1, 5) if f"rotors/speed/w{k}" in cols]
     rotor = np.column_stack(speeds) if len(speeds) == 4 else np.zeros((n, 0))
     return RecordedRun(
-        controller=controller, scenario=str(run.get("scenario", "")),
-        summary=run.get("summary", {}), t=cols["sim_time"], state=groups["state"],
-        reference=groups["reference"], command=groups["command"],
-        signals=NamedArrays(sig, sig_units), rotor_speed_radps=rotor,
+        controller=controller,
+        scenario=str(run.get("scenario", "")),
+        summary=run.get("summary", {}),
+        t=cols["sim_time"],
+        state=groups["state"],
+        reference=groups["reference"],
+        command=groups["command"],
+        signals=NamedArrays(sig, sig_units),
+        rotor_speed_radps=rotor,
         columns=NamedArrays(cols, unit),
-    )  # fmt: skip
+    )

@@ -30,12 +30,16 @@ FORMATS = {".csv": "csv", ".parquet": "parquet", ".npz": "npz"}
 
 def _column_name(entity: str, name: str, prefix: str) -> str:
     if prefix and entity.startswith(prefix + "/"):
-        entity = entity[len(prefix):]
+        entity = entity[len(prefix) :]
     return f"{entity.strip('/')}/{name}"
 
 
-def make_table(t: np.ndarray, columns: Sequence[tuple[str, str, np.ndarray]],
-               *, metadata: dict[str, str] | None = None):  # fmt: skip
+def make_table(
+    t: np.ndarray,
+    columns: Sequence[tuple[str, str, np.ndarray]],
+    *,
+    metadata: dict[str, str] | None = None,
+):
     """A pyarrow Table: ``sim_time`` then ``(name, unit, values)`` columns (float64)."""
     import pyarrow as pa
 
@@ -58,8 +62,11 @@ def trace_table(trace):
     from mambo_sim.recording.writer import scalar_groups
 
     groups = scalar_groups(SimpleNamespace(trace=trace), "", (0, 0, 0), "")
-    cols = [(_column_name(g.entity, key, ""), g.unit, g.values[:, i])
-            for g in groups for i, key in enumerate(g.keys)]  # fmt: skip
+    cols = [
+        (_column_name(g.entity, key, ""), g.unit, g.values[:, i])
+        for g in groups
+        for i, key in enumerate(g.keys)
+    ]
     return make_table(np.asarray(trace.t, dtype=float), cols)
 
 
@@ -77,8 +84,7 @@ def recording_tables(path: Path) -> dict[str, Any]:
     tables: dict[str, Any] = {}
     for run, prefix in zip(ins.runs, prefixes, strict=True):
         others = [p for p in prefixes if p and p != prefix]
-        keys = [k for k in ins.series
-                if not any(k.startswith(p + "/") for p in others)]  # fmt: skip
+        keys = [k for k in ins.series if not any(k.startswith(p + "/") for p in others)]
         keys.sort(key=lambda k: order.get(k.split("[", 1)[0], len(order)))  # stable
         t = _step_times(ins, prefix)
         cols = []
@@ -97,9 +103,15 @@ def recording_tables(path: Path) -> dict[str, Any]:
         name = str(run.get("controller") or f"run{len(tables) + 1}")
         while name in tables:
             name += "_"
-        tables[name] = make_table(t, cols, metadata={
-            "scenario": str(run.get("scenario", "")), "controller": str(run.get("controller")),
-            "source": str(path)})  # fmt: skip
+        tables[name] = make_table(
+            t,
+            cols,
+            metadata={
+                "scenario": str(run.get("scenario", "")),
+                "controller": str(run.get("controller")),
+                "source": str(path),
+            },
+        )
     return tables
 
 
@@ -130,8 +142,9 @@ def export_paths(out: Path, names: Sequence[str]) -> dict[str, Path]:
     ``<stem>-<controller><suffix>`` per run of a comparison in CSV or Parquet."""
     out = Path(out)
     if out.suffix not in FORMATS:
-        raise RecordingError(f"{out}: expected a file name ending in "
-                             f"{', '.join(FORMATS)} (the format follows it)")  # fmt: skip
+        raise RecordingError(
+            f"{out}: expected a file name ending in {', '.join(FORMATS)} (the format follows it)"
+        )
     if len(names) == 1 or out.suffix == ".npz":
         return {n: out for n in names}
     return {n: out.with_name(f"{out.stem}-{n}{out.suffix}") for n in names}
@@ -210,6 +223,7 @@ def to_pandas(table):
     try:
         import pandas  # noqa: F401
     except ImportError:
-        raise RecordingError("to_pandas needs pandas (pip install pandas); to_arrow does "
-                             "not") from None  # fmt: skip
+        raise RecordingError(
+            "to_pandas needs pandas (pip install pandas); to_arrow does not"
+        ) from None
     return table.to_pandas()

@@ -49,10 +49,15 @@ class Flight:
 def flight_of_result(result) -> Flight:
     tr = result.trace
     b = result.scenario.controller.bounds
-    return Flight(t=np.asarray(tr.t, dtype=float), qpos=np.asarray(tr.qpos, dtype=float),
-                  roll_deg=np.degrees(tr.state.phi), pitch_deg=np.degrees(tr.state.theta),
-                  roll_bound_deg=float(b.roll_deg), pitch_bound_deg=float(b.pitch_deg),
-                  title=f"{result.summary.scenario} / {result.controller}")  # fmt: skip
+    return Flight(
+        t=np.asarray(tr.t, dtype=float),
+        qpos=np.asarray(tr.qpos, dtype=float),
+        roll_deg=np.degrees(tr.state.phi),
+        pitch_deg=np.degrees(tr.state.theta),
+        roll_bound_deg=float(b.roll_deg),
+        pitch_bound_deg=float(b.pitch_deg),
+        title=f"{result.summary.scenario} / {result.controller}",
+    )
 
 
 def flight_of_recording(path: Path, *, run: str | None = None) -> Flight:
@@ -70,8 +75,9 @@ def flight_of_recording(path: Path, *, run: str | None = None) -> Flight:
     else:
         from mambo_sim.errors import did_you_mean
 
-        raise RecordingError(f"--run: expected one of {', '.join(names)}, got {run!r}"
-                             + did_you_mean(run, names))  # fmt: skip
+        raise RecordingError(
+            f"--run: expected one of {', '.join(names)}, got {run!r}" + did_you_mean(run, names)
+        )
     p = chosen.get("prefix") or ""
     key_t = (f"{p}/world/vehicle", "Transform3D:translation")
     key_q = (f"{p}/world/vehicle", "Transform3D:quaternion")
@@ -86,10 +92,15 @@ def flight_of_recording(path: Path, *, run: str | None = None) -> Flight:
     roll = ins.resample(f"{p}/attitude/roll[phi]", t)
     pitch = ins.resample(f"{p}/attitude/pitch[theta]", t)
     s = chosen["summary"]
-    return Flight(t=t, qpos=np.column_stack([pos, quat]), roll_deg=roll, pitch_deg=pitch,
-                  roll_bound_deg=float(s["roll_bound_deg"]),
-                  pitch_bound_deg=float(s["pitch_bound_deg"]),
-                  title=f"{s.get('scenario')} / {chosen.get('controller')}")  # fmt: skip
+    return Flight(
+        t=t,
+        qpos=np.column_stack([pos, quat]),
+        roll_deg=roll,
+        pitch_deg=pitch,
+        roll_bound_deg=float(s["roll_bound_deg"]),
+        pitch_bound_deg=float(s["pitch_bound_deg"]),
+        title=f"{s.get('scenario')} / {chosen.get('controller')}",
+    )
 
 
 class ViewRenderer:
@@ -133,16 +144,16 @@ class ViewRenderer:
         self._gl.make_current()
         for k, cam in enumerate(self.cams):
             rect = mujoco.MjrRect(k * self.w, 0, self.w, self.h)
-            mujoco.mjv_updateScene(m, d, self._opt, None, cam, mujoco.mjtCatBit.mjCAT_ALL,
-                                   self._scene)  # fmt: skip
+            mujoco.mjv_updateScene(
+                m, d, self._opt, None, cam, mujoco.mjtCatBit.mjCAT_ALL, self._scene
+            )
             self._scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
             self._scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
             mujoco.mjr_render(rect, self._scene, self._ctx)
         full = mujoco.MjrRect(0, 0, 2 * self.w, self.h)
         for (grid, view), (left, right) in text.items():
             rect = mujoco.MjrRect(view * self.w, 0, self.w, self.h)
-            mujoco.mjr_overlay(mujoco.mjtFont.mjFONT_NORMAL, grid, rect, left, right,
-                               self._ctx)  # fmt: skip
+            mujoco.mjr_overlay(mujoco.mjtFont.mjFONT_NORMAL, grid, rect, left, right, self._ctx)
         for rect, rgba in bars:
             mujoco.mjr_rectangle(mujoco.MjrRect(*rect), *rgba)
         mujoco.mjr_readPixels(self._buf, None, full, self._ctx)
@@ -161,8 +172,9 @@ BAR_BACK = (0.15, 0.15, 0.15, 0.8)
 BOUND_MARK = (1.0, 1.0, 1.0, 1.0)
 
 
-def tilt_bars(width: int, height: int, roll: float, pitch: float, roll_b: float,
-              pitch_b: float) -> list[tuple[tuple[int, int, int, int], tuple]]:  # fmt: skip
+def tilt_bars(
+    width: int, height: int, roll: float, pitch: float, roll_b: float, pitch_b: float
+) -> list[tuple[tuple[int, int, int, int], tuple]]:
     """Rectangles (x, y, w, h from the bottom left; rgba) of the two tilt bars.
 
     Placed right of the roll / pitch text at the bottom left of the left view (roll
@@ -184,17 +196,30 @@ def tilt_bars(width: int, height: int, roll: float, pitch: float, roll_b: float,
     return out
 
 
-def flight_overlay(width: int, height: int, t_s: float, roll: float, pitch: float,
-                   roll_b: float, pitch_b: float, title: str) -> tuple[dict, list]:  # fmt: skip
+def flight_overlay(
+    width: int,
+    height: int,
+    t_s: float,
+    roll: float,
+    pitch: float,
+    roll_b: float,
+    pitch_b: float,
+    title: str,
+) -> tuple[dict, list]:
     """The text and tilt bars of one frame (``ViewRenderer.frame``'s ``text`` and ``bars``):
     time, tilt, roll and pitch (deg) against the bounds, the title and the views' names."""
-    tilt = math.degrees(math.acos(min(1.0, math.cos(math.radians(roll))
-                                      * math.cos(math.radians(pitch)))))
+    tilt = math.degrees(
+        math.acos(min(1.0, math.cos(math.radians(roll)) * math.cos(math.radians(pitch))))
+    )
     text = {
         (mujoco.mjtGridPos.mjGRID_TOPLEFT, 0): (
-            "t\ntilt\nbound", f"{t_s:.2f} s\n{tilt:.2f} deg\n{roll_b:g} / {pitch_b:g} deg"),
+            "t\ntilt\nbound",
+            f"{t_s:.2f} s\n{tilt:.2f} deg\n{roll_b:g} / {pitch_b:g} deg",
+        ),
         (mujoco.mjtGridPos.mjGRID_BOTTOMLEFT, 0): (
-            "pitch\nroll", f"{pitch:+6.2f} deg\n{roll:+6.2f} deg"),
+            "pitch\nroll",
+            f"{pitch:+6.2f} deg\n{roll:+6.2f} deg",
+        ),
         (mujoco.mjtGridPos.mjGRID_TOPRIGHT, 1): ("", title),
         (mujoco.mjtGridPos.mjGRID_TOPRIGHT, 0): ("", "down camera"),
         (mujoco.mjtGridPos.mjGRID_BOTTOMRIGHT, 1): ("", "chase camera"),
@@ -202,9 +227,17 @@ def flight_overlay(width: int, height: int, t_s: float, roll: float, pitch: floa
     return text, tilt_bars(width, height, roll, pitch, roll_b, pitch_b)
 
 
-def write_video(flight: Flight, out: Path, *, fps: int = DEFAULT_FPS,
-                size: tuple[int, int] = DEFAULT_SIZE, speed: float = 1.0,
-                overwrite: bool = False, progress=None, backend: str = "auto") -> int:  # fmt: skip
+def write_video(
+    flight: Flight,
+    out: Path,
+    *,
+    fps: int = DEFAULT_FPS,
+    size: tuple[int, int] = DEFAULT_SIZE,
+    speed: float = 1.0,
+    overwrite: bool = False,
+    progress=None,
+    backend: str = "auto",
+) -> int:
     """Encode ``flight`` to ``out`` (.mp4, H.264); return the number of frames.
 
     One frame every ``speed / fps`` s of simulated time; ``size`` is each view's width and
@@ -217,8 +250,9 @@ def write_video(flight: Flight, out: Path, *, fps: int = DEFAULT_FPS,
 
     w, h = size
     if w % 2 or h % 2 or w < 32 or h < 32:
-        raise RecordingError(f"--size: expected even width and height of at least 32 px, "
-                             f"got {w}x{h}")  # fmt: skip
+        raise RecordingError(
+            f"--size: expected even width and height of at least 32 px, got {w}x{h}"
+        )
     if not (fps > 0 and speed > 0):
         raise RecordingError(f"--fps and --speed must be > 0, got {fps} and {speed}")
     end = float(flight.t[-1]) if len(flight.t) else 0.0
@@ -234,8 +268,16 @@ def write_video(flight: Flight, out: Path, *, fps: int = DEFAULT_FPS,
             stream.options = {"crf": "20", "preset": "veryfast"}
             for k, (ts, i) in enumerate(zip(times, rows, strict=True)):
                 roll, pitch = float(flight.roll_deg[i]), float(flight.pitch_deg[i])
-                text, bars = flight_overlay(w, h, ts, roll, pitch, flight.roll_bound_deg,
-                                            flight.pitch_bound_deg, flight.title)  # fmt: skip
+                text, bars = flight_overlay(
+                    w,
+                    h,
+                    ts,
+                    roll,
+                    pitch,
+                    flight.roll_bound_deg,
+                    flight.pitch_bound_deg,
+                    flight.title,
+                )
                 img = renderer.frame(flight.qpos[i], text, bars)
                 frame = av.VideoFrame.from_ndarray(np.ascontiguousarray(img), format="rgb24")
                 for packet in stream.encode(frame):
@@ -249,8 +291,9 @@ def write_video(flight: Flight, out: Path, *, fps: int = DEFAULT_FPS,
         why = exc.strerror or str(exc)
         if getattr(exc, "errno", None) == errno.ENOSPC:
             why = f"no space left on the device holding {out.parent}"
-        raise RecordingError(f"{out}: cannot write the video ({why}); nothing was written "
-                             f"under this name") from None  # fmt: skip
+        raise RecordingError(
+            f"{out}: cannot write the video ({why}); nothing was written under this name"
+        ) from None
     finally:
         renderer.close()
         with contextlib.suppress(OSError):
@@ -278,5 +321,5 @@ def _import_av():
     try:
         import av
     except ImportError:
-        raise RecordingError("video needs PyAV: pip install \"mambo-sim[video]\" (or av)") from None
+        raise RecordingError('video needs PyAV: pip install "mambo-sim[video]" (or av)') from None
     return av

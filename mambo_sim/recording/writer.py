@@ -53,11 +53,21 @@ HULL_HALF_SIZE = (0.035, 0.03, 0.012)
 ARM_M = 0.0624
 ROTOR_Z_M = 0.015876
 ROTOR_RADIUS_M = 0.033
-ROTOR_CENTERS = ((ARM_M, 0.0, ROTOR_Z_M), (0.0, -ARM_M, ROTOR_Z_M), (-ARM_M, 0.0, ROTOR_Z_M),
-                 (0.0, ARM_M, ROTOR_Z_M))  # fmt: skip
+ROTOR_CENTERS = (
+    (ARM_M, 0.0, ROTOR_Z_M),
+    (0.0, -ARM_M, ROTOR_Z_M),
+    (-ARM_M, 0.0, ROTOR_Z_M),
+    (0.0, ARM_M, ROTOR_Z_M),
+)
 
-RUN_COLORS = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (148, 103, 189), (140, 86, 75),
-               (227, 119, 194))  # fmt: skip
+RUN_COLORS = (
+    (31, 119, 180),
+    (255, 127, 14),
+    (44, 160, 44),
+    (148, 103, 189),
+    (140, 86, 75),
+    (227, 119, 194),
+)
 _REF_COLOR = (110, 110, 110)
 _BOUND_COLOR = (214, 39, 40)
 _ROTOR_OK = (60, 60, 60, 200)
@@ -89,14 +99,12 @@ def _safe(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.+-]+", "_", name).strip("._") or "run"
 
 
-def check_new_file(path: Path, *, suffixes: tuple[str, ...], kind: str,
-                   overwrite: bool) -> None:  # fmt: skip
+def check_new_file(path: Path, *, suffixes: tuple[str, ...], kind: str, overwrite: bool) -> None:
     """``RecordingError`` unless ``path`` ends in one of ``suffixes`` and is free (or
     ``overwrite``): the check of every file mambo-sim writes from a recording."""
     path = Path(path)
     if path.suffix.lower() not in suffixes:
-        raise RecordingError(f"{path}: expected a {kind} file name ending in "
-                             f"{', '.join(suffixes)}")  # fmt: skip
+        raise RecordingError(f"{path}: expected a {kind} file name ending in {', '.join(suffixes)}")
     check_path(path, overwrite=overwrite)  # exists, folder, permission (mambo_sim/files.py)
 
 
@@ -167,8 +175,9 @@ def _columns(values) -> tuple[np.ndarray, ...]:
     return tuple(np.asarray(values, dtype=float).T)
 
 
-def write_recording(path: Path, results: Sequence[Any], *, overwrite: bool = False,
-                    unique: bool = False) -> Path:  # fmt: skip
+def write_recording(
+    path: Path, results: Sequence[Any], *, overwrite: bool = False, unique: bool = False
+) -> Path:
     """Write ``results`` (one run, or several runs of one scenario) to ``path``; return it.
 
     ``unique``: ``path`` is a default name (``default_path``); if another process wrote it
@@ -189,21 +198,29 @@ def write_recording(path: Path, results: Sequence[Any], *, overwrite: bool = Fal
     rec = _SafeStream(rr.RecordingStream(APP_ID, recording_id=str(uuid.uuid4())), tmp, path)
     try:
         try:
-            rec.save(tmp, default_blueprint=blueprint(results, prefixes,
-                                                      *_view_data(results, prefixes)))
+            rec.save(
+                tmp, default_blueprint=blueprint(results, prefixes, *_view_data(results, prefixes))
+            )
         except RuntimeError as exc:  # rerun's file sink could not create the file
             raise rec.failure(str(exc)) from None
         layout = _write_all(rec, results, prefixes)
         runs = [
-            {"controller": r.controller, "scenario": r.summary.scenario, "prefix": p,
-             "summary": r.summary.to_json()}
+            {
+                "controller": r.controller,
+                "scenario": r.summary.scenario,
+                "prefix": p,
+                "summary": r.summary.to_json(),
+            }
             for r, p in zip(results, prefixes, strict=True)
-        ]  # fmt: skip
-        rec.send_property(PROPERTY, rr.AnyValues(
-            format=FORMAT,
-            runs=json.dumps(runs),
-            series=json.dumps(layout),
-        ))  # fmt: skip
+        ]
+        rec.send_property(
+            PROPERTY,
+            rr.AnyValues(
+                format=FORMAT,
+                runs=json.dumps(runs),
+                series=json.dumps(layout),
+            ),
+        )
         names = ", ".join(r.controller for r in results)
         rec.send_recording_name(f"{results[0].summary.scenario}: {names}")
         rec.flush()
@@ -260,10 +277,11 @@ class _SafeStream:
         _abandon(self._rec)
         free = _free_bytes(self._path.parent)
         if free is not None and free < LOW_SPACE_BYTES:
-            detail = (f"no space left on the device ({free // 1024} KiB free in "
-                      f"{self._path.parent})")  # fmt: skip
-        return RecordingError(f"{self._path}: cannot write the recording: {detail}; "
-                              f"nothing was written under this name")  # fmt: skip
+            detail = f"no space left on the device ({free // 1024} KiB free in {self._path.parent})"
+        return RecordingError(
+            f"{self._path}: cannot write the recording: {detail}; "
+            f"nothing was written under this name"
+        )
 
     def flush(self) -> None:
         last, still = -1, 0.0
@@ -345,8 +363,6 @@ def _abandon(rec) -> None:
         rr.unregister_shutdown()
 
 
-
-
 #: Rows per series the blueprint's legend placement looks at (a sample of a long run).
 _VIEW_SAMPLE = 4000
 
@@ -394,10 +410,20 @@ def _write_all(rec, results, prefixes) -> dict[str, dict[str, Any]]:
         if bounded:  # the bounded design's own views (Fig. 3): only with its signals
             u1, u2 = _u_max(r)
             lim = _columns([[u1, -u1, u2, -u2]] * 2)
-            _send_group(rec, _Group(f"{p}/bounded/u_max", "-", ("+u_max1", "-u_max1",
-                                    "+u_max2", "-u_max2"), lim, (_BOUND_COLOR,) * 4, tag=tag,
-                                    step=True),
-                        np.array([0.0, float(r.summary.sim_time_s)]), layout)  # fmt: skip
+            _send_group(
+                rec,
+                _Group(
+                    f"{p}/bounded/u_max",
+                    "-",
+                    ("+u_max1", "-u_max1", "+u_max2", "-u_max2"),
+                    lim,
+                    (_BOUND_COLOR,) * 4,
+                    tag=tag,
+                    step=True,
+                ),
+                np.array([0.0, float(r.summary.sim_time_s)]),
+                layout,
+            )
         _write_vehicle(rec, r, p, color)
         if bounded:
             _write_phase(rec, r, p, color)
@@ -413,13 +439,25 @@ def bound_groups(scenario: Scenario, end: float) -> list[_Group]:
     pitch_b = float(scenario.controller.bounds.pitch_deg)
     t = np.array([0.0, end])
     return [
-        _Group("/attitude/roll_bound", "deg", ("+phi_max", "-phi_max"),
-               _columns([[roll_b, -roll_b], [roll_b, -roll_b]]), (_BOUND_COLOR,) * 2, t=t,
-               step=True),
-        _Group("/attitude/pitch_bound", "deg", ("+theta_max", "-theta_max"),
-               _columns([[pitch_b, -pitch_b], [pitch_b, -pitch_b]]), (_BOUND_COLOR,) * 2, t=t,
-               step=True),
-    ]  # fmt: skip
+        _Group(
+            "/attitude/roll_bound",
+            "deg",
+            ("+phi_max", "-phi_max"),
+            _columns([[roll_b, -roll_b], [roll_b, -roll_b]]),
+            (_BOUND_COLOR,) * 2,
+            t=t,
+            step=True,
+        ),
+        _Group(
+            "/attitude/pitch_bound",
+            "deg",
+            ("+theta_max", "-theta_max"),
+            _columns([[pitch_b, -pitch_b], [pitch_b, -pitch_b]]),
+            (_BOUND_COLOR,) * 2,
+            t=t,
+            step=True,
+        ),
+    ]
 
 
 def series_style(g: _Group):
@@ -435,11 +473,17 @@ def series_style(g: _Group):
     """
     import rerun as rr
 
-    step: dict[str, Any] = dict(
-        interpolation_mode=rr.components.InterpolationMode.StepAfter,
-        aggregation_policy=rr.components.AggregationPolicy.MinMax) if g.step else {}
-    return rr.SeriesLines(names=list(g.names), colors=list(g.colors),
-                          widths=[1.5] * len(g.keys), **step)  # fmt: skip
+    step: dict[str, Any] = (
+        dict(
+            interpolation_mode=rr.components.InterpolationMode.StepAfter,
+            aggregation_policy=rr.components.AggregationPolicy.MinMax,
+        )
+        if g.step
+        else {}
+    )
+    return rr.SeriesLines(
+        names=list(g.names), colors=list(g.colors), widths=[1.5] * len(g.keys), **step
+    )
 
 
 def time_column(t) -> Any:
@@ -534,8 +578,9 @@ def scalar_groups(r, p: str, color, tag: str) -> list[_Group]:
 
     def g(entity, unit, keys, arrays, colors, scale=1.0, step=False):
         columns = tuple(np.asarray(a) for a in arrays)  # as they are: rows() converts a slice
-        return _Group(p + entity, unit, tuple(keys), columns, tuple(colors), tag=tag,
-                      scale=scale, step=step)  # fmt: skip
+        return _Group(
+            p + entity, unit, tuple(keys), columns, tuple(colors), tag=tag, scale=scale, step=step
+        )
 
     w = np.asarray(tr.rotor_speed_radps, dtype=float).reshape(n, 4)
     sat = np.asarray(tr.saturated).reshape(n, 4)  # bool; 0/1 as float a slice at a time
@@ -547,12 +592,22 @@ def scalar_groups(r, p: str, color, tag: str) -> list[_Group]:
         if ref_arr is None:  # the controller gives no reference: the actual angle alone
             groups.append(g(entity, "deg", (key,), (actual,), (color,), _DEG))
         else:
-            groups.append(g(entity, "deg", (key, ref_key), (actual, ref_arr), (color, ref_color),
-                            _DEG, step=True))  # fmt: skip
+            groups.append(
+                g(
+                    entity,
+                    "deg",
+                    (key, ref_key),
+                    (actual, ref_arr),
+                    (color, ref_color),
+                    _DEG,
+                    step=True,
+                )
+            )
     groups.append(g("/attitude/yaw", "deg", ("psi",), (s.psi,), (color,), _DEG))
     if c.psi_r is not None:
-        groups.append(g("/attitude/yaw_ref", "deg", ("psi_r",), (c.psi_r,), (ref_color,), _DEG,
-                        step=True))  # fmt: skip
+        groups.append(
+            g("/attitude/yaw_ref", "deg", ("psi_r",), (c.psi_r,), (ref_color,), _DEG, step=True)
+        )
     groups += [
         g("/position/x", "m", ("x",), (s.x,), (color,)),
         g("/position/x_ref", "m", ("x_r",), (ref.x,), (ref_color,), step=True),
@@ -564,18 +619,37 @@ def scalar_groups(r, p: str, color, tag: str) -> list[_Group]:
     # The controller's declared signals, one entity each, in its unit.
     sig = c.signals
     for k, name in enumerate(sig):
-        groups.append(g(f"{SIGNALS_ROOT}/{name}", sig.units[name], (name,), (sig[name],),
-                        (chan[k % len(chan)],)))  # fmt: skip
+        groups.append(
+            g(
+                f"{SIGNALS_ROOT}/{name}",
+                sig.units[name],
+                (name,),
+                (sig[name],),
+                (chan[k % len(chan)],),
+            )
+        )
     for loop, chans, unit in UDE_GROUPS:
-        groups.append(g(f"/disturbance/{loop}", unit, tuple(f"d_{ch}" for ch in chans),
-                        tuple(getattr(d, ch) for ch in chans), dim[:3]))
+        groups.append(
+            g(
+                f"/disturbance/{loop}",
+                unit,
+                tuple(f"d_{ch}" for ch in chans),
+                tuple(getattr(d, ch) for ch in chans),
+                dim[:3],
+            )
+        )
     groups += [
         g("/rotors/speed", "rad/s", ("w1", "w2", "w3", "w4"), w.T, chan),
         g("/rotors/saturated", "0/1", ("sat1", "sat2", "sat3", "sat4"), sat.T, chan, step=True),
         g("/wrench/thrust", "N", ("F",), (c.F,), (color,)),
-        g("/wrench/torque", "N m", ("tau_phi", "tau_theta", "tau_psi"),
-          (c.tau_phi, c.tau_theta, c.tau_psi), chan[:3]),
-    ]  # fmt: skip
+        g(
+            "/wrench/torque",
+            "N m",
+            ("tau_phi", "tau_theta", "tau_psi"),
+            (c.tau_phi, c.tau_theta, c.tau_psi),
+            chan[:3],
+        ),
+    ]
     return groups
 
 
@@ -587,8 +661,9 @@ def reference_color(color) -> tuple[int, ...]:
 
 def _shades(color, k: int) -> tuple[tuple[int, ...], ...]:
     """``k`` shades of ``color``, from itself towards white."""
-    return tuple(tuple(int(v + (255 - v) * 0.6 * i / max(k - 1, 1)) for v in color)
-                 for i in range(k))  # fmt: skip
+    return tuple(
+        tuple(int(v + (255 - v) * 0.6 * i / max(k - 1, 1)) for v in color) for i in range(k)
+    )
 
 
 def _view_rows(n: int, dt: float) -> np.ndarray:
@@ -637,17 +712,29 @@ def _write_scene_of(rec, scenario: Scenario, paths: list) -> None:
     lo = np.minimum(finite.min(axis=0), 0.0) - FLOOR_MARGIN_M
     hi = np.maximum(finite.max(axis=0), 0.0) + FLOOR_MARGIN_M
     lo, hi = np.maximum(lo, -50.0), np.minimum(hi, 50.0)
-    rec.log("/world/floor", rr.Boxes3D(
-        centers=[[(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, -0.001]],
-        half_sizes=[[(hi[0] - lo[0]) / 2, (hi[1] - lo[1]) / 2, 0.001]],
-        colors=[(200, 200, 200, 255)], fill_mode="solid",
-    ), static=True)  # fmt: skip
-    labels = ["start"] + [f"#{i + 1} t={w.t_s:g} s" for i, w in
-                          enumerate(scenario.reference.waypoints)]  # fmt: skip
-    rec.log("/world/waypoints", rr.Points3D(pts, radii=0.015, colors=[(20, 20, 20)],
-                                            labels=labels), static=True)  # fmt: skip
-    rec.log("/world/reference_path", rr.LineStrips3D([pts], radii=0.002, colors=[_REF_COLOR]),
-            static=True)  # fmt: skip
+    rec.log(
+        "/world/floor",
+        rr.Boxes3D(
+            centers=[[(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, -0.001]],
+            half_sizes=[[(hi[0] - lo[0]) / 2, (hi[1] - lo[1]) / 2, 0.001]],
+            colors=[(200, 200, 200, 255)],
+            fill_mode="solid",
+        ),
+        static=True,
+    )
+    labels = ["start"] + [
+        f"#{i + 1} t={w.t_s:g} s" for i, w in enumerate(scenario.reference.waypoints)
+    ]
+    rec.log(
+        "/world/waypoints",
+        rr.Points3D(pts, radii=0.015, colors=[(20, 20, 20)], labels=labels),
+        static=True,
+    )
+    rec.log(
+        "/world/reference_path",
+        rr.LineStrips3D([pts], radii=0.002, colors=[_REF_COLOR]),
+        static=True,
+    )
 
 
 def _write_vehicle_static(rec, v: str, color) -> None:
@@ -655,16 +742,29 @@ def _write_vehicle_static(rec, v: str, color) -> None:
     import rerun as rr
 
     hull = tuple(min(255, int(0.6 * c + 100)) for c in color)
-    rec.log(f"{v}/body", rr.Boxes3D(half_sizes=[HULL_HALF_SIZE], colors=[hull],
-                                   fill_mode="solid"), static=True)  # fmt: skip
-    rec.log(f"{v}/nose", rr.Points3D([[HULL_HALF_SIZE[0], 0.0, 0.0]], radii=0.008,
-                                    colors=[(250, 250, 250)]), static=True)  # fmt: skip
+    rec.log(
+        f"{v}/body",
+        rr.Boxes3D(half_sizes=[HULL_HALF_SIZE], colors=[hull], fill_mode="solid"),
+        static=True,
+    )
+    rec.log(
+        f"{v}/nose",
+        rr.Points3D([[HULL_HALF_SIZE[0], 0.0, 0.0]], radii=0.008, colors=[(250, 250, 250)]),
+        static=True,
+    )
     arms = [[[-ARM_M, 0, 0], [ARM_M, 0, 0]], [[0, -ARM_M, 0], [0, ARM_M, 0]]]
     rec.log(f"{v}/arms", rr.LineStrips3D(arms, radii=0.003, colors=[(40, 40, 40)]), static=True)
-    rec.log(f"{v}/rotors", rr.Cylinders3D(
-        lengths=[0.0016] * 4, radii=[ROTOR_RADIUS_M] * 4, centers=ROTOR_CENTERS,
-        labels=["1", "2", "3", "4"], fill_mode="solid",
-    ), static=True)  # fmt: skip
+    rec.log(
+        f"{v}/rotors",
+        rr.Cylinders3D(
+            lengths=[0.0016] * 4,
+            radii=[ROTOR_RADIUS_M] * 4,
+            centers=ROTOR_CENTERS,
+            labels=["1", "2", "3", "4"],
+            fill_mode="solid",
+        ),
+        static=True,
+    )
 
 
 def _write_vehicle(rec, r, p: str, color) -> None:
@@ -678,26 +778,42 @@ def _write_vehicle(rec, r, p: str, color) -> None:
     path = qpos[:, :3]
     path = path[np.all(np.isfinite(path), axis=1)]
     if len(path) >= 2:
-        rec.log(f"{p}/world/path", rr.LineStrips3D([path], radii=0.003, colors=[color]),
-                static=True)  # fmt: skip
+        rec.log(
+            f"{p}/world/path", rr.LineStrips3D([path], radii=0.003, colors=[color]), static=True
+        )
     if n == 0:
         return
     idx = _view_rows(n, _dt(r))
     t = np.asarray(tr.t, dtype=float)[idx]
     time = [time_column(t)]
     q = qpos[idx]
-    rec.send_columns(v, indexes=time, columns=rr.Transform3D.columns(
-        translation=q[:, :3], quaternion=quat_wxyz_to_xyzw(q[:, 3:7])))  # fmt: skip
+    rec.send_columns(
+        v,
+        indexes=time,
+        columns=rr.Transform3D.columns(
+            translation=q[:, :3], quaternion=quat_wxyz_to_xyzw(q[:, 3:7])
+        ),
+    )
     sat = np.asarray(tr.saturated, dtype=bool).reshape(-1, 4)[idx]
-    colors = np.where(sat[..., None], np.array(_ROTOR_SAT, dtype=np.uint8),
-                      np.array(_ROTOR_OK, dtype=np.uint8)).reshape(-1, 4)  # fmt: skip
-    rec.send_columns(f"{v}/rotors", indexes=time,
-                     columns=rr.Cylinders3D.columns(colors=colors).partition(np.full(len(idx), 4)))
+    colors = np.where(
+        sat[..., None], np.array(_ROTOR_SAT, dtype=np.uint8), np.array(_ROTOR_OK, dtype=np.uint8)
+    ).reshape(-1, 4)
+    rec.send_columns(
+        f"{v}/rotors",
+        indexes=time,
+        columns=rr.Cylinders3D.columns(colors=colors).partition(np.full(len(idx), 4)),
+    )
     force = np.asarray(tr.wrench_world, dtype=float).reshape(-1, 6)[idx, :3]
-    rec.send_columns(f"{p}/world/disturbance_force", indexes=time, columns=rr.Arrows3D.columns(
-        origins=q[:, :3], vectors=force * FORCE_ARROW_M_PER_N))  # fmt: skip
-    rec.log(f"{p}/world/disturbance_force", rr.Arrows3D.from_fields(
-        colors=[(148, 0, 211)], radii=[0.004]), static=True)  # fmt: skip
+    rec.send_columns(
+        f"{p}/world/disturbance_force",
+        indexes=time,
+        columns=rr.Arrows3D.columns(origins=q[:, :3], vectors=force * FORCE_ARROW_M_PER_N),
+    )
+    rec.log(
+        f"{p}/world/disturbance_force",
+        rr.Arrows3D.from_fields(colors=[(148, 0, 211)], radii=[0.004]),
+        static=True,
+    )
 
 
 def _u_max(r) -> tuple[float, float]:
@@ -715,13 +831,26 @@ def _write_ellipse(rec) -> None:
     import rerun as rr
 
     a = np.linspace(0.0, 2.0 * math.pi, 181)
-    rec.log("/bounded/phase/ellipse", rr.LineStrips2D([np.column_stack([np.cos(a), -np.sin(a)])],
-            radii=0.004, colors=[_BOUND_COLOR], labels=["(u_b/u_max)^2 + k_b^2 = 1"]),
-            static=True)  # fmt: skip
-    rec.log("/bounded/phase/axes", rr.LineStrips2D(
-        [[[-1.3, 0.0], [1.3, 0.0]], [[0.0, 0.2], [0.0, -1.3]]], radii=0.002,
-        colors=[(120, 120, 120)], labels=["u_b/u_max", "k_b (up)"],
-    ), static=True)  # fmt: skip
+    rec.log(
+        "/bounded/phase/ellipse",
+        rr.LineStrips2D(
+            [np.column_stack([np.cos(a), -np.sin(a)])],
+            radii=0.004,
+            colors=[_BOUND_COLOR],
+            labels=["(u_b/u_max)^2 + k_b^2 = 1"],
+        ),
+        static=True,
+    )
+    rec.log(
+        "/bounded/phase/axes",
+        rr.LineStrips2D(
+            [[[-1.3, 0.0], [1.3, 0.0]], [[0.0, 0.2], [0.0, -1.3]]],
+            radii=0.002,
+            colors=[(120, 120, 120)],
+            labels=["u_b/u_max", "k_b (up)"],
+        ),
+        static=True,
+    )
 
 
 def _write_phase(rec, r, p: str, color) -> None:
@@ -737,19 +866,32 @@ def _write_phase(rec, r, p: str, color) -> None:
     y1, y2 = -np.asarray(c["k_b1"], dtype=float), -np.asarray(c["k_b2"], dtype=float)
     loops = [np.column_stack([x1, y1]), np.column_stack([x2, y2])]
     loops = [pts[np.all(np.isfinite(pts), axis=1)] for pts in loops]
-    rec.log(f"{p}/bounded/phase/trajectory", rr.LineStrips2D(
-        loops, radii=0.003, colors=[color, tuple(int(0.55 * v) for v in color)],
-        labels=["x loop (j=1)", "y loop (j=2)"],
-    ), static=True)  # fmt: skip
+    rec.log(
+        f"{p}/bounded/phase/trajectory",
+        rr.LineStrips2D(
+            loops,
+            radii=0.003,
+            colors=[color, tuple(int(0.55 * v) for v in color)],
+            labels=["x loop (j=1)", "y loop (j=2)"],
+        ),
+        static=True,
+    )
     idx = _view_rows(n, _dt(r))
-    pts = np.stack([np.column_stack([x1[idx], y1[idx]]), np.column_stack([x2[idx], y2[idx]])],
-                   axis=1).reshape(-1, 2)  # fmt: skip
-    rec.log(f"{p}/bounded/phase/current", rr.Points2D.from_fields(
-        radii=[0.02], colors=[color, tuple(int(0.55 * v) for v in color)],
-        labels=["j=1", "j=2"]), static=True)  # fmt: skip
-    rec.send_columns(f"{p}/bounded/phase/current",
-                     indexes=[time_column(np.asarray(r.trace.t)[idx])],
-                     columns=rr.Points2D.columns(positions=pts).partition(np.full(len(idx), 2)))
+    pts = np.stack(
+        [np.column_stack([x1[idx], y1[idx]]), np.column_stack([x2[idx], y2[idx]])], axis=1
+    ).reshape(-1, 2)
+    rec.log(
+        f"{p}/bounded/phase/current",
+        rr.Points2D.from_fields(
+            radii=[0.02], colors=[color, tuple(int(0.55 * v) for v in color)], labels=["j=1", "j=2"]
+        ),
+        static=True,
+    )
+    rec.send_columns(
+        f"{p}/bounded/phase/current",
+        indexes=[time_column(np.asarray(r.trace.t)[idx])],
+        columns=rr.Points2D.columns(positions=pts).partition(np.full(len(idx), 2)),
+    )
 
 
 def _write_events(rec, r, p: str) -> None:
@@ -757,19 +899,27 @@ def _write_events(rec, r, p: str) -> None:
     import rerun as rr
 
     s = r.summary
-    rec.log(f"{p}/summary", rr.TextDocument(_summary_markdown(r), media_type="text/markdown"),
-            static=True)  # fmt: skip
+    rec.log(
+        f"{p}/summary",
+        rr.TextDocument(_summary_markdown(r), media_type="text/markdown"),
+        static=True,
+    )
     events = [(0.0, "INFO", f"{s.scenario} with {s.controller}: start")]
     if s.crashed:
         tc = float(s.crash_time_s or 0.0)
         events.append((tc, "ERROR", f"CRASH at t = {tc:.3f} s: {s.crash_reason}"))
         qpos = np.asarray(r.trace.qpos, dtype=float).reshape(-1, 7)
         where = qpos[-1, :3] if len(qpos) else _waypoints_world(r.scenario)[0]
-        rec.send_columns(f"{p}/world/crash",
-                         indexes=[time_column([tc])],
-                         columns=rr.Points3D.columns(positions=[where], radii=[0.03],
-                                                     colors=[_BOUND_COLOR],
-                                                     labels=[f"crash: {s.crash_reason}"]))
+        rec.send_columns(
+            f"{p}/world/crash",
+            indexes=[time_column([tc])],
+            columns=rr.Points3D.columns(
+                positions=[where],
+                radii=[0.03],
+                colors=[_BOUND_COLOR],
+                labels=[f"crash: {s.crash_reason}"],
+            ),
+        )
     end = float(s.sim_time_s)
     if s.interrupted:
         events.append((end, "WARN", f"INTERRUPTED after {end:.3f} s of simulated time"))
@@ -778,9 +928,11 @@ def _write_events(rec, r, p: str) -> None:
     events.append((end, "INFO", f"end: {end:.3f} s simulated, {s.steps} steps"))
     events.sort(key=lambda e: e[0])
     times = [time_column([e[0] for e in events])]
-    rec.send_columns(f"{p}/events", indexes=times,
-                     columns=rr.TextLog.columns(text=[e[2] for e in events],
-                                                level=[e[1] for e in events]))  # fmt: skip
+    rec.send_columns(
+        f"{p}/events",
+        indexes=times,
+        columns=rr.TextLog.columns(text=[e[2] for e in events], level=[e[1] for e in events]),
+    )
 
 
 def _deg(v: float | None) -> str:
@@ -812,8 +964,6 @@ def _summary_markdown(r) -> str:
     return "\n".join(lines)
 
 
-
-
 def write_camera(rec, r, p: str) -> None:
     """Log ``r.camera`` (``plant.camera.CameraFrames``; nothing when None) under ``{p}/camera``.
 
@@ -830,10 +980,20 @@ def write_camera(rec, r, p: str) -> None:
         return
     k, h, w, _ = cam.images.shape
     time = [time_column(cam.t)]
-    rec.log(f"{p}/camera/image", rr.Image.from_fields(format=rr.components.ImageFormat(
-        width=w, height=h, color_model="RGB", channel_datatype="U8")), static=True)  # fmt: skip
-    rec.send_columns(f"{p}/camera/image", indexes=time,
-                     columns=rr.Image.columns(buffer=cam.images.reshape(k, -1)))  # fmt: skip
+    rec.log(
+        f"{p}/camera/image",
+        rr.Image.from_fields(
+            format=rr.components.ImageFormat(
+                width=w, height=h, color_model="RGB", channel_datatype="U8"
+            )
+        ),
+        static=True,
+    )
+    rec.send_columns(
+        f"{p}/camera/image",
+        indexes=time,
+        columns=rr.Image.columns(buffer=cam.images.reshape(k, -1)),
+    )
     series = (
         ("rate_degps", ("wx", "wy", "wz"), np.degrees(cam.rate_radps)),
         ("flow_px", ("dx", "dy"), cam.flow_px),
@@ -843,8 +1003,11 @@ def write_camera(rec, r, p: str) -> None:
     for name, names, values in series:
         entity = f"{p}/camera/{name}"
         rec.log(entity, rr.SeriesLines(names=list(names)), static=True)
-        rec.send_columns(entity, indexes=time, columns=rr.Scalars.columns(
-            scalars=np.ascontiguousarray(values, dtype=np.float64)))  # fmt: skip
+        rec.send_columns(
+            entity,
+            indexes=time,
+            columns=rr.Scalars.columns(scalars=np.ascontiguousarray(values, dtype=np.float64)),
+        )
 
 
 _INLIER_COLOR = (44, 160, 44)
@@ -862,37 +1025,67 @@ def write_slam(rec, r, p: str, color, tag: str, layout: dict) -> None:
         return
     k, h, w = v.images.shape
     time = [time_column(v.t)]
-    rec.log(f"{p}/slam/image", rr.Image.from_fields(format=rr.components.ImageFormat(
-        width=w, height=h, color_model="L", channel_datatype="U8")), static=True)  # fmt: skip
-    rec.send_columns(f"{p}/slam/image", indexes=time,
-                     columns=rr.Image.columns(buffer=v.images.reshape(k, -1)))  # fmt: skip
+    rec.log(
+        f"{p}/slam/image",
+        rr.Image.from_fields(
+            format=rr.components.ImageFormat(
+                width=w, height=h, color_model="L", channel_datatype="U8"
+            )
+        ),
+        static=True,
+    )
+    rec.send_columns(
+        f"{p}/slam/image", indexes=time, columns=rr.Image.columns(buffer=v.images.reshape(k, -1))
+    )
     for name, pts, off, col, radius in (
         ("keypoints", v.keypoints, v.kp_offsets, _KEYPOINT_COLOR, 0.8),
         ("inliers", v.inlier_points, v.inlier_offsets, _INLIER_COLOR, 1.3),
     ):
         entity = f"{p}/slam/image/{name}"
         rec.log(entity, rr.Points2D.from_fields(colors=[col], radii=[radius]), static=True)
-        rec.send_columns(entity, indexes=time, columns=rr.Points2D.columns(
-            positions=pts).partition(np.diff(off)))  # fmt: skip
+        rec.send_columns(
+            entity, indexes=time, columns=rr.Points2D.columns(positions=pts).partition(np.diff(off))
+        )
     # Scatter plots (static): inliers against body rate, and against tilt (x = 10 x tilt so
     # that 0-50 deg spans like 0-500 deg/s); y = -inliers (rerun's 2D y points down); lost
     # frames red.
     cols = np.where(v.lost[:, None], np.array([_BOUND_COLOR]), np.array([color]))
     for name, x in (("inliers_vs_rate", v.rate_degps), ("inliers_vs_tilt", 10.0 * v.tilt_deg)):
-        rec.log(f"{p}/slam/{name}", rr.Points2D(np.column_stack([x, -v.inliers.astype(float)]),
-                                                 colors=cols, radii=2.0), static=True)  # fmt: skip
+        rec.log(
+            f"{p}/slam/{name}",
+            rr.Points2D(np.column_stack([x, -v.inliers.astype(float)]), colors=cols, radii=2.0),
+            static=True,
+        )
     groups = (
-        _Group(f"{p}/slam/inliers", "-", ("inliers", "matches"),
-               (v.inliers.astype(float), v.matches.astype(float)),
-               (_INLIER_COLOR, _shades(color, 2)[1]), tag=tag),
-        _Group(f"{p}/slam/lost", "0/1", ("lost",), (v.lost.astype(float),), (_BOUND_COLOR,),
-               tag=tag, step=True),
+        _Group(
+            f"{p}/slam/inliers",
+            "-",
+            ("inliers", "matches"),
+            (v.inliers.astype(float), v.matches.astype(float)),
+            (_INLIER_COLOR, _shades(color, 2)[1]),
+            tag=tag,
+        ),
+        _Group(
+            f"{p}/slam/lost",
+            "0/1",
+            ("lost",),
+            (v.lost.astype(float),),
+            (_BOUND_COLOR,),
+            tag=tag,
+            step=True,
+        ),
         _Group(f"{p}/slam/rate", "deg/s", ("body_rate",), (v.rate_degps,), (color,), tag=tag),
         _Group(f"{p}/slam/tilt", "deg", ("tilt",), (v.tilt_deg,), (color,), tag=tag),
         _Group(f"{p}/slam/vo_error", "m", ("vo_error",), (v.vo_error_m,), (color,), tag=tag),
-        _Group(f"{p}/slam/subframes", "-", ("subframes",), (v.subframes.astype(float),),
-               (color,), tag=tag),
-    )  # fmt: skip
+        _Group(
+            f"{p}/slam/subframes",
+            "-",
+            ("subframes",),
+            (v.subframes.astype(float),),
+            (color,),
+            tag=tag,
+        ),
+    )
     for g in groups:
         _send_group(rec, g, np.asarray(v.t, dtype=float), layout)
     events = []
@@ -900,17 +1093,24 @@ def write_slam(rec, r, p: str, color, tag: str, layout: dict) -> None:
     for j, now in enumerate(lost):
         before = lost[j - 1] if j else False
         if now and not before:
-            events.append((v.t[j], "WARN", f"tracking LOST at t = {v.t[j]:.3f} s "
-                                           f"({v.features[j]} features, body rate "
-                                           f"{v.rate_degps[j]:.0f} deg/s)"))  # fmt: skip
+            events.append(
+                (
+                    v.t[j],
+                    "WARN",
+                    f"tracking LOST at t = {v.t[j]:.3f} s "
+                    f"({v.features[j]} features, body rate "
+                    f"{v.rate_degps[j]:.0f} deg/s)",
+                )
+            )
         elif before and not now:
             events.append((v.t[j], "INFO", f"tracking regained at t = {v.t[j]:.3f} s"))
     out = np.flatnonzero(v.outside)
     if len(out):
-        events.append((v.t[out[0]], "ERROR",
-                       f"LEFT THE TEXTURED FLOOR at t = {v.t[out[0]]:.3f} s"))  # fmt: skip
+        events.append((v.t[out[0]], "ERROR", f"LEFT THE TEXTURED FLOOR at t = {v.t[out[0]]:.3f} s"))
     if events:
         events.sort(key=lambda e: e[0])
-        rec.send_columns(f"{p}/slam/events", indexes=[time_column([e[0] for e in events])],
-                         columns=rr.TextLog.columns(text=[e[2] for e in events],
-                                                    level=[e[1] for e in events]))  # fmt: skip
+        rec.send_columns(
+            f"{p}/slam/events",
+            indexes=[time_column([e[0] for e in events])],
+            columns=rr.TextLog.columns(text=[e[2] for e in events], level=[e[1] for e in events]),
+        )

@@ -10,8 +10,12 @@ None when it can.  ``simulate``, the Batch executor, the envs and the benchmarks
 
 from __future__ import annotations
 
-__all__ = ["batch_ineligibility", "compiled_ineligibility", "no_vector_port",
-           "supplies_compiled_control"]  # fmt: skip
+__all__ = [
+    "batch_ineligibility",
+    "compiled_ineligibility",
+    "no_vector_port",
+    "supplies_compiled_control",
+]
 
 
 def supplies_compiled_control(ctrl) -> bool:
@@ -38,8 +42,10 @@ def compiled_ineligibility(ctrl, *, vision: bool = False) -> str | None:
         return reason
     if type(ctrl) is not CascadeUDE and not supplies_compiled_control(ctrl):
         name = getattr(ctrl, "name", type(ctrl).__name__)
-        return (f"controller {name!r} is not the cascade and supplies no compiled stages "
-                "(compiled_control)")  # fmt: skip
+        return (
+            f"controller {name!r} is not the cascade and supplies no compiled stages "
+            "(compiled_control)"
+        )
     try:
         ncon_offset()
         mj_step_address()
@@ -74,7 +80,6 @@ def batch_ineligibility(scenario, controller: str | None = None) -> str | None:
             return "body-frame or accel_eta disturbances"
     p = scenario.plant
     # The switches of aero.plant_effects; batch._run_group checks plant_effects() itself too.
-    if (p.gyroscopic or p.ground_effect or any(p.body_drag_Ns_per_m)
-            or any(p.rotor_drag_kg_per_rad)):  # fmt: skip
+    if p.gyroscopic or p.ground_effect or any(p.body_drag_Ns_per_m) or any(p.rotor_drag_kg_per_rad):
         return "plant effects (gyroscopic, drag or ground effect)"
     return None

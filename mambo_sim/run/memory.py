@@ -84,9 +84,11 @@ def footprint(scenario: Scenario, *, record: bool = False, compiled: bool = Fals
     sensors = scenario.sensors is not None
     effects = _has_effects(scenario)
     # in memory, the measured state's and the effects' arrays (on disk: files) take RAM too
-    per = RUN_BYTES_PER_STEP + (SENSORS_BYTES_PER_STEP + DISK_SENSORS_BYTES_PER_STEP
-                                if sensors else 0) + (DISK_EFFECTS_BYTES_PER_STEP if effects
-                                                      else 0)  # fmt: skip
+    per = (
+        RUN_BYTES_PER_STEP
+        + (SENSORS_BYTES_PER_STEP + DISK_SENSORS_BYTES_PER_STEP if sensors else 0)
+        + (DISK_EFFECTS_BYTES_PER_STEP if effects else 0)
+    )
     disk_per = DISK_RUN_BYTES_PER_STEP + (SENSORS_BYTES_PER_STEP if sensors else 0)
     if scenario.reference.profile != "step":
         per += MIN_JERK_BYTES_PER_STEP
@@ -111,9 +113,12 @@ def _has_effects(scenario: Scenario) -> bool:
     p = scenario.plant
     if p is None:
         return False
-    return bool(getattr(p, "gyroscopic", False) or getattr(p, "ground_effect", False)
-                or any(getattr(p, "body_drag_Ns_per_m", ()) or ())
-                or any(getattr(p, "rotor_drag_kg_per_rad", ()) or ()))  # fmt: skip
+    return bool(
+        getattr(p, "gyroscopic", False)
+        or getattr(p, "ground_effect", False)
+        or any(getattr(p, "body_drag_Ns_per_m", ()) or ())
+        or any(getattr(p, "rotor_drag_kg_per_rad", ()) or ())
+    )
 
 
 def run_bytes(scenario: Scenario, *, record: bool = False) -> int:
@@ -144,8 +149,9 @@ def parse_size(text: str) -> int:
     """``4G``, ``512M``, ``2.5GB`` or a number of bytes."""
     m = re.fullmatch(r"\s*([0-9]+(?:\.[0-9]*)?)\s*([kKmMgGtT]?)[bB]?\s*", text)
     if m is None:
-        raise ResourceError(f"MAMBO_SIM_MEMORY_LIMIT: expected a size like 4G or 512M, "
-                            f"got {text!r}")  # fmt: skip
+        raise ResourceError(
+            f"MAMBO_SIM_MEMORY_LIMIT: expected a size like 4G or 512M, got {text!r}"
+        )
     scale = {"": 1, "k": 2**10, "m": 2**20, "g": 2**30, "t": 2**40}[m.group(2).lower()]
     return int(float(m.group(1)) * scale)
 
@@ -161,8 +167,10 @@ def check(needed: int, what: str, *, hint: str = "") -> None:
     """``ResourceError`` if ``needed`` bytes do not fit in what is available."""
     limit, source = available_bytes()
     if needed > limit:
-        raise ResourceError(f"{what} needs about {fmt_bytes(needed)} of memory, more than the "
-                            f"{fmt_bytes(limit)} of {source}" + (f"; {hint}" if hint else ""))
+        raise ResourceError(
+            f"{what} needs about {fmt_bytes(needed)} of memory, more than the "
+            f"{fmt_bytes(limit)} of {source}" + (f"; {hint}" if hint else "")
+        )
 
 
 @dataclass(frozen=True)
@@ -183,9 +191,16 @@ class Placement:
         return f"trace on disk: {self.directory}, about {size} ({self.reason})"
 
 
-def check_runs(scenarios, *, source: str, record: bool = False, together: bool = False,
-               on_disk: bool | None = None, directory: str | os.PathLike | None = None,
-               compiled: bool = False) -> Placement:  # fmt: skip
+def check_runs(
+    scenarios,
+    *,
+    source: str,
+    record: bool = False,
+    together: bool = False,
+    on_disk: bool | None = None,
+    directory: str | os.PathLike | None = None,
+    compiled: bool = False,
+) -> Placement:
     """Where the runs' traces go, or a ``ResourceError`` for runs that fit nowhere.
 
     Each run alone, or (``together``) all kept at once.  ``on_disk``: None puts the traces
@@ -212,17 +227,24 @@ def check_runs(scenarios, *, source: str, record: bool = False, together: bool =
         return Placement()
     where = trace_dir(directory)
     if not where.is_dir() or not os.access(where, os.W_OK | os.X_OK):
-        raise ResourceError(f"{where}: the trace directory (MAMBO_SIM_TRACE_DIR) is not a "
-                            f"writable directory")  # fmt: skip
+        raise ResourceError(
+            f"{where}: the trace directory (MAMBO_SIM_TRACE_DIR) is not a writable directory"
+        )
     disk_memory = total(p.disk_memory_bytes for p in prints)
     disk = total(p.disk_bytes for p in prints)
     free = shutil.disk_usage(where).free
     if disk_memory <= limit and disk <= free:
-        reason = ("asked" if on_disk else f"{fmt_bytes(memory)} in memory would exceed the "
-                  f"{fmt_bytes(limit)} of {limit_source}")  # fmt: skip
+        reason = (
+            "asked"
+            if on_disk
+            else f"{fmt_bytes(memory)} in memory would exceed the "
+            f"{fmt_bytes(limit)} of {limit_source}"
+        )
         return Placement(where, disk, reason)
     other = "" if on_disk else f" (or {fmt_bytes(memory)} of memory with it in memory)"
-    raise ResourceError(f"{what} needs about {fmt_bytes(disk_memory)} of memory and "
-                        f"{fmt_bytes(disk)} of disk with its trace on disk{other}: there are "
-                        f"{fmt_bytes(limit)} of {limit_source} and {fmt_bytes(free)} free in "
-                        f"{where}; {hint}")  # fmt: skip
+    raise ResourceError(
+        f"{what} needs about {fmt_bytes(disk_memory)} of memory and "
+        f"{fmt_bytes(disk)} of disk with its trace on disk{other}: there are "
+        f"{fmt_bytes(limit)} of {limit_source} and {fmt_bytes(free)} free in "
+        f"{where}; {hint}"
+    )

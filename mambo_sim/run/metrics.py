@@ -182,8 +182,9 @@ def summarize(
     s, c = trace.state, trace.command
     pos = np.column_stack([s.x, s.y, s.z]) if n else np.zeros((0, 3))
     wp_times = [w.t_s for w in scenario.reference.waypoints]
-    wp_pos = [np.array(to_paper_vec(scenario.frame, w.position_m)) for w in
-              scenario.reference.waypoints]  # fmt: skip
+    wp_pos = [
+        np.array(to_paper_vec(scenario.frame, w.position_m)) for w in scenario.reference.waypoints
+    ]
     start = np.array(to_paper_vec(scenario.frame, scenario.initial.position_m))
     errors: list[float | None] = []
     reach: list[float | None] = []
@@ -204,10 +205,12 @@ def summarize(
             leg_roll.append(None)
             leg_pitch.append(None)
             continue
-        leg_roll.append(_max_abs_deg(_rows(c.phi_r, k0, k + 1),
-                                     scenario.controller.bounds.roll_deg))  # fmt: skip
-        leg_pitch.append(_max_abs_deg(_rows(c.theta_r, k0, k + 1),
-                                      scenario.controller.bounds.pitch_deg))  # fmt: skip
+        leg_roll.append(
+            _max_abs_deg(_rows(c.phi_r, k0, k + 1), scenario.controller.bounds.roll_deg)
+        )
+        leg_pitch.append(
+            _max_abs_deg(_rows(c.theta_r, k0, k + 1), scenario.controller.bounds.pitch_deg)
+        )
         dist = np.linalg.norm(pos[k0 : k + 1] - pw, axis=1)
         errors.append(float(dist[-1]))
         inside = np.flatnonzero(dist <= REACH_RADIUS_M)
@@ -218,7 +221,7 @@ def summarize(
         else:
             settle.append(float((outside[-1] + 1) * dt) if len(outside) else 0.0)
         if len(inside):
-            departure.append(float(np.max(dist[inside[0]:])))
+            departure.append(float(np.max(dist[inside[0] :])))
         # Overshoot along the leg: the signed distance past the waypoint, (p - p_i) . u.
         # Not the distance from it after arrival: on a step that enters the 5 cm ball and
         # stays, that is the entry point's 0.05 m for every design.
@@ -257,11 +260,14 @@ def summarize(
     no_ref = c.phi_r is None or c.theta_r is None
     max_tilt_ref = None if no_ref else _max_tilt_deg(c.phi_r, c.theta_r)
     failure = failure_reason(
-        crash_reason=crash_reason, crash_time_s=crash_time_s,
-        diverged=divergence(scenario, trace), errors=errors, final_error=final_err,
+        crash_reason=crash_reason,
+        crash_time_s=crash_time_s,
+        diverged=divergence(scenario, trace),
+        errors=errors,
+        final_error=final_err,
         left_floor_s=vision_fields.get("left_textured_area_s"),
         tolerance_m=judge.position_tolerance_m if judge is not None else REACH_RADIUS_M,
-    )  # fmt: skip
+    )
     if controller_error is not None:  # the flight stopped there: nothing else is its cause
         failure = f"controller failed: {controller_error}"
     summary = Summary(
@@ -286,17 +292,22 @@ def summarize(
         waypoint_settle_times_s=tuple(settle),
         max_overshoot_m=max(overshoot) if overshoot else None,
         max_departure_m=max(departure) if departure else None,
-        max_actual_over_bound_deg=(None if max_roll is None or max_pitch is None
-                                   else max(max_roll - roll_bound, max_pitch - pitch_bound)),
+        max_actual_over_bound_deg=(
+            None
+            if max_roll is None or max_pitch is None
+            else max(max_roll - roll_bound, max_pitch - pitch_bound)
+        ),
         time_outside_bound_s=float(np.count_nonzero(out_of_bound) * dt),
         leg_max_abs_roll_ref_deg=tuple(leg_roll),
         leg_max_abs_pitch_ref_deg=tuple(leg_pitch),
         max_position_error_after_s=after,
         rotor_saturation_s=float(np.count_nonzero(trace.saturated.any(axis=1)) * dt) if n else 0.0,
-        max_ref_rate_dps=max_reference_rate_dps(c.phi_r, c.theta_r,
-                                                dt * scenario.control_decimation),
+        max_ref_rate_dps=max_reference_rate_dps(
+            c.phi_r, c.theta_r, dt * scenario.control_decimation
+        ),
         max_body_rate_dps=float(np.degrees(np.max(np.sqrt(s.p**2 + s.q**2 + s.r**2))))
-        if n else 0.0,
+        if n
+        else 0.0,
         min_k_b=min_k_b,
         crashed=crash_reason is not None,
         crash_reason=crash_reason,
@@ -356,9 +367,16 @@ def divergence(scenario: Scenario, trace, k0: int = 0) -> tuple[float, float] | 
     return float(trace.t[k0 + k]), float(np.linalg.norm(pos[k] - ref[k]))
 
 
-def failure_reason(*, crash_reason: str | None, crash_time_s: float | None,
-                   diverged: tuple[float, float] | None, errors, final_error: float | None,
-                   left_floor_s: float | None, tolerance_m: float) -> str | None:  # fmt: skip
+def failure_reason(
+    *,
+    crash_reason: str | None,
+    crash_time_s: float | None,
+    diverged: tuple[float, float] | None,
+    errors,
+    final_error: float | None,
+    left_floor_s: float | None,
+    tolerance_m: float,
+) -> str | None:
     """Why a flight failed, the first that applies of: a crash; divergence; leaving the
     textured floor; a waypoint missed (its error at the end of its leg above the
     tolerance); the final position missed.  None: it did not fail."""
@@ -381,9 +399,11 @@ def unchecked_expectations(scenario: Scenario, controller: str) -> str | None:
     (None: it names it, or names none): its expectations are never silently skipped."""
     if not scenario.expect or controller in scenario.expect:
         return None
-    return (f"scenario {scenario.name!r}: its expect block names {', '.join(scenario.expect)}, "
-            f"not {controller}: no expectation is checked for {controller} (expectations are "
-            f"keyed by controller; add expect: {{{controller!r}: ...}})")
+    return (
+        f"scenario {scenario.name!r}: its expect block names {', '.join(scenario.expect)}, "
+        f"not {controller}: no expectation is checked for {controller} (expectations are "
+        f"keyed by controller; add expect: {{{controller!r}: ...}})"
+    )
 
 
 def tracking_metrics(frames) -> dict[str, Any]:
@@ -420,8 +440,9 @@ def tracking_metrics(frames) -> dict[str, Any]:
     }
 
 
-def max_reference_rate_dps(phi_r: np.ndarray | None, theta_r: np.ndarray | None,
-                           control_period_s: float) -> float | None:
+def max_reference_rate_dps(
+    phi_r: np.ndarray | None, theta_r: np.ndarray | None, control_period_s: float
+) -> float | None:
     """Peak |d phi_r/dt|, |d theta_r/dt| (deg/s) from the recorded references.
 
     A reference changes only at a control step and is held in between (one row a physics
@@ -455,15 +476,17 @@ def evaluate(summary: Summary, conditions: dict, controller: str) -> tuple[Expec
             if limit is None:
                 continue
             ok = bool(values) and all(holds(v, relation, limit) for v in values)
-            out.append(ExpectationResult(
-                name=f"{metric} {relation} {limit}",
-                controller=controller,
-                metric=metric,
-                limit=limit,
-                relation=relation,
-                value=list(value) if isinstance(value, tuple) else value,
-                passed=ok,
-            ))  # fmt: skip
+            out.append(
+                ExpectationResult(
+                    name=f"{metric} {relation} {limit}",
+                    controller=controller,
+                    metric=metric,
+                    limit=limit,
+                    relation=relation,
+                    value=list(value) if isinstance(value, tuple) else value,
+                    passed=ok,
+                )
+            )
     return tuple(out)
 
 
@@ -476,8 +499,11 @@ def format_measured(value: Any, limit: Any = None, *, digits: int = 10) -> str:
     which ``below: BOUND`` rejects).
     """
     if isinstance(value, list | tuple):
-        return "[" + ", ".join("none" if x is None else format_measured(x, limit, digits=7)
-                               for x in value) + "]"  # fmt: skip
+        return (
+            "["
+            + ", ".join("none" if x is None else format_measured(x, limit, digits=7) for x in value)
+            + "]"
+        )
     if value is None:
         return "none (never reached / not measured)"
     if isinstance(value, float):
@@ -498,6 +524,6 @@ def holds(v: Any, relation: str, limit: Any) -> bool:
         return v == limit
     if v is None or (isinstance(v, float) and math.isnan(v)):
         return False  # never reached / not measured: no limit is met
-    return {
-        "below": v < limit, "at_most": v <= limit, "above": v > limit, "at_least": v >= limit
-    }[relation]
+    return {"below": v < limit, "at_most": v <= limit, "above": v > limit, "at_least": v >= limit}[
+        relation
+    ]

@@ -70,13 +70,21 @@ from mambo_sim.run.trace import (
 from mambo_sim.run.yaw import yaw_warnings
 from mambo_sim.signals import SIGNALS
 
-__all__ = ["Channels", "Result", "RowBuffer", "Terminated", "Trace", "crash_reason",
-           "disturbance_applier", "initial_state", "place_at_start", "simulate"]  # fmt: skip
+__all__ = [
+    "Channels",
+    "Result",
+    "RowBuffer",
+    "Terminated",
+    "Trace",
+    "crash_reason",
+    "disturbance_applier",
+    "initial_state",
+    "place_at_start",
+    "simulate",
+]
 
 
 _NAN = math.nan
-
-
 
 
 ProgressFn = Callable[[int, int], None]
@@ -142,8 +150,11 @@ def simulate(
 
         vision = build_vision(plant, scenario, n, dt)
     units = dict(getattr(ctrl, "signals", None) or {})
-    loop_reason = ("compiled=False" if compiled is False
-                   else compiled_ineligibility(ctrl, vision=vision is not None))  # fmt: skip
+    loop_reason = (
+        "compiled=False"
+        if compiled is False
+        else compiled_ineligibility(ctrl, vision=vision is not None)
+    )
     if compiled is True and loop_reason is not None:
         raise ValueError(f"compiled=True: the compiled loop cannot fly this run ({loop_reason})")
     fast = None
@@ -151,10 +162,14 @@ def simulate(
     # MuJoCo's profiling clock off while the run flies: a third of mj_step (plant/mjlib.py)
     with caught_mujoco_warnings() as warned, timers_off():
         mujoco.mj_forward(m, d)
-        buf = RowBuffer(n, units, measured=sensors is not None, effects=effects is not None,
-                        store=_trace_store(scenario, trace_on_disk, trace_dir,
-                                           compiled=loop_reason is None),
-                        by_column=loop_reason is None)  # fmt: skip
+        buf = RowBuffer(
+            n,
+            units,
+            measured=sensors is not None,
+            effects=effects is not None,
+            store=_trace_store(scenario, trace_on_disk, trace_dir, compiled=loop_reason is None),
+            by_column=loop_reason is None,
+        )
         if live is not None:  # sends the rows written so far, in chunks, from the progress hook
             progress = live.attach(buf, refs, plant, dt, progress)
         progress = _divergence_guard(scenario, buf, refs, n, progress)
@@ -176,21 +191,43 @@ def simulate(
             reason = warning_crash(warning_stats(d))  # the set-up's mj_forward
             if reason is None and loop_reason is None:
                 ref_array = buf.reference_array(refs, n)  # the compiled loop's, then the Trace's
-                fast = fast_loop.CompiledLoop(plant, ctrl, ref_array, dist,
-                                              buf.wrench, buf.packed, buf.COLUMNS, decim, dt,
-                                              plant.hover_ctrl_N, effect_rows=buf.effects,
-                                              effects=effects_params(plant, scenario.plant),
-                                              sensors=sensors, measured_rows=buf.measured,
-                                              )  # fmt: skip
+                fast = fast_loop.CompiledLoop(
+                    plant,
+                    ctrl,
+                    ref_array,
+                    dist,
+                    buf.wrench,
+                    buf.packed,
+                    buf.COLUMNS,
+                    decim,
+                    dt,
+                    plant.hover_ctrl_N,
+                    effect_rows=buf.effects,
+                    effects=effects_params(plant, scenario.plant),
+                    sensors=sensors,
+                    measured_rows=buf.measured,
+                )
                 fast.load()  # the machine code: from the cache, or compiled (announced) once
                 start = time.perf_counter()
                 done, reason = _loop_compiled(fast, plant, buf, n, progress)
             elif reason is None and effects is None and sensors is None and vision is None:
-                done, reason = _loop(plant, ctrl, refs, dist, buf, n, decim, dt, progress,
-                                     warned)  # fmt: skip
+                done, reason = _loop(plant, ctrl, refs, dist, buf, n, decim, dt, progress, warned)
             elif reason is None:
-                done, reason = _loop_full(plant, ctrl, refs, dist, buf, n, decim, dt, progress,
-                                          effects, sensors, vision, warned)  # fmt: skip
+                done, reason = _loop_full(
+                    plant,
+                    ctrl,
+                    refs,
+                    dist,
+                    buf,
+                    n,
+                    decim,
+                    dt,
+                    progress,
+                    effects,
+                    sensors,
+                    vision,
+                    warned,
+                )
         except (KeyboardInterrupt, Terminated):
             interrupted = True
             done = buf.rows
@@ -240,8 +277,7 @@ def simulate(
             vision=frames,
             controller_error=None if fault is None else str(fault),
         )
-        summary = dataclasses.replace(summary, loop=loop,
-                                      loop_reason=loop_reason)  # fmt: skip
+        summary = dataclasses.replace(summary, loop=loop, loop_reason=loop_reason)
     camera = None
     if getattr(scenario, "camera", None) is not None:
         from mambo_sim.plant.camera import record_camera  # OpenGL only when a camera is asked for
@@ -249,8 +285,14 @@ def simulate(
         s = trace.state
         rates_flu = np.column_stack([s.p, -s.q, -s.r]) if done else np.zeros((0, 3))
         camera = record_camera(plant, scenario.camera, trace.t, trace.qpos, rates_flu, dt)
-    result = Result(scenario=scenario, controller=name, trace=trace, summary=summary,
-                    camera=camera, vision=frames)  # fmt: skip
+    result = Result(
+        scenario=scenario,
+        controller=name,
+        trace=trace,
+        summary=summary,
+        camera=camera,
+        vision=frames,
+    )
     if fault is not None:
         fault.result = result  # the flight so far, for the caller to summarise and record
         raise fault
@@ -258,8 +300,10 @@ def simulate(
 
 
 #: What the compiled loop's NAN_WRENCH status means (the Batch executor says the same).
-NAN_WRENCH_MESSAGE = ("its wrench (F, tau_phi, tau_theta, tau_psi) was not finite (NaN), "
-                      "so the mixer cannot turn it into rotor thrusts")
+NAN_WRENCH_MESSAGE = (
+    "its wrench (F, tau_phi, tau_theta, tau_psi) was not finite (NaN), "
+    "so the mixer cannot turn it into rotor thrusts"
+)
 _NOTHING = object()  # what a controller's call returned before it returned
 _COMMAND_FIELDS = ("F", "tau_phi", "tau_theta", "tau_psi", "phi_r", "theta_r", "psi_r")
 
@@ -269,8 +313,15 @@ class _InFlight(Exception):  # noqa: N818 - the loops' marker; simulate raises C
     raised (or what unpacking / packing its return value raised: ``returned`` set), None
     when it returned a non-finite value."""
 
-    def __init__(self, t_s: float, returned, cause: BaseException | None, *,
-                 call: str = "update", message: str | None = None) -> None:  # fmt: skip
+    def __init__(
+        self,
+        t_s: float,
+        returned,
+        cause: BaseException | None,
+        *,
+        call: str = "update",
+        message: str | None = None,
+    ) -> None:
         super().__init__(t_s)
         self.t_s, self.returned, self.cause, self.call = t_s, returned, cause, call
         self.message = message
@@ -283,22 +334,32 @@ class _InFlight(Exception):  # noqa: N818 - the loops' marker; simulate raises C
         elif self.returned is _NOTHING:  # its call raised
             message = f"{self.call}() raised {type(self.cause).__name__}: {self.cause}"
         elif self.cause is None:  # a Command with a NaN or an infinity
-            fields = zip(_COMMAND_FIELDS, self.returned[:len(_COMMAND_FIELDS)], strict=True)
+            fields = zip(_COMMAND_FIELDS, self.returned[: len(_COMMAND_FIELDS)], strict=True)
             field, value = next((f, v) for f, v in fields if v is not None and v - v != 0.0)
-            message = (f"update() returned {field} = {value!r}; expected finite floats (NaN "
-                       "and +-inf are refused, never clipped)")
+            message = (
+                f"update() returned {field} = {value!r}; expected finite floats (NaN "
+                "and +-inf are refused, never clipped)"
+            )
         else:
             got = "" if self.returned is True else f"got a {type(self.returned).__name__}: "
-            message = (f"update() must return a Command(F, tau_phi, tau_theta, tau_psi, phi_r, "
-                       f"theta_r, psi_r, signals) of floats with {len(units)} signals "
-                       f"({', '.join(units) or 'none declared'}); {got}{self.cause}")
+            message = (
+                f"update() must return a Command(F, tau_phi, tau_theta, tau_psi, phi_r, "
+                f"theta_r, psi_r, signals) of floats with {len(units)} signals "
+                f"({', '.join(units) or 'none declared'}); {got}{self.cause}"
+            )
         # the cause is the controller's own exception, not the loop's check of its value
-        return ControllerError(message, controller=name, t_s=self.t_s, field=field,
-                               cause=self.cause if self.returned is _NOTHING else None)
+        return ControllerError(
+            message,
+            controller=name,
+            t_s=self.t_s,
+            field=field,
+            cause=self.cause if self.returned is _NOTHING else None,
+        )
 
 
-def _trace_store(scenario, on_disk: bool | None, directory, *, compiled: bool = False
-                 ) -> TraceStore:  # fmt: skip
+def _trace_store(
+    scenario, on_disk: bool | None, directory, *, compiled: bool = False
+) -> TraceStore:
     """Where this run's rows and Trace go (``simulate``'s ``trace_on_disk``, ``trace_dir``;
     ``compiled``: the compiled loop flies it)."""
     if on_disk is False:
@@ -308,8 +369,9 @@ def _trace_store(scenario, on_disk: bool | None, directory, *, compiled: bool = 
 
     source = f"scenario {scenario.name!r}"
     try:
-        placement = check_runs([scenario], source=source, on_disk=on_disk, directory=directory,
-                               compiled=compiled)  # fmt: skip
+        placement = check_runs(
+            [scenario], source=source, on_disk=on_disk, directory=directory, compiled=compiled
+        )
     except ResourceError:
         if on_disk:
             raise
@@ -336,11 +398,15 @@ def _controller_of(scenario, controller, params) -> tuple[object, str]:
     if inspect.isclass(controller):
         name = controller_name(controller)
         kw = {} if params is None else dict(params)
-        return build_from(controller, name, controller_context(scenario), kw,
-                          where="controller"), name  # fmt: skip
+        return build_from(
+            controller, name, controller_context(scenario), kw, where="controller"
+        ), name
     if params:
-        raise ControllerError("params go to a controller the testbed builds (a name, a type or "
-                              "a class); this one is built already", file="params")  # fmt: skip
+        raise ControllerError(
+            "params go to a controller the testbed builds (a name, a type or "
+            "a class); this one is built already",
+            file="params",
+        )
     check_controller(controller, controller_name(controller), where="controller")
     return controller, controller_name(controller)
 
@@ -385,9 +451,16 @@ class RowBuffer:
     from them: in memory (default), or in files when the trace goes to disk.
     """
 
-    def __init__(self, n: int, units: dict[str, str], *, measured: bool = False,
-                 effects: bool = False, store: TraceStore | None = None,
-                 by_column: bool = False) -> None:  # fmt: skip
+    def __init__(
+        self,
+        n: int,
+        units: dict[str, str],
+        *,
+        measured: bool = False,
+        effects: bool = False,
+        store: TraceStore | None = None,
+        by_column: bool = False,
+    ) -> None:
         self.units = units
         self.store = store if store is not None else TraceStore()
         self.COLUMNS = row_layout(len(units))
@@ -399,8 +472,9 @@ class RowBuffer:
         # reads it (the Trace, the live view and a sensor delay read only rows below
         # ``rows``).
         self._by_column = self.store.empty((self.WIDTH, n)) if by_column else None
-        self.packed = (self._by_column.T if self._by_column is not None
-                       else self.store.zeros((n, self.WIDTH)))  # fmt: skip
+        self.packed = (
+            self._by_column.T if self._by_column is not None else self.store.zeros((n, self.WIDTH))
+        )
         # what pack_into writes (the Python loops'; a by-column buffer has no row bytes)
         self.view = None if by_column else self.packed.data.cast("B")
         self.wrench = self.store.zeros((n, 6))
@@ -445,10 +519,14 @@ class RowBuffer:
         def rows_of(s: slice) -> list[np.ndarray]:
             thrust = np.ascontiguousarray(part["thrust"][:, s].T)  # (k, 4) arrays stay row-major
             sat = part["sat"][0, s].astype(np.int8)
-            return [np.ascontiguousarray(part["thrust_cmd"][:, s].T), thrust,
-                    np.sqrt(np.maximum(thrust, 0.0) / h_F),
-                    ((sat[:, None] >> bits) & 1).astype(bool),
-                    np.ascontiguousarray(part["qpos"][:, s].T), self.wrench[s].copy()]  # fmt: skip
+            return [
+                np.ascontiguousarray(part["thrust_cmd"][:, s].T),
+                thrust,
+                np.sqrt(np.maximum(thrust, 0.0) / h_F),
+                ((sat[:, None] >> bits) & 1).astype(bool),
+                np.ascontiguousarray(part["qpos"][:, s].T),
+                self.wrench[s].copy(),
+            ]
 
         thrust_cmd, thrust, speed, saturated, qpos, wrench = store.computed(k, rows_of)
         effects = self.effects
@@ -458,8 +536,9 @@ class RowBuffer:
 
         def disturbance_of(s: slice) -> list[np.ndarray]:
             sub = State._make(np.asarray(a)[s] for a in state)  # a Trace State of arrays
-            return list(vars(true_disturbance(sub, wrench[s], plant, dist, s.stop - s.start))
-                        .values())  # fmt: skip
+            return list(
+                vars(true_disturbance(sub, wrench[s], plant, dist, s.stop - s.start)).values()
+            )
 
         if k and dist.active:
             disturbance = Channels(*store.computed(k, disturbance_of))
@@ -482,9 +561,10 @@ class RowBuffer:
             wrench_world=wrench,
             measured=measured,
             pose_updated=None if sensors is None else sensors.pose_update[:k].copy(),
-            plant_wrench_world=None if effects is None else store.computed(
-                k, lambda s: [effects[s].copy()])[0],
-        )  # fmt: skip
+            plant_wrench_world=None
+            if effects is None
+            else store.computed(k, lambda s: [effects[s].copy()])[0],
+        )
 
 
 def _reference_rows(refs: list, s: slice) -> np.ndarray:
@@ -511,24 +591,45 @@ def checked_command(update, t: float, state: State, reference: Reference) -> tup
     try:
         cmd = update(t, state, reference)
         F, tp, tt, ts, phi_r, theta_r, psi_r, sig = cmd
-        ok = (F - F == 0.0 and tp - tp == 0.0 and tt - tt == 0.0 and ts - ts == 0.0
-              and (phi_r is None or phi_r - phi_r == 0.0)
-              and (theta_r is None or theta_r - theta_r == 0.0)
-              and (psi_r is None or psi_r - psi_r == 0.0))  # fmt: skip
+        ok = (
+            F - F == 0.0
+            and tp - tp == 0.0
+            and tt - tt == 0.0
+            and ts - ts == 0.0
+            and (phi_r is None or phi_r - phi_r == 0.0)
+            and (theta_r is None or theta_r - theta_r == 0.0)
+            and (psi_r is None or psi_r - psi_r == 0.0)
+        )
     except (KeyboardInterrupt, Terminated):
         raise
     except BaseException as exc:
         raise _InFlight(t, cmd, exc) from None
     if not ok:
         raise _InFlight(t, cmd, None)
-    return (F, tp, tt, ts, _NAN if phi_r is None else phi_r,
-            _NAN if theta_r is None else theta_r,
-            _NAN if psi_r is None else psi_r, sig)  # fmt: skip
+    return (
+        F,
+        tp,
+        tt,
+        ts,
+        _NAN if phi_r is None else phi_r,
+        _NAN if theta_r is None else theta_r,
+        _NAN if psi_r is None else psi_r,
+        sig,
+    )
 
 
-def _loop(plant: Plant, ctrl, refs, dist: DisturbanceSeries, buf: RowBuffer, n: int, decim: int,
-          dt: float, progress: ProgressFn | None,
-          warned: list | tuple = ()) -> tuple[int, str | None]:  # fmt: skip
+def _loop(
+    plant: Plant,
+    ctrl,
+    refs,
+    dist: DisturbanceSeries,
+    buf: RowBuffer,
+    n: int,
+    decim: int,
+    dt: float,
+    progress: ProgressFn | None,
+    warned: list | tuple = (),
+) -> tuple[int, str | None]:
     m, d = plant.model, plant.data
     mix, control, screen = mix_thrusts, checked_command, crash_screen  # the stages
     inv, lo, hi = plant.mixer.rows, plant.mixer.thrust_min_N, plant.mixer.thrust_max_N
@@ -557,15 +658,29 @@ def _loop(plant: Plant, ctrl, refs, dist: DisturbanceSeries, buf: RowBuffer, n: 
                 if reason is not None:
                     return i, reason
             if i % decim == 0:
-                F, tp, tt, ts, phi_r, theta_r, psi_r, sig = control(update, i * dt, state,
-                                                                    refs[i])  # fmt: skip
+                F, tp, tt, ts, phi_r, theta_r, psi_r, sig = control(update, i * dt, state, refs[i])
                 f0, f1, f2, f3, mask = mix(inv, lo, hi, F, tp, tt, ts)  # finite: checked
                 thrusts = ctrl_arr[0], ctrl_arr[1], ctrl_arr[2], ctrl_arr[3] = f0, f1, f2, f3
             if apply is not None:
                 apply(i, d, state, xfrc, bid)
             step(m, d)
-            pack(view, i * width, *state, F, tp, tt, ts, phi_r, theta_r, psi_r, *sig,
-                 *thrusts, *act_force.tolist(), *qpos, mask)  # fmt: skip
+            pack(
+                view,
+                i * width,
+                *state,
+                F,
+                tp,
+                tt,
+                ts,
+                phi_r,
+                theta_r,
+                psi_r,
+                *sig,
+                *thrusts,
+                *act_force.tolist(),
+                *qpos,
+                mask,
+            )
             done = i + 1
             if i % report_every == 0:
                 SIGNALS.check()  # a signal a C callback swallowed: raised here
@@ -578,8 +693,9 @@ def _loop(plant: Plant, ctrl, refs, dist: DisturbanceSeries, buf: RowBuffer, n: 
     return n, warning_crash(warning_stats(d))  # the last step's
 
 
-def _loop_compiled(fast: fast_loop.CompiledLoop, plant: Plant, buf: RowBuffer, n: int,
-                   progress: ProgressFn | None) -> tuple[int, str | None]:  # fmt: skip
+def _loop_compiled(
+    fast: fast_loop.CompiledLoop, plant: Plant, buf: RowBuffer, n: int, progress: ProgressFn | None
+) -> tuple[int, str | None]:
     """``_loop`` in compiled chunks: the same rows, the same outcomes (a MuJoCo warning in a
     step ends the run after that step's row, as the Python loop's next screen does)."""
     d = plant.data
@@ -603,8 +719,9 @@ def _loop_compiled(fast: fast_loop.CompiledLoop, plant: Plant, buf: RowBuffer, n
                     return i, reason
                 skip = i  # a false alarm of the cheap screen: go on from this very step
             elif status == fast_kernels.NAN_WRENCH:  # the cascade's own output: its fault
-                raise _InFlight(i * plant.model.opt.timestep, _NOTHING, None,
-                                message=NAN_WRENCH_MESSAGE)
+                raise _InFlight(
+                    i * plant.model.opt.timestep, _NOTHING, None, message=NAN_WRENCH_MESSAGE
+                )
             elif status == fast_kernels.WARNING:
                 return i, warning_crash(warning_stats(d))
             if progress is not None:
@@ -614,10 +731,21 @@ def _loop_compiled(fast: fast_loop.CompiledLoop, plant: Plant, buf: RowBuffer, n
     return n, None
 
 
-def _loop_full(plant: Plant, ctrl, refs, dist: DisturbanceSeries, buf: RowBuffer, n: int,
-               decim: int, dt: float, progress: ProgressFn | None, effects,
-               sensors: Sensors | None, vision=None,
-               warned: list | tuple = ()) -> tuple[int, str | None]:  # fmt: skip
+def _loop_full(
+    plant: Plant,
+    ctrl,
+    refs,
+    dist: DisturbanceSeries,
+    buf: RowBuffer,
+    n: int,
+    decim: int,
+    dt: float,
+    progress: ProgressFn | None,
+    effects,
+    sensors: Sensors | None,
+    vision=None,
+    warned: list | tuple = (),
+) -> tuple[int, str | None]:
     """``_loop`` plus plant effects, sensors and/or vision: the controller gets the measured
     state, the crash check and the Trace the true one; the effects wrench adds to the
     disturbance; vision (mambo_sim.vision.session) renders and tracks at its frame steps and
@@ -663,11 +791,32 @@ def _loop_full(plant: Plant, ctrl, refs, dist: DisturbanceSeries, buf: RowBuffer
             if row is None:
                 xfrc[bid] = e
             else:
-                xfrc[bid] = (row[0] + e[0], row[1] + e[1], row[2] + e[2], row[3] + e[3],
-                             row[4] + e[4], row[5] + e[5])  # fmt: skip
+                xfrc[bid] = (
+                    row[0] + e[0],
+                    row[1] + e[1],
+                    row[2] + e[2],
+                    row[3] + e[3],
+                    row[4] + e[4],
+                    row[5] + e[5],
+                )
         step(m, d)
-        pack(view, i * width, *state, F, tp, tt, ts, phi_r, theta_r, psi_r, *sig, *thrusts,
-             *act_force.tolist(), *qpos, mask)  # fmt: skip
+        pack(
+            view,
+            i * width,
+            *state,
+            F,
+            tp,
+            tt,
+            ts,
+            phi_r,
+            theta_r,
+            psi_r,
+            *sig,
+            *thrusts,
+            *act_force.tolist(),
+            *qpos,
+            mask,
+        )
         if b_meas is not None:
             b_meas[i] = seen
         buf.rows = i + 1
@@ -684,8 +833,9 @@ class _Diverged(Exception):  # noqa: N818 - an event, not an error
     """Raised from the progress hook to end a flight that diverged (caught in simulate)."""
 
 
-def _divergence_guard(scenario, buf: RowBuffer, refs, n: int, progress: ProgressFn | None
-                      ) -> ProgressFn | None:  # fmt: skip
+def _divergence_guard(
+    scenario, buf: RowBuffer, refs, n: int, progress: ProgressFn | None
+) -> ProgressFn | None:
     """The progress hook, plus the early stop at divergence (``judge.stop_at_divergence``).
 
     Every loop calls the hook about 200 times a run (the compiled loop after each chunk);
@@ -722,8 +872,9 @@ def _cut_at_divergence(scenario, buf: RowBuffer, refs, done: int) -> int | None:
         return None
     col = buf.COLUMNS["state"].start
     for s in buf.store.blocks(done):
-        k = first_divergent_row(judge.divergence_m, buf.packed[s, col : col + 3],
-                                _reference_rows(refs, s)[:, :3])  # fmt: skip
+        k = first_divergent_row(
+            judge.divergence_m, buf.packed[s, col : col + 3], _reference_rows(refs, s)[:, :3]
+        )
         if k is not None:
             return s.start + k + 1
     return None
@@ -738,8 +889,13 @@ def crash_reason(state: State, d) -> str | None:
     reason = warning_crash(warning_stats(d))
     if reason is not None:
         return reason
-    if not (math.isfinite(state.x) and math.isfinite(state.z) and math.isfinite(state.vz)
-            and math.isfinite(state.phi) and math.isfinite(state.p)):  # fmt: skip
+    if not (
+        math.isfinite(state.x)
+        and math.isfinite(state.z)
+        and math.isfinite(state.vz)
+        and math.isfinite(state.phi)
+        and math.isfinite(state.p)
+    ):
         return "diverged (non-finite state)"
     # The body z axis pointing below the horizon: |phi| or |theta| past 90 deg.
     if math.cos(state.phi) * math.cos(state.theta) < 0.0:
@@ -750,7 +906,6 @@ def crash_reason(state: State, d) -> str | None:
     if d.ncon:
         return f"hit the floor (altitude {-state.z:.3f} m)"
     return None
-
 
 
 # --- MuJoCo's warnings: the crash rule every loop shares ----------------------------------------
@@ -807,8 +962,13 @@ def caught_mujoco_warnings() -> Iterator[list[str]]:
 
 def disturbance_applier(plant: Plant, dist: DisturbanceSeries, wrench: np.ndarray):
     """The per-step function that writes this run's disturbance into xfrc_applied."""
-    fw, tw, fb, tb, eta = (dist.force_world, dist.torque_world, dist.force_body,
-                           dist.torque_body, dist.accel_eta)  # fmt: skip
+    fw, tw, fb, tb, eta = (
+        dist.force_world,
+        dist.torque_world,
+        dist.force_body,
+        dist.torque_body,
+        dist.accel_eta,
+    )
     Ix, Iy, Iz = plant.inertia_kgm2
     zero = (0.0, 0.0, 0.0)
 
@@ -817,13 +977,21 @@ def disturbance_applier(plant: Plant, dist: DisturbanceSeries, wrench: np.ndarra
 
     def apply(i: int, d, state: State, xfrc, bid: int) -> tuple:
         # the one disturbance stage (pipeline.stages), as the compiled loop runs it
-        row = disturbance_wrench(fw[i] if fw is not None else zero,
-                                 tw[i] if tw is not None else zero,
-                                 fb[i] if fb is not None else zero,
-                                 tb[i] if tb is not None else zero,
-                                 eta[i] if eta is not None else zero,
-                                 d.xmat[bid].tolist() if body else zero,
-                                 state.phi, state.theta, Ix, Iy, Iz, body, with_eta)  # fmt: skip
+        row = disturbance_wrench(
+            fw[i] if fw is not None else zero,
+            tw[i] if tw is not None else zero,
+            fb[i] if fb is not None else zero,
+            tb[i] if tb is not None else zero,
+            eta[i] if eta is not None else zero,
+            d.xmat[bid].tolist() if body else zero,
+            state.phi,
+            state.theta,
+            Ix,
+            Iy,
+            Iz,
+            body,
+            with_eta,
+        )
         xfrc[bid] = row
         wrench[i] = row
         return row

@@ -125,9 +125,11 @@ class TraceStore:
         try:
             fd, name = tempfile.mkstemp(prefix=FILE_PREFIX, suffix=".bin", dir=directory)
         except OSError as exc:
-            raise ResourceError(f"{self.directory}: cannot create the trace's files there "
-                                f"({exc.strerror}); MAMBO_SIM_TRACE_DIR names another "
-                                f"directory") from None  # fmt: skip
+            raise ResourceError(
+                f"{self.directory}: cannot create the trace's files there "
+                f"({exc.strerror}); MAMBO_SIM_TRACE_DIR names another "
+                f"directory"
+            ) from None
         try:
             _reserve(fd, nbytes, directory)
             mm = mmap.mmap(fd, nbytes)  # MAP_SHARED: written pages go to the file
@@ -150,11 +152,14 @@ def _reserve(fd: int, nbytes: int, directory: Path) -> None:
         pass
     except OSError as exc:
         if exc.errno in (errno.ENOSPC, errno.EDQUOT):
-            raise ResourceError(f"{directory}: no room on disk for the trace ({_mb(nbytes)} "
-                                f"more needed, {_mb(_free(directory))} free)") from None
+            raise ResourceError(
+                f"{directory}: no room on disk for the trace ({_mb(nbytes)} "
+                f"more needed, {_mb(_free(directory))} free)"
+            ) from None
         if exc.errno not in (errno.EOPNOTSUPP, errno.EINVAL, errno.ENOSYS):
-            raise ResourceError(f"{directory}: cannot reserve the trace's file "
-                                f"({exc.strerror})") from None  # fmt: skip
+            raise ResourceError(
+                f"{directory}: cannot reserve the trace's file ({exc.strerror})"
+            ) from None
     os.ftruncate(fd, nbytes)  # a filesystem that cannot reserve: a sparse file
 
 

@@ -141,22 +141,32 @@ def row_layout(nsignals: int) -> dict[str, slice]:
     """Column slice of each part of a recorded step: ``[state | command | signals | thrust_cmd
     | thrust | qpos | saturation mask]``; command is ``COMMAND_FIELDS`` (NaN for a reference
     the controller did not give)."""
-    widths = {"state": len(State._fields), "command": len(COMMAND_FIELDS), "signals": nsignals,
-              "thrust_cmd": 4, "thrust": 4, "qpos": 7, "sat": 1}  # fmt: skip
+    widths = {
+        "state": len(State._fields),
+        "command": len(COMMAND_FIELDS),
+        "signals": nsignals,
+        "thrust_cmd": 4,
+        "thrust": 4,
+        "qpos": 7,
+        "sat": 1,
+    }
     stops = itertools.accumulate(widths.values())
     return {k: slice(stop - w, stop) for (k, w), stop in zip(widths.items(), stops, strict=True)}
 
 
-def command_arrays(command: Sequence[np.ndarray] | np.ndarray,
-                   signals: Sequence[np.ndarray] | np.ndarray,
-                   units: Mapping[str, str]) -> Command:  # fmt: skip
+def command_arrays(
+    command: Sequence[np.ndarray] | np.ndarray,
+    signals: Sequence[np.ndarray] | np.ndarray,
+    units: Mapping[str, str],
+) -> Command:
     """The trace's ``Command`` from the (n,) columns of ``COMMAND_FIELDS`` and of the signals
     (in the order of ``units``): a reference column that is NaN throughout becomes None."""
     F, tp, tt, ts, *refs = command
     kept = [None if (len(a) and np.isnan(a).all()) else a for a in refs]
     # Command's fields hold (n,) arrays here, not the floats its annotations name.
-    return Command._make((F, tp, tt, ts, *kept,
-                          NamedArrays(dict(zip(units, signals, strict=True)), units)))
+    return Command._make(
+        (F, tp, tt, ts, *kept, NamedArrays(dict(zip(units, signals, strict=True)), units))
+    )
 
 
 def true_disturbance(state: State, wrench: np.ndarray, plant, dist, k: int) -> Channels:
@@ -170,11 +180,14 @@ def true_disturbance(state: State, wrench: np.ndarray, plant, dist, k: int) -> C
     cth, sth = np.cos(theta), np.sin(theta)
     cps, sps = np.cos(psi), np.sin(psi)
     # R = R_z(psi) R_y(theta) R_x(phi): FRD body in NED, stacked (k, 3, 3).
-    R = np.stack([
-        np.stack([cps * cth, cps * sth * sphi - sps * cphi, cps * sth * cphi + sps * sphi], -1),
-        np.stack([sps * cth, sps * sth * sphi + cps * cphi, sps * sth * cphi - cps * sphi], -1),
-        np.stack([-sth, cth * sphi, cth * cphi], -1),
-    ], axis=1)  # fmt: skip
+    R = np.stack(
+        [
+            np.stack([cps * cth, cps * sth * sphi - sps * cphi, cps * sth * cphi + sps * sphi], -1),
+            np.stack([sps * cth, sps * sth * sphi + cps * cphi, sps * sth * cphi - cps * sphi], -1),
+            np.stack([-sth, cth * sphi, cth * cphi], -1),
+        ],
+        axis=1,
+    )
     flip = np.array([1.0, -1.0, -1.0])  # z-up world -> NED
     tau_body = np.einsum("kji,kj->ki", R, wrench[:, 3:] * flip)  # R^T tau_ned
     Ix, Iy, Iz = plant.inertia_kgm2
@@ -185,5 +198,6 @@ def true_disturbance(state: State, wrench: np.ndarray, plant, dist, k: int) -> C
     d_theta = cphi * wq - sphi * wr
     d_psi = (sphi * wq + cphi * wr) / cth
     force_ned = wrench[:, :3] * flip
-    return Channels(d_phi, d_theta, d_psi, force_ned[:, 0] / m, force_ned[:, 1] / m,
-                    force_ned[:, 2] / m)  # fmt: skip
+    return Channels(
+        d_phi, d_theta, d_psi, force_ned[:, 0] / m, force_ned[:, 1] / m, force_ned[:, 2] / m
+    )

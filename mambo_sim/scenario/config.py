@@ -120,8 +120,9 @@ def convert(tp: Any, value: Any, path: str, meta: Mapping[str, Any] | None = Non
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ConfigError(path, f"expected a number, got {_short(value)}")
         if not -MAX_ABS_NUMBER <= value <= MAX_ABS_NUMBER:  # also NaN, inf, 10**400
-            raise ConfigError(path, f"expected a finite number within +-{MAX_ABS_NUMBER:g}, "
-                                    f"got {_short(value)}")  # fmt: skip
+            raise ConfigError(
+                path, f"expected a finite number within +-{MAX_ABS_NUMBER:g}, got {_short(value)}"
+            )
         value = float(value)
         _check_bounds(path, value, meta)
         return value
@@ -129,8 +130,9 @@ def convert(tp: Any, value: Any, path: str, meta: Mapping[str, Any] | None = Non
         if isinstance(value, bool) or not isinstance(value, int):
             raise ConfigError(path, f"expected an integer, got {_short(value)}")
         if not -MAX_INT <= value <= MAX_INT:
-            raise ConfigError(path, f"expected an integer within +-(2**63 - 1), got "
-                                    f"{_short(value)}")  # fmt: skip
+            raise ConfigError(
+                path, f"expected an integer within +-(2**63 - 1), got {_short(value)}"
+            )
         _check_bounds(path, value, meta)
         return value
     if tp is bool:
@@ -197,9 +199,7 @@ def from_data(cls: type, data: Any, path: str = "") -> Any:
     for key in data:
         if key not in fields:
             hint = did_you_mean(str(key), fields)
-            raise ConfigError(
-                f"{path}.{key}" if path else str(key), f"unknown key{hint}"
-            )
+            raise ConfigError(f"{path}.{key}" if path else str(key), f"unknown key{hint}")
     kwargs = {}
     for name, f in fields.items():
         sub = f"{path}.{name}" if path else name

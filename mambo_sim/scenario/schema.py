@@ -30,7 +30,6 @@ _NOMINAL = NominalModel()
 MAX_STEPS = 20_000_000  # a run keeps every step in memory: about 4 GB at this size
 
 
-
 @dataclass(frozen=True)
 class Physics:
     """MuJoCo's step."""
@@ -104,14 +103,22 @@ class BoundsConfig:
     pitch_deg: float = field(default=12.0, metadata=spec("theta_max", unit="deg", gt=0, le=90))
     rate_dps: float | None = field(
         default=None,
-        metadata=spec("w_max: bound on |d phi_r/dt| and |d theta_r/dt| (rate_bounded_ude "
-                      "only; the others ignore it; null: no rate bound)", unit="deg/s", gt=0),
-    )  # fmt: skip
+        metadata=spec(
+            "w_max: bound on |d phi_r/dt| and |d theta_r/dt| (rate_bounded_ude "
+            "only; the others ignore it; null: no rate bound)",
+            unit="deg/s",
+            gt=0,
+        ),
+    )
     k_b_min: float = field(
         default=0.05,
-        metadata=spec("anti-latch remedy of rate_bounded_ude (only): k_b >= k_b_min, by "
-                      "clipping u_xi to u_max sqrt(1 - k_b_min^2) (0: none)", ge=0, le=0.99),
-    )  # fmt: skip
+        metadata=spec(
+            "anti-latch remedy of rate_bounded_ude (only): k_b >= k_b_min, by "
+            "clipping u_xi to u_max sqrt(1 - k_b_min^2) (0: none)",
+            ge=0,
+            le=0.99,
+        ),
+    )
 
 
 @dataclass(frozen=True)
@@ -134,15 +141,19 @@ class ControllerConfig:
 
     type: str = field(
         default="bounded_ude",
-        metadata=spec("a built-in controller (bounded_ude, ude, saturated_ude, "
-                      "rate_bounded_ude, pid) or a "
-                      "plug-in, package.module:ClassName (docs/api.md)"),
-    )  # fmt: skip
+        metadata=spec(
+            "a built-in controller (bounded_ude, ude, saturated_ude, "
+            "rate_bounded_ude, pid) or a "
+            "plug-in, package.module:ClassName (docs/api.md)"
+        ),
+    )
     params: dict[str, Any] = field(
         default_factory=dict,
-        metadata=spec("keyword arguments of the controller's constructor (pid and plug-ins; "
-                      "the UDE designs take gains, bounds, reference_rate, yaw_map instead)"),
-    )  # fmt: skip
+        metadata=spec(
+            "keyword arguments of the controller's constructor (pid and plug-ins; "
+            "the UDE designs take gains, bounds, reference_rate, yaw_map instead)"
+        ),
+    )
     gains: GainsConfig = field(default_factory=GainsConfig, metadata=spec("gains"))  # type: ignore[valid-type]
     bounds: BoundsConfig = field(default_factory=BoundsConfig, metadata=spec("angle bounds"))
     nominal: NominalConfig = field(default_factory=NominalConfig, metadata=spec("nominal model"))
@@ -167,9 +178,12 @@ class ControllerConfig:
         if problem is not None:
             raise ConfigError("type", problem)
         if self.type in UDE_NAMES and self.params:
-            raise ConfigError("params", f"expected no params for {self.type} (its settings are "
-                              "controller.gains, bounds, reference_rate and yaw_map), got "
-                              f"{sorted(self.params)}")  # fmt: skip
+            raise ConfigError(
+                "params",
+                f"expected no params for {self.type} (its settings are "
+                "controller.gains, bounds, reference_rate and yaw_map), got "
+                f"{sorted(self.params)}",
+            )
         gains: Any = self.gains  # a GainsConfig: its class is made at import (mypy sees a type)
         if gains.preset not in PRESETS:
             raise ConfigError(
@@ -213,19 +227,27 @@ class PlantConfig:
     # --- plant fidelity (docs/plant.md); the defaults keep the paper's eqs (5)-(10) literal
     inertia_kgm2: Vec3 | None = field(
         default=None,
-        metadata=spec("plant I_x, I_y, I_z, body axes (null: the model's); inertia_scale "
-                      "multiplies it", unit="kg m^2", gt=0),
-    )  # fmt: skip
+        metadata=spec(
+            "plant I_x, I_y, I_z, body axes (null: the model's); inertia_scale multiplies it",
+            unit="kg m^2",
+            gt=0,
+        ),
+    )
     arm_length_m: float | None = field(
         default=None,
-        metadata=spec("plant centre-to-rotor distance (null: the model's 0.0624); the "
-                      "controller's mixer keeps the model's", unit="m", gt=0),
-    )  # fmt: skip
+        metadata=spec(
+            "plant centre-to-rotor distance (null: the model's 0.0624); the "
+            "controller's mixer keeps the model's",
+            unit="m",
+            gt=0,
+        ),
+    )
     h_F_scale: float = field(
         default=1.0,
-        metadata=spec("plant h_F / the flight software's h_F: thrust made per thrust "
-                      "commanded", gt=0),
-    )  # fmt: skip
+        metadata=spec(
+            "plant h_F / the flight software's h_F: thrust made per thrust commanded", gt=0
+        ),
+    )
     h_M_scale: float = field(
         default=1.0, metadata=spec("plant h_M / the model's h_M (rotor drag torque)", gt=0)
     )
@@ -234,22 +256,32 @@ class PlantConfig:
     )
     body_drag_Ns_per_m: Vec3 = field(
         default=(0.0, 0.0, 0.0),
-        metadata=spec("linear body drag D per body axis (forward, side, vertical): "
-                      "F = -D v_body", unit="N s/m", ge=0),
-    )  # fmt: skip
+        metadata=spec(
+            "linear body drag D per body axis (forward, side, vertical): F = -D v_body",
+            unit="N s/m",
+            ge=0,
+        ),
+    )
     rotor_drag_kg_per_rad: Vec3 = field(
         default=(0.0, 0.0, 0.0),
-        metadata=spec("rotor (induced / blade-flapping) drag k per body axis: "
-                      "F = -k (w1 + w2 + w3 + w4) v_body", unit="N s^2/(m rad)", ge=0),
-    )  # fmt: skip
+        metadata=spec(
+            "rotor (induced / blade-flapping) drag k per body axis: "
+            "F = -k (w1 + w2 + w3 + w4) v_body",
+            unit="N s^2/(m rad)",
+            ge=0,
+        ),
+    )
     ground_effect: bool = field(
         default=False, metadata=spec("Cheeseman-Bennett ground effect on each rotor's thrust")
     )
     ground_effect_min_z_over_R: float = field(
         default=0.5,
-        metadata=spec("rotor height / rotor radius below which the ground effect stops "
-                      "growing (the formula diverges at 0.25)", gt=0.25),
-    )  # fmt: skip
+        metadata=spec(
+            "rotor height / rotor radius below which the ground effect stops "
+            "growing (the formula diverges at 0.25)",
+            gt=0.25,
+        ),
+    )
 
 
 @dataclass(frozen=True)
@@ -270,14 +302,21 @@ class SensorsConfig:
     )
     delay_s: float = field(
         default=0.0,
-        metadata=spec("delay of every channel, a multiple of the physics step "
-                      "(the Mambo's: 0.005)", unit="s", ge=0),
-    )  # fmt: skip
+        metadata=spec(
+            "delay of every channel, a multiple of the physics step (the Mambo's: 0.005)",
+            unit="s",
+            ge=0,
+        ),
+    )
     pose_rate_hz: float | None = field(
         default=None,
-        metadata=spec("rate of the position and velocity estimate, held between updates "
-                      "(null: every physics step)", unit="Hz", ge=0.001),
-    )  # fmt: skip
+        metadata=spec(
+            "rate of the position and velocity estimate, held between updates "
+            "(null: every physics step)",
+            unit="Hz",
+            ge=0.001,
+        ),
+    )
     pose_dropout: float = field(
         default=0.0,
         metadata=spec("probability that a pose update is lost (the last one is held)", ge=0, le=1),
@@ -287,9 +326,11 @@ class SensorsConfig:
     )
     position: Literal["truth", "visual"] = field(
         default="truth",
-        metadata=spec("x, y, vx, vy the position loop gets: the pose estimate above, or the "
-                      "visual odometry of ``vision:`` (docs/vision.md)"),
-    )  # fmt: skip
+        metadata=spec(
+            "x, y, vx, vy the position loop gets: the pose estimate above, or the "
+            "visual odometry of ``vision:`` (docs/vision.md)"
+        ),
+    )
 
 
 @dataclass(frozen=True)
@@ -322,17 +363,17 @@ class VisionConfig:
     )
     fovy_deg: float | None = field(
         default=None,
-        metadata=spec("vertical field of view (null: the model's 60, a choice)", unit="deg",
-                      gt=1, le=170),
-    )  # fmt: skip
+        metadata=spec(
+            "vertical field of view (null: the model's 60, a choice)", unit="deg", gt=1, le=170
+        ),
+    )
     exposure_s: float = field(
         default=0.02, metadata=spec("exposure time: motion blur over it", unit="s", ge=0, le=0.5)
     )
     max_subframes: int | None = field(
         default=None,
-        metadata=spec("cap on blur sub-frames (null: one per physics row of the exposure)",
-                      ge=1),
-    )  # fmt: skip
+        metadata=spec("cap on blur sub-frames (null: one per physics row of the exposure)", ge=1),
+    )
     noise_std: float = field(
         default=0.0, metadata=spec("Gaussian sensor noise std, grey levels 0..255", ge=0)
     )
@@ -344,17 +385,18 @@ class VisionConfig:
     )
     floor: Literal["texture", "checker", "plain"] = field(
         default="texture",
-        metadata=spec("texture: seeded multi-scale noise and marks; checker: the scene's; "
-                      "plain: flat grey"),
-    )  # fmt: skip
+        metadata=spec(
+            "texture: seeded multi-scale noise and marks; checker: the scene's; plain: flat grey"
+        ),
+    )
     floor_seed: int = field(default=0, metadata=spec("seed of the floor texture", ge=0))
     floor_size_m: float = field(
         default=60.0, metadata=spec("width of the textured floor square", unit="m", gt=0)
     )
     texture_size_m: float = field(
-        default=8.0, metadata=spec("width one texture image covers (it repeats beyond)",
-                                   unit="m", gt=0),
-    )  # fmt: skip
+        default=8.0,
+        metadata=spec("width one texture image covers (it repeats beyond)", unit="m", gt=0),
+    )
     texture_px: int = field(
         default=2048, metadata=spec("texture image width", unit="px", ge=64, le=8192)
     )
@@ -372,20 +414,27 @@ class VisionConfig:
     )
     wrong_model_px: float = field(
         default=5.0,
-        metadata=spec("an accepted model further than this from the true one (image corners) "
-                      "counts as wrong", unit="px", gt=0),
-    )  # fmt: skip
+        metadata=spec(
+            "an accepted model further than this from the true one (image corners) counts as wrong",
+            unit="px",
+            gt=0,
+        ),
+    )
     lost_mode: Literal["hold", "dead_reckon"] = field(
         default="hold",
-        metadata=spec("position estimate while lost: hold it (velocity 0) or carry on at the "
-                      "last velocity"),
-    )  # fmt: skip
+        metadata=spec(
+            "position estimate while lost: hold it (velocity 0) or carry on at the last velocity"
+        ),
+    )
     velocity_tau_s: float = field(
         default=0.0,
-        metadata=spec("low-pass time constant of the visual velocity (0: frame-to-frame "
-                      "differences; any lag destabilises the bounded loop, docs/vision.md)",
-                      unit="s", ge=0),
-    )  # fmt: skip
+        metadata=spec(
+            "low-pass time constant of the visual velocity (0: frame-to-frame "
+            "differences; any lag destabilises the bounded loop, docs/vision.md)",
+            unit="s",
+            ge=0,
+        ),
+    )
 
 
 DisturbanceKind = Literal["force", "torque", "accel_xi", "accel_eta"]
@@ -433,22 +482,28 @@ class JudgeConfig:
 
     position_tolerance_m: float = field(
         default=0.05,
-        metadata=spec("failed: a waypoint (at the end of its leg) or the final position "
-                      "missed by more than this", unit="m", gt=0),
-    )  # fmt: skip
+        metadata=spec(
+            "failed: a waypoint (at the end of its leg) or the final position "
+            "missed by more than this",
+            unit="m",
+            gt=0,
+        ),
+    )
     divergence_m: float = field(
         default=5.0,
-        metadata=spec("diverged: farther than this from the position reference", unit="m",
-                      gt=0),
-    )  # fmt: skip
+        metadata=spec("diverged: farther than this from the position reference", unit="m", gt=0),
+    )
     stop_at_divergence: bool = field(
         default=True, metadata=spec("end the flight at divergence (a runaway costs little)")
     )
     bound_tolerance_deg: float = field(
         default=0.01,
-        metadata=spec("time_outside_bound_s counts only angles beyond the bound by more "
-                      "than this", unit="deg", ge=0),
-    )  # fmt: skip
+        metadata=spec(
+            "time_outside_bound_s counts only angles beyond the bound by more than this",
+            unit="deg",
+            ge=0,
+        ),
+    )
 
 
 @dataclass(frozen=True)
@@ -490,20 +545,25 @@ class EnsembleCondition:
 
     def __post_init__(self) -> None:
         if all(getattr(self, k) is None for k in (*RELATIONS[:4], *QUANTILE_KEYS)):
-            raise ValueError("expected a relation (rates) or a quantile: "
-                             + ", ".join((*RELATIONS[:4], *QUANTILE_KEYS)))  # fmt: skip
+            raise ValueError(
+                "expected a relation (rates) or a quantile: "
+                + ", ".join((*RELATIONS[:4], *QUANTILE_KEYS))
+            )
 
 
 @dataclass(frozen=True)
 class JitterConfig:
     """Initial-state perturbations of each seed of an ensemble (standard deviations)."""
 
-    position_m: float = field(default=0.0, metadata=spec("of each position axis", unit="m",
-                                                         ge=0, le=10))  # fmt: skip
-    velocity_mps: float = field(default=0.0, metadata=spec("of each velocity axis",
-                                                           unit="m/s", ge=0, le=10))  # fmt: skip
-    yaw_deg: float = field(default=0.0, metadata=spec("of the initial yaw", unit="deg", ge=0,
-                                                      le=180))  # fmt: skip
+    position_m: float = field(
+        default=0.0, metadata=spec("of each position axis", unit="m", ge=0, le=10)
+    )
+    velocity_mps: float = field(
+        default=0.0, metadata=spec("of each velocity axis", unit="m/s", ge=0, le=10)
+    )
+    yaw_deg: float = field(
+        default=0.0, metadata=spec("of the initial yaw", unit="deg", ge=0, le=180)
+    )
 
 
 @dataclass(frozen=True)
@@ -514,8 +574,9 @@ class EnsembleConfig:
     seeds: int | str = field(
         default=10, metadata=spec("N (seeds 0..N-1) or 'A-B' (seeds A..B inclusive)")
     )
-    jitter: JitterConfig = field(default_factory=JitterConfig,
-                                 metadata=spec("initial-state jitter, per seed"))  # fmt: skip
+    jitter: JitterConfig = field(
+        default_factory=JitterConfig, metadata=spec("initial-state jitter, per seed")
+    )
     expect: dict[str, dict[str, EnsembleCondition]] = field(
         default_factory=dict, metadata=spec("per controller: rate or metric -> condition")
     )
@@ -530,9 +591,11 @@ class Scenario:
     description: str = field(default="", metadata=spec("what the scenario tests"))
     frame: Literal["mujoco", "paper"] = field(
         default="mujoco",
-        metadata=spec("frame of every position, velocity, yaw and world vector in the file: "
-                      "mujoco (x forward, y left, z up) or paper (NED: x north, y east, z down)"),
-    )  # fmt: skip
+        metadata=spec(
+            "frame of every position, velocity, yaw and world vector in the file: "
+            "mujoco (x forward, y left, z up) or paper (NED: x north, y east, z down)"
+        ),
+    )
     physics: Physics = field(default_factory=Physics, metadata=spec("physics step"))
     control_rate_hz: float | None = field(
         default=None,
@@ -565,9 +628,9 @@ class Scenario:
         default_factory=JudgeConfig, metadata=spec("failure rule and bound tolerance")
     )
     ensemble: EnsembleConfig | None = field(
-        default=None, metadata=spec("seeds, jitter and expectations over an ensemble (null: "
-                                    "one flight)"),
-    )  # fmt: skip
+        default=None,
+        metadata=spec("seeds, jitter and expectations over an ensemble (null: one flight)"),
+    )
     expect: dict[str, dict[str, Condition]] = field(
         default_factory=dict, metadata=spec("per controller: metric -> condition")
     )

@@ -34,49 +34,67 @@ def _validate_simulable(s: Scenario) -> None:
     for i, d in enumerate(s.disturbances):
         here = f"disturbances.{i}"
         if d.shape == "sine" and d.period_s < 2 * dt:
-            raise ConfigError(f"{here}.period_s",
-                              f"expected at least two physics steps ({2 * dt:g} s), got "
-                              f"{d.period_s:g}")  # fmt: skip
+            raise ConfigError(
+                f"{here}.period_s",
+                f"expected at least two physics steps ({2 * dt:g} s), got {d.period_s:g}",
+            )
         if d.shape in ("ramp", "gust", "impulse") and d.duration_s < dt:
-            raise ConfigError(f"{here}.duration_s",
-                              f"expected at least one physics step ({dt:g} s), got "
-                              f"{d.duration_s:g}")  # fmt: skip
+            raise ConfigError(
+                f"{here}.duration_s",
+                f"expected at least one physics step ({dt:g} s), got {d.duration_s:g}",
+            )
         if d.shape == "random" and d.bandwidth_hz > rate / 2:
-            raise ConfigError(f"{here}.bandwidth_hz",
-                              f"expected at most half the physics rate ({rate / 2:g} Hz), got "
-                              f"{d.bandwidth_hz:g}")  # fmt: skip
+            raise ConfigError(
+                f"{here}.bandwidth_hz",
+                f"expected at most half the physics rate ({rate / 2:g} Hz), got {d.bandwidth_hz:g}",
+            )
     if s.sensors is not None and s.sensors.delay_s > s.duration_s:
-        raise ConfigError("sensors.delay_s", f"expected at most duration_s = {s.duration_s:g} s, "
-                                             f"got {s.sensors.delay_s:g}")  # fmt: skip
+        raise ConfigError(
+            "sensors.delay_s",
+            f"expected at most duration_s = {s.duration_s:g} s, got {s.sensors.delay_s:g}",
+        )
     for name in ("camera", "vision"):  # a frame at most every physics step
         section = getattr(s, name)
         if section is not None and section.rate_hz > rate:
-            raise ConfigError(f"{name}.rate_hz", f"expected at most the physics rate "
-                                                 f"{rate:g} Hz, got {section.rate_hz:g}")
+            raise ConfigError(
+                f"{name}.rate_hz",
+                f"expected at most the physics rate {rate:g} Hz, got {section.rate_hz:g}",
+            )
     if s.camera is not None:
         c = s.camera
         for name in ("width_px", "height_px"):
             if getattr(c, name) > MAX_IMAGE_PX:
-                raise ConfigError(f"camera.{name}", f"expected at most {MAX_IMAGE_PX} px, "
-                                                    f"got {getattr(c, name)}")  # fmt: skip
+                raise ConfigError(
+                    f"camera.{name}", f"expected at most {MAX_IMAGE_PX} px, got {getattr(c, name)}"
+                )
     p = s.plant
     mass = (p.mass_kg if p.mass_kg is not None else _NOMINAL.m_kg) + p.payload_kg
     if mass < MIN_PLANT_MASS_KG:
-        raise ConfigError("plant.mass_kg", f"expected a plant mass of at least "
-                                           f"{MIN_PLANT_MASS_KG:g} kg, got {mass:g}")  # fmt: skip
+        raise ConfigError(
+            "plant.mass_kg",
+            f"expected a plant mass of at least {MIN_PLANT_MASS_KG:g} kg, got {mass:g}",
+        )
     given = p.inertia_kgm2 is not None
-    base = (p.inertia_kgm2 if p.inertia_kgm2 is not None
-            else (_NOMINAL.I_x_kgm2, _NOMINAL.I_y_kgm2, _NOMINAL.I_z_kgm2))  # fmt: skip
+    base = (
+        p.inertia_kgm2
+        if p.inertia_kgm2 is not None
+        else (_NOMINAL.I_x_kgm2, _NOMINAL.I_y_kgm2, _NOMINAL.I_z_kgm2)
+    )
     inertia = [v * p.inertia_scale for v in base]
     where = "plant.inertia_kgm2" if given else "plant.inertia_scale"
     if min(inertia) < MIN_PLANT_INERTIA_KGM2:
-        raise ConfigError(where, f"expected every principal inertia (times inertia_scale) to "
-                                 f"be at least {MIN_PLANT_INERTIA_KGM2:g} kg m^2, got "
-                                 f"{min(inertia):g}")  # fmt: skip
+        raise ConfigError(
+            where,
+            f"expected every principal inertia (times inertia_scale) to "
+            f"be at least {MIN_PLANT_INERTIA_KGM2:g} kg m^2, got "
+            f"{min(inertia):g}",
+        )
     i_a, i_b, i_c = sorted(inertia)
     if i_a + i_b < i_c * (1 - 1e-9):  # what MuJoCo's compiler refuses ("A + B >= C")
-        raise ConfigError("plant.inertia_kgm2", f"expected principal inertias that satisfy "
-                                                f"A + B >= C, got {list(base)}")  # fmt: skip
+        raise ConfigError(
+            "plant.inertia_kgm2",
+            f"expected principal inertias that satisfy A + B >= C, got {list(base)}",
+        )
 
 
 def validate(s: Scenario) -> None:
@@ -133,8 +151,9 @@ def validate(s: Scenario) -> None:
         problem = check_type(ctrl)
         if problem is not None:
             raise ConfigError(f"expect.{ctrl}", problem)
-        _check_plugin(ctrl, f"expect.{ctrl}",
-                      s.controller.params if ctrl == s.controller.type else {})  # fmt: skip
+        _check_plugin(
+            ctrl, f"expect.{ctrl}", s.controller.params if ctrl == s.controller.type else {}
+        )
         for metric in conds:
             if metric not in EXPECTABLE_METRICS:
                 raise ConfigError(
@@ -167,18 +186,26 @@ def _validate_ensemble(s: Scenario) -> None:
             if metric in ENSEMBLE_RATES:
                 wrong = [k for k in given if k in QUANTILE_KEYS]
                 if wrong:
-                    raise ConfigError(f"{here}.{metric}.{wrong[0]}",
-                                      "a rate takes below, at_most, above or at_least")
+                    raise ConfigError(
+                        f"{here}.{metric}.{wrong[0]}",
+                        "a rate takes below, at_most, above or at_least",
+                    )
             elif metric in EXPECTABLE_METRICS and metric not in ("crashed", "failed"):
                 wrong = [k for k in given if k not in QUANTILE_KEYS]
                 if wrong:
-                    raise ConfigError(f"{here}.{metric}.{wrong[0]}",
-                                      "a metric takes a quantile: " + ", ".join(QUANTILE_KEYS)
-                                      + " (each a condition, e.g. p95: {below: 0.05})")
+                    raise ConfigError(
+                        f"{here}.{metric}.{wrong[0]}",
+                        "a metric takes a quantile: "
+                        + ", ".join(QUANTILE_KEYS)
+                        + " (each a condition, e.g. p95: {below: 0.05})",
+                    )
             else:
                 known = {*ENSEMBLE_RATES, *EXPECTABLE_METRICS} - {"crashed", "failed"}
-                raise ConfigError(f"{here}.{metric}", "unknown rate or metric (crashed and "
-                                  "failed: crash_rate, failure_rate)" + did_you_mean(metric, known))
+                raise ConfigError(
+                    f"{here}.{metric}",
+                    "unknown rate or metric (crashed and "
+                    "failed: crash_rate, failure_rate)" + did_you_mean(metric, known),
+                )
 
 
 def _check_plugin(type_: str, path: str, params: dict) -> None:

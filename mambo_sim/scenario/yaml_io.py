@@ -42,16 +42,16 @@ def _construct_mapping(loader: yaml.SafeLoader, node: yaml.MappingNode, deep: bo
             ) from None
         if key in seen:
             raise yaml.constructor.ConstructorError(
-                None, None, f"duplicate key {key!r} (first on line {seen[key] + 1})",
+                None,
+                None,
+                f"duplicate key {key!r} (first on line {seen[key] + 1})",
                 key_node.start_mark,
-            )  # fmt: skip
+            )
         seen[key] = key_node.start_mark.line
     return loader.construct_mapping(node, deep=deep)
 
 
-_UniqueKeyLoader.add_constructor(
-    yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping
-)
+_UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
 # YAML 1.1 reads 1e6 (no dot) as a string; a number is meant (YAML 1.2 reads it so).
 _UniqueKeyLoader.add_implicit_resolver(
     "tag:yaml.org,2002:float",
@@ -80,8 +80,10 @@ def _check_expansion(node: yaml.Node | None) -> None:
         if key in on_path:
             raise ScenarioError(f"an alias refers to its own anchor (line {n.start_mark.line + 1})")
         if depth > MAX_YAML_DEPTH:
-            raise ScenarioError(f"expected at most {MAX_YAML_DEPTH} levels of nesting "
-                                f"(line {n.start_mark.line + 1})")  # fmt: skip
+            raise ScenarioError(
+                f"expected at most {MAX_YAML_DEPTH} levels of nesting "
+                f"(line {n.start_mark.line + 1})"
+            )
         on_path.add(key)
         total = 1
         if isinstance(n, yaml.MappingNode):
@@ -170,11 +172,13 @@ def check_design_settings(paths: Sequence[str], designs: Sequence[str], *, where
                 raise ScenarioError(
                     f"{', '.join(designs)} does not read {name} (only the UDE designs "
                     f"{', '.join(UDE_NAMES)} do), so this would change nothing; a plug-in's "
-                    "own settings are controller.params", file=where, path=path)
+                    "own settings are controller.params",
+                    file=where,
+                    path=path,
+                )
 
 
-def controller_overrides(text: str, overrides: Sequence[str], controller: str
-                         ) -> tuple[str, ...]:  # fmt: skip
+def controller_overrides(text: str, overrides: Sequence[str], controller: str) -> tuple[str, ...]:
     """``overrides`` that also make ``controller`` the scenario's ``controller.type`` (the
     CLI's ``--controller``; sweep workers get the same list): unchanged when the text and
     overrides name it already, else ``controller.type`` set last and, unless an override
@@ -188,10 +192,12 @@ def controller_overrides(text: str, overrides: Sequence[str], controller: str
     section = data.get("controller")
     default = ControllerConfig.__dataclass_fields__["type"].default
     if (isinstance(section, dict) and section.get("type", default) == controller) or (
-            section is None and controller == default):  # fmt: skip
+        section is None and controller == default
+    ):
         return tuple(overrides)
-    extra = () if any(_related(p, "controller.params") for p in touched) else (
-        "controller.params={}",)  # fmt: skip
+    extra = (
+        () if any(_related(p, "controller.params") for p in touched) else ("controller.params={}",)
+    )
     return (*overrides, *extra, f"controller.type={controller}")
 
 
@@ -226,13 +232,15 @@ def _apply_override(data: dict, assignment: str) -> str:
         _, value = _load_yaml(raw)
     except yaml.YAMLError as exc:
         problem = getattr(exc, "problem", None) or str(exc).split("\n", 1)[0]
-        raise ScenarioError(f"value is not valid YAML: {problem}", file="--set",
-                            path=path) from None  # fmt: skip
+        raise ScenarioError(
+            f"value is not valid YAML: {problem}", file="--set", path=path
+        ) from None
     except ScenarioError as exc:
         raise ScenarioError(exc.message, file="--set", path=path) from None
     except (ValueError, RecursionError) as exc:
-        raise ScenarioError(f"value cannot be read: {_reason(exc)}", file="--set",
-                            path=path) from None  # fmt: skip
+        raise ScenarioError(
+            f"value cannot be read: {_reason(exc)}", file="--set", path=path
+        ) from None
     node: Any = data
     parts = path.split(".")
     for i, part in enumerate(parts[:-1]):
@@ -240,9 +248,10 @@ def _apply_override(data: dict, assignment: str) -> str:
         if isinstance(node, list):
             if not _index(part) or int(part) >= len(node):
                 raise ScenarioError(
-                    f"expected a list index below {len(node)}, got {part!r}", file="--set",
+                    f"expected a list index below {len(node)}, got {part!r}",
+                    file="--set",
                     path=here,
-                )  # fmt: skip
+                )
             node = node[int(part)]
         elif isinstance(node, dict):
             if node.get(part) is None:
@@ -269,7 +278,10 @@ _FIELD_HINT = "name, duration_s, reference, controller, ...: mambo-sim schema --
 
 
 def parse_scenario(
-    text: str, *, source: str = "<string>", overrides: Sequence[str] = (),
+    text: str,
+    *,
+    source: str = "<string>",
+    overrides: Sequence[str] = (),
     controller: str | None = None,
 ) -> Scenario:
     """Parse and validate scenario YAML text; ``ScenarioError`` on any problem.
@@ -300,11 +312,15 @@ def parse_scenario(
     if not isinstance(data, dict):
         raise ScenarioError(
             f"not a scenario YAML: its top level is a {type(data).__name__}, expected a "
-            f"mapping of scenario fields ({_FIELD_HINT})", file=source,
-        )  # fmt: skip
+            f"mapping of scenario fields ({_FIELD_HINT})",
+            file=source,
+        )
     if data and not any(isinstance(k, str) and k in _SCENARIO_KEYS for k in data):
-        raise ScenarioError(f"not a scenario YAML: none of its {len(data)} top-level keys is "
-                            f"a scenario field ({_FIELD_HINT})", file=source)  # fmt: skip
+        raise ScenarioError(
+            f"not a scenario YAML: none of its {len(data)} top-level keys is "
+            f"a scenario field ({_FIELD_HINT})",
+            file=source,
+        )
     if controller is not None:
         overrides = controller_overrides(text, overrides, controller)
     data = copy.deepcopy(data)  # the kept parse stays as it was read
@@ -321,8 +337,9 @@ def parse_scenario(
     return scenario
 
 
-def load_scenario(path: Path | str, *, overrides: Sequence[str] = (),
-                  controller: str | None = None) -> Scenario:  # fmt: skip
+def load_scenario(
+    path: Path | str, *, overrides: Sequence[str] = (), controller: str | None = None
+) -> Scenario:
     """Read, parse and validate one scenario file (a path, or a shipped scenario's name);
     ``controller``: as ``parse_scenario``'s."""
     path = find_scenario(path)

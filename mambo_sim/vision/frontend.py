@@ -62,9 +62,16 @@ class FrontEnd:
         # so that most of the image can hold keypoints (ORB's default 31 px border would
         # leave 98 x 58 of 160 x 120).
         self.orb = cv2.ORB_create(  # type: ignore[attr-defined]  # not in cv2's stubs
-            nfeatures=cfg.features, scaleFactor=1.2, nlevels=4, edgeThreshold=15, firstLevel=0,
-            WTA_K=2, scoreType=cv2.ORB_HARRIS_SCORE, patchSize=15,
-            fastThreshold=cfg.fast_threshold)  # fmt: skip
+            nfeatures=cfg.features,
+            scaleFactor=1.2,
+            nlevels=4,
+            edgeThreshold=15,
+            firstLevel=0,
+            WTA_K=2,
+            scoreType=cv2.ORB_HARRIS_SCORE,
+            patchSize=15,
+            fastThreshold=cfg.fast_threshold,
+        )
         self.matcher = cv2.BFMatcher(cv2.NORM_HAMMING)
         self.kf: tuple | None = None  # (keypoint xy (n, 2), descriptors)
         self.prev: tuple | None = None  # (xy, descriptors, H keyframe -> prev)

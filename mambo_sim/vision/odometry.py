@@ -27,9 +27,9 @@ GL_TO_CV = np.diag([1.0, -1.0, -1.0])
 def intrinsics(width: int, height: int, focal_px: float) -> np.ndarray:
     """K of a pinhole with square pixels, principal point at the image centre (pixel centres
     at integer coordinates, as OpenCV's keypoints)."""
-    return np.array([[focal_px, 0.0, 0.5 * (width - 1)],
-                     [0.0, focal_px, 0.5 * (height - 1)],
-                     [0.0, 0.0, 1.0]])  # fmt: skip
+    return np.array(
+        [[focal_px, 0.0, 0.5 * (width - 1)], [0.0, focal_px, 0.5 * (height - 1)], [0.0, 0.0, 1.0]]
+    )
 
 
 def body_rotation(qpos: np.ndarray | list[float]) -> np.ndarray:
@@ -118,8 +118,9 @@ class VisualOdometry:
     velocity is zero; dead_reckon: the last velocity carries on.
     """
 
-    def __init__(self, geom: CameraGeometry, *, lost_mode: str, velocity_tau_s: float,
-                 x0: float, y0: float) -> None:  # fmt: skip
+    def __init__(
+        self, geom: CameraGeometry, *, lost_mode: str, velocity_tau_s: float, x0: float, y0: float
+    ) -> None:
         self.geom = geom
         self.lost_mode = lost_mode
         self.tau = velocity_tau_s

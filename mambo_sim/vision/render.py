@@ -59,13 +59,15 @@ class BlurCamera:
         self.history.append(qpos)
         self.flows.append(flow_px_s)
 
-    def flow_px_s(self, rate_body: tuple[float, float, float], speed_xy: float,
-                  height_m: float) -> float:  # fmt: skip
+    def flow_px_s(
+        self, rate_body: tuple[float, float, float], speed_xy: float, height_m: float
+    ) -> float:
         """The predicted corner speed in px/s at one instant (module docstring)."""
         wx, wy, wz = rate_body
         f = self.focal_px
-        return (f * math.hypot(wx, wy) + abs(wz) * self.corner_px
-                + f * speed_xy / max(height_m, 0.05))  # fmt: skip
+        return (
+            f * math.hypot(wx, wy) + abs(wz) * self.corner_px + f * speed_xy / max(height_m, 0.05)
+        )
 
     def exposure_subframes(self) -> int:
         """K for the largest motion over the exposure's rows (as ``push`` recorded them)."""
@@ -73,8 +75,9 @@ class BlurCamera:
         k = math.ceil(flow * self.exposure_steps * self.dt - 1e-9)
         return max(1, min(k, self.max_subframes, len(self.history)))
 
-    def subframes(self, rate_body: tuple[float, float, float], speed_xy: float,
-                  height_m: float) -> int:  # fmt: skip
+    def subframes(
+        self, rate_body: tuple[float, float, float], speed_xy: float, height_m: float
+    ) -> int:
         """K for the motion at one instant only (``exposure_subframes`` is the loop's)."""
         flow_px_s = self.flow_px_s(rate_body, speed_xy, height_m)
         k = math.ceil(flow_px_s * self.exposure_steps * self.dt - 1e-9)

@@ -80,11 +80,16 @@ class VisionSession:
         self.cfg: VisionConfig = cfg
         self.dt = dt
         seed = cfg.seed if cfg.seed is not None else scenario.seed
-        self.camera = BlurCamera(plant.model, cfg, dt=dt, seed=int(np.random.SeedSequence(
-            [seed, VISION_STREAM]).generate_state(1)[0]))  # fmt: skip
+        self.camera = BlurCamera(
+            plant.model,
+            cfg,
+            dt=dt,
+            seed=int(np.random.SeedSequence([seed, VISION_STREAM]).generate_state(1)[0]),
+        )
         cam = self.camera.cam
-        self.geom = CameraGeometry(plant.model, cam.camera_id, cfg.width_px, cfg.height_px,
-                                   cam.focal_px)  # fmt: skip
+        self.geom = CameraGeometry(
+            plant.model, cam.camera_id, cfg.width_px, cfg.height_px, cam.focal_px
+        )
         self.front = FrontEnd(cfg)
         s = scenario.sensors
         self.feeds_position = s is not None and s.position == "visual"
@@ -96,13 +101,26 @@ class VisionSession:
         k = len(self.steps)
         self.k = 0
         self.rec = {
-            name: np.zeros(k, dtype=dt_) for name, dt_ in (
-                ("t", float), ("step", int), ("subframes", int), ("features", int),
-                ("matches", int), ("inliers", int), ("reproj_px", float), ("lost", bool),
-                ("reinit", bool), ("via", int), ("model_error_px", float), ("wrong", bool),
-                ("rate_degps", float), ("tilt_deg", float), ("motion_px", float),
-                ("outside", bool))
-        }  # fmt: skip
+            name: np.zeros(k, dtype=dt_)
+            for name, dt_ in (
+                ("t", float),
+                ("step", int),
+                ("subframes", int),
+                ("features", int),
+                ("matches", int),
+                ("inliers", int),
+                ("reproj_px", float),
+                ("lost", bool),
+                ("reinit", bool),
+                ("via", int),
+                ("model_error_px", float),
+                ("wrong", bool),
+                ("rate_degps", float),
+                ("tilt_deg", float),
+                ("motion_px", float),
+                ("outside", bool),
+            )
+        }
         self.vo_xy = np.zeros((k, 2))
         self.true_xy = np.zeros((k, 2))
         self.images = np.zeros((k, cfg.height_px, cfg.width_px), dtype=np.uint8)
@@ -123,9 +141,12 @@ class VisionSession:
         what the controller sees (``seen`` with the visual x, y, vx, vy when it flies on
         vision).  ``state`` is the true state, ``qpos`` the true configuration (z-up)."""
         # the image motion of every row: the frame's blur is sampled for its largest
-        self.camera.push(qpos, self.camera.flow_px_s((state.p, state.q, state.r),
-                                                     math.hypot(state.vx, state.vy),
-                                                     -state.z))  # fmt: skip
+        self.camera.push(
+            qpos,
+            self.camera.flow_px_s(
+                (state.p, state.q, state.r), math.hypot(state.vx, state.vy), -state.z
+            ),
+        )
         self.seen_history.append(seen)
         if self.is_frame_list[i]:
             self._frame(i, qpos, state, seen)
@@ -144,9 +165,13 @@ class VisionSession:
         hist = self.seen_history
         q_meas = measured_qpos(hist[len(hist) - 1 - max(back - self.delay_steps, 0)])
         if self.vo is None:
-            self.vo = VisualOdometry(self.geom, lost_mode=self.cfg.lost_mode,
-                                     velocity_tau_s=self.cfg.velocity_tau_s,
-                                     x0=q_meas[0], y0=q_meas[1])  # fmt: skip
+            self.vo = VisualOdometry(
+                self.geom,
+                lost_mode=self.cfg.lost_mode,
+                velocity_tau_s=self.cfg.velocity_tau_s,
+                x0=q_meas[0],
+                y0=q_meas[1],
+            )
         sub = self.camera.exposure_subframes()
         grey, q_mid = self.camera.frame(sub)
         assert q_mid is not None  # a frame is taken after at least one step of history
@@ -205,11 +230,14 @@ class VisionSession:
             vo_xy_m=self.vo_xy[:k].copy(),
             true_xy_m=self.true_xy[:k].copy(),
             images=self.images[:k].copy(),
-            keypoints=kp, inlier_points=il, kp_offsets=kp_off, inlier_offsets=il_off,
+            keypoints=kp,
+            inlier_points=il,
+            kp_offsets=kp_off,
+            inlier_offsets=il_off,
             focal_px=float(self.camera.focal_px),
             frame_period_s=1.0 / cfg.rate_hz,
             wrong_model_px=float(cfg.wrong_model_px),
-        )  # fmt: skip
+        )
 
     def close(self) -> None:
         self.camera.close()
