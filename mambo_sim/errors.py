@@ -122,6 +122,16 @@ class YawMapWarning(MamboSimWarning):
     """A scenario flies at a yaw the paper's yaw map (eqs 36-37) was measured not to tolerate."""
 
 
+class Interrupted(KeyboardInterrupt):
+    """SIGINT arrived (the CLI's handler raises it): a ``KeyboardInterrupt``, caught as one.
+
+    A subclass, not ``KeyboardInterrupt`` itself: CPython marks an exact ``KeyboardInterrupt``
+    that leaves code run through ``PyRun_String`` (mujoco's import runs some) and, under
+    ``python -m``, then ends the process by SIGINT whatever exit code the CLI chose; a
+    subclass is not marked, so the CLI's 130 stands.
+    """
+
+
 class Terminated(BaseException):
     """SIGTERM arrived (the CLI's handler raises it); a run stops like on Ctrl-C.
 

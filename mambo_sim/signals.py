@@ -21,7 +21,7 @@ import contextlib
 import signal
 import sys
 
-from mambo_sim.errors import Terminated
+from mambo_sim.errors import Interrupted, Terminated
 
 
 class Signals:
@@ -51,7 +51,7 @@ class Signals:
     def _raise(self) -> None:
         if self.first == signal.SIGTERM:
             raise Terminated
-        raise KeyboardInterrupt
+        raise Interrupted
 
     def check(self) -> None:
         """Raise the signal whose exception a C callback swallowed (module docstring), or one

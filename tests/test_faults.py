@@ -8,6 +8,7 @@ it fire and checks that the run ends there as a crash with MuJoCo's reason.
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import time
@@ -464,3 +465,37 @@ def test_a_signal_during_the_compiled_loops_load_waits_for_it(monkeypatch):
     assert finished == [True]  # the load was not cut short
     assert res.summary.loop == "compiled" and res.summary.interrupted
     assert res.summary.steps == 0
+
+
+_PYRUN_MODULE = """
+import ctypes, sys
+from {module} import {name} as Raised
+
+run = ctypes.pythonapi.PyRun_String
+run.restype = ctypes.py_object
+run.argtypes = (ctypes.c_char_p, ctypes.c_int, ctypes.py_object, ctypes.py_object)
+scope = {{"Raised": Raised}}
+try:  # as a Ctrl-C inside code that mujoco's import runs through PyRun_String
+    run(b"raise Raised", 257, scope, scope)  # 257: Py_file_input
+except KeyboardInterrupt:
+    sys.exit(130)
+"""
+
+
+@pytest.mark.subprocess
+@pytest.mark.parametrize(
+    ("module", "name", "returncode"),
+    [("builtins", "KeyboardInterrupt", -2), ("mambo_sim.errors", "Interrupted", 130)],
+)
+def test_the_sigint_exception_keeps_the_exit_code_under_python_m(
+    tmp_path, module, name, returncode
+):
+    """CPython ends a ``python -m`` process by SIGINT (-2) once an exact KeyboardInterrupt
+    has left PyRun_String, whatever it exits with; the CLI's ``Interrupted`` keeps 130."""
+    (tmp_path / "pyrun_probe.py").write_text(_PYRUN_MODULE.format(module=module, name=name))
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    env["PYTHONPATH"] = f"{tmp_path}:{Path(__file__).resolve().parent.parent}"
+    proc = subprocess.run(
+        [sys.executable, "-m", "pyrun_probe"], env=env, capture_output=True, timeout=120
+    )
+    assert proc.returncode == returncode, proc.stderr.decode()
