@@ -262,18 +262,25 @@ def _rate(flags: list[bool]) -> str:
 
 def _worst_wp(r: dict):
     e = r.get("waypoint_errors_m")
-    return None if r.get("error") or not e else max(e)
+    return max(e) if e else None
+
+
+def _value(r: dict, key):
+    """A flight's metric: ``key`` a Summary field's name or a function of the row; None for a
+    flight that raised."""
+    if r.get("error"):
+        return None
+    return key(r) if callable(key) else r.get(key)
 
 
 def _q(rows: list[dict], key, fmt: str = ".3f") -> str:
-    vals = [key(r) if callable(key) else r.get(key) for r in rows]
-    q = quantiles(vals)
+    q = quantiles([_value(r, key) for r in rows])
     if not q.n:
         return "-"
     return f"{q.median:{fmt}} [{q.p05:{fmt}}, {q.p95:{fmt}}]"
 
 
-def _paired(a: list[dict], b: list[dict], key: str = "tracking_lost_frames") -> str:
+def _paired(a: list[dict], b: list[dict], key="tracking_lost_frames") -> str:
     """b against a on the seeds both flew: exact McNemar p on *failed* (flights failed only
     by a / only by b), Wilcoxon signed-rank p on ``key``."""
     sa = {r["seed"]: r for r in a}
@@ -283,14 +290,8 @@ def _paired(a: list[dict], b: list[dict], key: str = "tracking_lost_frames") -> 
         return "-"
     ra, rb = [sa[k] for k in common], [sb[k] for k in common]
     m = mcnemar_exact(_failed(ra), _failed(rb))
-    w = wilcoxon_paired([_key(r, key) for r in rb], [_key(r, key) for r in ra])
+    w = wilcoxon_paired([_value(r, key) for r in rb], [_value(r, key) for r in ra])
     return f"{m.b_better} / {m.a_better}, p {m.p_value:.2g}; p {w.p_value:.2g}"
-
-
-def _key(r: dict, key: str):
-    if r.get("error"):
-        return None
-    return _worst_wp(r) if key == "worst_waypoint_error_m" else r.get(key)
 
 
 def _cells(rows: list[dict]) -> dict[tuple, list[dict]]:
@@ -499,7 +500,7 @@ def markdown(res: dict) -> str:
                 f"| {k[6]:g} | {k[2]} | {_rate(_failed(c))} | "
                 f"{_q(c, 'tracking_lost_frames', '.0f')} | {_q(c, 'min_k_b', '.2g')} | "
                 f"{_q(c, _worst_wp)} | "
-                f"{_paired(ref, c, 'worst_waypoint_error_m') if k[6] else '-'} |"
+                f"{_paired(ref, c, _worst_wp) if k[6] else '-'} |"
             )
     return "\n".join(L)
 
