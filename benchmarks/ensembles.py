@@ -48,6 +48,8 @@ SCENARIOS = ("realistic_three_waypoint_vision", "three_waypoint_vision")
 DESIGNS = ("bounded_ude", "ude", "saturated_ude", "pid")
 TIMED = ("realistic_three_waypoint_vision", "bounded_ude")
 NM_DESIGNS = ("bounded_ude", "saturated_ude", "pid")
+#: thread settings a timed run records when they are set (they may change its wall time)
+THREAD_ENV = ("LP_NUM_THREADS", "OMP_NUM_THREADS", "OPENCV_NUM_THREADS")
 
 
 def _reporter(name: str, design: str):
@@ -55,6 +57,14 @@ def _reporter(name: str, design: str):
         print(f"{name} {design} seed {run.seed}: {done}/{total}", file=sys.stderr, flush=True)
 
     return report
+
+
+def _flight_rows(e: dict) -> list[dict]:
+    """An ensemble's rows without what the machine's speed changes (wall time)."""
+    return [
+        {k: v for k, v in r.items() if k not in ("wall_time_s", "real_time_factor")}
+        for r in e["runs"]
+    ]
 
 
 def _col(e: dict, metric: str) -> list:
@@ -171,25 +181,38 @@ def render(data: dict, head: str) -> str:
                 )
         sections.append("\n".join(lines))
     text = head
-    t = data.get("timing")
-    if t is None and f"{TIMED[0]}/{TIMED[1]}" in data:  # a part flown without the timing
+    timings = list(data.get("timings") or ([data["timing"]] if data.get("timing") else []))
+    if not timings and f"{TIMED[0]}/{TIMED[1]}" in data:  # a part flown without the timing
         e = data[f"{TIMED[0]}/{TIMED[1]}"]["ensemble"]
-        t = {"n": e["n_seeds"], "wall_s": e["wall_s"], "workers": "2", "load": math.nan}
-    if t:
-        load = (
-            f"load average {t['load']:.1f} when it ended"
-            if math.isfinite(t["load"])
-            else data.get("load_note") or "load average not recorded"
-        )
-        if t.get("load_start") is not None:
-            load = f"load average {t['load_start']:.1f} when it started, " + load.replace(
-                "load average ", ""
+        timings = [{"n": e["n_seeds"], "wall_s": e["wall_s"], "workers": "2", "load": math.nan}]
+    if timings:
+        runs = []
+        for t in timings:
+            load = (
+                f"load average {t['load']:.1f} when it ended"
+                if math.isfinite(t["load"])
+                else data.get("load_note") or "load average not recorded"
+            )
+            if t.get("load_start") is not None:
+                load = f"load average {t['load_start']:.1f} when it started, " + load.replace(
+                    "load average ", ""
+                )
+            env = "".join(f", {k}={v}" for k, v in sorted((t.get("env") or {}).items()))
+            runs.append(
+                f"{t['wall_s']:.1f} s on {t['workers']} workers ({load}; "
+                f"{t.get('cores', '?')} cores{env})"
+            )
+        t = timings[0]
+        several = ""
+        if len(runs) > 1:
+            same = data.get("timed_rows_equal")
+            several = f" ({len(runs)} timed runs; " + (
+                "every run flew the same rows, wall times aside)" if same else "their rows differ)"
             )
         text += (
             f"\n\n**Timing.** The {t['n']}-seed ensemble of `{TIMED[0]}` with "
-            f"`{TIMED[1]}` took {t['wall_s']:.1f} s on {t['workers']} workers ({load}; "
-            f"{t.get('cores', '?')} cores; its own workers and their render threads count "
-            "in the load)."
+            f"`{TIMED[1]}` took {'; '.join(runs)}{several}. Its own workers and their render "
+            "threads count in the load."
         )
     text += "\n\n" + "\n\n".join(sections)
     nm = {k.split("/", 1)[1]: v for k, v in data.items() if k.startswith("nm/")}
@@ -239,12 +262,17 @@ def main(argv=None) -> int:
     today = datetime.date.today().isoformat()
     data: dict = {}
     if args.from_json:
-        walls = []
+        walls, timings, timed_rows = [], [], []
         for f in args.from_json:
             part = json.loads(Path(f).read_text())
             walls += part.pop("wall_s_parts", [])
+            if part.get("timing"):  # every timed run of the parts, in the order given
+                timings.append(part.pop("timing"))
+                timed_rows.append(_flight_rows(part[f"{TIMED[0]}/{TIMED[1]}"]))
             data.update(part)
         data["wall_s_parts"] = walls
+        data["timings"] = timings
+        data["timed_rows_equal"] = all(r == timed_rows[0] for r in timed_rows)
         data["load_note"] = args.load_note
         n = sum(len(v["runs"]) for k, v in data.items() if "/" in k and not k.startswith("nm/"))
         n += sum(1 for k in data if k.startswith("nm/"))
@@ -252,7 +280,9 @@ def main(argv=None) -> int:
             f"Generated {today} by `python benchmarks/ensembles.py --from-json ...` from "
             f"parts flown apart with `--seeds {data.get('seeds_spec', '?')}` and "
             f"`--scenario` / `--no-nm` ({n} flights; "
-            f"{sum(data.get('wall_s_parts', [0.0])):.0f} s of wall time in all)."
+            f"{sum(data.get('wall_s_parts', [0.0])):.0f} s of wall time in all"
+            + (f", the timed ensemble flown {len(timings)} times" if len(timings) > 1 else "")
+            + ")."
         )
     else:
         seeds = parse_seeds(args.seeds)
@@ -279,6 +309,7 @@ def main(argv=None) -> int:
                         "load": os.getloadavg()[0],
                         "load_start": load_start,
                         "cores": os.cpu_count(),
+                        "env": {k: os.environ[k] for k in THREAD_ENV if k in os.environ},
                     }
                 data[f"{name}/{d}"] = dict(ens.to_json(), jitter_position_m=ens.jitter.position_m)
                 save()
