@@ -134,3 +134,21 @@ def test_update_docs_replaces_only_the_generated_block(tmp_path):
     doc.write_text(text + "\nprose after\n")
     mod.update_docs("third", doc)
     assert doc.read_text().endswith("\nprose after\n")
+
+
+@pytest.mark.subprocess
+def test_floats_benchmark_runs_and_its_two_controllers_agree():
+    # The script exits non-zero if the float and numpy controllers disagree (rtol 1e-12),
+    # so a change to one of them that the other does not follow fails here.
+    out = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / "floats.py"), "--number", "20", "--repeat", "1"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=ROOT,
+    )
+    assert out.returncode == 0, out.stderr
+    rows = [
+        line for line in out.stdout.splitlines() if line.startswith("| ") and "us |" not in line
+    ]
+    assert len(rows) == 5 and all(float(r.rsplit("|", 2)[1]) > 0.0 for r in rows), out.stdout
