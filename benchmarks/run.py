@@ -49,6 +49,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import warnings
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -62,6 +63,7 @@ from controllers import POSITION_MODE_OF  # noqa: E402
 from controllers.base import Bounds, Command, Reference, State  # noqa: E402
 from controllers.cascade import UDE_SIGNALS, CascadeUDE, UDESignals  # noqa: E402
 from mambo_sim import recording  # noqa: E402
+from mambo_sim.errors import ExpectationWarning  # noqa: E402
 from mambo_sim.plant.build import INTEGRATORS, build_plant  # noqa: E402
 from mambo_sim.plant.frames import mujoco_from_state, state_from_mujoco  # noqa: E402
 from mambo_sim.plant.mjlib import timers_off  # noqa: E402
@@ -1147,6 +1149,9 @@ def main(argv=None) -> int:
     )
     args = ap.parse_args(argv)
     repeat = args.repeat or (1 if args.quick else 3)
+    # The plug-in and replay controllers timed here have no expect block of their own:
+    # the warning that says so is true and irrelevant to a timing, every round.
+    warnings.filterwarnings("ignore", category=ExpectationWarning)
 
     with tempfile.TemporaryDirectory(prefix="mambo-bench-") as tmpdir:
         tmp = Path(tmpdir)
