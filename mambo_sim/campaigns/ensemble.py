@@ -32,6 +32,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from mambo_sim.errors import SweepError
+from mambo_sim.run.metrics import RUN_CONTEXT_FIELDS
 
 if TYPE_CHECKING:  # annotations only
     from mambo_sim.scenario.spec import Scenario
@@ -357,25 +358,16 @@ class SeedRunner:
             )
 
 
-#: Summary fields that are not flight outcomes: no quantiles of them.
-NOT_OUTCOMES = frozenset(
-    {
-        "scenario",
-        "controller",
-        "wall_time_s",
-        "real_time_factor",
-        "expectations",
-        "interrupted",
-        "loop",
-        "loop_reason",
-        "steps",
-        "roll_bound_deg",
-        "pitch_bound_deg",
-        "waypoint_times_s",
-        "crash_reason",
-        "failure_reason",
-    }
-)
+#: Summary fields that are not flight outcomes: no quantiles of them (a run's context, the
+#: scenario's own settings and the reasons, which are text).
+NOT_OUTCOMES = RUN_CONTEXT_FIELDS | {
+    "steps",
+    "roll_bound_deg",
+    "pitch_bound_deg",
+    "waypoint_times_s",
+    "crash_reason",
+    "failure_reason",
+}
 #: Boolean outcomes: rates, not quantiles.
 RATE_FIELDS = ("crashed", "failed")
 

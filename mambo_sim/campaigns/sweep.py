@@ -66,25 +66,14 @@ from mambo_sim.campaigns.executors import (
 )
 from mambo_sim.errors import ScenarioError, SweepError
 from mambo_sim.files import read_text_bounded
+from mambo_sim.run.metrics import RUN_CONTEXT_FIELDS
 
 EXIT_OK, EXIT_FAILED = 0, 1
 RUNS_CSV, SUMMARY_JSON = "runs.csv", "summary.json"
 RECORDING_GLOB = "run-*.rrd"
 
-#: Summary fields that are not run outcomes (wall time would break determinism).
-_NOT_IN_CSV = frozenset(
-    {
-        "scenario",
-        "controller",
-        "wall_time_s",
-        "real_time_factor",
-        "expectations",
-        "interrupted",
-        "loop",
-        "loop_reason",
-        "controller_error",
-    }
-)
+#: Summary fields that are not run outcomes: a run's context, and its controller's error.
+_NOT_IN_CSV = RUN_CONTEXT_FIELDS | {"controller_error"}
 #: Metrics whose smallest value is the worst case; for every other metric it is the largest.
 LOWER_IS_WORSE = frozenset({"min_k_b", "min_tracking_inliers"})
 

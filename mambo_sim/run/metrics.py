@@ -37,6 +37,22 @@ class ExpectationResult:
     passed: bool
 
 
+#: Summary fields that say how and where a run was flown, not what happened in it (no
+#: quantiles, no CSV column of outcomes: wall time would also break determinism).
+RUN_CONTEXT_FIELDS = frozenset(
+    {
+        "scenario",
+        "controller",
+        "wall_time_s",
+        "real_time_factor",
+        "expectations",
+        "interrupted",
+        "loop",
+        "loop_reason",
+    }
+)
+
+
 @dataclass(frozen=True)
 class Summary:
     """One run, in numbers.  ``to_json`` gives the documented ``--summary-json`` keys."""
