@@ -80,8 +80,29 @@ def test_a_zero_action_holds_hover(action: str) -> None:
     # a = 0 is the plant's hover thrust on every rotor and no torque: the start is an
     # equilibrium (three_waypoint has no disturbance)
     assert info["distance_m"] < 1e-9 and abs(s.phi) + abs(s.theta) + abs(s.psi) < 1e-12
-    # held at the reference, the return is the alive term's alone: 2/s for 2 s
-    assert ret == pytest.approx(env.reward_weights.alive * 2.0, abs=1e-6)
+    # held at the reference (d = 0), the return is alive's and near's peak: 2/s each for 2 s
+    w = env.reward_weights
+    assert ret == pytest.approx((w.alive + w.near) * 2.0, abs=1e-6)
+
+
+def test_near_is_its_closed_form_in_the_distance() -> None:
+    """near = w_near exp(-min(d, 2 m) / 0.1 m) dt_env at the step's end distance, on a
+    flight that leaves the reference (a constant roll) and ends lost beyond 2 m."""
+    env = make("attitude", task="hover", scenario="three_waypoint")
+    env.reset(seed=0)
+    a = np.array([0.5, 0.0, 0.0, hover_thrust_action(env)])
+    ds = []
+    while True:
+        _, r, term, trunc, info = env.step(a)
+        d, near = info["distance_m"], info["reward_terms"]["near"]
+        if term or trunc:
+            break
+        expect = 2.0 * math.exp(-min(d, 2.0) / 0.1) * env.dt
+        assert near == pytest.approx(expect, rel=1e-12, abs=1e-300)
+        ds.append(d)
+    assert term and info["reward_terms"]["near"] == 0.0  # lost: the crash forfeits it
+    assert min(ds) < 0.01 and max(ds) > 0.3  # the flight spans the bonus' width
+    assert envs.reward.NEAR_LENGTH_M == 0.1 and env.reward_weights.near == 2.0
 
 
 def test_a_crash_forfeits_the_alive_term_and_flying_longer_pays() -> None:

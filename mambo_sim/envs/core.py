@@ -155,8 +155,9 @@ class MamboEnv(gymnasium.Env):
     ## Rewards
     The sum of ``TERMS`` (``info["reward_terms"]``): progress to the reference (10/m), its
     distance (-1/(m s)), the time over the roll/pitch bound (-100/(rad s)), the action's
-    change (-0.01), a crash (-100) and the time alive (2/s: a step within the 2 m cap is
-    never worth less than 0); ``reward_weights=`` changes them.
+    change (-0.01), a crash (-100), the time alive (2/s: a step within the 2 m cap is
+    never worth less than 0) and a bonus near the reference (2/s exp(-d / 0.1 m));
+    ``reward_weights=`` changes them.
 
     ## Starting State
     The scenario's initial state (three_waypoint: hovering at 0.8 m), exactly; the

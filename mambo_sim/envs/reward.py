@@ -11,6 +11,8 @@ step's physics steps (dt each), and D = min(d, DISTANCE_CAP_M):
     action_rate   = -w_action_rate sum_k (a_k - a_prev,k)^2             [-]
     crash         = -w_crash       (1 on the step that crashes)        [-]
     alive         =  w_alive       dt_env (0 on the step that crashes)  [1/s]
+    near          =  w_near        exp(-D_end / NEAR_LENGTH_M) dt_env
+                                   (0 on the step that crashes)        [1/s]
 
 ``tilt`` is the SLAM camera's constraint (the scenario's ``controller.bounds``, the true
 attitude): it is zero exactly when the bound holds at every physics step.
@@ -26,17 +28,30 @@ is worth more than the crash that ends it.  Without it (the first version) every
 of a flight that does not hold its reference is negative, and a longer flight only adds
 to the bill: a random policy's hover episodes returned -141 for 17 s in the air and -111
 for 3.8 s, crashing early paid, and PPO learnt nothing in 749k steps (docs/envs.md).
+
+``near`` is a bounded bonus for being at the reference: at most w_near (2/s, w_alive's) at
+d = 0, e^-1 of it at NEAR_LENGTH_M (0.1 m, the waypoint tolerance PPO has to meet) and
+nothing to speak of beyond 0.3 m.  Its slope at d is (w_near / L) exp(-d / L): 20/(m s) at
+the reference, 7.4 at 0.1 m, 20 and 7.4 times the distance term's 1/(m s).  Without it a
+PPO policy (482k steps) held the first waypoint 0.30 m off, drifting 0.27 m up over 6 s at
+an almost constant thrust action: 0.3 m cost 0.3/s of distance against 2/s of alive, and
+the returns had flattened (docs/envs.md).  It is >= 0, so a crash still forfeits more.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, fields
 
-TERMS = ("progress", "distance", "tilt", "action_rate", "crash", "alive")
+TERMS = ("progress", "distance", "tilt", "action_rate", "crash", "alive", "near")
 
 #: Beyond this distance (m) from the reference the distance terms stop growing: twice the
 #: paper's largest waypoint step (1 m), so that no flight that still tracks is cut.
 DISTANCE_CAP_M = 2.0
+
+#: The length (m) of the ``near`` bonus, exp(-d / NEAR_LENGTH_M): issue 28's waypoint
+#: tolerance, so that the bonus is e^-1 of its peak there and its slope largest inside it.
+NEAR_LENGTH_M = 0.1
 
 
 @dataclass(frozen=True)
@@ -49,6 +64,7 @@ class RewardWeights:
     action_rate: float = 0.01
     crash: float = 100.0
     alive: float = 2.0  # = distance x DISTANCE_CAP_M (the module docstring)
+    near: float = 2.0  # = alive: holding the reference doubles the pay of a second aloft
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -96,4 +112,5 @@ def reward_terms(
         "action_rate": -w.action_rate * action_change_sq,
         "crash": -w.crash if crashed else 0.0,
         "alive": 0.0 if crashed else w.alive * dt_env,
+        "near": 0.0 if crashed else w.near * math.exp(-d_end / NEAR_LENGTH_M) * dt_env,
     }

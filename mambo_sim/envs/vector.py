@@ -34,7 +34,7 @@ from controllers.base import COMMAND_FIELDS, Reference, State
 from mambo_sim.campaigns.batch import batch_ineligibility
 from mambo_sim.envs.actions import ACTIONS, checked_actions
 from mambo_sim.envs.core import MamboEnv, lost_reason
-from mambo_sim.envs.reward import DISTANCE_CAP_M, TERMS
+from mambo_sim.envs.reward import DISTANCE_CAP_M, NEAR_LENGTH_M, TERMS
 from mambo_sim.fast.kernels import DONE, WARNING
 from mambo_sim.plant.disturbances import disturbance_series
 from mambo_sim.plant.frames import state_from_mujoco, states_from_mujoco
@@ -270,7 +270,7 @@ class MamboVectorEnv(VectorEnv):
         self._outcome = kernels().env_outcome
         w = env.reward_weights
         self._weights = np.array(
-            [w.progress, w.distance, w.tilt, w.action_rate, w.crash, self.dt, w.alive]
+            [w.progress, w.distance, w.tilt, w.action_rate, w.crash, self.dt, w.alive, w.near]
         )
         self._p_start = np.zeros((3, nsim))
         self._terms = np.zeros((len(TERMS), nsim))
@@ -449,6 +449,7 @@ class MamboVectorEnv(VectorEnv):
             self.physics_dt,
             self._weights,
             DISTANCE_CAP_M,
+            NEAR_LENGTH_M,
             -1.0 if maxd is None else maxd,
             self._inv_scale,
             terms,

@@ -255,6 +255,7 @@ def env_outcome(
     dt,
     w,
     cap,
+    near_length,
     maxd,
     inv_scale,
     terms,
@@ -270,7 +271,7 @@ def env_outcome(
     reference of the step's end ``d_end``, the copies farther than ``maxd`` (< 0: none) that
     had not crashed (``lost``, named by the caller), the reward terms (``reward.TERMS``'
     order, rows of ``terms``; 0 for the copies ``resetting``; ``w``: the weights of progress,
-    distance, tilt, action_rate, crash, then dt_env, then the weight of alive) and their sum
+    distance, tilt, action_rate, crash, then dt_env, then those of alive and near) and their sum
     ``reward``, ``tilt`` = ``excess`` dt (rad s over the bound), the previous action
     (``prev`` = ``A`` but where resetting), the observation, and Gymnasium's ``term``
     (crashed or lost) and ``trunc`` (at the episode's last physics step) of the copies not
@@ -288,7 +289,7 @@ def env_outcome(
         lost[j] = maxd >= 0.0 and not crashed[j] and not resetting[j] and de > maxd
         tilt[j] = excess[j] * dt
         if resetting[j]:
-            for t in range(6):
+            for t in range(terms.shape[0]):
                 terms[t, j] = 0.0
             reward[j] = 0.0
             term[j] = False
@@ -306,8 +307,9 @@ def env_outcome(
             terms[3, j] = -w[3] * change
             terms[4, j] = -w[4] if ended else 0.0
             terms[5, j] = 0.0 if ended else w[6] * w[5]
+            terms[6, j] = 0.0 if ended else w[7] * math.exp(-De / near_length) * w[5]
             total = 0.0
-            for t in range(6):
+            for t in range(terms.shape[0]):
                 total += terms[t, j]
             reward[j] = total
             term[j] = ended
