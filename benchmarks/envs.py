@@ -15,9 +15,9 @@ The row "bare physics" is ``physics_per_step`` bare ``mujoco.mj_step`` calls an 
 the same model: the ceiling of any env of this plant per copy-step in CPU time.  The ratio
 ``x single`` is copy-steps per CPU second over the single env's env steps per CPU
 second (each the best of its rounds; the rounds interleave the envs, so that a change of the
-machine's load hits them alike).  A peer quadrotor env is not measured: PyFlyt 0.29.0 (PyPI's
-latest, QuadX envs on pybullet) requires numpy<2.0.0, and the project pins numpy 2, so it
-cannot be installed beside the project (a venv of its own was not worth the download here).
+machine's load hits them alike).  A peer quadrotor env (PyFlyt, which needs numpy<2 and
+so cannot be installed beside the project) is measured by benchmarks/peer_env.py in a venv
+of its own.
 """
 
 from __future__ import annotations

@@ -187,9 +187,9 @@ def train(
     return run_dir
 
 
-def _fly(env, act) -> dict:
-    """One episode (seed 0) with ``act(obs) -> action``; the Summary and position errors."""
-    obs, _ = env.reset(seed=0)
+def _fly(env, act, seed: int = 0) -> dict:
+    """One episode (``seed``) with ``act(obs) -> action``; the Summary and position errors."""
+    obs, _ = env.reset(seed=seed)
     while True:
         obs, _, term, trunc, _ = env.step(act(obs))
         if term or trunc:
@@ -227,6 +227,39 @@ def _fly(env, act) -> dict:
     return out
 
 
+#: The scenario of ``eval --vision`` and its seeds: flights through the camera are chaotic
+#: (docs/reproduction.md), so the policy and the baselines are flown on every seed.
+VISION_SCENARIO = "three_waypoint_vision"
+VISION_SEEDS = 10
+CONTROLLERS = ("ppo", "bounded_ude", "pid")
+
+
+def _fly_all(task: str, run_dir: Path, model, sc: str, over: tuple[str, ...], seed: int) -> dict:
+    """The policy (deterministic, the training's observation statistics frozen) and the
+    baselines, one episode each of ``sc`` with ``over``, seeded ``seed``, in the same env."""
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    from mambo_sim.envs import ControllerPolicy
+
+    env = make_env(task, sc, over)
+    norm = VecNormalize.load(
+        str(run_dir / "vecnormalize.pkl"), DummyVecEnv([lambda: make_env(task, sc, over)])
+    )
+    norm.training = False
+
+    def act(o):
+        return model.predict(norm.normalize_obs(o), deterministic=True)[0]
+
+    rows = {"ppo": _fly(env, act, seed)}
+    for name in CONTROLLERS[1:]:
+        policy = ControllerPolicy(env, name)
+        env.reset(seed=seed)
+        policy.reset()
+        rows[name] = _fly(env, policy, seed)
+    env.close()
+    return rows
+
+
 def evaluate(
     task: str,
     run_dir: Path,
@@ -234,42 +267,69 @@ def evaluate(
     model=None,
     vision: bool = False,
     overrides: tuple[str, ...] = (),
+    vision_seeds: int = VISION_SEEDS,
 ) -> dict:
     """The trained policy (deterministic) and the baselines, one episode each (seed 0), in
-    the same env; ``vision``: also on three_waypoint_vision (the tracking metrics)."""
-    from mambo_sim.envs import ControllerPolicy
-
+    the same env; ``vision``: also on three_waypoint_vision, every controller on seeds
+    0..vision_seeds-1 (the scenario's ``seed`` and its ``ensemble.jitter`` of the initial
+    state, as ``mambo-sim ensemble`` flies them), under ``<scenario> seeds`` (a list of
+    rows a controller) and ``<scenario> ensemble`` (their distributions, ``_distribution``)."""
     _imports()
-    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
-
     if model is None:
         from stable_baselines3 import PPO
 
         model = PPO.load(run_dir / "model.zip", device="cpu")
-    scenarios = [(scenario, overrides)] + ([("three_waypoint_vision", ())] if vision else [])
-    result = {}
-    for sc, over in scenarios:
-        env = make_env(task, sc, over)
-        # the training's observation statistics, frozen
-        norm = VecNormalize.load(
-            str(run_dir / "vecnormalize.pkl"),
-            DummyVecEnv([lambda sc=sc, over=over: make_env(task, sc, over)]),
-        )
-        norm.training = False
+    path = run_dir / "eval.json"
+    result = json.loads(path.read_text()) if path.exists() else {}
+    result[scenario] = _fly_all(task, run_dir, model, scenario, overrides, 0)
+    if vision:
+        from mambo_sim.campaigns.ensemble import Jitter
+        from mambo_sim.envs.scenarios import resolve_scenario
 
-        def act(o, norm=norm):
-            return model.predict(norm.normalize_obs(o), deterministic=True)[0]
-
-        rows = {"ppo": _fly(env, act)}
-        for name in ("bounded_ude", "pid"):
-            policy = ControllerPolicy(env, name)
-            env.reset(seed=0)
-            policy.reset()
-            rows[name] = _fly(env, policy)
-        result[sc] = rows
-        env.close()
-    (run_dir / "eval.json").write_text(json.dumps(result, indent=1))
+        base = resolve_scenario(VISION_SCENARIO)
+        cfg = getattr(getattr(base, "ensemble", None), "jitter", None)
+        jitter = Jitter() if cfg is None else Jitter(cfg.position_m, cfg.velocity_mps, cfg.yaw_deg)
+        per: dict[str, list[dict]] = {name: [] for name in CONTROLLERS}
+        for s in range(vision_seeds):
+            over = (f"seed={s}", *jitter.overrides(base, s))
+            for name, row in _fly_all(task, run_dir, model, VISION_SCENARIO, over, s).items():
+                per[name].append({"seed": s, **row})
+            print(f"{VISION_SCENARIO} seed {s}: done", file=sys.stderr)
+        result[f"{VISION_SCENARIO} seeds"] = per
+        result[f"{VISION_SCENARIO} ensemble"] = {
+            name: _distribution(rows) for name, rows in per.items()
+        }
+    path.write_text(json.dumps(result, indent=1))
     return result
+
+
+#: A waypoint counts as reached when its error (the Summary's, when the next one is given
+#: or at the end) is within this: issue 28's target.
+REACH_M = 0.10
+
+
+def _distribution(rows: list[dict]) -> dict:
+    """Over seeds (``campaigns.ensemble``): the crash rate and the rate of flights that
+    reach every waypoint within REACH_M (Wilson 95 %), and quantiles of the worst waypoint
+    error, the time outside the bound and the tracking loss."""
+    from mambo_sim.campaigns.ensemble import Rate, quantiles
+
+    def worst(r: dict) -> float | None:
+        errs = r["waypoint_errors_m"]
+        return None if not errs or any(e is None for e in errs) else max(errs)
+
+    return {
+        "crashed": Rate.of(r["crashed"] for r in rows).to_json(),
+        "all_within_10cm": Rate.of(
+            not r["crashed"] and (w := worst(r)) is not None and w <= REACH_M for r in rows
+        ).to_json(),
+        "worst_waypoint_error_m": quantiles(worst(r) for r in rows).to_json(),
+        "time_outside_bound_s": quantiles(r["time_outside_bound_s"] for r in rows).to_json(),
+        "tracking_lost_s": quantiles(r["tracking_lost_s"] for r in rows).to_json(),
+        "max_position_error_after_1s_m": quantiles(
+            r["max_position_error_after_1s_m"] for r in rows
+        ).to_json(),
+    }
 
 
 def _binned(steps: np.ndarray, values: np.ndarray, edges: np.ndarray) -> np.ndarray:
@@ -306,8 +366,12 @@ def report(out: Path, figure: Path) -> str:
         over = np.array([e["tilt_over_bound_s"] for e in eps])
         edges = np.linspace(0, max(st.max(), 1.0), 21)
         mid = 0.5 * (edges[1:] + edges[:-1])
+        colour = {"hover": "tab:blue", "waypoint": "tab:orange"}.get(meta["task"], "tab:gray")
+        dash = ("-", "--", ":", "-.")[int(meta["seed"]) % 4]
         for ax, v in zip(axes, (ret, crash, over), strict=True):
-            ax.plot(mid, _binned(st, v, edges), marker=".", label=run.name)
+            ax.plot(
+                mid, _binned(st, v, edges), dash, marker=".", color=colour, label=run.name, ms=4
+            )
         k = max(1, len(eps) // 10)
         lines.append(
             f"| {run.name} | {meta['steps_done']:,} | {meta['cpu_s'] / 60:.1f} / "
@@ -344,6 +408,8 @@ def report(out: Path, figure: Path) -> str:
         if not path.exists():
             continue
         for sc, rows in json.loads(path.read_text()).items():
+            if sc.endswith((" seeds", " ensemble")):  # eval --vision's: the tables below
+                continue
             for name, r in rows.items():
                 wp = ", ".join("-" if e is None else f"{e:.3f}" for e in r["waypoint_errors_m"])
                 lost = "-" if r["tracking_lost_s"] is None else f"{r['tracking_lost_s']:.2f}"
@@ -355,7 +421,89 @@ def report(out: Path, figure: Path) -> str:
                     f"{r['max_abs_pitch_deg']:.1f} | "
                     f"{lost} |"
                 )
+    lines += ["", *_seed_table(runs)]
+    for run in runs:
+        path = run / "eval.json"
+        ens = (
+            json.loads(path.read_text()).get(f"{VISION_SCENARIO} ensemble")
+            if path.exists()
+            else None
+        )
+        if ens:
+            lines += ["", *_vision_table(run.name, ens)]
     return "\n".join(lines)
+
+
+def _q(d: dict, fmt: str = ".3f") -> str:
+    """``median (min-max)`` of a ``Quantiles.to_json()``."""
+    if d["median"] is None:
+        return "-"
+    return f"{d['median']:{fmt}} ({d['min']:{fmt}}-{d['max']:{fmt}})"
+
+
+def _seed_table(runs: list[Path]) -> list[str]:
+    """Per task, every seed's evaluation on its training scenario and their distribution
+    (median and range over the seeds): the target's figures (hover: the position error over
+    the episode; waypoint: every waypoint's error)."""
+    from mambo_sim.campaigns.ensemble import Rate, quantiles
+
+    lines = [
+        "| task | seeds | crashed (of seeds) | worst waypoint error, m: median (range) | "
+        "every waypoint within 10 cm | max position error after 1 s, m: median (range) | "
+        "per seed: waypoint errors (m) or max error after 1 s (m) |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    by_task: dict[str, list[tuple[int, dict]]] = {}
+    for run in runs:
+        path = run / "eval.json"
+        if not path.exists():
+            continue
+        meta = json.loads((run / "curve.json").read_text())["meta"]
+        r = json.loads(path.read_text())[meta["scenario"]]["ppo"]
+        by_task.setdefault(meta["task"], []).append((int(meta["seed"]), r))
+    for task, rows in sorted(by_task.items()):
+        rows.sort(key=lambda sr: sr[0])
+        dist = _distribution([r for _, r in rows])
+        crashed = Rate.of(r["crashed"] for _, r in rows)
+        after = quantiles(r["max_position_error_after_1s_m"] for _, r in rows).to_json()
+        if task == "waypoint":
+            per = "; ".join(
+                f"s{s}: "
+                + ", ".join("-" if e is None else f"{e:.3f}" for e in r["waypoint_errors_m"])
+                for s, r in rows
+            )
+            worst, within = _q(dist["worst_waypoint_error_m"]), dist["all_within_10cm"]
+            within_s = f"{within['k']}/{within['n']}"
+        else:
+            per = "; ".join(f"s{s}: {r['max_position_error_after_1s_m']:.3f}" for s, r in rows)
+            worst, within_s = "-", "-"
+        lines.append(
+            f"| {task} | {', '.join(str(s) for s, _ in rows)} | {crashed.k}/{crashed.n} | "
+            f"{worst} | {within_s} | {_q(after)} | {per} |"
+        )
+    return lines
+
+
+def _vision_table(name: str, ens: dict) -> list[str]:
+    """``eval --vision``'s distributions over the seeds of three_waypoint_vision."""
+
+    def rate(d: dict) -> str:
+        return f"{d['k']}/{d['n']} [{d['ci95'][0]:.2f}, {d['ci95'][1]:.2f}]"
+
+    lines = [
+        f"| {name} on {VISION_SCENARIO} | crashed (Wilson 95 %) | every waypoint within 10 cm "
+        "| worst waypoint error, m | max error after 1 s, m | time outside bound, s | "
+        "tracking lost, s |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for ctrl, d in ens.items():
+        lines.append(
+            f"| {ctrl} | {rate(d['crashed'])} | {rate(d['all_within_10cm'])} | "
+            f"{_q(d['worst_waypoint_error_m'])} | {_q(d['max_position_error_after_1s_m'])} | "
+            f"{_q(d['time_outside_bound_s'])} | {_q(d['tracking_lost_s'], '.2f')} |"
+        )
+    lines.append("(median (min-max) over the seeds; rates k/n [Wilson 95 %])")
+    return lines
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -371,6 +519,7 @@ def main(argv: list[str] | None = None) -> int:
     e = sub.add_parser("eval", help="evaluate a trained run again")
     e.add_argument("run_dir", type=Path)
     e.add_argument("--vision", action="store_true", help="also on three_waypoint_vision")
+    e.add_argument("--vision-seeds", type=int, default=VISION_SEEDS, help="seeds 0..N-1 on vision")
     r = sub.add_parser("report", help="figure and table of the runs under a folder")
     r.add_argument("out", type=Path)
     r.add_argument("--figure", type=Path, default=ROOT / "docs/figures/rl_learning.png")
@@ -381,7 +530,9 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(json.loads((run_dir / "eval.json").read_text()), indent=1))
     elif a.cmd == "eval":
         meta = json.loads((a.run_dir / "curve.json").read_text())["meta"]
-        res = evaluate(meta["task"], a.run_dir, meta["scenario"], vision=a.vision)
+        res = evaluate(
+            meta["task"], a.run_dir, meta["scenario"], vision=a.vision, vision_seeds=a.vision_seeds
+        )
         print(json.dumps(res, indent=1))
     else:
         print(report(a.out, a.figure))
