@@ -93,7 +93,7 @@ def test_near_is_its_closed_form_in_the_distance() -> None:
     a = np.array([0.5, 0.0, 0.0, hover_thrust_action(env)])
     ds = []
     while True:
-        _, r, term, trunc, info = env.step(a)
+        _, _, term, trunc, info = env.step(a)
         d, near = info["distance_m"], info["reward_terms"]["near"]
         if term or trunc:
             break
