@@ -486,7 +486,7 @@ def bench_breakdown(scenario, result, repeat: int) -> dict:
         pack, view, width = buf.ROW.pack_into, buf.view, buf.ROW.size
         t0 = time.perf_counter()
         for i in range(n):
-            F, tp, tt, ts, pr, qr, sr, sg = commands[i]
+            F, tp, tt, ts, phi_r, theta_r, psi_r, sg = commands[i]
             pack(
                 view,
                 i * width,
@@ -495,9 +495,9 @@ def bench_breakdown(scenario, result, repeat: int) -> dict:
                 tp,
                 tt,
                 ts,
-                pr,
-                qr,
-                sr,
+                phi_r,
+                theta_r,
+                psi_r,
                 *sg,
                 *thrusts,
                 *force.tolist(),

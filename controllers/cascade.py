@@ -66,17 +66,19 @@ psi the measured yaw.  What is rotated in the bounded design:
 ``k_b1``/``k_b2`` are the forward/right ones under ``rotate``.
 
 One source of the math: ``cascade_params`` / ``cascade_reset`` / ``cascade_step`` are pure
-functions on float tuples (the controller's constants ``P``, its state ``C``, the ``State``
+functions on floats and tuples (the controller's constants ``P``, a ``CascadeParams`` named
+tuple read by field name, its state ``C``, the ``State``
 and ``Reference`` records as tuples in field order; a new ``C`` and the ``Command`` fields
 out), built from the per-axis laws of ``controllers.ude`` and the integrator of
 ``controllers.bounded``.  ``CascadeUDE`` calls them in plain CPython; ``mambo_sim.fast``
 compiles the same functions with numba (no fastmath: every operation the IEEE one, in the
 order written) for the compiled step loop and the batch path's loop over variants, and
 tests check that both give the same bits.  They use only what numba compiles with CPython's
-results: float arithmetic, ``math`` functions of the C library, tuples; ``math.remainder``
-is not among them, so ``remainder_2pi`` computes it exactly from ``fmod``.
+results: float arithmetic, ``math`` functions of the C library, tuples and named tuples;
+``math.remainder`` is not among them, so ``remainder_2pi`` computes it exactly from ``fmod``.
 
-Layouts (floats; flags 1.0 / 0.0): ``P`` is ``PARAM_FIELDS``; ``C`` is ``STATE_FIELDS``: per
+Layouts (floats; flags 1.0 / 0.0): ``P`` is ``CascadeParams`` (``PARAM_FIELDS``, unit and
+frame of each field in ``controllers.stages``); ``C`` is ``STATE_FIELDS``: per
 UDE channel (phi, theta, psi, x, y, z) its (a, b) of ``controllers.ude.ude_term``, then per
 bounded axis (x, y) ``controllers.bounded.BOUNDED_FIELDS``.
 """
@@ -88,9 +90,10 @@ from collections.abc import Mapping
 from typing import NamedTuple
 
 from controllers.base import Bounds, Command, ControllerContext, NominalModel, Reference, State
-from controllers.bounded import BOUNDED_FIELDS, BOUNDED_PARAMS, bounded_params
+from controllers.bounded import BOUNDED_FIELDS, bounded_params
 from controllers.gains import PRESETS, Gains
 from controllers.stages import (
+    CascadeParams,
     altitude_loop,
     altitude_start,
     attitude_loop,
@@ -109,6 +112,7 @@ __all__ = [
     "STATE_FIELDS",
     "UDE_SIGNALS",
     "YAW_MAPS",
+    "CascadeParams",
     "CascadeUDE",
     "UDESignals",
     "body_from_world",
@@ -128,44 +132,8 @@ YAW_MAPS = ("paper", "rotate")
 
 _new_tuple = tuple.__new__
 
-PARAM_FIELDS = (
-    "m",
-    "g",
-    "F_floor",
-    "dt",
-    "K_x",
-    "K_y",
-    "phi_max",
-    "theta_max",
-    "bounded",
-    "clip",
-    "ref_rate",
-    "literal",
-    "rotate",
-    "lam_phi",
-    "k_phi",
-    "c_phi",
-    "I_x",
-    "lam_theta",
-    "k_theta",
-    "c_theta",
-    "I_y",
-    "lam_psi",
-    "k_psi",
-    "c_psi",
-    "I_z",
-    "lam_x",
-    "k_x",
-    "c_x",
-    "lam_y",
-    "k_y",
-    "c_y",
-    "lam_z",
-    "k_z",
-    "c_z",
-    *(f"bx_{f}" for f in BOUNDED_PARAMS),
-    *(f"by_{f}" for f in BOUNDED_PARAMS),
-)
+#: ``P``'s fields (``controllers.stages.CascadeParams``: unit and frame of each).
+PARAM_FIELDS = CascadeParams._fields
 STATE_FIELDS = (
     *(f"{a}_{ch}" for ch in ("phi", "theta", "psi", "x", "y", "z") for a in ("a", "b")),
     *(f"bx_{f}" for f in BOUNDED_FIELDS),
@@ -191,8 +159,8 @@ def cascade_params(
     literal: bool = False,
     attitude_ref_rate: bool = False,
     yaw_map: str = "paper",
-) -> tuple:
-    """``P`` (``PARAM_FIELDS``) of a cascade; ``position`` is one of ``POSITION_MODES``,
+) -> CascadeParams:
+    """``P`` (``CascadeParams``) of a cascade; ``position`` is one of ``POSITION_MODES``,
     ``yaw_map`` paper or rotate.  Only ``rate_bounded`` reads ``bounds.rate_max_radps`` and
     ``bounds.k_b_min``.
 
@@ -216,7 +184,7 @@ def cascade_params(
         )
 
     flag = {True: 1.0, False: 0.0}
-    return (
+    return CascadeParams(
         nominal.m_kg,
         nominal.g_mps2,
         0.1 * nominal.m_kg * nominal.g_mps2,
@@ -256,7 +224,7 @@ def cascade_params(
     )
 
 
-def cascade_reset(P: tuple, state: tuple, ref: tuple) -> tuple:
+def cascade_reset(P: CascadeParams, state: tuple, ref: tuple) -> tuple:
     """The controller state ``C`` at t0: UDE terms at zero with eps(t0) from this state (eq 29),
     the bounded integrators on the ellipse at (u_b, k_b) = (0, 1) (findings sec 4): the
     stages' ``*_start`` composed (``controllers.stages``)."""
@@ -296,7 +264,7 @@ def cascade_reset(P: tuple, state: tuple, ref: tuple) -> tuple:
     )
 
 
-def cascade_step(P: tuple, C: tuple, state: tuple, ref: tuple) -> tuple[tuple, tuple]:
+def cascade_step(P: CascadeParams, C: tuple, state: tuple, ref: tuple) -> tuple[tuple, tuple]:
     """One control step of the cascade (every dt): returns (new ``C``, the command tuple).
 
     The three stages of ``controllers.stages``, in this order (the module docstring gives

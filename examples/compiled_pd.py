@@ -22,54 +22,60 @@ controller (tests/test_compiled_plugin.py checks both give the same trace).
 from __future__ import annotations
 
 import math
-from typing import ClassVar
+from typing import ClassVar, NamedTuple
 
 from mambo_sim import Command, CompiledControl, ControllerContext, Reference, State
 
 _TWO_PI = 2.0 * math.pi
 
 
-def pd_step(P, C, s, r):
-    """One control step: ``(params, (integral,), state, reference) -> ((integral,), command)``,
-    command ``(F, tau_phi, tau_theta, tau_psi, phi_r, theta_r, psi_r, ax, ay, az)``."""
-    (
-        dt,
-        m,
-        g,
-        Ix,
-        Iy,
-        Iz,
-        kp,
-        kd,
-        kpz,
-        kdz,
-        kiz,
-        katt,
-        katt_d,
-        kyaw,
-        kyaw_d,
-        phi_max,
-        theta_max,
-        F_max,
-    ) = P
-    ez = r[2] - s[2]
-    iz = C[0] + dt * ez
-    ax = kp * (r[0] - s[0]) + kd * (r[3] - s[3]) + r[6]
-    ay = kp * (r[1] - s[1]) + kd * (r[4] - s[4]) + r[7]
-    az = kpz * ez + kdz * (r[5] - s[5]) + kiz * iz + r[8]
-    c, sn = math.cos(s[8]), math.sin(s[8])
-    theta_r = -(ax * c + ay * sn) / g
-    phi_r = (-ax * sn + ay * c) / g
-    theta_r = max(-theta_max, min(theta_max, theta_r))
-    phi_r = max(-phi_max, min(phi_max, phi_r))
-    F = m * (g - az) / (math.cos(s[6]) * math.cos(s[7]))
-    F = max(0.0, min(F_max, F))
-    e_psi = r[9] - s[8]
+class PDParams(NamedTuple):
+    """``pd_step``'s constants (built once by ``CompiledPD``), read by name in the step."""
+
+    dt: float  # s, the control period
+    m: float  # kg, nominal mass
+    g: float  # m/s^2, gravity along NED +z
+    I_x: float  # kg m^2, nominal inertia about x_B (FRD)
+    I_y: float  # kg m^2, about y_B
+    I_z: float  # kg m^2, about z_B
+    k_p: float  # 1/s^2, horizontal position gain (NED x, y)
+    k_d: float  # 1/s, horizontal velocity gain
+    k_p_z: float  # 1/s^2, altitude position gain (NED z)
+    k_d_z: float  # 1/s, altitude velocity gain
+    k_i_z: float  # 1/s^3, altitude integral gain
+    k_att: float  # 1/s^2, roll and pitch angle gain
+    k_att_d: float  # 1/s, roll and pitch body-rate gain
+    k_yaw: float  # 1/s^2, yaw angle gain
+    k_yaw_d: float  # 1/s, yaw body-rate gain
+    phi_max: float  # rad, the roll reference bound
+    theta_max: float  # rad, the pitch reference bound
+    F_max: float  # N, the rotors' total thrust
+
+
+def pd_step(P, C, state, ref):
+    """One control step: ``(PDParams, (integral,), state, reference) -> ((integral,), command)``,
+    command ``(F, tau_phi, tau_theta, tau_psi, phi_r, theta_r, psi_r, ax, ay, az)``.  The
+    state and reference are unpacked in ``State``'s and ``Reference``'s field order."""
+    x, y, z, vx, vy, vz, phi, theta, psi, _phi_dot, _theta_dot, _psi_dot, p, q, r = state
+    x_r, y_r, z_r, vx_r, vy_r, vz_r, ax_r, ay_r, az_r, psi_r, _psi_r_dot, _psi_r_ddot = ref
+    ez = z_r - z
+    iz = C[0] + P.dt * ez
+    ax = P.k_p * (x_r - x) + P.k_d * (vx_r - vx) + ax_r
+    ay = P.k_p * (y_r - y) + P.k_d * (vy_r - vy) + ay_r
+    az = P.k_p_z * ez + P.k_d_z * (vz_r - vz) + P.k_i_z * iz + az_r
+    c, sn = math.cos(psi), math.sin(psi)
+    theta_r = -(ax * c + ay * sn) / P.g
+    phi_r = (-ax * sn + ay * c) / P.g
+    theta_r = max(-P.theta_max, min(P.theta_max, theta_r))
+    phi_r = max(-P.phi_max, min(P.phi_max, phi_r))
+    F = P.m * (P.g - az) / (math.cos(phi) * math.cos(theta))
+    F = max(0.0, min(P.F_max, F))
+    e_psi = psi_r - psi
     e_psi -= _TWO_PI * math.floor((e_psi + math.pi) / _TWO_PI)
-    tau_phi = Ix * (katt * (phi_r - s[6]) - katt_d * s[12])
-    tau_theta = Iy * (katt * (theta_r - s[7]) - katt_d * s[13])
-    tau_psi = Iz * (kyaw * e_psi - kyaw_d * s[14])
-    return (iz,), (F, tau_phi, tau_theta, tau_psi, phi_r, theta_r, r[9], ax, ay, az)
+    tau_phi = P.I_x * (P.k_att * (phi_r - phi) - P.k_att_d * p)
+    tau_theta = P.I_y * (P.k_att * (theta_r - theta) - P.k_att_d * q)
+    tau_psi = P.I_z * (P.k_yaw * e_psi - P.k_yaw_d * r)
+    return (iz,), (F, tau_phi, tau_theta, tau_psi, phi_r, theta_r, psi_r, ax, ay, az)
 
 
 class CompiledPD:
@@ -94,7 +100,7 @@ class CompiledPD:
         k_yaw_d: float = 8.0,
     ) -> None:
         n, b = context.nominal, context.bounds
-        self.params = (
+        self.params = PDParams(
             context.dt_s,
             n.m_kg,
             n.g_mps2,

@@ -88,6 +88,39 @@ def test_gains_with_overrides_and_errors() -> None:
 
 
 # ------------------------------------------------------------------------ make_controller
+def test_cascade_params_are_the_paper_symbols_by_name() -> None:
+    """``P`` is a CascadeParams whose fields are the gains and bounds they are named after
+    (closed forms of Table I / Sec. III-C), in PARAM_FIELDS order (the Batch's rows)."""
+    from controllers.cascade import PARAM_FIELDS, cascade_params
+    from controllers.stages import CascadeParams
+
+    g, dt = PRESETS["calibrated"], 0.005
+    b = Bounds(math.radians(10.0), math.radians(12.0))
+    P = cascade_params("saturated", g, b, NOM, dt)
+    assert type(P) is CascadeParams and P._fields == PARAM_FIELDS and len(P) == 48
+    assert (P.m, P.g, P.dt) == (NOM.m_kg, NOM.g_mps2, dt)
+    assert P.F_floor == 0.1 * NOM.m_kg * NOM.g_mps2
+    assert (P.phi_max, P.theta_max) == (b.phi_max_rad, b.theta_max_rad)
+    assert (P.bounded, P.clip, P.ref_rate, P.literal, P.rotate) == (0.0, 1.0, 0.0, 0.0, 0.0)
+    for axis, i, inertia in (("phi", 1, NOM.I_x_kgm2), ("theta", 2, NOM.I_y_kgm2)):
+        assert getattr(P, f"lam_{axis}") == getattr(g, f"lambda_eta{i}")
+        assert getattr(P, f"k_{axis}") == getattr(g, f"k_eta{i}")
+        assert getattr(P, f"c_{axis}") == 1.0 / getattr(g, f"T_eta{i}")
+        assert getattr(P, "I_" + "xy"[i - 1]) == inertia
+    assert (P.lam_psi, P.k_psi, P.I_z) == (g.lambda_eta3, g.k_eta3, NOM.I_z_kgm2)
+    for axis, i in (("x", 1), ("y", 2), ("z", 3)):
+        assert getattr(P, f"lam_{axis}") == getattr(g, f"lambda_xi{i}")
+        assert getattr(P, f"k_{axis}") == getattr(g, f"k_xi{i}")
+        assert getattr(P, f"c_{axis}") == 1.0 / getattr(g, f"T_xi{i}")
+    # u_xi1max = theta_max K_x, u_xi2max = phi_max K_y (Sec. III-C)
+    assert P.bx_u_max == b.theta_max_rad * g.K_x and P.by_u_max == b.phi_max_rad * g.K_y
+    assert P.bx_inv_u_max == 1.0 / P.bx_u_max and (P.bx_c1, P.bx_c2) == (g.c1_xi1, g.c2_xi1)
+    assert (P.bx_rate_max, P.bx_a_sat) == (math.inf, math.inf)
+    lit = cascade_params("bounded", g, b, NOM, dt, literal=True, attitude_ref_rate=True)
+    assert (lit.bounded, lit.ref_rate, lit.literal) == (1.0, 1.0, 1.0)
+    assert lit.c_z == -math.expm1(-dt / g.T_xi3)  # 1 - exp(-dt/T), the ZOH filter
+
+
 def test_make_controller_names_and_errors() -> None:
     assert CONTROLLER_NAMES == ("bounded_ude", "ude", "saturated_ude", "rate_bounded_ude")
     for name in CONTROLLER_NAMES:

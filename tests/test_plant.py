@@ -290,6 +290,27 @@ def test_inertia_override_and_scale() -> None:
     np.testing.assert_allclose(plant.inertia_kgm2, (1.2e-4, 1.4e-4, 2.2e-4), rtol=1e-12)
 
 
+def test_effects_params_are_the_config_by_name() -> None:
+    """``E`` is an EffectsParams holding the config's values under their names."""
+    s = scenario(
+        "plant: {body_drag_Ns_per_m: [0.01, 0.02, 0.03], rotor_drag_kg_per_rad: [1e-5, 2e-5, 0],"
+        " ground_effect: true}"
+    )
+    plant = build_plant(s)
+    E = aero.effects_params(plant, s.plant)
+    assert type(E) is aero.EffectsParams and E._fields == aero.EFFECTS_FIELDS
+    assert (E.gyroscopic, E.body_drag, E.rotor_drag, E.ground_effect) == (0.0, 1.0, 1.0, 1.0)
+    assert (E.D_x, E.D_y, E.D_z) == (0.01, 0.02, 0.03)
+    assert (E.k_x, E.k_y, E.k_z) == (1e-5, 2e-5, 0.0)
+    assert E.R == ROTOR_R and E.inv_h_F == 1.0 / H_F
+    assert E.z_min == s.plant.ground_effect_min_z_over_R * ROTOR_R
+    rotors = plant.rotor_pos_body
+    assert [(E[17 + 2 * k], E[18 + 2 * k]) for k in range(4)] == [
+        (float(x), float(y)) for x, y, _ in rotors
+    ]
+    assert (E.rotor1_px, E.rotor4_py) == (float(rotors[0][0]), float(rotors[3][1]))
+
+
 def test_effects_off_by_default() -> None:
     s = scenario()
     plant = build_plant(s)

@@ -57,6 +57,8 @@ KERNEL_SOURCES = {
         "remainder_2pi",
         "body_from_world",
         "k_b_world",
+        "bounded_x_params",
+        "bounded_y_params",
         "altitude_start",
         "altitude_loop",
         "position_start",

@@ -36,8 +36,9 @@ import numpy as np
 
 from controllers.cascade import cascade_step
 from controllers.mixer import limits4, matrix_rows, mix_thrusts
+from controllers.stages import CascadeParams
 from mambo_sim.pipeline.stages import crash_screen, disturbance_wrench
-from mambo_sim.plant.aero import LAGGED, effects_wrench
+from mambo_sim.plant.aero import effects_wrench
 from mambo_sim.plant.frames import state_tuple_from_mujoco
 from mambo_sim.plant.sensors import pose_sample, sensor_reading
 
@@ -167,7 +168,7 @@ def step_chunk(
     eff_on = effects.shape[0] != 0
     sens_on = measured.shape[0] != 0
     pose = to_fixed_tuple(pose_hold, 6)
-    lagged = E[LAGGED] != 0.0
+    lagged = E.lagged != 0.0
     i = i0
     status = DONE
     while i < i1:
@@ -283,9 +284,8 @@ def cascade_variants(P, C, S, R, out, active) -> None:
             continue
         state = to_fixed_tuple(S[:, j].copy(), N_STATE)
         ref = to_fixed_tuple(R[:, j].copy(), N_REF)
-        c_new, cmd = cascade_step(
-            to_fixed_tuple(P[j], N_PARAMS), to_fixed_tuple(C[j], N_CSTATE), state, ref
-        )
+        prm = CascadeParams(*to_fixed_tuple(P[j], N_PARAMS))
+        c_new, cmd = cascade_step(prm, to_fixed_tuple(C[j], N_CSTATE), state, ref)
         for k in range(N_CSTATE):
             C[j, k] = c_new[k]
         for k in range(N_CMD):

@@ -42,7 +42,7 @@ from mambo_sim.fast.kernels import (
     RowArrays,
     SensorArrays,
 )
-from mambo_sim.plant.aero import N_EFFECTS
+from mambo_sim.plant.aero import N_EFFECTS, EffectsParams
 from mambo_sim.signals import SIGNALS
 
 #: Steps per call of the compiled kernel: Ctrl-C and progress wait at most one chunk.
@@ -104,7 +104,7 @@ class CompiledLoop:
         dt: float,
         hover_N: float,
         *,
-        effects: tuple | None = None,
+        effects: EffectsParams | None = None,
         effect_rows: np.ndarray | None = None,
         sensors=None,
         measured_rows: np.ndarray | None = None,
@@ -123,7 +123,10 @@ class CompiledLoop:
             n_cmd = len(COMMAND_FIELDS) + len(getattr(ctrl, "signals", None) or ())
             self._k = plugin_kernels(self._plugin.step, n_cmd, len(cstate))
         self._n_cmd = n_cmd
-        self._P = tuple(float(v) for v in params)
+        values = tuple(float(v) for v in params)
+        # a NamedTuple (CascadeParams, a plug-in's own) stays one: the stages read it by name
+        make: Any = getattr(type(params), "_make", None)
+        self._P: tuple = make(values) if make is not None else values
         self._C = np.array(cstate, dtype=float)
         self._hold = np.zeros(n_cmd + 5)  # held command, thrusts, saturation mask
         self._hold[n_cmd : n_cmd + 4] = hover_N
@@ -157,7 +160,9 @@ class CompiledLoop:
         if (effects is None) != (effect_rows is None):
             raise ValueError("effects and effect_rows go together")
         # without effects: a zero E of the same type (one compiled signature) and no rows
-        self._E = tuple(float(v) for v in effects) if effects is not None else (0.0,) * N_EFFECTS
+        self._E = EffectsParams._make(
+            (float(v) for v in effects) if effects is not None else (0.0,) * N_EFFECTS
+        )
         self._effect_rows = effect_rows if effect_rows is not None else np.zeros((0, 6))
         if (sensors is None) != (measured_rows is None):
             raise ValueError("sensors and measured_rows go together")

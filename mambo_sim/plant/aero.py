@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from typing import NamedTuple
 
 EffectsFn = Callable[[list, list, list, object], tuple]
 
@@ -53,39 +54,56 @@ def rotor_drag_force_body(
     return tuple(-ki * speed_sum_radps * vi for ki, vi in zip(k, v_body, strict=True))  # type: ignore[return-value]
 
 
-#: Layout of the effects parameters ``E`` of ``effects_wrench`` (floats; flags 1.0 / 0.0):
-#: the four switches, whether the thrusts are the rotors' lagged state ``d.act``, the ESC's
-#: map 1 / h_F (nominal), the propeller inertia J, the plant's thrust gain, the rotor radius
-#: R, the ground effect's height clamp, the floor's world z, the body drag D and rotor drag
-#: k per body axis, the rotors' (x, y) from the centre of mass and their (x, y, z) from the
-#: body origin (FLU, m).
-EFFECTS_FIELDS = (
-    "gyroscopic",
-    "body_drag",
-    "rotor_drag",
-    "ground_effect",
-    "lagged",
-    "inv_h_F",
-    "J",
-    "thrust_gain",
-    "R",
-    "z_min",
-    "floor",
-    "D_x",
-    "D_y",
-    "D_z",
-    "k_x",
-    "k_y",
-    "k_z",
-    *(f"rotor{k}_{a}" for k in range(1, 5) for a in ("px", "py")),
-    *(f"rotor{k}_{a}" for k in range(1, 5) for a in ("ox", "oy", "oz")),
-)
+class EffectsParams(NamedTuple):
+    """``E``: the plant effects' constants of ``effects_wrench``, built once by
+    ``effects_params`` (floats; flags 1.0 / 0.0, so that a zero ``E`` means all off)."""
+
+    gyroscopic: float  # flag: the rotors' gyroscopic torque
+    body_drag: float  # flag: linear body drag
+    rotor_drag: float  # flag: rotor (induced) drag
+    ground_effect: float  # flag
+    lagged: float  # flag: the thrusts are the rotors' lagged state d.act (motor lag)
+    inv_h_F: float  # (rad/s)^2 / N, the ESC's map 1 / h_F (nominal): thrust -> speed^2, eq (1)
+    J: float  # kg m^2, propeller inertia about its axis
+    thrust_gain: float  # -, the plant's thrust gain (ground effect scales the actual thrust)
+    R: float  # m, rotor radius
+    z_min: float  # m, the ground effect's height clamp (ground_effect_min_z_over_R R)
+    floor: float  # m, the floor's height (MuJoCo world z, up)
+    D_x: float  # N s/m, body drag along x_B (FLU)
+    D_y: float  # N s/m, along y_B
+    D_z: float  # N s/m, along z_B
+    k_x: float  # kg/rad, rotor drag per rad/s of the rotor speed sum along x_B (FLU)
+    k_y: float  # kg/rad, along y_B
+    k_z: float  # kg/rad, along z_B
+    rotor1_px: float  # m, rotor 1's x from the centre of mass (FLU body)
+    rotor1_py: float  # m, rotor 1's y from the centre of mass (FLU body)
+    rotor2_px: float  # m, rotor 2's x from the centre of mass (FLU body)
+    rotor2_py: float  # m, rotor 2's y from the centre of mass (FLU body)
+    rotor3_px: float  # m, rotor 3's x from the centre of mass (FLU body)
+    rotor3_py: float  # m, rotor 3's y from the centre of mass (FLU body)
+    rotor4_px: float  # m, rotor 4's x from the centre of mass (FLU body)
+    rotor4_py: float  # m, rotor 4's y from the centre of mass (FLU body)
+    rotor1_ox: float  # m, rotor 1's x from the body origin (FLU body)
+    rotor1_oy: float  # m, rotor 1's y from the body origin (FLU body)
+    rotor1_oz: float  # m, rotor 1's z from the body origin (FLU body)
+    rotor2_ox: float  # m, rotor 2's x from the body origin (FLU body)
+    rotor2_oy: float  # m, rotor 2's y from the body origin (FLU body)
+    rotor2_oz: float  # m, rotor 2's z from the body origin (FLU body)
+    rotor3_ox: float  # m, rotor 3's x from the body origin (FLU body)
+    rotor3_oy: float  # m, rotor 3's y from the body origin (FLU body)
+    rotor3_oz: float  # m, rotor 3's z from the body origin (FLU body)
+    rotor4_ox: float  # m, rotor 4's x from the body origin (FLU body)
+    rotor4_oy: float  # m, rotor 4's y from the body origin (FLU body)
+    rotor4_oz: float  # m, rotor 4's z from the body origin (FLU body)
+
+
+#: ``E``'s fields, in order.
+EFFECTS_FIELDS = EffectsParams._fields
 N_EFFECTS = len(EFFECTS_FIELDS)
-LAGGED = EFFECTS_FIELDS.index("lagged")
 
 
-def effects_params(plant, cfg) -> tuple | None:
-    """``E`` (``EFFECTS_FIELDS``) of a scenario's plant config, or None when all are off."""
+def effects_params(plant, cfg) -> EffectsParams | None:
+    """``E`` (``EffectsParams``) of a scenario's plant config, or None when all are off."""
     gyro = bool(cfg.gyroscopic)
     Dx, Dy, Dz = (float(v) for v in cfg.body_drag_Ns_per_m)
     kx, ky, kz = (float(v) for v in cfg.rotor_drag_kg_per_rad)
@@ -99,23 +117,26 @@ def effects_params(plant, cfg) -> tuple | None:
     com = tuple(float(v) for v in plant.model.body_ipos[plant.body])
     rotors = plant.rotor_pos_body  # FLU, from the centre of mass
     flags = (gyro, body_drag, rotor_drag, ground, plant.model.na > 0)
-    return (
-        *(1.0 if f else 0.0 for f in flags),
-        1.0 / nominal.h_F,  # commanded thrust -> rotor speed^2 (the ESC's map)
-        float(plant.constants.propeller_inertia),
-        float(plant.thrust_gain),
-        R,
-        float(cfg.ground_effect_min_z_over_R) * R,
-        float(plant.floor_height_m),
-        Dx,
-        Dy,
-        Dz,
-        kx,
-        ky,
-        kz,
-        *(float(v) for x, y, _ in rotors for v in (x, y)),
-        # from the body origin (qpos[0:3]), for the rotors' heights
-        *(float(v) for x, y, z in rotors for v in (x + com[0], y + com[1], z + com[2])),
+    # in EffectsParams' field order
+    return EffectsParams._make(
+        (
+            *(1.0 if f else 0.0 for f in flags),
+            1.0 / nominal.h_F,  # commanded thrust -> rotor speed^2 (the ESC's map)
+            float(plant.constants.propeller_inertia),
+            float(plant.thrust_gain),
+            R,
+            float(cfg.ground_effect_min_z_over_R) * R,
+            float(plant.floor_height_m),
+            Dx,
+            Dy,
+            Dz,
+            kx,
+            ky,
+            kz,
+            *(float(v) for x, y, _ in rotors for v in (x, y)),
+            # from the body origin (qpos[0:3]), for the rotors' heights
+            *(float(v) for x, y, z in rotors for v in (x + com[0], y + com[1], z + com[2])),
+        )
     )
 
 
@@ -147,7 +168,9 @@ def ground_extra(
     return (1.0 / (1.0 - q * q) - 1.0) * gain * f
 
 
-def effects_wrench(E: tuple, qpos, qvel, f0: float, f1: float, f2: float, f3: float) -> tuple:
+def effects_wrench(
+    E: EffectsParams, qpos, qvel, f0: float, f1: float, f2: float, f3: float
+) -> tuple:
     """The effects' wrench (fx, fy, fz, tx, ty, tz): world frame, about the centre of mass.
 
     ``E`` is ``effects_params``; ``qpos``, ``qvel`` MuJoCo's at the start of the step (any
@@ -156,45 +179,6 @@ def effects_wrench(E: tuple, qpos, qvel, f0: float, f1: float, f2: float, f3: fl
     loops call it through ``plant_effects``, ``mambo_sim.fast`` compiles it (no fastmath:
     every operation the IEEE one, in the order written, so the same bits).
     """
-    (
-        gyro,
-        body_drag,
-        rotor_drag,
-        ground,
-        _,
-        inv_hF,
-        J,
-        gain,
-        R,
-        zmin,
-        floor,
-        Dx,
-        Dy,
-        Dz,
-        kx,
-        ky,
-        kz,
-        p1x,
-        p1y,
-        p2x,
-        p2y,
-        p3x,
-        p3y,
-        p4x,
-        p4y,
-        o1x,
-        o1y,
-        o1z,
-        o2x,
-        o2y,
-        o2z,
-        o3x,
-        o3y,
-        o3z,
-        o4x,
-        o4y,
-        o4z,
-    ) = E
     w, a, b, c = qpos[3], qpos[4], qpos[5], qpos[6]
     # R: body FLU -> world z-up, from the unit quaternion (w, a, b, c)
     r00, r01, r02 = 1.0 - 2.0 * (b * b + c * c), 2.0 * (a * b - w * c), 2.0 * (a * c + w * b)
@@ -202,41 +186,89 @@ def effects_wrench(E: tuple, qpos, qvel, f0: float, f1: float, f2: float, f3: fl
     r20, r21, r22 = 2.0 * (a * c - w * b), 2.0 * (b * c + w * a), 1.0 - 2.0 * (a * a + b * b)
     fbx = fby = fbz = tbx = tby = 0.0
     s1 = s2 = s3 = s4 = 0.0
-    if gyro != 0.0 or rotor_drag != 0.0:
+    if E.gyroscopic != 0.0 or E.rotor_drag != 0.0:
         s1, s2, s3, s4 = (
-            rotor_speed(f0, inv_hF),
-            rotor_speed(f1, inv_hF),
-            rotor_speed(f2, inv_hF),
-            rotor_speed(f3, inv_hF),
+            rotor_speed(f0, E.inv_h_F),
+            rotor_speed(f1, E.inv_h_F),
+            rotor_speed(f2, E.inv_h_F),
+            rotor_speed(f3, E.inv_h_F),
         )
-        if gyro != 0.0:
+        if E.gyroscopic != 0.0:
             # gyroscopic_torque_frd in FLU: -w x h, h = J Omega z, Omega = w2 + w4 - w1 - w3
-            jo = J * (s2 + s4 - s1 - s3)
+            jo = E.J * (s2 + s4 - s1 - s3)
             tbx = -jo * qvel[4]
             tby = jo * qvel[3]
-    if body_drag != 0.0 or rotor_drag != 0.0:
+    if E.body_drag != 0.0 or E.rotor_drag != 0.0:
         vx, vy, vz = qvel[0], qvel[1], qvel[2]  # world
         ux = r00 * vx + r10 * vy + r20 * vz  # body = R^T world
         uy = r01 * vx + r11 * vy + r21 * vz
         uz = r02 * vx + r12 * vy + r22 * vz
-        cx, cy, cz = Dx, Dy, Dz
-        if rotor_drag != 0.0:  # rotor_drag_force_body: k times the sum of rotor speeds
+        cx, cy, cz = E.D_x, E.D_y, E.D_z
+        if E.rotor_drag != 0.0:  # rotor_drag_force_body: k times the sum of rotor speeds
             ssum = s1 + s2 + s3 + s4
-            cx, cy, cz = cx + kx * ssum, cy + ky * ssum, cz + kz * ssum
+            cx, cy, cz = cx + E.k_x * ssum, cy + E.k_y * ssum, cz + E.k_z * ssum
         fbx, fby, fbz = -cx * ux, -cy * uy, -cz * uz
     tbz = 0.0
-    if ground != 0.0:
+    if E.ground_effect != 0.0:
         # each rotor's extra thrust along body +z at (px, py) from the centre of mass: the
         # torque r x (0, 0, extra)
-        z0 = qpos[2] - floor
-        e = ground_extra(z0, r20, r21, r22, o1x, o1y, o1z, zmin, R, gain, f0)
-        fbz, tbx, tby = fbz + e, tbx + p1y * e, tby - p1x * e
-        e = ground_extra(z0, r20, r21, r22, o2x, o2y, o2z, zmin, R, gain, f1)
-        fbz, tbx, tby = fbz + e, tbx + p2y * e, tby - p2x * e
-        e = ground_extra(z0, r20, r21, r22, o3x, o3y, o3z, zmin, R, gain, f2)
-        fbz, tbx, tby = fbz + e, tbx + p3y * e, tby - p3x * e
-        e = ground_extra(z0, r20, r21, r22, o4x, o4y, o4z, zmin, R, gain, f3)
-        fbz, tbx, tby = fbz + e, tbx + p4y * e, tby - p4x * e
+        z0 = qpos[2] - E.floor
+        e = ground_extra(
+            z0,
+            r20,
+            r21,
+            r22,
+            E.rotor1_ox,
+            E.rotor1_oy,
+            E.rotor1_oz,
+            E.z_min,
+            E.R,
+            E.thrust_gain,
+            f0,
+        )
+        fbz, tbx, tby = fbz + e, tbx + E.rotor1_py * e, tby - E.rotor1_px * e
+        e = ground_extra(
+            z0,
+            r20,
+            r21,
+            r22,
+            E.rotor2_ox,
+            E.rotor2_oy,
+            E.rotor2_oz,
+            E.z_min,
+            E.R,
+            E.thrust_gain,
+            f1,
+        )
+        fbz, tbx, tby = fbz + e, tbx + E.rotor2_py * e, tby - E.rotor2_px * e
+        e = ground_extra(
+            z0,
+            r20,
+            r21,
+            r22,
+            E.rotor3_ox,
+            E.rotor3_oy,
+            E.rotor3_oz,
+            E.z_min,
+            E.R,
+            E.thrust_gain,
+            f2,
+        )
+        fbz, tbx, tby = fbz + e, tbx + E.rotor3_py * e, tby - E.rotor3_px * e
+        e = ground_extra(
+            z0,
+            r20,
+            r21,
+            r22,
+            E.rotor4_ox,
+            E.rotor4_oy,
+            E.rotor4_oz,
+            E.z_min,
+            E.R,
+            E.thrust_gain,
+            f3,
+        )
+        fbz, tbx, tby = fbz + e, tbx + E.rotor4_py * e, tby - E.rotor4_px * e
     return (
         r00 * fbx + r01 * fby + r02 * fbz,
         r10 * fbx + r11 * fby + r12 * fbz,
@@ -257,7 +289,7 @@ def plant_effects(plant, cfg) -> EffectsFn | None:
     E = effects_params(plant, cfg)
     if E is None:
         return None
-    lagged = E[LAGGED] != 0.0
+    lagged = E.lagged != 0.0
 
     def effects(qpos, qvel, thrusts, d):
         f = d.act.tolist() if lagged else thrusts
