@@ -27,7 +27,6 @@ from controllers.cascade import STATE_FIELDS, remainder_2pi
 from mambo_sim.campaigns import batch as batch_mod
 from mambo_sim.campaigns.batch import (
     BatchExecutor,
-    batch_ineligibility,
     run_batch_jobs,
     simulate_batch,
     split_jobs,
@@ -45,6 +44,7 @@ from mambo_sim.campaigns.sweep import (
     run_sweep,
 )
 from mambo_sim.plant.frames import state_from_mujoco, states_from_mujoco
+from mambo_sim.run.eligibility import batch_ineligibility
 from mambo_sim.run.simulate import simulate
 from mambo_sim.scenario.spec import parse_scenario
 from tests.helpers import (
@@ -354,7 +354,7 @@ def _rows(path) -> list[dict]:
 
 def _unbatchable(plan) -> list[str]:
     """Why each of a plan's variants that cannot fly in a Batch cannot."""
-    from mambo_sim.campaigns.batch import batch_ineligibility
+    from mambo_sim.run.eligibility import batch_ineligibility
 
     out = []
     for v in plan.variants:

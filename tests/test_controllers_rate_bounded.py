@@ -231,7 +231,8 @@ def test_on_the_papers_flight_the_recorded_references_keep_both_bounds() -> None
 
 def test_it_flies_in_a_batch_like_simulate() -> None:
     """The batch path (mujoco.batch) flies it with the summary simulate() gives."""
-    from mambo_sim.campaigns.batch import batch_ineligibility, simulate_batch
+    from mambo_sim.campaigns.batch import simulate_batch
+    from mambo_sim.run.eligibility import batch_ineligibility
     from tests.helpers import assert_same_summary, summary_metrics, variant
 
     scs = [

@@ -135,3 +135,19 @@ def test_a_copy_lost_beyond_max_distance_ends_as_in_the_single_env() -> None:
     e = single
     acc = 0.3 * e.scaling.F_span_N / e.plant.mass_kg
     assert abs(steps * e.dt - np.sqrt(2 * 0.05 / acc)) <= 2 * e.dt
+
+
+def test_envs_import_nothing_from_campaigns() -> None:
+    """envs/ asks run.eligibility which loop can fly, never campaigns/ (no layer upwards)."""
+    import ast
+    from pathlib import Path
+
+    for path in sorted(Path(envs.__file__).parent.glob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = []
+            if isinstance(node, ast.ImportFrom) and node.module:
+                names = [node.module]
+            elif isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            for name in names:
+                assert not name.startswith("mambo_sim.campaigns"), (path.name, name)

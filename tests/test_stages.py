@@ -100,7 +100,8 @@ def test_the_compiled_stages_give_the_python_bits(mixer: Mixer) -> None:
     for w in wrenches(mixer, rng, 200):
         want = mix_thrusts(mixer.rows, mixer.thrust_min_N, mixer.thrust_max_N, *w)
         assert k.mix_thrusts(mixer.rows, mixer.thrust_min_N, mixer.thrust_max_N, *w) == want
-        assert k.mix_clip(inv, lo, hi, *w) == want  # the array form the vector env calls
+        # the matrix rows and limits as control_variants and the vector env build them
+        assert k.mix_thrusts(k.matrix_rows(inv), k.limits4(lo), k.limits4(hi), *w) == want
     for _ in range(200):
         q = rng.normal(size=4)
         qpos = np.array([0.0, 0.0, 1.0, *(q / np.linalg.norm(q))])

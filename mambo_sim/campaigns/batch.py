@@ -18,7 +18,7 @@ the world frame only (force, torque, accel_xi: a wrench series known before the 
 into a bound ``xfrc_applied``), one of the paper's cascades; variants are grouped
 by time step, integrator, steps, control decimation, controller and model sizes.  Every
 other scenario, and any group ``Batch`` refuses, runs through ``simulate()`` itself.
-``batch_ineligibility`` says why a scenario does not batch.
+``run.eligibility.batch_ineligibility`` says why a scenario does not batch.
 
 Memory: a chunk of ``batch_size`` variants keeps its steps in (steps, fields, nsim) arrays,
 about 440 bytes a step a variant (11 MB for 25 000 steps), plus each variant's compiled
@@ -64,7 +64,7 @@ from mambo_sim.plant.disturbances import disturbance_series
 from mambo_sim.plant.frames import mujoco_from_state
 from mambo_sim.plant.mjlib import timers_off
 from mambo_sim.run.controllers import build_controller, controller_context, scenario_params
-from mambo_sim.run.eligibility import batch_ineligibility, no_vector_port  # noqa: F401 - its names
+from mambo_sim.run.eligibility import batch_ineligibility
 from mambo_sim.run.metrics import Summary, summarize
 from mambo_sim.run.references import reference_steps
 

@@ -281,7 +281,7 @@ def make_executor(
     ``process``: ``SerialExecutor`` for one worker, else a ``ProcessExecutor``; ``batch``:
     a ``mambo_sim.campaigns.batch.BatchExecutor`` (variants that cannot batch fall back to
     ``simulate()`` inside it), or the process executor when the controller has no vectorised
-    port at all (a plug-in; ``campaigns.batch.no_vector_port``); ``auto``: ``process`` (the
+    port at all (a plug-in; ``run.eligibility.no_vector_port``); ``auto``: ``process`` (the
     faster, measured);
     ``ray``: a ``mambo_sim.campaigns.distributed.RayExecutor`` on the cluster at ``address``
     (HOST:PORT; None: Ray started on this machine), ``--workers`` CPUs of it (None: all).
@@ -306,7 +306,8 @@ def make_executor(
         # --sweep measures both executors).
         kind = "process"
     if kind == "batch":
-        from mambo_sim.campaigns.batch import DEFAULT_BATCH_SIZE, BatchExecutor, no_vector_port
+        from mambo_sim.campaigns.batch import DEFAULT_BATCH_SIZE, BatchExecutor
+        from mambo_sim.run.eligibility import no_vector_port
 
         why = no_vector_port(plan.controller) if plan is not None else None
         if why is None:
@@ -841,7 +842,7 @@ def main(args) -> int:
         address=getattr(args, "address", None),
     )
     if kind == "batch":
-        from mambo_sim.campaigns.batch import no_vector_port
+        from mambo_sim.run.eligibility import no_vector_port
 
         why = no_vector_port(plan.controller)
         if why is not None:

@@ -1,7 +1,7 @@
 """Many copies of ``MamboEnv`` at once: one ``mujoco.batch.Batch`` steps all their physics.
 
 ``make_vector_env`` is the envs' ``vector_entry_point`` (``gymnasium.make_vec``): with a
-scenario that batches (``campaigns.batch.batch_ineligibility``: no sensors, no plant
+scenario that batches (``run.eligibility.batch_ineligibility``: no sensors, no plant
 effects, world-frame disturbances only) it returns ``MamboVectorEnv``; otherwise a
 ``gymnasium.vector.SyncVectorEnv`` of ``MamboEnv`` copies, which has the same spaces,
 seeding and autoreset.  Copy j of ``reset(seed=s)`` is seeded ``s + j``, as Gymnasium's own
@@ -31,7 +31,6 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from controllers.base import COMMAND_FIELDS, Reference, State
-from mambo_sim.campaigns.batch import batch_ineligibility
 from mambo_sim.envs.actions import ACTIONS, checked_actions
 from mambo_sim.envs.core import MamboEnv, lost_reason
 from mambo_sim.envs.reward import DISTANCE_CAP_M, NEAR_LENGTH_M, TERMS
@@ -39,6 +38,7 @@ from mambo_sim.fast.kernels import DONE, WARNING
 from mambo_sim.plant.disturbances import disturbance_series
 from mambo_sim.plant.frames import state_from_mujoco, states_from_mujoco
 from mambo_sim.plant.mjlib import timers_off
+from mambo_sim.run.eligibility import batch_ineligibility
 from mambo_sim.run.metrics import summarize
 from mambo_sim.run.simulate import (
     Result,
@@ -89,7 +89,7 @@ def _addresses(d: mujoco.MjData) -> list[int]:
 
 def vector_ineligibility(scenario) -> str | None:
     """Why ``MamboVectorEnv`` cannot fly this scenario (None: it can): what the batch
-    executor cannot (``campaigns.batch.batch_ineligibility``: sensors, plant effects,
+    executor cannot (``run.eligibility.batch_ineligibility``: sensors, plant effects,
     vision, body-frame disturbances), or no compiled kernels (``fast.jit``)."""
     from mambo_sim.fast.jit import jit_unavailable
     from mambo_sim.fast.loop import ncon_offset

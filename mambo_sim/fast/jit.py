@@ -77,7 +77,6 @@ KERNEL_SOURCES = {
     "mambo_sim.plant.sensors": ("pose_sample", "sensor_reading"),
     "mambo_sim.pipeline.stages": ("crash_screen", "disturbance_wrench"),
     "mambo_sim.fast.kernels": (
-        "mix_clip",
         "step_chunk",
         "cascade_variants",
         "sense_variants",

@@ -64,12 +64,6 @@ def to_fixed_tuple(a, n: int) -> tuple:
     return tuple(a[:n].tolist())
 
 
-def mix_clip(inv, lo, hi, F, tp, tt, ts) -> tuple:
-    """``controllers.mixer.mix_thrusts`` for an inverse matrix and limits held as arrays
-    ((4, 4), (4,), (4,): the vector env's kernel's): the same mixer, the same bits."""
-    return mix_thrusts(matrix_rows(inv), limits4(lo), limits4(hi), F, tp, tt, ts)
-
-
 class MjArrays(NamedTuple):
     """The MjData the compiled loop steps: ``mj_step``'s C address and the model's and
     data's struct addresses, then live views of the fields it reads and writes."""
