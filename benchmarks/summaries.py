@@ -14,9 +14,10 @@ command, thrusts, qpos, wrench: the bits, not only the summary).  A controller t
 records its error message.  ``compare`` says which entries differ, field by field, and
 exits 1 if any does: equal means equal, to the last bit of every float.
 
-It runs with numpy's SIMD transcendental functions off (``campaigns.batch.exact_numpy_env``,
-re-executing itself), as the Batch executor's workers do, so that the Batch's summaries are
-``simulate()``'s bit for bit and any difference is a change.  Vision flights are
+It runs with numpy's SIMD transcendental functions off
+(``campaigns.batch_executor.exact_numpy_env``, re-executing itself), as the Batch
+executor's workers do, so that the Batch's summaries are ``simulate()``'s bit for bit and
+any difference is a change.  Vision flights are
 deterministic on one machine (rendering and OpenCV depend on the CPU), so compare files
 written on the same machine.  Not a test: 300 flights take minutes.
 """
@@ -181,7 +182,10 @@ def main(argv=None) -> int:
 
 if __name__ == "__main__":
     if "NPY_DISABLE_CPU_FEATURES" not in os.environ:  # exact numpy, as the Batch's workers
-        from mambo_sim.campaigns.batch import exact_numpy_env
+        try:
+            from mambo_sim.campaigns.batch_executor import exact_numpy_env
+        except ImportError:  # a checkout from before the split (a baseline commit)
+            from mambo_sim.campaigns.batch import exact_numpy_env
 
         os.execve(sys.executable, [sys.executable, *sys.argv], exact_numpy_env())
     sys.exit(main())

@@ -25,13 +25,8 @@ from controllers import (
 )
 from controllers.cascade import STATE_FIELDS, remainder_2pi
 from mambo_sim.campaigns import batch as batch_mod
-from mambo_sim.campaigns.batch import (
-    BatchExecutor,
-    run_batch_jobs,
-    simulate_batch,
-    split_jobs,
-    summarize_batch,
-)
+from mambo_sim.campaigns.batch import simulate_batch, summarize_batch
+from mambo_sim.campaigns.batch_executor import BatchExecutor, run_batch_jobs, split_jobs
 from mambo_sim.campaigns.sweep import (
     EXECUTORS,
     Job,
@@ -480,3 +475,22 @@ def test_make_executor_auto_is_the_process_pool_and_batch_falls_back_inside(tmp_
         make_executor(2, "batch", batch_size=0)
     with pytest.raises(SweepError, match="--executor"):
         make_executor(2, "threads")
+
+
+def test_the_batch_loop_and_its_executor_are_apart() -> None:
+    """campaigns/batch.py is the loop; the pool is campaigns/batch_executor.py, which imports
+    the loop and not the other way round (the old names still resolve from batch)."""
+    import ast
+    from pathlib import Path
+
+    from mambo_sim.campaigns import batch_executor
+
+    tree = ast.parse(Path(batch_mod.__file__).read_text())
+    top = [n for n in tree.body if isinstance(n, ast.Import | ast.ImportFrom)]
+    modules = {getattr(n, "module", None) for n in top} | {
+        a.name for n in top if isinstance(n, ast.Import) for a in n.names
+    }
+    assert not any("batch_executor" in (m or "") or "executors" in (m or "") for m in modules)
+    assert "multiprocessing" not in modules and "concurrent.futures" not in modules
+    for name in ("BatchExecutor", "exact_numpy_env", "run_batch_jobs", "split_jobs"):
+        assert getattr(batch_mod, name) is getattr(batch_executor, name)

@@ -32,8 +32,8 @@ output folder gets:
 Runs execute behind the small ``Executor`` interface (``campaigns.executors``, with the job
 a worker runs): ``ProcessExecutor`` (worker processes
 from a ``forkserver`` that has imported the simulator once), ``SerialExecutor`` (in this
-process) or ``campaigns.batch.BatchExecutor`` (``--executor batch``: each worker flies a chunk
-of variants in one ``mujoco.batch.Batch``, with the same results).  A campaign that
+process) or ``campaigns.batch_executor.BatchExecutor`` (``--executor batch``: each worker
+flies a chunk of variants in one ``mujoco.batch.Batch``, with the same results).  A campaign that
 outgrows one machine needs only another ``Executor``.
 """
 
@@ -279,7 +279,7 @@ def make_executor(
     """The executor of ``--executor KIND`` with ``--workers`` processes (default: all cores).
 
     ``process``: ``SerialExecutor`` for one worker, else a ``ProcessExecutor``; ``batch``:
-    a ``mambo_sim.campaigns.batch.BatchExecutor`` (variants that cannot batch fall back to
+    a ``mambo_sim.campaigns.batch_executor.BatchExecutor`` (variants that cannot batch fall back to
     ``simulate()`` inside it), or the process executor when the controller has no vectorised
     port at all (a plug-in; ``run.eligibility.no_vector_port``); ``auto``: ``process`` (the
     faster, measured);
@@ -306,7 +306,8 @@ def make_executor(
         # --sweep measures both executors).
         kind = "process"
     if kind == "batch":
-        from mambo_sim.campaigns.batch import DEFAULT_BATCH_SIZE, BatchExecutor
+        from mambo_sim.campaigns.batch import DEFAULT_BATCH_SIZE
+        from mambo_sim.campaigns.batch_executor import BatchExecutor
         from mambo_sim.run.eligibility import no_vector_port
 
         why = no_vector_port(plan.controller) if plan is not None else None

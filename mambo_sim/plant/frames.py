@@ -151,8 +151,8 @@ def states_from_mujoco(
     """The paper-frame states (15, n) of n free bodies from qpos (n, 7) and qvel (n, 6).
 
     ``state_from_mujoco`` operation for operation on arrays (the vector env's recorded rows):
-    the same bits only with numpy's SIMD functions off (``campaigns.batch.exact_numpy_env``); rows
-    are ``State`` fields in order.
+    the same bits only with numpy's SIMD functions off
+    (``campaigns.batch_executor.exact_numpy_env``); rows are ``State`` fields in order.
     """
     q = qpos.T
     v = qvel.T
