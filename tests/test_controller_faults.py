@@ -78,7 +78,7 @@ def _scenario(mode: str, extra: str = ""):
     )
 
 
-@pytest.mark.parametrize("loop", ["_loop", "_loop_full"])
+@pytest.mark.parametrize("loop", ["plain", "with_sensors"])
 @pytest.mark.parametrize(
     ("mode", "t_s", "field", "words"),
     [
@@ -92,7 +92,7 @@ def _scenario(mode: str, extra: str = ""):
     ],
 )
 def test_a_fault_is_a_controller_error_with_the_flight_so_far(loop, mode, t_s, field, words):
-    extra = "sensors: {delay_s: 0.002}\n" if loop == "_loop_full" else ""  # the full loop
+    extra = "sensors: {delay_s: 0.002}\n" if loop == "with_sensors" else ""  # the sensor stage
     with pytest.raises(ControllerError) as info:
         simulate(_scenario(mode, extra))
     err = info.value

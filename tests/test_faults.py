@@ -60,7 +60,7 @@ def test_warning_rule_names_the_first_counted_warning():
         (False, None, "compiled"),
         (True, None, "compiled"),  # the compiled loop, when numba is in
         (False, False, "python"),
-        (True, False, "python"),  # _loop and _loop_full
+        (True, False, "python"),  # _loop, with and without its optional stages
     ],
     ids=["compiled", "compiled with sensors", "python loop", "python full loop"],
 )

@@ -379,18 +379,15 @@ def _reference_run(s):
     return qpos_rows
 
 
-def test_all_options_off_is_bit_identical_to_the_original_loop(monkeypatch) -> None:
+def test_all_options_off_is_bit_identical_to_the_original_loop() -> None:
     s = scenario(duration=2.0)
     assert s.sensors is None and s.camera is None
-
-    def refuse(*args, **kwargs):
-        raise AssertionError("the full loop ran with every option off")
-
-    monkeypatch.setattr(simmod, "_loop_full", refuse)
-    res = simmod.simulate(s)
-    assert res.trace.measured is None and res.trace.plant_wrench_world is None
-    assert res.camera is None
-    np.testing.assert_array_equal(res.trace.qpos, _reference_run(s))
+    want = _reference_run(s)
+    for compiled in (True, False):  # the Python loop's optional stages all absent
+        res = simmod.simulate(s, compiled=compiled)
+        assert res.trace.measured is None and res.trace.plant_wrench_world is None
+        assert res.camera is None
+        np.testing.assert_array_equal(res.trace.qpos, want)
 
 
 def test_full_loop_with_nothing_on_equals_the_plain_loop() -> None:

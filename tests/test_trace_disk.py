@@ -104,7 +104,7 @@ def small_blocks(monkeypatch):
         (EFFECTS, None, "compiled"),
         (EFFECTS, False, "python"),
         (REALISTIC, None, "compiled"),  # sensors and plant effects
-        (REALISTIC, False, "python"),  # the same through _loop_full
+        (REALISTIC, False, "python"),  # the same through _loop with sensors and effects
     ],
 )
 def test_a_trace_on_disk_is_bit_identical_to_the_trace_in_memory(

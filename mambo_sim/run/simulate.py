@@ -4,11 +4,12 @@ Nothing flows backwards: the loop writes one row of preallocated arrays per phys
 metrics and recordings read the finished (or interrupted) Trace.  The loop touches plain
 floats and preallocated arrays only; what is switched off costs nothing, because the loop
 is chosen before it starts: the compiled loop (mambo_sim.fast) for the paper's cascades
-without vision, the same bits as the Python loops; else with no
-plant effects (mambo_sim.plant.aero) and no sensors (mambo_sim.plant.sensors) the plain
-``_loop`` runs, exactly as without those modules; otherwise ``_loop_full``.  The camera
-(mambo_sim.plant.camera) renders after the loop from the Trace;
-vision (mambo_sim.vision), which can change the flight, renders inside ``_loop_full``.
+without vision, the same bits as the Python loop; else the Python loop ``_loop``, one
+composition of the stages whose optional ones (disturbance, plant effects
+mambo_sim.plant.aero, sensors mambo_sim.plant.sensors, vision) are chosen before the loop
+(an absent one costs a test of None a step).  The camera (mambo_sim.plant.camera) renders
+after the loop from the Trace; vision (mambo_sim.vision), which can change the flight,
+renders inside ``_loop``.
 """
 
 from __future__ import annotations
@@ -210,10 +211,8 @@ def simulate(
                 fast.load()  # the machine code: from the cache, or compiled (announced) once
                 start = time.perf_counter()
                 done, reason = _loop_compiled(fast, plant, buf, n, progress)
-            elif reason is None and effects is None and sensors is None and vision is None:
-                done, reason = _loop(plant, ctrl, refs, dist, buf, n, decim, dt, progress, warned)
             elif reason is None:
-                done, reason = _loop_full(
+                done, reason = _loop(
                     plant,
                     ctrl,
                     refs,
@@ -223,10 +222,10 @@ def simulate(
                     decim,
                     dt,
                     progress,
-                    effects,
-                    sensors,
-                    vision,
                     warned,
+                    effects=effects,
+                    sensors=sensors,
+                    vision=vision,
                 )
         except (KeyboardInterrupt, Terminated):
             interrupted = True
@@ -416,7 +415,7 @@ def _raised_in_loop(exc: BaseException) -> bool:
     tb = exc.__traceback__
     while tb is not None and tb.tb_next is not None:
         tb = tb.tb_next
-    return tb is not None and tb.tb_frame.f_code in (_loop.__code__, _loop_full.__code__)
+    return tb is not None and tb.tb_frame.f_code is _loop.__code__
 
 
 def place_at_start(plant: Plant, scenario) -> State:
@@ -629,7 +628,16 @@ def _loop(
     dt: float,
     progress: ProgressFn | None,
     warned: list | tuple = (),
+    *,
+    effects=None,
+    sensors: Sensors | None = None,
+    vision=None,
 ) -> tuple[int, str | None]:
+    """The Python loop: the stages composed once, each optional one (disturbance, plant
+    effects, sensors, vision) chosen before the loop.  The controller gets the measured state
+    (sensors, then vision's estimate), the crash check and the Trace the true one; the
+    effects' wrench adds to the disturbance's; vision (mambo_sim.vision.session) renders and
+    tracks at its frame steps and may replace the measured position with its estimate."""
     m, d = plant.model, plant.data
     mix, control, screen = mix_thrusts, checked_command, crash_screen  # the stages
     inv, lo, hi = plant.mixer.rows, plant.mixer.thrust_min_N, plant.mixer.thrust_max_N
@@ -638,7 +646,11 @@ def _loop(
     thrusts = (plant.hover_ctrl_N,) * 4
     pack, width = buf.ROW.pack_into, buf.ROW.size
     view = cast(memoryview, buf.view)  # a row buffer's (None only by column)
+    # None exactly when there are no sensors (b_meas) or effects (b_eff: effects is None)
+    b_meas, b_eff = buf.measured, cast(np.ndarray, buf.effects)
     apply = disturbance_applier(plant, dist, buf.wrench) if dist.active else None
+    measure = sensors.measure if sensors is not None else None
+    see = vision.step if vision is not None else None
     update = ctrl.update
     qpos_arr, qvel_arr = d.qpos, d.qvel  # live views of d: fetched once
     ctrl_arr = d.ctrl
@@ -650,19 +662,36 @@ def _loop(
     try:
         for i in range(n):
             qpos = qpos_arr.tolist()
-            state = state_from_mujoco(qpos, qvel_arr.tolist())
+            qvel = qvel_arr.tolist()
+            state = state_from_mujoco(qpos, qvel)
             # The cheap screen, or a MuJoCo warning in the last step (``warned``: filled by
             # caught_mujoco_warnings); crash_reason then names it (or clears it).
             if screen(state, qpos, d.ncon) or warned:
                 reason = crash_reason(state, d)
                 if reason is not None:
                     return i, reason
+            seen = state if measure is None else measure(i, state)
+            if see is not None:
+                seen = see(i, qpos, state, seen)
             if i % decim == 0:
-                F, tp, tt, ts, phi_r, theta_r, psi_r, sig = control(update, i * dt, state, refs[i])
+                F, tp, tt, ts, phi_r, theta_r, psi_r, sig = control(update, i * dt, seen, refs[i])
                 f0, f1, f2, f3, mask = mix(inv, lo, hi, F, tp, tt, ts)  # finite: checked
                 thrusts = ctrl_arr[0], ctrl_arr[1], ctrl_arr[2], ctrl_arr[3] = f0, f1, f2, f3
-            if apply is not None:
-                apply(i, d, state, xfrc, bid)
+            row = apply(i, d, state, xfrc, bid) if apply is not None else None
+            if effects is not None:
+                e = effects(qpos, qvel, thrusts, d)
+                b_eff[i] = e
+                if row is None:
+                    xfrc[bid] = e
+                else:
+                    xfrc[bid] = (
+                        row[0] + e[0],
+                        row[1] + e[1],
+                        row[2] + e[2],
+                        row[3] + e[3],
+                        row[4] + e[4],
+                        row[5] + e[5],
+                    )
             step(m, d)
             pack(
                 view,
@@ -681,6 +710,8 @@ def _loop(
                 *qpos,
                 mask,
             )
+            if b_meas is not None:
+                b_meas[i] = seen
             done = i + 1
             if i % report_every == 0:
                 SIGNALS.check()  # a signal a C callback swallowed: raised here
@@ -729,104 +760,6 @@ def _loop_compiled(
     finally:
         buf.rows = i
     return n, None
-
-
-def _loop_full(
-    plant: Plant,
-    ctrl,
-    refs,
-    dist: DisturbanceSeries,
-    buf: RowBuffer,
-    n: int,
-    decim: int,
-    dt: float,
-    progress: ProgressFn | None,
-    effects,
-    sensors: Sensors | None,
-    vision=None,
-    warned: list | tuple = (),
-) -> tuple[int, str | None]:
-    """``_loop`` plus plant effects, sensors and/or vision: the controller gets the measured
-    state, the crash check and the Trace the true one; the effects wrench adds to the
-    disturbance; vision (mambo_sim.vision.session) renders and tracks at its frame steps and
-    may replace the measured position with its visual estimate."""
-    m, d = plant.model, plant.data
-    mix, control, screen = mix_thrusts, checked_command, crash_screen  # the stages
-    inv, lo, hi = plant.mixer.rows, plant.mixer.thrust_min_N, plant.mixer.thrust_max_N
-    bid = plant.body
-    step = mujoco.mj_step
-    thrusts = (plant.hover_ctrl_N,) * 4
-    pack, width = buf.ROW.pack_into, buf.ROW.size
-    view = cast(memoryview, buf.view)  # a row buffer's (None only by column)
-    # None exactly when there are no sensors (b_meas) or effects (b_eff: effects is None)
-    b_meas, b_eff = buf.measured, cast(np.ndarray, buf.effects)
-    apply = disturbance_applier(plant, dist, buf.wrench) if dist.active else None
-    measure = sensors.measure if sensors is not None else None
-    see = vision.step if vision is not None else None
-    update = ctrl.update
-    ctrl_arr = d.ctrl
-    xfrc = d.xfrc_applied
-    act_force = d.actuator_force
-    report_every = max(n // 200, 1)
-    mask = 0
-    for i in range(n):
-        qpos = d.qpos.tolist()
-        qvel = d.qvel.tolist()
-        state = state_from_mujoco(qpos, qvel)
-        if screen(state, qpos, d.ncon) or warned:  # as in _loop
-            reason = crash_reason(state, d)
-            if reason is not None:
-                return i, reason
-        seen = state if measure is None else measure(i, state)
-        if see is not None:
-            seen = see(i, qpos, state, seen)
-        if i % decim == 0:
-            F, tp, tt, ts, phi_r, theta_r, psi_r, sig = control(update, i * dt, seen, refs[i])
-            f0, f1, f2, f3, mask = mix(inv, lo, hi, F, tp, tt, ts)  # finite: checked
-            thrusts = ctrl_arr[0], ctrl_arr[1], ctrl_arr[2], ctrl_arr[3] = f0, f1, f2, f3
-        row = apply(i, d, state, xfrc, bid) if apply is not None else None
-        if effects is not None:
-            e = effects(qpos, qvel, thrusts, d)
-            b_eff[i] = e
-            if row is None:
-                xfrc[bid] = e
-            else:
-                xfrc[bid] = (
-                    row[0] + e[0],
-                    row[1] + e[1],
-                    row[2] + e[2],
-                    row[3] + e[3],
-                    row[4] + e[4],
-                    row[5] + e[5],
-                )
-        step(m, d)
-        pack(
-            view,
-            i * width,
-            *state,
-            F,
-            tp,
-            tt,
-            ts,
-            phi_r,
-            theta_r,
-            psi_r,
-            *sig,
-            *thrusts,
-            *act_force.tolist(),
-            *qpos,
-            mask,
-        )
-        if b_meas is not None:
-            b_meas[i] = seen
-        buf.rows = i + 1
-        if i % report_every == 0:
-            SIGNALS.check()  # a signal a C callback swallowed: raised here
-            if progress is not None:
-                progress(i, n)
-    if progress is not None:
-        progress(n, n)
-    return n, warning_crash(warning_stats(d))  # the last step's
 
 
 class _Diverged(Exception):  # noqa: N818 - an event, not an error
