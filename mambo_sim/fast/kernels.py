@@ -1,6 +1,6 @@
 """The compiled loops' source: plain Python that ``mambo_sim.fast.jit`` hands to numba.
 
-``step_chunk`` is ``mambo_sim.run.simulate._loop`` (and ``_loop_full`` without vision)
+``step_chunk`` is ``mambo_sim.run.simulate._loop`` (without vision)
 for the paper's cascade, step for step and operation for operation: state conversion
 (``frames.state_tuple_from_mujoco``), the crash screen (``pipeline.stages.crash_screen``),
 ``controllers.cascade.cascade_step`` every ``decim`` steps, the mixer
@@ -224,7 +224,7 @@ def step_chunk(
                 wrench[i, 0], wrench[i, 1], wrench[i, 2] = fx, fy, fz
                 wrench[i, 3], wrench[i, 4], wrench[i, 5] = tx, ty, tz
             if eff_on:
-                # simulate._loop_full: the effects' wrench, added to the disturbance's
+                # simulate._loop: the effects' wrench, added to the disturbance's
                 if lagged:
                     e = effects_wrench(E, qpos, qvel, act[0], act[1], act[2], act[3])
                 else:

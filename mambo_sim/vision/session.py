@@ -2,7 +2,7 @@
 odometry estimates, and every frame is recorded with the truth it is judged against.
 
 ``build_vision`` makes a ``VisionSession`` for a scenario with ``vision:``; the loop calls its
-``step`` once a physics step (``mambo_sim.run.simulate._loop_full``), and ``frames`` gives the
+``step`` once a physics step (``mambo_sim.run.simulate._loop``), and ``frames`` gives the
 finished ``VisionFrames`` (also for an interrupted or crashed run).  With
 ``sensors.position: visual`` the measured state's x, y, vx, vy are replaced by the odometry's
 estimate, so the position loop flies on what the camera sees.
