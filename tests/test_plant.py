@@ -383,7 +383,7 @@ def test_all_options_off_is_bit_identical_to_the_original_loop() -> None:
     s = scenario(duration=2.0)
     assert s.sensors is None and s.camera is None
     want = _reference_run(s)
-    for compiled in (True, False):  # the Python loop's optional stages all absent
+    for compiled in (None, False):  # the compiled loop where it can fly, the Python loop
         res = simmod.simulate(s, compiled=compiled)
         assert res.trace.measured is None and res.trace.plant_wrench_world is None
         assert res.camera is None
