@@ -6,15 +6,19 @@ Needs the optional extra ``rl`` (``pip install -e .[rl]``: stable-baselines3 and
 
     nice -n 10 python benchmarks/rl.py train --task hover --seed 0 --steps 1000000 --out runs/rl
     nice -n 10 python benchmarks/rl.py train --task waypoint --seed 0 --steps 1000000 --out runs/rl
-    python benchmarks/rl.py report runs/rl  # docs/figures/rl_learning.png and the table
+    python benchmarks/rl.py eval runs/rl/waypoint-s0 --vision  # + 10 seeds on vision
+    python benchmarks/rl.py report runs/rl  # docs/figures/rl_learning.png and the tables
 
 ``train`` writes, under ``--out``, ``<task>-s<seed>/``: ``curve.json`` (every finished
 training episode: env steps so far, return, length, crash, time over the tilt bound, CPU and
 wall time), ``model.zip`` and ``eval.json`` (the trained policy flown deterministically for
 one episode of the scenario, seed 0, and the baselines in the same env: the run's
-``Summary`` with waypoint errors, time outside the bound and, with ``--vision``, the tracking
-loss; and the position error over the episode from its Trace).  ``--max-minutes`` stops
-training at that wall time (the figures say where it stopped).  One torch thread.
+``Summary`` with waypoint errors and time outside the bound, and the position error over
+the episode from its Trace).  ``eval --vision`` adds three_waypoint_vision flown on seeds
+0..N-1 by every controller (with the tracking loss) and their distributions over the seeds.
+``report`` gives the curves, the tables and, per task, every seed and their median and
+range.  ``--max-minutes`` stops training at that wall time (the figures say where it
+stopped).  One torch thread.
 """
 
 from __future__ import annotations
